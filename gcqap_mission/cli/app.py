@@ -1,0 +1,83 @@
+"""Assembles the ``gcqap-mission`` command line and maps errors to exit codes.
+
+Each command lives in its own module ``gcqap_mission.cli.<name>`` exposing ``register(app)``.
+Packages above ``gcqap_mission`` (``sim_vehicle``) add commands through the entry-point group
+``gcqap_mission.commands``, so this package never imports them.
+
+Exit codes: 0 success, 1 a runtime failure (a vehicle that did not answer, a rejected upload),
+2 bad input (a one-line reason naming the field on stderr), 130 interrupted.
+"""
+
+from __future__ import annotations
+
+import importlib
+import sys
+from collections.abc import Sequence
+from importlib.metadata import entry_points
+
+import click
+import typer
+
+from gcqap_mission.errors import ConfigError, FormatError, GcqapError, LimitViolation
+
+# Modules of this package that add commands, in help order.
+COMMAND_MODULES = ("plan", "compare", "demo")
+
+
+def build_app() -> typer.Typer:
+    """A fresh Typer app with every command registered."""
+    app = typer.Typer(
+        name="gcqap-mission",
+        help="GC-QAP mission planner for UAV aerial base stations, connected over MAVLink.",
+        no_args_is_help=True,
+        add_completion=False,
+        pretty_exceptions_enable=False,
+        rich_markup_mode=None,
+    )
+    for name in COMMAND_MODULES:
+        importlib.import_module(f"gcqap_mission.cli.{name}").register(app)
+    for ep in entry_points(group="gcqap_mission.commands"):
+        ep.load()(app)
+    return app
+
+
+def _fail(message: str, code: int) -> int:
+    print(f"error: {message}", file=sys.stderr)  # noqa: T201 - the CLI's one-line reason
+    return code
+
+
+def run(argv: Sequence[str] | None = None) -> int:
+    """Run the CLI on ``argv`` and return the exit code (never raises for user errors)."""
+    app = build_app()
+    command = typer.main.get_command(app)
+    try:
+        result = command.main(
+            args=list(sys.argv[1:] if argv is None else argv),
+            prog_name="gcqap-mission",
+            standalone_mode=False,
+        )
+    except click.exceptions.NoArgsIsHelpError as exc:
+        click.echo(exc.ctx.get_help() if exc.ctx else "")
+        return 2
+    except click.UsageError as exc:
+        where = f" (see 'gcqap-mission {exc.ctx.info_name} --help')" if exc.ctx else ""
+        return _fail(exc.format_message().replace("\n", " ") + where, 2)
+    except click.exceptions.Exit as exc:
+        return int(exc.exit_code)
+    except click.Abort:
+        return _fail("interrupted", 130)
+    except KeyboardInterrupt:
+        return _fail("interrupted", 130)
+    except (ConfigError, FormatError, LimitViolation) as exc:
+        return _fail(str(exc).replace("\n", " "), 2)
+    except GcqapError as exc:
+        return _fail(f"{type(exc).__name__}: {exc}".replace("\n", " "), 1)
+    return int(result) if isinstance(result, int) else 0
+
+
+def main() -> None:
+    """Console-script entry point."""
+    sys.exit(run())
+
+
+__all__ = ["COMMAND_MODULES", "build_app", "main", "run"]

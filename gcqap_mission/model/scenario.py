@@ -1,0 +1,278 @@
+"""The scenario: area, users, fleet, flight limits and every knob of the planner, in one frozen model.
+
+Defaults are the letter's simulation section with MODEL.md's resolutions: 1000 m x 1000 m, N = 3
+UAVs at 100 m, K = 100 users (20 % priority), M = 33 waypoints, 400 episodes x 100 slots,
+v_max = 15 m/s, Delta_t = 20 s, corridor [50, 120] m. A scenario round-trips through JSON
+(:meth:`Scenario.to_json` / :meth:`Scenario.from_json`).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Literal, Self
+
+import numpy as np
+from pydantic import Field, ValidationError, model_validator
+
+from gcqap_mission._typing import BoolArray, FloatArray
+from gcqap_mission.errors import ConfigError
+from gcqap_mission.model.params import Frozen, RadioParams
+
+
+class User(Frozen):
+    """One ground user at (x_m, y_m) in the scenario's local frame (east, north of the SW corner)."""
+
+    x_m: float
+    y_m: float
+    priority: bool = False
+
+
+class GeneratedUsers(Frozen):
+    """Users drawn uniformly in the area; exactly ``round(count * priority_fraction)`` are priority."""
+
+    count: int = Field(100, ge=1, le=100_000)
+    priority_fraction: float = Field(0.2, ge=0, le=1)
+    seed: int = Field(0, ge=0, description="seed of the user layout (separate from the plan seed)")
+
+
+class GeoOrigin(Frozen):
+    """WGS84 position of the local frame's origin (the area's south-west corner) and home altitude.
+
+    Default: PX4 SITL's default home (Zurich), a well-known empty test location.
+    """
+
+    lat_deg: float = Field(47.397742, ge=-90, le=90)
+    lon_deg: float = Field(8.545594, ge=-180, le=180)
+    alt_m: float = Field(488.0, ge=-500, le=9000, description="home altitude above the ellipsoid (AMSL)")
+
+
+class AnnealingParams(Frozen):
+    """GC-QAP quantum-inspired annealing (MODEL.md "Condensation")."""
+
+    cost: Literal["weighted", "geo", "snr"] = "weighted"
+    priority_weight: float = Field(4.0, gt=0, description="w_k of priority users in the cost")
+    t0: float = Field(100.0, gt=0)
+    t_min: float = Field(1e-3, gt=0)
+    rho: float = Field(0.95, gt=0, lt=1)
+    max_levels: int = Field(1000, ge=1, description="I_max, temperature levels at most")
+    proposals_per_level: int = Field(20, ge=1)
+    local_radius_m: float = Field(75.0, gt=0, description="reach of a local move")
+    jump_probability_max: float = Field(0.5, ge=0, le=1, description="P(quantum jump) at T0")
+    jump_probability_min: float = Field(0.05, ge=0, le=1, description="P(quantum jump) at T_min")
+    flat_levels: int = Field(25, ge=1, description="stop when the best J is flat this many levels")
+    flat_tolerance: float = Field(1e-9, ge=0, description="relative change counted as flat")
+
+    @model_validator(mode="after")
+    def _check(self) -> Self:
+        if self.t_min >= self.t0:
+            raise ValueError("t_min must be below t0")
+        return self
+
+
+class SnrpParams(Frozen):
+    """GC-SNRP (MODEL.md "Condensation")."""
+
+    priority_weight: float = Field(4.0, gt=0)
+    d_min_m: float = Field(150.0, gt=0, description="spatial-diversity distance, shrunk 10 % per retry")
+
+
+class LearningParams(Frozen):
+    """Independent Q-learning (MODEL.md "Learning")."""
+
+    episodes: int = Field(400, ge=1)
+    slots_per_episode: int = Field(100, ge=1, description="T, slots per episode and per rollout")
+    step_size: float = Field(0.1, gt=0, le=1, description="alpha of the TD update")
+    discount: float = Field(0.9, ge=0, lt=1, description="zeta (gamma) of the TD target")
+    epsilon_decay: float = Field(0.99, gt=0, le=1, description="epsilon = max(min, decay^episode)")
+    epsilon_min: float = Field(0.05, ge=0, le=1)
+    reward: Literal["independent", "team"] = Field(
+        "independent", description='"team": every UAV learns from the system reward'
+    )
+    eval_rollouts: int = Field(20, ge=1, description="greedy rollouts with fresh fading to evaluate")
+    engine: Literal["fast", "reference"] = Field(
+        "fast", description="numba kernels (fast) or the plain numpy per-step path (reference)"
+    )
+
+
+class OracleParams(Frozen):
+    """The best static placement on the graph (MODEL.md "Measuring a plan")."""
+
+    exhaustive_limit: int = Field(20_000, ge=1, description="search all tuples up to this many")
+    fading_samples: int = Field(64, ge=1, description="common fading draws scoring every tuple")
+    restarts: int = Field(8, ge=1, description="local-search restarts when not exhaustive")
+
+
+class MissionParams(Frozen):
+    """How trajectories become MAVLink missions."""
+
+    end_action: Literal["rtl", "land"] = "rtl"
+    acceptance_radius_m: float = Field(5.0, gt=0)
+    include_fence: bool = True
+    include_rally: bool = True
+
+
+class Scenario(Frozen):
+    """Everything a plan depends on, except the seed."""
+
+    width_m: float = Field(1000.0, gt=0, le=100_000, description="area extent east")
+    height_m: float = Field(1000.0, gt=0, le=100_000, description="area extent north")
+    users: GeneratedUsers | tuple[User, ...] = GeneratedUsers()
+    num_uavs: int = Field(3, ge=1, le=64)
+    launch_points_m: tuple[tuple[float, float], ...] | None = Field(
+        None, description="(x, y) per UAV; None = evenly spaced 50 m inside the south edge"
+    )
+    altitude_m: float = Field(100.0, gt=0, description="flight altitude h above home")
+    min_alt_m: float = Field(50.0, ge=0, description="altitude corridor floor h_min")
+    max_alt_m: float = Field(120.0, gt=0, description="altitude corridor ceiling h_max")
+    v_max_m_s: float = Field(15.0, gt=0, description="horizontal speed limit")
+    slot_s: float = Field(20.0, gt=0, description="slot length Delta_t")
+    grid_spacing_m: float = Field(25.0, gt=0, description="spacing of the dense candidate grid V")
+    num_waypoints: int = Field(33, ge=1, description="M, the condensation budget")
+    origin: GeoOrigin = GeoOrigin()
+    radio: RadioParams = RadioParams()
+    learning: LearningParams = LearningParams()
+    annealing: AnnealingParams = AnnealingParams()
+    snrp: SnrpParams = SnrpParams()
+    oracle: OracleParams = OracleParams()
+    mission: MissionParams = MissionParams()
+
+    @model_validator(mode="after")
+    def _check(self) -> Self:
+        if self.min_alt_m >= self.max_alt_m:
+            raise ValueError(f"empty altitude corridor [{self.min_alt_m}, {self.max_alt_m}] m")
+        if self.launch_points_m is not None:
+            if len(self.launch_points_m) != self.num_uavs:
+                raise ValueError(
+                    f"launch_points_m has {len(self.launch_points_m)} points for {self.num_uavs} UAVs"
+                )
+            for i, (x, y) in enumerate(self.launch_points_m):
+                if not (0 <= x <= self.width_m and 0 <= y <= self.height_m):
+                    raise ValueError(f"launch point {i} ({x}, {y}) lies outside the area")
+        if isinstance(self.users, tuple):
+            if not self.users:
+                raise ValueError("users: at least one user is needed")
+            for i, u in enumerate(self.users):
+                if not (0 <= u.x_m <= self.width_m and 0 <= u.y_m <= self.height_m):
+                    raise ValueError(f"user {i} ({u.x_m}, {u.y_m}) lies outside the area")
+        return self
+
+    # ----------------------------------------------------------------- derived quantities
+    @property
+    def step_limit_m(self) -> float:
+        """Longest move in one slot, v_max * Delta_t (the graph's edge length)."""
+        return self.v_max_m_s * self.slot_s
+
+    @property
+    def num_users(self) -> int:
+        return self.users.count if isinstance(self.users, GeneratedUsers) else len(self.users)
+
+    def user_layout(self) -> tuple[FloatArray, BoolArray]:
+        """User positions (K, 2) [m] and priority flags (K,), generated from ``users.seed`` if asked."""
+        if isinstance(self.users, tuple):
+            xy = np.array([[u.x_m, u.y_m] for u in self.users], dtype=np.float64)
+            return xy, np.array([u.priority for u in self.users], dtype=bool)
+        rng = np.random.default_rng(self.users.seed)
+        k = self.users.count
+        xy = rng.uniform((0.0, 0.0), (self.width_m, self.height_m), size=(k, 2))
+        n_priority = int(round(k * self.users.priority_fraction))
+        priority = np.zeros(k, dtype=bool)
+        priority[rng.choice(k, size=n_priority, replace=False)] = True
+        return xy, priority
+
+    def launch_points(self) -> FloatArray:
+        """Launch point of each UAV, (N, 2) [m]."""
+        if self.launch_points_m is not None:
+            return np.array(self.launch_points_m, dtype=np.float64)
+        n = self.num_uavs
+        xs = (np.arange(n) + 0.5) * self.width_m / n
+        return np.column_stack([xs, np.full(n, min(50.0, self.height_m / 2))])
+
+    def check_altitude(self) -> None:
+        """Raise :class:`ConfigError` if the flight altitude lies outside the corridor."""
+        if not (self.min_alt_m <= self.altitude_m <= self.max_alt_m):
+            raise ConfigError(
+                f"flight altitude {self.altitude_m} m lies outside the corridor "
+                f"[{self.min_alt_m}, {self.max_alt_m}] m: change altitude_m or the corridor",
+                field="altitude_m",
+            )
+
+    def grid_shape(self) -> tuple[int, int]:
+        """(nx, ny) of the dense candidate grid."""
+        return (
+            max(1, math.floor(self.width_m / self.grid_spacing_m + 1e-9)),
+            max(1, math.floor(self.height_m / self.grid_spacing_m + 1e-9)),
+        )
+
+    # ----------------------------------------------------------------- JSON
+    def to_json(self, *, indent: int | None = 2) -> str:
+        return self.model_dump_json(indent=indent)
+
+    @classmethod
+    def from_json(cls, text: str | bytes) -> Scenario:
+        """Parse a scenario; errors become :class:`ConfigError` naming the field."""
+        try:
+            return cls.model_validate_json(text)
+        except ValidationError as exc:
+            raise config_error_from(exc) from None
+
+    @classmethod
+    def load(cls, path: str | Path) -> Scenario:
+        try:
+            text = Path(path).read_text()
+        except OSError as exc:
+            raise ConfigError(f"cannot read {path}: {exc.strerror}", field="scenario") from None
+        return cls.from_json(text)
+
+    def with_updates(self, **updates: object) -> Scenario:
+        """A validated copy with top-level fields replaced (``model_copy`` skips validation)."""
+        data = self.model_dump()
+        data.update(updates)
+        try:
+            return Scenario.model_validate(data)
+        except ValidationError as exc:
+            raise config_error_from(exc) from None
+
+
+def config_error_from(exc: ValidationError) -> ConfigError:
+    """The first error of a pydantic ValidationError as a one-line :class:`ConfigError`."""
+    first = exc.errors()[0]
+    loc = ".".join(str(p) for p in first.get("loc", ()) if not str(p).startswith("function-"))
+    msg = str(first.get("msg", "invalid value")).removeprefix("Value error, ")
+    more = len(exc.errors()) - 1
+    suffix = f" (and {more} more)" if more else ""
+    return ConfigError(msg + suffix, field=loc or None)
+
+
+def scenario_from_dict(data: dict[str, object]) -> Scenario:
+    """Validate a mapping (e.g. a parsed JSON body) into a :class:`Scenario`."""
+    try:
+        return Scenario.model_validate(data)
+    except ValidationError as exc:
+        raise config_error_from(exc) from None
+
+
+def load_json(path: str | Path) -> dict[str, object]:
+    try:
+        data = json.loads(Path(path).read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise ConfigError(f"cannot read {path}: {exc}", field="scenario") from None
+    if not isinstance(data, dict):
+        raise ConfigError(f"{path} does not hold a JSON object", field="scenario")
+    return data
+
+
+__all__ = [
+    "AnnealingParams",
+    "GeneratedUsers",
+    "GeoOrigin",
+    "LearningParams",
+    "MissionParams",
+    "OracleParams",
+    "Scenario",
+    "SnrpParams",
+    "User",
+    "config_error_from",
+    "scenario_from_dict",
+]
