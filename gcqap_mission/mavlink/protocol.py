@@ -1,0 +1,492 @@
+"""Sans-IO state machines for the ground side of the MAVLink mission protocol.
+
+Each transfer (:class:`MissionUpload`, :class:`MissionDownload`, :class:`MissionClear`) is handed
+decoded events and the time; it returns the events to send. Nothing here reads a clock or touches a
+socket, so every failure case of the protocol is testable on a fake clock.
+
+Driver contract::
+
+    out = sm.start(now_s)
+    while not sm.done:
+        out = sm.receive(event, now_s)   # for each event from the vehicle
+        out = sm.poll(now_s)             # when now_s >= sm.wakeup_s: resend, or fail
+    value = sm.outcome()                 # the result, or raises the transfer's MavlinkError
+
+Retry policy: the spec's timeouts (1.5 s default, 0.25 s while items are requested) set when a
+message is resent. There is no per-item give-up (MAVSDK fails a transfer after 5 resends of one item,
+which loses most uploads on a 40 %-loss link); a transfer fails when its overall ``deadline_s``
+passes, or when the vehicle has stayed silent for ``silence_s`` (it is gone). A failing transfer
+sends ``MISSION_ACK(OPERATION_CANCELLED)`` so that the vehicle goes idle too.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from enum import Enum
+
+from gcqap_mission.errors import ConfigError, MavlinkError, MissionRejected, MissionTimeout
+from gcqap_mission.mission.items import MissionItem, MissionResult, MissionType
+
+_log = logging.getLogger(__name__)
+
+DEFAULT_TIMEOUT_S = 1.5  # mission protocol spec: default timeout
+ITEM_TIMEOUT_S = 0.25  # mission protocol spec: while plan items are being requested
+
+
+# --- events: what crosses the (sans-IO) boundary -------------------------------------------------
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class Count:
+    """MISSION_COUNT: ``count`` items of ``mission_type``; ``opaque_id`` is the plan id (0 = none)."""
+
+    count: int
+    mission_type: int = MissionType.MISSION
+    opaque_id: int = 0
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class RequestInt:
+    """MISSION_REQUEST_INT (a deprecated MISSION_REQUEST decodes to this too)."""
+
+    seq: int
+    mission_type: int = MissionType.MISSION
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class ItemInt:
+    """MISSION_ITEM_INT carrying ``item`` (its seq and mission_type are the item's)."""
+
+    item: MissionItem
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class Ack:
+    """MISSION_ACK with a MAV_MISSION_RESULT ``result``."""
+
+    result: int
+    mission_type: int = MissionType.MISSION
+    opaque_id: int = 0
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class RequestList:
+    """MISSION_REQUEST_LIST: start a download."""
+
+    mission_type: int = MissionType.MISSION
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class ClearAll:
+    """MISSION_CLEAR_ALL."""
+
+    mission_type: int = MissionType.MISSION
+
+
+MissionEvent = Count | RequestInt | ItemInt | Ack | RequestList | ClearAll
+
+
+def result_name(result: int) -> str:
+    """``"MAV_MISSION_DENIED"`` for 14; ``"MAV_MISSION_RESULT_<n>"`` for unknown codes."""
+    try:
+        return f"MAV_MISSION_{MissionResult(result).name}"
+    except ValueError:
+        return f"MAV_MISSION_RESULT_{result}"
+
+
+def rejected(result: int, what: str) -> MissionRejected:
+    """The :class:`MissionRejected` for an error ``result`` ending ``what`` (e.g. "upload")."""
+    name = result_name(result)
+    return MissionRejected(f"{what} ended with {name} ({result})", result=result, result_name=name)
+
+
+def _event_type(event: MissionEvent) -> int:
+    if isinstance(event, ItemInt):
+        return event.item.mission_type
+    return event.mission_type
+
+
+class Phase(Enum):
+    """Where a transfer is."""
+
+    IDLE = "idle"
+    WAIT_FIRST = "wait_first"  # upload: COUNT sent, no request yet; download: REQUEST_LIST sent
+    ITEMS = "items"  # items are being requested / sent
+    WAIT_ACK = "wait_ack"  # upload: last item sent, waiting for the vehicle's ACK
+    DONE = "done"
+
+
+@dataclass(kw_only=True)
+class _Transfer:
+    """Shared timing, retry and completion bookkeeping."""
+
+    mission_type: int = MissionType.MISSION
+    timeout_s: float = DEFAULT_TIMEOUT_S
+    item_timeout_s: float = ITEM_TIMEOUT_S
+    deadline_s: float | None = None  # overall budget from start(); None = _default_deadline_s()
+    silence_s: float = 5.0  # no message of this transfer for this long: the vehicle is gone
+
+    phase: Phase = field(default=Phase.IDLE, init=False)
+    retries: int = field(default=0, init=False)  # messages resent on timeout
+    wakeup_s: float = field(default=math.inf, init=False)  # call poll() at or after this time
+    _error: MavlinkError | None = field(default=None, init=False)
+    _started_s: float = field(default=0.0, init=False)
+    _heard_s: float = field(default=0.0, init=False)
+    _end_s: float = field(default=math.inf, init=False)
+    _last: list[MissionEvent] = field(default_factory=list, init=False)  # resent on timeout
+
+    _what = "transfer"
+
+    def __post_init__(self) -> None:
+        if self.mission_type not in tuple(MissionType):
+            raise ConfigError(f"unknown mission_type {self.mission_type}", field="mission_type")
+
+    @property
+    def done(self) -> bool:
+        return self.phase is Phase.DONE
+
+    @property
+    def error(self) -> MavlinkError | None:
+        return self._error
+
+    def _default_deadline_s(self) -> float:
+        return 30.0
+
+    def _begin(self, now_s: float, out: list[MissionEvent], wait_s: float) -> list[MissionEvent]:
+        if self.phase is not Phase.IDLE:
+            raise RuntimeError(f"{self._what} already started")
+        self._started_s = self._heard_s = now_s
+        budget = self.deadline_s if self.deadline_s is not None else self._default_deadline_s()
+        self._end_s = now_s + budget
+        self.phase = Phase.WAIT_FIRST
+        return self._send(out, now_s, wait_s)
+
+    def _send(self, out: list[MissionEvent], now_s: float, wait_s: float) -> list[MissionEvent]:
+        self._last = list(out)
+        self.wakeup_s = min(now_s + wait_s, self._end_s, self._heard_s + self.silence_s)
+        return out
+
+    def _fail(self, error: MavlinkError, *, cancel: bool) -> list[MissionEvent]:
+        _log.info("%s of type %s failed: %s", self._what, self.mission_type, error)
+        self.phase = Phase.DONE
+        self._error = error
+        self.wakeup_s = math.inf
+        if cancel:
+            return [Ack(result=MissionResult.OPERATION_CANCELLED, mission_type=self.mission_type)]
+        return []
+
+    def _finish(self) -> None:
+        self.phase = Phase.DONE
+        self.wakeup_s = math.inf
+
+    def _wait_s(self) -> float:
+        return self.timeout_s if self.phase is Phase.WAIT_FIRST else self.item_timeout_s
+
+    def _mine(self, event: MissionEvent, now_s: float) -> bool:
+        """Whether ``event`` belongs to this transfer (by mission type); notes that we heard it."""
+        if self.phase in (Phase.IDLE, Phase.DONE):
+            return False
+        kind = _event_type(event)
+        if kind != self.mission_type and not (
+            isinstance(self, MissionClear) and kind == MissionType.ALL
+        ):
+            return False
+        self._heard_s = now_s
+        return True
+
+    def cancel(self, now_s: float) -> list[MissionEvent]:
+        """Abandon the transfer: the vehicle is told OPERATION_CANCELLED; outcome() raises."""
+        del now_s  # uniform with start/receive/poll
+        if self.done:
+            return []
+        name = result_name(MissionResult.OPERATION_CANCELLED)
+        error = MissionRejected(
+            f"{self._what} cancelled by the caller",
+            result=MissionResult.OPERATION_CANCELLED,
+            result_name=name,
+        )
+        return self._fail(error, cancel=self.phase is not Phase.IDLE)
+
+    def poll(self, now_s: float) -> list[MissionEvent]:
+        """Resend what is unanswered if its timeout passed; fail at the deadline or on silence."""
+        if self.done or now_s < self.wakeup_s:
+            return []
+        if now_s >= self._end_s:
+            return self._fail(
+                MissionTimeout(
+                    f"{self._what} of {self.mission_type} did not finish within "
+                    f"{self._end_s - self._started_s:.1f} s ({self.retries} resends)"
+                ),
+                cancel=True,
+            )
+        if now_s - self._heard_s >= self.silence_s:
+            return self._fail(
+                MissionTimeout(
+                    f"vehicle silent for {self.silence_s:.1f} s during {self._what} "
+                    f"({self.retries} resends)"
+                ),
+                cancel=True,
+            )
+        self.retries += 1
+        return self._send(self._resend(), now_s, self._wait_s())
+
+    def _resend(self) -> list[MissionEvent]:
+        return list(self._last)
+
+    def _error_ack(self, event: MissionEvent) -> list[MissionEvent] | None:
+        """End on an error ACK (the vehicle went idle: no cancel needed); None if not one."""
+        if isinstance(event, Ack) and event.result != MissionResult.ACCEPTED:
+            return self._fail(rejected(event.result, self._what), cancel=False)
+        return None
+
+
+@dataclass(kw_only=True)
+class UploadOutcome:
+    """A completed upload: ``plan_id`` is the vehicle's opaque_id from the ACK (0 = none)."""
+
+    count: int
+    plan_id: int
+    retries: int
+    duration_s: float
+
+
+@dataclass(kw_only=True)
+class MissionUpload(_Transfer):
+    """Upload ``items`` (seq 0..n-1, all of ``mission_type``); count 0 clears the plan.
+
+    The vehicle drives: it requests each item, we answer every request (duplicates included). We
+    resend COUNT until the first request, the item last sent while items flow, and the last item
+    while waiting for the final ACK. An ACCEPTED ACK counts only once the last item was sent (an
+    earlier one is stale or bogus and is ignored). ``all_items_sent`` tells a failed caller that
+    the vehicle may have accepted the plan with its ACK lost: verify by downloading.
+
+    Attributes:
+        final_ack_retries: Resends of the last item while waiting for the ACK before giving up.
+    """
+
+    items: Sequence[MissionItem] = ()
+    final_ack_retries: int = 5
+
+    all_items_sent: bool = field(default=False, init=False)
+    _outcome: UploadOutcome | None = field(default=None, init=False)
+    _ack_waits: int = field(default=0, init=False)
+    _what = "upload"
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        self.items = tuple(self.items)
+        if self.mission_type == MissionType.ALL:
+            raise ConfigError("cannot upload mission_type ALL", field="mission_type")
+        for index, item in enumerate(self.items):
+            if item.seq != index or item.mission_type != self.mission_type:
+                raise ConfigError(
+                    f"item {index} has seq {item.seq} and mission_type {item.mission_type}; "
+                    f"expected seq {index} and mission_type {self.mission_type}",
+                    field="items",
+                )
+
+    def _default_deadline_s(self) -> float:
+        # Generous: a lossy link needs ~ a few item timeouts per item; the spec sets no total.
+        return 15.0 + 1.0 * len(self.items)
+
+    def start(self, now_s: float) -> list[MissionEvent]:
+        return self._begin(
+            now_s, [Count(count=len(self.items), mission_type=self.mission_type)], self.timeout_s
+        )
+
+    def receive(self, event: MissionEvent, now_s: float) -> list[MissionEvent]:
+        if not self._mine(event, now_s):
+            return []
+        if (out := self._error_ack(event)) is not None:
+            return out
+        if isinstance(event, Ack):  # ACCEPTED
+            if self.all_items_sent or not self.items:
+                self._outcome = UploadOutcome(
+                    count=len(self.items),
+                    plan_id=event.opaque_id,
+                    retries=self.retries,
+                    duration_s=now_s - self._started_s,
+                )
+                self._finish()
+            else:
+                _log.info("ignoring an ACCEPTED before the last item was sent (stale or early)")
+            return []
+        if isinstance(event, RequestInt):
+            if not 0 <= event.seq < len(self.items):
+                error = rejected(MissionResult.INVALID_SEQUENCE, "upload")
+                error.args = (
+                    f"vehicle requested item {event.seq} of a {len(self.items)}-item plan",
+                )
+                return self._fail(error, cancel=True)
+            if event.seq == len(self.items) - 1:
+                self.all_items_sent = True
+            self.phase = Phase.WAIT_ACK if self.all_items_sent else Phase.ITEMS
+            self._ack_waits = 0
+            return self._send([ItemInt(item=self.items[event.seq])], now_s, self.item_timeout_s)
+        return []  # COUNT / ITEM / REQUEST_LIST from a vehicle: not part of an upload
+
+    def poll(self, now_s: float) -> list[MissionEvent]:
+        if self.phase is Phase.WAIT_ACK and not self.done and now_s >= self.wakeup_s:
+            self._ack_waits += 1
+            if self._ack_waits > self.final_ack_retries and now_s < self._end_s:
+                return self._fail(
+                    MissionTimeout(
+                        f"no MISSION_ACK after the last of {len(self.items)} items "
+                        f"({self.final_ack_retries} resends): the vehicle may hold the plan"
+                    ),
+                    # The cancel leaves no ambiguity: a vehicle that accepted is idle and ignores
+                    # it; one still waiting for the last item drops the transfer, keeping its plan.
+                    cancel=True,
+                )
+        return super().poll(now_s)
+
+    def outcome(self) -> UploadOutcome:
+        """The completed upload; raises the transfer's error (or RuntimeError if not done)."""
+        if self._error is not None:
+            raise self._error
+        if self._outcome is None:
+            raise RuntimeError("upload not finished")
+        return self._outcome
+
+
+@dataclass(kw_only=True)
+class DownloadOutcome:
+    """A completed download."""
+
+    items: tuple[MissionItem, ...]
+    plan_id: int
+    retries: int
+    duration_s: float
+
+
+@dataclass(kw_only=True)
+class MissionDownload(_Transfer):
+    """Download the vehicle's plan of ``mission_type``: REQUEST_LIST, COUNT, items, final ACK."""
+
+    _count: int | None = field(default=None, init=False)
+    _plan_id: int = field(default=0, init=False)
+    _items: list[MissionItem] = field(default_factory=list, init=False)
+    _outcome: DownloadOutcome | None = field(default=None, init=False)
+    _what = "download"
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.mission_type == MissionType.ALL:
+            raise ConfigError("cannot download mission_type ALL", field="mission_type")
+
+    def _default_deadline_s(self) -> float:
+        return 60.0
+
+    def start(self, now_s: float) -> list[MissionEvent]:
+        return self._begin(now_s, [RequestList(mission_type=self.mission_type)], self.timeout_s)
+
+    def _complete(self, now_s: float) -> list[MissionEvent]:
+        self._outcome = DownloadOutcome(
+            items=tuple(self._items),
+            plan_id=self._plan_id,
+            retries=self.retries,
+            duration_s=now_s - self._started_s,
+        )
+        self._finish()
+        return [
+            Ack(
+                result=MissionResult.ACCEPTED,
+                mission_type=self.mission_type,
+                opaque_id=self._plan_id,
+            )
+        ]
+
+    def _request_next(self, now_s: float) -> list[MissionEvent]:
+        out: list[MissionEvent] = [
+            RequestInt(seq=len(self._items), mission_type=self.mission_type)
+        ]
+        return self._send(out, now_s, self.item_timeout_s)
+
+    def receive(self, event: MissionEvent, now_s: float) -> list[MissionEvent]:
+        if not self._mine(event, now_s):
+            return []
+        if (out := self._error_ack(event)) is not None:
+            return out
+        if isinstance(event, Count):
+            if self._count is not None:
+                return []  # a duplicate answer to a resent REQUEST_LIST
+            self._count, self._plan_id = event.count, event.opaque_id
+            self.phase = Phase.ITEMS
+            if event.count == 0:
+                return self._complete(now_s)
+            return self._request_next(now_s)
+        if isinstance(event, ItemInt) and self._count is not None:
+            if event.item.seq != len(self._items):
+                return []  # duplicate or out of order: ignored; the timeout re-requests
+            self._items.append(event.item)
+            if len(self._items) == self._count:
+                return self._complete(now_s)
+            return self._request_next(now_s)
+        return []
+
+    def outcome(self) -> DownloadOutcome:
+        """The downloaded plan; raises the transfer's error (or RuntimeError if not done)."""
+        if self._error is not None:
+            raise self._error
+        if self._outcome is None:
+            raise RuntimeError("download not finished")
+        return self._outcome
+
+
+@dataclass(kw_only=True)
+class MissionClear(_Transfer):
+    """Clear the plan of ``mission_type`` (ALL clears every type): CLEAR_ALL, then ACK."""
+
+    _plan_id: int | None = field(default=None, init=False)
+    _what = "clear"
+
+    def _default_deadline_s(self) -> float:
+        return 10.0
+
+    def start(self, now_s: float) -> list[MissionEvent]:
+        return self._begin(now_s, [ClearAll(mission_type=self.mission_type)], self.timeout_s)
+
+    def receive(self, event: MissionEvent, now_s: float) -> list[MissionEvent]:
+        if not self._mine(event, now_s):
+            return []
+        if (out := self._error_ack(event)) is not None:
+            return out
+        if isinstance(event, Ack):
+            self._plan_id = event.opaque_id
+            self._finish()
+        return []
+
+    def outcome(self) -> int:
+        """The plan id the vehicle reported for its now empty plan (0 = none); raises on error."""
+        if self._error is not None:
+            raise self._error
+        if self._plan_id is None:
+            raise RuntimeError("clear not finished")
+        return self._plan_id
+
+
+Transfer = MissionUpload | MissionDownload | MissionClear
+
+__all__ = [
+    "DEFAULT_TIMEOUT_S",
+    "ITEM_TIMEOUT_S",
+    "Ack",
+    "ClearAll",
+    "Count",
+    "DownloadOutcome",
+    "ItemInt",
+    "MissionClear",
+    "MissionDownload",
+    "MissionEvent",
+    "MissionUpload",
+    "Phase",
+    "RequestInt",
+    "RequestList",
+    "Transfer",
+    "UploadOutcome",
+    "rejected",
+    "result_name",
+]
