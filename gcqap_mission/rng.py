@@ -25,7 +25,10 @@ def generator(seq: np.random.SeedSequence) -> np.random.Generator:
 
 def spawn_generators(seq: np.random.SeedSequence, n: int) -> list[np.random.Generator]:
     """``n`` independent generators, e.g. one per UAV, from ``seq``'s children."""
-    return [generator(child) for child in np.random.SeedSequence(seq.entropy, spawn_key=seq.spawn_key).spawn(n)]
+    return [
+        generator(child)
+        for child in np.random.SeedSequence(seq.entropy, spawn_key=seq.spawn_key).spawn(n)
+    ]
 
 
 __all__ = ["STREAMS", "generator", "spawn_generators", "streams"]

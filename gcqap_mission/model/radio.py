@@ -170,7 +170,9 @@ def evaluate_slots(
     o_nr = (served_f * out_f * (1.0 - pr_f)).sum(axis=2)
     phi_pr = np.divide(o_pr, n_pr, out=np.zeros_like(o_pr), where=n_pr > 0)
     phi_nr = np.divide(o_nr, n_nr, out=np.zeros_like(o_nr), where=n_nr > 0)
-    reward = -params.mu_pr * o_pr - params.mu_nr * o_nr - params.mu_pr * phi_pr - params.mu_nr * phi_nr
+    reward = (
+        -params.mu_pr * o_pr - params.mu_nr * o_nr - params.mu_pr * phi_pr - params.mu_nr * phi_nr
+    )
 
     n_prio = int(pr.sum())
     n_non = num_users - n_prio
@@ -245,7 +247,9 @@ def evaluate_uplink(
     users = _as_xy("user_xy_m", user_xy_m)
     pr = np.asarray(is_priority, dtype=bool)
     if pr.shape != (users.shape[0],):
-        raise ConfigError(f"expected shape ({users.shape[0]},), got {pr.shape}", field="is_priority")
+        raise ConfigError(
+            f"expected shape ({users.shape[0]},), got {pr.shape}", field="is_priority"
+        )
     if uav.shape[0] == 0:
         raise ConfigError("at least one UAV is needed", field="uav_xy_m")
     pl = path_loss_db(uav, users, altitude_m=altitude_m, params=params)

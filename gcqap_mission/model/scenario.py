@@ -8,7 +8,6 @@ v_max = 15 m/s, Delta_t = 20 s, corridor [50, 120] m. A scenario round-trips thr
 
 from __future__ import annotations
 
-import json
 import math
 from pathlib import Path
 from typing import Literal, Self
@@ -45,7 +44,9 @@ class GeoOrigin(Frozen):
 
     lat_deg: float = Field(47.397742, ge=-90, le=90)
     lon_deg: float = Field(8.545594, ge=-180, le=180)
-    alt_m: float = Field(488.0, ge=-500, le=9000, description="home altitude above the ellipsoid (AMSL)")
+    alt_m: float = Field(
+        488.0, ge=-500, le=9000, description="home altitude above the ellipsoid (AMSL)"
+    )
 
 
 class AnnealingParams(Frozen):
@@ -75,7 +76,9 @@ class SnrpParams(Frozen):
     """GC-SNRP (MODEL.md "Condensation")."""
 
     priority_weight: float = Field(4.0, gt=0)
-    d_min_m: float = Field(150.0, gt=0, description="spatial-diversity distance, shrunk 10 % per retry")
+    d_min_m: float = Field(
+        150.0, gt=0, description="spatial-diversity distance, shrunk 10 % per retry"
+    )
 
 
 class LearningParams(Frozen):
@@ -90,9 +93,11 @@ class LearningParams(Frozen):
     reward: Literal["independent", "team"] = Field(
         "independent", description='"team": every UAV learns from the system reward'
     )
-    eval_rollouts: int = Field(20, ge=1, description="greedy rollouts with fresh fading to evaluate")
-    engine: Literal["fast", "reference"] = Field(
-        "fast", description="numba kernels (fast) or the plain numpy per-step path (reference)"
+    eval_rollouts: int = Field(
+        20, ge=1, description="greedy rollouts with fresh fading to evaluate"
+    )
+    engine: Literal["reference"] = Field(
+        "reference", description="the plain numpy per-step path (reference)"
     )
 
 
@@ -251,16 +256,6 @@ def scenario_from_dict(data: dict[str, object]) -> Scenario:
         return Scenario.model_validate(data)
     except ValidationError as exc:
         raise config_error_from(exc) from None
-
-
-def load_json(path: str | Path) -> dict[str, object]:
-    try:
-        data = json.loads(Path(path).read_text())
-    except (OSError, json.JSONDecodeError) as exc:
-        raise ConfigError(f"cannot read {path}: {exc}", field="scenario") from None
-    if not isinstance(data, dict):
-        raise ConfigError(f"{path} does not hold a JSON object", field="scenario")
-    return data
 
 
 __all__ = [

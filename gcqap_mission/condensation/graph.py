@@ -1,0 +1,73 @@
+"""The waypoint graph: an edge between two waypoints iff they are at most v_max * Delta_t apart."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.sparse.csgraph import connected_components
+
+from gcqap_mission._typing import BoolArray, FloatArray, IntArray
+from gcqap_mission.errors import ConfigError
+
+# Rounding slack on the edge test: a pair exactly v_max * Delta_t apart is an edge.
+_EDGE_SLACK_M = 1e-9
+
+
+@dataclass(frozen=True, slots=True)
+class WaypointGraph:
+    """Waypoints and the moves between them ("stay" is always a move).
+
+    Attributes:
+        points_m: (M, 2) waypoint positions.
+        adjacency: (M, M) bool, True where a move is allowed; the diagonal (stay) is True.
+        step_limit_m: v_max * Delta_t used to build it.
+    """
+
+    points_m: FloatArray
+    adjacency: BoolArray
+    step_limit_m: float
+
+    @property
+    def size(self) -> int:
+        return int(self.points_m.shape[0])
+
+    def neighbours(self, node: int) -> IntArray:
+        """Feasible next waypoints of ``node`` (including itself), ascending."""
+        return np.flatnonzero(self.adjacency[node])
+
+    def edges(self) -> list[tuple[int, int]]:
+        """Undirected edges (i < j)."""
+        i, j = np.nonzero(np.triu(self.adjacency, k=1))
+        return [(int(a), int(b)) for a, b in zip(i, j, strict=True)]
+
+    def edge_length_m(self, a: int, b: int) -> float:
+        return float(np.hypot(*(self.points_m[a] - self.points_m[b])))
+
+    def nearest(self, xy_m: FloatArray) -> int:
+        return int(np.argmin(np.hypot(*(self.points_m - np.asarray(xy_m)).T)))
+
+
+def build_graph(points_m: FloatArray, *, step_limit_m: float) -> WaypointGraph:
+    """Connect waypoints within ``step_limit_m``; raise if the graph is disconnected.
+
+    Raises:
+        ConfigError: naming ``v_max_m_s`` (and what else to change) when some waypoint cannot
+            reach another.
+    """
+    pts = np.asarray(points_m, dtype=np.float64)
+    dist = np.hypot(*(pts[:, None, :] - pts[None, :, :]).transpose(2, 0, 1))
+    adjacency = dist <= step_limit_m + _EDGE_SLACK_M
+    n_comp, labels = connected_components(adjacency, directed=False)
+    if n_comp > 1:
+        sizes = np.bincount(labels)
+        raise ConfigError(
+            f"the waypoint graph falls into {n_comp} parts (sizes {sorted(sizes.tolist(), reverse=True)}) "
+            f"under v_max * slot = {step_limit_m:g} m: raise v_max_m_s or slot_s, or raise "
+            "num_waypoints so that waypoints lie closer together",
+            field="v_max_m_s",
+        )
+    return WaypointGraph(points_m=pts.copy(), adjacency=adjacency, step_limit_m=step_limit_m)
+
+
+__all__ = ["WaypointGraph", "build_graph"]

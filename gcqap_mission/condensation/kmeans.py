@@ -1,0 +1,56 @@
+"""GC-k-means: Lloyd's algorithm with k-means++ seeding on the candidate grid (users ignored).
+
+The letter's baseline. scikit-learn's KMeans does the work (lloyd, one k-means++ initialisation,
+seeded from the plan's condensation stream).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from sklearn.cluster import KMeans
+
+from gcqap_mission.condensation.base import (
+    CondensedSet,
+    CondenseInput,
+    Stopwatch,
+    check_budget,
+)
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class KMeansCondenser:
+    """Lloyd + k-means++ on V; cost = the k-means distortion of V (sum of squared distances, m^2)."""
+
+    max_iter: int = 300
+    tol: float = 1e-4
+    name: str = "kmeans"
+
+    def condense(
+        self, data: CondenseInput, *, budget: int, rng: np.random.Generator
+    ) -> CondensedSet:
+        check_budget(budget, data.grid)
+        seed = int(rng.integers(0, 2**31 - 1))
+        with Stopwatch() as sw:
+            km = KMeans(
+                n_clusters=budget,
+                init="k-means++",
+                n_init=1,
+                max_iter=self.max_iter,
+                tol=self.tol,
+                algorithm="lloyd",
+                random_state=seed,
+            ).fit(data.grid.points_m)
+        return CondensedSet(
+            scheme=self.name,
+            points_m=np.asarray(km.cluster_centers_, dtype=np.float64).copy(),
+            grid_indices=None,
+            cost=float(km.inertia_),
+            cost_name="grid distortion [m^2]",
+            wall_time_s=sw.elapsed_s,
+            iterations=int(km.n_iter_),
+        )
+
+
+__all__ = ["KMeansCondenser"]

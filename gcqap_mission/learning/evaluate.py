@@ -1,0 +1,252 @@
+"""Greedy rollouts, their evaluation under fresh fading, and the static-placement oracle."""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from itertools import combinations
+
+import numpy as np
+
+from gcqap_mission._typing import BoolArray, FloatArray, IntArray
+from gcqap_mission.condensation.graph import WaypointGraph
+from gcqap_mission.model.params import RadioParams
+from gcqap_mission.model.radio import SlotBatch, evaluate_slots
+from gcqap_mission.model.scenario import OracleParams
+
+# Slots evaluated per vectorised call (bounds memory at about CHUNK * N * K * 8 bytes per array).
+_CHUNK_SLOTS = 4096
+
+
+def start_waypoints(graph: WaypointGraph, launch_xy_m: FloatArray) -> IntArray:
+    """Nearest waypoint to each launch point, distinct, assigned in UAV order."""
+    taken: set[int] = set()
+    out = []
+    for p in np.asarray(launch_xy_m, dtype=np.float64):
+        order = np.argsort(np.hypot(*(graph.points_m - p).T), kind="stable")
+        node = next(int(v) for v in order if int(v) not in taken)
+        taken.add(node)
+        out.append(node)
+    return np.array(out, dtype=np.int64)
+
+
+def greedy_rollout(
+    q_tables: FloatArray, graph: WaypointGraph, start: IntArray, slots: int
+) -> IntArray:
+    """(N, T + 1) waypoint indices of the greedy policy (ties -> lowest index) from ``start``."""
+    n = q_tables.shape[0]
+    path = np.empty((n, slots + 1), dtype=np.int64)
+    path[:, 0] = start
+    for t in range(slots):
+        for i in range(n):
+            s = int(path[i, t])
+            feas = graph.neighbours(s)
+            path[i, t + 1] = feas[int(np.argmax(q_tables[i, s, feas]))]
+    return path
+
+
+@dataclass(frozen=True, slots=True)
+class Evaluation:
+    """Outage and rate of a set of UAV paths over rollouts with fresh fading."""
+
+    outage_priority: float  # mean fraction of priority users in outage (nan: no priority user)
+    outage_non_priority: float
+    outage_network: float
+    outage_priority_std: float  # standard deviation over rollouts
+    outage_non_priority_std: float
+    outage_network_std: float
+    mean_rate_bps: float  # per user and slot
+    mean_system_reward: float  # per slot
+    rollouts: int
+    slots: int
+
+    def objective(self, mu_pr: float, mu_nr: float) -> float:
+        """The letter's per-slot objective ``mu_pr P_pr + mu_nr P_nr`` (a missing class counts 0)."""
+        return mu_pr * _nz(self.outage_priority) + mu_nr * _nz(self.outage_non_priority)
+
+
+def _nz(x: float) -> float:
+    return 0.0 if math.isnan(x) else x
+
+
+def _evaluate_chunks(
+    pl_bnk: FloatArray,
+    fading: FloatArray,
+    is_priority: BoolArray,
+    radio: RadioParams,
+    keys: FloatArray | None,
+) -> list[SlotBatch]:
+    out = []
+    for lo in range(0, pl_bnk.shape[0], _CHUNK_SLOTS):
+        hi = lo + _CHUNK_SLOTS
+        out.append(
+            evaluate_slots(
+                pl_bnk[lo:hi],
+                fading[lo:hi],
+                is_priority,
+                radio,
+                rb_keys=None if keys is None else keys[lo:hi],
+            )
+        )
+    return out
+
+
+def evaluate_paths(
+    paths: IntArray,
+    path_loss_table_db: FloatArray,
+    is_priority: BoolArray,
+    radio: RadioParams,
+    *,
+    rollouts: int,
+    rng: np.random.Generator,
+) -> Evaluation:
+    """Evaluate slots 1..T of ``paths`` (N, T+1) over ``rollouts`` fresh fading draws.
+
+    Stream: ``rng.standard_exponential((R * T, N, K))``, then ``rng.random((R * T, K))`` under
+    ``interference="rb"``.
+    """
+    n, t1 = paths.shape
+    slots = t1 - 1
+    k = path_loss_table_db.shape[1]
+    pl = path_loss_table_db[paths[:, 1:].T]  # (T, N, K)
+    pl_all = np.tile(pl, (rollouts, 1, 1))  # (R*T, N, K)
+    fading = rng.standard_exponential((rollouts * slots, n, k))
+    keys = rng.random((rollouts * slots, k)) if radio.interference == "rb" else None
+    batches = _evaluate_chunks(pl_all, fading, is_priority, radio, keys)
+    cat = {
+        f: np.concatenate([getattr(b, f) for b in batches])
+        for f in ("outage_priority", "outage_non_priority", "outage_network", "rate_bps", "reward")
+    }
+    per_roll = {
+        f: cat[f].reshape(rollouts, slots).mean(axis=1)
+        for f in ("outage_priority", "outage_non_priority", "outage_network")
+    }
+    return Evaluation(
+        outage_priority=float(per_roll["outage_priority"].mean()),
+        outage_non_priority=float(per_roll["outage_non_priority"].mean()),
+        outage_network=float(per_roll["outage_network"].mean()),
+        outage_priority_std=float(per_roll["outage_priority"].std()),
+        outage_non_priority_std=float(per_roll["outage_non_priority"].std()),
+        outage_network_std=float(per_roll["outage_network"].std()),
+        mean_rate_bps=float(cat["rate_bps"].mean()),
+        mean_system_reward=float(cat["reward"].sum(axis=1).mean()),
+        rollouts=rollouts,
+        slots=slots,
+    )
+
+
+@dataclass(frozen=True, slots=True)
+class OracleResult:
+    """The best static placement of the N UAVs on the graph's waypoints."""
+
+    waypoints: tuple[int, ...]
+    evaluation: Evaluation
+    tuples_scored: int
+    exhaustive: bool
+    wall_time_s: float
+
+
+def _score_tuples(
+    tuples: IntArray,
+    table: FloatArray,
+    fading: FloatArray,
+    keys: FloatArray | None,
+    is_priority: BoolArray,
+    radio: RadioParams,
+) -> FloatArray:
+    """Letter objective of each static tuple (C, N) under common fading (S, M, K): (C,)."""
+    s = fading.shape[0]
+    scores = np.empty(tuples.shape[0])
+    per = max(1, _CHUNK_SLOTS // s)
+    for lo in range(0, tuples.shape[0], per):
+        tup = tuples[lo : lo + per]  # (c, N)
+        c = tup.shape[0]
+        pl = np.repeat(table[tup], s, axis=0)  # (c*S, N, K)
+        fad = fading[:, tup, :].transpose(1, 0, 2, 3).reshape(c * s, tup.shape[1], -1)
+        kk = None if keys is None else np.tile(keys, (c, 1))
+        out = evaluate_slots(pl, fad, is_priority, radio, rb_keys=kk)
+        pr = np.nan_to_num(out.outage_priority).reshape(c, s).mean(axis=1)
+        nr = np.nan_to_num(out.outage_non_priority).reshape(c, s).mean(axis=1)
+        scores[lo : lo + c] = radio.mu_pr * pr + radio.mu_nr * nr
+    return scores
+
+
+def static_oracle(
+    graph: WaypointGraph,
+    path_loss_table_db: FloatArray,
+    is_priority: BoolArray,
+    radio: RadioParams,
+    *,
+    num_uavs: int,
+    params: OracleParams,
+    slots: int,
+    rollouts: int,
+    rng: np.random.Generator,
+) -> OracleResult:
+    """Best static placement by the letter's objective, then evaluated like a plan.
+
+    Every tuple of distinct waypoints is scored on the same ``fading_samples`` draws (common random
+    numbers), exhaustively when C(M, N) <= ``exhaustive_limit``; otherwise by coordinate-descent
+    local search (move one UAV to the waypoint that lowers the score most, until none does) from
+    ``restarts`` random tuples. The winner is re-evaluated on fresh fading, like a plan's
+    trajectories, so its outage is an unbiased estimate.
+
+    Stream: ``rng.standard_exponential((S, M, K))``, ``rng.random((S, K))`` under "rb", then the
+    local search's random starts, then the final evaluation's draws.
+    """
+    start = time.perf_counter()
+    m, k = path_loss_table_db.shape
+    fading = rng.standard_exponential((params.fading_samples, m, k))
+    keys = rng.random((params.fading_samples, k)) if radio.interference == "rb" else None
+    n_tuples = math.comb(m, num_uavs)
+    if n_tuples <= params.exhaustive_limit:
+        tuples = np.array(list(combinations(range(m), num_uavs)), dtype=np.int64).reshape(
+            -1, num_uavs
+        )
+        scores = _score_tuples(tuples, path_loss_table_db, fading, keys, is_priority, radio)
+        best = tuple(int(v) for v in tuples[int(np.argmin(scores))])
+        scored, exhaustive = len(tuples), True
+    else:
+        best_score, best, scored, exhaustive = math.inf, (), 0, False
+        for _ in range(params.restarts):
+            cur = np.sort(rng.choice(m, size=num_uavs, replace=False))
+            cur_score = float(
+                _score_tuples(cur[None], path_loss_table_db, fading, keys, is_priority, radio)[0]
+            )
+            improved = True
+            while improved:
+                improved = False
+                for i in range(num_uavs):
+                    others = np.delete(cur, i)
+                    cands = np.setdiff1d(np.arange(m), others)
+                    trial = np.repeat(cur[None], cands.size, axis=0)
+                    trial[:, i] = cands
+                    sc = _score_tuples(trial, path_loss_table_db, fading, keys, is_priority, radio)
+                    scored += cands.size
+                    j = int(np.argmin(sc))
+                    if sc[j] < cur_score - 1e-12:
+                        cur, cur_score, improved = np.sort(trial[j]), float(sc[j]), True
+            if cur_score < best_score:
+                best_score, best = cur_score, tuple(int(v) for v in cur)
+    paths = np.repeat(np.array(best, dtype=np.int64)[:, None], slots + 1, axis=1)
+    evaluation = evaluate_paths(
+        paths, path_loss_table_db, is_priority, radio, rollouts=rollouts, rng=rng
+    )
+    return OracleResult(
+        waypoints=best,
+        evaluation=evaluation,
+        tuples_scored=scored,
+        exhaustive=exhaustive,
+        wall_time_s=time.perf_counter() - start,
+    )
+
+
+__all__ = [
+    "Evaluation",
+    "OracleResult",
+    "evaluate_paths",
+    "greedy_rollout",
+    "start_waypoints",
+    "static_oracle",
+]

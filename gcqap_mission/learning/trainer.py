@@ -1,0 +1,88 @@
+"""Independent Q-learning, one table per UAV, on the waypoint MDP (MODEL.md "Learning").
+
+``Q_n`` is an (M, M) table: state = own waypoint, action = next waypoint (only feasible entries
+are ever read or written). Q starts at 0; epsilon-greedy with ``epsilon = max(eps_min,
+decay^episode)``; ``Q <- (1 - a) Q + a (r + g max_{a' feasible} Q(s', a'))``; greedy ties go to the
+lowest waypoint index. Truncation at T is a time limit, not a terminal state, so the last step
+bootstraps too.
+
+Random stream contract (shared with the fast engine): UAV n's exploration generator draws, per
+episode, ``u_explore = rng.random(T)`` then ``u_action = rng.random(T)``; at slot t the UAV explores
+iff ``u_explore[t] < epsilon`` and then takes ``feasible[floor(u_action[t] * len(feasible))]``.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from gcqap_mission._typing import FloatArray
+from gcqap_mission.learning.env import WaypointEnv
+from gcqap_mission.model.scenario import LearningParams
+
+Progress = Callable[[int, int], None]
+
+
+@dataclass(frozen=True, slots=True)
+class TrainingResult:
+    q_tables: FloatArray  # (N, M, M)
+    episode_returns: FloatArray  # (E,) system reward summed over the episode's slots
+    wall_time_s: float
+    steps: int
+
+
+def epsilon_at(episode: int, params: LearningParams) -> float:
+    return max(params.epsilon_min, params.epsilon_decay**episode)
+
+
+def train_reference(
+    env: WaypointEnv,
+    params: LearningParams,
+    *,
+    exploration: Sequence[np.random.Generator],
+    progress: Progress | None = None,
+) -> TrainingResult:
+    """The plain per-step numpy path: the env evaluates each slot, Python updates the tables."""
+    n, m, t_max = env.num_uavs, env.graph.size, env.slots_per_episode
+    q = np.zeros((n, m, m))
+    returns = np.zeros(params.episodes)
+    alpha, gamma = params.step_size, params.discount
+    agents = env.possible_agents
+    start = time.perf_counter()
+    for episode in range(params.episodes):
+        eps = epsilon_at(episode, params)
+        obs, _ = env.reset()
+        u_explore = [g.random(t_max) for g in exploration]
+        u_action = [g.random(t_max) for g in exploration]
+        total = 0.0
+        for t in range(t_max):
+            actions: dict[str, int] = {}
+            for i, agent in enumerate(agents):
+                s = obs[agent]
+                feas = env.feasible(s)
+                if u_explore[i][t] < eps:
+                    actions[agent] = int(feas[int(u_action[i][t] * len(feas))])
+                else:
+                    actions[agent] = int(feas[int(np.argmax(q[i, s, feas]))])
+            nxt, rewards, _, _, infos = env.step(actions)
+            for i, agent in enumerate(agents):
+                s, a, s2 = obs[agent], actions[agent], nxt[agent]
+                target = rewards[agent] + gamma * float(np.max(q[i, s2, env.feasible(s2)]))
+                q[i, s, a] = (1.0 - alpha) * q[i, s, a] + alpha * target
+            total += infos[agents[0]]["system_reward"]
+            obs = nxt
+        returns[episode] = total
+        if progress is not None:
+            progress(episode + 1, params.episodes)
+    return TrainingResult(
+        q_tables=q,
+        episode_returns=returns,
+        wall_time_s=time.perf_counter() - start,
+        steps=params.episodes * t_max,
+    )
+
+
+__all__ = ["Progress", "TrainingResult", "epsilon_at", "train_reference"]

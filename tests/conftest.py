@@ -1,0 +1,18 @@
+"""Shared fixtures: small scenarios that keep the suite fast."""
+
+from __future__ import annotations
+
+import pytest
+
+from gcqap_mission import GeneratedUsers, LearningParams, Scenario
+
+
+@pytest.fixture
+def small_scenario() -> Scenario:
+    """A scaled-down letter scenario: 40 users, 16 waypoints, 30 episodes x 20 slots."""
+    return Scenario(
+        users=GeneratedUsers(count=40, priority_fraction=0.2, seed=3),
+        num_waypoints=16,
+        grid_spacing_m=50.0,
+        learning=LearningParams(episodes=30, slots_per_episode=20, eval_rollouts=4),
+    )

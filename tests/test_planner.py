@@ -1,0 +1,109 @@
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from gcqap_mission import ConfigError, FormatError, Plan, Scenario, plan
+from gcqap_mission.planner import plans_equal
+
+
+@pytest.mark.parametrize("scheme", ["kmeans", "snrp", "qap"])
+def test_same_seed_same_plan_bit_for_bit(small_scenario, scheme):
+    a = plan(small_scenario, scheme=scheme, seed=7)
+    b = plan(small_scenario, scheme=scheme, seed=7)
+    assert plans_equal(a, b)
+    assert np.array_equal(a.q_tables, b.q_tables)
+    assert a.evaluation == b.evaluation
+
+
+def test_different_seed_different_training(small_scenario):
+    a = plan(small_scenario, scheme="qap", seed=1, oracle=False)
+    b = plan(small_scenario, scheme="qap", seed=2, oracle=False)
+    assert not np.array_equal(a.training_returns, b.training_returns)
+
+
+def test_trajectories_follow_graph_edges(small_scenario):
+    p = plan(small_scenario, scheme="qap", seed=0, oracle=False)
+    limit = small_scenario.step_limit_m
+    assert len(p.trajectories) == small_scenario.num_uavs
+    for t in p.trajectories:
+        assert len(t.waypoint_indices) == small_scenario.learning.slots_per_episode + 1
+        assert t.positions_m.shape == (len(t.waypoint_indices), 2)
+        for a, b in zip(t.waypoint_indices[:-1], t.waypoint_indices[1:], strict=True):
+            assert p.adjacency[a, b]
+        steps = np.hypot(*np.diff(t.positions_m, axis=0).T)
+        assert np.all(steps <= limit + 1e-9)
+    starts = [t.waypoint_indices[0] for t in p.trajectories]
+    assert len(set(starts)) == len(starts)
+
+
+def test_plan_json_round_trip(tmp_path, small_scenario):
+    p = plan(small_scenario, scheme="snrp", seed=3)
+    path = tmp_path / "plan.json"
+    p.save(path)
+    q = Plan.load(path)
+    assert q.to_json() == p.to_json()
+    assert q.scenario == p.scenario
+    assert q.trajectories[0].waypoint_indices == p.trajectories[0].waypoint_indices
+
+
+def test_plan_load_rejects_garbage(tmp_path):
+    bad = tmp_path / "x.json"
+    bad.write_text("{not json")
+    with pytest.raises(FormatError):
+        Plan.load(bad)
+    bad.write_text(json.dumps({"format": "other"}))
+    with pytest.raises(FormatError, match="gcqap plan"):
+        Plan.load(bad)
+
+
+def test_evaluation_and_oracle_present(small_scenario):
+    p = plan(small_scenario, scheme="kmeans", seed=0)
+    for e in (p.evaluation, p.oracle.evaluation):
+        assert 0.0 <= e.outage_network <= 1.0
+        assert 0.0 <= e.outage_priority <= 1.0
+        assert e.mean_rate_bps > 0
+    assert p.oracle.exhaustive and p.oracle.tuples_scored == 560  # C(16, 3)
+    assert len(p.training_returns) == small_scenario.learning.episodes
+    assert {"condensation", "training", "evaluation", "oracle", "total"} <= set(p.timings_s)
+
+
+def test_corridor_that_excludes_altitude_is_an_error(small_scenario):
+    sc = small_scenario.with_updates(min_alt_m=110.0, max_alt_m=120.0)
+    with pytest.raises(ConfigError) as err:
+        plan(sc, seed=0)
+    assert err.value.field == "altitude_m"
+
+
+def test_disconnected_graph_names_v_max(small_scenario):
+    sc = small_scenario.with_updates(v_max_m_s=2.0)
+    with pytest.raises(ConfigError) as err:
+        plan(sc, seed=0)
+    assert err.value.field == "v_max_m_s"
+
+
+def test_unknown_scheme(small_scenario):
+    with pytest.raises(ConfigError) as err:
+        plan(small_scenario, scheme="magic")
+    assert err.value.field == "scheme"
+
+
+def test_scenario_json_round_trip_and_validation():
+    sc = Scenario()
+    assert Scenario.from_json(sc.to_json()) == sc
+    with pytest.raises(ConfigError) as err:
+        Scenario.from_json('{"num_uavs": 0}')
+    assert err.value.field == "num_uavs"
+    with pytest.raises(ConfigError) as err:
+        Scenario.from_json('{"radio": {"noise_dbm": "loud"}}')
+    assert err.value.field == "radio.noise_dbm"
+    with pytest.raises(ConfigError, match="corridor"):
+        Scenario.from_json('{"min_alt_m": 130}')
+
+
+def test_generated_users_exact_priority_share():
+    xy, pr = Scenario().user_layout()
+    assert xy.shape == (100, 2) and pr.sum() == 20
+    assert np.all((xy >= 0) & (xy <= 1000))
