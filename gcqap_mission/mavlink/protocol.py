@@ -265,14 +265,22 @@ class MissionUpload(_Transfer):
 
     Attributes:
         final_ack_retries: Resends of the last item while waiting for the ACK before giving up.
+        lookahead: On an item timeout, also send the item after the one last requested. The
+            vehicle either lost our item (the resend fixes it) or we lost its next request (the
+            next item fixes it; the spec's in-order rule makes an early one harmless: it is taken
+            if expected, else ignored and the expected one re-requested). Vehicles that cancel
+            after a few re-requests of one item (the spec's 5) then survive lossy links.
+            ``False`` answers requests only, as MAVSDK and QGC do.
     """
 
     items: Sequence[MissionItem] = ()
     final_ack_retries: int = 5
+    lookahead: bool = True
 
     all_items_sent: bool = field(default=False, init=False)
     _outcome: UploadOutcome | None = field(default=None, init=False)
     _ack_waits: int = field(default=0, init=False)
+    _last_seq: int = field(default=-1, init=False)
     _what = "upload"
 
     def __post_init__(self) -> None:
@@ -325,6 +333,7 @@ class MissionUpload(_Transfer):
                 self.all_items_sent = True
             self.phase = Phase.WAIT_ACK if self.all_items_sent else Phase.ITEMS
             self._ack_waits = 0
+            self._last_seq = event.seq
             return self._send([ItemInt(item=self.items[event.seq])], now_s, self.item_timeout_s)
         return []  # COUNT / ITEM / REQUEST_LIST from a vehicle: not part of an upload
 
@@ -342,6 +351,13 @@ class MissionUpload(_Transfer):
                     cancel=True,
                 )
         return super().poll(now_s)
+
+    def _resend(self) -> list[MissionEvent]:
+        nxt = self._last_seq + 1
+        if self.lookahead and self.phase is Phase.ITEMS and 0 < nxt < len(self.items):
+            self.all_items_sent = self.all_items_sent or nxt == len(self.items) - 1
+            return [ItemInt(item=self.items[self._last_seq]), ItemInt(item=self.items[nxt])]
+        return super()._resend()
 
     def outcome(self) -> UploadOutcome:
         """The completed upload; raises the transfer's error (or RuntimeError if not done)."""

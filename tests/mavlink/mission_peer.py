@@ -36,6 +36,8 @@ class PeerVehicle:
     early_ack_after: int | None = None  # send ACCEPTED after this many items (and go idle)
     request_out_of_range: bool = False
     answer_items_after_done: bool = False
+    max_retries: int | None = None  # cancel the upload after this many re-requests of one item
+    rerequest_on_duplicate: bool = True
 
     plans: dict[int, tuple[MissionItem, ...]] = field(default_factory=dict)
     plan_ids: dict[int, int] = field(default_factory=dict)
@@ -46,6 +48,7 @@ class PeerVehicle:
     _rx_count: int = 0
     _rx_items: list[MissionItem] = field(default_factory=list)
     _rx_heard_s: float = 0.0
+    _rx_retries: int = 0
     _tx_type: int | None = None
 
     def receive(self, event: MissionEvent, now_s: float) -> list[MissionEvent]:
@@ -56,6 +59,7 @@ class PeerVehicle:
             if event.count == 0:
                 return self._commit(event.mission_type, ())
             self._rx_type, self._rx_count, self._rx_items = event.mission_type, event.count, []
+            self._rx_retries = 0
             return self._request(now_s)
         if isinstance(event, ItemInt) and self._rx_type == event.item.mission_type:
             item = event.item
@@ -63,9 +67,12 @@ class PeerVehicle:
                 self._rx_type = None
                 self.wakeup_s = math.inf
                 return [Ack(result=self.reject_item_with[1], mission_type=item.mission_type)]
+            if item.seq < len(self._rx_items) and not self.rerequest_on_duplicate:
+                return []
             if item.seq != len(self._rx_items):
                 return self._request(now_s)  # out of order / duplicate: ignore, re-request
             self._rx_items.append(item)
+            self._rx_retries = 0
             if self.early_ack_after is not None and len(self._rx_items) == self.early_ack_after:
                 self._rx_type = None
                 self.wakeup_s = math.inf
@@ -123,6 +130,11 @@ class PeerVehicle:
             self._rx_type = None  # the GCS vanished: drop the transfer, keep the old plan
             self.wakeup_s = math.inf
             return []
+        if self.max_retries is not None and self._rx_retries >= self.max_retries:
+            kind, self._rx_type = self._rx_type, None
+            self.wakeup_s = math.inf
+            return [Ack(result=MissionResult.OPERATION_CANCELLED, mission_type=kind)]
+        self._rx_retries += 1
         self.wakeup_s = now_s + self.request_timeout_s
         return [RequestInt(seq=len(self._rx_items), mission_type=self._rx_type)]
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import random
 
 import pytest
+from mission_peer import FakeLink, PeerVehicle
 
 from gcqap_mission.errors import ConfigError, MissionRejected, MissionTimeout
 from gcqap_mission.mavlink.protocol import (
@@ -21,7 +22,6 @@ from gcqap_mission.mavlink.protocol import (
     result_name,
 )
 from gcqap_mission.mission.items import MavCmd, MissionItem, MissionResult, MissionType
-from mission_peer import FakeLink, PeerVehicle
 
 
 def plan(n: int, *, kind: int = MissionType.MISSION, base: int = 0) -> tuple[MissionItem, ...]:
@@ -334,6 +334,22 @@ def test_random_loss_and_duplication_never_leave_half_a_plan(loss: float) -> Non
             assert v.plans[0] == previous
     assert outcomes["ok"] + outcomes["ack_lost"] >= 36, outcomes
     assert outcomes["ok"] >= 20, outcomes
+
+
+def test_lookahead_survives_a_vehicle_that_cancels_after_five_re_requests() -> None:
+    """With only request answers (MAVSDK's way) a 40 %-loss link loses most 60-item uploads."""
+    wins = {True: 0, False: 0}
+    for lookahead in (True, False):
+        rng = random.Random(5)
+        for _ in range(15):
+            v = vehicle(max_retries=5, rerequest_on_duplicate=False)
+            link = FakeLink(vehicle=v, drop=lambda d, e, i: rng.random() < 0.4)
+            up = link.run(MissionUpload(items=plan(60), lookahead=lookahead))
+            if v.plans[0] == plan(60):
+                wins[lookahead] += 1
+            else:
+                assert v.plans[0] == OLD and up.error is not None
+    assert wins[True] >= 11 and wins[False] <= 7, wins  # seeded: 12 vs 4
 
 
 # --- download --------------------------------------------------------------------------------
