@@ -416,9 +416,7 @@ class MissionDownload(_Transfer):
         ]
 
     def _request_next(self, now_s: float) -> list[MissionEvent]:
-        out: list[MissionEvent] = [
-            RequestInt(seq=len(self._items), mission_type=self.mission_type)
-        ]
+        out: list[MissionEvent] = [RequestInt(seq=len(self._items), mission_type=self.mission_type)]
         return self._send(out, now_s, self.item_timeout_s)
 
     def receive(self, event: MissionEvent, now_s: float) -> list[MissionEvent]:

@@ -86,8 +86,13 @@ class PeerVehicle:
         if isinstance(event, ItemInt) and self.answer_items_after_done:
             kind = event.item.mission_type
             if self.plans.get(kind, ())[-1:] == (event.item,):
-                return [Ack(result=MissionResult.ACCEPTED, mission_type=kind,
-                            opaque_id=self.plan_ids[kind])]
+                return [
+                    Ack(
+                        result=MissionResult.ACCEPTED,
+                        mission_type=kind,
+                        opaque_id=self.plan_ids[kind],
+                    )
+                ]
         if isinstance(event, Ack):
             if self._rx_type == event.mission_type:
                 self._rx_type = None  # cancelled
@@ -95,8 +100,13 @@ class PeerVehicle:
             return []
         if isinstance(event, RequestList):
             items = self.plans.get(event.mission_type, ())
-            return [Count(count=len(items), mission_type=event.mission_type,
-                          opaque_id=self.plan_ids.get(event.mission_type, 0))]
+            return [
+                Count(
+                    count=len(items),
+                    mission_type=event.mission_type,
+                    opaque_id=self.plan_ids.get(event.mission_type, 0),
+                )
+            ]
         if isinstance(event, RequestInt):
             items = self.plans.get(event.mission_type, ())
             if event.seq < len(items):
@@ -113,8 +123,9 @@ class PeerVehicle:
     def _commit(self, kind: int, items: tuple[MissionItem, ...]) -> list[MissionEvent]:
         self.plans[kind] = items
         self.plan_ids[kind] = next(self._ids)
-        return [Ack(result=MissionResult.ACCEPTED, mission_type=kind,
-                    opaque_id=self.plan_ids[kind])]
+        return [
+            Ack(result=MissionResult.ACCEPTED, mission_type=kind, opaque_id=self.plan_ids[kind])
+        ]
 
     def _request(self, now_s: float) -> list[MissionEvent]:
         assert self._rx_type is not None

@@ -56,7 +56,10 @@ def drop_first(direction: str, kind: type, *, seq: int | None = None, result: in
     def drop(d: str, event: object, index: int) -> bool:
         if dropped or d != direction or not isinstance(event, kind):
             return False
-        if seq is not None and getattr(event, "seq", getattr(getattr(event, "item", None), "seq", None)) != seq:
+        if (
+            seq is not None
+            and getattr(event, "seq", getattr(getattr(event, "item", None), "seq", None)) != seq
+        ):
             return False
         if result is not None and getattr(event, "result", None) != result:
             return False
@@ -123,9 +126,7 @@ def test_upload_answers_duplicate_requests() -> None:
 
 
 def test_upload_lost_final_ack_ends_in_timeout_that_says_all_items_were_sent() -> None:
-    link = FakeLink(
-        vehicle=vehicle(), drop=drop_first("down", Ack, result=MissionResult.ACCEPTED)
-    )
+    link = FakeLink(vehicle=vehicle(), drop=drop_first("down", Ack, result=MissionResult.ACCEPTED))
     up = link.run(MissionUpload(items=plan(6)))
     assert up.all_items_sent
     with pytest.raises(MissionTimeout, match="may hold the plan"):

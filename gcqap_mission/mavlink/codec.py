@@ -1,0 +1,367 @@
+"""The only pymavlink importer: protocol events and :class:`MissionItem` <-> MAVLink 2 bytes.
+
+One :class:`Codec` per link owns one ``mav2.MAVLink`` (its sequence number and signing state);
+nothing here touches ``mavutil`` globals or environment variables.
+
+Plan ids: pymavlink 2.4.x's ``common`` dialect predates the ``opaque_id`` extension of
+``MISSION_COUNT`` and ``MISSION_ACK`` (uint32, after ``mission_type``). Extensions follow the base
+payload in XML order and are not covered by CRC_EXTRA, so we append it when packing and read it back
+from the raw frame; peers that do not know the field truncate it away.
+
+Signing (MAVLink 2, 32-byte key): outgoing frames are signed with the key, our link id and a
+timestamp in 10 us units since 2015-01-01 that only increases. Incoming frames must carry a valid
+signature unless their message name is in ``allow_unsigned``. The signature is checked here
+*before* pymavlink sees the frame: pymavlink records a stream's timestamp before it compares the
+signature, so one forged frame with a far-future timestamp would otherwise block that stream.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import hmac
+import logging
+import struct
+import time
+from dataclasses import dataclass, field
+
+from pymavlink.dialects.v20 import common as mav2
+
+from gcqap_mission.errors import ConfigError
+from gcqap_mission.mavlink.protocol import (
+    Ack,
+    ClearAll,
+    Count,
+    ItemInt,
+    MissionEvent,
+    RequestInt,
+    RequestList,
+)
+from gcqap_mission.mission.items import MissionItem
+
+_log = logging.getLogger(__name__)
+
+_MAGIC_V2 = 0xFD
+_HEADER_V2 = 10
+_SIGNATURE_LEN = 13
+_U32 = struct.Struct("<I")
+_EPOCH_2015_S = 1_420_070_400  # MAVLink signing timestamps count from 2015-01-01 00:00 UTC
+
+GCS_SYSTEM_ID = 255  # conventional ground-station system id
+GCS_COMPONENT_ID = mav2.MAV_COMP_ID_MISSIONPLANNER  # 190, what MAVSDK/QGC use
+AUTOPILOT_COMPONENT_ID = mav2.MAV_COMP_ID_AUTOPILOT1  # 1
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class Heartbeat:
+    """HEARTBEAT (decoded only to see that a vehicle is there)."""
+
+    type: int
+    autopilot: int
+    system_status: int
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class Received:
+    """One decoded frame with its addressing (``target_*`` None for broadcast-only messages)."""
+
+    src_system: int
+    src_component: int
+    target_system: int | None
+    target_component: int | None
+    event: MissionEvent | Heartbeat
+    signed: bool
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class Signing:
+    """MAVLink 2 signing settings of one link.
+
+    Attributes:
+        key: The 32-byte secret key.
+        link_id: Our link id in outgoing signatures (0..255).
+        initial_timestamp: First outgoing timestamp (10 us units since 2015); None = now.
+        allow_unsigned: Message names accepted unsigned (e.g. ``{"HEARTBEAT"}``); none by default.
+    """
+
+    key: bytes
+    link_id: int = 0
+    initial_timestamp: int | None = None
+    allow_unsigned: frozenset[str] = field(default_factory=frozenset)
+
+    def __post_init__(self) -> None:
+        if len(self.key) != 32:
+            raise ConfigError("signing key must be 32 bytes (64 hex digits)", field="signing_key")
+        if not 0 <= self.link_id <= 255:
+            raise ConfigError("link id must be 0..255", field="link_id")
+
+    @classmethod
+    def from_hex(cls, text: str, **kwargs: object) -> Signing:
+        """A key given as 64 hex digits (ConfigError otherwise)."""
+        try:
+            key = bytes.fromhex(text)
+        except ValueError as exc:
+            raise ConfigError("signing key is not hex", field="--signing-key") from exc
+        if len(key) != 32:
+            raise ConfigError("signing key must be 64 hex digits", field="--signing-key")
+        return cls(key=key, **kwargs)  # type: ignore[arg-type]
+
+
+def signing_timestamp_now() -> int:
+    """The current MAVLink signing timestamp (10 us units since 2015-01-01 UTC)."""
+    return int((time.time() - _EPOCH_2015_S) * 100_000)
+
+
+class _CountMsg(mav2.MAVLink_mission_count_message):
+    """MISSION_COUNT with the opaque_id extension appended."""
+
+    def __init__(self, ts: int, tc: int, count: int, mission_type: int, opaque_id: int) -> None:
+        super().__init__(ts, tc, count, mission_type)
+        self.opaque_id = opaque_id
+
+    def pack(self, mav: mav2.MAVLink, force_mavlink1: bool = False) -> bytes:
+        base = self.unpacker.pack(
+            self.count, self.target_system, self.target_component, self.mission_type
+        )
+        return self._pack(mav, self.crc_extra, base + _U32.pack(self.opaque_id), force_mavlink1)
+
+
+class _AckMsg(mav2.MAVLink_mission_ack_message):
+    """MISSION_ACK with the opaque_id extension appended."""
+
+    def __init__(self, ts: int, tc: int, result: int, mission_type: int, opaque_id: int) -> None:
+        super().__init__(ts, tc, result, mission_type)
+        self.opaque_id = opaque_id
+
+    def pack(self, mav: mav2.MAVLink, force_mavlink1: bool = False) -> bytes:
+        base = self.unpacker.pack(
+            self.target_system, self.target_component, self.type, self.mission_type
+        )
+        return self._pack(mav, self.crc_extra, base + _U32.pack(self.opaque_id), force_mavlink1)
+
+
+def split_frames(datagram: bytes) -> list[bytes]:
+    """The whole MAVLink frames of a datagram (v2 and v1), in order; stops at garbage."""
+    frames: list[bytes] = []
+    i = 0
+    while i + 2 <= len(datagram):
+        magic = datagram[i]
+        if magic == _MAGIC_V2:
+            if i + _HEADER_V2 > len(datagram):
+                break
+            signed = datagram[i + 2] & mav2.MAVLINK_IFLAG_SIGNED
+            size = _HEADER_V2 + datagram[i + 1] + 2 + (_SIGNATURE_LEN if signed else 0)
+        elif magic == mav2.PROTOCOL_MARKER_V1:
+            size = 6 + datagram[i + 1] + 2
+        else:
+            break
+        if i + size > len(datagram):
+            break
+        frames.append(datagram[i : i + size])
+        i += size
+    return frames
+
+
+def _extension_u32(frame: bytes, base_size: int) -> int:
+    """The uint32 extension right after a v2 frame's ``base_size``-byte payload (0 if trimmed)."""
+    payload = frame[_HEADER_V2 : _HEADER_V2 + frame[1]]
+    payload = payload + bytes(max(0, base_size + 4 - len(payload)))
+    return int(_U32.unpack_from(payload, base_size)[0])
+
+
+def item_to_message(
+    item: MissionItem, *, target_system: int, target_component: int
+) -> mav2.MAVLink_message:
+    """The pymavlink MISSION_ITEM_INT of ``item`` (for tests and peers)."""
+    return mav2.MAVLink_mission_item_int_message(
+        target_system,
+        target_component,
+        item.seq,
+        item.frame,
+        item.command,
+        item.current,
+        item.autocontinue,
+        item.param1,
+        item.param2,
+        item.param3,
+        item.param4,
+        item.x,
+        item.y,
+        item.z,
+        item.mission_type,
+    )
+
+
+def item_from_message(msg: mav2.MAVLink_message) -> MissionItem:
+    """Our :class:`MissionItem` from a pymavlink MISSION_ITEM_INT."""
+    return MissionItem(
+        seq=msg.seq,
+        command=msg.command,
+        frame=msg.frame,
+        param1=msg.param1,
+        param2=msg.param2,
+        param3=msg.param3,
+        param4=msg.param4,
+        x=msg.x,
+        y=msg.y,
+        z=msg.z,
+        mission_type=msg.mission_type,
+        current=msg.current,
+        autocontinue=msg.autocontinue,
+    )
+
+
+class Codec:
+    """Encoder/decoder of one MAVLink 2 link (own sequence numbers and signing state).
+
+    Args:
+        system_id: Our system id (255 for a GCS by convention).
+        component_id: Our component id (190, MAV_COMP_ID_MISSIONPLANNER).
+        signing: Sign outgoing and require signed incoming frames; None = no signing.
+    """
+
+    def __init__(
+        self,
+        *,
+        system_id: int = GCS_SYSTEM_ID,
+        component_id: int = GCS_COMPONENT_ID,
+        signing: Signing | None = None,
+    ) -> None:
+        if not 1 <= system_id <= 255:
+            raise ConfigError(f"system id {system_id} not in 1..255", field="system_id")
+        if not 0 <= component_id <= 255:
+            raise ConfigError(f"component id {component_id} not in 0..255", field="component_id")
+        self.system_id = system_id
+        self.component_id = component_id
+        self._mav = mav2.MAVLink(None, srcSystem=system_id, srcComponent=component_id)
+        self._mav.robust_parsing = True
+        self._signing = signing
+        self.rejected = 0  # frames dropped: bad or missing signature, MAVLink 1, undecodable
+        if signing is not None:
+            s = self._mav.signing
+            s.secret_key = signing.key
+            s.link_id = signing.link_id
+            s.timestamp = (
+                signing.initial_timestamp
+                if signing.initial_timestamp is not None
+                else signing_timestamp_now()
+            )
+            s.sign_outgoing = True
+            allowed = {getattr(mav2, f"MAVLINK_MSG_ID_{name}") for name in signing.allow_unsigned}
+            s.allow_unsigned_callback = lambda _mav, msg_id: msg_id in allowed
+
+    # --- encoding -------------------------------------------------------------------------
+
+    def _pack(self, msg: mav2.MAVLink_message) -> bytes:
+        frame = bytes(msg.pack(self._mav))
+        self._mav.seq = (self._mav.seq + 1) % 256
+        return frame
+
+    def encode(self, event: MissionEvent, *, target_system: int, target_component: int) -> bytes:
+        """One MAVLink 2 frame carrying ``event`` to ``target_system``/``target_component``."""
+        ts, tc = target_system, target_component
+        msg: mav2.MAVLink_message
+        if isinstance(event, Count):
+            msg = _CountMsg(ts, tc, event.count, event.mission_type, event.opaque_id)
+        elif isinstance(event, Ack):
+            msg = _AckMsg(ts, tc, event.result, event.mission_type, event.opaque_id)
+        elif isinstance(event, ItemInt):
+            msg = item_to_message(event.item, target_system=ts, target_component=tc)
+        elif isinstance(event, RequestInt):
+            msg = mav2.MAVLink_mission_request_int_message(ts, tc, event.seq, event.mission_type)
+        elif isinstance(event, RequestList):
+            msg = mav2.MAVLink_mission_request_list_message(ts, tc, event.mission_type)
+        elif isinstance(event, ClearAll):
+            msg = mav2.MAVLink_mission_clear_all_message(ts, tc, event.mission_type)
+        else:
+            raise TypeError(f"cannot encode {event!r}")
+        return self._pack(msg)
+
+    def heartbeat(self) -> bytes:
+        """A ground-station HEARTBEAT (MAV_TYPE_GCS, MAV_AUTOPILOT_INVALID, active)."""
+        return self._pack(
+            mav2.MAVLink_heartbeat_message(
+                mav2.MAV_TYPE_GCS, mav2.MAV_AUTOPILOT_INVALID, 0, 0, mav2.MAV_STATE_ACTIVE, 3
+            )
+        )
+
+    # --- decoding -------------------------------------------------------------------------
+
+    def _signature_ok(self, frame: bytes) -> bool:
+        assert self._signing is not None
+        digest = hashlib.sha256(self._signing.key + frame[:-6]).digest()[:6]
+        return hmac.compare_digest(digest, frame[-6:])
+
+    def decode(self, datagram: bytes) -> list[Received]:
+        """The mission events and heartbeats in ``datagram``; everything else is skipped.
+
+        Dropped (and counted in :attr:`rejected`): MAVLink 1 frames (they lose mission_type), frames
+        with a bad CRC, and, with signing on, unsigned or wrongly signed frames.
+        """
+        out: list[Received] = []
+        for frame in split_frames(datagram):
+            if frame[0] != _MAGIC_V2:
+                self.rejected += 1
+                continue
+            signed = bool(frame[2] & mav2.MAVLINK_IFLAG_SIGNED)
+            if self._signing is not None and signed and not self._signature_ok(frame):
+                self.rejected += 1  # never let a forged frame move a stream's timestamp
+                continue
+            try:
+                msgs = self._mav.parse_buffer(frame) or []
+            except mav2.MAVError:
+                msgs = []
+            for msg in msgs:
+                if msg.get_type() == "BAD_DATA":
+                    self.rejected += 1
+                    continue
+                received = self._received(msg, frame, signed)
+                if received is not None:
+                    out.append(received)
+        return out
+
+    def _received(self, msg: mav2.MAVLink_message, frame: bytes, signed: bool) -> Received | None:
+        kind = msg.get_type()
+        event: MissionEvent | Heartbeat
+        if kind == "MISSION_COUNT":
+            opaque = _extension_u32(frame, msg.unpacker.size)
+            event = Count(count=msg.count, mission_type=msg.mission_type, opaque_id=opaque)
+        elif kind == "MISSION_ACK":
+            opaque = _extension_u32(frame, msg.unpacker.size)
+            event = Ack(result=msg.type, mission_type=msg.mission_type, opaque_id=opaque)
+        elif kind in ("MISSION_REQUEST_INT", "MISSION_REQUEST"):
+            event = RequestInt(seq=msg.seq, mission_type=msg.mission_type)
+        elif kind == "MISSION_ITEM_INT":
+            event = ItemInt(item=item_from_message(msg))
+        elif kind == "MISSION_REQUEST_LIST":
+            event = RequestList(mission_type=msg.mission_type)
+        elif kind == "MISSION_CLEAR_ALL":
+            event = ClearAll(mission_type=msg.mission_type)
+        elif kind == "HEARTBEAT":
+            event = Heartbeat(
+                type=msg.type, autopilot=msg.autopilot, system_status=msg.system_status
+            )
+        else:
+            return None
+        return Received(
+            src_system=msg.get_srcSystem(),
+            src_component=msg.get_srcComponent(),
+            target_system=getattr(msg, "target_system", None),
+            target_component=getattr(msg, "target_component", None),
+            event=event,
+            signed=signed,
+        )
+
+
+__all__ = [
+    "AUTOPILOT_COMPONENT_ID",
+    "GCS_COMPONENT_ID",
+    "GCS_SYSTEM_ID",
+    "Codec",
+    "Heartbeat",
+    "Received",
+    "Signing",
+    "item_from_message",
+    "item_to_message",
+    "signing_timestamp_now",
+    "split_frames",
+]
