@@ -158,10 +158,11 @@ def pymavlink_peer(key: bytes) -> mav2.MAVLink:
 
 
 def test_signed_outgoing_accepted_by_pymavlink_peer_with_key_rejected_with_wrong_key() -> None:
-    gcs = Codec(signing=Signing(key=KEY, link_id=7, initial_timestamp=2_000_000))
+    start = signing_timestamp_now()
+    gcs = Codec(signing=Signing(key=KEY, link_id=7, initial_timestamp=start))
     frame = gcs.encode(Count(count=3), target_system=1, target_component=1)
     assert frame[2] & mav2.MAVLINK_IFLAG_SIGNED and frame[-13] == 7
-    assert int.from_bytes(frame[-12:-6], "little") == 2_000_000
+    assert int.from_bytes(frame[-12:-6], "little") == start
     right = pymavlink_peer(KEY)
     msgs = right.parse_buffer(frame)
     assert msgs and msgs[0].get_type() == "MISSION_COUNT" and msgs[0].count == 3

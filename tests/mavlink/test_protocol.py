@@ -344,7 +344,7 @@ def test_lookahead_survives_a_vehicle_that_cancels_after_five_re_requests() -> N
         rng = random.Random(5)
         for _ in range(15):
             v = vehicle(max_retries=5, rerequest_on_duplicate=False)
-            link = FakeLink(vehicle=v, drop=lambda d, e, i: rng.random() < 0.4)
+            link = FakeLink(vehicle=v, drop=lambda d, e, i, rng=rng: rng.random() < 0.4)
             up = link.run(MissionUpload(items=plan(60), lookahead=lookahead))
             if v.plans[0] == plan(60):
                 wins[lookahead] += 1
