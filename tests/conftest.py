@@ -9,10 +9,11 @@ from gcqap_mission import GeneratedUsers, LearningParams, Scenario
 
 @pytest.fixture
 def small_scenario() -> Scenario:
-    """A scaled-down letter scenario: 40 users, 16 waypoints, 30 episodes x 20 slots."""
+    """A scaled-down letter scenario: 40 users, 16 waypoints 400 m apart at most, 30 x 20 slots."""
     return Scenario(
         users=GeneratedUsers(count=40, priority_fraction=0.2, seed=3),
         num_waypoints=16,
+        v_max_m_s=20.0,
         grid_spacing_m=50.0,
         learning=LearningParams(episodes=30, slots_per_episode=20, eval_rollouts=4),
     )

@@ -15,10 +15,18 @@ import sys
 from collections.abc import Sequence
 from importlib.metadata import entry_points
 
-import click
+import logging
+
 import typer
 
+try:  # typer >= 0.25 carries its own copy of click
+    from typer._click.exceptions import NoArgsIsHelpError, UsageError
+except ImportError:  # pragma: no cover - older typer on real click
+    from click.exceptions import NoArgsIsHelpError, UsageError
+
 from gcqap_mission.errors import ConfigError, FormatError, GcqapError, LimitViolation
+
+_log = logging.getLogger(__name__)
 
 # Modules of this package that add commands, in help order.
 COMMAND_MODULES = ("plan", "compare", "demo")
@@ -37,7 +45,12 @@ def build_app() -> typer.Typer:
     for name in COMMAND_MODULES:
         importlib.import_module(f"gcqap_mission.cli.{name}").register(app)
     for ep in entry_points(group="gcqap_mission.commands"):
-        ep.load()(app)
+        try:
+            register = ep.load()
+        except ImportError as exc:  # an installed plugin that cannot import must not break the CLI
+            _log.warning("command %r unavailable: %s", ep.name, exc)
+            continue
+        register(app)
     return app
 
 
@@ -56,15 +69,15 @@ def run(argv: Sequence[str] | None = None) -> int:
             prog_name="gcqap-mission",
             standalone_mode=False,
         )
-    except click.exceptions.NoArgsIsHelpError as exc:
-        click.echo(exc.ctx.get_help() if exc.ctx else "")
+    except NoArgsIsHelpError as exc:
+        typer.echo(exc.ctx.get_help() if exc.ctx else "")
         return 2
-    except click.UsageError as exc:
+    except UsageError as exc:
         where = f" (see 'gcqap-mission {exc.ctx.info_name} --help')" if exc.ctx else ""
         return _fail(exc.format_message().replace("\n", " ") + where, 2)
-    except click.exceptions.Exit as exc:
+    except typer.Exit as exc:
         return int(exc.exit_code)
-    except click.Abort:
+    except typer.Abort:
         return _fail("interrupted", 130)
     except KeyboardInterrupt:
         return _fail("interrupted", 130)

@@ -1,0 +1,109 @@
+"""``gcqap-mission compare``: the three schemes on the same scenarios over several seeds."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Annotated
+
+import numpy as np
+import typer
+from rich.markup import escape
+from rich.table import Table
+
+from gcqap_mission.cli.common import console, load_scenario, progress_bar
+from gcqap_mission.cli.plan import InterferenceOpt, RewardOpt, _PlainTable
+from gcqap_mission.model.scenario import Scenario
+from gcqap_mission.planner import SCHEME_LABELS, SCHEMES, plan
+
+CLASSES = ("outage_priority", "outage_non_priority", "outage_network")
+
+
+def run_compare(
+    base: Scenario, *, seeds: int, first_seed: int = 0, progress=None
+) -> dict[str, dict[str, list[float]]]:
+    """Per scheme, per figure, the value of each seed. Seed s sets both the users and the plan."""
+    results: dict[str, dict[str, list[float]]] = {
+        s: {k: [] for k in (*CLASSES, *(f"oracle_{c}" for c in CLASSES), "condensation_s", "training_s")}
+        for s in SCHEMES
+    }
+    done = 0
+    for seed in range(first_seed, first_seed + seeds):
+        sc = base
+        if not isinstance(base.users, tuple):
+            sc = base.with_updates(users={**base.users.model_dump(), "seed": seed})
+        for scheme in SCHEMES:
+            p = plan(sc, scheme=scheme, seed=seed, oracle=True)
+            r = results[scheme]
+            for c in CLASSES:
+                r[c].append(getattr(p.evaluation, c))
+                r[f"oracle_{c}"].append(getattr(p.oracle.evaluation, c) if p.oracle else math.nan)
+            r["condensation_s"].append(p.timings_s["condensation"])
+            r["training_s"].append(p.timings_s["training"])
+            done += 1
+            if progress is not None:
+                progress(done, seeds * len(SCHEMES))
+    return results
+
+
+def _ms(values: list[float]) -> str:
+    a = np.asarray(values, dtype=float)
+    a = a[~np.isnan(a)]
+    if a.size == 0:
+        return "n/a"
+    return f"{a.mean():.4f} ± {a.std(ddof=1) if a.size > 1 else 0.0:.4f}"
+
+
+def compare_table(results: dict[str, dict[str, list[float]]], title: str) -> Table:
+    t = _PlainTable(title=title)
+    t.add_column("scheme")
+    for head in ("priority", "non-priority", "network"):
+        t.add_column(f"outage {head}", justify="right")
+    for head in ("priority", "network"):
+        t.add_column(f"oracle {head}", justify="right")
+    t.add_column(escape("condense [s]"), justify="right")
+    t.add_column(escape("train [s]"), justify="right")
+    for scheme, r in results.items():
+        t.add_row(
+            SCHEME_LABELS[scheme],
+            *(_ms(r[c]) for c in CLASSES),
+            _ms(r["oracle_outage_priority"]),
+            _ms(r["oracle_outage_network"]),
+            f"{np.mean(r['condensation_s']):.3f}",
+            f"{np.mean(r['training_s']):.2f}",
+        )
+    return t
+
+
+def register(app: typer.Typer) -> None:
+    @app.command("compare")
+    def compare_cmd(
+        seeds: Annotated[int, typer.Option(min=1, help="number of seeds (scenarios) to average")] = 10,
+        first_seed: Annotated[int, typer.Option(min=0, help="first seed")] = 0,
+        scenario: Annotated[Path | None, typer.Option(help="scenario JSON (default: the letter's)")] = None,
+        episodes: Annotated[int | None, typer.Option(min=1, help="training episodes")] = None,
+        interference: Annotated[InterferenceOpt | None, typer.Option(help="full or rb")] = None,
+        reward: Annotated[RewardOpt | None, typer.Option(help="independent or team")] = None,
+        json_out: Annotated[Path | None, typer.Option("--json", help="write raw per-seed figures")] = None,
+    ) -> None:
+        """Run GC-k-means, GC-SNRP and GC-QAP on the same scenarios; outage as mean ± std over seeds.
+
+        Seed s generates the user layout and seeds the plan, so every scheme sees the same users.
+        The oracle is the best static placement on each scheme's own graph.
+        """
+        base = load_scenario(
+            scenario,
+            episodes=episodes,
+            interference=None if interference is None else interference.value,
+            reward=None if reward is None else reward.value,
+        )
+        with progress_bar(seeds * len(SCHEMES), "plans") as advance:
+            results = run_compare(base, seeds=seeds, first_seed=first_seed, progress=advance)
+        title = (
+            f"{seeds} seeds from {first_seed}, interference={base.radio.interference}, "
+            f"reward={base.learning.reward}, {base.learning.episodes} episodes"
+        )
+        console().print(compare_table(results, title))
+        if json_out is not None:
+            json_out.write_text(json.dumps({"title": title, "results": results}, indent=2))

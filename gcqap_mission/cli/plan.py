@@ -1,0 +1,116 @@
+"""``gcqap-mission plan``: one plan from a scenario, its summary table, the plan file and a plot."""
+
+from __future__ import annotations
+
+from enum import Enum
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.markup import escape
+from rich.table import Table
+
+from gcqap_mission.cli.common import console, fmt_outage, load_scenario, progress_bar
+from gcqap_mission.planner import SCHEME_LABELS, Plan, plan
+
+
+class SchemeOpt(str, Enum):
+    kmeans = "kmeans"
+    snrp = "snrp"
+    qap = "qap"
+
+
+class InterferenceOpt(str, Enum):
+    full = "full"
+    rb = "rb"
+
+
+class RewardOpt(str, Enum):
+    independent = "independent"
+    team = "team"
+
+
+class _PlainTable(Table):
+    """A table whose cells are plain text (units like "[s]" are not rich markup)."""
+
+    def add_row(self, *cells: object, **kwargs: object) -> None:  # type: ignore[override]
+        super().add_row(*(escape(c) if isinstance(c, str) else c for c in cells), **kwargs)  # type: ignore[arg-type]
+
+
+def summary_table(p: Plan) -> Table:
+    """The short summary a researcher reads first."""
+    t = _PlainTable(title=f"{SCHEME_LABELS.get(p.scheme, p.scheme)} plan, seed {p.seed}")
+    t.add_column("quantity")
+    t.add_column("value", justify="right")
+    sc = p.scenario
+    t.add_row("candidate points |V|", str(p.candidate_count))
+    t.add_row("waypoints M / graph edges", f"{len(p.waypoints_m)} / {len(p.graph.edges())}")
+    t.add_row("UAVs / users (priority)", f"{sc.num_uavs} / {len(p.is_priority)} ({int(p.is_priority.sum())})")
+    t.add_row("interference / reward", f"{sc.radio.interference} / {sc.learning.reward}")
+    t.add_row(f"condensation cost ({p.condensation_cost_name})", f"{p.condensation_cost:.6g}")
+    t.add_row("condensation time [s]", f"{p.timings_s.get('condensation', 0.0):.3f}")
+    t.add_row(
+        f"training time [s] ({sc.learning.episodes} x {sc.learning.slots_per_episode})",
+        f"{p.timings_s.get('training', 0.0):.3f}",
+    )
+    e = p.evaluation
+    t.add_row("outage priority", fmt_outage(e.outage_priority))
+    t.add_row("outage non-priority", fmt_outage(e.outage_non_priority))
+    t.add_row("outage network", fmt_outage(e.outage_network))
+    t.add_row("mean rate per user [kbit/s]", f"{e.mean_rate_bps / 1e3:.1f}")
+    if p.oracle is not None:
+        o = p.oracle.evaluation
+        t.add_row(
+            "oracle (best static placement) outage pr / nr / net",
+            f"{fmt_outage(o.outage_priority)} / {fmt_outage(o.outage_non_priority)} / "
+            f"{fmt_outage(o.outage_network)}",
+        )
+        t.add_row("oracle waypoints / tuples scored", f"{p.oracle.waypoints} / {p.oracle.tuples_scored}")
+    return t
+
+
+def register(app: typer.Typer) -> None:
+    @app.command("plan")
+    def plan_cmd(
+        scenario: Annotated[
+            Path | None, typer.Option(help="scenario JSON file (default: the letter's scenario)")
+        ] = None,
+        scheme: Annotated[SchemeOpt, typer.Option(help="condensation scheme")] = SchemeOpt.qap,
+        seed: Annotated[int, typer.Option(min=0, help="root of every random draw")] = 0,
+        episodes: Annotated[
+            int | None, typer.Option(min=1, help="training episodes (default: the scenario's, 400)")
+        ] = None,
+        interference: Annotated[
+            InterferenceOpt | None,
+            typer.Option(help="full reuse (the letter) or per-cell resource blocks"),
+        ] = None,
+        reward: Annotated[
+            RewardOpt | None, typer.Option(help="each UAV's own reward or the system reward")
+        ] = None,
+        oracle: Annotated[
+            bool, typer.Option(help="also compute the best static placement on the graph")
+        ] = True,
+        output: Annotated[Path | None, typer.Option(help="write the plan JSON here")] = None,
+        plot: Annotated[
+            Path | None, typer.Option(help="draw users, grid, waypoints, graph, trajectories (PNG)")
+        ] = None,
+    ) -> None:
+        """Plan UAV trajectories: condense the candidate grid, learn, roll out and measure outage."""
+        sc = load_scenario(
+            scenario,
+            episodes=episodes,
+            interference=None if interference is None else interference.value,
+            reward=None if reward is None else reward.value,
+        )
+        with progress_bar(sc.learning.episodes, "training") as advance:
+            p = plan(sc, scheme=scheme.value, seed=seed, oracle=oracle, progress=advance)
+        out = console()
+        out.print(summary_table(p))
+        if output is not None:
+            p.save(output)
+            out.print(f"plan written to {output}")
+        if plot is not None:
+            from gcqap_mission.plotting import plot_plan
+
+            plot_plan(p, plot)
+            out.print(f"plot written to {plot}")

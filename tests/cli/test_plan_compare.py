@@ -1,0 +1,80 @@
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from gcqap_mission import Plan
+from gcqap_mission.cli.app import run
+
+
+@pytest.fixture
+def scenario_file(tmp_path, small_scenario):
+    path = tmp_path / "scenario.json"
+    path.write_text(small_scenario.to_json())
+    return path
+
+
+def test_plan_writes_plan_and_plot(tmp_path, scenario_file, capsys):
+    out, png = tmp_path / "plan.json", tmp_path / "plan.png"
+    code = run(["plan", "--scenario", str(scenario_file), "--scheme", "snrp", "--seed", "4",
+                "--output", str(out), "--plot", str(png)])
+    assert code == 0
+    text = capsys.readouterr().out
+    for needle in ("outage priority", "outage non-priority", "condensation time", "training time", "oracle"):
+        assert needle in text
+    p = Plan.load(out)
+    assert p.scheme == "snrp" and p.seed == 4
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 20_000
+
+
+def test_plan_episodes_override(tmp_path, scenario_file):
+    out = tmp_path / "plan.json"
+    assert run(["plan", "--scenario", str(scenario_file), "--episodes", "3", "--no-oracle", "--output", str(out)]) == 0
+    p = Plan.load(out)
+    assert len(p.training_returns) == 3 and p.oracle is None
+
+
+@pytest.mark.parametrize(
+    ("args", "needle"),
+    [
+        (["plan", "--seed", "-1"], "--seed"),
+        (["plan", "--scheme", "magic"], "--scheme"),
+        (["plan", "--episodes", "0"], "--episodes"),
+        (["plan", "--scenario", "/no/such/file.json"], "scenario"),
+        (["plan", "--bogus"], "--bogus"),
+        (["compare", "--seeds", "0"], "--seeds"),
+    ],
+)
+def test_bad_input_exits_2_with_one_line(args, needle, capsys):
+    assert run(args) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-1].startswith("error: ") and needle in err[-1]
+
+
+def test_bad_scenario_content_names_the_field(tmp_path, capsys):
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps({"radio": {"noise_dbm": "loud"}}))
+    assert run(["plan", "--scenario", str(bad)]) == 2
+    assert "radio.noise_dbm" in capsys.readouterr().err
+    bad.write_text(json.dumps({"v_max_m_s": 1.0, "num_waypoints": 10}))
+    assert run(["plan", "--scenario", str(bad), "--no-oracle"]) == 2
+    assert "v_max_m_s" in capsys.readouterr().err
+
+
+def test_compare_prints_mean_and_std_per_scheme(tmp_path, scenario_file, capsys):
+    raw = tmp_path / "raw.json"
+    assert run(["compare", "--seeds", "2", "--scenario", str(scenario_file), "--episodes", "3", "--json", str(raw)]) == 0
+    text = capsys.readouterr().out
+    for label in ("GC-k-means", "GC-SNRP", "GC-QAP"):
+        assert label in text
+    assert "±" in text
+    data = json.loads(raw.read_text())
+    assert len(data["results"]["qap"]["outage_network"]) == 2
+
+
+def test_help_explains_every_option(capsys):
+    assert run(["plan", "--help"]) == 0
+    text = capsys.readouterr().out
+    for opt in ("--scenario", "--scheme", "--seed", "--episodes", "--output", "--plot", "--interference", "--reward"):
+        assert opt in text
