@@ -132,6 +132,7 @@ class _Transfer:
     phase: Phase = field(default=Phase.IDLE, init=False)
     retries: int = field(default=0, init=False)  # messages resent on timeout
     wakeup_s: float = field(default=math.inf, init=False)  # call poll() at or after this time
+    heard: bool = field(default=False, init=False)  # the vehicle answered this transfer at all
     _error: MavlinkError | None = field(default=None, init=False)
     _started_s: float = field(default=0.0, init=False)
     _heard_s: float = field(default=0.0, init=False)
@@ -195,6 +196,7 @@ class _Transfer:
         ):
             return False
         self._heard_s = now_s
+        self.heard = True
         return True
 
     def cancel(self, now_s: float) -> list[MissionEvent]:

@@ -38,6 +38,7 @@ class PeerVehicle:
     answer_items_after_done: bool = False
     max_retries: int | None = None  # cancel the upload after this many re-requests of one item
     rerequest_on_duplicate: bool = True
+    stall_after: int | None = None  # stop requesting after this many items (a hung vehicle)
 
     plans: dict[int, tuple[MissionItem, ...]] = field(default_factory=dict)
     plan_ids: dict[int, int] = field(default_factory=dict)
@@ -73,6 +74,9 @@ class PeerVehicle:
                 return self._request(now_s)  # out of order / duplicate: ignore, re-request
             self._rx_items.append(item)
             self._rx_retries = 0
+            if self.stall_after is not None and len(self._rx_items) >= self.stall_after:
+                self.wakeup_s = math.inf
+                return []
             if self.early_ack_after is not None and len(self._rx_items) == self.early_ack_after:
                 self._rx_type = None
                 self.wakeup_s = math.inf
@@ -205,3 +209,45 @@ class FakeLink:
             if direction == "up":
                 self._push("down", self.vehicle.receive(event, self.now_s))
         return sm
+
+
+async def serve(
+    transport,
+    vehicle: PeerVehicle,
+    *,
+    system_id: int = 1,
+    signing=None,  # type: ignore[no-untyped-def]
+    drop: Callable[[], bool] = lambda: False,
+) -> None:
+    """Run ``vehicle`` behind ``transport`` (asyncio, monotonic clock) until cancelled."""
+    import asyncio
+    import time
+
+    from gcqap_mission.mavlink.codec import Codec, Heartbeat
+
+    codec = Codec(system_id=system_id, component_id=1, signing=signing)
+    gcs: tuple[int, int] | None = None
+
+    def send(events: list[MissionEvent]) -> None:
+        for event in events:
+            if gcs is not None and not drop():
+                transport.send(codec.encode(event, target_system=gcs[0], target_component=gcs[1]))
+
+    last_beat = 0.0
+    while True:
+        now = time.monotonic()
+        if now - last_beat >= 0.5:
+            transport.send(codec.heartbeat())
+            last_beat = now
+        wait = max(0.0, min(vehicle.wakeup_s, last_beat + 0.5) - now)
+        try:
+            data = await asyncio.wait_for(transport.recv(), wait)
+        except TimeoutError:
+            data = b""
+        for received in codec.decode(data) if data else []:
+            if received.target_system not in (None, 0, system_id) or drop():
+                continue
+            gcs = (received.src_system, received.src_component)
+            if not isinstance(received.event, Heartbeat):
+                send(vehicle.receive(received.event, time.monotonic()))
+        send(vehicle.poll(time.monotonic()))

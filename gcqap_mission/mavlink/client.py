@@ -1,0 +1,586 @@
+"""The async mission client: protocol state machines + codec + transport, on a monotonic clock.
+
+:class:`MissionClient` uploads, downloads and clears MISSION, FENCE and RALLY plans of one vehicle
+and sends a ground-station HEARTBEAT at 1 Hz while open. Every upload is *verified*: afterwards the
+plan is downloaded and compared item by item (and by plan id), so ``UploadResult.accepted`` means
+the vehicle holds exactly what was planned; a failed upload reports what the vehicle still holds.
+
+Retries: within one transfer the state machine resends on the spec's timeouts. Across transfers,
+an upload the vehicle cancelled (its own retries ran out), DENIED (it was busy) or that hit a stale
+sequence is started again from MISSION_COUNT while the overall deadline allows. A rejection that a
+retry cannot fix (NO_SPACE, UNSUPPORTED, INVALID_PARAMn, ...) ends at once.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from types import TracebackType
+
+from gcqap_mission.errors import (
+    ConfigError,
+    MavlinkError,
+    MissionMismatch,
+    MissionRejected,
+    MissionTimeout,
+)
+from gcqap_mission.mavlink.codec import (
+    AUTOPILOT_COMPONENT_ID,
+    GCS_COMPONENT_ID,
+    GCS_SYSTEM_ID,
+    Codec,
+    Heartbeat,
+    Signing,
+)
+from gcqap_mission.mavlink.protocol import (
+    DEFAULT_TIMEOUT_S,
+    ITEM_TIMEOUT_S,
+    MissionClear,
+    MissionDownload,
+    MissionEvent,
+    MissionUpload,
+    Transfer,
+)
+from gcqap_mission.mavlink.transport import Transport, UdpTransport
+from gcqap_mission.mission.items import MissionItem, MissionResult, MissionType
+
+_log = logging.getLogger(__name__)
+
+#: Rejections a fresh transfer can fix: the vehicle gave up (its retries), was busy, or saw a
+#: stale item of an earlier transfer.
+RETRYABLE_RESULTS = frozenset(
+    {
+        MissionResult.OPERATION_CANCELLED,
+        MissionResult.DENIED,
+        MissionResult.INVALID_SEQUENCE,
+        MissionResult.ERROR,
+    }
+)
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class DownloadResult:
+    """A downloaded plan: its items and the vehicle's plan id (0 = the vehicle reports none)."""
+
+    mission_type: int
+    items: tuple[MissionItem, ...]
+    plan_id: int
+    retries: int
+    duration_s: float
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class UploadResult:
+    """The verified outcome of one upload.
+
+    Attributes:
+        mission_type: The plan type uploaded.
+        accepted: The vehicle ACKed (or its ACK was lost) *and* the read-back equals ``items``.
+        items: What was uploaded.
+        plan_id: The vehicle's plan id of the new plan (0 if it reports none, or not accepted).
+        duration_s: Wall time of upload plus verification.
+        retries: Messages resent on timeout, over all attempts.
+        attempts: Transfers started (more than 1 after a vehicle cancel or DENIED).
+        ack_lost: The final ACK never arrived; the read-back decided.
+        error: Why it was not accepted (None when accepted).
+        vehicle_items: What the vehicle holds afterwards (None if it could not be read back).
+        vehicle_plan_id: Its plan id (None if it could not be read back).
+    """
+
+    mission_type: int
+    accepted: bool
+    items: tuple[MissionItem, ...]
+    plan_id: int
+    duration_s: float
+    retries: int
+    attempts: int
+    ack_lost: bool = False
+    error: MavlinkError | None = None
+    vehicle_items: tuple[MissionItem, ...] | None = None
+    vehicle_plan_id: int | None = None
+
+    def raise_for_error(self) -> UploadResult:
+        """Raise :attr:`error` if the upload was not accepted; else return self."""
+        if self.error is not None:
+            raise self.error
+        return self
+
+
+def compare_plans(expected: Sequence[MissionItem], held: Sequence[MissionItem]) -> None:
+    """Raise MissionMismatch (with the first differing seq) unless ``held`` equals ``expected``."""
+    for index, (want, got) in enumerate(zip(expected, held, strict=False)):
+        if want != got:
+            raise MissionMismatch(
+                f"item {index} differs in {', '.join(want.differences(got))}", seq=index
+            )
+    if len(expected) != len(held):
+        raise MissionMismatch(
+            f"vehicle holds {len(held)} items, {len(expected)} were uploaded",
+            seq=min(len(expected), len(held)),
+        )
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class ClientOptions:
+    """Settings of a :class:`MissionClient` (the same for every vehicle of a fleet upload).
+
+    Attributes:
+        system_id: Our system id (255, a GCS by convention).
+        component_id: Our component id (190, mission planner).
+        signing: MAVLink 2 signing; None = unsigned.
+        timeout_s: Spec default timeout (COUNT / REQUEST_LIST / CLEAR_ALL resend).
+        item_timeout_s: Spec timeout while items flow.
+        silence_s: A transfer fails when the vehicle has been silent this long.
+        deadline_s: Overall budget of one upload (all attempts) or download; None = by size.
+        heartbeat_period_s: GCS HEARTBEAT period (1 Hz); 0 disables.
+        lookahead: See :class:`MissionUpload`.
+    """
+
+    system_id: int = GCS_SYSTEM_ID
+    component_id: int = GCS_COMPONENT_ID
+    signing: Signing | None = None
+    timeout_s: float = DEFAULT_TIMEOUT_S
+    item_timeout_s: float = ITEM_TIMEOUT_S
+    silence_s: float = 5.0
+    deadline_s: float | None = None
+    heartbeat_period_s: float = 1.0
+    lookahead: bool = True
+
+    def __post_init__(self) -> None:
+        for name in ("timeout_s", "item_timeout_s", "silence_s"):
+            if not getattr(self, name) > 0:
+                raise ConfigError(f"{name} must be > 0", field=name)
+        if self.deadline_s is not None and not self.deadline_s > 0:
+            raise ConfigError("deadline_s must be > 0", field="deadline_s")
+
+
+class MissionClient:
+    """Ground side of the mission protocol towards one vehicle (``target_system``).
+
+    Use as ``async with MissionClient(transport, target_system=1) as client:`` or
+    ``async with await MissionClient.connect("udpout:127.0.0.1:14550") as client:``.
+
+    Args:
+        transport: The datagram link (owned: closed with the client).
+        target_system: The vehicle's system id.
+        target_component: Its autopilot component (1).
+        options: Ids, signing, timeouts (:class:`ClientOptions`).
+        clock: Monotonic clock (seconds).
+    """
+
+    def __init__(
+        self,
+        transport: Transport,
+        *,
+        target_system: int = 1,
+        target_component: int = AUTOPILOT_COMPONENT_ID,
+        options: ClientOptions | None = None,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
+        opts = options if options is not None else ClientOptions()
+        self.options = opts
+        self._transport = transport
+        self._codec = Codec(
+            system_id=opts.system_id, component_id=opts.component_id, signing=opts.signing
+        )
+        self.target_system = target_system
+        self.target_component = target_component
+        self.timeout_s = opts.timeout_s
+        self.item_timeout_s = opts.item_timeout_s
+        self.silence_s = opts.silence_s
+        self.deadline_s = opts.deadline_s
+        self.heartbeat_period_s = opts.heartbeat_period_s
+        self.lookahead = opts.lookahead
+        self._clock = clock
+        self._lock = asyncio.Lock()
+        self._inbox: asyncio.Queue[MissionEvent] | None = None
+        self._tasks: list[asyncio.Task[None]] = []
+        self._heartbeat_seen = asyncio.Event()
+        self.link_error: BaseException | None = None
+
+    @classmethod
+    async def connect(
+        cls,
+        url: str,
+        *,
+        target_system: int = 1,
+        target_component: int = AUTOPILOT_COMPONENT_ID,
+        options: ClientOptions | None = None,
+    ) -> MissionClient:
+        """A client over a fresh :class:`UdpTransport` for ``url``."""
+        return cls(
+            await UdpTransport.open(url),
+            target_system=target_system,
+            target_component=target_component,
+            options=options,
+        )
+
+    # --- lifecycle ---------------------------------------------------------------------------
+
+    async def __aenter__(self) -> MissionClient:
+        self.start()
+        return self
+
+    async def __aexit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        await self.aclose()
+
+    def start(self) -> None:
+        """Start the receive loop and the heartbeat (idempotent)."""
+        if self._tasks:
+            return
+        self._tasks.append(asyncio.create_task(self._receive_loop()))
+        if self.heartbeat_period_s > 0:
+            self._tasks.append(asyncio.create_task(self._heartbeat_loop()))
+
+    async def aclose(self) -> None:
+        """Stop the tasks and close the transport."""
+        for task in self._tasks:
+            task.cancel()
+        for task in self._tasks:
+            with contextlib.suppress(asyncio.CancelledError):
+                await task
+        self._tasks.clear()
+        self._transport.close()
+
+    @property
+    def signing_rejected(self) -> int:
+        """Frames dropped by the codec (bad/missing signature, MAVLink 1, bad CRC)."""
+        return self._codec.rejected
+
+    async def wait_heartbeat(self, timeout_s: float) -> None:
+        """Wait for the vehicle's HEARTBEAT; MissionTimeout if none comes within ``timeout_s``."""
+        try:
+            await asyncio.wait_for(self._heartbeat_seen.wait(), timeout_s)
+        except TimeoutError as exc:
+            raise MissionTimeout(
+                f"no HEARTBEAT from system {self.target_system} within {timeout_s:.1f} s"
+            ) from exc
+
+    async def _heartbeat_loop(self) -> None:
+        while True:
+            self._send_raw(self._codec.heartbeat())
+            await asyncio.sleep(self.heartbeat_period_s)
+
+    async def _receive_loop(self) -> None:
+        while True:
+            data = await self._transport.recv()
+            for received in self._codec.decode(data):
+                if received.src_system != self.target_system:
+                    continue
+                if self.target_component and received.src_component != self.target_component:
+                    continue
+                if received.target_system not in (None, 0, self._codec.system_id):
+                    continue  # addressed to another GCS
+                if isinstance(received.event, Heartbeat):
+                    self._heartbeat_seen.set()
+                elif self._inbox is not None:
+                    self._inbox.put_nowait(received.event)
+
+    def _send_raw(self, data: bytes) -> None:
+        try:
+            self._transport.send(data)
+        except OSError as exc:  # LinkError is an OSError too
+            self.link_error = exc
+            _log.warning("send failed: %s", exc)
+
+    def _send(self, events: list[MissionEvent]) -> None:
+        for event in events:
+            self._send_raw(
+                self._codec.encode(
+                    event, target_system=self.target_system, target_component=self.target_component
+                )
+            )
+
+    # --- transfers ---------------------------------------------------------------------------
+
+    async def _run(self, sm: Transfer) -> Transfer:
+        """Drive ``sm`` to its end. Messages from before the start are not delivered to it."""
+        self.start()
+        async with self._lock:
+            inbox: asyncio.Queue[MissionEvent] = asyncio.Queue()
+            self._inbox = inbox
+            try:
+                self._send(sm.start(self._clock()))
+                while not sm.done:
+                    wait_s = max(0.0, sm.wakeup_s - self._clock())
+                    try:
+                        event = inbox.get_nowait()
+                    except asyncio.QueueEmpty:
+                        try:
+                            event = await asyncio.wait_for(inbox.get(), wait_s)
+                        except TimeoutError:
+                            event = None
+                    if event is not None:
+                        self._send(sm.receive(event, self._clock()))
+                    self._send(sm.poll(self._clock()))
+            except asyncio.CancelledError:
+                self._send(sm.cancel(self._clock()))
+                raise
+            finally:
+                self._inbox = None
+        return sm
+
+    async def download(self, mission_type: int = MissionType.MISSION) -> DownloadResult:
+        """Read the vehicle's plan of ``mission_type``; raises MissionTimeout / MissionRejected."""
+        start_s = self._clock()
+        end_s = start_s + (self.deadline_s if self.deadline_s is not None else 60.0)
+        retries = 0
+        while True:
+            sm = MissionDownload(
+                mission_type=mission_type,
+                deadline_s=max(0.0, end_s - self._clock()),
+                timeout_s=self.timeout_s,
+                item_timeout_s=self.item_timeout_s,
+                silence_s=self.silence_s,
+            )
+            await self._run(sm)
+            retries += sm.retries
+            if sm.error is None:
+                outcome = sm.outcome()
+                return DownloadResult(
+                    mission_type=mission_type,
+                    items=outcome.items,
+                    plan_id=outcome.plan_id,
+                    retries=retries,
+                    duration_s=self._clock() - start_s,
+                )
+            if not self._may_retry(sm, end_s):
+                raise sm.error
+            await asyncio.sleep(self._backoff_s(sm.error))
+
+    async def clear(self, mission_type: int = MissionType.MISSION) -> int:
+        """Clear the plan of ``mission_type`` (ALL: every type) and verify it is empty.
+
+        Returns:
+            The plan id the vehicle reports afterwards (0 = none).
+        """
+        sm = await self._run(
+            MissionClear(
+                mission_type=mission_type,
+                timeout_s=self.timeout_s,
+                item_timeout_s=self.item_timeout_s,
+                silence_s=self.silence_s,
+            )
+        )
+        sm.outcome()
+        kinds = (
+            (MissionType.MISSION, MissionType.FENCE, MissionType.RALLY)
+            if mission_type == MissionType.ALL
+            else (mission_type,)
+        )
+        plan_id = 0
+        for kind in kinds:
+            held = await self.download(kind)
+            compare_plans((), held.items)
+            plan_id = held.plan_id
+        return plan_id
+
+    def _may_retry(self, sm: Transfer, end_s: float) -> bool:
+        error = sm.error
+        if self._clock() + self.timeout_s >= end_s:
+            return False
+        if isinstance(error, MissionRejected):
+            return error.result in RETRYABLE_RESULTS and error.args[0].find("by the caller") < 0
+        return isinstance(error, MissionTimeout) and sm.heard  # a vehicle that answers at all
+
+    def _backoff_s(self, error: MavlinkError | None) -> float:
+        if isinstance(error, MissionRejected) and error.result == MissionResult.DENIED:
+            return self.timeout_s  # busy with another transfer: give it time to end
+        return self.item_timeout_s
+
+    async def upload(
+        self, items: Sequence[MissionItem], mission_type: int = MissionType.MISSION
+    ) -> UploadResult:
+        """Upload ``items`` as the plan of ``mission_type``, then verify by reading it back.
+
+        ``accepted`` only if the read-back equals ``items`` (and the plan ids agree). Never raises
+        for a failed transfer (see :attr:`UploadResult.error` and ``vehicle_items``); raises
+        ConfigError for items that do not form a plan of ``mission_type`` (seq 0..n-1).
+        """
+        plan = tuple(items)
+        MissionUpload(items=plan, mission_type=mission_type)  # validate before any traffic
+        start_s = self._clock()
+        budget_s = self.deadline_s if self.deadline_s is not None else 15.0 + 1.0 * len(plan)
+        end_s = start_s + budget_s
+        retries = attempts = 0
+        ack_plan_id = 0
+        ack_lost = False
+        error: MavlinkError | None = None
+        while True:
+            attempts += 1
+            sm = MissionUpload(
+                items=plan,
+                mission_type=mission_type,
+                deadline_s=max(0.0, end_s - self._clock()),
+                lookahead=self.lookahead,
+                timeout_s=self.timeout_s,
+                item_timeout_s=self.item_timeout_s,
+                silence_s=self.silence_s,
+            )
+            await self._run(sm)
+            retries += sm.retries
+            if sm.error is None:
+                ack_plan_id, error = sm.outcome().plan_id, None
+                break
+            error = sm.error
+            if isinstance(error, MissionTimeout) and sm.all_items_sent:
+                ack_lost = True  # the vehicle may hold the plan: the read-back decides
+                break
+            if not self._may_retry(sm, end_s):
+                break
+            _log.info("upload attempt %d failed (%s); starting again", attempts, error)
+            await asyncio.sleep(self._backoff_s(error))
+
+        # Verify: only a read-back equal to the plan makes it "accepted" -- whatever the ACKs said.
+        held: DownloadResult | None = None
+        try:
+            held = await self.download(mission_type)
+        except MavlinkError as exc:
+            if error is None or ack_lost:
+                error = exc
+            else:
+                error.add_note(f"the vehicle's plan could not be read back: {exc}")
+        accepted = False
+        if held is not None:
+            try:
+                compare_plans(plan, held.items)
+                if ack_plan_id and held.plan_id and ack_plan_id != held.plan_id:
+                    raise MissionMismatch(
+                        f"vehicle reports plan id {held.plan_id}, its ACK said {ack_plan_id}"
+                    )
+                accepted, error = True, None
+            except MissionMismatch as exc:
+                if error is None:
+                    error = exc
+                else:
+                    error.add_note(f"read-back: {exc}")
+        return UploadResult(
+            mission_type=mission_type,
+            accepted=accepted,
+            items=plan,
+            plan_id=(held.plan_id if held is not None else ack_plan_id) if accepted else 0,
+            duration_s=self._clock() - start_s,
+            retries=retries + (held.retries if held is not None else 0),
+            attempts=attempts,
+            ack_lost=ack_lost,
+            error=error,
+            vehicle_items=held.items if held is not None else None,
+            vehicle_plan_id=held.plan_id if held is not None else None,
+        )
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class VehicleTarget:
+    """One vehicle of a fleet upload: where it is and what it gets (None = leave that plan)."""
+
+    uav: int
+    url: str
+    system_id: int = 1
+    mission: tuple[MissionItem, ...] = ()
+    fence: tuple[MissionItem, ...] | None = None
+    rally: tuple[MissionItem, ...] | None = None
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class VehicleReport:
+    """One vehicle's outcome in a fleet upload."""
+
+    uav: int
+    url: str
+    system_id: int
+    results: tuple[UploadResult, ...] = ()
+    error: MavlinkError | None = None  # link failure before / outside the uploads
+    duration_s: float = 0.0
+
+    @property
+    def accepted(self) -> bool:
+        return self.error is None and all(r.accepted for r in self.results)
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class FleetReport:
+    """Every vehicle's report, in target order."""
+
+    vehicles: tuple[VehicleReport, ...] = field(default_factory=tuple)
+    duration_s: float = 0.0
+
+    @property
+    def accepted(self) -> bool:
+        return all(v.accepted for v in self.vehicles)
+
+
+async def upload_vehicle(
+    target: VehicleTarget, *, options: ClientOptions | None = None
+) -> VehicleReport:
+    """Upload a target's mission (then fence, then rally) over its own link and client."""
+    start_s = time.monotonic()
+    results: list[UploadResult] = []
+    try:
+        client = await MissionClient.connect(
+            target.url, target_system=target.system_id, options=options
+        )
+        async with client:
+            plans = [(MissionType.MISSION, target.mission)]
+            if target.fence is not None:
+                plans.append((MissionType.FENCE, target.fence))
+            if target.rally is not None:
+                plans.append((MissionType.RALLY, target.rally))
+            for kind, items in plans:
+                result = await client.upload(items, kind)
+                results.append(result)
+                if not result.accepted:
+                    break  # do not fly a new fence with an old mission, or the reverse
+    except MavlinkError as exc:
+        return VehicleReport(
+            uav=target.uav,
+            url=target.url,
+            system_id=target.system_id,
+            results=tuple(results),
+            error=exc,
+            duration_s=time.monotonic() - start_s,
+        )
+    return VehicleReport(
+        uav=target.uav,
+        url=target.url,
+        system_id=target.system_id,
+        results=tuple(results),
+        duration_s=time.monotonic() - start_s,
+    )
+
+
+async def upload_fleet(
+    targets: Sequence[VehicleTarget], *, options: ClientOptions | None = None
+) -> FleetReport:
+    """Upload to every vehicle in parallel; each vehicle's result is reported separately.
+
+    Args:
+        targets: One entry per UAV.
+        options: Client settings (signing, timeouts, ...), the same for all.
+    """
+    start_s = time.monotonic()
+    reports = await asyncio.gather(*(upload_vehicle(t, options=options) for t in targets))
+    return FleetReport(vehicles=tuple(reports), duration_s=time.monotonic() - start_s)
+
+
+__all__ = [
+    "RETRYABLE_RESULTS",
+    "ClientOptions",
+    "DownloadResult",
+    "FleetReport",
+    "MissionClient",
+    "UploadResult",
+    "VehicleReport",
+    "VehicleTarget",
+    "compare_plans",
+    "upload_fleet",
+    "upload_vehicle",
+]

@@ -1,0 +1,201 @@
+"""MissionClient over the in-memory transport against the test peer (real codec, real asyncio)."""
+
+from __future__ import annotations
+
+import asyncio
+import random
+from collections.abc import AsyncIterator
+
+import pytest
+from mission_peer import PeerVehicle, serve
+from test_protocol import OLD, plan, vehicle
+
+from gcqap_mission.errors import ConfigError, MissionMismatch, MissionRejected, MissionTimeout
+from gcqap_mission.mavlink.client import ClientOptions, MissionClient, compare_plans
+from gcqap_mission.mavlink.codec import Codec, Signing
+from gcqap_mission.mavlink.protocol import Ack
+from gcqap_mission.mavlink.transport import UdpUrl, memory_pair
+from gcqap_mission.mission.items import MissionResult, MissionType
+
+FAST = ClientOptions(timeout_s=0.3, item_timeout_s=0.05, silence_s=1.0, heartbeat_period_s=0.2)
+
+
+class Rig:
+    def __init__(self, v: PeerVehicle, options: ClientOptions = FAST, **serve_kw: object) -> None:
+        self.vehicle = v
+        ground, air = memory_pair()
+        self.air = air
+        self.client = MissionClient(ground, target_system=1, options=options)
+        self.task = asyncio.create_task(serve(air, v, **serve_kw))  # type: ignore[arg-type]
+
+
+@pytest.fixture
+async def rig() -> AsyncIterator[Rig]:
+    r = Rig(vehicle())
+    async with r.client:
+        yield r
+    r.task.cancel()
+
+
+async def test_upload_download_clear_round_trip(rig: Rig) -> None:
+    items = plan(12)
+    result = await rig.client.upload(items)
+    assert result.accepted and result.error is None
+    assert result.vehicle_items == items == rig.vehicle.plans[0]
+    assert result.plan_id == rig.vehicle.plan_ids[0] == result.vehicle_plan_id
+    assert result.attempts == 1
+    down = await rig.client.download()
+    assert down.items == items and down.plan_id == result.plan_id
+    fence = plan(5, kind=MissionType.FENCE)
+    assert (await rig.client.upload(fence, MissionType.FENCE)).accepted
+    assert rig.vehicle.plans[1] == fence and rig.vehicle.plans[0] == items
+    await rig.client.clear(MissionType.FENCE)
+    assert rig.vehicle.plans[1] == () and rig.vehicle.plans[0] == items
+    await rig.client.clear(MissionType.ALL)
+    assert rig.vehicle.plans[0] == ()
+
+
+async def test_rejected_upload_reports_what_vehicle_still_holds() -> None:
+    r = Rig(vehicle(reject_item_with=(2, MissionResult.NO_SPACE)))
+    async with r.client:
+        result = await r.client.upload(plan(6))
+    r.task.cancel()
+    assert not result.accepted
+    assert isinstance(result.error, MissionRejected) and result.error.result == 4
+    assert result.vehicle_items == OLD and result.vehicle_plan_id == 1
+    assert result.attempts == 1  # NO_SPACE: a retry cannot help
+    with pytest.raises(MissionRejected):
+        result.raise_for_error()
+
+
+async def test_vehicle_cancel_is_retried_with_a_new_transfer() -> None:
+    r = Rig(vehicle(reject_item_with=(2, MissionResult.OPERATION_CANCELLED)))
+
+    async def heal() -> None:
+        while len(r.vehicle.received) < 4:
+            await asyncio.sleep(0.01)
+        r.vehicle.reject_item_with = None
+
+    async with r.client:
+        healer = asyncio.create_task(heal())
+        result = await r.client.upload(plan(6))
+        await healer
+    r.task.cancel()
+    assert result.accepted and result.attempts == 2 and r.vehicle.plans[0] == plan(6)
+
+
+async def test_lossy_link_uploads_verified_or_clean_failure() -> None:
+    rng = random.Random(3)
+    r = Rig(vehicle(request_timeout_s=0.05), drop=lambda: rng.random() < 0.3)
+    accepted = 0
+    async with r.client:
+        for trial in range(5):
+            items = plan(8, base=trial)
+            before = r.vehicle.plans[0]
+            result = await r.client.upload(items)
+            if result.accepted:
+                accepted += 1
+                assert r.vehicle.plans[0] == items
+            else:
+                assert r.vehicle.plans[0] == before
+    r.task.cancel()
+    assert accepted >= 4
+
+
+async def test_silent_vehicle_fails_with_timeout() -> None:
+    ground, _air = memory_pair()
+    async with MissionClient(ground, options=FAST) as client:
+        result = await client.upload(plan(3))
+        with pytest.raises(MissionTimeout):
+            await client.download()
+    assert isinstance(result.error, MissionTimeout) and not result.accepted
+    assert result.vehicle_items is None and result.attempts == 1
+
+
+async def test_messages_from_other_systems_and_stale_ones_are_ignored(rig: Rig) -> None:
+    other = Codec(system_id=9, component_id=1)
+    stale = Codec(system_id=1, component_id=1)
+    rig.air.send(
+        stale.encode(Ack(result=MissionResult.DENIED), target_system=255, target_component=190)
+    )  # before the transfer: never delivered
+    await asyncio.sleep(0.02)
+    task = asyncio.create_task(rig.client.upload(plan(8)))
+    await asyncio.sleep(0.005)
+    rig.air.send(
+        other.encode(Ack(result=MissionResult.DENIED), target_system=255, target_component=190)
+    )
+    rig.air.send(
+        stale.encode(Ack(result=MissionResult.DENIED), target_system=77, target_component=190)
+    )  # for another GCS
+    result = await task
+    assert result.accepted
+
+
+async def test_cancel_of_the_task_cancels_on_the_wire(rig: Rig) -> None:
+    rig.vehicle.stall_after = 20
+    task = asyncio.create_task(rig.client.upload(plan(40)))
+    while len(rig.vehicle.received) < 21:
+        await asyncio.sleep(0.001)
+    task.cancel()
+    with pytest.raises(asyncio.CancelledError):
+        await task
+    await asyncio.sleep(0.05)
+    assert rig.vehicle.received[-1] == Ack(result=MissionResult.OPERATION_CANCELLED)
+    assert rig.vehicle.plans[0] == OLD
+
+
+async def test_heartbeats_flow_both_ways(rig: Rig) -> None:
+    await rig.client.wait_heartbeat(2.0)
+
+
+async def test_signed_link() -> None:
+    key = bytes(range(32))
+    options = ClientOptions(
+        timeout_s=0.3, item_timeout_s=0.05, silence_s=1.0, signing=Signing(key=key)
+    )
+    r = Rig(vehicle(), options, signing=Signing(key=key))
+    async with r.client:
+        assert (await r.client.upload(plan(4))).accepted
+    r.task.cancel()
+    wrong = Rig(vehicle(), options, signing=Signing(key=bytes(32)))
+    async with wrong.client:
+        result = await wrong.client.upload(plan(4))
+    wrong.task.cancel()
+    assert not result.accepted and isinstance(result.error, MissionTimeout)
+    assert wrong.vehicle.plans[0] == OLD and wrong.client.signing_rejected > 0
+
+
+def test_compare_plans_and_options() -> None:
+    compare_plans(plan(3), plan(3))
+    with pytest.raises(MissionMismatch) as info:
+        compare_plans(plan(3), plan(3)[:1] + (plan(3)[1].replace(z=99.0),) + plan(3)[2:])
+    assert info.value.seq == 1 and "z" in str(info.value)
+    with pytest.raises(MissionMismatch):
+        compare_plans(plan(3), plan(2))
+    with pytest.raises(ConfigError):
+        ClientOptions(timeout_s=0)
+
+
+@pytest.mark.parametrize(
+    "url",
+    [
+        "tcp:127.0.0.1:1",
+        "udpout:127.0.0.1",
+        "udpout:example.com:14550",
+        "udpout:0.0.0.0:5",
+        "udpout:127.0.0.1:70000",
+        "udpout:127.0.0.1:x",
+        "udpin::14550",
+    ],
+)
+def test_bad_urls(url: str) -> None:
+    with pytest.raises(ConfigError) as info:
+        UdpUrl.parse(url)
+    assert info.value.field == "--url"
+
+
+def test_good_urls() -> None:
+    assert UdpUrl.parse("udpout:127.0.0.1:14550") == UdpUrl(
+        mode="udpout", host="127.0.0.1", port=14550
+    )
+    assert UdpUrl.parse("udpin://localhost:9").host == "127.0.0.1"
