@@ -32,7 +32,6 @@ from gcqap_mission.model.scenario import (
 from gcqap_mission.planner import SCHEMES, Plan, Trajectory, plan
 
 __all__ = [
-    "SCHEMES",
     "AnnealingParams",
     "ConfigError",
     "FormatError",
@@ -49,6 +48,7 @@ __all__ = [
     "OracleParams",
     "Plan",
     "RadioParams",
+    "SCHEMES",
     "Scenario",
     "SnrpParams",
     "Trajectory",
