@@ -31,7 +31,7 @@ from gcqap_mission.learning.evaluate import (
     start_waypoints,
     static_oracle,
 )
-from gcqap_mission.learning.trainer import Progress, train_reference
+from gcqap_mission.learning.trainer import Progress, train
 from gcqap_mission.model.scenario import Scenario, config_error_from
 from gcqap_mission.rng import generator, spawn_generators, streams
 
@@ -302,7 +302,7 @@ def plan(
         seed=rs["training"],
     )
     exploration = spawn_generators(rs["exploration"], scenario.num_uavs)
-    training = train_reference(env, lp, exploration=exploration, progress=progress)
+    training = train(env, lp, exploration=exploration, progress=progress)
     timings["training"] = training.wall_time_s
     start = start_waypoints(prep.graph, scenario.launch_points())
     t_eval = time.perf_counter()

@@ -85,4 +85,22 @@ def train_reference(
     )
 
 
-__all__ = ["Progress", "TrainingResult", "epsilon_at", "train_reference"]
+def train(
+    env: WaypointEnv,
+    params: LearningParams,
+    *,
+    exploration: Sequence[np.random.Generator],
+    progress: Progress | None = None,
+) -> TrainingResult:
+    """Train with the engine ``params.engine`` names: "fast" (numba kernels) or "reference".
+
+    Both engines consume the same random streams and return the same result, bit for bit.
+    """
+    if params.engine == "reference":
+        return train_reference(env, params, exploration=exploration, progress=progress)
+    from gcqap_mission.learning.fast import train_fast  # numba loads only when asked for
+
+    return train_fast(env, params, exploration=exploration, progress=progress)
+
+
+__all__ = ["Progress", "TrainingResult", "epsilon_at", "train", "train_reference"]

@@ -96,8 +96,10 @@ class LearningParams(Frozen):
     eval_rollouts: int = Field(
         20, ge=1, description="greedy rollouts with fresh fading to evaluate"
     )
-    engine: Literal["reference"] = Field(
-        "reference", description="the plain numpy per-step path (reference)"
+    engine: Literal["fast", "reference"] = Field(
+        "fast",
+        description='"fast": numba kernels; "reference": the plain numpy per-step path '
+        "(same result, bit for bit)",
     )
 
 

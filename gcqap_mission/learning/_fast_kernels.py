@@ -1,0 +1,367 @@
+"""numba kernels of the fast engine: one uplink slot, one training episode, the oracle's scoring.
+
+Each kernel reproduces the arithmetic of :func:`gcqap_mission.model.radio.evaluate_slots` and of
+``train_reference`` operation for operation, so that both engines agree bit for bit:
+
+- the large-scale gain ``10^(-L/10)`` and the open-loop transmit power in watts are precomputed per
+  (waypoint, user) with the same numpy expressions the reference evaluates per slot (element-wise
+  functions give the same value wherever they are evaluated), so the kernels only multiply,
+  compare and add;
+- the interference sum of ``interference="full"`` is numpy's pairwise summation
+  (:func:`pairwise_sum`, the algorithm of numpy's ``add.reduce`` over a contiguous axis: 8
+  accumulators per block of at most 128, halving above), over the same masked row;
+- the per-block sums of ``interference="rb"`` are sequential in user order, which is what
+  ``np.einsum("bnk,bkr->bnr")`` does when a cell has at least 2 blocks; with a single block (R = 1)
+  numpy's einsum switches to a CPU-dependent SIMD reduction, which the kernel does not mimic (the
+  last bit of an interference sum may then differ; see docs/PERFORMANCE.md);
+- the TD update and the epsilon-greedy choice are the reference's scalar expressions (numba does not
+  contract ``a * b + c`` into an FMA without fastmath, which stays off).
+
+Every kernel is compiled with ``cache=True``: the first process compiles (a few seconds) and writes
+the machine code next to this module; later processes load it.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+_PW_BLOCK = 128  # numpy's PW_BLOCKSIZE
+
+
+@njit(cache=True)
+def _pairwise_block(a, lo, n):  # type: ignore[no-untyped-def]
+    if n < 8:
+        res = 0.0
+        for i in range(lo, lo + n):
+            res += a[i]
+        return res
+    r0 = a[lo]
+    r1 = a[lo + 1]
+    r2 = a[lo + 2]
+    r3 = a[lo + 3]
+    r4 = a[lo + 4]
+    r5 = a[lo + 5]
+    r6 = a[lo + 6]
+    r7 = a[lo + 7]
+    i = 8
+    stop = n - n % 8
+    while i < stop:
+        j = lo + i
+        r0 += a[j]
+        r1 += a[j + 1]
+        r2 += a[j + 2]
+        r3 += a[j + 3]
+        r4 += a[j + 4]
+        r5 += a[j + 5]
+        r6 += a[j + 6]
+        r7 += a[j + 7]
+        i += 8
+    res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+    while i < n:
+        res += a[lo + i]
+        i += 1
+    return res
+
+
+@njit(cache=True)
+def pairwise_sum(a, lo, n):  # type: ignore[no-untyped-def]
+    """numpy's pairwise sum of ``a[lo:lo+n]`` (bit-identical to ``a[lo:lo+n].sum()``).
+
+    numpy recurses: ``n <= 128`` is a block, else ``sum(first n2) + sum(rest)`` with ``n2 = n // 2``
+    rounded down to a multiple of 8. The same tree is walked here with explicit stacks (numba's
+    on-disk cache cannot hold a self-recursive function).
+    """
+    if n <= _PW_BLOCK:
+        return _pairwise_block(a, lo, n)
+    t_lo = np.empty(128, dtype=np.int64)
+    t_n = np.empty(128, dtype=np.int64)
+    t_phase = np.empty(128, dtype=np.int64)
+    vals = np.empty(128)
+    nt = 0
+    nv = 0
+    t_lo[0] = lo
+    t_n[0] = n
+    t_phase[0] = 0
+    nt = 1
+    while nt > 0:
+        nt -= 1
+        c_lo = t_lo[nt]
+        c_n = t_n[nt]
+        if t_phase[nt] == 1:  # both halves done: combine left + right
+            nv -= 1
+            vals[nv - 1] = vals[nv - 1] + vals[nv]
+        elif c_n <= _PW_BLOCK:
+            vals[nv] = _pairwise_block(a, c_lo, c_n)
+            nv += 1
+        else:
+            n2 = c_n // 2
+            n2 -= n2 % 8
+            t_lo[nt] = c_lo
+            t_n[nt] = c_n
+            t_phase[nt] = 1
+            t_lo[nt + 1] = c_lo + n2
+            t_n[nt + 1] = c_n - n2
+            t_phase[nt + 1] = 0
+            t_lo[nt + 2] = c_lo
+            t_n[nt + 2] = n2
+            t_phase[nt + 2] = 0
+            nt += 3
+    return vals[0]
+
+
+@njit(cache=True)
+def slot(  # type: ignore[no-untyped-def]
+    pos,  # (N,) int64 waypoint of each UAV
+    fad,  # (X, K) fading rows
+    fad_rows,  # (N,) int64: UAV n's fading is fad[fad_rows[n]]
+    gain_tab,  # (M, K) 10^(-L/10)
+    txw_tab,  # (M, K) open-loop tx power [W] if served from the waypoint
+    is_pr,  # (K,) bool
+    noise_w,
+    thr_lin,
+    mu_pr,
+    mu_nr,
+    rb,  # bool: interference "rb"
+    blocks,  # R (rb only)
+    keys,  # (K,) block-order keys (rb only)
+    # scratch and outputs
+    gain,  # (N, K)
+    rx,  # (N, K)
+    serving,  # (K,) int64
+    sinr,  # (K,) out
+    outage,  # (K,) bool out
+    reward,  # (N,) out
+    row,  # (K,) scratch
+    per_block,  # (N, R) scratch (rb only)
+    block,  # (K,) int64 scratch (rb only)
+    counts,  # (N, 4) scratch: n_pr, n_nr, o_pr, o_nr
+):
+    """One slot of ``evaluate_slots`` (B = 1); fills sinr, outage, reward; returns outage counts.
+
+    Returns ``(priority users in outage, non-priority users in outage)``.
+    """
+    n_uav = pos.shape[0]
+    k_users = gain_tab.shape[1]
+    for k in range(k_users):
+        best = 0
+        bg = gain_tab[pos[0], k] * fad[fad_rows[0], k]
+        gain[0, k] = bg
+        for n in range(1, n_uav):
+            g = gain_tab[pos[n], k] * fad[fad_rows[n], k]
+            gain[n, k] = g
+            if g > bg:
+                bg = g
+                best = n
+        serving[k] = best
+        txw = txw_tab[pos[best], k]
+        for n in range(n_uav):
+            rx[n, k] = txw * gain[n, k]
+    if not rb:
+        # at UAV n: pairwise sum over users of rx, zero where n serves the user
+        for n in range(n_uav):
+            for k in range(k_users):
+                row[k] = 0.0 if serving[k] == n else rx[n, k]
+            per_block[n, 0] = pairwise_sum(row, 0, k_users)
+        for k in range(k_users):
+            s = serving[k]
+            sinr[k] = rx[s, k] / (noise_w + per_block[s, 0])
+    else:
+        # a cell's users take blocks 0..R-1 in key order (stable), cyclically
+        order = np.argsort(keys, kind="mergesort")
+        for n in range(n_uav):
+            counts[n, 0] = 0
+        for j in range(k_users):
+            k = order[j]
+            s = serving[k]
+            block[k] = counts[s, 0] % blocks
+            counts[s, 0] += 1
+        for n in range(n_uav):
+            for r in range(blocks):
+                per_block[n, r] = 0.0
+        for k in range(k_users):
+            b = block[k]
+            for n in range(n_uav):
+                per_block[n, b] += rx[n, k]
+        for k in range(k_users):
+            s = serving[k]
+            signal = rx[s, k]
+            interf = max(per_block[s, block[k]] - signal, 0.0)
+            sinr[k] = signal / (noise_w + interf)
+    for n in range(n_uav):
+        for c in range(4):
+            counts[n, c] = 0
+    out_pr = 0
+    out_nr = 0
+    for k in range(k_users):
+        s = serving[k]
+        o = sinr[k] < thr_lin
+        outage[k] = o
+        if is_pr[k]:
+            counts[s, 0] += 1
+            if o:
+                counts[s, 2] += 1
+                out_pr += 1
+        else:
+            counts[s, 1] += 1
+            if o:
+                counts[s, 3] += 1
+                out_nr += 1
+    for n in range(n_uav):
+        n_pr = float(counts[n, 0])
+        n_nr = float(counts[n, 1])
+        o_pr = float(counts[n, 2])
+        o_nr = float(counts[n, 3])
+        phi_pr = o_pr / n_pr if n_pr > 0 else 0.0
+        phi_nr = o_nr / n_nr if n_nr > 0 else 0.0
+        reward[n] = -mu_pr * o_pr - mu_nr * o_nr - mu_pr * phi_pr - mu_nr * phi_nr
+    return out_pr, out_nr
+
+
+@njit(cache=True)
+def _greedy(q_row, feas_idx, lo, hi):  # type: ignore[no-untyped-def]
+    best = lo
+    bv = q_row[feas_idx[lo]]
+    for j in range(lo + 1, hi):
+        v = q_row[feas_idx[j]]
+        if v > bv:
+            bv = v
+            best = j
+    return feas_idx[best]
+
+
+@njit(cache=True)
+def _max_feasible(q_row, feas_idx, lo, hi):  # type: ignore[no-untyped-def]
+    bv = q_row[feas_idx[lo]]
+    for j in range(lo + 1, hi):
+        v = q_row[feas_idx[j]]
+        if v > bv:
+            bv = v
+    return bv
+
+
+@njit(cache=True)
+def train_episode(  # type: ignore[no-untyped-def]
+    q,  # (N, M, M) updated in place
+    start,  # (N,) int64
+    fading,  # (T, N, K)
+    rb_keys,  # (T, K) or (0, K)
+    u_explore,  # (N, T)
+    u_action,  # (N, T)
+    eps,
+    alpha,
+    gamma,
+    team,
+    feas_ptr,  # (M + 1,) CSR of the feasible moves
+    feas_idx,
+    gain_tab,
+    txw_tab,
+    is_pr,
+    noise_w,
+    thr_lin,
+    mu_pr,
+    mu_nr,
+    rb,
+    blocks,
+):
+    """One episode of ``train_reference``; returns the episode's summed system reward."""
+    n_uav = start.shape[0]
+    t_max = fading.shape[0]
+    k_users = gain_tab.shape[1]
+    pos = start.copy()
+    act = np.empty(n_uav, dtype=np.int64)
+    rows = np.arange(n_uav)
+    gain = np.empty((n_uav, k_users))
+    rx = np.empty((n_uav, k_users))
+    serving = np.empty(k_users, dtype=np.int64)
+    sinr = np.empty(k_users)
+    outage = np.empty(k_users, dtype=np.bool_)
+    reward = np.empty(n_uav)
+    row = np.empty(k_users)
+    per_block = np.empty((n_uav, max(blocks, 1)))
+    block = np.empty(k_users, dtype=np.int64)
+    counts = np.empty((n_uav, 4), dtype=np.int64)
+    no_keys = np.empty(0)
+    one_minus_alpha = 1.0 - alpha
+    total = 0.0
+    for t in range(t_max):
+        for i in range(n_uav):
+            s = pos[i]
+            lo = feas_ptr[s]
+            hi = feas_ptr[s + 1]
+            if u_explore[i, t] < eps:
+                act[i] = feas_idx[lo + int(u_action[i, t] * (hi - lo))]
+            else:
+                act[i] = _greedy(q[i, s], feas_idx, lo, hi)
+        keys = rb_keys[t] if rb else no_keys
+        slot(
+            act, fading[t], rows, gain_tab, txw_tab, is_pr, noise_w, thr_lin, mu_pr, mu_nr,
+            rb, blocks, keys, gain, rx, serving, sinr, outage, reward, row, per_block, block,
+            counts,
+        )  # fmt: skip
+        system = pairwise_sum(reward, 0, n_uav)
+        for i in range(n_uav):
+            r = system if team else reward[i]
+            s = pos[i]
+            a = act[i]
+            target = r + gamma * _max_feasible(q[i, a], feas_idx, feas_ptr[a], feas_ptr[a + 1])
+            q[i, s, a] = one_minus_alpha * q[i, s, a] + alpha * target
+        for i in range(n_uav):
+            pos[i] = act[i]
+        total += system
+    return total
+
+
+@njit(cache=True)
+def oracle_scores(  # type: ignore[no-untyped-def]
+    tuples,  # (C, N) int64
+    fading,  # (S, M, K) common fading
+    gain_tab,
+    txw_tab,
+    is_pr,
+    noise_w,
+    thr_lin,
+    mu_pr,
+    mu_nr,
+):
+    """The static oracle's letter objective of each tuple (``interference="full"``), (C,).
+
+    Per tuple: per-slot outage fractions ``count / n_class`` (nan -> 0 when the class is empty),
+    their numpy mean over the S samples (pairwise sum / S), ``mu_pr * P_pr + mu_nr * P_nr``.
+    """
+    c_tuples, n_uav = tuples.shape
+    s_samples = fading.shape[0]
+    k_users = gain_tab.shape[1]
+    n_prio = 0
+    for k in range(k_users):
+        if is_pr[k]:
+            n_prio += 1
+    n_non = k_users - n_prio
+    gain = np.empty((n_uav, k_users))
+    rx = np.empty((n_uav, k_users))
+    serving = np.empty(k_users, dtype=np.int64)
+    sinr = np.empty(k_users)
+    outage = np.empty(k_users, dtype=np.bool_)
+    reward = np.empty(n_uav)
+    row = np.empty(k_users)
+    per_block = np.empty((n_uav, 1))
+    block = np.empty(k_users, dtype=np.int64)
+    counts = np.empty((n_uav, 4), dtype=np.int64)
+    no_keys = np.empty(0)
+    frac_pr = np.empty(s_samples)
+    frac_nr = np.empty(s_samples)
+    scores = np.empty(c_tuples)
+    for c in range(c_tuples):
+        tup = tuples[c]
+        for s in range(s_samples):
+            o_pr, o_nr = slot(
+                tup, fading[s], tup, gain_tab, txw_tab, is_pr, noise_w, thr_lin, mu_pr, mu_nr,
+                False, 1, no_keys, gain, rx, serving, sinr, outage, reward, row, per_block,
+                block, counts,
+            )  # fmt: skip
+            frac_pr[s] = o_pr / n_prio if n_prio > 0 else 0.0
+            frac_nr[s] = o_nr / n_non if n_non > 0 else 0.0
+        pr = pairwise_sum(frac_pr, 0, s_samples) / s_samples
+        nr = pairwise_sum(frac_nr, 0, s_samples) / s_samples
+        scores[c] = mu_pr * pr + mu_nr * nr
+    return scores

@@ -1,0 +1,151 @@
+"""The fast training engine: the reference's Q-learning with the per-slot work in a numba kernel.
+
+Same random streams as :func:`~gcqap_mission.learning.trainer.train_reference`: every episode calls
+``env.reset()`` (starts, the ``(T, N, K)`` fading block and, under ``interference="rb"``, the
+block-order keys, all drawn by numpy as the env's contract says), then draws each UAV's
+``u_explore = rng.random(T)`` and ``u_action = rng.random(T)`` (the trainer's contract), and hands
+them to :func:`~gcqap_mission.learning._fast_kernels.train_episode`, which runs the T slots. The
+kernel repeats the reference's arithmetic operation for operation (see ``_fast_kernels``), so both
+engines return the same Q-tables and episode returns, bit for bit.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from gcqap_mission._typing import BoolArray, FloatArray, IntArray
+from gcqap_mission.learning import _fast_kernels as kern
+from gcqap_mission.learning.env import WaypointEnv
+from gcqap_mission.learning.trainer import Progress, TrainingResult, epsilon_at
+from gcqap_mission.model.params import RadioParams
+from gcqap_mission.model.scenario import LearningParams
+from gcqap_mission.units import db_to_lin, dbm_to_w
+
+
+@dataclass(frozen=True, slots=True)
+class SlotTables:
+    """Per-(waypoint, user) large-scale quantities the kernels read, and the radio scalars."""
+
+    gain_lin: FloatArray  # (M, K) 10^(-L/10), exactly evaluate_slots' db_to_lin(-pl)
+    tx_w: FloatArray  # (M, K) open-loop tx power [W] of a user served from that waypoint
+    is_priority: BoolArray  # (K,)
+    noise_w: float
+    threshold_lin: float
+    mu_pr: float
+    mu_nr: float
+    rb: bool
+    blocks: int  # R under "rb", else 1
+
+    @classmethod
+    def build(
+        cls, path_loss_table_db: FloatArray, is_priority: BoolArray, radio: RadioParams, n: int
+    ) -> SlotTables:
+        pl = np.ascontiguousarray(path_loss_table_db, dtype=np.float64)
+        k = pl.shape[1]
+        # The same numpy expressions as evaluate_slots, element for element.
+        tx_dbm = np.minimum(
+            radio.p_max_dbm,
+            radio.p0_dbm + radio.alpha_ol * pl + 10.0 * np.log10(radio.resource_blocks),
+        )
+        rb = radio.interference == "rb"
+        return cls(
+            gain_lin=np.ascontiguousarray(db_to_lin(-pl)),
+            tx_w=np.ascontiguousarray(dbm_to_w(tx_dbm)),
+            is_priority=np.ascontiguousarray(is_priority, dtype=np.bool_),
+            noise_w=float(dbm_to_w(radio.noise_dbm)),
+            threshold_lin=float(db_to_lin(radio.sinr_threshold_db)),
+            mu_pr=float(radio.mu_pr),
+            mu_nr=float(radio.mu_nr),
+            rb=rb,
+            blocks=radio.blocks_for(k, n) if rb else 1,
+        )
+
+
+def feasible_csr(env: WaypointEnv) -> tuple[IntArray, IntArray]:
+    """The env's feasible moves as CSR (ptr (M+1,), idx): ``idx[ptr[m]:ptr[m+1]] = feasible(m)``."""
+    rows = [np.asarray(env.feasible(m), dtype=np.int64) for m in range(env.graph.size)]
+    ptr = np.zeros(len(rows) + 1, dtype=np.int64)
+    ptr[1:] = np.cumsum([r.size for r in rows])
+    return ptr, np.concatenate(rows).astype(np.int64)
+
+
+def train_fast(
+    env: WaypointEnv,
+    params: LearningParams,
+    *,
+    exploration: Sequence[np.random.Generator],
+    progress: Progress | None = None,
+) -> TrainingResult:
+    """Independent Q-learning, identical in result to ``train_reference`` (see the module doc)."""
+    n, m, t_max = env.num_uavs, env.graph.size, env.slots_per_episode
+    k = env.user_xy_m.shape[0]
+    tables = SlotTables.build(env.path_loss_table_db, env.is_priority, env.radio, n)
+    ptr, idx = feasible_csr(env)
+    q = np.zeros((n, m, m))
+    returns = np.zeros(params.episodes)
+    no_keys = np.empty((0, k))
+    u_explore = np.empty((n, t_max))
+    u_action = np.empty((n, t_max))
+    alpha, gamma = float(params.step_size), float(params.discount)
+    team = env.team_reward
+    start = time.perf_counter()
+    for episode in range(params.episodes):
+        eps = epsilon_at(episode, params)
+        env.reset()
+        for i, g in enumerate(exploration):
+            u_explore[i] = g.random(t_max)
+        for i, g in enumerate(exploration):
+            u_action[i] = g.random(t_max)
+        keys = env.rb_keys if env.rb_keys is not None else no_keys
+        returns[episode] = kern.train_episode(
+            q, env.positions, env.fading, keys, u_explore, u_action, float(eps), alpha, gamma,
+            team, ptr, idx, tables.gain_lin, tables.tx_w, tables.is_priority, tables.noise_w,
+            tables.threshold_lin, tables.mu_pr, tables.mu_nr, tables.rb, tables.blocks,
+        )  # fmt: skip
+        if progress is not None:
+            progress(episode + 1, params.episodes)
+    return TrainingResult(
+        q_tables=q,
+        episode_returns=returns,
+        wall_time_s=time.perf_counter() - start,
+        steps=params.episodes * t_max,
+    )
+
+
+def oracle_scores_fast(
+    tuples: IntArray,
+    path_loss_table_db: FloatArray,
+    fading: FloatArray,
+    is_priority: BoolArray,
+    radio: RadioParams,
+) -> FloatArray:
+    """The oracle's letter objective of each tuple under common fading (``interference="full"``).
+
+    Identical to the numpy scoring in :mod:`gcqap_mission.learning.evaluate` for the same fading.
+    """
+    if radio.interference != "full":
+        raise ValueError("the fast oracle scores interference='full' only")
+    tables = SlotTables.build(path_loss_table_db, is_priority, radio, tuples.shape[1])
+    return kern.oracle_scores(
+        np.ascontiguousarray(tuples, dtype=np.int64),
+        np.ascontiguousarray(fading, dtype=np.float64),
+        tables.gain_lin,
+        tables.tx_w,
+        tables.is_priority,
+        tables.noise_w,
+        tables.threshold_lin,
+        tables.mu_pr,
+        tables.mu_nr,
+    )
+
+
+def steps_per_second(result: TrainingResult) -> float:
+    return result.steps / result.wall_time_s if result.wall_time_s > 0 else math.inf
+
+
+__all__ = ["SlotTables", "feasible_csr", "oracle_scores_fast", "steps_per_second", "train_fast"]
