@@ -169,19 +169,14 @@ class MissionItem:
 
     def differences(self, other: MissionItem) -> list[str]:
         """Names of the fields in which ``other`` differs (NaN equals NaN)."""
-        names = (
-            "seq command frame param1 param2 param3 param4 x y z mission_type current autocontinue"
-        ).split()
+        names = ["seq", "command", "frame", "param1", "param2", "param3", "param4", "x", "y", "z", "mission_type", "current", "autocontinue"]
         return [n for n, a, b in zip(names, self._cmp, other._cmp, strict=True) if a != b]
 
     def replace(self, **changes: object) -> MissionItem:
         """A copy with some fields changed."""
         data = {
             n: getattr(self, n)
-            for n in (
-                "seq command frame param1 param2 param3 param4 x y z mission_type current "
-                "autocontinue"
-            ).split()
+            for n in ["seq", "command", "frame", "param1", "param2", "param3", "param4", "x", "y", "z", "mission_type", "current", "autocontinue"]
         }
         data.update(changes)
         return MissionItem(**data)  # type: ignore[arg-type]

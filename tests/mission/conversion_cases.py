@@ -91,3 +91,98 @@ def cases(draw: st.DrawFn, *, min_slots: int = 1, max_slots: int = 25) -> Case:
         positions_m=positions,
         speed_m_s=speed,
     )
+
+
+# ----------------------------------------------------------------- random mission items
+def _f32(allow_nan: bool = True) -> st.SearchStrategy[float]:
+    finite = st.floats(width=32, allow_nan=False, allow_infinity=False)
+    return finite | st.just(float("nan")) if allow_nan else finite
+
+
+_GLOBAL = (0, 3, 5, 6, 10, 11)
+
+
+@st.composite
+def mission_items_lists(draw: st.DrawFn, *, max_size: int = 20) -> tuple:
+    """Random MISSION plans (current = 1 on seq 0 only, as ground stations write them)."""
+    from gcqap_mission.mission.items import MissionItem, MissionType
+
+    n = draw(st.integers(1, max_size))
+    items = []
+    for seq in range(n):
+        frame = draw(st.sampled_from([6, 6, 2, 3, 0, 5, 10, 11, 1]))
+        if frame in _GLOBAL:
+            x = draw(st.integers(-900_000_000, 900_000_000))
+            y = draw(st.integers(-1_800_000_000, 1_800_000_000))
+        else:
+            x = draw(st.integers(-100_000, 100_000))
+            y = draw(st.integers(-100_000, 100_000))
+        items.append(
+            MissionItem(
+                seq=seq,
+                command=draw(
+                    st.sampled_from([16, 19, 20, 21, 22, 178, 207]) | st.integers(0, 65535)
+                ),
+                frame=frame,
+                param1=draw(_f32()),
+                param2=draw(_f32()),
+                param3=draw(_f32()),
+                param4=draw(_f32()),
+                x=x,
+                y=y,
+                z=draw(_f32()),
+                mission_type=MissionType.MISSION,
+                current=1 if seq == 0 else 0,
+                autocontinue=draw(st.integers(0, 1)),
+            )
+        )
+    return tuple(items)
+
+
+@st.composite
+def fence_lists(draw: st.DrawFn) -> tuple:
+    """Random FENCE plans in QGC's layout: polygons first, then circles."""
+    from gcqap_mission.mission.items import MavCmd, MissionItem, MissionType
+
+    specs = []
+    for _ in range(draw(st.integers(0, 3))):
+        cmd = draw(st.sampled_from([5001, 5002]))
+        count = draw(st.integers(3, 6))
+        specs += [(cmd, float(count)) for _ in range(count)]
+    for _ in range(draw(st.integers(0, 2))):
+        specs.append((draw(st.sampled_from([5003, 5004])), draw(st.floats(0.0, 1e6, width=32))))
+    items = [
+        MissionItem(
+            seq=i,
+            command=MavCmd(cmd),
+            frame=0,
+            param1=p1,
+            x=draw(st.integers(-900_000_000, 900_000_000)),
+            y=draw(st.integers(-1_800_000_000, 1_800_000_000)),
+            mission_type=MissionType.FENCE,
+            current=1 if i == 0 else 0,
+            autocontinue=0,
+        )
+        for i, (cmd, p1) in enumerate(specs)
+    ]
+    return tuple(items)
+
+
+@st.composite
+def rally_lists(draw: st.DrawFn) -> tuple:
+    from gcqap_mission.mission.items import MavCmd, MissionItem, MissionType
+
+    return tuple(
+        MissionItem(
+            seq=i,
+            command=MavCmd.NAV_RALLY_POINT,
+            frame=3,
+            x=draw(st.integers(-900_000_000, 900_000_000)),
+            y=draw(st.integers(-1_800_000_000, 1_800_000_000)),
+            z=draw(st.floats(-1000, 10000, width=32)),
+            mission_type=MissionType.RALLY,
+            current=1 if i == 0 else 0,
+            autocontinue=0,
+        )
+        for i in range(draw(st.integers(0, 4)))
+    )
