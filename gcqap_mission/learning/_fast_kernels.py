@@ -143,20 +143,27 @@ def slot(  # type: ignore[no-untyped-def]
     """
     n_uav = pos.shape[0]
     k_users = gain_tab.shape[1]
+    # Loops run over users innermost (contiguous rows) so that LLVM vectorises them.
+    for n in range(n_uav):
+        g_row = gain_tab[pos[n]]
+        f_row = fad[fad_rows[n]]
+        for k in range(k_users):
+            gain[n, k] = g_row[k] * f_row[k]
+    # argmax over UAVs, ties to the lowest index (strict >)
     for k in range(k_users):
-        best = 0
-        bg = gain_tab[pos[0], k] * fad[fad_rows[0], k]
-        gain[0, k] = bg
-        for n in range(1, n_uav):
-            g = gain_tab[pos[n], k] * fad[fad_rows[n], k]
-            gain[n, k] = g
-            if g > bg:
-                bg = g
-                best = n
-        serving[k] = best
-        txw = txw_tab[pos[best], k]
-        for n in range(n_uav):
-            rx[n, k] = txw * gain[n, k]
+        row[k] = gain[0, k]
+        serving[k] = 0
+    for n in range(1, n_uav):
+        for k in range(k_users):
+            g = gain[n, k]
+            if g > row[k]:
+                row[k] = g
+                serving[k] = n
+    for k in range(k_users):
+        row[k] = txw_tab[pos[serving[k]], k]
+    for n in range(n_uav):
+        for k in range(k_users):
+            rx[n, k] = row[k] * gain[n, k]
     if not rb:
         # at UAV n: pairwise sum over users of rx, zero where n serves the user
         for n in range(n_uav):
@@ -193,20 +200,18 @@ def slot(  # type: ignore[no-untyped-def]
             counts[n, c] = 0
     out_pr = 0
     out_nr = 0
-    for k in range(k_users):
+    for k in range(k_users):  # branch-free: outage is a coin flip the predictor cannot learn
         s = serving[k]
         o = sinr[k] < thr_lin
         outage[k] = o
-        if is_pr[k]:
-            counts[s, 0] += 1
-            if o:
-                counts[s, 2] += 1
-                out_pr += 1
-        else:
-            counts[s, 1] += 1
-            if o:
-                counts[s, 3] += 1
-                out_nr += 1
+        p = np.int64(is_pr[k])
+        oi = np.int64(o)
+        counts[s, 0] += p
+        counts[s, 1] += 1 - p
+        counts[s, 2] += oi * p
+        counts[s, 3] += oi * (1 - p)
+        out_pr += oi * p
+        out_nr += oi * (1 - p)
     for n in range(n_uav):
         n_pr = float(counts[n, 0])
         n_nr = float(counts[n, 1])
