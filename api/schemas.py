@@ -1,0 +1,380 @@
+"""Request and response models of the REST API, with ``to_domain()`` / ``from_domain()``.
+
+The scenario is :class:`gcqap_mission.Scenario` itself (frozen, ``extra="forbid"``): one model for
+library, CLI and REST, so the body schema can never drift from the planner's parameters.
+JSON has no NaN: a NaN (an outage class with no user, a default yaw) is sent as ``null``.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+import math
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from api.store import PlanRecord, Status
+from gcqap_mission.learning.evaluate import Evaluation
+from gcqap_mission.mavlink.client import (
+    ClientOptions,
+    UploadResult,
+    VehicleReport,
+    VehicleTarget,
+)
+from gcqap_mission.mission.convert import UavMission
+from gcqap_mission.mission.items import MissionItem, MissionType
+from gcqap_mission.model.scenario import Scenario
+from gcqap_mission.planner import SCHEME_LABELS, Plan
+
+SchemeName = Literal["kmeans", "snrp", "qap"]
+
+
+def _num(value: float) -> float | None:
+    return None if math.isnan(value) else float(value)
+
+
+class _In(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class ErrorOut(BaseModel):
+    """Every error response: what went wrong and, where one is to blame, the field."""
+
+    error: str = Field(description="error class, e.g. ConfigError, RequestValidationError")
+    message: str
+    field: str | None = None
+    reason: str | None = None
+    plan_id: str | None = Field(None, description="the stored (failed) plan job, if one was made")
+    errors: list[dict[str, Any]] | None = None
+
+
+# --- plans ---------------------------------------------------------------------------------------
+class PlanIn(_In):
+    """``POST /plans``: what to plan. Every field may be left out."""
+
+    scenario: Scenario = Field(default_factory=Scenario, description="default: the letter's")
+    scheme: SchemeName = "qap"
+    seed: int = Field(0, ge=0, le=2**63 - 1)
+    oracle: bool = Field(True, description="also compute the best static placement")
+
+
+class OutageOut(BaseModel):
+    """Mean outage fraction per user class over the evaluation rollouts (null: no such user)."""
+
+    priority: float | None
+    non_priority: float | None
+    network: float | None
+    priority_std: float | None
+    non_priority_std: float | None
+    network_std: float | None
+
+    @classmethod
+    def from_domain(cls, e: Evaluation) -> OutageOut:
+        return cls(
+            priority=_num(e.outage_priority),
+            non_priority=_num(e.outage_non_priority),
+            network=_num(e.outage_network),
+            priority_std=_num(e.outage_priority_std),
+            non_priority_std=_num(e.outage_non_priority_std),
+            network_std=_num(e.outage_network_std),
+        )
+
+
+class OracleOut(BaseModel):
+    waypoints: list[int]
+    outage: OutageOut
+    tuples_scored: int
+    exhaustive: bool
+
+
+class PlanSummaryOut(BaseModel):
+    """What a researcher reads first: sizes, outage per class, the oracle, timings."""
+
+    scheme: str
+    scheme_label: str
+    seed: int
+    num_uavs: int
+    num_users: int
+    num_priority_users: int
+    candidate_count: int
+    waypoints: int
+    graph_edges: int
+    condensation_cost: float | None
+    condensation_cost_name: str
+    outage: OutageOut
+    mean_rate_bps: float | None
+    oracle: OracleOut | None
+    timings_s: dict[str, float]
+
+    @classmethod
+    def from_domain(cls, p: Plan) -> PlanSummaryOut:
+        return cls(
+            scheme=p.scheme,
+            scheme_label=SCHEME_LABELS.get(p.scheme, p.scheme),
+            seed=p.seed,
+            num_uavs=p.scenario.num_uavs,
+            num_users=len(p.is_priority),
+            num_priority_users=int(p.is_priority.sum()),
+            candidate_count=p.candidate_count,
+            waypoints=len(p.waypoints_m),
+            graph_edges=len(p.graph.edges()),
+            condensation_cost=_num(p.condensation_cost),
+            condensation_cost_name=p.condensation_cost_name,
+            outage=OutageOut.from_domain(p.evaluation),
+            mean_rate_bps=_num(p.evaluation.mean_rate_bps),
+            oracle=None
+            if p.oracle is None
+            else OracleOut(
+                waypoints=list(p.oracle.waypoints),
+                outage=OutageOut.from_domain(p.oracle.evaluation),
+                tuples_scored=p.oracle.tuples_scored,
+                exhaustive=p.oracle.exhaustive,
+            ),
+            timings_s=dict(p.timings_s),
+        )
+
+
+class PlanOut(BaseModel):
+    """A plan job: its status and, once done, its summary (or, once failed, why)."""
+
+    id: str
+    status: Status
+    created: dt.datetime
+    finished: dt.datetime | None
+    scheme: str
+    seed: int
+    oracle: bool
+    summary: PlanSummaryOut | None = None
+    error: ErrorOut | None = None
+
+    @classmethod
+    def from_domain(cls, r: PlanRecord) -> PlanOut:
+        return cls(
+            id=r.id,
+            status=r.status,
+            created=r.created,
+            finished=r.finished,
+            scheme=r.scheme,
+            seed=r.seed,
+            oracle=r.oracle,
+            summary=None if r.summary is None else PlanSummaryOut.model_validate(r.summary),
+            error=None
+            if r.error is None
+            else ErrorOut(error=r.error.split(":", 1)[0], message=r.error, field=r.error_field),
+        )
+
+
+# --- missions ------------------------------------------------------------------------------------
+class ItemOut(BaseModel):
+    """One MISSION_ITEM_INT (x, y: degrees * 1e7 in global frames; z: metres above home)."""
+
+    seq: int
+    command: int
+    frame: int
+    param1: float | None
+    param2: float | None
+    param3: float | None
+    param4: float | None
+    x: int
+    y: int
+    z: float | None
+    mission_type: int
+    current: int
+    autocontinue: int
+
+    @classmethod
+    def from_domain(cls, it: MissionItem) -> ItemOut:
+        return cls(
+            seq=it.seq,
+            command=it.command,
+            frame=it.frame,
+            param1=_num(it.param1),
+            param2=_num(it.param2),
+            param3=_num(it.param3),
+            param4=_num(it.param4),
+            x=it.x,
+            y=it.y,
+            z=_num(it.z),
+            mission_type=it.mission_type,
+            current=it.current,
+            autocontinue=it.autocontinue,
+        )
+
+
+class UavMissionOut(BaseModel):
+    uav: int
+    home_lat_e7: int
+    home_lon_e7: int
+    home_amsl_m: float
+    speed_m_s: float
+    slot_s: float
+    mission: list[ItemOut]
+    fence: list[ItemOut]
+    rally: list[ItemOut]
+
+    @classmethod
+    def from_domain(cls, m: UavMission) -> UavMissionOut:
+        return cls(
+            uav=m.uav,
+            home_lat_e7=m.home_lat_e7,
+            home_lon_e7=m.home_lon_e7,
+            home_amsl_m=m.home_amsl_m,
+            speed_m_s=m.speed_m_s,
+            slot_s=m.slot_s,
+            mission=[ItemOut.from_domain(i) for i in m.mission],
+            fence=[ItemOut.from_domain(i) for i in m.fence],
+            rally=[ItemOut.from_domain(i) for i in m.rally],
+        )
+
+
+class MissionsOut(BaseModel):
+    """Every UAV's mission, fence and rally items; ``validated``: they passed the limits check."""
+
+    plan_id: str
+    validated: bool
+    uavs: list[UavMissionOut]
+
+
+# --- uploads -------------------------------------------------------------------------------------
+class VehicleIn(_In):
+    uav: int = Field(ge=0, description="UAV index in the plan")
+    url: str = Field(min_length=1, description="udpout:HOST:PORT (vehicle listens) or udpin:")
+    system_id: int = Field(1, ge=1, le=255)
+
+
+class UploadIn(_In):
+    """``POST /plans/{id}/upload``: the vehicles (default: the service's ``vehicle_urls``)."""
+
+    vehicles: list[VehicleIn] | None = Field(None, min_length=1)
+    fence: bool = True
+    rally: bool = True
+
+    def to_domain(
+        self, missions: dict[int, UavMission], vehicles: list[VehicleIn]
+    ) -> list[VehicleTarget]:
+        return [
+            VehicleTarget(
+                uav=v.uav,
+                url=v.url,
+                system_id=v.system_id,
+                mission=missions[v.uav].mission,
+                fence=missions[v.uav].fence if self.fence and missions[v.uav].fence else None,
+                rally=missions[v.uav].rally if self.rally and missions[v.uav].rally else None,
+            )
+            for v in vehicles
+        ]
+
+
+_TYPE_NAMES = {
+    MissionType.MISSION: "mission",
+    MissionType.FENCE: "fence",
+    MissionType.RALLY: "rally",
+}
+
+
+class UploadResultOut(BaseModel):
+    mission_type: str
+    accepted: bool
+    items: int
+    plan_id: int
+    duration_s: float
+    retries: int
+    attempts: int
+    ack_lost: bool
+    error: ErrorOut | None
+
+    @classmethod
+    def from_domain(cls, r: UploadResult) -> UploadResultOut:
+        from api.errors import error_out
+
+        return cls(
+            mission_type=_TYPE_NAMES.get(r.mission_type, str(r.mission_type)),
+            accepted=r.accepted,
+            items=len(r.items),
+            plan_id=r.plan_id,
+            duration_s=r.duration_s,
+            retries=r.retries,
+            attempts=r.attempts,
+            ack_lost=r.ack_lost,
+            error=None if r.error is None else error_out(r.error),
+        )
+
+
+class VehicleReportOut(BaseModel):
+    """One vehicle: accepted only if every plan sent was read back equal; its mission's items and
+    plan id; the first error (with the HTTP status it maps to in ``error.reason``-free form)."""
+
+    uav: int
+    url: str
+    system_id: int
+    accepted: bool
+    items: int
+    plan_id: int
+    duration_s: float
+    retries: int
+    error: ErrorOut | None
+    status: int = Field(description="HTTP status this vehicle's outcome maps to (200 = accepted)")
+    results: list[UploadResultOut]
+
+    @classmethod
+    def from_domain(cls, v: VehicleReport) -> VehicleReportOut:
+        from api.errors import error_out, status_for
+
+        results = [UploadResultOut.from_domain(r) for r in v.results]
+        mission = next((r for r in v.results if r.mission_type == MissionType.MISSION), None)
+        first_error = v.error or next((r.error for r in v.results if r.error is not None), None)
+        return cls(
+            uav=v.uav,
+            url=v.url,
+            system_id=v.system_id,
+            accepted=v.accepted,
+            items=0 if mission is None else len(mission.items),
+            plan_id=0 if mission is None else mission.plan_id,
+            duration_s=v.duration_s,
+            retries=sum(r.retries for r in v.results),
+            error=None if first_error is None else error_out(first_error),
+            status=200 if first_error is None else status_for(first_error),
+            results=results,
+        )
+
+
+class UploadOut(BaseModel):
+    plan_id: str
+    accepted: bool
+    duration_s: float
+    vehicles: list[VehicleReportOut]
+
+
+class HealthOut(BaseModel):
+    status: Literal["ok"]
+    version: str
+    database: str
+    plans: int
+
+
+def client_options(*, upload_timeout_s: float, signing_key: str | None) -> ClientOptions:
+    """Client settings of the service's uploads."""
+    from gcqap_mission.mavlink.codec import Signing
+
+    signing = None if signing_key is None else Signing.from_hex(signing_key)
+    return ClientOptions(deadline_s=upload_timeout_s, signing=signing)
+
+
+__all__ = [
+    "ErrorOut",
+    "HealthOut",
+    "ItemOut",
+    "MissionsOut",
+    "OracleOut",
+    "OutageOut",
+    "PlanIn",
+    "PlanOut",
+    "PlanSummaryOut",
+    "UavMissionOut",
+    "UploadIn",
+    "UploadOut",
+    "UploadResultOut",
+    "VehicleIn",
+    "VehicleReportOut",
+    "client_options",
+]
