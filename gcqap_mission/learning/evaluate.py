@@ -172,6 +172,22 @@ def _score_tuples(
     return scores
 
 
+def _score_tuples_any(
+    tuples: IntArray,
+    table: FloatArray,
+    fading: FloatArray,
+    keys: FloatArray | None,
+    is_priority: BoolArray,
+    radio: RadioParams,
+) -> FloatArray:
+    """:func:`_score_tuples`, by the numba kernel under ``interference="full"`` (same floats)."""
+    if radio.interference == "full":
+        from gcqap_mission.learning.fast import oracle_scores_fast  # numba loads when needed
+
+        return oracle_scores_fast(tuples, table, fading, is_priority, radio)
+    return _score_tuples(tuples, table, fading, keys, is_priority, radio)
+
+
 def static_oracle(
     graph: WaypointGraph,
     path_loss_table_db: FloatArray,
@@ -204,7 +220,7 @@ def static_oracle(
         tuples = np.array(list(combinations(range(m), num_uavs)), dtype=np.int64).reshape(
             -1, num_uavs
         )
-        scores = _score_tuples(tuples, path_loss_table_db, fading, keys, is_priority, radio)
+        scores = _score_tuples_any(tuples, path_loss_table_db, fading, keys, is_priority, radio)
         best = tuple(int(v) for v in tuples[int(np.argmin(scores))])
         scored, exhaustive = len(tuples), True
     else:
@@ -212,7 +228,9 @@ def static_oracle(
         for _ in range(params.restarts):
             cur = np.sort(rng.choice(m, size=num_uavs, replace=False))
             cur_score = float(
-                _score_tuples(cur[None], path_loss_table_db, fading, keys, is_priority, radio)[0]
+                _score_tuples_any(cur[None], path_loss_table_db, fading, keys, is_priority, radio)[
+                    0
+                ]
             )
             improved = True
             while improved:
@@ -222,7 +240,9 @@ def static_oracle(
                     cands = np.setdiff1d(np.arange(m), others)
                     trial = np.repeat(cur[None], cands.size, axis=0)
                     trial[:, i] = cands
-                    sc = _score_tuples(trial, path_loss_table_db, fading, keys, is_priority, radio)
+                    sc = _score_tuples_any(
+                        trial, path_loss_table_db, fading, keys, is_priority, radio
+                    )
                     scored += cands.size
                     j = int(np.argmin(sc))
                     if sc[j] < cur_score - 1e-12:
