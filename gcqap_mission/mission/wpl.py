@@ -15,8 +15,8 @@ Exactness. Parameters and altitude are written as the shortest decimal of their 
 (``repr``) and read back exactly (NaN is ``nan``). Latitude/longitude of global frames are written
 with 9 decimals as ``(lat_e7 + 0.25 * sign) * 1e-7`` (an exact decimal, 2.8 mm off the integer
 point): MAVProxy converts a loaded line with ``int(lat * 1e7)``, which *truncates*, so a plain
-7-decimal latitude such as 47.3977419 (473977418.99999994 after float parsing) would upload as
-473977418. With the quarter-step offset, truncation (MAVProxy) and rounding (our importer, QGC)
+7-decimal latitude such as 47.3977447 (473977446.99999994 after float parsing) would upload as
+473977446. With the quarter-step offset, truncation (MAVProxy) and rounding (our importer, QGC)
 both give back ``lat_e7`` exactly.
 """
 
@@ -156,9 +156,11 @@ def loads_wpl(text: str, *, home_line: bool = False) -> tuple[MissionItem, ...]:
         p = [_parse_float(f, f"{where} field {k + 5}") for k, f in enumerate(fields[4:8])]
         if frame in GLOBAL_FRAMES:
             lat, lon = (_parse_float(f, f"{where} lat/lon") for f in fields[8:10])
-            if not (abs(lat) <= 90 and abs(lon) <= 180):
+            if not (abs(lat) < 91 and abs(lon) < 181):  # inf/nan fail too
                 raise FormatError(f"{where}: {lat}, {lon} is not a latitude/longitude")
             x, y = round(lat * E7), round(lon * E7)
+            if abs(x) > 90 * E7 or abs(y) > 180 * E7:
+                raise FormatError(f"{where}: {lat}, {lon} is not a latitude/longitude")
         else:
             x, y = (_parse_int(f, f"{where} x/y") for f in fields[8:10])
         items.append(
