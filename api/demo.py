@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import importlib.util
 import os
 import signal
 import socket
@@ -65,23 +66,44 @@ def free_udp_base_port(count: int, *, host: str = "127.0.0.1", tries: int = 50) 
     raise LinkError(f"no {count} consecutive free UDP ports on {host}")
 
 
+# Used only while ``sim_vehicle`` has no command line: the same fleet, started the same way.
+_FLEET_SCRIPT = """
+import signal, sys, threading
+from sim_vehicle import SimFleet, VehicleConfig
+stop = threading.Event()
+signal.signal(signal.SIGINT, lambda *_: stop.set())
+signal.signal(signal.SIGTERM, lambda *_: stop.set())
+n, port, speedup = int(sys.argv[1]), int(sys.argv[2]), float(sys.argv[3])
+with SimFleet(n, config=VehicleConfig(speedup=speedup), base_port=port).running() as fleet:
+    for v in fleet.vehicles:
+        print(f"vehicle sysid {v.sysid} listening on {v.url}", flush=True)
+    stop.wait()
+"""
+
+
+def sim_command(count: int, *, base_port: int, speedup: float) -> list[str]:
+    """The command starting ``count`` simulated vehicles on ``base_port`` + i.
+
+    ``python -m sim_vehicle --vehicles N --base-port P --speedup X``; the package is located, not
+    imported (``api`` never imports ``sim_vehicle``).
+    """
+    spec = importlib.util.find_spec("sim_vehicle")
+    if spec is None or spec.origin is None:
+        raise LinkError("the sim_vehicle package is not installed")
+    args = [str(count), str(base_port), str(speedup)]
+    if (Path(spec.origin).parent / "__main__.py").exists():
+        return [sys.executable, "-m", "sim_vehicle", "--vehicles", args[0], "--base-port",
+                args[1], "--speedup", args[2]]  # fmt: skip
+    return [sys.executable, "-c", _FLEET_SCRIPT, *args]
+
+
 @contextlib.contextmanager
 def sim_vehicles(
     count: int, *, base_port: int, speedup: float, out: Console
 ) -> Iterator[list[str]]:
     """``python -m sim_vehicle`` as a subprocess; yields the vehicles' URLs; SIGINT at the end."""
-    cmd = [
-        sys.executable,
-        "-m",
-        "sim_vehicle",
-        "--vehicles",
-        str(count),
-        "--base-port",
-        str(base_port),
-        "--speedup",
-        str(speedup),
-    ]
-    out.print("$ " + " ".join(["python", *cmd[1:]]))
+    cmd = sim_command(count, base_port=base_port, speedup=speedup)
+    out.print("$ " + " ".join(["python", *cmd[1:]]) if cmd[1] == "-m" else "$ python -c <SimFleet>")
     proc = subprocess.Popen(
         cmd,
         stdout=subprocess.PIPE,
@@ -113,6 +135,8 @@ def sim_vehicles(
                 proc.kill()
                 proc.wait()
         reader.join(timeout=5.0)
+        if proc.stdout is not None:
+            proc.stdout.close()
         out.print(f"simulator stopped (exit code {proc.returncode})")
 
 
@@ -188,13 +212,24 @@ def _upload_table(upload: dict[str, Any]) -> Table:
     return t
 
 
-def fly(urls: list[str], *, seconds: float, out: Console) -> None:
-    """Arm and start every vehicle's mission with MAVSDK; print mission progress for a while."""
-    from mavsdk import ComponentType, Configuration, Mavsdk
+def fly(urls: list[str], *, totals: list[int], seconds: float, out: Console) -> None:
+    """Arm and start every vehicle's mission with MAVSDK; print mission progress for a while.
+
+    ``totals``: mission item count per vehicle (MAVSDK only knows totals of its own uploads).
+    """
+    from mavsdk import (
+        ComponentType,
+        Configuration,
+        LogLevel,
+        Mavsdk,
+        log_subscribe,
+        log_unsubscribe,
+    )
     from mavsdk.plugins.action import Action
     from mavsdk.plugins.mission_raw import MissionRaw
     from mavsdk.plugins.telemetry import Telemetry
 
+    log_subscribe(lambda level, *_: level < LogLevel.WARN)  # keep MAVSDK's warnings, drop chatter
     sdk = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
     try:
         for url in urls:
@@ -223,8 +258,10 @@ def fly(urls: list[str], *, seconds: float, out: Console) -> None:
             for i in sorted(systems):
                 p = raws[i].mission_progress()
                 pos = telemetry[i].position()
+                alt = pos.relative_altitude_m
                 parts.append(
-                    f"v{i} item {p.current}/{p.total} alt {pos.relative_altitude_m:5.1f} m"
+                    f"vehicle {i}: item {p.current:3d}/{totals[i - 1]}, "
+                    + (f"{alt:5.1f} m up" if alt == alt else "  no position")
                 )
             out.print("  " + "   ".join(parts))
             if time.monotonic() >= end:
@@ -232,6 +269,7 @@ def fly(urls: list[str], *, seconds: float, out: Console) -> None:
             time.sleep(1.0)
     finally:
         sdk.destroy()
+        log_unsubscribe()
 
 
 def run_demo(
@@ -291,7 +329,12 @@ def run_demo(
                         return 1
 
                     _section(out, f"6. flight ({flight_s:.0f} s at {speedup:g}x)")
-                    fly(urls, seconds=flight_s, out=out)
+                    fly(
+                        urls,
+                        totals=[len(m["mission"]) for m in missions["uavs"]],
+                        seconds=flight_s,
+                        out=out,
+                    )
 
                     _section(out, "7. shutdown")
         out.print("API stopped")
