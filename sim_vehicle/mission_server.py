@@ -146,6 +146,8 @@ class MissionServer:
         max_retries: Re-requests of one item without progress before the upload is cancelled
             (spec: at most 5).
         download_timeout_s: A download snapshot is dropped after this long without a request.
+        final_ack_repeats: The final ACK of an upload is repeated this many times, every
+            ``item_timeout_s``, until the GCS sends anything (a lost final ACK fails MAVSDK).
         first_plan_id: Plan id given to the first accepted plan; later ones count up (mod 2**32,
             skipping 0). Pass a random value so a restarted vehicle does not repeat ids.
         on_plan_changed: Called with the mission type after an accepted upload or clear.
@@ -156,11 +158,16 @@ class MissionServer:
     max_retries: int = 5
     download_timeout_s: float = 5.0
     first_plan_id: int = 1
+    final_ack_repeats: int = 3
     on_plan_changed: Callable[[int], None] | None = None
     _plans: dict[int, StoredPlan] = field(init=False)
     _upload: _Upload | None = field(init=False, default=None)
     _snapshots: dict[tuple[Peer, int], tuple[StoredPlan, float]] = field(init=False)
     _next_plan_id: int = field(init=False)
+    _last_done: tuple[Peer, int, int, mav2.MAVLink_message] | None = field(init=False, default=None)
+    _final_ack: tuple[Peer, mav2.MAVLink_message, float, int] | None = field(
+        init=False, default=None
+    )
 
     def __post_init__(self) -> None:
         self._plans = {int(t): StoredPlan() for t in PLAN_TYPES}
@@ -195,6 +202,8 @@ class MissionServer:
         handler = _HANDLERS.get(msg.get_type())
         if handler is None:
             return []
+        if self._final_ack is not None and self._final_ack[0] == peer:
+            self._final_ack = None  # the GCS has moved on: it got the ACK (or gave up)
         return handler(self, msg, peer, now_s)
 
     def poll(self, now_s: float) -> list[mav2.MAVLink_message]:
@@ -202,6 +211,13 @@ class MissionServer:
         for key, (_, seen_s) in list(self._snapshots.items()):
             if now_s - seen_s > self.download_timeout_s:
                 del self._snapshots[key]
+        final = self._final_ack
+        if final is not None and now_s >= final[2]:
+            peer, ack, _, left = final
+            self._final_ack = (
+                (peer, ack, now_s + self.item_timeout_s, left - 1) if left > 1 else None
+            )
+            return [ack]
         up = self._upload
         if up is None or now_s < up.deadline_s:
             return []
@@ -240,13 +256,20 @@ class MissionServer:
             self._commit(mission_type, ())
             return [self._ack(peer, mission_type, MissionResult.ACCEPTED)]
         self._upload = _Upload(peer=peer, mission_type=mission_type, count=count)
+        self._last_done = None
         return [self._request(self._upload, now_s)]
 
     def _on_item(
         self, msg: mav2.MAVLink_message, peer: Peer, now_s: float
     ) -> list[mav2.MAVLink_message]:
         up = self._upload
-        if up is None or up.peer != peer or int(msg.mission_type) != up.mission_type:
+        if up is None:
+            done = self._last_done
+            if done is not None and done[:3] == (peer, int(msg.mission_type), int(msg.seq) + 1):
+                # The last item again: our final ACK was lost. Repeat it (as PX4 does).
+                return [done[3]]
+            return []
+        if up.peer != peer or int(msg.mission_type) != up.mission_type:
             return []  # not part of our transfer: a late duplicate, or another GCS
         seq = int(msg.seq)
         expected = len(up.items)
@@ -270,7 +293,13 @@ class MissionServer:
         result = _validate_plan(up.mission_type, plan)
         if result is MissionResult.ACCEPTED:
             self._commit(up.mission_type, plan)
-        return [self._ack(peer, up.mission_type, result)]
+        ack = self._ack(peer, up.mission_type, result)
+        self._last_done = (peer, up.mission_type, up.count, ack)
+        if self.final_ack_repeats > 0:
+            # MAVSDK never resends the last item, so a lost final ACK would fail its upload:
+            # repeat the ACK until the GCS is heard from again.
+            self._final_ack = (peer, ack, now_s + self.item_timeout_s, self.final_ack_repeats)
+        return [ack]
 
     def _on_ack(
         self, msg: mav2.MAVLink_message, peer: Peer, now_s: float

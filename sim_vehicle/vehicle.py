@@ -310,7 +310,14 @@ class SimVehicle:
     # ---- simulation ------------------------------------------------------------------------------
 
     def step(self, dt_s: float) -> None:
-        """Advance the simulation by ``dt_s`` simulated seconds (split into small sub-steps)."""
+        """Advance the simulation by ``dt_s`` simulated seconds (split into small sub-steps).
+
+        The flight log gets one entry per call while armed (a parked vehicle logs nothing, so an
+        idle fleet does not grow its logs).
+        """
+        if not self.armed:
+            self.t_s += dt_s
+            return
         remaining = dt_s
         while remaining > 1e-12:
             h = min(MAX_SUBSTEP_S, remaining)
@@ -376,6 +383,7 @@ class SimVehicle:
 
     def _touchdown(self) -> None:
         self._vel = _Vec()
+        self._pos.u = 0.0
         self.disarm()
         if self._mission_owned and not self.complete:
             if self._is_current(MavCmd.NAV_LAND):
@@ -424,7 +432,7 @@ class SimVehicle:
                 self._mission_owned = True
                 return
             if it.command == MavCmd.DO_CHANGE_SPEED:
-                self._change_speed(it)
+                self.change_speed(it)
             self._events.append(ItemReached(self.current_seq))
             self.current_seq += 1
 
@@ -458,7 +466,8 @@ class SimVehicle:
         if self.mode is FlightMode.MISSION:
             self._set_hold()
 
-    def _change_speed(self, it: MissionItem) -> None:
+    def change_speed(self, it: MissionItem) -> None:
+        """Apply a DO_CHANGE_SPEED item (or command with the same params)."""
         kind, speed = int(it.param1), it.param2
         if speed == -1 or not math.isfinite(speed):
             return

@@ -372,3 +372,26 @@ def test_on_plan_changed_is_called_only_for_accepted_changes() -> None:
     srv.receive(_count(2, 0), peer=GCS, now_s=0)
     srv.receive(mav2.MAVLink_mission_ack_message(1, 1, 15, 0), peer=GCS, now_s=0)
     assert changed == [MissionType.FENCE]
+
+
+def test_last_item_resent_after_completion_gets_the_ack_again() -> None:
+    srv = MissionServer()
+    items = _items(MissionType.MISSION, 3)
+    first = _upload(srv, items, MissionType.MISSION)
+    again = _one(srv.receive(_wire(items[-1]), peer=GCS, now_s=1.0), "MISSION_ACK")
+    assert again.type == MissionResult.ACCEPTED and opaque_id_of(again) == opaque_id_of(first)
+    assert srv.receive(_wire(items[-1]), peer=OTHER_GCS, now_s=1.0) == []
+    assert srv.receive(_wire(items[0]), peer=GCS, now_s=1.0) == []
+
+
+def test_final_ack_is_repeated_until_the_gcs_is_heard_again() -> None:
+    srv = MissionServer(item_timeout_s=0.25, final_ack_repeats=2)
+    ack = _upload(srv, _items(MissionType.MISSION, 2), MissionType.MISSION, now_s=5.0)
+    assert srv.poll(5.1) == []
+    again = _one(srv.poll(5.26), "MISSION_ACK")
+    assert again.type == ack.type and opaque_id_of(again) == opaque_id_of(ack)
+    assert _one(srv.poll(5.52), "MISSION_ACK").type == MissionResult.ACCEPTED
+    assert srv.poll(9.0) == []  # bounded
+    _upload(srv, _items(MissionType.MISSION, 2), MissionType.MISSION, now_s=10.0)
+    srv.receive(mav2.MAVLink_mission_request_list_message(1, 1, 0), peer=GCS, now_s=10.1)
+    assert srv.poll(10.3) == []  # the GCS moved on: no more repeats

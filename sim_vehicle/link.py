@@ -1,0 +1,305 @@
+"""One vehicle on the wire: an asyncio UDP endpoint on 127.0.0.1:PORT around a SimAutopilot.
+
+The endpoint replies to whoever talks to it: it remembers the address each ground station
+(sysid, compid) last wrote from, sends addressed messages there, and sends broadcasts (HEARTBEAT,
+telemetry) to every address heard from in the last :data:`PEER_TIMEOUT_S`. Before anyone has
+talked to it, it sends nothing. Messages whose ``target_system`` is neither the vehicle's nor 0, or
+whose ``target_component`` is neither 1 nor 0, are ignored (a MAVSDK instance sends everything to
+every vehicle). Each message goes out in its own datagram, encoded with the link's own
+``mav2.MAVLink`` (component 1; signed when a key is set).
+
+Incoming frames are checked by :class:`~sim_vehicle.signing.SignatureGuard` when signing is on,
+then decoded by a second, key-less ``mav2.MAVLink`` (so pymavlink's own signature check, which can
+be blocked by forgeries, never runs). Faults (loss, duplication, reordering, delay) are applied to
+datagrams in both directions by :class:`~sim_vehicle.faults.FaultInjector`.
+
+The link does not run a timer of its own: the fleet calls :meth:`VehicleLink.tick` for all its
+vehicles from one loop, which is what lets one process hold many vehicles.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import time
+from collections import Counter
+from collections.abc import Callable
+from typing import Any, cast
+
+from pymavlink.dialects.v20 import common as mav2
+
+from gcqap_mission.errors import LinkError
+from gcqap_mission.mission.items import MissionItem
+from sim_vehicle.autopilot import COMPONENT_ID, SimAutopilot
+from sim_vehicle.config import VehicleConfig
+from sim_vehicle.faults import Fate, FaultInjector, injectors
+from sim_vehicle.mission_server import Peer
+from sim_vehicle.signing import SignatureGuard, signing_timestamp
+from sim_vehicle.vehicle import FlightMode, LogEntry, MissionState, Position
+from sim_vehicle.wire import encode, split_frames
+
+logger = logging.getLogger(__name__)
+
+HOST = "127.0.0.1"
+PEER_TIMEOUT_S = 30.0
+REORDER_MAX_HOLD_S = 0.05  # a held datagram goes anyway after this long
+
+Address = tuple[str, int]
+
+
+def _msg_ids(names: frozenset[str]) -> frozenset[int]:
+    ids = set()
+    for name in names:
+        msgid = getattr(mav2, f"MAVLINK_MSG_ID_{name.upper()}", None)
+        if msgid is None:
+            raise ValueError(f"unknown MAVLink message {name!r}")
+        ids.add(int(msgid))
+    return frozenset(ids)
+
+
+class _Direction:
+    """Carries out fault fates for one direction of one link."""
+
+    def __init__(self, injector: FaultInjector, deliver: Callable[[bytes, Address], None]) -> None:
+        self.injector = injector
+        self._deliver = deliver
+        self._held: list[tuple[bytes, Address]] = []
+        self._loop: asyncio.AbstractEventLoop | None = None
+
+    def push(self, data: bytes, addr: Address) -> None:
+        if not self.injector.active:
+            self._deliver(data, addr)
+            return
+        fate: Fate = self.injector.decide()
+        if fate.copies == 0:
+            return
+        loop = self._loop or asyncio.get_running_loop()
+        self._loop = loop
+        for _ in range(fate.copies):
+            if fate.hold:
+                self._held.append((data, addr))
+                loop.call_later(REORDER_MAX_HOLD_S, self._flush)
+            elif fate.delay_s > 0:
+                loop.call_later(fate.delay_s, self._deliver_then_flush, data, addr)
+            else:
+                self._deliver_then_flush(data, addr)
+
+    def _deliver_then_flush(self, data: bytes, addr: Address) -> None:
+        self._deliver(data, addr)
+        self._flush()
+
+    def _flush(self) -> None:
+        held, self._held = self._held, []
+        for data, addr in held:
+            self._deliver(data, addr)
+
+
+class VehicleLink(asyncio.DatagramProtocol):
+    """A simulated vehicle listening on ``127.0.0.1:port``.
+
+    Args:
+        config: The vehicle's settings.
+        port: UDP port to bind (0: any free port; see :attr:`port` after :meth:`open`).
+        first_plan_id: Plan id of the first accepted plan.
+        clock: Monotonic clock in seconds (injected for tests).
+    """
+
+    def __init__(
+        self,
+        config: VehicleConfig,
+        *,
+        port: int = 0,
+        first_plan_id: int = 1,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
+        self.config = config
+        self._requested_port = port
+        self._clock = clock
+        self.autopilot = SimAutopilot(config, now_s=clock(), first_plan_id=first_plan_id)
+        self._transport: asyncio.DatagramTransport | None = None
+        self._peers: dict[Peer, Address] = {}
+        self._addresses: dict[Address, float] = {}  # address -> last heard (monotonic s)
+        self._last_addr: Address | None = None
+        self._tx = mav2.MAVLink(None, srcSystem=config.sysid, srcComponent=COMPONENT_ID)
+        self._rx = mav2.MAVLink(None)
+        self._guard: SignatureGuard | None = None
+        if config.signing_key is not None:
+            self._tx.signing.secret_key = config.signing_key
+            self._tx.signing.sign_outgoing = True
+            self._tx.signing.link_id = config.signing_link_id
+            self._tx.signing.timestamp = signing_timestamp(time.time())
+            self._guard = SignatureGuard(
+                config.signing_key, allow_ids=_msg_ids(config.allow_unsigned)
+            )
+        rx_faults, tx_faults = injectors(
+            seed=config.fault_seed,
+            loss_in=config.loss_in,
+            loss_out=config.loss_out,
+            duplicate=config.duplicate,
+            reorder=config.reorder,
+            delay=config.delay,
+            delay_s=config.delay_s,
+        )
+        self._in = _Direction(rx_faults, self._handle_datagram)
+        self._out = _Direction(tx_faults, self._sendto)
+        self.stats: Counter[str] = Counter()
+
+    # ---- lifecycle -------------------------------------------------------------------------------
+
+    async def open(self) -> None:
+        """Bind the UDP socket (raises LinkError when the port is taken)."""
+        loop = asyncio.get_running_loop()
+        try:
+            transport, _ = await loop.create_datagram_endpoint(
+                lambda: self, local_addr=(HOST, self._requested_port)
+            )
+        except OSError as exc:
+            raise LinkError(f"cannot bind udp {HOST}:{self._requested_port}: {exc}") from exc
+        self._transport = cast(asyncio.DatagramTransport, transport)
+
+    def close(self) -> None:
+        if self._transport is not None:
+            self._transport.close()
+            self._transport = None
+
+    def connection_made(self, transport: asyncio.BaseTransport) -> None:
+        self._transport = cast(asyncio.DatagramTransport, transport)
+
+    def error_received(self, exc: Exception) -> None:
+        # ICMP port unreachable after a GCS went away: normal on loopback.
+        self.stats["socket_errors"] += 1
+
+    @property
+    def port(self) -> int:
+        """The bound UDP port."""
+        if self._transport is None:
+            return self._requested_port
+        return int(self._transport.get_extra_info("sockname")[1])
+
+    @property
+    def sysid(self) -> int:
+        return self.config.sysid
+
+    @property
+    def url(self) -> str:
+        """MAVSDK connection URL for a ground station talking to this vehicle."""
+        return f"udpout://{HOST}:{self.port}"
+
+    @property
+    def pymavlink_url(self) -> str:
+        """pymavlink / MAVProxy connection string."""
+        return f"udpout:{HOST}:{self.port}"
+
+    # ---- state accessors (safe to read from another thread: tuples replaced whole) ---------------
+
+    def plan(self, mission_type: int) -> tuple[MissionItem, ...]:
+        """The stored plan of ``mission_type`` (MISSION, FENCE or RALLY)."""
+        return self.autopilot.plan(mission_type)
+
+    def plan_id(self, mission_type: int) -> int:
+        """The plan id (opaque_id) of the stored plan of ``mission_type``; 0 when empty."""
+        return self.autopilot.plan_id(mission_type)
+
+    @property
+    def armed(self) -> bool:
+        return self.autopilot.vehicle.armed
+
+    @property
+    def mode(self) -> FlightMode:
+        return self.autopilot.vehicle.mode
+
+    @property
+    def position(self) -> Position:
+        return self.autopilot.vehicle.position
+
+    @property
+    def current_seq(self) -> int:
+        return self.autopilot.vehicle.current_seq
+
+    @property
+    def mission_state(self) -> MissionState:
+        return self.autopilot.vehicle.mission_state
+
+    @property
+    def flight_log(self) -> tuple[LogEntry, ...]:
+        return self.autopilot.vehicle.flight_log
+
+    @property
+    def signing_counts(self) -> dict[str, int]:
+        """Verdicts of the signature guard so far (empty when signing is off)."""
+        return {} if self._guard is None else {v.value: n for v, n in self._guard.counts.items()}
+
+    # ---- I/O -------------------------------------------------------------------------------------
+
+    def datagram_received(self, data: bytes, addr: Any) -> None:
+        self.stats["rx_datagrams"] += 1
+        self._in.push(data, (addr[0], addr[1]))
+
+    def tick(self, now_s: float | None = None) -> None:
+        """Advance the autopilot and send what is due (called by the fleet loop)."""
+        now = self._clock() if now_s is None else now_s
+        out = self.autopilot.tick(now)
+        if out:
+            self._send_all(out)
+
+    def _handle_datagram(self, data: bytes, addr: Address) -> None:
+        now = self._clock()
+        for frame in split_frames(data):
+            if self._guard is not None and not self._guard.check(frame).accepted:
+                self.stats["rx_rejected"] += 1
+                continue
+            try:
+                msg = self._rx.decode(bytearray(frame))
+            except mav2.MAVError:
+                self.stats["rx_bad"] += 1
+                continue
+            self._dispatch(msg, addr, now)
+
+    def _dispatch(self, msg: mav2.MAVLink_message, addr: Address, now: float) -> None:
+        if msg.get_type() == "BAD_DATA" or msg.get_type() == "UNKNOWN":
+            return
+        peer = Peer(msg.get_srcSystem(), msg.get_srcComponent())
+        if peer.system == self.sysid and peer.component == COMPONENT_ID:
+            return  # our own echo
+        self._peers[peer] = addr
+        is_new = addr not in self._addresses
+        self._addresses[addr] = now
+        self._last_addr = addr
+        if is_new:
+            # Greet a new ground station at once instead of at the next 1 Hz heartbeat.
+            data = encode(self._tx, self.autopilot.heartbeat())
+            self._out.push(data, addr)
+        target = getattr(msg, "target_system", 0)
+        if target not in (0, self.sysid):
+            return
+        if getattr(msg, "target_component", 0) not in (0, COMPONENT_ID):
+            return
+        self.stats["rx_messages"] += 1
+        out = self.autopilot.receive(msg, peer=peer, now_s=now)
+        if out:
+            self._send_all(out)
+
+    def _send_all(self, msgs: list[mav2.MAVLink_message]) -> None:
+        if self._transport is None or self._last_addr is None:
+            return
+        now = self._clock()
+        for addr, seen in list(self._addresses.items()):
+            if now - seen > PEER_TIMEOUT_S and addr != self._last_addr:
+                del self._addresses[addr]
+        for msg in msgs:
+            data = encode(self._tx, msg)
+            target = getattr(msg, "target_system", 0)
+            if target:
+                addr = self._peers.get(Peer(target, getattr(msg, "target_component", 0)))
+                self._out.push(data, addr or self._last_addr)
+            else:
+                for addr in self._addresses:
+                    self._out.push(data, addr)
+
+    def _sendto(self, data: bytes, addr: Address) -> None:
+        if self._transport is not None:
+            self.stats["tx_datagrams"] += 1
+            self._transport.sendto(data, addr)
+
+
+__all__ = ["HOST", "VehicleLink"]

@@ -1,0 +1,109 @@
+"""MAVLink 2 message signing, receive side, checked *before* any state is recorded.
+
+pymavlink's ``MAVLink.check_signature`` stores a stream's timestamp before it compares the
+signature, so one forged packet (any signature, a far-future timestamp, the link id and source of a
+real ground station) makes every later genuine packet of that stream look like a replay: the stream
+is blocked. :class:`SignatureGuard` verifies the SHA-256 signature first and only then updates the
+per-stream timestamp, so forgeries change nothing. The vehicle decodes with a pymavlink parser that
+has no key and so never runs pymavlink's check.
+
+Rules (MAVLink signing spec): a signed frame is accepted when its 48-bit signature is
+``sha256(key + frame[:-6])[:6]`` and its timestamp is newer than the last accepted one of its stream
+``(link_id, sysid, compid)``; a new stream may start at most one minute behind the newest timestamp
+seen. Unsigned or wrongly signed frames are accepted only for message ids in the allow-list
+(pymavlink's ``allow_unsigned_callback`` semantics).
+"""
+
+from __future__ import annotations
+
+import enum
+import hashlib
+import hmac
+import time
+from collections import Counter
+from collections.abc import Callable
+
+from pymavlink.dialects.v20 import common as mav2
+
+SIGNING_EPOCH_UNIX_S = 1_420_070_400  # 2015-01-01T00:00:00Z
+TICKS_PER_S = 100_000  # signing timestamps count 10 microseconds
+NEW_STREAM_SLACK = 60 * TICKS_PER_S
+_SIG_LEN = 6
+_BLOCK_LEN = mav2.MAVLINK_SIGNATURE_BLOCK_LEN  # link id (1) + timestamp (6) + signature (6)
+
+
+def signing_timestamp(unix_s: float) -> int:
+    """The MAVLink signing timestamp (10 us units since 2015-01-01) for a Unix time."""
+    return max(1, int((unix_s - SIGNING_EPOCH_UNIX_S) * TICKS_PER_S))
+
+
+class Verdict(enum.Enum):
+    SIGNED = "signed"  # good signature, fresh timestamp
+    ALLOWED = "allowed"  # unsigned or badly signed, but on the allow-list
+    UNSIGNED = "unsigned"  # rejected: no signature
+    BAD_SIGNATURE = "bad_signature"  # rejected: signature does not match
+    REPLAY = "replay"  # rejected: timestamp not newer than the stream's last
+    STALE = "stale"  # rejected: a new stream more than a minute in the past
+    MAVLINK1 = "mavlink1"  # rejected: MAVLink 1 frames cannot be signed
+
+    @property
+    def accepted(self) -> bool:
+        return self in (Verdict.SIGNED, Verdict.ALLOWED)
+
+
+class SignatureGuard:
+    """Checks incoming frames against one secret key; keeps per-stream timestamps.
+
+    Args:
+        key: The 32-byte secret key.
+        allow_ids: Message ids accepted unsigned (e.g. HEARTBEAT).
+        wall_clock: Unix time source for the "new stream not too old" rule.
+    """
+
+    def __init__(
+        self,
+        key: bytes,
+        *,
+        allow_ids: frozenset[int],
+        wall_clock: Callable[[], float] = time.time,
+    ) -> None:
+        self._key = bytes(key)
+        self._allow_ids = allow_ids
+        self._wall_clock = wall_clock
+        self._streams: dict[tuple[int, int, int], int] = {}
+        self._newest = signing_timestamp(wall_clock())
+        self.counts: Counter[Verdict] = Counter()
+
+    def check(self, frame: bytes) -> Verdict:
+        """Judge one whole frame; only an accepted signed frame changes the guard's state."""
+        verdict = self._judge(frame)
+        self.counts[verdict] += 1
+        return verdict
+
+    def _judge(self, frame: bytes) -> Verdict:
+        if frame[0] != mav2.PROTOCOL_MARKER_V2:
+            msgid = frame[5] if len(frame) > 5 else -1
+            return Verdict.ALLOWED if msgid in self._allow_ids else Verdict.MAVLINK1
+        msgid = frame[7] | frame[8] << 8 | frame[9] << 16
+        allowed = msgid in self._allow_ids
+        if not frame[2] & mav2.MAVLINK_IFLAG_SIGNED:
+            return Verdict.ALLOWED if allowed else Verdict.UNSIGNED
+        expected = hashlib.sha256(self._key + frame[:-_SIG_LEN]).digest()[:_SIG_LEN]
+        if not hmac.compare_digest(expected, frame[-_SIG_LEN:]):
+            return Verdict.ALLOWED if allowed else Verdict.BAD_SIGNATURE
+        link_id = frame[-_BLOCK_LEN]
+        timestamp = int.from_bytes(frame[-_BLOCK_LEN + 1 : -_SIG_LEN], "little")
+        stream = (link_id, frame[5], frame[6])
+        last = self._streams.get(stream)
+        if last is not None and timestamp <= last:
+            return Verdict.REPLAY
+        if last is None:
+            self._newest = max(self._newest, signing_timestamp(self._wall_clock()))
+            if timestamp + NEW_STREAM_SLACK < self._newest:
+                return Verdict.STALE
+        self._streams[stream] = timestamp
+        self._newest = max(self._newest, timestamp)
+        return Verdict.SIGNED
+
+
+__all__ = ["SIGNING_EPOCH_UNIX_S", "SignatureGuard", "Verdict", "signing_timestamp"]
