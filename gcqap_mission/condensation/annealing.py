@@ -33,6 +33,7 @@ from gcqap_mission.condensation.base import (
     Stopwatch,
     check_budget,
 )
+from gcqap_mission.condensation import _fast_facility as _ff
 
 Cost = Literal["weighted", "geo", "snr"]
 
@@ -66,28 +67,32 @@ def local_neighbourhoods(points_m: FloatArray, radius_m: float) -> list[IntArray
 
 
 class _Facility:
-    """Incremental ``J(S) = sum_i w_i min_j D[i, S_j]`` with best/second-best per cover point."""
+    """Incremental ``J(S) = sum_i w_i min_j D[i, S_j]`` with best/second-best per cover point.
+
+    The per-row scans run in numba kernels (:mod:`._fast_facility`); the weighted sums stay numpy
+    dot products, so every cost is the same float as the plain argsort/where/minimum version.
+    """
 
     def __init__(self, d: FloatArray, w: FloatArray, selected: IntArray) -> None:
-        self.d = d
+        self.d = np.ascontiguousarray(d, dtype=np.float64)
         self.w = w
-        self.selected = selected.copy()
+        self.selected = np.ascontiguousarray(selected, dtype=np.int64).copy()
+        c = self.d.shape[0]
+        self.best_pos = np.empty(c, dtype=np.int64)
+        self.best = np.empty(c)
+        self.second = np.empty(c)
+        self._trial = np.empty(c)
         self._refresh()
 
     def _refresh(self) -> None:
-        cols = self.d[:, self.selected]  # (C, M)
-        order = np.argsort(cols, axis=1, kind="stable")[:, :2]
-        rows = np.arange(cols.shape[0])
-        self.best_pos = order[:, 0]
-        self.best = cols[rows, order[:, 0]]
-        self.second = (
-            cols[rows, order[:, 1]] if cols.shape[1] > 1 else np.full(cols.shape[0], np.inf)
-        )
+        _ff.best_two(self.d, self.selected, self.best_pos, self.best, self.second)
         self.cost = float(self.w @ self.best)
 
     def cost_if_replaced(self, pos: int, new_v: int) -> float:
-        without = np.where(self.best_pos == pos, self.second, self.best)
-        return float(self.w @ np.minimum(without, self.d[:, new_v]))
+        _ff.replaced_distances(
+            self.d, self.best_pos, self.best, self.second, pos, new_v, self._trial
+        )
+        return float(self.w @ self._trial)
 
     def replace(self, pos: int, new_v: int) -> None:
         self.selected[pos] = new_v
@@ -153,7 +158,9 @@ class AnnealingCondenser:
     ) -> tuple[IntArray, float, int]:
         """Anneal; returns (best selection sorted by grid index, its cost, levels run)."""
         n_grid = points_m.shape[0]
-        neighbourhoods = local_neighbourhoods(points_m, self.local_radius_m)
+        nb_ptr, nb_idx = _ff.neighbourhoods_csr(
+            np.ascontiguousarray(points_m, dtype=np.float64), float(self.local_radius_m)
+        )
         state = _Facility(d, w, rng.choice(n_grid, size=budget, replace=False).astype(np.int64))
         in_set = np.zeros(n_grid, dtype=bool)
         in_set[state.selected] = True
@@ -169,7 +176,7 @@ class AnnealingCondenser:
                 old_v = int(state.selected[pos])
                 new_v = -1
                 if rng.random() >= p_jump:
-                    local = neighbourhoods[old_v]
+                    local = nb_idx[nb_ptr[old_v] : nb_ptr[old_v + 1]]
                     free = local[~in_set[local]]
                     if free.size:
                         new_v = int(free[rng.integers(free.size)])
