@@ -142,7 +142,9 @@ def trajectory_to_mission(
     runs = slot_runs(pos)
 
     # The positions the vehicle will really fly to, rounded to 1e-7 degrees, and back in metres.
-    lat_e7, lon_e7 = local_to_e7([r.x_m for r in runs], [r.y_m for r in runs], origin=origin)
+    lat_e7, lon_e7 = local_to_e7(
+        np.array([r.x_m for r in runs]), np.array([r.y_m for r in runs]), origin=origin
+    )
     xq, yq = e7_to_local(lat_e7, lon_e7, origin=origin)
     legs_m = np.hypot(np.diff(xq), np.diff(yq))  # (len(runs) - 1,)
     longest_m = float(legs_m.max()) if len(legs_m) else 0.0
