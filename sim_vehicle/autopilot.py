@@ -99,6 +99,7 @@ class SimAutopilot:
             max_items=config.max_items,
             item_timeout_s=config.mission_item_timeout_s,
             max_retries=config.mission_max_retries,
+            final_ack_repeats=config.mission_final_ack_repeats,
             first_plan_id=first_plan_id,
             on_plan_changed=self._plan_changed,
         )

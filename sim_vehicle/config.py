@@ -46,6 +46,8 @@ class VehicleConfig:
         max_items: Largest plan (per mission type) accepted; bigger uploads get NO_SPACE.
         mission_item_timeout_s: Re-request interval during uploads (spec: 0.25 s).
         mission_max_retries: Re-requests of one item before the upload is cancelled (spec: 5).
+        mission_final_ack_repeats: Repeats of an upload's final ACK until the GCS is heard again
+            (MAVSDK fails an upload whose final ACK is lost; it never resends the last item).
         first_plan_id: Plan id of the first accepted plan (None: random, so restarts differ).
     """
 
@@ -77,6 +79,7 @@ class VehicleConfig:
     max_items: int = 1000
     mission_item_timeout_s: float = 0.25
     mission_max_retries: int = 5
+    mission_final_ack_repeats: int = 3
     first_plan_id: int | None = None
 
     def __post_init__(self) -> None:
@@ -126,6 +129,8 @@ class VehicleConfig:
             raise ConfigError(f"max items {self.max_items} not in 1..65535", field="max_items")
         if self.mission_max_retries < 0:
             raise ConfigError("retries must be >= 0", field="mission_max_retries")
+        if self.mission_final_ack_repeats < 0:
+            raise ConfigError("repeats must be >= 0", field="mission_final_ack_repeats")
 
 
 __all__ = ["DEFAULT_ALLOW_UNSIGNED", "VehicleConfig"]
