@@ -1,0 +1,266 @@
+"""Benchmarks of issue 5, "Planning at the speed limit of the machine".
+
+:func:`run_benchmarks` measures every figure the issue sets a target for and returns them as
+:class:`Figure` rows (median of ``repeats`` runs); ``gcqap-mission bench`` prints them. ``quick``
+shrinks every size and repeat so that the whole run takes seconds (for CI); quick figures are not
+comparable with the targets, which is why the CLI asserts nothing about time.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from gcqap_mission.condensation.base import CandidateGrid, CondenseInput
+from gcqap_mission.condensation.graph import build_graph
+from gcqap_mission.condensation.kmeans import KMeansCondenser
+from gcqap_mission.learning.env import WaypointEnv
+from gcqap_mission.learning.fast import train_fast
+from gcqap_mission.learning.trainer import train_reference
+from gcqap_mission.model.params import RadioParams
+from gcqap_mission.model.scenario import GeneratedUsers, LearningParams, Scenario
+from gcqap_mission.planner import condense, plan
+from gcqap_mission.rng import spawn_generators, streams
+
+
+@dataclass(frozen=True, slots=True)
+class Figure:
+    name: str
+    value: float
+    unit: str
+    target: str  # human-readable target, "" when only reported
+    ok: bool | None  # None: no target
+
+    def row(self) -> tuple[str, str, str, str]:
+        mark = "" if self.ok is None else ("ok" if self.ok else "MISSED")
+        return (self.name, f"{self.value:,.4g} {self.unit}", self.target, mark)
+
+
+def _median_time(fn: Callable[[], object], repeats: int) -> float:
+    times = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t)
+    return statistics.median(times)
+
+
+def _env_for(scenario: Scenario, seed: int = 0) -> tuple[WaypointEnv, list[np.random.Generator]]:
+    prep = condense(scenario, scheme="qap", seed=seed)
+    rs = streams(seed)
+    lp = scenario.learning
+    env = WaypointEnv(
+        prep.graph,
+        prep.user_xy_m,
+        prep.is_priority,
+        num_uavs=scenario.num_uavs,
+        radio=scenario.radio,
+        altitude_m=scenario.altitude_m,
+        slots_per_episode=lp.slots_per_episode,
+        reward=lp.reward,
+        seed=rs["training"],
+    )
+    return env, spawn_generators(rs["exploration"], scenario.num_uavs)
+
+
+def _synthetic_env(
+    n: int, k: int, m: int, slots: int, seed: int = 0
+) -> tuple[WaypointEnv, list[np.random.Generator]]:
+    """N UAVs, K users, M random waypoints in 1 km^2 (edges within 300 m, made connected)."""
+    rng = np.random.default_rng(seed)
+    pts = rng.uniform(0, 1000, (m, 2))
+    step = 300.0
+    while True:
+        try:
+            graph = build_graph(pts, step_limit_m=step)
+            break
+        except Exception:  # noqa: BLE001 - a disconnected draw: widen the edges
+            step *= 1.25
+    users = rng.uniform(0, 1000, (k, 2))
+    prio = rng.random(k) < 0.2
+    env = WaypointEnv(
+        graph,
+        users,
+        prio,
+        num_uavs=n,
+        radio=RadioParams(),
+        altitude_m=100.0,
+        slots_per_episode=slots,
+        seed=seed,
+    )
+    return env, spawn_generators(np.random.SeedSequence(seed), n)
+
+
+_CHILD = r"""
+import json, resource, sys, time
+t0 = time.perf_counter()
+from gcqap_mission import Scenario, plan
+from gcqap_mission.mission.convert import plan_to_missions
+sc = Scenario.from_json(sys.argv[1])
+p = plan(sc, scheme="qap", seed=0, oracle=False)
+plan_to_missions(p)
+first = time.perf_counter() - t0
+print(json.dumps({"first_plan_s": first,
+                  "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0}))
+"""
+
+
+def _child(scenario: Scenario, *, cache_dir: str | None) -> dict[str, float]:
+    env = dict(os.environ)
+    if cache_dir is not None:
+        env["NUMBA_CACHE_DIR"] = cache_dir
+    out = subprocess.run(
+        [sys.executable, "-c", _CHILD, scenario.to_json(indent=None)],
+        capture_output=True,
+        text=True,
+        check=True,
+        env=env,
+    )
+    return dict(json.loads(out.stdout.strip().splitlines()[-1]))
+
+
+def run_benchmarks(
+    *, quick: bool = False, repeats: int | None = None, log: Callable[[str], None] | None = None
+) -> list[Figure]:
+    """Measure every figure of issue 5; ``quick`` uses small sizes and one repeat."""
+    from gcqap_mission.mission.convert import plan_to_missions
+
+    say = log or (lambda _msg: None)
+    reps = repeats or (1 if quick else 5)
+    letter = Scenario()
+    if quick:
+        letter = Scenario(
+            users=GeneratedUsers(count=40, seed=3),
+            num_waypoints=16,
+            grid_spacing_m=50.0,
+            learning=LearningParams(episodes=20, slots_per_episode=20, eval_rollouts=2),
+        )
+    lp = letter.learning
+    figs: list[Figure] = []
+
+    # warm-up: compile or load every kernel once
+    plan(letter, scheme="qap", seed=0, oracle=True)
+
+    say("training (fast engine)")
+    times = []
+    for _ in range(reps):
+        env, gens = _env_for(letter)
+        times.append(train_fast(env, lp, exploration=gens).wall_time_s)
+    steps = lp.episodes * lp.slots_per_episode
+    fast_rate = steps / statistics.median(times)
+    figs.append(Figure("training steps/s (fast)", fast_rate, "steps/s", ">= 300,000",
+                       fast_rate >= 300_000))  # fmt: skip
+    say("training (reference engine)")
+    ref_episodes = 3 if quick else 25
+    ref_lp = lp.model_copy(update={"episodes": ref_episodes, "engine": "reference"})
+    env, gens = _env_for(letter)
+    ref = train_reference(env, ref_lp, exploration=gens)
+    ref_rate = ref.steps / ref.wall_time_s
+    figs.append(Figure("training steps/s (reference)", ref_rate, "steps/s", "", None))
+    figs.append(Figure("speed-up fast / reference", fast_rate / ref_rate, "x", ">= 30",
+                       fast_rate / ref_rate >= 30))  # fmt: skip
+
+    say("whole plan")
+    parts: dict[str, list[float]] = {"condensation": [], "training": [], "evaluation": []}
+    wall, conv = [], []
+    for _ in range(reps):
+        t = time.perf_counter()
+        p = plan(letter, scheme="qap", seed=0, oracle=False)
+        t_conv = time.perf_counter()
+        plan_to_missions(p)
+        end = time.perf_counter()
+        wall.append(end - t)
+        conv.append(end - t_conv)
+        for key in parts:
+            parts[key].append(p.timings_s[key])
+    w = statistics.median(wall)
+    figs.append(Figure("whole plan (qap, incl. missions)", w, "s", "< 0.5 s", w < 0.5))
+    for key, vals in parts.items():
+        figs.append(Figure(f"  of which {key}", statistics.median(vals), "s", "", None))
+    figs.append(Figure("  of which mission conversion", statistics.median(conv), "s", "", None))
+    q = statistics.median(parts["condensation"])
+    figs.append(Figure("GC-QAP condensation", q, "s", "< 0.05 s", q < 0.05))
+
+    say("oracle")
+    o = []
+    for _ in range(max(1, reps // 2)):
+        p = plan(letter, scheme="qap", seed=0, oracle=True)
+        o.append(p.timings_s["oracle"])
+    figs.append(Figure("static oracle (measurement aid)", statistics.median(o), "s", "", None))
+
+    say("GC-k-means vs scikit-learn KMeans")
+    from sklearn.cluster import KMeans
+
+    grid = CandidateGrid.for_scenario(letter)
+    xy, pr = letter.user_layout()
+    data = CondenseInput(grid=grid, user_xy_m=xy, is_priority=pr, scenario=letter)
+    km_t = _median_time(
+        lambda: KMeansCondenser().condense(
+            data, budget=letter.num_waypoints, rng=np.random.default_rng(0)
+        ),
+        reps,
+    )
+    seed = int(np.random.default_rng(0).integers(0, 2**31 - 1))
+    sk_t = _median_time(
+        lambda: KMeans(
+            n_clusters=letter.num_waypoints, init="k-means++", n_init=1, algorithm="lloyd",
+            random_state=seed,
+        ).fit(grid.points_m),
+        reps,
+    )  # fmt: skip
+    figs.append(Figure("GC-k-means condensation", km_t, "s", "", None))
+    figs.append(Figure("scikit-learn KMeans, same points", sk_t, "s", "", None))
+    ratio = km_t / sk_t
+    figs.append(Figure("GC-k-means / KMeans", ratio, "x", "<= 1 (+10% noise)", ratio <= 1.10))
+
+    say("scale")
+    sizes = [(3, 100, 33), (5, 300, 100), (10, 1000, 200)]
+    eps, slots = (400, 100) if not quick else (5, 20)
+    if quick:
+        sizes = [(2, 50, 20), (3, 100, 33)]
+    for n, k, m in sizes:
+        env, gens = _synthetic_env(n, k, m, slots)
+        params = LearningParams(episodes=eps, slots_per_episode=slots)
+        train_fast(env, params.model_copy(update={"episodes": 1}), exploration=gens)
+        env, gens = _synthetic_env(n, k, m, slots)
+        res = train_fast(env, params, exploration=gens)
+        per_step_ns = res.wall_time_s / res.steps * 1e9
+        figs.append(Figure(f"  N={n} K={k} M={m}: ns/step/(N*K)", per_step_ns / (n * k), "ns",
+                           "", None))  # fmt: skip
+        if (n, k, m) == (10, 1000, 200) or (quick and (n, k, m) == sizes[-1]):
+            figs.append(Figure(f"scale N={n} K={k} M={m}, {eps}x{slots} steps", res.wall_time_s,
+                               "s", "< 3 s", res.wall_time_s < 3.0))  # fmt: skip
+
+    say("fresh processes")
+    child_sc = letter
+    warm = _child(child_sc, cache_dir=None)
+    figs.append(Figure("first plan, fresh process, warm cache", warm["first_plan_s"], "s",
+                       "< 10 s", warm["first_plan_s"] < 10))  # fmt: skip
+    figs.append(Figure("peak RSS of a plan (subprocess)", warm["peak_rss_mb"], "MB", "< 300 MB",
+                       warm["peak_rss_mb"] < 300))  # fmt: skip
+    if not quick:
+        with tempfile.TemporaryDirectory(prefix="gcqap-numba-") as tmp:
+            cold = _child(child_sc, cache_dir=tmp)
+        figs.append(Figure("first plan, fresh process, empty cache (compiles)",
+                           cold["first_plan_s"], "s", "< 10 s", cold["first_plan_s"] < 10))  # fmt: skip
+    return figs
+
+
+def format_table(figs: list[Figure]) -> str:
+    rows = [("figure", "measured", "target", "")] + [f.row() for f in figs]
+    widths = [max(len(r[i]) for r in rows) for i in range(4)]
+    lines = ["  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)).rstrip() for r in rows]
+    lines.insert(1, "-" * len(lines[0]))
+    return "\n".join(lines)
+
+
+__all__ = ["Figure", "format_table", "run_benchmarks"]
