@@ -39,7 +39,7 @@ class PlanJobs:
         )
         future = self._executor.submit(self._run, record.id, request)
         self._futures[record.id] = future
-        future.add_done_callback(lambda _f, pid=record.id: self._futures.pop(pid, None))
+        future.add_done_callback(lambda _f: self._futures.pop(record.id, None))
         return record
 
     async def wait(self, plan_id: str) -> None:

@@ -265,7 +265,7 @@ class UploadIn(_In):
         ]
 
 
-_TYPE_NAMES = {
+_TYPE_NAMES: dict[int, str] = {
     MissionType.MISSION: "mission",
     MissionType.FENCE: "fence",
     MissionType.RALLY: "rally",
