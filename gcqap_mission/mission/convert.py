@@ -10,13 +10,16 @@ Per UAV (see :mod:`gcqap_mission.mission.limits` for the timing model the valida
 
 Timing. Slot t of the plan lasts Delta = ``slot_s`` and the plan puts the UAV at
 ``positions_m[t]`` during it. Consecutive equal positions form a run of k slots and become one
-waypoint. The schedule starts on arrival at the first waypoint. A move between runs is flown at
-the start of the destination's first slot, taking d / v seconds at the commanded ground speed v;
-the waypoint's hold time is the rest of its slots, ``k * Delta - d / v`` (``k * Delta`` for the
-first waypoint). So the vehicle leaves every waypoint exactly on a slot boundary and sits at the
-planned position of every slot from its arrival (at most d / v after the slot starts) to the
-slot's end. The default v is v_max: the fastest allowed speed leaves the most time on station;
-a plan needs ``v >= max(d) / Delta``, which its graph guarantees (edges <= v_max * Delta).
+waypoint. The schedule starts when the first waypoint is reached. A move between runs is flown at
+the start of the destination's first slot; the waypoint is *reached* (inside its acceptance
+radius, where autopilots start the hold) ``reach(d)`` seconds after the previous one is left, and
+its hold time is the rest of its slots, ``k * Delta - reach(d)`` (``k * Delta`` for the first
+waypoint). So the vehicle leaves every waypoint on a slot boundary and sits at the planned
+position of every slot from its arrival (``leg(d) <= Delta`` after the slot starts) to the slot's
+end. ``leg``/``reach`` are :func:`~gcqap_mission.mission.limits.leg_time_s` and
+:func:`~gcqap_mission.mission.limits.reach_time_s`: constant speed by default, or a trapezoidal
+profile with ``max_accel_m_s2``. The default v is v_max: for either profile the fastest allowed
+speed leaves the most time on station.
 
 Leg lengths are measured between the *rounded* (1e-7 degree) positions the vehicle will fly to,
 the same numbers the validator measures, so holds and validator agree to float32 rounding.
@@ -38,8 +41,14 @@ import numpy as np
 from gcqap_mission._typing import FloatArray, IntArray
 from gcqap_mission.errors import ConfigError
 from gcqap_mission.mission.geo import E7, e7_to_local, local_to_e7, local_to_geodetic
-from gcqap_mission.mission.items import MavCmd, MavFrame, MissionItem, MissionType
-from gcqap_mission.mission.limits import GROUND_SPEED, FlightLimits, validate_mission
+from gcqap_mission.mission.items import MavCmd, MavFrame, MissionItem, MissionType, to_float32
+from gcqap_mission.mission.limits import (
+    GROUND_SPEED,
+    FlightLimits,
+    leg_time_s,
+    reach_time_s,
+    validate_mission,
+)
 from gcqap_mission.model.scenario import Scenario
 
 _NAN = float("nan")
@@ -109,6 +118,7 @@ def trajectory_to_mission(
     scenario: Scenario,
     uav: int,
     speed_m_s: float | None = None,
+    max_accel_m_s2: float | None = None,
 ) -> UavMission:
     """Convert one UAV's planned positions to its MISSION, FENCE and RALLY items.
 
@@ -117,7 +127,10 @@ def trajectory_to_mission(
         scenario: Area, origin, altitude, corridor, v_max, slot length and mission options.
         uav: UAV index (selects the launch point).
         speed_m_s: Commanded ground speed; default v_max. Must meet the schedule
-            (>= longest move / slot_s) and not exceed v_max.
+            (the longest move flown within one slot) and not exceed v_max.
+        max_accel_m_s2: Horizontal acceleration assumed for leg times (None: the commanded speed
+            is reached at once). Give the vehicle's (PX4 MPC_ACC_HOR, 3 m/s^2 by default) so that
+            holds absorb acceleration and braking; see :mod:`gcqap_mission.mission.limits`.
 
     Returns:
         A :class:`UavMission` whose mission, fence and rally pass the validator.
@@ -156,13 +169,17 @@ def trajectory_to_mission(
             f"speed {speed} m/s must lie in (0, v_max = {v_max}] m/s", field="speed_m_s"
         )
     speed = _float32_at_most(speed)  # the wire carries float32: never round above v_max
-    limits = FlightLimits.from_scenario(scenario)
-    feasible = longest_m <= v_max * slot_s + limits.position_tolerance_m
+    limits = FlightLimits.from_scenario(scenario, max_accel_m_s2=max_accel_m_s2)
+    slack_s = limits.time_tolerance_s + limits.position_tolerance_m / speed
+
+    def fits(v: float) -> bool:
+        return leg_time_s(longest_m, speed_m_s=v, accel_m_s2=max_accel_m_s2) <= slot_s + slack_s
+
     # a plan that is too fast even at v_max is left to the validator (LimitViolation "speed")
-    if feasible and longest_m > speed * slot_s + limits.position_tolerance_m:
+    if fits(_float32_at_most(v_max)) and not fits(speed):
         raise ConfigError(
             f"a move of {longest_m:.1f} m does not fit in one {slot_s} s slot at {speed} m/s; "
-            f"need at least {longest_m / slot_s:.3f} m/s",
+            "raise the speed (v_max fits)",
             field="speed_m_s",
         )
 
@@ -189,9 +206,16 @@ def trajectory_to_mission(
             param3=-1.0,
         ),
     ]
+    radius = to_float32(radius)  # what the item carries, and what the validator reads back
     for j, run in enumerate(runs):
-        travel_s = 0.0 if j == 0 else float(legs_m[j - 1]) / speed
-        hold_s = max(0.0, run.num_slots * slot_s - travel_s)
+        reach_s = (
+            0.0
+            if j == 0
+            else reach_time_s(
+                float(legs_m[j - 1]), speed_m_s=speed, accel_m_s2=max_accel_m_s2, radius_m=radius
+            )
+        )
+        hold_s = max(0.0, run.num_slots * slot_s - reach_s)
         items.append(
             MissionItem(
                 seq=len(items),
@@ -296,23 +320,35 @@ def rally_items(scenario: Scenario) -> tuple[MissionItem, ...]:
     )
 
 
-def plan_to_missions(plan: Any, *, speed_m_s: float | None = None) -> tuple[UavMission, ...]:
+def plan_to_missions(
+    plan: Any, *, speed_m_s: float | None = None, max_accel_m_s2: float | None = None
+) -> tuple[UavMission, ...]:
     """The :class:`UavMission` of every trajectory of a plan (anything with ``.scenario`` and
     ``.trajectories``, each with ``.uav`` and ``.positions_m``), in trajectory order."""
     return tuple(
         trajectory_to_mission(
-            traj.positions_m, scenario=plan.scenario, uav=int(traj.uav), speed_m_s=speed_m_s
+            traj.positions_m,
+            scenario=plan.scenario,
+            uav=int(traj.uav),
+            speed_m_s=speed_m_s,
+            max_accel_m_s2=max_accel_m_s2,
         )
         for traj in plan.trajectories
     )
 
 
-def mission_for_uav(plan: Any, uav: int, *, speed_m_s: float | None = None) -> UavMission:
+def mission_for_uav(
+    plan: Any, uav: int, *, speed_m_s: float | None = None, max_accel_m_s2: float | None = None
+) -> UavMission:
     """The :class:`UavMission` of one UAV of a plan; ConfigError(field="uav") if it has none."""
     for traj in plan.trajectories:
         if int(traj.uav) == uav:
             return trajectory_to_mission(
-                traj.positions_m, scenario=plan.scenario, uav=uav, speed_m_s=speed_m_s
+                traj.positions_m,
+                scenario=plan.scenario,
+                uav=uav,
+                speed_m_s=speed_m_s,
+                max_accel_m_s2=max_accel_m_s2,
             )
     have = ", ".join(str(int(t.uav)) for t in plan.trajectories)
     raise ConfigError(f"the plan has no UAV {uav} (it has {have})", field="uav")

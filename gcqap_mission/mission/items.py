@@ -117,7 +117,16 @@ class MissionItem:
     def __post_init__(self) -> None:
         for name in ("param1", "param2", "param3", "param4", "z"):
             object.__setattr__(self, name, to_float32(float(getattr(self, name))))
-        for name in ("seq", "command", "frame", "x", "y", "mission_type", "current", "autocontinue"):
+        for name in (
+            "seq",
+            "command",
+            "frame",
+            "x",
+            "y",
+            "mission_type",
+            "current",
+            "autocontinue",
+        ):
             object.__setattr__(self, name, int(getattr(self, name)))
         object.__setattr__(
             self,
@@ -169,14 +178,42 @@ class MissionItem:
 
     def differences(self, other: MissionItem) -> list[str]:
         """Names of the fields in which ``other`` differs (NaN equals NaN)."""
-        names = ["seq", "command", "frame", "param1", "param2", "param3", "param4", "x", "y", "z", "mission_type", "current", "autocontinue"]
+        names = [
+            "seq",
+            "command",
+            "frame",
+            "param1",
+            "param2",
+            "param3",
+            "param4",
+            "x",
+            "y",
+            "z",
+            "mission_type",
+            "current",
+            "autocontinue",
+        ]
         return [n for n, a, b in zip(names, self._cmp, other._cmp, strict=True) if a != b]
 
     def replace(self, **changes: object) -> MissionItem:
         """A copy with some fields changed."""
         data = {
             n: getattr(self, n)
-            for n in ["seq", "command", "frame", "param1", "param2", "param3", "param4", "x", "y", "z", "mission_type", "current", "autocontinue"]
+            for n in [
+                "seq",
+                "command",
+                "frame",
+                "param1",
+                "param2",
+                "param3",
+                "param4",
+                "x",
+                "y",
+                "z",
+                "mission_type",
+                "current",
+                "autocontinue",
+            ]
         }
         data.update(changes)
         return MissionItem(**data)  # type: ignore[arg-type]

@@ -16,18 +16,22 @@ Timing model (the *slot schedule*), with slot length ``slot_s`` = Delta and comm
   the transit from the launch point to it happens before the schedule and is only checked
   against v_max.
 * A waypoint stands for a run of k >= 1 consecutive slots at one planned position. Slot boundaries
-  are where the vehicle *leaves* a waypoint: waypoint j is reached d_j / v after the previous one is
-  left (d_j the horizontal leg length) and left h_j (its hold time, p1) later, so its run lasts
-  ``d_j / v + h_j`` seconds. For the first waypoint, d_0 / v is not counted (the schedule starts on
-  arrival).
+  are where the vehicle *leaves* a waypoint. Leaving waypoint j-1, the vehicle flies the leg of
+  length d_j (horizontal) and *reaches* waypoint j (enters its acceptance radius r_j = p2, where
+  autopilots start the hold time) after ``reach(d_j)`` seconds; it is *at* the point after
+  ``leg(d_j)`` seconds; it leaves after the hold h_j (p1). So the run lasts ``reach(d_j) + h_j``.
+  With instantaneous speed changes (``max_accel_m_s2`` None) ``leg(d) = d / v`` and
+  ``reach(d) = (d - r) / v``; with acceleration a, the trapezoidal profile of :func:`leg_time_s`
+  and :func:`reach_time_s`. For the first waypoint the transit is not counted (the schedule
+  starts when it is reached).
 * **schedule**: every run must last a whole number k >= 1 of slots,
-  ``|d_j / v + h_j - k * Delta| <= time_tolerance_s + position_tolerance_m / v``. Then every departure falls on a slot
-  boundary and the position of each slot is held from arrival to the end of that slot.
+  ``|reach(d_j) + h_j - k * Delta| <= time_tolerance_s + position_tolerance_m / v``. Then every
+  departure falls on a slot boundary, and the position of each slot is held from arrival to the
+  end of that slot.
 * **speed**: a leg's time budget is one slot: a move between two planned positions is flown
-  within the first slot of the destination's run (the slot in which the plan puts the UAV there),
-  so ``d_j <= v * Delta`` (the commanded speed gets there in time) and ``v <= v_max``; together,
-  no leg needs more than v_max within its time. The commanded speed itself must satisfy
-  ``0 < v <= v_max``.
+  within the first slot of the destination's run (the slot in which the plan puts the UAV
+  there), so ``leg(d_j) <= Delta`` at the commanded speed, and ``0 < v <= v_max``; together, no
+  leg needs more than v_max within its time.
 
 Distances are computed from the items' integer latitude/longitude, so a tolerance
 ``position_tolerance_m`` (default 5 cm: the 1e-7 degree rounding of both ends of a leg) applies to
@@ -65,6 +69,8 @@ class FlightLimits:
         slot_s: Slot length Delta of the schedule (scenario ``slot_s``, default 20 s).
         fence_m: Inclusion polygon in local metres (x east, y north), vertices in order, no
             self-intersection; the scenario area ``[0, width] x [0, height]`` by default.
+        max_accel_m_s2: Horizontal acceleration of the vehicle for leg times (None: reaches the
+            commanded speed at once; PX4's MPC_ACC_HOR default is 3 m/s^2).
         altitude_tolerance_m: Slack on the corridor for float32 altitudes.
         position_tolerance_m: Slack on leg lengths and the fence for 1e-7 degree rounding.
         time_tolerance_s: Slack on the schedule for float32 hold times.
@@ -75,6 +81,7 @@ class FlightLimits:
     max_speed_m_s: float
     slot_s: float
     fence_m: tuple[tuple[float, float], ...]
+    max_accel_m_s2: float | None = None
     altitude_tolerance_m: float = 1e-3
     position_tolerance_m: float = 0.05
     time_tolerance_s: float = 1e-2
@@ -86,6 +93,8 @@ class FlightLimits:
             )
         if not self.max_speed_m_s > 0:
             raise ConfigError("max_speed_m_s must be positive", field="max_speed_m_s")
+        if self.max_accel_m_s2 is not None and not self.max_accel_m_s2 > 0:
+            raise ConfigError("max_accel_m_s2 must be positive or None", field="max_accel_m_s2")
         if not self.slot_s > 0:
             raise ConfigError("slot_s must be positive", field="slot_s")
         if len(self.fence_m) < 3:
@@ -95,10 +104,13 @@ class FlightLimits:
             raise ConfigError("the fence polygon intersects itself", field="fence_m")
 
     @classmethod
-    def from_scenario(cls, scenario: Scenario) -> FlightLimits:
+    def from_scenario(
+        cls, scenario: Scenario, *, max_accel_m_s2: float | None = None
+    ) -> FlightLimits:
         """The corridor, v_max, slot length and area fence of ``scenario``."""
         w, h = scenario.width_m, scenario.height_m
         return cls(
+            max_accel_m_s2=max_accel_m_s2,
             min_alt_m=scenario.min_alt_m,
             max_alt_m=scenario.max_alt_m,
             max_speed_m_s=scenario.v_max_m_s,
@@ -111,6 +123,43 @@ class FlightLimits:
         return _inside(self.fence_m, x_m, y_m) or (
             _distance_to_boundary(self.fence_m, x_m, y_m) <= self.position_tolerance_m
         )
+
+
+def leg_time_s(distance_m: float, *, speed_m_s: float, accel_m_s2: float | None) -> float:
+    """Time [s] to fly a straight leg from rest to rest.
+
+    Instantaneous speed changes (``accel_m_s2`` None): ``d / v``. With acceleration a, a
+    trapezoidal profile: ``d / v + v / a`` when the leg is long enough to reach v
+    (``d >= v^2 / a``), else the triangle ``2 sqrt(d / a)``.
+    """
+    if distance_m <= 0:
+        return 0.0
+    if accel_m_s2 is None:
+        return distance_m / speed_m_s
+    if distance_m >= speed_m_s**2 / accel_m_s2:
+        return distance_m / speed_m_s + speed_m_s / accel_m_s2
+    return 2.0 * math.sqrt(distance_m / accel_m_s2)
+
+
+def reach_time_s(
+    distance_m: float, *, speed_m_s: float, accel_m_s2: float | None, radius_m: float
+) -> float:
+    """Time [s] until a leg's end is *reached*, i.e. the vehicle is within the acceptance radius
+    ``radius_m`` (where autopilots start the hold time): the leg time less the time the vehicle
+    takes for its last ``radius_m`` metres (braking at a, or at v without acceleration)."""
+    if distance_m <= radius_m:
+        return 0.0
+    total = leg_time_s(distance_m, speed_m_s=speed_m_s, accel_m_s2=accel_m_s2)
+    if accel_m_s2 is None:
+        return total - radius_m / speed_m_s
+    # the last metres are flown braking from the peak speed (v or the triangle's peak)
+    peak = min(speed_m_s, math.sqrt(distance_m * accel_m_s2))
+    brake_m = peak**2 / (2 * accel_m_s2)
+    if radius_m <= brake_m:
+        last = math.sqrt(2 * radius_m / accel_m_s2)
+    else:
+        last = peak / accel_m_s2 + (radius_m - brake_m) / peak
+    return total - last
 
 
 @dataclass(frozen=True, slots=True)
@@ -224,20 +273,26 @@ def check_mission(
                 out.append(Violation(i, "speed", "no valid DO_CHANGE_SPEED before this waypoint"))
             else:
                 hold = it.param1
+                accel = limits.max_accel_m_s2
                 if n_waypoints == 0:
-                    run = hold  # the schedule starts on arrival at the first waypoint
+                    run = hold  # the schedule starts when the first waypoint is reached
                 else:
-                    if d > speed * limits.slot_s + tol_d:
+                    arrive_s = leg_time_s(d, speed_m_s=speed, accel_m_s2=accel)
+                    if arrive_s > limits.slot_s + tol_t + tol_d / speed:
                         out.append(
                             Violation(
                                 i,
                                 "speed",
-                                f"leg of {d:.2f} m needs {d / limits.slot_s:.3f} m/s within one "
-                                f"{limits.slot_s} s slot; commanded {speed:.3f} m/s, "
-                                f"v_max {limits.max_speed_m_s} m/s",
+                                f"leg of {d:.2f} m takes {arrive_s:.2f} s at {speed:.3f} m/s"
+                                + (f" and {accel} m/s^2" if accel else "")
+                                + f", more than one {limits.slot_s} s slot "
+                                f"(v_max {limits.max_speed_m_s} m/s)",
                             )
                         )
-                    run = d / speed + hold
+                    run = (
+                        reach_time_s(d, speed_m_s=speed, accel_m_s2=accel, radius_m=it.param2)
+                        + hold
+                    )
                 k = round(run / limits.slot_s)
                 # a leg measured tol_d longer takes tol_d / v longer
                 tol_run = tol_t + tol_d / speed
@@ -429,5 +484,7 @@ __all__ = [
     "check_fence",
     "check_mission",
     "check_rally",
+    "leg_time_s",
+    "reach_time_s",
     "validate_mission",
 ]

@@ -72,22 +72,27 @@ def test_every_converted_mission_passes_the_validator(case: Case) -> None:
 
 
 def _simulate(items, origin):
-    """Independent kinematics: straight legs at the commanded speed, holds at waypoints.
+    """Independent kinematics: straight legs at the commanded speed; a waypoint counts as reached
+    (its hold starts) inside its acceptance radius p2, and the vehicle goes on to the point.
 
-    Returns the (time, x, y) breakpoints of the piecewise-linear path, with t = 0 on arrival at
-    the first waypoint, and the commanded speed.
+    Returns the (time, x, y) breakpoints of the piecewise-linear path, with t = 0 when the first
+    waypoint is reached, and the commanded speed.
     """
     speed = next(it.param2 for it in items if it.command == MavCmd.DO_CHANGE_SPEED)
     wps = [it for it in items if it.command == MavCmd.NAV_WAYPOINT]
     xs, ys = e7_to_local(np.array([w.x for w in wps]), np.array([w.y for w in wps]), origin=origin)
-    t = 0.0
-    points = [(t, float(xs[0]), float(ys[0]))]
+    reach = 0.0
+    points = [(0.0, float(xs[0]), float(ys[0]))]
     for i, w in enumerate(wps):
-        t += w.param1  # hold
-        points.append((t, float(xs[i]), float(ys[i])))
+        depart = reach + w.param1
+        # the point itself is reached before the hold ends (up to 5 cm of 1e-7 degree rounding)
+        assert depart >= points[-1][0] - (0.05 / speed + 0.01)
+        depart = max(depart, points[-1][0])
+        points.append((depart, float(xs[i]), float(ys[i])))
         if i + 1 < len(wps):
-            t += math.hypot(xs[i + 1] - xs[i], ys[i + 1] - ys[i]) / speed
-            points.append((t, float(xs[i + 1]), float(ys[i + 1])))
+            d = math.hypot(xs[i + 1] - xs[i], ys[i + 1] - ys[i])
+            points.append((depart + d / speed, float(xs[i + 1]), float(ys[i + 1])))
+            reach = depart + max(0.0, d - wps[i + 1].param2) / speed
     return points, speed
 
 
@@ -128,10 +133,22 @@ def test_stays_merge_into_one_waypoint_whose_hold_covers_them() -> None:
     pos = np.array([[150, 50], [150, 50], [150, 50], [450, 50], [450, 50], [450, 350]], float)
     m = trajectory_to_mission(pos, scenario=sc, uav=0)
     holds = [w.param1 for w in m.waypoints]
-    # 3 slots at the start; 300 m at 15 m/s = 20 s then 1 more slot; 300 m -> hold 0
+    # 3 slots at the start; then 300 m at 15 m/s: reached (5 m acceptance radius) after
+    # 295 / 15 s, hold the rest of 2 slots; then 300 m more, reached 1/3 s before the slot ends
     assert holds[0] == pytest.approx(60.0)
-    assert holds[1] == pytest.approx(20.0, abs=0.01)
-    assert holds[2] == pytest.approx(0.0, abs=0.01)
+    assert holds[1] == pytest.approx(40.0 - 295.0 / 15.0, abs=0.01)
+    assert holds[2] == pytest.approx(20.0 - 295.0 / 15.0, abs=0.01)
+    # with PX4's 3 m/s^2: 300 m take 300 / 15 + 15 / 3 = 25 s > 20 s, too fast for one slot
+    with pytest.raises(LimitViolation) as too_fast:
+        trajectory_to_mission(pos, scenario=sc, uav=0, max_accel_m_s2=3.0)
+    assert (too_fast.value.seq, too_fast.value.reason) == (3, "speed")
+    # 200 m legs fit: 200 / 15 + 5 = 18.3 s; reached braking, sqrt(2 * 5 / 3) = 1.83 s earlier
+    short = pos.copy()
+    short[3:5, 0] = 350.0
+    short[5] = (350.0, 250.0)
+    acc = trajectory_to_mission(short, scenario=sc, uav=0, max_accel_m_s2=3.0)
+    expected = 40.0 - (200.0 / 15.0 + 5.0 - math.sqrt(2 * 5.0 / 3.0))
+    assert acc.waypoints[1].param1 == pytest.approx(expected, abs=0.01)
     # a slower commanded speed leaves less time on station
     slow = trajectory_to_mission(pos[:5], scenario=sc, uav=0, speed_m_s=15.0 * 300 / 300)
     assert slow.mission[1].param2 == 15.0

@@ -54,9 +54,11 @@ def test_end_to_end_plan_to_missions_pass_the_validator(plan_file: Path) -> None
     for m, t in zip(missions, p.trajectories, strict=True):
         validate_mission(m.mission, limits=limits, origin=p.scenario.origin)
         assert len(m.waypoints) == len(slot_runs(t.positions_m))
-        # the holds and the legs add up to the plan's duration (T + 1 slots)
+        # the holds and the legs (flown until inside the acceptance radius) add up to the plan's
+        # duration, T + 1 slots
+        radius = p.scenario.mission.acceptance_radius_m
         total_s = sum(w.param1 for w in m.waypoints) + sum(
-            float(np.hypot(*(b - a))) / m.speed_m_s
+            max(0.0, float(np.hypot(*(b - a))) - radius) / m.speed_m_s
             for a, b in zip(t.positions_m, t.positions_m[1:], strict=False)
         )
         assert total_s == pytest.approx(len(t.positions_m) * p.scenario.slot_s, abs=0.05)
