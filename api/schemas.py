@@ -52,7 +52,9 @@ class ErrorOut(BaseModel):
 class PlanIn(_In):
     """``POST /plans``: what to plan. Every field may be left out."""
 
-    scenario: Scenario = Field(default_factory=Scenario, description="default: the letter's")
+    scenario: Scenario = Field(
+        default_factory=lambda: Scenario(), description="default: the letter's"
+    )
     scheme: SchemeName = "qap"
     seed: int = Field(0, ge=0, le=2**63 - 1)
     oracle: bool = Field(True, description="also compute the best static placement")
