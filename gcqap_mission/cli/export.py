@@ -44,13 +44,17 @@ def per_uav_path(output: Path, uav: int) -> Path:
     return output.with_name(f"{output.stem}_uav{uav}{output.suffix}")
 
 
-def _missions(plan: Plan, uav: int | None, speed_m_s: float | None) -> tuple[UavMission, ...]:
+def _missions(
+    plan: Plan, uav: int | None, speed_m_s: float | None, accel_m_s2: float | None
+) -> tuple[UavMission, ...]:
     try:
         if uav is None:
-            return plan_to_missions(plan, speed_m_s=speed_m_s)
-        return (mission_for_uav(plan, uav, speed_m_s=speed_m_s),)
+            return plan_to_missions(plan, speed_m_s=speed_m_s, max_accel_m_s2=accel_m_s2)
+        return (mission_for_uav(plan, uav, speed_m_s=speed_m_s, max_accel_m_s2=accel_m_s2),)
     except ConfigError as exc:
-        option = {"uav": "--uav", "speed_m_s": "--speed"}.get(exc.field or "", exc.field)
+        option = {"uav": "--uav", "speed_m_s": "--speed", "max_accel_m_s2": "--accel"}.get(
+            exc.field or "", exc.field
+        )
         raise ConfigError(str(exc).split(": ", 1)[-1], field=option) from None
     except LimitViolation as exc:
         raise LimitViolation(
@@ -69,6 +73,13 @@ def register(app: typer.Typer) -> None:
             float | None,
             typer.Option(help="commanded ground speed [m/s] (default: the scenario's v_max)"),
         ] = None,
+        accel: Annotated[
+            float | None,
+            typer.Option(
+                help="vehicle horizontal acceleration [m/s^2] for leg times, e.g. 3 (PX4 "
+                "MPC_ACC_HOR); default: the commanded speed is reached at once"
+            ),
+        ] = None,
         autopilot: Annotated[
             AutopilotOpt, typer.Option(help="home-item convention of the target autopilot")
         ] = AutopilotOpt.px4,
@@ -79,7 +90,7 @@ def register(app: typer.Typer) -> None:
         if uav is not None and uav not in {int(t.uav) for t in p.trajectories}:
             have = ", ".join(str(int(t.uav)) for t in p.trajectories)
             raise ConfigError(f"the plan has no UAV {uav} (it has {have})", field="--uav")
-        missions = _missions(p, uav, speed)
+        missions = _missions(p, uav, speed, accel)
         written: list[Path] = []
         try:
             if fmt is FormatOpt.geojson:

@@ -142,6 +142,7 @@ def test_export_geojson_holds_every_uav(plan_file: Path, tmp_path: Path) -> None
     [
         (["--uav", "7", "--format", "wpl"], "--uav"),
         (["--uav", "0", "--format", "wpl", "--speed", "99"], "--speed"),
+        (["--uav", "0", "--format", "wpl", "--accel", "-1"], "--accel"),
     ],
 )
 def test_bad_input_is_a_config_error_naming_the_option(
