@@ -35,6 +35,9 @@ from gcqap_mission.mission.limits import (
     check_fence,
     check_mission,
     check_rally,
+    fence_from_items,
+    leg_time_s,
+    reach_time_s,
     validate_mission,
 )
 from gcqap_mission.mission.qgc_plan import (
@@ -67,8 +70,10 @@ __all__ = [
     "dumps_wpl",
     "e7_to_deg",
     "e7_to_local",
+    "fence_from_items",
     "fence_items",
     "geodetic_to_local",
+    "leg_time_s",
     "loads_qgc_plan",
     "loads_wpl",
     "local_to_e7",
@@ -78,6 +83,7 @@ __all__ = [
     "plan_to_missions",
     "qgc_plan_dict",
     "rally_items",
+    "reach_time_s",
     "read_qgc_plan",
     "read_wpl",
     "slot_runs",

@@ -322,6 +322,21 @@ def validate_mission(
         raise violations[0].to_exception()
 
 
+def fence_from_items(
+    items: Sequence[MissionItem], *, origin: GeoOrigin
+) -> tuple[tuple[float, float], ...]:
+    """The first inclusion polygon of a FENCE plan in local metres, for :class:`FlightLimits`
+    (``fence_m``) when the fence is given in latitude/longitude (e.g. read from a .plan file)."""
+    for i, it in enumerate(items):
+        if it.command == MavCmd.NAV_FENCE_POLYGON_VERTEX_INCLUSION:
+            group = items[i : i + int(it.param1)]
+            xs, ys = e7_to_local(
+                np.array([g.x for g in group]), np.array([g.y for g in group]), origin=origin
+            )
+            return tuple((float(x), float(y)) for x, y in zip(xs, ys, strict=True))
+    raise ConfigError("the fence plan has no inclusion polygon", field="fence")
+
+
 def check_fence(
     items: Sequence[MissionItem], *, limits: FlightLimits, origin: GeoOrigin
 ) -> list[Violation]:
@@ -484,6 +499,7 @@ __all__ = [
     "check_fence",
     "check_mission",
     "check_rally",
+    "fence_from_items",
     "leg_time_s",
     "reach_time_s",
     "validate_mission",

@@ -19,6 +19,7 @@ from gcqap_mission.mission.limits import (
     check_fence,
     check_mission,
     check_rally,
+    fence_from_items,
     validate_mission,
 )
 from gcqap_mission.model.scenario import Scenario
@@ -294,3 +295,17 @@ def test_flight_limits_are_validated() -> None:
             slot_s=1,
             fence_m=((0, 0), (1, 1), (1, 0), (0, 1)),
         )
+
+
+def test_a_fence_given_in_latitude_longitude_becomes_limits() -> None:
+    sc = Scenario()
+    m = trajectory_to_mission(np.array([[150.0, 50.0], [600.0 - 300.0, 50.0]]), scenario=sc, uav=0)
+    fence_m = fence_from_items(m.fence, origin=sc.origin)
+    # the vertices were rounded outward: the area corners, each within a centimetre outside
+    for (x, y), (cx, cy) in zip(fence_m, [(0, 0), (1000, 0), (1000, 1000), (0, 1000)], strict=True):
+        assert math.hypot(x - cx, y - cy) < 0.01
+    assert not FlightLimits.from_scenario(sc).contains(-0.06, 500.0)
+    limits = FlightLimits(min_alt_m=50, max_alt_m=120, max_speed_m_s=15, slot_s=20, fence_m=fence_m)
+    validate_mission(m.mission, limits=limits, origin=sc.origin)
+    with pytest.raises(ConfigError):
+        fence_from_items(m.rally, origin=sc.origin)
