@@ -111,6 +111,52 @@ def pairwise_sum(a, lo, n):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True)
+def stable_argsort(keys, order, tmp):  # type: ignore[no-untyped-def]
+    """Indices that sort ``keys`` ascending, ties by index (like ``kind="stable"``), into ``order``.
+
+    A bottom-up merge sort in plain loops (numba's generic ``argsort`` compiles slowly).
+    """
+    n = keys.shape[0]
+    for i in range(n):
+        order[i] = i
+    width = 1
+    src = order
+    dst = tmp
+    in_tmp = False
+    while width < n:
+        lo = 0
+        while lo < n:
+            mid = min(lo + width, n)
+            hi = min(lo + 2 * width, n)
+            i = lo
+            j = mid
+            o = lo
+            while i < mid and j < hi:
+                if keys[src[j]] < keys[src[i]]:
+                    dst[o] = src[j]
+                    j += 1
+                else:
+                    dst[o] = src[i]
+                    i += 1
+                o += 1
+            while i < mid:
+                dst[o] = src[i]
+                i += 1
+                o += 1
+            while j < hi:
+                dst[o] = src[j]
+                j += 1
+                o += 1
+            lo += 2 * width
+        src, dst = dst, src
+        in_tmp = not in_tmp
+        width *= 2
+    if in_tmp:
+        for i in range(n):
+            order[i] = src[i]
+
+
+@njit(cache=True)
 def slot(  # type: ignore[no-untyped-def]
     pos,  # (N,) int64 waypoint of each UAV
     fad,  # (X, K) fading rows
@@ -175,7 +221,8 @@ def slot(  # type: ignore[no-untyped-def]
             sinr[k] = rx[s, k] / (noise_w + per_block[s, 0])
     else:
         # a cell's users take blocks 0..R-1 in key order (stable), cyclically
-        order = np.argsort(keys, kind="mergesort")
+        order = np.empty(k_users, dtype=np.int64)
+        stable_argsort(keys, order, np.empty(k_users, dtype=np.int64))
         for n in range(n_uav):
             counts[n, 0] = 0
         for j in range(k_users):

@@ -74,6 +74,26 @@ def feasible_csr(env: WaypointEnv) -> tuple[IntArray, IntArray]:
     return ptr, np.concatenate(rows).astype(np.int64)
 
 
+def _reset_into(env: WaypointEnv, fading: FloatArray, keys: FloatArray | None) -> IntArray:
+    """``env.reset()``'s draws (its module docstring's contract), into preallocated buffers.
+
+    Draws, from the env's generator: ``choice(M, N, replace=False)``, the fading block
+    ``standard_exponential((T, N, K))`` and, under "rb", ``random((T, K))``; ``out=`` fills the
+    same numbers as a fresh array would, without touching new memory every episode. The env is
+    left as ``reset()`` would leave it (positions, fading, keys, t = 0).
+    """
+    rng = env._rng  # noqa: SLF001 - the env's documented stream, shared by contract
+    start = rng.choice(env.graph.size, size=env.num_uavs, replace=False).astype(np.int64)
+    rng.standard_exponential(out=fading)
+    if keys is not None:
+        rng.random(out=keys)
+    env.positions = start.copy()
+    env.fading = fading
+    env.rb_keys = keys
+    env.t = 0
+    return start
+
+
 def train_fast(
     env: WaypointEnv,
     params: LearningParams,
@@ -89,6 +109,8 @@ def train_fast(
     q = np.zeros((n, m, m))
     returns = np.zeros(params.episodes)
     no_keys = np.empty((0, k))
+    fading = np.empty((t_max, n, k))
+    keys_buf = np.empty((t_max, k)) if env.radio.interference == "rb" else None
     u_explore = np.empty((n, t_max))
     u_action = np.empty((n, t_max))
     alpha, gamma = float(params.step_size), float(params.discount)
@@ -96,14 +118,14 @@ def train_fast(
     start = time.perf_counter()
     for episode in range(params.episodes):
         eps = epsilon_at(episode, params)
-        env.reset()
+        start_nodes = _reset_into(env, fading, keys_buf)
         for i, g in enumerate(exploration):
-            u_explore[i] = g.random(t_max)
+            g.random(out=u_explore[i])
         for i, g in enumerate(exploration):
-            u_action[i] = g.random(t_max)
-        keys = env.rb_keys if env.rb_keys is not None else no_keys
+            g.random(out=u_action[i])
+        keys = keys_buf if keys_buf is not None else no_keys
         returns[episode] = kern.train_episode(
-            q, env.positions, env.fading, keys, u_explore, u_action, float(eps), alpha, gamma,
+            q, start_nodes, fading, keys, u_explore, u_action, float(eps), alpha, gamma,
             team, ptr, idx, tables.gain_lin, tables.tx_w, tables.is_priority, tables.noise_w,
             tables.threshold_lin, tables.mu_pr, tables.mu_nr, tables.rb, tables.blocks,
         )  # fmt: skip
