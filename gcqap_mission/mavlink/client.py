@@ -16,6 +16,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
+import math
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -134,9 +135,12 @@ class ClientOptions:
         signing: MAVLink 2 signing; None = unsigned.
         timeout_s: Spec default timeout (COUNT / REQUEST_LIST / CLEAR_ALL resend).
         item_timeout_s: Spec timeout while items flow.
-        silence_s: A transfer fails when the vehicle has been silent this long.
+        silence_s: A transfer attempt ends when the vehicle sent nothing for it this long; a
+            new attempt starts if the vehicle is alive (HEARTBEAT) and the deadline allows.
         deadline_s: Overall budget of one upload (all attempts) or download; None = by size.
         heartbeat_period_s: GCS HEARTBEAT period (1 Hz); 0 disables.
+        vehicle_timeout_s: A vehicle whose HEARTBEAT is older than this is gone: a silent transfer
+            is then not started again.
         lookahead: See :class:`MissionUpload`.
     """
 
@@ -148,10 +152,11 @@ class ClientOptions:
     silence_s: float = 5.0
     deadline_s: float | None = None
     heartbeat_period_s: float = 1.0
+    vehicle_timeout_s: float = 5.0
     lookahead: bool = True
 
     def __post_init__(self) -> None:
-        for name in ("timeout_s", "item_timeout_s", "silence_s"):
+        for name in ("timeout_s", "item_timeout_s", "silence_s", "vehicle_timeout_s"):
             if not getattr(self, name) > 0:
                 raise ConfigError(f"{name} must be > 0", field=name)
         if self.deadline_s is not None and not self.deadline_s > 0:
@@ -200,6 +205,7 @@ class MissionClient:
         self._inbox: asyncio.Queue[MissionEvent] | None = None
         self._tasks: list[asyncio.Task[None]] = []
         self._heartbeat_seen = asyncio.Event()
+        self._heartbeat_s = -math.inf  # when the vehicle's last HEARTBEAT came
         self.link_error: BaseException | None = None
 
     @classmethod
@@ -282,6 +288,7 @@ class MissionClient:
                     continue  # addressed to another GCS
                 if isinstance(received.event, Heartbeat):
                     self._heartbeat_seen.set()
+                    self._heartbeat_s = self._clock()
                 elif self._inbox is not None:
                     self._inbox.put_nowait(received.event)
 
@@ -390,7 +397,11 @@ class MissionClient:
             return False
         if isinstance(error, MissionRejected):
             return error.result in RETRYABLE_RESULTS and error.args[0].find("by the caller") < 0
-        return isinstance(error, MissionTimeout) and sm.heard  # a vehicle that answers at all
+        if isinstance(error, MissionTimeout):
+            # The vehicle answered this transfer, or is alive (HEARTBEAT): it dropped the transfer
+            # or we lost its cancel. A vehicle that says nothing at all is gone: fail now.
+            return sm.heard or self._clock() - self._heartbeat_s < self.options.vehicle_timeout_s
+        return False
 
     def _backoff_s(self, error: MavlinkError | None) -> float:
         if isinstance(error, MissionRejected) and error.result == MissionResult.DENIED:

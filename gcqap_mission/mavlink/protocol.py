@@ -15,7 +15,8 @@ Driver contract::
 Retry policy: the spec's timeouts (1.5 s default, 0.25 s while items are requested) set when a
 message is resent. There is no per-item give-up (MAVSDK fails a transfer after 5 resends of one item,
 which loses most uploads on a 40 %-loss link); a transfer fails when its overall ``deadline_s``
-passes, or when the vehicle has stayed silent for ``silence_s`` (it is gone). A failing transfer
+passes, or when the vehicle has sent nothing for this transfer for ``silence_s`` (it is gone, or it
+dropped the transfer and its cancel was lost: a driver may then start a new transfer). A failing transfer
 sends ``MISSION_ACK(OPERATION_CANCELLED)`` so that the vehicle goes idle too.
 """
 
@@ -127,7 +128,7 @@ class _Transfer:
     timeout_s: float = DEFAULT_TIMEOUT_S
     item_timeout_s: float = ITEM_TIMEOUT_S
     deadline_s: float | None = None  # overall budget from start(); None = _default_deadline_s()
-    silence_s: float = 5.0  # no message of this transfer for this long: the vehicle is gone
+    silence_s: float = 5.0  # no message of this transfer this long: the vehicle dropped it
 
     phase: Phase = field(default=Phase.IDLE, init=False)
     retries: int = field(default=0, init=False)  # messages resent on timeout
@@ -137,6 +138,7 @@ class _Transfer:
     _started_s: float = field(default=0.0, init=False)
     _heard_s: float = field(default=0.0, init=False)
     _end_s: float = field(default=math.inf, init=False)
+    _resend_s: float = field(default=math.inf, init=False)
     _last: list[MissionEvent] = field(default_factory=list, init=False)  # resent on timeout
 
     _what = "transfer"
@@ -167,8 +169,12 @@ class _Transfer:
 
     def _send(self, out: list[MissionEvent], now_s: float, wait_s: float) -> list[MissionEvent]:
         self._last = list(out)
-        self.wakeup_s = min(now_s + wait_s, self._end_s, self._heard_s + self.silence_s)
+        self._resend_s = now_s + wait_s
+        self._set_wakeup()
         return out
+
+    def _set_wakeup(self) -> None:
+        self.wakeup_s = min(self._resend_s, self._end_s, self._heard_s + self.silence_s)
 
     def _fail(self, error: MavlinkError, *, cancel: bool) -> list[MissionEvent]:
         _log.info("%s of type %s failed: %s", self._what, self.mission_type, error)
@@ -232,6 +238,9 @@ class _Transfer:
                 ),
                 cancel=True,
             )
+        if now_s < self._resend_s:
+            self._set_wakeup()
+            return []
         self.retries += 1
         return self._send(self._resend(), now_s, self._wait_s())
 
