@@ -109,7 +109,8 @@ sc = Scenario.from_json(sys.argv[1])
 p = plan(sc, scheme="qap", seed=0, oracle=False)
 plan_to_missions(p)
 first = time.perf_counter() - t0
-print(json.dumps({"first_plan_s": first,
+ru = resource.getrusage(resource.RUSAGE_SELF)
+print(json.dumps({"first_plan_s": first, "cpu_s": ru.ru_utime + ru.ru_stime,
                   "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0}))
 """
 
@@ -151,44 +152,64 @@ def run_benchmarks(
     plan(letter, scheme="qap", seed=0, oracle=True)
 
     say("training (fast engine)")
-    times = []
+    walls, cpus = [], []
     for _ in range(reps):
         env, gens = _env_for(letter)
-        times.append(train_fast(env, lp, exploration=gens).wall_time_s)
+        c0 = time.process_time()
+        walls.append(train_fast(env, lp, exploration=gens).wall_time_s)
+        cpus.append(time.process_time() - c0)
     steps = lp.episodes * lp.slots_per_episode
-    fast_rate = steps / statistics.median(times)
+    fast_rate = steps / statistics.median(walls)
+    fast_cpu_rate = steps / statistics.median(cpus)
     figs.append(Figure("training steps/s (fast)", fast_rate, "steps/s", ">= 300,000",
                        fast_rate >= 300_000))  # fmt: skip
+    figs.append(Figure("  same, per CPU second", fast_cpu_rate, "steps/s", ">= 300,000",
+                       fast_cpu_rate >= 300_000))  # fmt: skip
     say("training (reference engine)")
     ref_episodes = 3 if quick else 25
     ref_lp = lp.model_copy(update={"episodes": ref_episodes, "engine": "reference"})
     env, gens = _env_for(letter)
+    c0 = time.process_time()
     ref = train_reference(env, ref_lp, exploration=gens)
+    ref_cpu_rate = ref.steps / (time.process_time() - c0)
     ref_rate = ref.steps / ref.wall_time_s
     figs.append(Figure("training steps/s (reference)", ref_rate, "steps/s", "", None))
     figs.append(Figure("speed-up fast / reference", fast_rate / ref_rate, "x", ">= 30",
                        fast_rate / ref_rate >= 30))  # fmt: skip
+    figs.append(Figure("  same, per CPU second", fast_cpu_rate / ref_cpu_rate, "x", ">= 30",
+                       fast_cpu_rate / ref_cpu_rate >= 30))  # fmt: skip
 
     say("whole plan")
     parts: dict[str, list[float]] = {"condensation": [], "training": [], "evaluation": []}
-    wall, conv = [], []
+    wall, cpu, conv = [], [], []
     for _ in range(reps):
+        c0 = time.process_time()
         t = time.perf_counter()
         p = plan(letter, scheme="qap", seed=0, oracle=False)
         t_conv = time.perf_counter()
         plan_to_missions(p)
         end = time.perf_counter()
+        cpu.append(time.process_time() - c0)
         wall.append(end - t)
         conv.append(end - t_conv)
         for key in parts:
             parts[key].append(p.timings_s[key])
     w = statistics.median(wall)
     figs.append(Figure("whole plan (qap, incl. missions)", w, "s", "< 0.5 s", w < 0.5))
+    wc = statistics.median(cpu)
+    figs.append(Figure("  same, CPU time", wc, "s", "< 0.5 s", wc < 0.5))
     for key, vals in parts.items():
         figs.append(Figure(f"  of which {key}", statistics.median(vals), "s", "", None))
     figs.append(Figure("  of which mission conversion", statistics.median(conv), "s", "", None))
     q = statistics.median(parts["condensation"])
     figs.append(Figure("GC-QAP condensation", q, "s", "< 0.05 s", q < 0.05))
+    qc = []
+    for _ in range(reps):
+        c0 = time.process_time()
+        condense(letter, scheme="qap", seed=0)
+        qc.append(time.process_time() - c0)
+    qcm = statistics.median(qc)
+    figs.append(Figure("  same, CPU time (incl. grid, graph)", qcm, "s", "< 0.05 s", qcm < 0.05))
 
     say("oracle")
     o = []
@@ -203,20 +224,27 @@ def run_benchmarks(
     grid = CandidateGrid.for_scenario(letter)
     xy, pr = letter.user_layout()
     data = CondenseInput(grid=grid, user_xy_m=xy, is_priority=pr, scenario=letter)
-    km_t = _median_time(
-        lambda: KMeansCondenser().condense(
-            data, budget=letter.num_waypoints, rng=np.random.default_rng(0)
-        ),
-        reps,
-    )
     seed = int(np.random.default_rng(0).integers(0, 2**31 - 1))
-    sk_t = _median_time(
-        lambda: KMeans(
-            n_clusters=letter.num_waypoints, init="k-means++", n_init=1, algorithm="lloyd",
-            random_state=seed,
-        ).fit(grid.points_m),
-        reps,
-    )  # fmt: skip
+    km_ts, sk_ts = [], []
+    for _ in range(max(reps, 3) * 2):  # interleaved, so that load drifts hit both alike
+        km_ts.append(
+            _median_time(
+                lambda: KMeansCondenser().condense(
+                    data, budget=letter.num_waypoints, rng=np.random.default_rng(0)
+                ),
+                1,
+            )
+        )
+        sk_ts.append(
+            _median_time(
+                lambda: KMeans(
+                    n_clusters=letter.num_waypoints, init="k-means++", n_init=1,
+                    algorithm="lloyd", random_state=seed,
+                ).fit(grid.points_m),
+                1,
+            )
+        )  # fmt: skip
+    km_t, sk_t = statistics.median(km_ts), statistics.median(sk_ts)
     figs.append(Figure("GC-k-means condensation", km_t, "s", "", None))
     figs.append(Figure("scikit-learn KMeans, same points", sk_t, "s", "", None))
     ratio = km_t / sk_t
@@ -232,19 +260,23 @@ def run_benchmarks(
         params = LearningParams(episodes=eps, slots_per_episode=slots)
         train_fast(env, params.model_copy(update={"episodes": 1}), exploration=gens)
         env, gens = _synthetic_env(n, k, m, slots)
+        c0 = time.process_time()
         res = train_fast(env, params, exploration=gens)
+        res_cpu = time.process_time() - c0
         per_step_ns = res.wall_time_s / res.steps * 1e9
         figs.append(Figure(f"  N={n} K={k} M={m}: ns/step/(N*K)", per_step_ns / (n * k), "ns",
                            "", None))  # fmt: skip
         if (n, k, m) == (10, 1000, 200) or (quick and (n, k, m) == sizes[-1]):
             figs.append(Figure(f"scale N={n} K={k} M={m}, {eps}x{slots} steps", res.wall_time_s,
                                "s", "< 3 s", res.wall_time_s < 3.0))  # fmt: skip
+            figs.append(Figure("  same, CPU time", res_cpu, "s", "< 3 s", res_cpu < 3.0))
 
     say("fresh processes")
     child_sc = letter
     warm = _child(child_sc, cache_dir=None)
     figs.append(Figure("first plan, fresh process, warm cache", warm["first_plan_s"], "s",
                        "< 10 s", warm["first_plan_s"] < 10))  # fmt: skip
+    figs.append(Figure("  same, CPU time", warm["cpu_s"], "s", "< 10 s", warm["cpu_s"] < 10))
     figs.append(Figure("peak RSS of a plan (subprocess)", warm["peak_rss_mb"], "MB", "< 300 MB",
                        warm["peak_rss_mb"] < 300))  # fmt: skip
     if not quick:
@@ -252,6 +284,7 @@ def run_benchmarks(
             cold = _child(child_sc, cache_dir=tmp)
         figs.append(Figure("first plan, fresh process, empty cache (compiles)",
                            cold["first_plan_s"], "s", "< 10 s", cold["first_plan_s"] < 10))  # fmt: skip
+        figs.append(Figure("  same, CPU time", cold["cpu_s"], "s", "< 10 s", cold["cpu_s"] < 10))
     return figs
 
 
