@@ -107,3 +107,26 @@ def test_generated_users_exact_priority_share():
     xy, pr = Scenario().user_layout()
     assert xy.shape == (100, 2) and pr.sum() == 20
     assert np.all((xy >= 0) & (xy <= 1000))
+
+
+def test_acceleration_limits_the_graph_edges():
+    # With a = 3 m/s^2 a rest-to-rest leg within 20 s reaches 15 (20 - 5) = 225 m, not 300 m.
+    sc = Scenario(max_accel_m_s2=3.0)
+    assert sc.step_limit_m == pytest.approx(225.0)
+    assert Scenario(max_accel_m_s2=1.0, v_max_m_s=15.0, slot_s=20.0).step_limit_m == pytest.approx(
+        100.0
+    )
+    assert Scenario().step_limit_m == 300.0
+
+
+def test_missions_of_an_accelerating_fleet_hold_every_slot(small_scenario):
+    from gcqap_mission.mission import plan_to_missions, validate_mission
+    from gcqap_mission.mission.limits import FlightLimits
+
+    sc = small_scenario.with_updates(max_accel_m_s2=3.0, num_waypoints=24)
+    p = plan(sc, scheme="qap", seed=0, oracle=False)
+    assert all(p.graph.edge_length_m(a, b) <= sc.step_limit_m + 1e-9 for a, b in p.graph.edges())
+    limits = FlightLimits.from_scenario(sc)
+    assert limits.max_accel_m_s2 == 3.0
+    for m in plan_to_missions(p):
+        validate_mission(m.mission, limits=limits, origin=sc.origin)

@@ -63,8 +63,9 @@ def build_graph(points_m: FloatArray, *, step_limit_m: float) -> WaypointGraph:
         sizes = np.bincount(labels)
         raise ConfigError(
             f"the waypoint graph falls into {n_comp} parts (sizes {sorted(sizes.tolist(), reverse=True)}) "
-            f"under v_max * slot = {step_limit_m:g} m: raise v_max_m_s or slot_s, or raise "
-            "num_waypoints so that waypoints lie closer together",
+            f"under a step limit of {step_limit_m:g} m per slot (v_max_m_s * slot_s, less the "
+            "speed-up and slow-down time when max_accel_m_s2 is set): raise v_max_m_s or slot_s, "
+            "or raise num_waypoints so that waypoints lie closer together",
             field="v_max_m_s",
         )
     return WaypointGraph(points_m=pts.copy(), adjacency=adjacency, step_limit_m=step_limit_m)

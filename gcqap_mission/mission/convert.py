@@ -170,6 +170,7 @@ def trajectory_to_mission(
         )
     speed = _float32_at_most(speed)  # the wire carries float32: never round above v_max
     limits = FlightLimits.from_scenario(scenario, max_accel_m_s2=max_accel_m_s2)
+    max_accel_m_s2 = limits.max_accel_m_s2  # the scenario's when not given
     slack_s = limits.time_tolerance_s + limits.position_tolerance_m / speed
 
     def fits(v: float) -> bool:

@@ -107,10 +107,13 @@ class FlightLimits:
     def from_scenario(
         cls, scenario: Scenario, *, max_accel_m_s2: float | None = None
     ) -> FlightLimits:
-        """The corridor, v_max, slot length and area fence of ``scenario``."""
+        """The corridor, v_max, slot length and area fence of ``scenario``.
+
+        ``max_accel_m_s2`` None takes the scenario's (itself None under the letter's model).
+        """
         w, h = scenario.width_m, scenario.height_m
         return cls(
-            max_accel_m_s2=max_accel_m_s2,
+            max_accel_m_s2=scenario.max_accel_m_s2 if max_accel_m_s2 is None else max_accel_m_s2,
             min_alt_m=scenario.min_alt_m,
             max_alt_m=scenario.max_alt_m,
             max_speed_m_s=scenario.v_max_m_s,

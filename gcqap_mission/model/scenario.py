@@ -135,6 +135,13 @@ class Scenario(Frozen):
     max_alt_m: float = Field(120.0, gt=0, description="altitude corridor ceiling h_max")
     v_max_m_s: float = Field(15.0, gt=0, description="horizontal speed limit")
     slot_s: float = Field(20.0, gt=0, description="slot length Delta_t")
+    max_accel_m_s2: float | None = Field(
+        None,
+        gt=0,
+        description="horizontal acceleration of the vehicles; None = the letter's model "
+        "(speed changes at once, edges up to v_max * Delta_t); set it (PX4 default 3 m/s^2) to keep "
+        "only edges a vehicle can fly from rest to rest within one slot",
+    )
     grid_spacing_m: float = Field(25.0, gt=0, description="spacing of the dense candidate grid V")
     num_waypoints: int = Field(33, ge=1, description="M, the condensation budget")
     origin: GeoOrigin = GeoOrigin()
@@ -168,8 +175,18 @@ class Scenario(Frozen):
     # ----------------------------------------------------------------- derived quantities
     @property
     def step_limit_m(self) -> float:
-        """Longest move in one slot, v_max * Delta_t (the graph's edge length)."""
-        return self.v_max_m_s * self.slot_s
+        """Longest move in one slot (the graph's edge length).
+
+        v_max * Delta_t under the letter's model; with ``max_accel_m_s2`` = a, the longest leg flown
+        from rest to rest in Delta_t: ``v (Delta_t - v / a)`` (trapezoid) or ``a Delta_t^2 / 4``
+        (triangle, when v is never reached).
+        """
+        v, dt, a = self.v_max_m_s, self.slot_s, self.max_accel_m_s2
+        if a is None:
+            return v * dt
+        if dt >= 2.0 * v / a:
+            return v * (dt - v / a)
+        return a * dt * dt / 4.0
 
     @property
     def num_users(self) -> int:
