@@ -16,7 +16,7 @@ import numpy as np
 from numba import njit
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def best_two(d, selected, best_pos, best, second):  # type: ignore[no-untyped-def]
     """Per row of ``d[:, selected]``: first argmin position, min, and the next value in stable order."""
     c_rows = d.shape[0]
@@ -40,7 +40,7 @@ def best_two(d, selected, best_pos, best, second):  # type: ignore[no-untyped-de
         second[i] = s
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def replaced_distances(d, best_pos, best, second, pos, new_v, out):  # type: ignore[no-untyped-def]
     """``out = minimum(where(best_pos == pos, second, best), d[:, new_v])``."""
     for i in range(d.shape[0]):
@@ -49,7 +49,7 @@ def replaced_distances(d, best_pos, best, second, pos, new_v, out):  # type: ign
         out[i] = w if w <= v else v
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def neighbourhoods_csr(points_m, radius_m):  # type: ignore[no-untyped-def]
     """``local_neighbourhoods`` as CSR (ptr, idx): the same ``hypot`` test, ascending indices.
 

@@ -29,7 +29,7 @@ from numba import njit
 _PW_BLOCK = 128  # numpy's PW_BLOCKSIZE
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _pairwise_block(a, lo, n):  # type: ignore[no-untyped-def]
     if n < 8:
         res = 0.0
@@ -64,7 +64,7 @@ def _pairwise_block(a, lo, n):  # type: ignore[no-untyped-def]
     return res
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def pairwise_sum(a, lo, n):  # type: ignore[no-untyped-def]
     """numpy's pairwise sum of ``a[lo:lo+n]`` (bit-identical to ``a[lo:lo+n].sum()``).
 
@@ -110,7 +110,7 @@ def pairwise_sum(a, lo, n):  # type: ignore[no-untyped-def]
     return vals[0]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def stable_argsort(keys, order, tmp):  # type: ignore[no-untyped-def]
     """Indices that sort ``keys`` ascending, ties by index (like ``kind="stable"``), into ``order``.
 
@@ -156,7 +156,7 @@ def stable_argsort(keys, order, tmp):  # type: ignore[no-untyped-def]
             order[i] = src[i]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def slot(  # type: ignore[no-untyped-def]
     pos,  # (N,) int64 waypoint of each UAV
     fad,  # (X, K) fading rows
@@ -270,7 +270,7 @@ def slot(  # type: ignore[no-untyped-def]
     return out_pr, out_nr
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _greedy(q_row, feas_idx, lo, hi):  # type: ignore[no-untyped-def]
     best = lo
     bv = q_row[feas_idx[lo]]
@@ -282,7 +282,7 @@ def _greedy(q_row, feas_idx, lo, hi):  # type: ignore[no-untyped-def]
     return feas_idx[best]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _max_feasible(q_row, feas_idx, lo, hi):  # type: ignore[no-untyped-def]
     bv = q_row[feas_idx[lo]]
     for j in range(lo + 1, hi):
@@ -292,7 +292,7 @@ def _max_feasible(q_row, feas_idx, lo, hi):  # type: ignore[no-untyped-def]
     return bv
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def train_episode(  # type: ignore[no-untyped-def]
     q,  # (N, M, M) updated in place
     start,  # (N,) int64
@@ -364,7 +364,7 @@ def train_episode(  # type: ignore[no-untyped-def]
     return total
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def oracle_scores(  # type: ignore[no-untyped-def]
     tuples,  # (C, N) int64
     fading,  # (S, M, K) common fading
