@@ -206,6 +206,7 @@ class MissionClient:
         self._tasks: list[asyncio.Task[None]] = []
         self._heartbeat_seen = asyncio.Event()
         self._heartbeat_s = -math.inf  # when the vehicle's last HEARTBEAT came
+        self._ever_heard = False  # anything at all from the vehicle since we opened
         self.link_error: BaseException | None = None
 
     @classmethod
@@ -286,6 +287,7 @@ class MissionClient:
                     continue
                 if received.target_system not in (None, 0, self._codec.system_id):
                     continue  # addressed to another GCS
+                self._ever_heard = True
                 if isinstance(received.event, Heartbeat):
                     self._heartbeat_seen.set()
                     self._heartbeat_s = self._clock()
@@ -454,6 +456,8 @@ class MissionClient:
         # Verify: only a read-back equal to the plan makes it "accepted" -- whatever the ACKs said.
         held: DownloadResult | None = None
         try:
+            if not self._ever_heard:
+                raise MissionTimeout(f"nothing heard from system {self.target_system}")
             held = await self.download(mission_type)
         except MavlinkError as exc:
             if error is None or ack_lost:

@@ -1,0 +1,93 @@
+"""``gcqap-mission upload``: one UAV's mission (and optionally fence, rally) of a plan to a vehicle.
+
+Every upload is verified by reading the plan back; the report says what the vehicle holds.
+Exit 0 when everything was accepted, 1 when the vehicle did not answer or refused (one-line
+reason), 2 for bad arguments (e.g. ``--url``, ``--signing-key``).
+"""
+
+from __future__ import annotations
+
+import asyncio
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from gcqap_mission.errors import ConfigError, MavlinkError
+from gcqap_mission.mavlink.client import ClientOptions, UploadResult, VehicleTarget, upload_vehicle
+from gcqap_mission.mavlink.codec import Signing
+from gcqap_mission.mavlink.transport import UdpUrl
+from gcqap_mission.mission.convert import fence_items, mission_for_uav, rally_items
+from gcqap_mission.mission.items import MissionType
+from gcqap_mission.planner import Plan
+
+
+def _line(result: UploadResult) -> str:
+    kind = MissionType(result.mission_type).name
+    if result.accepted:
+        note = ", final ACK lost, verified by read-back" if result.ack_lost else ""
+        return (
+            f"{kind}: accepted {len(result.items)} items, plan id {result.plan_id}, "
+            f"{result.duration_s:.2f} s, {result.retries} resends, {result.attempts} attempt(s)"
+            f"{note}"
+        )
+    held = (
+        "unknown (no read-back)"
+        if result.vehicle_items is None
+        else f"{len(result.vehicle_items)} items, plan id {result.vehicle_plan_id}"
+    )
+    return f"{kind}: NOT accepted ({result.error}); the vehicle holds {held}"
+
+
+def register(app: typer.Typer) -> None:
+    @app.command("upload")
+    def upload_cmd(
+        plan: Annotated[Path, typer.Option("--plan", help="plan JSON written by 'plan'")],
+        uav: Annotated[int, typer.Option("--uav", min=0, help="UAV index in the plan")],
+        url: Annotated[str, typer.Option("--url", help="udpout:HOST:PORT or udpin:HOST:PORT")],
+        system_id: Annotated[
+            int, typer.Option("--system-id", min=1, max=255, help="the vehicle's system id")
+        ] = 1,
+        fence: Annotated[bool, typer.Option("--fence", help="also upload the geofence")] = False,
+        rally: Annotated[bool, typer.Option("--rally", help="also upload rally points")] = False,
+        signing_key: Annotated[
+            str | None, typer.Option("--signing-key", help="MAVLink 2 signing key, 64 hex digits")
+        ] = None,
+        timeout: Annotated[
+            float | None,
+            typer.Option("--timeout", min=0.1, help="overall deadline per plan upload [s]"),
+        ] = None,
+    ) -> None:
+        """Upload a UAV's mission to a vehicle and verify it by reading it back."""
+        UdpUrl.parse(url, field="--url")
+        signing = Signing.from_hex(signing_key) if signing_key is not None else None
+        loaded = Plan.load(plan)
+        try:
+            missions = mission_for_uav(loaded, uav)
+        except ConfigError as exc:
+            raise ConfigError(str(exc).split(": ", 1)[-1], field="--uav") from None
+        fence_plan = (missions.fence or fence_items(loaded.scenario)) if fence else None
+        rally_plan = (missions.rally or rally_items(loaded.scenario)) if rally else None
+        target = VehicleTarget(
+            uav=uav,
+            url=url,
+            system_id=system_id,
+            mission=missions.mission,
+            fence=fence_plan,
+            rally=rally_plan,
+        )
+        options = ClientOptions(signing=signing, deadline_s=timeout)
+        report = asyncio.run(upload_vehicle(target, options=options))
+        typer.echo(f"UAV {uav} -> system {system_id} at {url}")
+        for result in report.results:
+            typer.echo("  " + _line(result))
+        if report.accepted:
+            return
+        failed = next((r for r in report.results if not r.accepted), None)
+        error = report.error or (failed.error if failed is not None else None)
+        if error is None:  # pragma: no cover - a not-accepted report always carries an error
+            error = MavlinkError("upload not accepted")
+        raise error
+
+
+__all__ = ["register"]
