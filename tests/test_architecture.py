@@ -15,7 +15,9 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def test_public_surface_is_sorted_and_complete():
-    public = sorted(n for n, v in vars(gcqap_mission).items() if not n.startswith("_") and not ismodule(v))
+    public = sorted(
+        n for n, v in vars(gcqap_mission).items() if not n.startswith("_") and not ismodule(v)
+    )
     assert gcqap_mission.__all__ == sorted(gcqap_mission.__all__)
     assert sorted(gcqap_mission.__all__) == public
 
@@ -26,7 +28,9 @@ def test_import_does_not_pull_in_mavlink_or_web_stacks():
         "bad = [m for m in ('pymavlink', 'mavsdk', 'fastapi', 'gcqap_mission.mavlink', 'sim_vehicle', 'api') "
         "if m in sys.modules]; print(bad)"
     )
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=ROOT)
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=ROOT
+    )
     assert out.stdout.strip() == "[]"
 
 
@@ -34,5 +38,7 @@ def test_import_layer_contracts_hold():
     exe = Path(sys.executable).with_name("lint-imports")
     if not exe.exists():
         pytest.skip("import-linter is not installed (dev extra)")
-    out = subprocess.run([str(exe), "--no-cache"], capture_output=True, text=True, cwd=ROOT, timeout=240)
+    out = subprocess.run(
+        [str(exe), "--no-cache"], capture_output=True, text=True, cwd=ROOT, timeout=240
+    )
     assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-2000:]

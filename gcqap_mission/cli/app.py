@@ -11,18 +11,17 @@ Exit codes: 0 success, 1 a runtime failure (a vehicle that did not answer, a rej
 from __future__ import annotations
 
 import importlib
+import logging
 import sys
 from collections.abc import Sequence
 from importlib.metadata import entry_points
-
-import logging
 
 import typer
 
 try:  # typer >= 0.25 carries its own copy of click
     from typer._click.exceptions import NoArgsIsHelpError, UsageError
 except ImportError:  # pragma: no cover - older typer on real click
-    from click.exceptions import NoArgsIsHelpError, UsageError
+    from click.exceptions import NoArgsIsHelpError, UsageError  # type: ignore[assignment]
 
 from gcqap_mission.errors import ConfigError, FormatError, GcqapError, LimitViolation
 

@@ -39,9 +39,8 @@ def load_scenario(
         data["learning"]["reward"] = reward
     if interference is not None:
         data["radio"]["interference"] = interference
-    if users_seed is not None:
-        if not isinstance(base.users, tuple):
-            data["users"]["seed"] = users_seed
+    if users_seed is not None and not isinstance(base.users, tuple):
+        data["users"]["seed"] = users_seed
     try:
         return scenario_from_dict(data)
     except ConfigError as exc:

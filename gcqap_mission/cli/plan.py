@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from enum import Enum
+from enum import StrEnum
 from pathlib import Path
 from typing import Annotated
 
@@ -14,18 +14,18 @@ from gcqap_mission.cli.common import console, fmt_outage, load_scenario, progres
 from gcqap_mission.planner import SCHEME_LABELS, Plan, plan
 
 
-class SchemeOpt(str, Enum):
+class SchemeOpt(StrEnum):
     kmeans = "kmeans"
     snrp = "snrp"
     qap = "qap"
 
 
-class InterferenceOpt(str, Enum):
+class InterferenceOpt(StrEnum):
     full = "full"
     rb = "rb"
 
 
-class RewardOpt(str, Enum):
+class RewardOpt(StrEnum):
     independent = "independent"
     team = "team"
 
@@ -45,7 +45,10 @@ def summary_table(p: Plan) -> Table:
     sc = p.scenario
     t.add_row("candidate points |V|", str(p.candidate_count))
     t.add_row("waypoints M / graph edges", f"{len(p.waypoints_m)} / {len(p.graph.edges())}")
-    t.add_row("UAVs / users (priority)", f"{sc.num_uavs} / {len(p.is_priority)} ({int(p.is_priority.sum())})")
+    t.add_row(
+        "UAVs / users (priority)",
+        f"{sc.num_uavs} / {len(p.is_priority)} ({int(p.is_priority.sum())})",
+    )
     t.add_row("interference / reward", f"{sc.radio.interference} / {sc.learning.reward}")
     t.add_row(f"condensation cost ({p.condensation_cost_name})", f"{p.condensation_cost:.6g}")
     t.add_row("condensation time [s]", f"{p.timings_s.get('condensation', 0.0):.3f}")
@@ -65,7 +68,9 @@ def summary_table(p: Plan) -> Table:
             f"{fmt_outage(o.outage_priority)} / {fmt_outage(o.outage_non_priority)} / "
             f"{fmt_outage(o.outage_network)}",
         )
-        t.add_row("oracle waypoints / tuples scored", f"{p.oracle.waypoints} / {p.oracle.tuples_scored}")
+        t.add_row(
+            "oracle waypoints / tuples scored", f"{p.oracle.waypoints} / {p.oracle.tuples_scored}"
+        )
     return t
 
 

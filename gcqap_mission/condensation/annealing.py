@@ -27,13 +27,13 @@ from typing import Literal
 import numpy as np
 
 from gcqap_mission._typing import FloatArray, IntArray
+from gcqap_mission.condensation import _fast_facility as _ff
 from gcqap_mission.condensation.base import (
     CondensedSet,
     CondenseInput,
     Stopwatch,
     check_budget,
 )
-from gcqap_mission.condensation import _fast_facility as _ff
 
 Cost = Literal["weighted", "geo", "snr"]
 

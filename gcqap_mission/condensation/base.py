@@ -83,7 +83,8 @@ class CondensedSet:
 class Condenser(Protocol):
     """A graph-condensation scheme: dense grid V -> M waypoints."""
 
-    name: str
+    @property
+    def name(self) -> str: ...
 
     def condense(
         self, data: CondenseInput, *, budget: int, rng: np.random.Generator

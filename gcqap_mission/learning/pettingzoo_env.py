@@ -28,21 +28,26 @@ class PettingZooWaypointEnv(ParallelEnv):  # type: ignore[misc]
         self.agents: list[str] = []
         m = env.graph.size
         self._obs_space = spaces.Dict(
-            {"observation": spaces.Discrete(m), "action_mask": spaces.Box(0, 1, (m,), dtype=np.int8)}
+            {
+                "observation": spaces.Discrete(m),
+                "action_mask": spaces.Box(0, 1, (m,), dtype=np.int8),
+            }
         )
         self._act_space = spaces.Discrete(m)
         self.render_mode = None
 
-    @functools.lru_cache(maxsize=None)  # noqa: B019 - the same space object per agent, as the API asks
+    @functools.cache  # noqa: B019 - the same space object per agent, as the API asks
     def observation_space(self, agent: str) -> spaces.Space:
         return self._obs_space
 
-    @functools.lru_cache(maxsize=None)  # noqa: B019
+    @functools.cache  # noqa: B019
     def action_space(self, agent: str) -> spaces.Space:
         return self._act_space
 
     def _wrap(self, obs: dict[str, int]) -> dict[str, dict[str, Any]]:
-        return {a: {"observation": o, "action_mask": self.env.action_mask(o)} for a, o in obs.items()}
+        return {
+            a: {"observation": o, "action_mask": self.env.action_mask(o)} for a, o in obs.items()
+        }
 
     def reset(
         self, seed: int | None = None, options: dict[str, Any] | None = None

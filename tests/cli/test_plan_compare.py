@@ -17,11 +17,30 @@ def scenario_file(tmp_path, small_scenario):
 
 def test_plan_writes_plan_and_plot(tmp_path, scenario_file, capsys):
     out, png = tmp_path / "plan.json", tmp_path / "plan.png"
-    code = run(["plan", "--scenario", str(scenario_file), "--scheme", "snrp", "--seed", "4",
-                "--output", str(out), "--plot", str(png)])
+    code = run(
+        [
+            "plan",
+            "--scenario",
+            str(scenario_file),
+            "--scheme",
+            "snrp",
+            "--seed",
+            "4",
+            "--output",
+            str(out),
+            "--plot",
+            str(png),
+        ]
+    )
     assert code == 0
     text = capsys.readouterr().out
-    for needle in ("outage priority", "outage non-priority", "condensation time", "training time", "oracle"):
+    for needle in (
+        "outage priority",
+        "outage non-priority",
+        "condensation time",
+        "training time",
+        "oracle",
+    ):
         assert needle in text
     p = Plan.load(out)
     assert p.scheme == "snrp" and p.seed == 4
@@ -30,7 +49,21 @@ def test_plan_writes_plan_and_plot(tmp_path, scenario_file, capsys):
 
 def test_plan_episodes_override(tmp_path, scenario_file):
     out = tmp_path / "plan.json"
-    assert run(["plan", "--scenario", str(scenario_file), "--episodes", "3", "--no-oracle", "--output", str(out)]) == 0
+    assert (
+        run(
+            [
+                "plan",
+                "--scenario",
+                str(scenario_file),
+                "--episodes",
+                "3",
+                "--no-oracle",
+                "--output",
+                str(out),
+            ]
+        )
+        == 0
+    )
     p = Plan.load(out)
     assert len(p.training_returns) == 3 and p.oracle is None
 
@@ -64,7 +97,22 @@ def test_bad_scenario_content_names_the_field(tmp_path, capsys):
 
 def test_compare_prints_mean_and_std_per_scheme(tmp_path, scenario_file, capsys):
     raw = tmp_path / "raw.json"
-    assert run(["compare", "--seeds", "2", "--scenario", str(scenario_file), "--episodes", "3", "--json", str(raw)]) == 0
+    assert (
+        run(
+            [
+                "compare",
+                "--seeds",
+                "2",
+                "--scenario",
+                str(scenario_file),
+                "--episodes",
+                "3",
+                "--json",
+                str(raw),
+            ]
+        )
+        == 0
+    )
     text = capsys.readouterr().out
     for label in ("GC-k-means", "GC-SNRP", "GC-QAP"):
         assert label in text
@@ -76,5 +124,14 @@ def test_compare_prints_mean_and_std_per_scheme(tmp_path, scenario_file, capsys)
 def test_help_explains_every_option(capsys):
     assert run(["plan", "--help"]) == 0
     text = capsys.readouterr().out
-    for opt in ("--scenario", "--scheme", "--seed", "--episodes", "--output", "--plot", "--interference", "--reward"):
+    for opt in (
+        "--scenario",
+        "--scheme",
+        "--seed",
+        "--episodes",
+        "--output",
+        "--plot",
+        "--interference",
+        "--reward",
+    ):
         assert opt in text

@@ -5,7 +5,13 @@ import pytest
 
 from gcqap_mission import ConfigError, LearningParams, RadioParams
 from gcqap_mission.condensation import build_graph
-from gcqap_mission.learning import WaypointEnv, epsilon_at, greedy_rollout, start_waypoints, train_reference
+from gcqap_mission.learning import (
+    WaypointEnv,
+    epsilon_at,
+    greedy_rollout,
+    start_waypoints,
+    train_reference,
+)
 from gcqap_mission.model.radio import evaluate_uplink
 
 
@@ -15,8 +21,17 @@ def _env(seed=0, reward="independent", slots=5):
     rng = np.random.default_rng(1)
     users = rng.uniform(0, 600, (12, 2))
     prio = np.arange(12) < 3
-    return WaypointEnv(graph, users, prio, num_uavs=2, radio=RadioParams(), altitude_m=100.0,
-                       slots_per_episode=slots, reward=reward, seed=seed)
+    return WaypointEnv(
+        graph,
+        users,
+        prio,
+        num_uavs=2,
+        radio=RadioParams(),
+        altitude_m=100.0,
+        slots_per_episode=slots,
+        reward=reward,
+        seed=seed,
+    )
 
 
 def test_parallel_env_contract_and_rewards_match_the_radio_model():
@@ -27,7 +42,9 @@ def test_parallel_env_contract_and_rewards_match_the_radio_model():
     res = env.step({"uav_0": 1, "uav_1": 3})
     assert res.observations == {"uav_0": 1, "uav_1": 3}
     # The reward is eq. reward2 of the slot with the episode's first fading draw.
-    rep = evaluate_uplink(env.graph.points_m[[1, 3]], env.user_xy_m, env.is_priority, fading=env.fading[0])
+    rep = evaluate_uplink(
+        env.graph.points_m[[1, 3]], env.user_xy_m, env.is_priority, fading=env.fading[0]
+    )
     assert [res.rewards["uav_0"], res.rewards["uav_1"]] == pytest.approx(rep.reward.tolist())
     assert not any(res.terminations.values()) and not any(res.truncations.values())
 
@@ -75,7 +92,11 @@ def test_one_td_update_by_hand():
     replay = _env(slots=1)
     obs, _ = replay.reset()
     acts = {}
-    for i, (agent, g) in enumerate(zip(replay.possible_agents, [np.random.default_rng(10), np.random.default_rng(11)], strict=True)):
+    for agent, g in zip(
+        replay.possible_agents,
+        [np.random.default_rng(10), np.random.default_rng(11)],
+        strict=True,
+    ):
         g.random(1)  # u_explore (always < epsilon = 1)
         u = g.random(1)[0]
         feas = replay.feasible(obs[agent])

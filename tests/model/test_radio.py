@@ -107,7 +107,9 @@ def test_matches_scalar_reimplementation(n, k, seed, mixing, h):
     np.testing.assert_allclose(rep.reward, reward, rtol=1e-12)
     assert rep.outage_network == pytest.approx(np.mean(outage))
     if prio.any():
-        assert rep.outage_priority == pytest.approx(np.mean([o for o, q in zip(outage, prio) if q]))
+        assert rep.outage_priority == pytest.approx(
+            np.mean([o for o, q in zip(outage, prio, strict=True) if q])
+        )
     else:
         assert math.isnan(rep.outage_priority)
 
@@ -258,7 +260,7 @@ def test_bad_input_names_the_field(kwargs, field):
 
 def test_radio_params_are_frozen_and_validated():
     p = RadioParams()
-    with pytest.raises(Exception):
+    with pytest.raises(ValueError, match="frozen"):
         p.b1 = 2.0  # type: ignore[misc]
     with pytest.raises(ValueError, match="alpha_ol"):
         RadioParams(alpha_ol=1.5)
