@@ -10,7 +10,8 @@ transfer with ``MAV_MISSION_OPERATION_CANCELLED``.
 Behaviour (mavlink.io "Mission Protocol", PX4's two-buffer upload):
 
 - Upload: ``MISSION_COUNT`` -> ``MISSION_REQUEST_INT(0..n-1)`` -> ``MISSION_ACK`` with a new plan id
-  (``opaque_id``). Items are taken in order only. A duplicate (seq below the expected one) is
+  (``opaque_id``). A COUNT resent before the first item is answered with the request again; a
+  COUNT from the same GCS after items have arrived restarts the upload. Items are taken in order only. A duplicate (seq below the expected one) is
   ignored; an item ahead of the expected one is ignored and the expected one re-requested; a seq
   beyond the count ends the transfer with ``INVALID_SEQUENCE``. Uploads are atomic: the new plan is
   kept in a separate buffer and replaces the stored one only when the last item is accepted.
@@ -245,8 +246,14 @@ class MissionServer:
         if mission_type not in self._plans:
             return [self._ack(peer, mission_type, MissionResult.UNSUPPORTED)]
         count = int(msg.count)
-        if up is not None and up.mission_type == mission_type and up.count == count:
-            # A resent COUNT (our request was lost, or it was duplicated): ask again, no restart.
+        if (
+            up is not None
+            and up.mission_type == mission_type
+            and up.count == count
+            and not up.items
+        ):
+            # A resent COUNT (our first request was lost): ask again. Once items have come, the
+            # same GCS sending COUNT again has started over (e.g. MAVSDK retrying): restart.
             return [self._request(up, now_s)]
         if count > self.max_items:
             self._upload = None

@@ -281,7 +281,17 @@ def test_uploads_survive_20_percent_loss_both_ways(seed: int) -> None:
         v = fleet.vehicles[0]
         raw = MissionRaw(systems[1])
         items = survey(100, seed=seed)
-        upload(raw, items, MissionType.MISSION)
+        # MAVSDK itself gives up after an item was lost 5 times in a row (0.2^5 per item, ~3% of
+        # 100-item uploads; mavlink_mission_transfer_client.cpp): like a user, try once more.
+        # A failed attempt must not have touched the stored (empty) plan.
+        for _attempt in range(2):
+            try:
+                raw.upload_mission(to_raw(items))
+                break
+            except MissionRawError:
+                assert v.plan(MissionType.MISSION) == () and v.plan_id(MissionType.MISSION) == 0
+        else:
+            pytest.fail("two uploads failed")
         assert_same(v.plan(MissionType.MISSION), items)
         assert v.stats["rx_datagrams"] > 100
         # MAVSDK gives up a download after 5 re-requests of one item, which at 0.36 per cycle

@@ -188,14 +188,18 @@ def test_duplicates_are_ignored_and_out_of_order_re_requests_expected() -> None:
     assert srv.plan(0) == tuple(items)
 
 
-def test_resent_count_re_requests_without_restarting() -> None:
+def test_resent_count_re_requests_then_restarts_once_items_came() -> None:
     srv = MissionServer()
     items = _items(MissionType.MISSION, 3)
     assert _one(srv.receive(_count(3, 0), peer=GCS, now_s=0), "MISSION_REQUEST_INT").seq == 0
     # First response lost: the GCS resends COUNT and must get the request again.
     assert _one(srv.receive(_count(3, 0), peer=GCS, now_s=0.5), "MISSION_REQUEST_INT").seq == 0
     srv.receive(_wire(items[0]), peer=GCS, now_s=0.6)
-    assert _one(srv.receive(_count(3, 0), peer=GCS, now_s=0.7), "MISSION_REQUEST_INT").seq == 1
+    # COUNT again after items came: the GCS started over (MAVSDK retrying an upload).
+    assert _one(srv.receive(_count(3, 0), peer=GCS, now_s=0.7), "MISSION_REQUEST_INT").seq == 0
+    for it in items:
+        out = srv.receive(_wire(it), peer=GCS, now_s=0.8)
+    assert _one(out, "MISSION_ACK").type == MissionResult.ACCEPTED and srv.plan(0) == tuple(items)
 
 
 def test_item_beyond_count_is_invalid_sequence_and_keeps_old_plan() -> None:
