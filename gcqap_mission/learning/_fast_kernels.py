@@ -417,3 +417,48 @@ def oracle_scores(  # type: ignore[no-untyped-def]
         nr = pairwise_sum(frac_nr, 0, s_samples) / s_samples
         scores[c] = mu_pr * pr + mu_nr * nr
     return scores
+
+
+@njit(cache=True, error_model="numpy")
+def eval_slots(  # type: ignore[no-untyped-def]
+    paths,  # (N, T + 1) int64
+    fading,  # (R * T, N, K)
+    gain_tab,
+    txw_tab,
+    is_pr,
+    noise_w,
+    thr_lin,
+    mu_pr,
+    mu_nr,
+    sinr_out,  # (R * T, K) out
+    reward_out,  # (R * T, N) out
+    out_counts,  # (R * T, 3) int64 out: priority, non-priority, all users in outage
+):
+    """Slots 1..T of ``paths`` repeated over the rollouts (``interference="full"``)."""
+    n_uav = paths.shape[0]
+    slots = paths.shape[1] - 1
+    b_slots = fading.shape[0]
+    k_users = gain_tab.shape[1]
+    pos = np.empty(n_uav, dtype=np.int64)
+    rows = np.arange(n_uav)
+    gain = np.empty((n_uav, k_users))
+    rx = np.empty((n_uav, k_users))
+    serving = np.empty(k_users, dtype=np.int64)
+    outage = np.empty(k_users, dtype=np.bool_)
+    row = np.empty(k_users)
+    per_block = np.empty((n_uav, 1))
+    block = np.empty(k_users, dtype=np.int64)
+    counts = np.empty((n_uav, 4), dtype=np.int64)
+    no_keys = np.empty(0)
+    for b in range(b_slots):
+        t = b % slots
+        for n in range(n_uav):
+            pos[n] = paths[n, t + 1]
+        o_pr, o_nr = slot(
+            pos, fading[b], rows, gain_tab, txw_tab, is_pr, noise_w, thr_lin, mu_pr, mu_nr,
+            False, 1, no_keys, gain, rx, serving, sinr_out[b], outage, reward_out[b], row,
+            per_block, block, counts,
+        )  # fmt: skip
+        out_counts[b, 0] = o_pr
+        out_counts[b, 1] = o_nr
+        out_counts[b, 2] = o_pr + o_nr

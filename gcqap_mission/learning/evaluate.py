@@ -100,24 +100,51 @@ def evaluate_paths(
     *,
     rollouts: int,
     rng: np.random.Generator,
+    engine: str = "fast",
 ) -> Evaluation:
     """Evaluate slots 1..T of ``paths`` (N, T+1) over ``rollouts`` fresh fading draws.
 
     Stream: ``rng.standard_exponential((R * T, N, K))``, then ``rng.random((R * T, K))`` under
-    ``interference="rb"``.
+    ``interference="rb"``. ``engine="fast"`` evaluates the slots in a numba kernel under
+    ``interference="full"`` (the same per-slot floats; the reductions below are shared), else
+    with :func:`evaluate_slots`.
     """
     n, t1 = paths.shape
     slots = t1 - 1
     k = path_loss_table_db.shape[1]
-    pl = path_loss_table_db[paths[:, 1:].T]  # (T, N, K)
-    pl_all = np.tile(pl, (rollouts, 1, 1))  # (R*T, N, K)
     fading = rng.standard_exponential((rollouts * slots, n, k))
     keys = rng.random((rollouts * slots, k)) if radio.interference == "rb" else None
-    batches = _evaluate_chunks(pl_all, fading, is_priority, radio, keys)
-    cat = {
-        f: np.concatenate([getattr(b, f) for b in batches])
-        for f in ("outage_priority", "outage_non_priority", "outage_network", "rate_bps", "reward")
-    }
+    if engine == "fast" and radio.interference == "full":
+        from gcqap_mission.learning.fast import eval_slots_fast  # numba loads when needed
+
+        sinr, reward, counts = eval_slots_fast(
+            paths, path_loss_table_db, fading, is_priority, radio
+        )
+        pr = np.asarray(is_priority, dtype=bool)
+        n_prio = int(pr.sum())
+        n_non = k - n_prio
+        nan = np.full(rollouts * slots, np.nan)
+        cat = {
+            "outage_priority": counts[:, 0] / n_prio if n_prio else nan,
+            "outage_non_priority": counts[:, 1] / n_non if n_non else nan,
+            "outage_network": counts[:, 2] / k,
+            "rate_bps": radio.bandwidth_hz * np.log2(1.0 + sinr),
+            "reward": reward,
+        }
+    else:
+        pl = path_loss_table_db[paths[:, 1:].T]  # (T, N, K)
+        pl_all = np.tile(pl, (rollouts, 1, 1))  # (R*T, N, K)
+        batches = _evaluate_chunks(pl_all, fading, is_priority, radio, keys)
+        cat = {
+            f: np.concatenate([getattr(b, f) for b in batches])
+            for f in (
+                "outage_priority",
+                "outage_non_priority",
+                "outage_network",
+                "rate_bps",
+                "reward",
+            )
+        }
     per_roll = {
         f: cat[f].reshape(rollouts, slots).mean(axis=1)
         for f in ("outage_priority", "outage_non_priority", "outage_network")

@@ -166,8 +166,43 @@ def oracle_scores_fast(
     )
 
 
+def eval_slots_fast(
+    paths: IntArray,
+    path_loss_table_db: FloatArray,
+    fading: FloatArray,
+    is_priority: BoolArray,
+    radio: RadioParams,
+) -> tuple[FloatArray, FloatArray, IntArray]:
+    """Slots 1..T of ``paths`` over ``fading.shape[0] // T`` rollouts (``interference="full"``).
+
+    Returns (sinr (R*T, K), reward (R*T, N), outage counts (R*T, 3): priority, non-priority, all),
+    each the same floats :func:`~gcqap_mission.model.radio.evaluate_slots` computes.
+    """
+    if radio.interference != "full":
+        raise ValueError("the fast evaluation handles interference='full' only")
+    n = paths.shape[0]
+    b, k = fading.shape[0], path_loss_table_db.shape[1]
+    tables = SlotTables.build(path_loss_table_db, is_priority, radio, n)
+    sinr = np.empty((b, k))
+    reward = np.empty((b, n))
+    counts = np.empty((b, 3), dtype=np.int64)
+    kern.eval_slots(
+        np.ascontiguousarray(paths, dtype=np.int64), np.ascontiguousarray(fading),
+        tables.gain_lin, tables.tx_w, tables.is_priority, tables.noise_w, tables.threshold_lin,
+        tables.mu_pr, tables.mu_nr, sinr, reward, counts,
+    )  # fmt: skip
+    return sinr, reward, counts
+
+
 def steps_per_second(result: TrainingResult) -> float:
     return result.steps / result.wall_time_s if result.wall_time_s > 0 else math.inf
 
 
-__all__ = ["SlotTables", "feasible_csr", "oracle_scores_fast", "steps_per_second", "train_fast"]
+__all__ = [
+    "SlotTables",
+    "eval_slots_fast",
+    "feasible_csr",
+    "oracle_scores_fast",
+    "steps_per_second",
+    "train_fast",
+]

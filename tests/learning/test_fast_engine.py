@@ -146,3 +146,15 @@ def test_pairwise_sum_is_numpys(n):
     assert pairwise_sum(x, 0, n) == x.sum()
     if n > 3:
         assert pairwise_sum(x, 2, n - 3) == x[2 : n - 1].sum()
+
+
+def test_fast_engine_single_block_rb_agrees_on_these_seeds():
+    # With one block per cell numpy's einsum sums the block with CPU-specific SIMD lanes while the
+    # kernel sums in user order: an interference sum may differ in its last bit, which would only
+    # matter if it flipped an outage decision. On these seeds it flips none (documented caveat).
+    radio = RadioParams(interference="rb", rb_count=1)
+    for seed in (0, 1):
+        ref, _ = _run(train_reference, seed, radio, "independent")
+        fast, _ = _run(train_fast, seed, radio, "independent")
+        assert np.array_equal(ref.q_tables, fast.q_tables)
+        assert np.array_equal(ref.episode_returns, fast.episode_returns)
