@@ -84,6 +84,7 @@ class UploadResult:
         items: What was uploaded.
         plan_id: The vehicle's plan id of the new plan (0 if it reports none, or not accepted).
         duration_s: Wall time of upload plus verification.
+        transfer_s: Wall time of the upload transfers alone (until the ACK or the give-up).
         retries: Messages resent on timeout, over all attempts.
         attempts: Transfers started (more than 1 after a vehicle cancel or DENIED).
         ack_lost: The final ACK never arrived; the read-back decided.
@@ -99,6 +100,7 @@ class UploadResult:
     duration_s: float
     retries: int
     attempts: int
+    transfer_s: float = 0.0
     ack_lost: bool = False
     error: MavlinkError | None = None
     vehicle_items: tuple[MissionItem, ...] | None = None
@@ -453,6 +455,7 @@ class MissionClient:
             _log.info("upload attempt %d failed (%s); starting again", attempts, error)
             await asyncio.sleep(self._backoff_s(error))
 
+        transfer_s = self._clock() - start_s
         # Verify: only a read-back equal to the plan makes it "accepted" -- whatever the ACKs said.
         held: DownloadResult | None = None
         try:
@@ -486,6 +489,7 @@ class MissionClient:
             duration_s=self._clock() - start_s,
             retries=retries + (held.retries if held is not None else 0),
             attempts=attempts,
+            transfer_s=transfer_s,
             ack_lost=ack_lost,
             error=error,
             vehicle_items=held.items if held is not None else None,
