@@ -10,10 +10,16 @@ bit-identical to the plain numpy code.
 
 from __future__ import annotations
 
+import ctypes
+import functools
+import glob
 import math
+import os
 
 import numpy as np
-from numba import njit
+from llvmlite import ir
+from numba import njit, types
+from numba.extending import intrinsic
 
 
 @njit(cache=True, error_model="numpy")
@@ -112,3 +118,141 @@ def neighbourhoods_csr(points_m, radius_m):  # type: ignore[no-untyped-def]
         if sweep == 0:
             idx = np.empty(cnt, dtype=np.int64)
     return ptr, idx
+
+
+# ---------------------------------------------------------------- numpy's own BLAS dot, from numba
+@intrinsic
+def _call_ddot(typingctx, fn_addr, n, x_ptr, y_ptr):  # type: ignore[no-untyped-def]
+    """Call ``double cblas_ddot(int64 n, double *x, int64 1, double *y, int64 1)`` at ``fn_addr``."""
+    sig = types.float64(types.int64, types.int64, types.voidptr, types.voidptr)
+
+    def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
+        addr, n_, x, y = args
+        i64 = ir.IntType(64)
+        vp = ir.IntType(8).as_pointer()
+        fnty = ir.FunctionType(ir.DoubleType(), [i64, vp, i64, vp, i64])
+        fn = builder.inttoptr(addr, fnty.as_pointer())
+        one = ir.Constant(i64, 1)
+        return builder.call(fn, [n_, x, one, y, one])
+
+    return sig, codegen
+
+
+@njit(cache=True, error_model="numpy")
+def blas_dot(addr, w, x):  # type: ignore[no-untyped-def]
+    """``w @ x`` by the BLAS ``ddot`` at ``addr`` (contiguous float64 vectors)."""
+    return _call_ddot(addr, w.shape[0], w.ctypes.data, x.ctypes.data)
+
+
+@functools.cache
+def numpy_ddot_address() -> int | None:
+    """Address of the ``cblas_ddot`` numpy's ``w @ x`` calls, or None when it cannot be proven.
+
+    numpy's wheels bundle scipy-openblas (ILP64, ``scipy_cblas_ddot64_``); loading the bundled
+    library again returns the instance numpy already uses (same kernel, same OPENBLAS_CORETYPE).
+    The address is accepted only if it reproduces ``w @ x`` bit for bit on random vectors.
+    """
+    here = os.path.dirname(np.__file__)
+    for path in sorted(glob.glob(os.path.join(here, os.pardir, "numpy.libs", "*openblas64*.so*"))):
+        try:
+            fn = ctypes.CDLL(path).scipy_cblas_ddot64_
+        except (OSError, AttributeError):
+            continue
+        addr = ctypes.cast(fn, ctypes.c_void_p).value
+        if addr is None:
+            continue
+        rng = np.random.default_rng(12345)
+        for n in (1, 7, 33, 100, 129, 1000, 1601, 4099):
+            w = rng.random(n) * 4.0
+            x = rng.random(n) * 1e5
+            if blas_dot(addr, w, x) != float(w @ x):
+                break
+        else:
+            return int(addr)
+    return None
+
+
+@njit(cache=True, error_model="numpy")
+def anneal_loop(  # type: ignore[no-untyped-def]
+    rng, d, w, selected, n_grid, nb_ptr, nb_idx, ddot, t0, t_min, rho, max_levels,
+    proposals_per_level, jump_max, jump_min, flat_levels, flat_tolerance,
+):  # fmt: skip
+    """The annealing loop of ``AnnealingCondenser.anneal`` with the same draws and arithmetic.
+
+    Draws from ``rng`` in the Python loop's order (numba's Generator methods reproduce numpy's);
+    costs are the BLAS dot at ``ddot`` (numpy's own), exp/log are libm's like Python's ``math``.
+    ``selected`` (the initial state) is updated in place. Returns (best selection, cost, levels).
+    """
+    budget = selected.shape[0]
+    c_rows = d.shape[0]
+    best_pos = np.empty(c_rows, dtype=np.int64)
+    best = np.empty(c_rows)
+    second = np.empty(c_rows)
+    trial = np.empty(c_rows)
+    best_two(d, selected, best_pos, best, second)
+    cost = blas_dot(ddot, w, best)
+    in_set = np.zeros(n_grid, dtype=np.bool_)
+    for j in range(budget):
+        in_set[selected[j]] = True
+    j_init = cost if cost > 0 else 1.0
+    best_sel = selected.copy()
+    best_cost = cost
+    history = np.empty(max_levels)
+    temperature = t0
+    levels = 0
+    flat_scale = flat_tolerance * max(abs(j_init), 1e-300)
+    while temperature >= t_min and levels < max_levels:
+        frac = math.log(temperature / t_min) / math.log(t0 / t_min)
+        frac = min(1.0, max(0.0, frac))
+        p_jump = jump_min + (jump_max - jump_min) * frac
+        for _ in range(proposals_per_level):
+            pos = rng.integers(0, budget)
+            old_v = selected[pos]
+            new_v = -1
+            if rng.random() >= p_jump:
+                lo = nb_ptr[old_v]
+                hi = nb_ptr[old_v + 1]
+                n_free = 0
+                for j in range(lo, hi):
+                    if not in_set[nb_idx[j]]:
+                        n_free += 1
+                if n_free > 0:
+                    pick = rng.integers(0, n_free)
+                    for j in range(lo, hi):
+                        v = nb_idx[j]
+                        if not in_set[v]:
+                            if pick == 0:
+                                new_v = v
+                                break
+                            pick -= 1
+            if new_v < 0:
+                if budget == n_grid:
+                    break
+                while True:
+                    new_v = rng.integers(0, n_grid)
+                    if not in_set[new_v]:
+                        break
+            replaced_distances(d, best_pos, best, second, pos, new_v, trial)
+            new_cost = blas_dot(ddot, w, trial)
+            d_pct = 100.0 * (new_cost - cost) / j_init
+            if d_pct <= 0.0 or rng.random() < math.exp(-d_pct / temperature):
+                in_set[old_v] = False
+                in_set[new_v] = True
+                selected[pos] = new_v
+                best_two(d, selected, best_pos, best, second)
+                cost = blas_dot(ddot, w, best)
+                if cost < best_cost:
+                    best_cost = cost
+                    best_sel[:] = selected
+        history[levels] = cost
+        levels += 1
+        if levels >= flat_levels:
+            mx = history[levels - flat_levels]
+            mn = mx
+            for j in range(levels - flat_levels, levels):
+                mx = max(mx, history[j])
+                mn = min(mn, history[j])
+            if mx - mn <= flat_scale:
+                break
+        temperature *= rho
+    return best_sel, best_cost, levels

@@ -161,7 +161,19 @@ class AnnealingCondenser:
         nb_ptr, nb_idx = _ff.neighbourhoods_csr(
             np.ascontiguousarray(points_m, dtype=np.float64), float(self.local_radius_m)
         )
-        state = _Facility(d, w, rng.choice(n_grid, size=budget, replace=False).astype(np.int64))
+        initial = rng.choice(n_grid, size=budget, replace=False).astype(np.int64)
+        ddot = _ff.numpy_ddot_address()
+        if ddot is not None:  # the whole loop in numba, calling numpy's own BLAS dot
+            sel, cost, levels = _ff.anneal_loop(
+                rng, np.ascontiguousarray(d, dtype=np.float64),
+                np.ascontiguousarray(w, dtype=np.float64), initial.copy(), n_grid, nb_ptr,
+                nb_idx, ddot, float(self.t0), float(self.t_min), float(self.rho),
+                int(self.max_levels), int(self.proposals_per_level),
+                float(self.jump_probability_max), float(self.jump_probability_min),
+                int(self.flat_levels), float(self.flat_tolerance),
+            )  # fmt: skip
+            return np.sort(sel), float(cost), int(levels)
+        state = _Facility(d, w, initial)
         in_set = np.zeros(n_grid, dtype=bool)
         in_set[state.selected] = True
         j_init = state.cost if state.cost > 0 else 1.0

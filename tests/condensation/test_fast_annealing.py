@@ -301,8 +301,11 @@ def _case(sc, cost, seed, budget):
     return [c.grid_indices.tolist(), c.cost.hex(), c.iterations]
 
 
+@pytest.mark.parametrize("path", ["numba loop", "python loop"])
 @pytest.mark.parametrize("key", sorted(GOLDEN))
-def test_annealing_reproduces_the_numpy_implementation(key):
+def test_annealing_reproduces_the_numpy_implementation(key, path, monkeypatch):
+    if path == "python loop":  # the fallback when numpy's BLAS dot cannot be reached
+        monkeypatch.setattr(ff, "numpy_ddot_address", lambda: None)
     if key.startswith("letter"):
         got = _case(Scenario(), "weighted", 7, 33)
     else:
@@ -336,3 +339,13 @@ def test_best_two_matches_stable_argsort():
         assert np.array_equal(b, cols[rows, order[:, 0]])
         exp_s = cols[rows, order[:, 1]] if m > 1 else np.full(200, np.inf)
         assert np.array_equal(s, exp_s)
+
+
+def test_numpy_blas_dot_is_found_and_exact():
+    addr = ff.numpy_ddot_address()
+    if addr is None:
+        pytest.skip("numpy here does not bundle scipy-openblas: the Python loop is used")
+    rng = np.random.default_rng(3)
+    for n in (2, 50, 100, 1600):
+        w, x = rng.random(n), rng.random(n) * 1e6
+        assert ff.blas_dot(addr, w, x) == float(w @ x)
