@@ -206,20 +206,21 @@ def slot(  # type: ignore[no-untyped-def]
                 row[k] = g
                 serving[k] = n
     for k in range(k_users):
-        row[k] = txw_tab[pos[serving[k]], k]
-    for n in range(n_uav):
-        for k in range(k_users):
-            rx[n, k] = row[k] * gain[n, k]
+        row[k] = txw_tab[pos[serving[k]], k]  # tx power [W] of user k (from its serving UAV)
     if not rb:
-        # at UAV n: pairwise sum over users of rx, zero where n serves the user
+        # at UAV n: pairwise sum over users of rx = tx * gain, zero where n serves the user
+        # (``sinr`` is the scratch row here; rx is formed on the fly, the same product)
         for n in range(n_uav):
             for k in range(k_users):
-                row[k] = 0.0 if serving[k] == n else rx[n, k]
-            per_block[n, 0] = pairwise_sum(row, 0, k_users)
+                sinr[k] = 0.0 if serving[k] == n else row[k] * gain[n, k]
+            per_block[n, 0] = pairwise_sum(sinr, 0, k_users)
         for k in range(k_users):
             s = serving[k]
-            sinr[k] = rx[s, k] / (noise_w + per_block[s, 0])
+            sinr[k] = (row[k] * gain[s, k]) / (noise_w + per_block[s, 0])
     else:
+        for n in range(n_uav):
+            for k in range(k_users):
+                rx[n, k] = row[k] * gain[n, k]
         # a cell's users take blocks 0..R-1 in key order (stable), cyclically
         order = np.empty(k_users, dtype=np.int64)
         stable_argsort(keys, order, np.empty(k_users, dtype=np.int64))
