@@ -224,8 +224,12 @@ def run_benchmarks(
     grid = CandidateGrid.for_scenario(letter)
     xy, pr = letter.user_layout()
     data = CondenseInput(grid=grid, user_xy_m=xy, is_priority=pr, scenario=letter)
+    from threadpoolctl import threadpool_limits
+
     seed = int(np.random.default_rng(0).integers(0, 2**31 - 1))
     km_ts, sk_ts = [], []
+    limiter = threadpool_limits(limits=1)  # one core, like every target (OpenMP spin-waits on a
+    # busy 2-core machine otherwise make single fits vary 10x)
     for _ in range(max(reps, 3) * 2):  # interleaved, so that load drifts hit both alike
         km_ts.append(
             _median_time(
@@ -244,9 +248,10 @@ def run_benchmarks(
                 1,
             )
         )  # fmt: skip
+    limiter.unregister()
     km_t, sk_t = statistics.median(km_ts), statistics.median(sk_ts)
-    figs.append(Figure("GC-k-means condensation", km_t, "s", "", None))
-    figs.append(Figure("scikit-learn KMeans, same points", sk_t, "s", "", None))
+    figs.append(Figure("GC-k-means condensation (1 thread)", km_t, "s", "", None))
+    figs.append(Figure("scikit-learn KMeans, same points (1 thread)", sk_t, "s", "", None))
     ratio = km_t / sk_t
     figs.append(Figure("GC-k-means / KMeans", ratio, "x", "<= 1 (+10% noise)", ratio <= 1.10))
 
