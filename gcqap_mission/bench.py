@@ -163,7 +163,7 @@ def run_benchmarks(
     fast_cpu_rate = steps / statistics.median(cpus)
     figs.append(Figure("training steps/s (fast)", fast_rate, "steps/s", ">= 300,000",
                        fast_rate >= 300_000))  # fmt: skip
-    figs.append(Figure("  same, per CPU second", fast_cpu_rate, "steps/s", ">= 300,000",
+    figs.append(Figure("  training steps/s (fast), per CPU second", fast_cpu_rate, "steps/s", ">= 300,000",
                        fast_cpu_rate >= 300_000))  # fmt: skip
     say("training (reference engine)")
     ref_episodes = 3 if quick else 25
@@ -176,7 +176,7 @@ def run_benchmarks(
     figs.append(Figure("training steps/s (reference)", ref_rate, "steps/s", "", None))
     figs.append(Figure("speed-up fast / reference", fast_rate / ref_rate, "x", ">= 30",
                        fast_rate / ref_rate >= 30))  # fmt: skip
-    figs.append(Figure("  same, per CPU second", fast_cpu_rate / ref_cpu_rate, "x", ">= 30",
+    figs.append(Figure("  speed-up, per CPU second", fast_cpu_rate / ref_cpu_rate, "x", ">= 30",
                        fast_cpu_rate / ref_cpu_rate >= 30))  # fmt: skip
 
     say("whole plan")
@@ -197,7 +197,7 @@ def run_benchmarks(
     w = statistics.median(wall)
     figs.append(Figure("whole plan (qap, incl. missions)", w, "s", "< 0.5 s", w < 0.5))
     wc = statistics.median(cpu)
-    figs.append(Figure("  same, CPU time", wc, "s", "< 0.5 s", wc < 0.5))
+    figs.append(Figure("  whole plan, CPU time", wc, "s", "< 0.5 s", wc < 0.5))
     for key, vals in parts.items():
         figs.append(Figure(f"  of which {key}", statistics.median(vals), "s", "", None))
     figs.append(Figure("  of which mission conversion", statistics.median(conv), "s", "", None))
@@ -209,7 +209,9 @@ def run_benchmarks(
         condense(letter, scheme="qap", seed=0)
         qc.append(time.process_time() - c0)
     qcm = statistics.median(qc)
-    figs.append(Figure("  same, CPU time (incl. grid, graph)", qcm, "s", "< 0.05 s", qcm < 0.05))
+    figs.append(
+        Figure("  GC-QAP condense() CPU time (incl. grid, graph)", qcm, "s", "< 0.05 s", qcm < 0.05)
+    )
 
     say("oracle")
     o = []
@@ -229,25 +231,21 @@ def run_benchmarks(
     seed = int(np.random.default_rng(0).integers(0, 2**31 - 1))
     km_ts, sk_ts = [], []
     limiter = threadpool_limits(limits=1)  # one core, like every target (OpenMP spin-waits on a
+
     # busy 2-core machine otherwise make single fits vary 10x)
-    for _ in range(max(reps, 3) * 2):  # interleaved, so that load drifts hit both alike
-        km_ts.append(
-            _median_time(
-                lambda: KMeansCondenser().condense(
-                    data, budget=letter.num_waypoints, rng=np.random.default_rng(0)
-                ),
-                1,
-            )
-        )
-        sk_ts.append(
-            _median_time(
-                lambda: KMeans(
-                    n_clusters=letter.num_waypoints, init="k-means++", n_init=1,
-                    algorithm="lloyd", random_state=seed,
-                ).fit(grid.points_m),
-                1,
-            )
-        )  # fmt: skip
+    def run_condenser() -> None:
+        KMeansCondenser().condense(data, budget=letter.num_waypoints, rng=np.random.default_rng(0))
+
+    def run_sklearn() -> None:
+        KMeans(
+            n_clusters=letter.num_waypoints, init="k-means++", n_init=1, algorithm="lloyd",
+            random_state=seed,
+        ).fit(grid.points_m)  # fmt: skip
+
+    for i in range(3 if quick else 12):  # interleaved, alternating who goes first
+        pair = [(km_ts, run_condenser), (sk_ts, run_sklearn)]
+        for times_, fn in pair if i % 2 == 0 else pair[::-1]:
+            times_.append(_median_time(fn, 1))
     limiter.unregister()
     km_t, sk_t = statistics.median(km_ts), statistics.median(sk_ts)
     figs.append(Figure("GC-k-means condensation (1 thread)", km_t, "s", "", None))
@@ -274,14 +272,15 @@ def run_benchmarks(
         if (n, k, m) == (10, 1000, 200) or (quick and (n, k, m) == sizes[-1]):
             figs.append(Figure(f"scale N={n} K={k} M={m}, {eps}x{slots} steps", res.wall_time_s,
                                "s", "< 3 s", res.wall_time_s < 3.0))  # fmt: skip
-            figs.append(Figure("  same, CPU time", res_cpu, "s", "< 3 s", res_cpu < 3.0))
+            figs.append(Figure("  scale, CPU time", res_cpu, "s", "< 3 s", res_cpu < 3.0))
 
     say("fresh processes")
     child_sc = letter
     warm = _child(child_sc, cache_dir=None)
     figs.append(Figure("first plan, fresh process, warm cache", warm["first_plan_s"], "s",
                        "< 10 s", warm["first_plan_s"] < 10))  # fmt: skip
-    figs.append(Figure("  same, CPU time", warm["cpu_s"], "s", "< 10 s", warm["cpu_s"] < 10))
+    figs.append(Figure("  first plan, warm cache, CPU time", warm["cpu_s"], "s", "< 10 s",
+                           warm["cpu_s"] < 10))  # fmt: skip
     figs.append(Figure("peak RSS of a plan (subprocess)", warm["peak_rss_mb"], "MB", "< 300 MB",
                        warm["peak_rss_mb"] < 300))  # fmt: skip
     if not quick:
@@ -289,7 +288,8 @@ def run_benchmarks(
             cold = _child(child_sc, cache_dir=tmp)
         figs.append(Figure("first plan, fresh process, empty cache (compiles)",
                            cold["first_plan_s"], "s", "< 10 s", cold["first_plan_s"] < 10))  # fmt: skip
-        figs.append(Figure("  same, CPU time", cold["cpu_s"], "s", "< 10 s", cold["cpu_s"] < 10))
+        figs.append(Figure("  first plan, empty cache, CPU time", cold["cpu_s"], "s",
+                           "< 10 s", cold["cpu_s"] < 10))  # fmt: skip
     return figs
 
 
