@@ -35,6 +35,7 @@ from gcqap_mission.mavlink.codec import (
     GCS_SYSTEM_ID,
     Codec,
     Heartbeat,
+    Other,
     Signing,
 )
 from gcqap_mission.mavlink.protocol import (
@@ -141,8 +142,8 @@ class ClientOptions:
             new attempt starts if the vehicle is alive (HEARTBEAT) and the deadline allows.
         deadline_s: Overall budget of one upload (all attempts) or download; None = by size.
         heartbeat_period_s: GCS HEARTBEAT period (1 Hz); 0 disables.
-        vehicle_timeout_s: A vehicle whose HEARTBEAT is older than this is gone: a silent transfer
-            is then not started again.
+        vehicle_timeout_s: A vehicle not heard from (any message) for this long is gone: a
+            silent transfer is then not started again.
         lookahead: See :class:`MissionUpload`.
     """
 
@@ -207,8 +208,8 @@ class MissionClient:
         self._inbox: asyncio.Queue[MissionEvent] | None = None
         self._tasks: list[asyncio.Task[None]] = []
         self._heartbeat_seen = asyncio.Event()
-        self._heartbeat_s = -math.inf  # when the vehicle's last HEARTBEAT came
-        self._ever_heard = False  # anything at all from the vehicle since we opened
+        self._heard_s = -math.inf  # when anything last came from the vehicle
+        self._ever_heard = False
         self.link_error: BaseException | None = None
 
     @classmethod
@@ -290,9 +291,11 @@ class MissionClient:
                 if received.target_system not in (None, 0, self._codec.system_id):
                     continue  # addressed to another GCS
                 self._ever_heard = True
+                self._heard_s = self._clock()
                 if isinstance(received.event, Heartbeat):
                     self._heartbeat_seen.set()
-                    self._heartbeat_s = self._clock()
+                elif isinstance(received.event, Other):
+                    continue
                 elif self._inbox is not None:
                     self._inbox.put_nowait(received.event)
 
@@ -400,11 +403,11 @@ class MissionClient:
         if self._clock() + self.timeout_s >= end_s:
             return False
         if isinstance(error, MissionRejected):
-            return error.result in RETRYABLE_RESULTS and error.args[0].find("by the caller") < 0
+            return error.result in RETRYABLE_RESULTS
         if isinstance(error, MissionTimeout):
-            # The vehicle answered this transfer, or is alive (HEARTBEAT): it dropped the transfer
-            # or we lost its cancel. A vehicle that says nothing at all is gone: fail now.
-            return sm.heard or self._clock() - self._heartbeat_s < self.options.vehicle_timeout_s
+            # The vehicle answered this transfer, or is alive (heartbeat, telemetry): it dropped
+            # the transfer or we lost its cancel. A vehicle that says nothing at all is gone.
+            return sm.heard or self._clock() - self._heard_s < self.options.vehicle_timeout_s
         return False
 
     def _backoff_s(self, error: MavlinkError | None) -> float:

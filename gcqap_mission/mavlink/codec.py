@@ -61,6 +61,13 @@ class Heartbeat:
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
+class Other:
+    """Any other message (telemetry...): only its name; it shows that the sender is alive."""
+
+    name: str
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
 class Received:
     """One decoded frame with its addressing (``target_*`` None for broadcast-only messages)."""
 
@@ -68,7 +75,7 @@ class Received:
     src_component: int
     target_system: int | None
     target_component: int | None
-    event: MissionEvent | Heartbeat
+    event: MissionEvent | Heartbeat | Other
     signed: bool
 
 
@@ -292,7 +299,7 @@ class Codec:
         return hmac.compare_digest(digest, frame[-6:])
 
     def decode(self, datagram: bytes) -> list[Received]:
-        """The mission events and heartbeats in ``datagram``; everything else is skipped.
+        """The messages in ``datagram``: mission events, heartbeats, and :class:`Other` for the rest.
 
         Dropped (and counted in :attr:`rejected`): MAVLink 1 frames (they lose mission_type), frames
         with a bad CRC, and, with signing on, unsigned or wrongly signed frames.
@@ -314,14 +321,12 @@ class Codec:
                 if msg.get_type() == "BAD_DATA":
                     self.rejected += 1
                     continue
-                received = self._received(msg, frame, signed)
-                if received is not None:
-                    out.append(received)
+                out.append(self._received(msg, frame, signed))
         return out
 
-    def _received(self, msg: mav2.MAVLink_message, frame: bytes, signed: bool) -> Received | None:
+    def _received(self, msg: mav2.MAVLink_message, frame: bytes, signed: bool) -> Received:
         kind = msg.get_type()
-        event: MissionEvent | Heartbeat
+        event: MissionEvent | Heartbeat | Other
         if kind == "MISSION_COUNT":
             opaque = _extension_u32(frame, msg.unpacker.size)
             event = Count(count=msg.count, mission_type=msg.mission_type, opaque_id=opaque)
@@ -341,7 +346,7 @@ class Codec:
                 type=msg.type, autopilot=msg.autopilot, system_status=msg.system_status
             )
         else:
-            return None
+            event = Other(name=kind)
         return Received(
             src_system=msg.get_srcSystem(),
             src_component=msg.get_srcComponent(),
@@ -358,6 +363,7 @@ __all__ = [
     "GCS_SYSTEM_ID",
     "Codec",
     "Heartbeat",
+    "Other",
     "Received",
     "Signing",
     "item_from_message",

@@ -253,3 +253,23 @@ async def test_fleet_upload_each_vehicle_reported_separately() -> None:
             assert r.results[0].plan_id == fleet.vehicles[i].plan_id(0)
         dead = report.vehicles[3]
         assert not dead.accepted and isinstance(dead.results[0].error, MissionTimeout)
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(900)
+@pytest.mark.parametrize(("loss", "size", "count"), [(0.0, 500, 3), (0.4, 100, 10)])
+async def test_large_plans_on_lossy_links(loss: float, size: int, count: int) -> None:
+    config = dataclasses.replace(
+        FAST_VEHICLE, loss_in=loss, loss_out=loss, duplicate=loss / 4, reorder=loss / 4,
+        fault_seed=99,
+    )  # fmt: skip
+    options = dataclasses.replace(FAST, deadline_s=None)
+    async with SimFleet(1, config=config) as fleet:
+        v = fleet.vehicles[0]
+        async with await MissionClient.connect(url(fleet, 0), options=options) as client:
+            for k in range(count):
+                items = mission(size, tag=k)
+                before = v.plan(0)
+                result = await client.upload(items)
+                check_clean(result, before, v.plan(0), (await client.download()).items)
+                assert result.accepted, result.error

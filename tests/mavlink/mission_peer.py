@@ -223,7 +223,7 @@ async def serve(
     import asyncio
     import time
 
-    from gcqap_mission.mavlink.codec import Codec, Heartbeat
+    from gcqap_mission.mavlink.codec import Codec, Heartbeat, Other
 
     codec = Codec(system_id=system_id, component_id=1, signing=signing)
     gcs: tuple[int, int] | None = None
@@ -248,6 +248,6 @@ async def serve(
             if received.target_system not in (None, 0, system_id) or drop():
                 continue
             gcs = (received.src_system, received.src_component)
-            if not isinstance(received.event, Heartbeat):
+            if not isinstance(received.event, Heartbeat | Other):
                 send(vehicle.receive(received.event, time.monotonic()))
         send(vehicle.poll(time.monotonic()))
