@@ -290,11 +290,21 @@ class VehicleLink(asyncio.DatagramProtocol):
             data = encode(self._tx, msg)
             target = getattr(msg, "target_system", 0)
             if target:
-                addr = self._peers.get(Peer(target, getattr(msg, "target_component", 0)))
-                self._out.push(data, addr or self._last_addr)
+                self._out.push(data, self._address_of(target, getattr(msg, "target_component", 0)))
             else:
                 for addr in self._addresses:
                     self._out.push(data, addr)
+
+    def _address_of(self, system: int, component: int) -> Address:
+        """Where (system, component) last wrote from; else that system; else the last peer."""
+        exact = self._peers.get(Peer(system, component))
+        if exact is not None:
+            return exact
+        for peer, addr in self._peers.items():
+            if peer.system == system:
+                return addr
+        assert self._last_addr is not None  # checked by the caller
+        return self._last_addr
 
     def _sendto(self, data: bytes, addr: Address) -> None:
         if self._transport is not None:

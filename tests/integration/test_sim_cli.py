@@ -9,6 +9,7 @@ import subprocess
 import sys
 import time
 from importlib.metadata import entry_points
+from pathlib import Path
 
 import click
 import pytest
@@ -16,6 +17,7 @@ import typer
 from pymavlink.dialects.v20 import common as mav2
 from typer.testing import CliRunner
 
+from gcqap_mission.cli.app import run as cli_run
 from gcqap_mission.errors import ConfigError
 from sim_vehicle import RawGcs
 from sim_vehicle.__main__ import main
@@ -26,10 +28,17 @@ pytestmark = pytest.mark.integration
 LISTEN = re.compile(r"vehicle (\d+): sysid (\d+) listening on udp 127\.0\.0\.1:(\d+)")
 
 
-def test_sim_runs_answers_and_stops_on_sigint() -> None:
+GCQAP_MISSION = str(Path(sys.executable).with_name("gcqap-mission"))
+
+
+@pytest.mark.parametrize(
+    "launcher", [[sys.executable, "-m", "sim_vehicle"], [GCQAP_MISSION, "sim"]],
+    ids=["python-m", "gcqap-mission"],
+)  # fmt: skip
+def test_sim_runs_answers_and_stops_on_sigint(launcher: list[str]) -> None:
     key = "ab" * 32
     proc = subprocess.Popen(
-        [sys.executable, "-m", "sim_vehicle", "--vehicles", "3", "--base-port", "0",
+        [*launcher, "--vehicles", "3", "--base-port", "0",
          "--speedup", "5", "--home", "47.0,8.0,400", "--signing-key", key],  # fmt: skip
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
@@ -83,6 +92,12 @@ def test_bad_input_exits_2_naming_the_flag(
     assert main(args) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and err.startswith(f"error: {flag}:")
+
+
+def test_main_cli_maps_sim_config_errors_to_exit_2(capsys: pytest.CaptureFixture[str]) -> None:
+    assert cli_run(["sim", "--signing-key", "12"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "--signing-key" in err
 
 
 def test_port_in_use_exits_1(capsys: pytest.CaptureFixture[str]) -> None:

@@ -305,3 +305,26 @@ def test_uploads_survive_20_percent_loss_both_ways(seed: int) -> None:
         else:
             pytest.fail("5 downloads failed")
         assert_same(got, items)
+
+
+def test_upload_with_duplication_reordering_and_delay() -> None:
+    # Duplicated or reordered requests make MAVSDK resend items (and count them as retries), so
+    # the probabilities stay moderate; the plan must still arrive exactly, in order.
+    cfg = VehicleConfig(duplicate=0.1, reorder=0.1, delay=0.1, delay_s=0.02, fault_seed=7,
+                        mission_item_timeout_s=0.1, mission_max_retries=12)  # fmt: skip
+    with (
+        SimFleet(1, config=cfg).running() as fleet,
+        mavsdk_to(fleet.vehicles[0].url) as (_, systems),
+    ):
+        v = fleet.vehicles[0]
+        raw = MissionRaw(systems[1])
+        items = survey(60, seed=3)
+        for _attempt in range(2):
+            try:
+                raw.upload_mission(to_raw(items))
+                break
+            except MissionRawError:
+                assert v.plan(MissionType.MISSION) == ()
+        else:
+            pytest.fail("two uploads failed")
+        assert_same(v.plan(MissionType.MISSION), items)
