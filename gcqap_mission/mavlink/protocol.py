@@ -312,6 +312,7 @@ class MissionUpload(_Transfer):
         return 15.0 + 1.0 * len(self.items)
 
     def start(self, now_s: float) -> list[MissionEvent]:
+        self.all_items_sent = not self.items  # COUNT(0) is the whole plan (a clear)
         return self._begin(
             now_s, [Count(count=len(self.items), mission_type=self.mission_type)], self.timeout_s
         )

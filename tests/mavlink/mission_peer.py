@@ -155,6 +155,8 @@ class PeerVehicle:
 
 
 Drop = Callable[[str, MissionEvent, int], bool]  # (direction "up"/"down", event, index) -> drop?
+# (direction, event, index) -> delivery delays [s]: [] drops, two entries duplicate, varied reorder
+Fate = Callable[[str, MissionEvent, int], list[float]]
 
 
 @dataclass(kw_only=True)
@@ -164,6 +166,7 @@ class FakeLink:
     vehicle: PeerVehicle
     latency_s: float = 0.002
     drop: Drop = lambda direction, event, index: False
+    fate: Fate | None = None  # overrides drop/latency when given
     sent_up: list[MissionEvent] = field(default_factory=list)  # ground -> vehicle
     sent_down: list[MissionEvent] = field(default_factory=list)  # vehicle -> ground
     now_s: float = 100.0
@@ -175,9 +178,13 @@ class FakeLink:
         for event in events:
             index = len(log)
             log.append(event)
-            if not self.drop(direction, event, index):
+            if self.fate is not None:
+                delays = self.fate(direction, event, index)
+            else:
+                delays = [] if self.drop(direction, event, index) else [self.latency_s]
+            for delay_s in delays:
                 heapq.heappush(
-                    self._queue, (self.now_s + self.latency_s, next(self._order), direction, event)
+                    self._queue, (self.now_s + delay_s, next(self._order), direction, event)
                 )
 
     def inject(self, event: MissionEvent, *, at_s: float | None = None) -> None:

@@ -5,6 +5,8 @@ from __future__ import annotations
 import random
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from mission_peer import FakeLink, PeerVehicle
 
 from gcqap_mission.errors import ConfigError, MissionRejected, MissionTimeout
@@ -455,3 +457,36 @@ def test_clear_lost_ack_resends_and_error_is_rejected() -> None:
 def test_result_names() -> None:
     assert result_name(14) == "MAV_MISSION_DENIED"
     assert result_name(99) == "MAV_MISSION_RESULT_99"
+
+
+@settings(max_examples=150, deadline=None)
+@given(
+    n=st.integers(0, 25),
+    loss=st.sampled_from([0.0, 0.2, 0.4, 0.6]),
+    dup=st.sampled_from([0.0, 0.2]),
+    jitter_s=st.sampled_from([0.0, 0.01, 0.3]),
+    seed=st.integers(0, 2**32 - 1),
+    vehicle_retries=st.sampled_from([None, 5]),
+)
+def test_any_loss_duplication_reordering_never_silent_partial_plan(
+    n: int, loss: float, dup: float, jitter_s: float, seed: int, vehicle_retries: int | None
+) -> None:
+    """Whatever the link does: success means the vehicle holds the plan; failure means it holds
+    the previous one, unless all items were sent (then only the read-back can tell)."""
+    rng = random.Random(seed)
+
+    def fate(direction: str, event: object, index: int) -> list[float]:
+        copies = 2 if rng.random() < dup else 1
+        return [0.002 + rng.random() * jitter_s for _ in range(copies) if rng.random() >= loss]
+
+    v = vehicle(max_retries=vehicle_retries, rerequest_on_duplicate=False)
+    items = plan(n, base=seed % 1000 + 1)
+    link = FakeLink(vehicle=v, fate=fate)
+    up = link.run(MissionUpload(items=items, deadline_s=20.0))
+    if up.error is None:
+        assert v.plans[0] == items
+    elif up.all_items_sent:
+        assert v.plans[0] in (OLD, items)
+    else:
+        assert v.plans[0] == OLD
+        assert isinstance(up.error, MissionTimeout | MissionRejected)
