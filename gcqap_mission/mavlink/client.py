@@ -343,33 +343,43 @@ class MissionClient:
                 self._inbox = None
         return sm
 
+    async def _retrying(
+        self, make: Callable[[float], MissionDownload | MissionClear], budget_s: float
+    ) -> MissionDownload | MissionClear:
+        """Run transfers made by ``make(remaining_s)`` until one succeeds or may not be retried."""
+        end_s = self._clock() + budget_s
+        retries = 0
+        while True:
+            sm = make(max(0.0, end_s - self._clock()))
+            await self._run(sm)
+            retries += sm.retries
+            if sm.error is None or not self._may_retry(sm, end_s):
+                sm.retries = retries
+                return sm
+            await asyncio.sleep(self._backoff_s(sm.error))
+
     async def download(self, mission_type: int = MissionType.MISSION) -> DownloadResult:
         """Read the vehicle's plan of ``mission_type``; raises MissionTimeout / MissionRejected."""
         start_s = self._clock()
-        end_s = start_s + (self.deadline_s if self.deadline_s is not None else 60.0)
-        retries = 0
-        while True:
-            sm = MissionDownload(
+        sm = await self._retrying(
+            lambda remaining_s: MissionDownload(
                 mission_type=mission_type,
-                deadline_s=max(0.0, end_s - self._clock()),
+                deadline_s=remaining_s,
                 timeout_s=self.timeout_s,
                 item_timeout_s=self.item_timeout_s,
                 silence_s=self.silence_s,
-            )
-            await self._run(sm)
-            retries += sm.retries
-            if sm.error is None:
-                outcome = sm.outcome()
-                return DownloadResult(
-                    mission_type=mission_type,
-                    items=outcome.items,
-                    plan_id=outcome.plan_id,
-                    retries=retries,
-                    duration_s=self._clock() - start_s,
-                )
-            if not self._may_retry(sm, end_s):
-                raise sm.error
-            await asyncio.sleep(self._backoff_s(sm.error))
+            ),
+            self.deadline_s if self.deadline_s is not None else 60.0,
+        )
+        assert isinstance(sm, MissionDownload)
+        outcome = sm.outcome()  # raises the last attempt's error
+        return DownloadResult(
+            mission_type=mission_type,
+            items=outcome.items,
+            plan_id=outcome.plan_id,
+            retries=sm.retries,
+            duration_s=self._clock() - start_s,
+        )
 
     async def clear(self, mission_type: int = MissionType.MISSION) -> int:
         """Clear the plan of ``mission_type`` (ALL: every type) and verify it is empty.
@@ -377,13 +387,15 @@ class MissionClient:
         Returns:
             The plan id the vehicle reports afterwards (0 = none).
         """
-        sm = await self._run(
-            MissionClear(
+        sm = await self._retrying(
+            lambda remaining_s: MissionClear(
                 mission_type=mission_type,
+                deadline_s=remaining_s,
                 timeout_s=self.timeout_s,
                 item_timeout_s=self.item_timeout_s,
                 silence_s=self.silence_s,
-            )
+            ),
+            self.deadline_s if self.deadline_s is not None else 10.0,
         )
         sm.outcome()
         kinds = (
