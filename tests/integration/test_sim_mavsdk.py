@@ -328,3 +328,52 @@ def test_upload_with_duplication_reordering_and_delay() -> None:
         else:
             pytest.fail("two uploads failed")
         assert_same(v.plan(MissionType.MISSION), items)
+
+
+@pytest.mark.slow
+def test_soak_500_items_at_20_percent_loss() -> None:
+    cfg = VehicleConfig(loss_in=0.2, loss_out=0.2, fault_seed=11, mission_max_retries=12,
+                        mission_item_timeout_s=0.05)  # fmt: skip
+    with (
+        SimFleet(1, config=cfg).running() as fleet,
+        mavsdk_to(fleet.vehicles[0].url) as (_, systems),
+    ):
+        v = fleet.vehicles[0]
+        items = survey(500)
+        for _attempt in range(4):  # MAVSDK gives up on ~15% of 500-item uploads at this loss
+            try:
+                MissionRaw(systems[1]).upload_mission(to_raw(items))
+                break
+            except MissionRawError:
+                assert v.plan(MissionType.MISSION) == ()
+        else:
+            pytest.fail("four uploads failed")
+        assert_same(v.plan(MissionType.MISSION), items)
+
+
+@pytest.mark.slow
+def test_soak_five_vehicles_fly_their_missions_at_once() -> None:
+    with (
+        SimFleet(5, config=VehicleConfig(speedup=30.0)).running() as fleet,
+        mavsdk_to(*[v.url for v in fleet.vehicles], sysids=(1, 2, 3, 4, 5)) as (_, systems),
+    ):
+        for sysid, system in systems.items():
+            legs = [(_offset(60.0 * sysid * math.cos(k), 60.0 * sysid * math.sin(k)))
+                        for k in range(6)]  # fmt: skip
+            items = [_item(0, MavCmd.NAV_TAKEOFF, z=10.0 + sysid, p4=math.nan)]
+            items += [_item(i + 1, MavCmd.NAV_WAYPOINT, x=x, y=y, z=10.0 + sysid)
+                          for i, (x, y) in enumerate(legs)]  # fmt: skip
+            items.append(_item(len(items), MavCmd.NAV_RETURN_TO_LAUNCH))
+            raw = MissionRaw(system)
+            raw.upload_mission(to_raw(items))
+            Action(system).arm()
+            raw.start_mission()
+        assert wait_until(
+                lambda: all(v.mission_state is MissionState.COMPLETE and not v.armed
+                            for v in fleet.vehicles),
+                timeout_s=120.0,
+            )  # fmt: skip
+        for v in fleet.vehicles:
+            assert max(e.alt_m for e in v.flight_log) >= 10.0 + v.sysid - 1.0
+            last = v.flight_log[-1]
+            assert last.alt_m == 0.0
