@@ -135,3 +135,29 @@ def test_guard_rules_offline() -> None:
     assert guard.check(v1) is Verdict.MAVLINK1
     hb = mav2.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3).pack(mav2.MAVLink(None, 200, 190))
     assert guard.check(hb) is Verdict.ALLOWED
+
+
+def test_forgery_blocks_pymavlinks_own_check_but_not_the_guard() -> None:
+    """Why the vehicle checks signatures itself: pymavlink 2.4.x stores the forged timestamp
+    before comparing signatures, so the genuine packet that follows is taken for a replay."""
+    now = 1_800_000_000.0
+    tx = mav2.MAVLink(None, srcSystem=200, srcComponent=190)
+    tx.signing.secret_key, tx.signing.sign_outgoing, tx.signing.link_id = KEY, True, 2
+    tx.signing.timestamp = signing_timestamp(now)
+    msg = mav2.MAVLink_command_long_message(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0)
+    genuine = msg.pack(tx)
+    forged = bytearray(genuine)
+    forged[-12:-6] = signing_timestamp(now + 3600).to_bytes(6, "little")
+    forged[-6:] = bytes(6)
+
+    rx = mav2.MAVLink(None)
+    rx.signing.secret_key = KEY
+    rx.signing.timestamp = signing_timestamp(now)
+    with pytest.raises(mav2.MAVError):
+        rx.decode(bytearray(forged))
+    with pytest.raises(mav2.MAVError):  # blocked: the genuine packet is refused
+        rx.decode(bytearray(genuine))
+
+    guard = SignatureGuard(KEY, allow_ids=frozenset(), wall_clock=lambda: now)
+    assert guard.check(bytes(forged)) is Verdict.BAD_SIGNATURE
+    assert guard.check(genuine) is Verdict.SIGNED
