@@ -192,7 +192,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         for line in bench_uploads(runs_lossless=runs[0], runs_lossy=runs[1], sizes=(100, 500)):
             typer.echo(line)
     if not args.skip_capacity:
-        counts = (10, 50) if args.quick else (10, 25, 50, 100, 200, 400, 750, 1000, 1500, 2000, 2500)
+        counts = (
+            (10, 50) if args.quick else (10, 25, 50, 100, 200, 400, 750, 1000, 1500, 2000, 2500)
+        )
         for line in bench_capacity(counts, window_s=args.window):
             typer.echo(line)
     return 0
