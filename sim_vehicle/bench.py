@@ -145,12 +145,13 @@ def bench_capacity(counts: Sequence[int], *, window_s: float) -> list[str]:
             f"  N = {n:4d}: CPU {cpu * 100:6.1f}% of one core; peer received {rate:8.0f} msg/s"
             f" ({rate / expected * 100:5.1f}% of the {expected:.0f}/s due)"
         )
-        if cpu < 1.0 and rate > 0.95 * expected:
+        if cpu < 1.0 and rate >= 0.99 * expected:
             best = n
         if cpu >= 1.0:
             break
     lines.append(
-        f"  -> holds {best} vehicles under one core at full rates (largest N tried that did)"
+        f"  -> {best} vehicles at >= 99% of their rates under one core (largest N tried); a rate"
+        " falling while CPU stays below 100% is the receiving peer (one Python socket) saturating"
     )
     return lines
 
