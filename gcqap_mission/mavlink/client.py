@@ -166,6 +166,20 @@ class ClientOptions:
             raise ConfigError("deadline_s must be > 0", field="deadline_s")
 
 
+def _mismatch(
+    plan: Sequence[MissionItem], held: DownloadResult, ack_plan_id: int
+) -> MissionMismatch | None:
+    try:
+        compare_plans(plan, held.items)
+    except MissionMismatch as exc:
+        return exc
+    if ack_plan_id and held.plan_id and ack_plan_id != held.plan_id:
+        return MissionMismatch(
+            f"vehicle reports plan id {held.plan_id}, its ACK said {ack_plan_id}"
+        )
+    return None
+
+
 class MissionClient:
     """Ground side of the mission protocol towards one vehicle (``target_system``).
 
@@ -358,12 +372,21 @@ class MissionClient:
                 return sm
             await asyncio.sleep(self._backoff_s(sm.error))
 
-    async def download(self, mission_type: int = MissionType.MISSION) -> DownloadResult:
-        """Read the vehicle's plan of ``mission_type``; raises MissionTimeout / MissionRejected."""
+    async def download(
+        self, mission_type: int = MissionType.MISSION, *, expect_plan_id: int = 0
+    ) -> DownloadResult:
+        """Read the vehicle's plan of ``mission_type``; raises MissionTimeout / MissionRejected.
+
+        Args:
+            mission_type: MISSION, FENCE or RALLY.
+            expect_plan_id: The plan id we expect (e.g. from an upload's ACK); early COUNTs with
+                another non-zero id are taken for stale duplicates (see MissionDownload).
+        """
         start_s = self._clock()
         sm = await self._retrying(
             lambda remaining_s: MissionDownload(
                 mission_type=mission_type,
+                expect_plan_id=expect_plan_id,
                 deadline_s=remaining_s,
                 timeout_s=self.timeout_s,
                 item_timeout_s=self.item_timeout_s,
@@ -476,7 +499,11 @@ class MissionClient:
         try:
             if not self._ever_heard:
                 raise MissionTimeout(f"nothing heard from system {self.target_system}")
-            held = await self.download(mission_type)
+            held = await self.download(mission_type, expect_plan_id=ack_plan_id)
+            if error is None and _mismatch(plan, held, ack_plan_id) is not None:
+                # A stale duplicate (an item of an earlier download) can spoil one read; a
+                # second, independent read tells a real difference from link noise.
+                held = await self.download(mission_type, expect_plan_id=ack_plan_id)
         except MavlinkError as exc:
             if error is None or ack_lost:
                 error = exc
@@ -484,18 +511,13 @@ class MissionClient:
                 error.add_note(f"the vehicle's plan could not be read back: {exc}")
         accepted = False
         if held is not None:
-            try:
-                compare_plans(plan, held.items)
-                if ack_plan_id and held.plan_id and ack_plan_id != held.plan_id:
-                    raise MissionMismatch(
-                        f"vehicle reports plan id {held.plan_id}, its ACK said {ack_plan_id}"
-                    )
+            mismatch = _mismatch(plan, held, ack_plan_id)
+            if mismatch is None:
                 accepted, error = True, None
-            except MissionMismatch as exc:
-                if error is None:
-                    error = exc
-                else:
-                    error.add_note(f"read-back: {exc}")
+            elif error is None:
+                error = mismatch
+            else:
+                error.add_note(f"read-back: {mismatch}")
         return UploadResult(
             mission_type=mission_type,
             accepted=accepted,

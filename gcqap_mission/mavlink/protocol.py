@@ -392,7 +392,15 @@ class DownloadOutcome:
 
 @dataclass(kw_only=True)
 class MissionDownload(_Transfer):
-    """Download the vehicle's plan of ``mission_type``: REQUEST_LIST, COUNT, items, final ACK."""
+    """Download the vehicle's plan of ``mission_type``: REQUEST_LIST, COUNT, items, final ACK.
+
+    Attributes:
+        expect_plan_id: The plan id we expect (0: any). Within ``timeout_s`` of the start, a COUNT
+            with another non-zero opaque_id is taken for a stale duplicate of an earlier answer
+            and ignored; after that any COUNT is accepted (the plan may really have changed).
+    """
+
+    expect_plan_id: int = 0
 
     _count: int | None = field(default=None, init=False)
     _plan_id: int = field(default=0, init=False)
@@ -439,6 +447,14 @@ class MissionDownload(_Transfer):
         if isinstance(event, Count):
             if self._count is not None:
                 return []  # a duplicate answer to a resent REQUEST_LIST
+            if (
+                self.expect_plan_id
+                and event.opaque_id
+                and event.opaque_id != self.expect_plan_id
+                and now_s - self._started_s < self.timeout_s
+            ):
+                _log.info("ignoring a COUNT of plan %d (stale?)", event.opaque_id)
+                return []
             self._count, self._plan_id = event.count, event.opaque_id
             self.phase = Phase.ITEMS
             if event.count == 0:

@@ -490,3 +490,13 @@ def test_any_loss_duplication_reordering_never_silent_partial_plan(
     else:
         assert v.plans[0] == OLD
         assert isinstance(up.error, MissionTimeout | MissionRejected)
+
+
+def test_download_ignores_early_count_of_another_plan_id() -> None:
+    down = MissionDownload(expect_plan_id=7)
+    down.start(0.0)
+    assert down.receive(Count(count=9, opaque_id=3), 0.1) == []  # stale answer of an old plan
+    assert down.receive(Count(count=2, opaque_id=7), 0.2) == [RequestInt(seq=0)]
+    late = MissionDownload(expect_plan_id=7)
+    late.start(0.0)
+    assert late.receive(Count(count=1, opaque_id=3), 2.0) == [RequestInt(seq=0)]  # plan changed
