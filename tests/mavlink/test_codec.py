@@ -14,6 +14,7 @@ from gcqap_mission.errors import ConfigError
 from gcqap_mission.mavlink.codec import (
     Codec,
     Heartbeat,
+    Other,
     Signing,
     signing_timestamp_now,
     split_frames,
@@ -206,3 +207,15 @@ def test_signature_is_sha256_of_key_and_frame() -> None:
     gcs = Codec(signing=Signing(key=KEY, initial_timestamp=5))
     frame = gcs.encode(RequestList(), target_system=1, target_component=1)
     assert hashlib.sha256(KEY + frame[:-6]).digest()[:6] == frame[-6:]
+
+
+def test_deprecated_mission_request_decodes_as_request_int() -> None:
+    peer = mav2.MAVLink(None, srcSystem=1, srcComponent=1)
+    frame = bytes(mav2.MAVLink_mission_request_message(255, 190, 4, 2).pack(peer))
+    assert one(Codec(), frame).event == RequestInt(seq=4, mission_type=2)
+
+
+def test_other_messages_are_reported_by_name_only() -> None:
+    peer = mav2.MAVLink(None, srcSystem=1, srcComponent=1)
+    frame = bytes(mav2.MAVLink_system_time_message(1, 2).pack(peer))
+    assert one(Codec(), frame).event == Other(name="SYSTEM_TIME")
