@@ -229,7 +229,8 @@ def run_benchmarks(
     from threadpoolctl import threadpool_limits
 
     seed = int(np.random.default_rng(0).integers(0, 2**31 - 1))
-    km_ts, sk_ts = [], []
+    km_ts: list[float] = []
+    sk_ts: list[float] = []
     limiter = threadpool_limits(limits=1)  # one core, like every target (OpenMP spin-waits on a
 
     # busy 2-core machine otherwise make single fits vary 10x)
