@@ -9,7 +9,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from sklearn.cluster import KMeans
 
 from gcqap_mission.condensation.base import (
     CondensedSet,
@@ -31,6 +30,9 @@ class KMeansCondenser:
         self, data: CondenseInput, *, budget: int, rng: np.random.Generator
     ) -> CondensedSet:
         check_budget(budget, data.grid)
+        # Imported here: scikit-learn costs ~0.5 s and ~70 MB, and only this scheme needs it.
+        from sklearn.cluster import KMeans
+
         seed = int(rng.integers(0, 2**31 - 1))
         with Stopwatch() as sw:
             km = KMeans(
