@@ -66,35 +66,21 @@ def free_udp_base_port(count: int, *, host: str = "127.0.0.1", tries: int = 50) 
     raise LinkError(f"no {count} consecutive free UDP ports on {host}")
 
 
-# Used only while ``sim_vehicle`` has no command line: the same fleet, started the same way.
-_FLEET_SCRIPT = """
-import signal, sys, threading
-from sim_vehicle import SimFleet, VehicleConfig
-stop = threading.Event()
-signal.signal(signal.SIGINT, lambda *_: stop.set())
-signal.signal(signal.SIGTERM, lambda *_: stop.set())
-n, port, speedup = int(sys.argv[1]), int(sys.argv[2]), float(sys.argv[3])
-with SimFleet(n, config=VehicleConfig(speedup=speedup), base_port=port).running() as fleet:
-    for v in fleet.vehicles:
-        print(f"vehicle sysid {v.sysid} listening on {v.url}", flush=True)
-    stop.wait()
-"""
-
-
-def sim_command(count: int, *, base_port: int, speedup: float) -> list[str]:
+def sim_command(
+    count: int, *, base_port: int, speedup: float, max_speed_m_s: float = 15.0
+) -> list[str]:
     """The command starting ``count`` simulated vehicles on ``base_port`` + i.
 
-    ``python -m sim_vehicle --vehicles N --base-port P --speedup X``; the package is located, not
-    imported (``api`` never imports ``sim_vehicle``).
+    ``python -m sim_vehicle --vehicles N --base-port P --speedup X --max-speed V``; the package is
+    located, not imported (``api`` never imports ``sim_vehicle``). The vehicles' top speed is the
+    plan's v_max, so they can keep the slot schedule the missions were converted for.
     """
-    spec = importlib.util.find_spec("sim_vehicle")
-    if spec is None or spec.origin is None:
+    if importlib.util.find_spec("sim_vehicle") is None:
         raise LinkError("the sim_vehicle package is not installed")
-    args = [str(count), str(base_port), str(speedup)]
-    if (Path(spec.origin).parent / "__main__.py").exists():
-        return [sys.executable, "-m", "sim_vehicle", "--vehicles", args[0], "--base-port",
-                args[1], "--speedup", args[2]]  # fmt: skip
-    return [sys.executable, "-c", _FLEET_SCRIPT, *args]
+    return [
+        sys.executable, "-m", "sim_vehicle", "--vehicles", str(count), "--base-port",
+        str(base_port), "--speedup", str(speedup), "--max-speed", str(max_speed_m_s),
+    ]  # fmt: skip
 
 
 @contextlib.contextmanager
@@ -103,7 +89,7 @@ def sim_vehicles(
 ) -> Iterator[list[str]]:
     """``python -m sim_vehicle`` as a subprocess; yields the vehicles' URLs; SIGINT at the end."""
     cmd = sim_command(count, base_port=base_port, speedup=speedup)
-    out.print("$ " + " ".join(["python", *cmd[1:]]) if cmd[1] == "-m" else "$ python -c <SimFleet>")
+    out.print("$ " + " ".join(["python", *cmd[1:]]))
     proc = subprocess.Popen(
         cmd,
         stdout=subprocess.PIPE,
