@@ -177,7 +177,7 @@ class _Transfer:
         self.wakeup_s = min(self._resend_s, self._end_s, self._heard_s + self.silence_s)
 
     def _fail(self, error: MavlinkError, *, cancel: bool) -> list[MissionEvent]:
-        _log.info("%s of type %s failed: %s", self._what, self.mission_type, error)
+        _log.info("%s of %s failed: %s", self._what, MissionType(self.mission_type).name, error)
         self.phase = Phase.DONE
         self._error = error
         self.wakeup_s = math.inf
@@ -225,7 +225,7 @@ class _Transfer:
         if now_s >= self._end_s:
             return self._fail(
                 MissionTimeout(
-                    f"{self._what} of {self.mission_type} did not finish within "
+                    f"{self._what} of {MissionType(self.mission_type).name} did not finish within "
                     f"{self._end_s - self._started_s:.1f} s ({self.retries} resends)"
                 ),
                 cancel=True,
