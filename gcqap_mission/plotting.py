@@ -23,7 +23,9 @@ def plot_plan(p: Plan, path: str | Path) -> None:
     ax.scatter(*grid.points_m.T, s=2, c="0.85", label=f"candidate grid |V| = {grid.size}")
     for a, b in p.graph.edges():
         ax.plot(*p.waypoints_m[[a, b]].T, c="0.7", lw=0.6, zorder=1)
-    ax.scatter(*p.waypoints_m.T, s=28, c="tab:blue", zorder=3, label=f"waypoints M = {len(p.waypoints_m)}")
+    ax.scatter(
+        *p.waypoints_m.T, s=28, c="tab:blue", zorder=3, label=f"waypoints M = {len(p.waypoints_m)}"
+    )
     pr = p.is_priority
     ax.scatter(*p.user_xy_m[~pr].T, s=10, c="k", marker=".", zorder=2, label="users")
     ax.scatter(*p.user_xy_m[pr].T, s=60, c="tab:red", marker="*", zorder=2, label="priority users")
@@ -33,8 +35,15 @@ def plot_plan(p: Plan, path: str | Path) -> None:
         c = colours(t.uav % 10)
         pts = t.positions_m
         jitter = (t.uav - (len(p.trajectories) - 1) / 2) * 4.0  # keep overlapping paths visible
-        ax.plot(pts[:, 0] + jitter, pts[:, 1] + jitter, c=c, lw=2.0, alpha=0.8, zorder=4,
-                label=f"UAV {t.uav} trajectory")
+        ax.plot(
+            pts[:, 0] + jitter,
+            pts[:, 1] + jitter,
+            c=c,
+            lw=2.0,
+            alpha=0.8,
+            zorder=4,
+            label=f"UAV {t.uav} trajectory",
+        )
         ax.scatter(*launch[t.uav], marker="^", s=80, color=c, edgecolor="k", zorder=5)
         ax.scatter(*pts[-1], marker="s", s=50, color=c, edgecolor="k", zorder=5)
     ax.set_xlim(0, sc.width_m)

@@ -25,7 +25,10 @@ def run_compare(
 ) -> dict[str, dict[str, list[float]]]:
     """Per scheme, per figure, the value of each seed. Seed s sets both the users and the plan."""
     results: dict[str, dict[str, list[float]]] = {
-        s: {k: [] for k in (*CLASSES, *(f"oracle_{c}" for c in CLASSES), "condensation_s", "training_s")}
+        s: {
+            k: []
+            for k in (*CLASSES, *(f"oracle_{c}" for c in CLASSES), "condensation_s", "training_s")
+        }
         for s in SCHEMES
     }
     done = 0
@@ -79,13 +82,19 @@ def compare_table(results: dict[str, dict[str, list[float]]], title: str) -> Tab
 def register(app: typer.Typer) -> None:
     @app.command("compare")
     def compare_cmd(
-        seeds: Annotated[int, typer.Option(min=1, help="number of seeds (scenarios) to average")] = 10,
+        seeds: Annotated[
+            int, typer.Option(min=1, help="number of seeds (scenarios) to average")
+        ] = 10,
         first_seed: Annotated[int, typer.Option(min=0, help="first seed")] = 0,
-        scenario: Annotated[Path | None, typer.Option(help="scenario JSON (default: the letter's)")] = None,
+        scenario: Annotated[
+            Path | None, typer.Option(help="scenario JSON (default: the letter's)")
+        ] = None,
         episodes: Annotated[int | None, typer.Option(min=1, help="training episodes")] = None,
         interference: Annotated[InterferenceOpt | None, typer.Option(help="full or rb")] = None,
         reward: Annotated[RewardOpt | None, typer.Option(help="independent or team")] = None,
-        json_out: Annotated[Path | None, typer.Option("--json", help="write raw per-seed figures")] = None,
+        json_out: Annotated[
+            Path | None, typer.Option("--json", help="write raw per-seed figures")
+        ] = None,
     ) -> None:
         """Run GC-k-means, GC-SNRP and GC-QAP on the same scenarios; outage as mean ± std over seeds.
 
