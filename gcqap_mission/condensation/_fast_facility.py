@@ -20,6 +20,7 @@ import numpy as np
 from llvmlite import ir
 from numba import njit, types
 from numba.extending import intrinsic
+from scipy.spatial import cKDTree
 
 
 @njit(cache=True, error_model="numpy")
@@ -55,69 +56,26 @@ def replaced_distances(d, best_pos, best, second, pos, new_v, out):  # type: ign
         out[i] = w if w <= v else v
 
 
-@njit(cache=True, error_model="numpy")
 def neighbourhoods_csr(points_m, radius_m):  # type: ignore[no-untyped-def]
     """``local_neighbourhoods`` as CSR (ptr, idx): the same ``hypot`` test, ascending indices.
 
-    Points are bucketed in square cells of side ``radius + 1e-9 + 1``; a point's candidates are
-    the 3 x 3 cells around it (``hypot >= max(|dx|, |dy|)``, so no pair outside can pass). The test
-    itself is numpy's, pair by pair. Plain loops only (numba compiles them quickly).
+    scipy's k-d tree finds the candidate pairs (with a small margin); numpy's ``hypot`` then
+    applies exactly the test of ``local_neighbourhoods``. Vectorised numpy, no compilation (a
+    numba version cost ~1 s of compile time on every cold start for ~10 ms of work).
     """
-    n = points_m.shape[0]
+    pts = np.ascontiguousarray(points_m, dtype=np.float64)
+    n = pts.shape[0]
     lim = radius_m + 1e-9
-    side = lim + 1.0
-    x0 = points_m[0, 0]
-    y0 = points_m[0, 1]
-    for i in range(n):
-        x0 = min(x0, points_m[i, 0])
-        y0 = min(y0, points_m[i, 1])
-    cx = np.empty(n, dtype=np.int64)
-    cy = np.empty(n, dtype=np.int64)
-    nx = 1
-    ny = 1
-    for i in range(n):
-        cx[i] = int((points_m[i, 0] - x0) / side)
-        cy[i] = int((points_m[i, 1] - y0) / side)
-        nx = max(nx, cx[i] + 1)
-        ny = max(ny, cy[i] + 1)
-    # counting sort of the points by cell (stable: ascending index inside a cell)
-    cell_ptr = np.zeros(nx * ny + 1, dtype=np.int64)
-    for i in range(n):
-        cell_ptr[cy[i] * nx + cx[i] + 1] += 1
-    for c in range(nx * ny):
-        cell_ptr[c + 1] += cell_ptr[c]
-    fill = cell_ptr[:-1].copy()
-    members = np.empty(n, dtype=np.int64)
-    for i in range(n):
-        c = cy[i] * nx + cx[i]
-        members[fill[c]] = i
-        fill[c] += 1
+    pairs = cKDTree(pts).query_pairs(lim * (1.0 + 1e-9) + 1e-9, output_type="ndarray")
+    i, j = pairs[:, 0].astype(np.int64), pairs[:, 1].astype(np.int64)
+    d = np.hypot(pts[j, 0] - pts[i, 0], pts[j, 1] - pts[i, 1])
+    keep = (d <= lim) & (d > 0)
+    rows = np.concatenate([i[keep], j[keep]])
+    cols = np.concatenate([j[keep], i[keep]])
+    order = np.lexsort((cols, rows))
     ptr = np.zeros(n + 1, dtype=np.int64)
-    idx = np.empty(0, dtype=np.int64)
-    for sweep in range(2):  # first count, then fill
-        cnt = 0
-        for i in range(n):
-            px = points_m[i, 0]
-            py = points_m[i, 1]
-            start = cnt
-            for gy in range(max(cy[i] - 1, 0), min(cy[i] + 2, ny)):
-                for gx in range(max(cx[i] - 1, 0), min(cx[i] + 2, nx)):
-                    c = gy * nx + gx
-                    for t in range(cell_ptr[c], cell_ptr[c + 1]):
-                        j = members[t]
-                        d = math.hypot(points_m[j, 0] - px, points_m[j, 1] - py)
-                        if d <= lim and d > 0:
-                            if sweep == 1:  # insert into the row, kept ascending
-                                pos = cnt
-                                while pos > start and idx[pos - 1] > j:
-                                    idx[pos] = idx[pos - 1]
-                                    pos -= 1
-                                idx[pos] = j
-                            cnt += 1
-            ptr[i + 1] = cnt
-        if sweep == 0:
-            idx = np.empty(cnt, dtype=np.int64)
-    return ptr, idx
+    np.cumsum(np.bincount(rows, minlength=n), out=ptr[1:])
+    return ptr, cols[order].astype(np.int64)
 
 
 # ---------------------------------------------------------------- numpy's own BLAS dot, from numba
