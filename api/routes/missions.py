@@ -2,8 +2,12 @@
 
 from __future__ import annotations
 
-from fastapi import APIRouter
+from enum import StrEnum
+from typing import Annotated
+
+from fastapi import APIRouter, Query
 from fastapi.concurrency import run_in_threadpool
+from fastapi.responses import Response
 
 from api.deps import SettingsDep, StoreDep
 from api.schemas import (
@@ -19,6 +23,9 @@ from api.store import PlanNotReady, PlanStore
 from gcqap_mission.errors import ConfigError
 from gcqap_mission.mavlink.client import upload_fleet
 from gcqap_mission.mission.convert import UavMission, plan_to_missions
+from gcqap_mission.mission.geojson import dumps_geojson
+from gcqap_mission.mission.qgc_plan import dumps_qgc_plan
+from gcqap_mission.mission.wpl import dumps_wpl
 from gcqap_mission.planner import Plan
 
 router = APIRouter(prefix="/plans", tags=["missions"])
@@ -38,6 +45,50 @@ def get_missions(plan_id: str, store: StoreDep) -> MissionsOut:
     missions = load_missions(store, plan_id)
     return MissionsOut(
         plan_id=plan_id, validated=True, uavs=[UavMissionOut.from_domain(m) for m in missions]
+    )
+
+
+class ExportFormat(StrEnum):
+    qgc_plan = "qgc-plan"
+    wpl = "wpl"
+    geojson = "geojson"
+
+
+_MEDIA = {
+    ExportFormat.qgc_plan: ("application/json", "plan"),
+    ExportFormat.wpl: ("text/plain", "waypoints"),
+    ExportFormat.geojson: ("application/geo+json", "geojson"),
+}
+
+
+@router.get("/{plan_id}/export")
+def export_plan(
+    plan_id: str,
+    store: StoreDep,
+    fmt: Annotated[ExportFormat, Query(alias="format")],
+    uav: Annotated[int | None, Query(ge=0)] = None,
+) -> Response:
+    """One UAV's mission as QGroundControl .plan or QGC WPL 110 (``uav`` required), or the GeoJSON
+    of every UAV (or of ``uav``), exactly what ``gcqap-mission export`` writes (PX4 convention)."""
+    missions = load_missions(store, plan_id)
+    if uav is not None:
+        chosen = [m for m in missions if m.uav == uav]
+        if not chosen:
+            have = ", ".join(str(m.uav) for m in missions)
+            raise ConfigError(f"the plan has no UAV {uav} (it has {have})", field="uav")
+        missions = tuple(chosen)
+    elif fmt is not ExportFormat.geojson:
+        raise ConfigError(f"{fmt.value} holds one UAV per file: give uav", field="uav")
+    if fmt is ExportFormat.geojson:
+        body = dumps_geojson(missions)
+    elif fmt is ExportFormat.qgc_plan:
+        body = dumps_qgc_plan(missions[0])
+    else:
+        body = dumps_wpl(missions[0].mission)
+    media, suffix = _MEDIA[fmt]
+    name = f"{plan_id}{'' if uav is None else f'_uav{uav}'}.{suffix}"
+    return Response(
+        body, media_type=media, headers={"Content-Disposition": f'attachment; filename="{name}"'}
     )
 
 
