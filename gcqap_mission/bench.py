@@ -28,8 +28,8 @@ from gcqap_mission.learning.fast import train_fast
 from gcqap_mission.learning.trainer import train_reference
 from gcqap_mission.model.params import RadioParams
 from gcqap_mission.model.scenario import GeneratedUsers, LearningParams, Scenario
-from gcqap_mission.planner import condense, plan
-from gcqap_mission.rng import spawn_generators, streams
+from gcqap_mission.planner import condense, plan, training_env
+from gcqap_mission.rng import spawn_generators
 
 
 @dataclass(frozen=True, slots=True)
@@ -55,21 +55,7 @@ def _median_time(fn: Callable[[], object], repeats: int) -> float:
 
 
 def _env_for(scenario: Scenario, seed: int = 0) -> tuple[WaypointEnv, list[np.random.Generator]]:
-    prep = condense(scenario, scheme="qap", seed=seed)
-    rs = streams(seed)
-    lp = scenario.learning
-    env = WaypointEnv(
-        prep.graph,
-        prep.user_xy_m,
-        prep.is_priority,
-        num_uavs=scenario.num_uavs,
-        radio=scenario.radio,
-        altitude_m=scenario.altitude_m,
-        slots_per_episode=lp.slots_per_episode,
-        reward=lp.reward,
-        seed=rs["training"],
-    )
-    return env, spawn_generators(rs["exploration"], scenario.num_uavs)
+    return training_env(scenario, condense(scenario, scheme="qap", seed=seed), seed=seed)
 
 
 def _synthetic_env(

@@ -262,6 +262,26 @@ def condense(scenario: Scenario, *, scheme: str = "qap", seed: int = 0) -> Prepa
     return Prepared(user_xy, is_pr, grid, condensed, graph)
 
 
+def training_env(
+    scenario: Scenario, prep: Prepared, *, seed: int
+) -> tuple[WaypointEnv, list[np.random.Generator]]:
+    """The learning environment of a condensed scenario and each UAV's exploration generator,
+    seeded from the plan seed's "training" and "exploration" streams."""
+    rs = streams(seed)
+    env = WaypointEnv(
+        prep.graph,
+        prep.user_xy_m,
+        prep.is_priority,
+        num_uavs=scenario.num_uavs,
+        radio=scenario.radio,
+        altitude_m=scenario.altitude_m,
+        slots_per_episode=scenario.learning.slots_per_episode,
+        reward=scenario.learning.reward,
+        seed=rs["training"],
+    )
+    return env, spawn_generators(rs["exploration"], scenario.num_uavs)
+
+
 def plan(
     scenario: Scenario,
     *,
@@ -290,18 +310,7 @@ def plan(
     timings["condensation"] = prep.condensed.wall_time_s
     rs = streams(seed)
     lp = scenario.learning
-    env = WaypointEnv(
-        prep.graph,
-        prep.user_xy_m,
-        prep.is_priority,
-        num_uavs=scenario.num_uavs,
-        radio=scenario.radio,
-        altitude_m=scenario.altitude_m,
-        slots_per_episode=lp.slots_per_episode,
-        reward=lp.reward,
-        seed=rs["training"],
-    )
-    exploration = spawn_generators(rs["exploration"], scenario.num_uavs)
+    env, exploration = training_env(scenario, prep, seed=seed)
     training = train(env, lp, exploration=exploration, progress=progress)
     timings["training"] = training.wall_time_s
     start = start_waypoints(prep.graph, scenario.launch_points())
@@ -383,4 +392,5 @@ __all__ = [
     "make_condenser",
     "plan",
     "plans_equal",
+    "training_env",
 ]
