@@ -73,6 +73,24 @@ class MissionResult(IntEnum):
     OPERATION_CANCELLED = 15
 
 
+#: The wire fields of a MISSION_ITEM_INT, in the order of :class:`MissionItem`'s comparison key.
+FIELDS = (
+    "seq",
+    "command",
+    "frame",
+    "param1",
+    "param2",
+    "param3",
+    "param4",
+    "x",
+    "y",
+    "z",
+    "mission_type",
+    "current",
+    "autocontinue",
+)
+
+
 def to_float32(value: float) -> float:
     """``value`` as the nearest float32, back in a Python float (what MAVLink carries)."""
     return float(struct.unpack("<f", struct.pack("<f", value))[0])
@@ -178,45 +196,21 @@ class MissionItem:
 
     def differences(self, other: MissionItem) -> list[str]:
         """Names of the fields in which ``other`` differs (NaN equals NaN)."""
-        names = [
-            "seq",
-            "command",
-            "frame",
-            "param1",
-            "param2",
-            "param3",
-            "param4",
-            "x",
-            "y",
-            "z",
-            "mission_type",
-            "current",
-            "autocontinue",
-        ]
-        return [n for n, a, b in zip(names, self._cmp, other._cmp, strict=True) if a != b]
+        return [n for n, a, b in zip(FIELDS, self._cmp, other._cmp, strict=True) if a != b]
 
     def replace(self, **changes: object) -> MissionItem:
         """A copy with some fields changed."""
-        data = {
-            n: getattr(self, n)
-            for n in [
-                "seq",
-                "command",
-                "frame",
-                "param1",
-                "param2",
-                "param3",
-                "param4",
-                "x",
-                "y",
-                "z",
-                "mission_type",
-                "current",
-                "autocontinue",
-            ]
-        }
+        data: dict[str, object] = {n: getattr(self, n) for n in FIELDS}
         data.update(changes)
         return MissionItem(**data)  # type: ignore[arg-type]
 
 
-__all__ = ["MavCmd", "MavFrame", "MissionItem", "MissionResult", "MissionType", "to_float32"]
+__all__ = [
+    "FIELDS",
+    "MavCmd",
+    "MavFrame",
+    "MissionItem",
+    "MissionResult",
+    "MissionType",
+    "to_float32",
+]
