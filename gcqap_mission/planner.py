@@ -323,6 +323,9 @@ def plan(
         scenario.radio,
         rollouts=lp.eval_rollouts,
         rng=generator(rs["evaluation"]),
+        # numpy: 20 x 100 slots take ~40 ms, while compiling the evaluation kernel costs ~1.5 s
+        # of every cold start (the results are the same, tests/learning/test_fast_evaluate.py).
+        engine="reference",
     )
     timings["evaluation"] = time.perf_counter() - t_eval
     oracle_result = None

@@ -277,9 +277,11 @@ def static_oracle(
             if cur_score < best_score:
                 best_score, best = cur_score, tuple(int(v) for v in cur)
     paths = np.repeat(np.array(best, dtype=np.int64)[:, None], slots + 1, axis=1)
+    # The winner's evaluation is small (R x T slots): numpy, like the plan's own evaluation.
     evaluation = evaluate_paths(
-        paths, path_loss_table_db, is_priority, radio, rollouts=rollouts, rng=rng
-    )
+        paths, path_loss_table_db, is_priority, radio, rollouts=rollouts, rng=rng,
+        engine="reference",
+    )  # fmt: skip
     return OracleResult(
         waypoints=best,
         evaluation=evaluation,

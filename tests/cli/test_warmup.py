@@ -13,5 +13,5 @@ def test_warmup_fills_the_on_disk_kernel_cache(tmp_path):
     assert out.returncode == 0, out.stderr
     assert "kernels compiled and cached" in out.stdout
     cached = {p.name.split(".")[1].rsplit("-", 1)[0] for p in tmp_path.rglob("*.nbi")}
-    # The kernels of annealing, training, evaluation and the oracle are all in the cache.
-    assert {"anneal_loop", "train_episode", "eval_slots", "oracle_scores"} <= cached, cached
+    # The kernels a plan runs (annealing, training, the oracle's scoring) are all in the cache.
+    assert {"anneal_loop", "train_episode", "oracle_scores"} <= cached, cached
