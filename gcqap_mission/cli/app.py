@@ -28,7 +28,7 @@ from gcqap_mission.errors import ConfigError, FormatError, GcqapError, LimitViol
 _log = logging.getLogger(__name__)
 
 # Modules of this package that add commands, in help order.
-COMMAND_MODULES = ("plan", "compare", "demo", "export", "upload", "bench", "warmup")
+COMMAND_MODULES = ("plan", "compare", "export", "upload", "bench", "warmup")
 
 
 def build_app() -> typer.Typer:
