@@ -19,6 +19,9 @@ from typing import NamedTuple
 
 from pymavlink.dialects.v20 import common as mav2
 
+# One frame splitter for both ends of the link (re-exported for sim_vehicle.link).
+from gcqap_mission.mavlink.codec import split_frames
+
 _HEADER_LEN_V2 = 10
 _MAGIC_V2 = 0xFD
 _U32 = struct.Struct("<I")
@@ -138,36 +141,6 @@ def encode(mav: mav2.MAVLink, msg: mav2.MAVLink_message) -> bytes:
     frame = msg.pack(mav)
     mav.seq = (mav.seq + 1) % 256
     return frame
-
-
-def split_frames(datagram: bytes) -> list[bytes]:
-    """Split a datagram into whole MAVLink 2 frames; stops at the first byte that is not one.
-
-    MAVLink 1 frames (magic 0xFE) are returned whole too, so the caller can reject them.
-    """
-    frames: list[bytes] = []
-    i = 0
-    while i + 2 <= len(datagram):
-        magic = datagram[i]
-        if magic == _MAGIC_V2:
-            if i + _HEADER_LEN_V2 > len(datagram):
-                break
-            signed = datagram[i + 2] & mav2.MAVLINK_IFLAG_SIGNED
-            size = (
-                _HEADER_LEN_V2
-                + datagram[i + 1]
-                + 2
-                + (mav2.MAVLINK_SIGNATURE_BLOCK_LEN if signed else 0)
-            )
-        elif magic == mav2.PROTOCOL_MARKER_V1:
-            size = 6 + datagram[i + 1] + 2
-        else:
-            break
-        if i + size > len(datagram):
-            break
-        frames.append(datagram[i : i + size])
-        i += size
-    return frames
 
 
 __all__ = [
