@@ -96,8 +96,14 @@ p = plan(sc, scheme="qap", seed=0, oracle=False)
 plan_to_missions(p)
 first = time.perf_counter() - t0
 ru = resource.getrusage(resource.RUSAGE_SELF)
+peak_mb = ru.ru_maxrss / 1024.0
+try:  # this image's own high-water mark: ru_maxrss also holds the parent's when it was vforked
+    with open("/proc/self/status") as f:
+        peak_mb = next(int(l.split()[1]) for l in f if l.startswith("VmHWM:")) / 1024.0
+except (OSError, StopIteration):
+    pass
 print(json.dumps({"first_plan_s": first, "cpu_s": ru.ru_utime + ru.ru_stime,
-                  "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0}))
+                  "peak_rss_mb": peak_mb}))
 """
 
 
@@ -245,21 +251,26 @@ def run_benchmarks(
     eps, slots = (400, 100) if not quick else (5, 20)
     if quick:
         sizes = [(2, 50, 20), (3, 100, 33)]
+    scale_reps = min(reps, 3)  # each run is seconds at the largest size
     for n, k, m in sizes:
         env, gens = _synthetic_env(n, k, m, slots)
         params = LearningParams(episodes=eps, slots_per_episode=slots)
         train_fast(env, params.model_copy(update={"episodes": 1}), exploration=gens)
-        env, gens = _synthetic_env(n, k, m, slots)
-        c0 = time.process_time()
-        res = train_fast(env, params, exploration=gens)
-        res_cpu = time.process_time() - c0
-        per_step_ns = res.wall_time_s / res.steps * 1e9
+        walls, cpus = [], []
+        for _ in range(scale_reps):
+            env, gens = _synthetic_env(n, k, m, slots)
+            c0 = time.process_time()
+            res = train_fast(env, params, exploration=gens)
+            cpus.append(time.process_time() - c0)
+            walls.append(res.wall_time_s)
+        wall_s, cpu_s = statistics.median(walls), statistics.median(cpus)
+        per_step_ns = wall_s / res.steps * 1e9
         figs.append(Figure(f"  N={n} K={k} M={m}: ns/step/(N*K)", per_step_ns / (n * k), "ns",
                            "", None))  # fmt: skip
         if (n, k, m) == (10, 1000, 200) or (quick and (n, k, m) == sizes[-1]):
-            figs.append(Figure(f"scale N={n} K={k} M={m}, {eps}x{slots} steps", res.wall_time_s,
-                               "s", "< 3 s", res.wall_time_s < 3.0))  # fmt: skip
-            figs.append(Figure("  scale, CPU time", res_cpu, "s", "< 3 s", res_cpu < 3.0))
+            figs.append(Figure(f"scale N={n} K={k} M={m}, {eps}x{slots} steps", wall_s,
+                               "s", "< 3 s", wall_s < 3.0))  # fmt: skip
+            figs.append(Figure("  scale, CPU time", cpu_s, "s", "< 3 s", cpu_s < 3.0))
 
     say("fresh processes")
     child_sc = letter
@@ -271,12 +282,16 @@ def run_benchmarks(
     figs.append(Figure("peak RSS of a plan (subprocess)", warm["peak_rss_mb"], "MB", "< 300 MB",
                        warm["peak_rss_mb"] < 300))  # fmt: skip
     if not quick:
-        with tempfile.TemporaryDirectory(prefix="gcqap-numba-") as tmp:
-            cold = _child(child_sc, cache_dir=tmp)
+        colds = []
+        for _ in range(min(reps, 3)):  # each compiles everything (seconds)
+            with tempfile.TemporaryDirectory(prefix="gcqap-numba-") as tmp:
+                colds.append(_child(child_sc, cache_dir=tmp))
+        cold_s = statistics.median(c["first_plan_s"] for c in colds)
+        cold_cpu = statistics.median(c["cpu_s"] for c in colds)
         figs.append(Figure("first plan, fresh process, empty cache (compiles)",
-                           cold["first_plan_s"], "s", "< 10 s", cold["first_plan_s"] < 10))  # fmt: skip
-        figs.append(Figure("  first plan, empty cache, CPU time", cold["cpu_s"], "s",
-                           "< 10 s", cold["cpu_s"] < 10))  # fmt: skip
+                           cold_s, "s", "< 10 s", cold_s < 10))  # fmt: skip
+        figs.append(Figure("  first plan, empty cache, CPU time", cold_cpu, "s",
+                           "< 10 s", cold_cpu < 10))  # fmt: skip
     return figs
 
 

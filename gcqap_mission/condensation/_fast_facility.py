@@ -201,7 +201,8 @@ def anneal_loop(  # type: ignore[no-untyped-def]
                 cost = blas_dot(ddot, w, best)
                 if cost < best_cost:
                     best_cost = cost
-                    best_sel[:] = selected
+                    for j in range(budget):  # a loop: slice assignment compiles ~2 s slower
+                        best_sel[j] = selected[j]
         history[levels] = cost
         levels += 1
         if levels >= flat_levels:

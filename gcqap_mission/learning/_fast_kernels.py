@@ -24,7 +24,7 @@ the machine code next to this module; later processes load it.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from numba import njit, uint64
 
 _PW_BLOCK = 128  # numpy's PW_BLOCKSIZE
 
@@ -36,31 +36,33 @@ def _pairwise_block(a, lo, n):  # type: ignore[no-untyped-def]
         for i in range(lo, lo + n):
             res += a[i]
         return res
-    r0 = a[lo]
-    r1 = a[lo + 1]
-    r2 = a[lo + 2]
-    r3 = a[lo + 3]
-    r4 = a[lo + 4]
-    r5 = a[lo + 5]
-    r6 = a[lo + 6]
-    r7 = a[lo + 7]
-    i = 8
-    stop = n - n % 8
+    # Unsigned indices into the block's view: numba then drops the negative-index wraparound
+    # test on every load, and the 8 accumulators (numpy's) become one vector (2x faster).
+    b = a[lo : lo + n]
+    r0 = b[0]
+    r1 = b[1]
+    r2 = b[2]
+    r3 = b[3]
+    r4 = b[4]
+    r5 = b[5]
+    r6 = b[6]
+    r7 = b[7]
+    stop = uint64(n - n % 8)
+    i = uint64(8)
     while i < stop:
-        j = lo + i
-        r0 += a[j]
-        r1 += a[j + 1]
-        r2 += a[j + 2]
-        r3 += a[j + 3]
-        r4 += a[j + 4]
-        r5 += a[j + 5]
-        r6 += a[j + 6]
-        r7 += a[j + 7]
-        i += 8
+        r0 += b[i]
+        r1 += b[i + uint64(1)]
+        r2 += b[i + uint64(2)]
+        r3 += b[i + uint64(3)]
+        r4 += b[i + uint64(4)]
+        r5 += b[i + uint64(5)]
+        r6 += b[i + uint64(6)]
+        r7 += b[i + uint64(7)]
+        i += uint64(8)
     res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
-    while i < n:
-        res += a[lo + i]
-        i += 1
+    while i < uint64(n):
+        res += b[i]
+        i += uint64(1)
     return res
 
 
@@ -297,8 +299,9 @@ def _max_feasible(q_row, feas_idx, lo, hi):  # type: ignore[no-untyped-def]
 def train_episode(  # type: ignore[no-untyped-def]
     q,  # (N, M, M) updated in place
     start,  # (N,) int64
-    fading,  # (T, N, K)
-    rb_keys,  # (T, K) or (0, K)
+    rng,  # the env's np.random.Generator: draws the episode's fading (and "rb" keys)
+    fading,  # (T, N, K) under "rb", else (1, N, K): filled here
+    rb_keys,  # (T, K) under "rb", else (0, K): filled here
     u_explore,  # (N, T)
     u_action,  # (N, T)
     eps,
@@ -317,9 +320,18 @@ def train_episode(  # type: ignore[no-untyped-def]
     rb,
     blocks,
 ):
-    """One episode of ``train_reference``; returns the episode's summed system reward."""
+    """One episode of ``train_reference``; returns the episode's summed system reward.
+
+    The env's reset draws, after the starts, ``standard_exponential((T, N, K))`` and under "rb"
+    ``random((T, K))``. numba's ``Generator.standard_exponential`` / ``random`` are numpy's
+    algorithms on the same bit generator (same numbers, same state afterwards), so drawing here in
+    C order reproduces them. Under "full" nothing else is drawn from ``rng`` in the episode, so
+    slot t's ``(N, K)`` rows are drawn just before slot t into one buffer that stays in cache
+    (the numbers are the same, only when they are drawn differs); under "rb" the keys come after
+    the whole fading block, so the block is drawn first.
+    """
     n_uav = start.shape[0]
-    t_max = fading.shape[0]
+    t_max = u_explore.shape[1]
     k_users = gain_tab.shape[1]
     pos = start.copy()
     act = np.empty(n_uav, dtype=np.int64)
@@ -337,7 +349,19 @@ def train_episode(  # type: ignore[no-untyped-def]
     no_keys = np.empty(0)
     one_minus_alpha = 1.0 - alpha
     total = 0.0
+    if rb:
+        for t in range(t_max):
+            for i in range(n_uav):
+                for k in range(k_users):
+                    fading[t, i, k] = rng.standard_exponential()
+        for t in range(t_max):
+            for k in range(k_users):
+                rb_keys[t, k] = rng.random()
     for t in range(t_max):
+        if not rb:
+            for i in range(n_uav):
+                for k in range(k_users):
+                    fading[0, i, k] = rng.standard_exponential()
         for i in range(n_uav):
             s = pos[i]
             lo = feas_ptr[s]
@@ -348,7 +372,7 @@ def train_episode(  # type: ignore[no-untyped-def]
                 act[i] = _greedy(q[i, s], feas_idx, lo, hi)
         keys = rb_keys[t] if rb else no_keys
         slot(
-            act, fading[t], rows, gain_tab, txw_tab, is_pr, noise_w, thr_lin, mu_pr, mu_nr,
+            act, fading[t if rb else 0], rows, gain_tab, txw_tab, is_pr, noise_w, thr_lin, mu_pr, mu_nr,
             rb, blocks, keys, gain, rx, serving, sinr, outage, reward, row, per_block, block,
             counts,
         )  # fmt: skip

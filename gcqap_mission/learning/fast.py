@@ -1,8 +1,9 @@
 """The fast training engine: the reference's Q-learning with the per-slot work in a numba kernel.
 
-Same random streams as :func:`~gcqap_mission.learning.trainer.train_reference`: every episode calls
-``env.reset()`` (starts, the ``(T, N, K)`` fading block and, under ``interference="rb"``, the
-block-order keys, all drawn by numpy as the env's contract says), then draws each UAV's
+Same random streams as :func:`~gcqap_mission.learning.trainer.train_reference`: every episode makes
+``env.reset()``'s draws (starts by numpy; the ``(T, N, K)`` fading block and, under
+``interference="rb"``, the block-order keys inside the kernel, with numba's implementation of the
+same numpy algorithms on the env's generator, as the env's contract orders them), then draws each UAV's
 ``u_explore = rng.random(T)`` and ``u_action = rng.random(T)`` (the trainer's contract), and hands
 them to :func:`~gcqap_mission.learning._fast_kernels.train_episode`, which runs the T slots. The
 kernel repeats the reference's arithmetic operation for operation (see ``_fast_kernels``), so both
@@ -74,19 +75,16 @@ def feasible_csr(env: WaypointEnv) -> tuple[IntArray, IntArray]:
     return ptr, np.concatenate(rows).astype(np.int64)
 
 
-def _reset_into(env: WaypointEnv, fading: FloatArray, keys: FloatArray | None) -> IntArray:
-    """``env.reset()``'s draws (its module docstring's contract), into preallocated buffers.
+def _reset_starts(env: WaypointEnv, fading: FloatArray, keys: FloatArray | None) -> IntArray:
+    """The first of ``env.reset()``'s draws (its module docstring's contract): the starts.
 
-    Draws, from the env's generator: ``choice(M, N, replace=False)``, the fading block
-    ``standard_exponential((T, N, K))`` and, under "rb", ``random((T, K))``; ``out=`` fills the
-    same numbers as a fresh array would, without touching new memory every episode. The env is
-    left as ``reset()`` would leave it (positions, fading, keys, t = 0).
+    Draws ``choice(M, N, replace=False)`` from the env's generator; the kernel then draws the
+    fading block ``standard_exponential((T, N, K))`` and, under "rb", ``random((T, K))`` from the
+    same generator, into ``fading`` and ``keys``. The env is left at t = 0 with these buffers
+    (under "full", ``fading`` holds the last slot's rows once the kernel has run).
     """
     rng = env._rng  # noqa: SLF001 - the env's documented stream, shared by contract
     start = rng.choice(env.graph.size, size=env.num_uavs, replace=False).astype(np.int64)
-    rng.standard_exponential(out=fading)
-    if keys is not None:
-        rng.random(out=keys)
     env.positions = start.copy()
     env.fading = fading
     env.rb_keys = keys
@@ -109,8 +107,10 @@ def train_fast(
     q = np.zeros((n, m, m))
     returns = np.zeros(params.episodes)
     no_keys = np.empty((0, k))
-    fading = np.empty((t_max, n, k))
-    keys_buf = np.empty((t_max, k)) if env.radio.interference == "rb" else None
+    rb = env.radio.interference == "rb"
+    fading = np.empty((t_max if rb else 1, n, k))  # "full": one slot's rows, drawn per slot
+    keys_buf = np.empty((t_max, k)) if rb else None
+    rng = env._rng  # noqa: SLF001 - the env's documented stream; the kernel draws the fading
     u_explore = np.empty((n, t_max))
     u_action = np.empty((n, t_max))
     alpha, gamma = float(params.step_size), float(params.discount)
@@ -118,14 +118,14 @@ def train_fast(
     start = time.perf_counter()
     for episode in range(params.episodes):
         eps = epsilon_at(episode, params)
-        start_nodes = _reset_into(env, fading, keys_buf)
+        start_nodes = _reset_starts(env, fading, keys_buf)
         for i, g in enumerate(exploration):
             g.random(out=u_explore[i])
         for i, g in enumerate(exploration):
             g.random(out=u_action[i])
         keys = keys_buf if keys_buf is not None else no_keys
         returns[episode] = kern.train_episode(
-            q, start_nodes, fading, keys, u_explore, u_action, float(eps), alpha, gamma,
+            q, start_nodes, rng, fading, keys, u_explore, u_action, float(eps), alpha, gamma,
             team, ptr, idx, tables.gain_lin, tables.tx_w, tables.is_priority, tables.noise_w,
             tables.threshold_lin, tables.mu_pr, tables.mu_nr, tables.rb, tables.blocks,
         )  # fmt: skip

@@ -22,3 +22,23 @@ def test_bench_quick_runs_and_prints_the_figures(capsys):
         "peak RSS of a plan (subprocess)",
     ):
         assert name in out, name
+
+
+def test_child_peak_rss_is_its_own_not_the_parents():
+    """A subprocess's ``ru_maxrss`` on Linux also holds the (v)forking parent's high-water mark;
+    the bench reads the child's own ``VmHWM``, so a big parent does not inflate the figure."""
+    import numpy as np
+
+    from gcqap_mission.bench import _child
+    from gcqap_mission.model.scenario import GeneratedUsers, LearningParams, Scenario
+
+    ballast = np.ones(100_000_000)  # 800 MB touched in this (parent) process
+    small = Scenario(
+        users=GeneratedUsers(count=40, seed=3),
+        num_waypoints=16,
+        grid_spacing_m=50.0,
+        learning=LearningParams(episodes=2, slots_per_episode=5, eval_rollouts=1),
+    )
+    peak_mb = _child(small, cache_dir=None)["peak_rss_mb"]
+    assert ballast.sum() == 1e8
+    assert 20 < peak_mb < 600, peak_mb
