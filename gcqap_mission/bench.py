@@ -265,6 +265,8 @@ def run_benchmarks(
             walls.append(res.wall_time_s)
         wall_s, cpu_s = statistics.median(walls), statistics.median(cpus)
         per_step_ns = wall_s / res.steps * 1e9
+        figs.append(Figure(f"  N={n} K={k} M={m}: time per step (N*K = {n * k:,})",
+                           per_step_ns / 1e3, "us", "", None))  # fmt: skip
         figs.append(Figure(f"  N={n} K={k} M={m}: ns/step/(N*K)", per_step_ns / (n * k), "ns",
                            "", None))  # fmt: skip
         if (n, k, m) == (10, 1000, 200) or (quick and (n, k, m) == sizes[-1]):

@@ -393,6 +393,7 @@ def train_episode(  # type: ignore[no-untyped-def]
 def oracle_scores(  # type: ignore[no-untyped-def]
     tuples,  # (C, N) int64
     fading,  # (S, M, K) common fading
+    keys,  # (S, K) common block-order keys under "rb", else (0, K)
     gain_tab,
     txw_tab,
     is_pr,
@@ -400,8 +401,10 @@ def oracle_scores(  # type: ignore[no-untyped-def]
     thr_lin,
     mu_pr,
     mu_nr,
+    rb,
+    blocks,
 ):
-    """The static oracle's letter objective of each tuple (``interference="full"``), (C,).
+    """The static oracle's letter objective of each tuple, (C,).
 
     Per tuple: per-slot outage fractions ``count / n_class`` (nan -> 0 when the class is empty),
     their numpy mean over the S samples (pairwise sum / S), ``mu_pr * P_pr + mu_nr * P_nr``.
@@ -421,7 +424,7 @@ def oracle_scores(  # type: ignore[no-untyped-def]
     outage = np.empty(k_users, dtype=np.bool_)
     reward = np.empty(n_uav)
     row = np.empty(k_users)
-    per_block = np.empty((n_uav, 1))
+    per_block = np.empty((n_uav, max(blocks, 1)))
     block = np.empty(k_users, dtype=np.int64)
     counts = np.empty((n_uav, 4), dtype=np.int64)
     no_keys = np.empty(0)
@@ -433,8 +436,8 @@ def oracle_scores(  # type: ignore[no-untyped-def]
         for s in range(s_samples):
             o_pr, o_nr = slot(
                 tup, fading[s], tup, gain_tab, txw_tab, is_pr, noise_w, thr_lin, mu_pr, mu_nr,
-                False, 1, no_keys, gain, rx, serving, sinr, outage, reward, row, per_block,
-                block, counts,
+                rb, blocks, keys[s] if rb else no_keys, gain, rx, serving, sinr, outage, reward,
+                row, per_block, block, counts,
             )  # fmt: skip
             frac_pr[s] = o_pr / n_prio if n_prio > 0 else 0.0
             frac_nr[s] = o_nr / n_non if n_non > 0 else 0.0

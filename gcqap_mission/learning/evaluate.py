@@ -207,12 +207,10 @@ def _score_tuples_any(
     is_priority: BoolArray,
     radio: RadioParams,
 ) -> FloatArray:
-    """:func:`_score_tuples`, by the numba kernel under ``interference="full"`` (same floats)."""
-    if radio.interference == "full":
-        from gcqap_mission.learning.fast import oracle_scores_fast  # numba loads when needed
+    """:func:`_score_tuples`, by the numba kernel (same floats)."""
+    from gcqap_mission.learning.fast import oracle_scores_fast  # numba loads when needed
 
-        return oracle_scores_fast(tuples, table, fading, is_priority, radio)
-    return _score_tuples(tuples, table, fading, keys, is_priority, radio)
+    return oracle_scores_fast(tuples, table, fading, is_priority, radio, keys)
 
 
 def static_oracle(

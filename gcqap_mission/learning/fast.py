@@ -145,17 +145,23 @@ def oracle_scores_fast(
     fading: FloatArray,
     is_priority: BoolArray,
     radio: RadioParams,
+    keys: FloatArray | None = None,
 ) -> FloatArray:
-    """The oracle's letter objective of each tuple under common fading (``interference="full"``).
+    """The oracle's letter objective of each tuple under common fading (and "rb" keys).
 
-    Identical to the numpy scoring in :mod:`gcqap_mission.learning.evaluate` for the same fading.
+    Identical to the numpy scoring in :mod:`gcqap_mission.learning.evaluate` for the same draws
+    (under "rb" with a single block per cell, up to the last bit of an interference sum: see
+    :mod:`~gcqap_mission.learning._fast_kernels`).
     """
-    if radio.interference != "full":
-        raise ValueError("the fast oracle scores interference='full' only")
+    rb = radio.interference == "rb"
+    if rb and keys is None:
+        raise ValueError("interference='rb' needs the block-order keys")
+    k = path_loss_table_db.shape[1]
     tables = SlotTables.build(path_loss_table_db, is_priority, radio, tuples.shape[1])
     return kern.oracle_scores(
         np.ascontiguousarray(tuples, dtype=np.int64),
         np.ascontiguousarray(fading, dtype=np.float64),
+        np.ascontiguousarray(keys, dtype=np.float64) if rb else np.empty((0, k)),
         tables.gain_lin,
         tables.tx_w,
         tables.is_priority,
@@ -163,6 +169,8 @@ def oracle_scores_fast(
         tables.threshold_lin,
         tables.mu_pr,
         tables.mu_nr,
+        tables.rb,
+        tables.blocks,
     )
 
 
