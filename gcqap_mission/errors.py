@@ -22,6 +22,20 @@ from __future__ import annotations
 class GcqapError(Exception):
     """Root of every error raised on purpose by gcqap-mission."""
 
+    def __reduce__(self) -> tuple[object, ...]:
+        # Keyword-only attributes (field, seq, result, ...) survive pickling, so an error raised
+        # in a worker process (``compare --jobs``) reaches the parent whole.
+        return (_restore, (type(self), self.args, dict(self.__dict__)))
+
+
+def _restore(
+    cls: type[GcqapError], args: tuple[object, ...], state: dict[str, object]
+) -> GcqapError:
+    err = cls.__new__(cls)
+    Exception.__init__(err, *args)
+    err.__dict__.update(state)
+    return err
+
 
 class ConfigError(GcqapError, ValueError):
     """Invalid or infeasible parameters.

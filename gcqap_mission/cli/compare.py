@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import json
 import math
+import multiprocessing
+from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 from typing import Annotated
 
@@ -20,10 +23,55 @@ from gcqap_mission.planner import SCHEME_LABELS, SCHEMES, plan
 CLASSES = ("outage_priority", "outage_non_priority", "outage_network")
 
 
+def _seed_scenario(base: Scenario, seed: int) -> Scenario:
+    if isinstance(base.users, tuple):
+        return base
+    return base.with_updates(users={**base.users.model_dump(), "seed": seed})
+
+
+def _one_plan(base_json: str, seed: int, scheme: str) -> dict[str, float]:
+    """One (seed, scheme) cell of the comparison: its figures (runs in a worker process too)."""
+    sc = _seed_scenario(Scenario.from_json(base_json), seed)
+    p = plan(sc, scheme=scheme, seed=seed, oracle=True)
+    row = {c: float(getattr(p.evaluation, c)) for c in CLASSES}
+    for c in CLASSES:
+        row[f"oracle_{c}"] = float(getattr(p.oracle.evaluation, c)) if p.oracle else math.nan
+    row["condensation_s"] = p.timings_s["condensation"]
+    row["training_s"] = p.timings_s["training"]
+    return row
+
+
 def run_compare(
-    base: Scenario, *, seeds: int, first_seed: int = 0, progress=None
+    base: Scenario,
+    *,
+    seeds: int,
+    first_seed: int = 0,
+    jobs: int = 1,
+    progress: Callable[[int, int], None] | None = None,
 ) -> dict[str, dict[str, list[float]]]:
-    """Per scheme, per figure, the value of each seed. Seed s sets both the users and the plan."""
+    """Per scheme, per figure, the value of each seed. Seed s sets both the users and the plan.
+
+    ``jobs`` > 1 plans in that many worker processes (each plan is single-threaded); every plan
+    depends only on its own seed, so the figures are the same for any ``jobs`` (but the timings).
+    """
+    cells = [(seed, scheme) for seed in range(first_seed, first_seed + seeds) for scheme in SCHEMES]
+    base_json = base.to_json(indent=None)
+    rows: dict[tuple[int, str], dict[str, float]] = {}
+    if jobs <= 1:
+        for done, (seed, scheme) in enumerate(cells, start=1):
+            rows[(seed, scheme)] = _one_plan(base_json, seed, scheme)
+            if progress is not None:
+                progress(done, len(cells))
+    else:
+        # spawn: a fresh interpreter per worker (no fork of a process holding threads); the
+        # kernels load from the on-disk cache in each.
+        ctx = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
+            futures = {pool.submit(_one_plan, base_json, *cell): cell for cell in cells}
+            for done, fut in enumerate(as_completed(futures), start=1):
+                rows[futures[fut]] = fut.result()
+                if progress is not None:
+                    progress(done, len(cells))
     results: dict[str, dict[str, list[float]]] = {
         s: {
             k: []
@@ -31,22 +79,9 @@ def run_compare(
         }
         for s in SCHEMES
     }
-    done = 0
-    for seed in range(first_seed, first_seed + seeds):
-        sc = base
-        if not isinstance(base.users, tuple):
-            sc = base.with_updates(users={**base.users.model_dump(), "seed": seed})
-        for scheme in SCHEMES:
-            p = plan(sc, scheme=scheme, seed=seed, oracle=True)
-            r = results[scheme]
-            for c in CLASSES:
-                r[c].append(getattr(p.evaluation, c))
-                r[f"oracle_{c}"].append(getattr(p.oracle.evaluation, c) if p.oracle else math.nan)
-            r["condensation_s"].append(p.timings_s["condensation"])
-            r["training_s"].append(p.timings_s["training"])
-            done += 1
-            if progress is not None:
-                progress(done, seeds * len(SCHEMES))
+    for seed, scheme in cells:  # seed order, whatever order the workers finished in
+        for key, value in rows[(seed, scheme)].items():
+            results[scheme][key].append(value)
     return results
 
 
@@ -95,6 +130,12 @@ def register(app: typer.Typer) -> None:
         json_out: Annotated[
             Path | None, typer.Option("--json", help="write raw per-seed figures")
         ] = None,
+        jobs: Annotated[
+            int,
+            typer.Option(
+                min=1, help="plans run at once in worker processes (the figures do not change)"
+            ),
+        ] = 1,
     ) -> None:
         """Run GC-k-means, GC-SNRP and GC-QAP on the same scenarios; outage as mean ± std over seeds.
 
@@ -108,7 +149,9 @@ def register(app: typer.Typer) -> None:
             reward=None if reward is None else reward.value,
         )
         with progress_bar(seeds * len(SCHEMES), "plans") as advance:
-            results = run_compare(base, seeds=seeds, first_seed=first_seed, progress=advance)
+            results = run_compare(
+                base, seeds=seeds, first_seed=first_seed, jobs=jobs, progress=advance
+            )
         title = (
             f"{seeds} seeds from {first_seed}, interference={base.radio.interference}, "
             f"reward={base.learning.reward}, {base.learning.episodes} episodes"

@@ -135,3 +135,27 @@ def test_help_explains_every_option(capsys):
         "--reward",
     ):
         assert opt in text
+
+
+def test_compare_jobs_gives_the_same_figures(small_scenario):
+    """Worker processes change how long a sweep takes, never what it measures."""
+    from gcqap_mission.cli.compare import run_compare
+
+    sc = small_scenario.with_updates(
+        learning={**small_scenario.learning.model_dump(), "episodes": 3}
+    )
+    serial = run_compare(sc, seeds=2, first_seed=5, jobs=1)
+    parallel = run_compare(sc, seeds=2, first_seed=5, jobs=2)
+    for scheme, figures in serial.items():
+        for key, values in figures.items():
+            if not key.endswith("_s"):  # timings differ
+                assert parallel[scheme][key] == values, (scheme, key)
+
+
+def test_compare_jobs_error_in_a_worker_exits_2(tmp_path, capsys):
+    """A plan that fails in a worker (infeasible graph) is still one line naming the field."""
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps({"v_max_m_s": 1.0, "num_waypoints": 10}))
+    assert run(["compare", "--seeds", "1", "--jobs", "2", "--scenario", str(bad)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-1].startswith("error: ") and "v_max_m_s" in err[-1]
