@@ -235,7 +235,7 @@ def run_benchmarks(
             random_state=seed,
         ).fit(grid.points_m)  # fmt: skip
 
-    for i in range(3 if quick else 12):  # interleaved, alternating who goes first
+    for i in range(3 if quick else 40):  # interleaved pairs, alternating who goes first
         pair = [(km_ts, run_condenser), (sk_ts, run_sklearn)]
         for times_, fn in pair if i % 2 == 0 else pair[::-1]:
             times_.append(_median_time(fn, 1))
@@ -243,7 +243,9 @@ def run_benchmarks(
     km_t, sk_t = statistics.median(km_ts), statistics.median(sk_ts)
     figs.append(Figure("GC-k-means condensation (1 thread)", km_t, "s", "", None))
     figs.append(Figure("scikit-learn KMeans, same points (1 thread)", sk_t, "s", "", None))
-    ratio = km_t / sk_t
+    # the median of the pairs' ratios: each pair ran back to back, so slow phases of the shared
+    # machine cancel
+    ratio = statistics.median(a / b for a, b in zip(km_ts, sk_ts, strict=True))
     figs.append(Figure("GC-k-means / KMeans", ratio, "x", "<= 1 (+10% noise)", ratio <= 1.10))
 
     say("scale")
