@@ -29,6 +29,7 @@ def load_scenario(
     interference: str | None = None,
     reward: str | None = None,
     users_seed: int | None = None,
+    max_accel_m_s2: float | None = None,
 ) -> Scenario:
     """The scenario of ``path`` (or the defaults) with command-line overrides applied."""
     base = Scenario.load(path) if path is not None else Scenario()
@@ -39,13 +40,18 @@ def load_scenario(
         data["learning"]["reward"] = reward
     if interference is not None:
         data["radio"]["interference"] = interference
+    if max_accel_m_s2 is not None:
+        data["max_accel_m_s2"] = max_accel_m_s2
     if users_seed is not None and not isinstance(base.users, tuple):
         data["users"]["seed"] = users_seed
     try:
         return scenario_from_dict(data)
     except ConfigError as exc:
         # Name the command-line option behind a field where there is one.
-        option = {"learning.episodes": "--episodes"}.get(exc.field or "", exc.field)
+        options = {"learning.episodes": "--episodes"}
+        if max_accel_m_s2 is not None:
+            options["max_accel_m_s2"] = "--max-accel"
+        option = options.get(exc.field or "", exc.field)
         raise ConfigError(str(exc).split(": ", 1)[-1], field=option) from None
 
 

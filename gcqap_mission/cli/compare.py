@@ -127,6 +127,15 @@ def register(app: typer.Typer) -> None:
         episodes: Annotated[int | None, typer.Option(min=1, help="training episodes")] = None,
         interference: Annotated[InterferenceOpt | None, typer.Option(help="full or rb")] = None,
         reward: Annotated[RewardOpt | None, typer.Option(help="independent or team")] = None,
+        max_accel: Annotated[
+            float | None,
+            typer.Option(
+                "--max-accel",
+                help="vehicles' horizontal acceleration [m/s^2], e.g. 3 (PX4's default): keep only "
+                "edges flown rest to rest within a slot (default: the scenario's; the letter's "
+                "model changes speed at once)",
+            ),
+        ] = None,
         json_out: Annotated[
             Path | None, typer.Option("--json", help="write raw per-seed figures")
         ] = None,
@@ -147,6 +156,7 @@ def register(app: typer.Typer) -> None:
             episodes=episodes,
             interference=None if interference is None else interference.value,
             reward=None if reward is None else reward.value,
+            max_accel_m_s2=max_accel,
         )
         with progress_bar(seeds * len(SCHEMES), "plans") as advance:
             results = run_compare(

@@ -92,6 +92,15 @@ def register(app: typer.Typer) -> None:
         reward: Annotated[
             RewardOpt | None, typer.Option(help="each UAV's own reward or the system reward")
         ] = None,
+        max_accel: Annotated[
+            float | None,
+            typer.Option(
+                "--max-accel",
+                help="vehicles' horizontal acceleration [m/s^2], e.g. 3 (PX4's default): keep only "
+                "edges flown rest to rest within a slot (default: the scenario's; the letter's "
+                "model changes speed at once)",
+            ),
+        ] = None,
         oracle: Annotated[
             bool, typer.Option(help="also compute the best static placement on the graph")
         ] = True,
@@ -106,6 +115,7 @@ def register(app: typer.Typer) -> None:
             episodes=episodes,
             interference=None if interference is None else interference.value,
             reward=None if reward is None else reward.value,
+            max_accel_m_s2=max_accel,
         )
         with progress_bar(sc.learning.episodes, "training") as advance:
             p = plan(sc, scheme=scheme.value, seed=seed, oracle=oracle, progress=advance)

@@ -215,3 +215,24 @@ def anneal_loop(  # type: ignore[no-untyped-def]
                 break
         temperature *= rho
     return best_sel, best_cost, levels
+
+
+@functools.cache
+def load_kernels() -> bool:
+    """Compile, or load from the on-disk cache, the kernels of the annealing loop; True if in use.
+
+    Runs them once on tiny inputs with the real call's types (``max_levels=0``: no level, no draw,
+    on a throwaway generator), so that a condensation's measured wall time is the algorithm's and
+    not numba's one-off start in a fresh process. False when the loop cannot run in numba (no
+    bit-exact BLAS dot), in which case nothing is loaded.
+    """
+    ddot = numpy_ddot_address()
+    if ddot is None:
+        return False
+    pts = np.array([[0.0, 0.0], [1.0, 0.0]])
+    nb_ptr, nb_idx = neighbourhoods_csr(pts, 2.0)
+    anneal_loop(
+        np.random.default_rng(0), np.ones((2, 2)), np.ones(2), np.zeros(1, dtype=np.int64), 2,
+        nb_ptr, nb_idx, ddot, 1.0, 0.5, 0.9, 0, 1, 0.5, 0.05, 1, 1e-9,
+    )  # fmt: skip
+    return True

@@ -130,6 +130,7 @@ class AnnealingCondenser:
         self, data: CondenseInput, *, budget: int, rng: np.random.Generator
     ) -> CondensedSet:
         check_budget(budget, data.grid)
+        _ff.load_kernels()  # numba's one-off start is not the algorithm's time
         with Stopwatch() as sw:
             d, w = cost_matrix(data, self.cost, self.priority_weight)
             selected, cost, levels = self.anneal(d, w, data.grid.points_m, budget=budget, rng=rng)

@@ -60,9 +60,10 @@ def build_graph(points_m: FloatArray, *, step_limit_m: float) -> WaypointGraph:
     adjacency = dist <= step_limit_m + _EDGE_SLACK_M
     n_comp, labels = connected_components(adjacency, directed=False)
     if n_comp > 1:
-        sizes = np.bincount(labels)
+        sizes = sorted(np.bincount(labels).tolist(), reverse=True)
+        shown = ", ".join(map(str, sizes[:5])) + (", ..." if len(sizes) > 5 else "")
         raise ConfigError(
-            f"the waypoint graph falls into {n_comp} parts (sizes {sorted(sizes.tolist(), reverse=True)}) "
+            f"the waypoint graph falls into {n_comp} parts (sizes {shown}) "
             f"under a step limit of {step_limit_m:g} m per slot (v_max_m_s * slot_s, less the "
             "speed-up and slow-down time when max_accel_m_s2 is set): raise v_max_m_s or slot_s, "
             "or raise num_waypoints so that waypoints lie closer together",

@@ -115,6 +115,17 @@ def train_fast(
     u_action = np.empty((n, t_max))
     alpha, gamma = float(params.step_size), float(params.discount)
     team = env.team_reward
+    kernel_args = (
+        team, ptr, idx, tables.gain_lin, tables.tx_w, tables.is_priority, tables.noise_w,
+        tables.threshold_lin, tables.mu_pr, tables.mu_nr, tables.rb, tables.blocks,
+    )  # fmt: skip
+    # A 0-slot episode with the real call's types: loads (or compiles) the kernel before the
+    # clock starts, draws nothing and leaves q as it is.
+    no_slots = np.empty((n, 0))
+    kern.train_episode(
+        q, np.zeros(n, dtype=np.int64), rng, fading, no_keys if keys_buf is None else keys_buf,
+        no_slots, no_slots, 0.0, alpha, gamma, *kernel_args,
+    )  # fmt: skip
     start = time.perf_counter()
     for episode in range(params.episodes):
         eps = epsilon_at(episode, params)
@@ -126,8 +137,7 @@ def train_fast(
         keys = keys_buf if keys_buf is not None else no_keys
         returns[episode] = kern.train_episode(
             q, start_nodes, rng, fading, keys, u_explore, u_action, float(eps), alpha, gamma,
-            team, ptr, idx, tables.gain_lin, tables.tx_w, tables.is_priority, tables.noise_w,
-            tables.threshold_lin, tables.mu_pr, tables.mu_nr, tables.rb, tables.blocks,
+            *kernel_args,
         )  # fmt: skip
         if progress is not None:
             progress(episode + 1, params.episodes)

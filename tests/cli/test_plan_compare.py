@@ -77,6 +77,8 @@ def test_plan_episodes_override(tmp_path, scenario_file):
         (["plan", "--scenario", "/no/such/file.json"], "scenario"),
         (["plan", "--bogus"], "--bogus"),
         (["compare", "--seeds", "0"], "--seeds"),
+        (["plan", "--max-accel", "-1"], "--max-accel"),
+        (["compare", "--max-accel", "0"], "--max-accel"),
     ],
 )
 def test_bad_input_exits_2_with_one_line(args, needle, capsys):
@@ -159,3 +161,17 @@ def test_compare_jobs_error_in_a_worker_exits_2(tmp_path, capsys):
     assert run(["compare", "--seeds", "1", "--jobs", "2", "--scenario", str(bad)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert err[-1].startswith("error: ") and "v_max_m_s" in err[-1]
+
+
+def test_plan_max_accel_keeps_only_edges_flown_within_a_slot(tmp_path, scenario_file):
+    """--max-accel a: the scenario records it, and no graph edge is longer than a vehicle
+    accelerating at a (rest to rest, capped at v_max) covers in one slot."""
+    out = tmp_path / "plan.json"
+    args = ["plan", "--scenario", str(scenario_file), "--episodes", "2", "--no-oracle"]
+    assert run([*args, "--max-accel", "10", "--output", str(out)]) == 0
+    p = Plan.load(out)
+    assert p.scenario.max_accel_m_s2 == 10.0
+    v, dt, a = p.scenario.v_max_m_s, p.scenario.slot_s, 10.0
+    rest_to_rest_m = v * (dt - v / a)  # v_max reached: accelerate, cruise, brake
+    assert p.scenario.step_limit_m == pytest.approx(rest_to_rest_m)
+    assert p.graph.step_limit_m == pytest.approx(rest_to_rest_m)
