@@ -16,7 +16,7 @@ from rich.markup import escape
 from rich.table import Table
 
 from gcqap_mission.cli.common import console, load_scenario, progress_bar
-from gcqap_mission.cli.plan import InterferenceOpt, RewardOpt, _PlainTable
+from gcqap_mission.cli.plan import InterferenceOpt, MaxAccelOpt, RewardOpt, _PlainTable
 from gcqap_mission.model.scenario import Scenario
 from gcqap_mission.planner import SCHEME_LABELS, SCHEMES, plan
 
@@ -127,15 +127,7 @@ def register(app: typer.Typer) -> None:
         episodes: Annotated[int | None, typer.Option(min=1, help="training episodes")] = None,
         interference: Annotated[InterferenceOpt | None, typer.Option(help="full or rb")] = None,
         reward: Annotated[RewardOpt | None, typer.Option(help="independent or team")] = None,
-        max_accel: Annotated[
-            float | None,
-            typer.Option(
-                "--max-accel",
-                help="vehicles' horizontal acceleration [m/s^2], e.g. 3 (PX4's default): keep only "
-                "edges flown rest to rest within a slot (default: the scenario's; the letter's "
-                "model changes speed at once)",
-            ),
-        ] = None,
+        max_accel: MaxAccelOpt = None,
         json_out: Annotated[
             Path | None, typer.Option("--json", help="write raw per-seed figures")
         ] = None,

@@ -30,6 +30,18 @@ class RewardOpt(StrEnum):
     team = "team"
 
 
+# plan and compare share it
+MaxAccelOpt = Annotated[
+    float | None,
+    typer.Option(
+        "--max-accel",
+        help="vehicles' horizontal acceleration [m/s^2], e.g. 3 (PX4's default): keep only "
+        "edges flown rest to rest within a slot (default: the scenario's; the letter's "
+        "model changes speed at once)",
+    ),
+]
+
+
 class _PlainTable(Table):
     """A table whose cells are plain text (units like "[s]" are not rich markup)."""
 
@@ -92,15 +104,7 @@ def register(app: typer.Typer) -> None:
         reward: Annotated[
             RewardOpt | None, typer.Option(help="each UAV's own reward or the system reward")
         ] = None,
-        max_accel: Annotated[
-            float | None,
-            typer.Option(
-                "--max-accel",
-                help="vehicles' horizontal acceleration [m/s^2], e.g. 3 (PX4's default): keep only "
-                "edges flown rest to rest within a slot (default: the scenario's; the letter's "
-                "model changes speed at once)",
-            ),
-        ] = None,
+        max_accel: MaxAccelOpt = None,
         oracle: Annotated[
             bool, typer.Option(help="also compute the best static placement on the graph")
         ] = True,
