@@ -2,12 +2,20 @@
 
 from __future__ import annotations
 
+import json
+
 from gcqap_mission.cli.app import run
 
 
-def test_bench_quick_runs_and_prints_the_figures(capsys):
-    assert run(["bench", "--quick"]) == 0
+def test_bench_quick_runs_and_prints_the_figures(capsys, tmp_path):
+    record = tmp_path / "bench.json"
+    assert run(["bench", "--quick", "--json", str(record)]) == 0
     out = capsys.readouterr().out
+    data = json.loads(record.read_text())
+    assert data["quick"] is True and data["machine"]["cpus"] >= 1
+    by_name = {f["name"].strip(): f for f in data["figures"]}
+    scale = next(f for name, f in by_name.items() if name.startswith("scale N="))
+    assert scale["unit"] == "s" and scale["value"] > 0 and scale["target"] == "< 3 s"
     for name in (
         "training steps/s (fast)",
         "training steps/s (reference)",
