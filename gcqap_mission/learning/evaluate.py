@@ -236,8 +236,13 @@ def static_oracle(
     Stream: ``rng.standard_exponential((S, M, K))``, ``rng.random((S, K))`` under "rb", then the
     local search's random starts, then the final evaluation's draws.
     """
-    start = time.perf_counter()
     m, k = path_loss_table_db.shape
+    # No tuple, the real call's types: loads the scoring kernel before the clock starts.
+    _score_tuples_any(
+        np.empty((0, num_uavs), dtype=np.int64), path_loss_table_db, np.ones((1, m, k)),
+        np.zeros((1, k)) if radio.interference == "rb" else None, is_priority, radio,
+    )  # fmt: skip
+    start = time.perf_counter()
     fading = rng.standard_exponential((params.fading_samples, m, k))
     keys = rng.random((params.fading_samples, k)) if radio.interference == "rb" else None
     n_tuples = math.comb(m, num_uavs)

@@ -18,3 +18,11 @@ def test_warm_up_calls_share_the_real_calls_specialisation(small_scenario, inter
     assert len(kern.train_episode.signatures) == 1, kern.train_episode.signatures
     if ff.load_kernels():
         assert len(ff.anneal_loop.signatures) == 1, ff.anneal_loop.signatures
+
+
+@pytest.mark.parametrize("interference", ["full", "rb"])
+def test_oracle_warm_up_shares_the_real_specialisation(small_scenario, interference):
+    sc = small_scenario.with_updates(radio=RadioParams(interference=interference).model_dump())
+    p = plan(sc, scheme="kmeans", seed=1, oracle=True)
+    assert p.oracle is not None and p.oracle.tuples_scored > 0
+    assert len(kern.oracle_scores.signatures) == 1, kern.oracle_scores.signatures
