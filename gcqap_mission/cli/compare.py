@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import math
 import multiprocessing
+import os
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
@@ -41,6 +42,17 @@ def _one_plan(base_json: str, seed: int, scheme: str) -> dict[str, float]:
     return row
 
 
+_WORKER_LIMITS: list[object] = []
+
+
+def _single_threaded_worker() -> None:
+    """Worker start: one thread per plan, or N workers x the libraries' threads oversubscribe."""
+    os.environ["OMP_NUM_THREADS"] = "1"  # scikit-learn's OpenMP runtime loads later, with a plan
+    from threadpoolctl import threadpool_limits
+
+    _WORKER_LIMITS.append(threadpool_limits(limits=1))  # BLAS, already loaded with numpy
+
+
 def run_compare(
     base: Scenario,
     *,
@@ -66,7 +78,9 @@ def run_compare(
         # spawn: a fresh interpreter per worker (no fork of a process holding threads); the
         # kernels load from the on-disk cache in each.
         ctx = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(max_workers=jobs, mp_context=ctx) as pool:
+        with ProcessPoolExecutor(
+            max_workers=jobs, mp_context=ctx, initializer=_single_threaded_worker
+        ) as pool:
             futures = {pool.submit(_one_plan, base_json, *cell): cell for cell in cells}
             for done, fut in enumerate(as_completed(futures), start=1):
                 rows[futures[fut]] = fut.result()

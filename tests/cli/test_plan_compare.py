@@ -175,3 +175,19 @@ def test_plan_max_accel_keeps_only_edges_flown_within_a_slot(tmp_path, scenario_
     rest_to_rest_m = v * (dt - v / a)  # v_max reached: accelerate, cruise, brake
     assert p.scenario.step_limit_m == pytest.approx(rest_to_rest_m)
     assert p.graph.step_limit_m == pytest.approx(rest_to_rest_m)
+
+
+def test_compare_workers_run_one_thread_each():
+    """N workers x the libraries' own threads would oversubscribe the cores (and skew timings)."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    from threadpoolctl import threadpool_info
+
+    from gcqap_mission.cli.compare import _single_threaded_worker
+
+    ctx = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(1, mp_context=ctx, initializer=_single_threaded_worker) as pool:
+        info = pool.submit(threadpool_info).result()
+    assert info, "numpy's BLAS should be loaded in the worker"
+    assert all(lib["num_threads"] == 1 for lib in info), info
