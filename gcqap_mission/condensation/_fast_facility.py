@@ -130,7 +130,7 @@ def numpy_ddot_address() -> int | None:
     return None
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", nogil=True)
 def anneal_loop(  # type: ignore[no-untyped-def]
     rng, d, w, selected, n_grid, nb_ptr, nb_idx, ddot, t0, t_min, rho, max_levels,
     proposals_per_level, jump_max, jump_min, flat_levels, flat_tolerance,

@@ -18,7 +18,10 @@ Each kernel reproduces the arithmetic of :func:`gcqap_mission.model.radio.evalua
   contract ``a * b + c`` into an FMA without fastmath, which stays off).
 
 Every kernel is compiled with ``cache=True``: the first process compiles (a few seconds) and writes
-the machine code next to this module; later processes load it.
+the machine code next to this module; later processes load it. The long-running kernels (an
+episode, the oracle's scoring, the evaluation) release the GIL (``nogil=True``): the REST service
+plans on worker threads, and its event loop and other plans keep running meanwhile. Each kernel
+touches only its own arrays and the plan's private generators.
 """
 
 from __future__ import annotations
@@ -295,7 +298,7 @@ def _max_feasible(q_row, feas_idx, lo, hi):  # type: ignore[no-untyped-def]
     return bv
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", nogil=True)
 def train_episode(  # type: ignore[no-untyped-def]
     q,  # (N, M, M) updated in place
     start,  # (N,) int64
@@ -389,7 +392,7 @@ def train_episode(  # type: ignore[no-untyped-def]
     return total
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", nogil=True)
 def oracle_scores(  # type: ignore[no-untyped-def]
     tuples,  # (C, N) int64
     fading,  # (S, M, K) common fading
@@ -447,7 +450,7 @@ def oracle_scores(  # type: ignore[no-untyped-def]
     return scores
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", nogil=True)
 def eval_slots(  # type: ignore[no-untyped-def]
     paths,  # (N, T + 1) int64
     fading,  # (R * T, N, K)
