@@ -30,9 +30,9 @@ def _seed_scenario(base: Scenario, seed: int) -> Scenario:
     return base.with_updates(users={**base.users.model_dump(), "seed": seed})
 
 
-def _one_plan(base_json: str, seed: int, scheme: str) -> dict[str, float]:
+def _one_plan(base: Scenario, seed: int, scheme: str) -> dict[str, float]:
     """One (seed, scheme) cell of the comparison: its figures (runs in a worker process too)."""
-    sc = _seed_scenario(Scenario.from_json(base_json), seed)
+    sc = _seed_scenario(base, seed)
     p = plan(sc, scheme=scheme, seed=seed, oracle=True)
     row = {c: float(getattr(p.evaluation, c)) for c in CLASSES}
     for c in CLASSES:
@@ -67,11 +67,10 @@ def run_compare(
     depends only on its own seed, so the figures are the same for any ``jobs`` (but the timings).
     """
     cells = [(seed, scheme) for seed in range(first_seed, first_seed + seeds) for scheme in SCHEMES]
-    base_json = base.to_json(indent=None)
     rows: dict[tuple[int, str], dict[str, float]] = {}
     if jobs <= 1:
         for done, (seed, scheme) in enumerate(cells, start=1):
-            rows[(seed, scheme)] = _one_plan(base_json, seed, scheme)
+            rows[(seed, scheme)] = _one_plan(base, seed, scheme)
             if progress is not None:
                 progress(done, len(cells))
     else:
@@ -81,7 +80,7 @@ def run_compare(
         with ProcessPoolExecutor(
             max_workers=jobs, mp_context=ctx, initializer=_single_threaded_worker
         ) as pool:
-            futures = {pool.submit(_one_plan, base_json, *cell): cell for cell in cells}
+            futures = {pool.submit(_one_plan, base, *cell): cell for cell in cells}
             for done, fut in enumerate(as_completed(futures), start=1):
                 rows[futures[fut]] = fut.result()
                 if progress is not None:

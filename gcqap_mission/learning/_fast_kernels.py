@@ -339,6 +339,8 @@ def train_episode(  # type: ignore[no-untyped-def]
     pos = start.copy()
     act = np.empty(n_uav, dtype=np.int64)
     rows = np.arange(n_uav)
+    # slot()'s scratch, spelled out in each kernel: a helper returning the 10 arrays as a tuple
+    # cost ~0.5 s more compilation on every cold start
     gain = np.empty((n_uav, k_users))
     rx = np.empty((n_uav, k_users))
     serving = np.empty(k_users, dtype=np.int64)

@@ -199,20 +199,6 @@ def _score_tuples(
     return scores
 
 
-def _score_tuples_any(
-    tuples: IntArray,
-    table: FloatArray,
-    fading: FloatArray,
-    keys: FloatArray | None,
-    is_priority: BoolArray,
-    radio: RadioParams,
-) -> FloatArray:
-    """:func:`_score_tuples`, by the numba kernel (same floats)."""
-    from gcqap_mission.learning.fast import oracle_scores_fast  # numba loads when needed
-
-    return oracle_scores_fast(tuples, table, fading, is_priority, radio, keys)
-
-
 def static_oracle(
     graph: WaypointGraph,
     path_loss_table_db: FloatArray,
@@ -236,12 +222,11 @@ def static_oracle(
     Stream: ``rng.standard_exponential((S, M, K))``, ``rng.random((S, K))`` under "rb", then the
     local search's random starts, then the final evaluation's draws.
     """
+    from gcqap_mission.learning.fast import OracleScorer  # numba loads when needed
+
     m, k = path_loss_table_db.shape
-    # No tuple, the real call's types: loads the scoring kernel before the clock starts.
-    _score_tuples_any(
-        np.empty((0, num_uavs), dtype=np.int64), path_loss_table_db, np.ones((1, m, k)),
-        np.zeros((1, k)) if radio.interference == "rb" else None, is_priority, radio,
-    )  # fmt: skip
+    # the numba kernel (the same floats as _score_tuples); loaded before the clock starts
+    scorer = OracleScorer.build(path_loss_table_db, is_priority, radio, num_uavs)
     start = time.perf_counter()
     fading = rng.standard_exponential((params.fading_samples, m, k))
     keys = rng.random((params.fading_samples, k)) if radio.interference == "rb" else None
@@ -250,18 +235,14 @@ def static_oracle(
         tuples = np.array(list(combinations(range(m), num_uavs)), dtype=np.int64).reshape(
             -1, num_uavs
         )
-        scores = _score_tuples_any(tuples, path_loss_table_db, fading, keys, is_priority, radio)
+        scores = scorer.score(tuples, fading, keys)
         best = tuple(int(v) for v in tuples[int(np.argmin(scores))])
         scored, exhaustive = len(tuples), True
     else:
         best_score, best, scored, exhaustive = math.inf, (), 0, False
         for _ in range(params.restarts):
             cur = np.sort(rng.choice(m, size=num_uavs, replace=False))
-            cur_score = float(
-                _score_tuples_any(cur[None], path_loss_table_db, fading, keys, is_priority, radio)[
-                    0
-                ]
-            )
+            cur_score = float(scorer.score(cur[None], fading, keys)[0])
             improved = True
             while improved:
                 improved = False
@@ -270,9 +251,7 @@ def static_oracle(
                     cands = np.setdiff1d(np.arange(m), others)
                     trial = np.repeat(cur[None], cands.size, axis=0)
                     trial[:, i] = cands
-                    sc = _score_tuples_any(
-                        trial, path_loss_table_db, fading, keys, is_priority, radio
-                    )
+                    sc = scorer.score(trial, fading, keys)
                     scored += cands.size
                     j = int(np.argmin(sc))
                     if sc[j] < cur_score - 1e-12:

@@ -149,6 +149,47 @@ def train_fast(
     )
 
 
+@dataclass(frozen=True, slots=True)
+class OracleScorer:
+    """The oracle's letter objective of static tuples, by the slot kernel; tables built once.
+
+    ``score(tuples, fading, keys)`` is identical to the numpy scoring in
+    :mod:`gcqap_mission.learning.evaluate` for the same draws (under "rb" with a single block per
+    cell, up to the last bit of an interference sum: see :mod:`~gcqap_mission.learning._fast_kernels`).
+    Building it loads (or compiles) the kernel, so the first score is not numba's start.
+    """
+
+    tables: SlotTables
+
+    @classmethod
+    def build(
+        cls, path_loss_table_db: FloatArray, is_priority: BoolArray, radio: RadioParams, n: int
+    ) -> OracleScorer:
+        scorer = cls(SlotTables.build(path_loss_table_db, is_priority, radio, n))
+        m, k = path_loss_table_db.shape
+        # no tuple, the real call's types: loads the kernel
+        scorer.score(
+            np.empty((0, n), dtype=np.int64), np.ones((1, m, k)),
+            np.zeros((1, k)) if scorer.tables.rb else None,
+        )  # fmt: skip
+        return scorer
+
+    def score(
+        self, tuples: IntArray, fading: FloatArray, keys: FloatArray | None = None
+    ) -> FloatArray:
+        t = self.tables
+        if t.rb and keys is None:
+            raise ValueError("interference='rb' needs the block-order keys")
+        k = t.gain_lin.shape[1]
+        return kern.oracle_scores(  # type: ignore[no-any-return]
+            np.ascontiguousarray(tuples, dtype=np.int64),
+            np.ascontiguousarray(fading, dtype=np.float64),
+            np.ascontiguousarray(keys, dtype=np.float64) if t.rb else np.empty((0, k)),
+            t.gain_lin, t.tx_w, t.is_priority, t.noise_w, t.threshold_lin, t.mu_pr, t.mu_nr,
+            t.rb, t.blocks,
+        )  # fmt: skip
+
+
 def oracle_scores_fast(
     tuples: IntArray,
     path_loss_table_db: FloatArray,
@@ -157,31 +198,9 @@ def oracle_scores_fast(
     radio: RadioParams,
     keys: FloatArray | None = None,
 ) -> FloatArray:
-    """The oracle's letter objective of each tuple under common fading (and "rb" keys).
-
-    Identical to the numpy scoring in :mod:`gcqap_mission.learning.evaluate` for the same draws
-    (under "rb" with a single block per cell, up to the last bit of an interference sum: see
-    :mod:`~gcqap_mission.learning._fast_kernels`).
-    """
-    rb = radio.interference == "rb"
-    if rb and keys is None:
-        raise ValueError("interference='rb' needs the block-order keys")
-    k = path_loss_table_db.shape[1]
-    tables = SlotTables.build(path_loss_table_db, is_priority, radio, tuples.shape[1])
-    return kern.oracle_scores(
-        np.ascontiguousarray(tuples, dtype=np.int64),
-        np.ascontiguousarray(fading, dtype=np.float64),
-        np.ascontiguousarray(keys, dtype=np.float64) if rb else np.empty((0, k)),
-        tables.gain_lin,
-        tables.tx_w,
-        tables.is_priority,
-        tables.noise_w,
-        tables.threshold_lin,
-        tables.mu_pr,
-        tables.mu_nr,
-        tables.rb,
-        tables.blocks,
-    )
+    """One-shot :meth:`OracleScorer.score` (builds the tables for this call)."""
+    scorer = OracleScorer(SlotTables.build(path_loss_table_db, is_priority, radio, tuples.shape[1]))
+    return scorer.score(tuples, fading, keys)
 
 
 def eval_slots_fast(
@@ -220,6 +239,7 @@ __all__ = [
     "SlotTables",
     "eval_slots_fast",
     "feasible_csr",
+    "OracleScorer",
     "oracle_scores_fast",
     "steps_per_second",
     "train_fast",
