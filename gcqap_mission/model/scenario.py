@@ -123,6 +123,11 @@ class MissionParams(Frozen):
 class Scenario(Frozen):
     """Everything a plan depends on, except the seed."""
 
+    preset: str | None = Field(
+        None,
+        description="the named preset this scenario was built from (a record: it changes nothing "
+        "by itself; see gcqap_mission.presets)",
+    )
     width_m: float = Field(1000.0, gt=0, le=100_000, description="area extent east")
     height_m: float = Field(1000.0, gt=0, le=100_000, description="area extent north")
     users: GeneratedUsers | tuple[User, ...] = GeneratedUsers()

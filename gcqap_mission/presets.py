@@ -1,0 +1,110 @@
+"""Named presets: complete, documented scenarios selectable everywhere (CLI, REST, library).
+
+- ``letter``: the letter exactly as this project resolves it (docs/MODEL.md): full frequency reuse,
+  each UAV's own reward (eq. R2), 400 episodes at a constant step size, speed changes at once.
+  ``preset_scenario("letter")`` plans exactly what ``Scenario()`` plans.
+- ``operational``: the regime where placement matters and a plan worth flying: per-cell resource
+  blocks, the learner that reaches the best placement the graph allows, and slots long enough
+  for a multirotor at 3 m/s^2 to fly every 300 m edge from rest to rest on the schedule.
+
+Each preset's choices and the reason for each are :data:`PRESET_NOTES` (the README's table and the
+plan summary print them). A preset is a starting point: ``preset_scenario(name, overrides)``
+deep-merges a partial scenario (the JSON shape of :class:`~gcqap_mission.model.scenario.Scenario`,
+any field left out) onto it and records the preset's name in ``Scenario.preset``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any, Literal
+
+from gcqap_mission.errors import ConfigError
+from gcqap_mission.model.scenario import Scenario, scenario_from_dict
+
+PresetName = Literal["letter", "operational"]
+PRESET_NAMES: tuple[PresetName, ...] = ("letter", "operational")
+DEFAULT_PRESET: PresetName = "operational"
+
+# What each preset sets beyond Scenario()'s defaults (the letter's), as a partial scenario.
+_OVERRIDES: dict[str, dict[str, Any]] = {
+    "letter": {},
+    "operational": {
+        "radio": {"interference": "rb"},
+        "learning": {
+            "reward": "team",
+        },
+        "slot_s": 25.0,
+        "max_accel_m_s2": 3.0,
+    },
+}
+
+# (setting, value, why) per preset: the README's table and the plan summary.
+PRESET_NOTES: dict[str, tuple[tuple[str, str, str], ...]] = {
+    "letter": (
+        ("interference", "full reuse", "the letter's model: every user interferes at every other cell"),
+        ("reward", "independent (eq. R2)", "each UAV learns from its own reward, as in the letter"),
+        ("learner", "400 episodes, step 0.1", "the letter's budget and constant step size"),
+        ("timing", "20 s slots, speed changes at once", "the letter is silent; 300 m edges"),
+    ),
+    "operational": (
+        ("interference", "per-cell resource blocks (rb)", "under full reuse ~67 interferers reach "
+         "every UAV and no placement helps; with blocks placement matters"),
+        ("reward", "team", "each UAV learns from the system reward, so no UAV gains by "
+         "serving nobody"),
+        ("timing", "25 s slots at 3 m/s^2", "a multirotor at PX4's default acceleration flies "
+         "every 300 m edge rest to rest in a slot (5 s to speed up and brake, 20 s at 15 m/s): "
+         "the letter's graph, flyable on the schedule"),
+    ),
+}  # fmt: skip
+
+
+def _merge(base: dict[str, Any], over: Mapping[str, Any]) -> dict[str, Any]:
+    out = dict(base)
+    for key, value in over.items():
+        if isinstance(value, Mapping) and isinstance(out.get(key), dict):
+            out[key] = _merge(out[key], value)
+        else:
+            out[key] = value
+    return out
+
+
+def check_preset(name: str) -> PresetName:
+    """``name`` as a preset name, or :class:`ConfigError` naming ``preset``."""
+    if name not in PRESET_NAMES:
+        raise ConfigError(
+            f"unknown preset {name!r}; choose one of {', '.join(PRESET_NAMES)}", field="preset"
+        )
+    return name  # type: ignore[return-value]
+
+
+def preset_scenario(
+    name: str = DEFAULT_PRESET, overrides: Mapping[str, Any] | None = None
+) -> Scenario:
+    """The scenario of preset ``name``, with ``overrides`` (a partial scenario) deep-merged on.
+
+    Raises:
+        ConfigError: ``field="preset"`` for an unknown name; else naming the overridden field.
+    """
+    preset = check_preset(name)
+    data = _merge(Scenario().model_dump(mode="json"), _OVERRIDES[preset])
+    if overrides:
+        if not isinstance(overrides, Mapping):
+            raise ConfigError("a scenario must be a JSON object", field="scenario")
+        given = overrides.get("preset")
+        if given is not None and given != preset:
+            raise ConfigError(
+                f"the scenario names preset {given!r} but {preset!r} was asked for", field="preset"
+            )
+        data = _merge(data, overrides)
+    data["preset"] = preset
+    return scenario_from_dict(data)
+
+
+__all__ = [
+    "DEFAULT_PRESET",
+    "PRESET_NAMES",
+    "PRESET_NOTES",
+    "PresetName",
+    "check_preset",
+    "preset_scenario",
+]
