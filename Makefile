@@ -36,8 +36,8 @@ bench: $(STAMP)
 	$(VENV)/bin/gcqap-mission bench
 
 bench-mavlink: $(STAMP)
-	$(PY) -m sim_vehicle.bench
-	$(PY) deploy/bench_upload.py
+	$(PY) -m sim_vehicle.bench vehicles
+	$(PY) -m sim_vehicle.bench uploads
 
 clean:
 	rm -rf $(VENV) build *.egg-info .pytest_cache .mypy_cache .ruff_cache

@@ -1,4 +1,10 @@
-"""Measured figures of the simulated vehicles: ``python -m sim_vehicle.bench``.
+"""Benchmarks that start simulated vehicles: ``python -m sim_vehicle.bench COMMAND`` (``make bench-mavlink``).
+
+They live here rather than in :mod:`gcqap_mission.bench` because they start ``sim_vehicle``
+fleets, and ``gcqap_mission`` never imports ``sim_vehicle`` (the import layers). Every figure is a
+:class:`~gcqap_mission.bench.figures.Figure`, printed as one table.
+
+``vehicles``:
 
 1. MAVSDK 4.x ``MissionRaw.upload_mission`` time for 100 and 500 items, lossless and with 20%
    loss each way (median of a few runs; failures counted). Lossy runs use a vehicle that allows
@@ -8,16 +14,21 @@
    (plus 1 Hz MISSION_CURRENT and EXTENDED_SYS_STATE) while staying under one core: the fleet's
    CPU time (``time.process_time()``) over a window, divided by the wall time. The ground side
    that keeps the vehicles talking and counts what they send runs in a separate process
-   (``--peer``), so it is not charged to the vehicles.
+   (the hidden ``peer`` command), so it is not charged to the vehicles.
 
-Options: ``--quick`` (fewer runs and sizes), ``--window S`` (CPU window, default 5 s).
+``uploads``: our client beside MAVSDK (:func:`gcqap_mission.bench.mavlink.run_upload_bench`) on
+simulated vehicles with 0 %, 20 % and 40 % loss, or on the vehicles given with ``--vehicle``. Loss is
+applied by each vehicle to every datagram in both directions (so "20 %" loses about 36 % of
+request/answer round trips). The vehicles re-request after 50 ms and our client resends after 50 ms
+(COUNT after 300 ms): loopback timers; the protocol's 250 ms / 1.5 s radio timers scale the lossy
+figures by about 5x for both clients alike.
 """
 
 from __future__ import annotations
 
-import argparse
 import asyncio
 import dataclasses
+import logging
 import math
 import socket
 import statistics
@@ -25,13 +36,26 @@ import subprocess
 import sys
 import time
 from collections.abc import Sequence
+from typing import Annotated
 
 import typer
 from pymavlink.dialects.v20 import common as mav2
 
+try:  # typer >= 0.25 carries its own copy of click
+    from typer._click.exceptions import UsageError
+except ImportError:  # pragma: no cover - older typer on real click
+    from click.exceptions import UsageError  # type: ignore[assignment]
+
+from gcqap_mission.bench.figures import Figure, format_table
+from gcqap_mission.bench.mavlink import BenchVehicle, run_upload_bench
+from gcqap_mission.errors import ConfigError
+from gcqap_mission.mavlink.client import ClientOptions
+from gcqap_mission.mission.items import MavCmd, MavFrame, MissionType
 from sim_vehicle.config import VehicleConfig
 from sim_vehicle.fleet import SimFleet
 from sim_vehicle.link import HOST
+
+LOSSES = (0.0, 0.2, 0.4)  # the link conditions of ``uploads``
 
 
 def _mavsdk_upload_s(n_items: int, cfg: VehicleConfig) -> float | None:
@@ -42,8 +66,8 @@ def _mavsdk_upload_s(n_items: int, cfg: VehicleConfig) -> float | None:
     items = [
         MissionItem(
             seq=i,
-            frame=6,
-            command=16,
+            frame=MavFrame.GLOBAL_RELATIVE_ALT_INT,
+            command=MavCmd.NAV_WAYPOINT,
             current=1 if i == 0 else 0,
             autocontinue=1,
             param1=0.0,
@@ -53,7 +77,7 @@ def _mavsdk_upload_s(n_items: int, cfg: VehicleConfig) -> float | None:
             x=473_977_420 + 100 * i,
             y=85_455_940,
             z=20.0,
-            mission_type=0,
+            mission_type=MissionType.MISSION,
         )  # fmt: skip
         for i in range(n_items)
     ]
@@ -76,8 +100,9 @@ def _mavsdk_upload_s(n_items: int, cfg: VehicleConfig) -> float | None:
             sdk.destroy()
 
 
-def bench_uploads(*, runs_lossless: int, runs_lossy: int, sizes: Sequence[int]) -> list[str]:
-    lines = ["MAVSDK 4.x upload_mission (median of runs; wall seconds)"]
+def bench_uploads(*, runs_lossless: int, runs_lossy: int, sizes: Sequence[int]) -> list[Figure]:
+    """MAVSDK's upload time to fresh vehicles, lossless and lossy (median of the runs that held)."""
+    figures = []
     cases = [
         ("lossless", VehicleConfig(), runs_lossless),
         ("20% loss each way, re-request 0.25 s",
@@ -94,13 +119,16 @@ def bench_uploads(*, runs_lossless: int, runs_lossy: int, sizes: Sequence[int]) 
                 t = _mavsdk_upload_s(n, cfg)
                 if t is not None:
                     times.append(t)
-            med = f"{statistics.median(times):8.3f} s" if times else "     n/a"
-            lines.append(
-                f"  {n:4d} items, {label:38s}: {med}  ({len(times)}/{runs} succeeded"
-                + (f", min {min(times):.3f} max {max(times):.3f}" if times else "")
-                + ")"
+            spread = f", min {min(times):.3f} max {max(times):.3f}" if times else ""
+            figures.append(
+                Figure(
+                    f"MAVSDK 4.x upload_mission, {n} items, {label}",
+                    statistics.median(times) if times else None,
+                    "s",
+                    note=f"{len(times)}/{runs} succeeded{spread}",
+                )
             )
-    return lines
+    return figures
 
 
 def _run_peer(ports: Sequence[int], seconds: float) -> None:
@@ -109,7 +137,9 @@ def _run_peer(ports: Sequence[int], seconds: float) -> None:
     sock.bind((HOST, 0))
     sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 22)
     mav = mav2.MAVLink(None, srcSystem=255, srcComponent=190)
-    hb = mav2.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3).pack(mav)
+    hb = mav2.MAVLink_heartbeat_message(
+        mav2.MAV_TYPE_GCS, mav2.MAV_AUTOPILOT_INVALID, 0, 0, mav2.MAV_STATE_ACTIVE, 3
+    ).pack(mav)
     received = 0
     start = time.monotonic()
     next_hb = start
@@ -131,29 +161,36 @@ def _run_peer(ports: Sequence[int], seconds: float) -> None:
     typer.echo(f"{counted / max(1e-9, start + seconds - count_from):.1f}")
 
 
-def bench_capacity(counts: Sequence[int], *, window_s: float) -> list[str]:
-    lines = [
-        "Vehicles in one process (1 Hz HEARTBEAT, 10 Hz GLOBAL_POSITION_INT, 1 Hz MISSION_CURRENT"
-        " and EXTENDED_SYS_STATE each; CPU = process_time / wall over the window)"
-    ]
+def bench_capacity(counts: Sequence[int], *, window_s: float) -> list[Figure]:
+    """Fleet CPU and delivered message rate for each vehicle count, until one core is used up."""
+    figures = []
     best = 0
     for n in counts:
         fleets = [SimFleet(min(255, n - k), config=VehicleConfig()) for k in range(0, n, 255)]
         cpu, rate = asyncio.run(_measure(fleets, window_s=window_s))
         expected = n * 13.0
-        lines.append(
-            f"  N = {n:4d}: CPU {cpu * 100:6.1f}% of one core; peer received {rate:8.0f} msg/s"
-            f" ({rate / expected * 100:5.1f}% of the {expected:.0f}/s due)"
+        figures.append(
+            Figure(
+                f"N = {n:4d} vehicles: fleet CPU",
+                cpu * 100,
+                "% of one core",
+                note=f"peer received {rate:.0f} msg/s, {rate / expected * 100:.1f}% of the"
+                f" {expected:.0f}/s due",
+            )
         )
         if cpu < 1.0 and rate >= 0.99 * expected:
             best = n
         if cpu >= 1.0:
             break
-    lines.append(
-        f"  -> {best} vehicles at >= 99% of their rates under one core (largest N tried); a rate"
-        " falling while CPU stays below 100% is the receiving peer (one Python socket) saturating"
+    figures.append(
+        Figure(
+            "vehicles at >= 99% of their rates under one core",
+            best,
+            "vehicles",
+            note="largest N tried",
+        )
     )
-    return lines
+    return figures
 
 
 async def _measure(fleets: list[SimFleet], *, window_s: float) -> tuple[float, float]:
@@ -163,7 +200,7 @@ async def _measure(fleets: list[SimFleet], *, window_s: float) -> tuple[float, f
         ports = [p for f in fleets for p in f.ports]
         duration = window_s + 2.5
         peer = await asyncio.create_subprocess_exec(
-            sys.executable, "-m", "sim_vehicle.bench", "--peer", str(duration),
+            sys.executable, "-m", "sim_vehicle.bench", "peer", str(duration),
             *map(str, ports), stdout=subprocess.PIPE,
         )  # fmt: skip
         await asyncio.sleep(1.5)  # warm-up: every vehicle has been greeted and is streaming
@@ -177,27 +214,165 @@ async def _measure(fleets: list[SimFleet], *, window_s: float) -> tuple[float, f
             await f.stop()
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m sim_vehicle.bench", description=__doc__)
-    parser.add_argument("--quick", action="store_true", help="fewer runs and sizes")
-    parser.add_argument("--window", type=float, default=5.0, help="CPU window, s")
-    parser.add_argument("--skip-upload", action="store_true")
-    parser.add_argument("--skip-capacity", action="store_true")
-    parser.add_argument("--peer", nargs="+", help=argparse.SUPPRESS)
-    args = parser.parse_args(argv)
-    if args.peer:
-        _run_peer([int(p) for p in args.peer[1:]], float(args.peer[0]))
-        return 0
-    if not args.skip_upload:
-        runs = (3, 1) if args.quick else (5, 3)
-        for line in bench_uploads(runs_lossless=runs[0], runs_lossy=runs[1], sizes=(100, 500)):
-            typer.echo(line)
-    if not args.skip_capacity:
-        counts = (
-            (10, 50) if args.quick else (10, 25, 50, 100, 200, 400, 750, 1000, 1500, 2000, 2500)
+app = typer.Typer(
+    name="python -m sim_vehicle.bench",
+    help="Benchmarks that start simulated vehicles (capacity, mission uploads).",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+    rich_markup_mode=None,
+)
+
+_CAPACITY_NOTE = (
+    "(1 Hz HEARTBEAT, 10 Hz GLOBAL_POSITION_INT, 1 Hz MISSION_CURRENT and EXTENDED_SYS_STATE per"
+    " vehicle; CPU = process_time / wall over the window; a rate falling while CPU stays below"
+    " 100% is the receiving peer, one Python socket, saturating)"
+)
+
+
+@app.command("vehicles")
+def vehicles_cmd(
+    quick: Annotated[bool, typer.Option("--quick", help="fewer runs and sizes")] = False,
+    window_s: Annotated[float, typer.Option("--window", min=0.5, help="CPU window, s")] = 5.0,
+    skip_upload: Annotated[bool, typer.Option("--skip-upload", help="no MAVSDK uploads")] = False,
+    skip_capacity: Annotated[
+        bool, typer.Option("--skip-capacity", help="no vehicles-per-process figure")
+    ] = False,
+) -> None:
+    """MAVSDK upload times to simulated vehicles; how many vehicles one process holds."""
+    figures: list[Figure] = []
+    if not skip_upload:
+        _quiet_mavsdk()
+        runs = (3, 1) if quick else (5, 3)
+        figures += bench_uploads(runs_lossless=runs[0], runs_lossy=runs[1], sizes=(100, 500))
+    if not skip_capacity:
+        counts = (10, 50) if quick else (10, 25, 50, 100, 200, 400, 750, 1000, 1500, 2000, 2500)
+        figures += bench_capacity(counts, window_s=window_s)
+    if figures:
+        typer.echo(format_table(figures))
+    if not skip_capacity:
+        typer.echo(_CAPACITY_NOTE)
+
+
+def _parse_vehicle(spec: str) -> BenchVehicle:
+    label, sep, rest = spec.partition("=")
+    url, _, sysid = rest.partition("@")
+    if not sep or not label or not url:
+        raise ConfigError(f"expected LABEL=URL[@SYSID], got {spec!r}", field="--vehicle")
+    try:
+        system_id = int(sysid or 1)
+    except ValueError:
+        raise ConfigError(f"system id of {spec!r} is not an integer", field="--vehicle") from None
+    return BenchVehicle(label=label, url=url, system_id=system_id)
+
+
+def _parse_sizes(text: str) -> list[int]:
+    try:
+        sizes = [int(s) for s in text.split(",")]
+    except ValueError:
+        raise ConfigError(
+            f"expected comma-separated integers, got {text!r}", field="--sizes"
+        ) from None
+    if any(n < 2 for n in sizes):
+        raise ConfigError(f"plan sizes must be >= 2 items, got {text!r}", field="--sizes")
+    return sizes
+
+
+def _quiet_mavsdk() -> None:
+    try:  # MAVSDK logs every mission change at debug level to stdout
+        from mavsdk import LogLevel, log_subscribe
+
+        log_subscribe(lambda level, message, file, line: level.value < LogLevel.WARN.value)
+    except (ImportError, AttributeError, TypeError):
+        pass
+
+
+@app.command("uploads")
+def uploads_cmd(
+    vehicle: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--vehicle",
+            help="LABEL=udpout:127.0.0.1:PORT[@SYSID] of a running vehicle (repeatable); default:"
+            " start simulated vehicles at 0, 20 and 40 % loss",
+        ),
+    ] = None,
+    sizes: Annotated[str, typer.Option(help="plan sizes to time, comma-separated")] = "100,500",
+    trials: Annotated[int, typer.Option(min=0, help="success-rate uploads per client")] = 10,
+    trial_items: Annotated[int, typer.Option(min=2, help="plan size of those uploads")] = 100,
+    repeats: Annotated[int, typer.Option(min=1, help="timed uploads per figure (median)")] = 1,
+    quick: Annotated[
+        bool, typer.Option("--quick", help="sizes 20,50; 3 trials of 30 items")
+    ] = False,
+    no_mavsdk: Annotated[bool, typer.Option("--no-mavsdk", help="our client only")] = False,
+) -> None:
+    """Mission uploads of our client beside MAVSDK's under 0, 20 and 40 % loss."""
+    plan_sizes = [20, 50] if quick else _parse_sizes(sizes)
+    trials, trial_items = (3, 30) if quick else (trials, trial_items)
+    if not no_mavsdk:
+        _quiet_mavsdk()
+
+    def progress(message: str) -> None:
+        typer.echo(f"... {message}", err=True)
+
+    if vehicle:
+        figures = run_upload_bench(
+            [_parse_vehicle(v) for v in vehicle],
+            sizes=plan_sizes,
+            repeats=repeats,
+            trials=trials,
+            trial_items=trial_items,
+            mavsdk=not no_mavsdk,
+            log=progress,
         )
-        for line in bench_capacity(counts, window_s=args.window):
-            typer.echo(line)
+    else:
+        base = VehicleConfig(mission_item_timeout_s=0.05, position_rate_hz=1.0)
+        configs = [
+            dataclasses.replace(base, sysid=i + 1, loss_in=p, loss_out=p, fault_seed=7 + i)
+            for i, p in enumerate(LOSSES)
+        ]
+        with SimFleet(configs).running() as fleet:
+            sims = [
+                BenchVehicle(label=f"{int(p * 100)}% loss", url=v.pymavlink_url, system_id=v.sysid)
+                for p, v in zip(LOSSES, fleet.vehicles, strict=True)
+            ]
+            figures = run_upload_bench(
+                sims,
+                sizes=plan_sizes,
+                repeats=repeats,
+                trials=trials,
+                trial_items=trial_items,
+                options=ClientOptions(timeout_s=0.3, item_timeout_s=0.05),
+                mavsdk=not no_mavsdk,
+                log=progress,
+            )
+    typer.echo(format_table(figures))
+
+
+@app.command("peer", hidden=True)
+def peer_cmd(seconds: float, ports: list[int]) -> None:
+    """Ground side of the capacity figure, in its own process (not charged to the vehicles)."""
+    _run_peer(ports, seconds)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the benchmark command line on ``argv``; returns the exit code."""
+    logging.basicConfig(level=logging.WARNING)
+    command = typer.main.get_command(app)
+    try:
+        command.main(
+            args=list(sys.argv[1:] if argv is None else argv),
+            prog_name="python -m sim_vehicle.bench",
+            standalone_mode=False,
+        )
+    except typer.Exit as exc:
+        return int(exc.exit_code)
+    except UsageError as exc:
+        typer.echo(f"error: {exc.format_message()}".replace("\n", " "), err=True)
+        return 2
+    except ConfigError as exc:
+        typer.echo(f"error: {exc}".replace("\n", " "), err=True)
+        return 2
     return 0
 
 

@@ -37,7 +37,7 @@ def test_child_peak_rss_is_its_own_not_the_parents():
     the bench reads the child's own ``VmHWM``, so a big parent does not inflate the figure."""
     import numpy as np
 
-    from gcqap_mission.bench import _child
+    from gcqap_mission.bench.planning import _child
     from gcqap_mission.model.scenario import GeneratedUsers, LearningParams, Scenario
 
     ballast = np.ones(100_000_000)  # 800 MB touched in this (parent) process

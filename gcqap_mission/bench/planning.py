@@ -1,9 +1,10 @@
-"""Benchmarks of issue 5, "Planning at the speed limit of the machine".
+"""Planning benchmarks: speed and memory of training, condensation, whole plans and cold starts.
 
-:func:`run_benchmarks` measures every figure the issue sets a target for and returns them as
-:class:`Figure` rows (median of ``repeats`` runs); ``gcqap-mission bench`` prints them. ``quick``
-shrinks every size and repeat so that the whole run takes seconds (for CI); quick figures are not
-comparable with the targets, which is why the CLI asserts nothing about time.
+:func:`run_benchmarks` measures every figure that the planning targets of ``docs/PERFORMANCE.md``
+hold (median of ``repeats`` runs) and returns them as :class:`~gcqap_mission.bench.figures.Figure`
+rows; ``gcqap-mission bench`` prints them. ``quick`` shrinks every size and repeat so that the whole
+run takes seconds (for CI); quick figures are not comparable with the targets, which is why the CLI
+asserts nothing about time.
 """
 
 from __future__ import annotations
@@ -16,10 +17,10 @@ import sys
 import tempfile
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
 
 import numpy as np
 
+from gcqap_mission.bench.figures import Figure
 from gcqap_mission.condensation.base import CandidateGrid, CondenseInput
 from gcqap_mission.condensation.graph import build_graph
 from gcqap_mission.condensation.kmeans import KMeansCondenser
@@ -30,19 +31,6 @@ from gcqap_mission.model.params import RadioParams
 from gcqap_mission.model.scenario import GeneratedUsers, LearningParams, Scenario
 from gcqap_mission.planner import condense, plan, training_env
 from gcqap_mission.rng import spawn_generators
-
-
-@dataclass(frozen=True, slots=True)
-class Figure:
-    name: str
-    value: float
-    unit: str
-    target: str  # human-readable target, "" when only reported
-    ok: bool | None  # None: no target
-
-    def row(self) -> tuple[str, str, str, str]:
-        mark = "" if self.ok is None else ("ok" if self.ok else "MISSED")
-        return (self.name, f"{self.value:,.4g} {self.unit}", self.target, mark)
 
 
 def _median_time(fn: Callable[[], object], repeats: int) -> float:
@@ -124,7 +112,7 @@ def _child(scenario: Scenario, *, cache_dir: str | None) -> dict[str, float]:
 def run_benchmarks(
     *, quick: bool = False, repeats: int | None = None, log: Callable[[str], None] | None = None
 ) -> list[Figure]:
-    """Measure every figure of issue 5; ``quick`` uses small sizes and one repeat."""
+    """Measure every planning figure; ``quick`` uses small sizes and one repeat."""
     from gcqap_mission.mission.convert import plan_to_missions
 
     say = log or (lambda _msg: None)
@@ -299,12 +287,4 @@ def run_benchmarks(
     return figs
 
 
-def format_table(figs: list[Figure]) -> str:
-    rows = [("figure", "measured", "target", "")] + [f.row() for f in figs]
-    widths = [max(len(r[i]) for r in rows) for i in range(4)]
-    lines = ["  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)).rstrip() for r in rows]
-    lines.insert(1, "-" * len(lines[0]))
-    return "\n".join(lines)
-
-
-__all__ = ["Figure", "format_table", "run_benchmarks"]
+__all__ = ["run_benchmarks"]

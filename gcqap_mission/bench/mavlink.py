@@ -1,10 +1,8 @@
 """Upload benchmark: our MissionClient beside MAVSDK's MissionRaw against the same vehicles.
 
-The vehicles are given as URLs, one per link condition (this module starts none: layering); see
-``deploy/bench_upload.py`` for a driver that starts simulated vehicles with 0 %, 20 % and 40 % loss
-and calls :func:`run_upload_bench`. Run it as::
-
-    python deploy/bench_upload.py            # or: python -m gcqap_mission.mavlink.bench --help
+The vehicles are given as URLs, one per link condition (this module starts none: layering);
+``python -m sim_vehicle.bench uploads`` starts simulated vehicles with 0 %, 20 % and 40 % loss (or
+takes ``--vehicle LABEL=URL``) and calls :func:`run_upload_bench`.
 
 Figures: for each condition and plan size, the upload time of each client (ours both until the
 ACK and including the verifying read-back); and, on the lossiest condition, the success rate of
@@ -14,15 +12,15 @@ reading it back with our client, for MAVSDK too).
 
 from __future__ import annotations
 
-import argparse
 import asyncio
 import logging
 import math
 import statistics
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
+from gcqap_mission.bench.figures import Figure
 from gcqap_mission.errors import MissionMismatch
 from gcqap_mission.mavlink.client import ClientOptions, MissionClient, compare_plans
 from gcqap_mission.mavlink.transport import UdpUrl
@@ -42,34 +40,25 @@ class BenchVehicle:
     system_id: int = 1
 
 
-@dataclass(frozen=True, slots=True, kw_only=True)
-class Figure:
-    """One measured figure with its condition."""
-
-    client: str  # "ours" / "ours (verified)" / "MAVSDK"
-    condition: str
-    items: int
-    seconds: float | None  # median over successful runs; None when none succeeded
-    successes: int
-    runs: int
-
-    def line(self) -> str:
-        time_text = f"{self.seconds:8.3f} s" if self.seconds is not None else "  failed  "
-        return (
-            f"{self.client:<16} {self.condition:<12} {self.items:>4} items  {time_text}  "
-            f"({self.successes}/{self.runs} ok)"
-        )
+def upload_figure(
+    *, client: str, condition: str, items: int, times_s: Sequence[float], runs: int
+) -> Figure:
+    """The median upload time of the successful runs of one client under one condition."""
+    return Figure(
+        f"{client}, {condition}, {items} items",
+        statistics.median(times_s) if times_s else None,
+        "s",
+        note=f"{len(times_s)}/{runs} ok",
+    )
 
 
-@dataclass(kw_only=True)
-class BenchReport:
-    """All figures of one run."""
-
-    figures: list[Figure] = field(default_factory=list)
-    notes: list[str] = field(default_factory=list)
-
-    def lines(self) -> list[str]:
-        return [f.line() for f in self.figures] + self.notes
+def _success_rate(*, client: str, condition: str, items: int, ok: int, trials: int) -> Figure:
+    return Figure(
+        f"success rate, {condition}, {items} items: {client}",
+        100.0 * ok / trials,
+        "%",
+        note=f"{ok}/{trials}",
+    )
 
 
 def bench_plan(n: int, *, tag: int = 0) -> tuple[MissionItem, ...]:
@@ -188,10 +177,6 @@ class _Mavsdk:
         self._sdk.destroy()
 
 
-def _median(values: list[float]) -> float | None:
-    return statistics.median(values) if values else None
-
-
 def run_upload_bench(
     vehicles: Sequence[BenchVehicle],
     *,
@@ -202,7 +187,7 @@ def run_upload_bench(
     options: ClientOptions | None = None,
     mavsdk: bool = True,
     log: Callable[[str], None] = lambda message: None,
-) -> BenchReport:
+) -> list[Figure]:
     """Measure uploads on every vehicle with our client and MAVSDK; blocking.
 
     Args:
@@ -214,9 +199,14 @@ def run_upload_bench(
         options: Our client's settings (default: spec timeouts).
         mavsdk: Also measure MAVSDK (needs the ``mavsdk`` package).
         log: Progress messages.
+
+    Returns:
+        Per condition and size, one figure per client (``"ours, 20% loss, 100 items"``: median
+        seconds of the successful runs, ``"k/n ok"``); then, on the last condition, the trials'
+        times (condition ``"<label> xN"``) and success rates in percent.
     """
     opts = options if options is not None else ClientOptions()
-    report = BenchReport()
+    figures: list[Figure] = []
     tag = 0
     for vehicle in vehicles:
         sdk = _Mavsdk(vehicle) if mavsdk else None
@@ -225,7 +215,6 @@ def run_upload_bench(
                 transfer: list[float] = []
                 verified: list[float] = []
                 sdk_times: list[float] = []
-                sdk_ok = 0
                 for _ in range(repeats):
                     tag += 1
                     items = bench_plan(n, tag=tag)
@@ -242,25 +231,22 @@ def run_upload_bench(
                         ok = sdk.upload(items)
                         elapsed = time.monotonic() - start
                         if ok and asyncio.run(_holds(vehicle, items, opts)):
-                            sdk_ok += 1
                             sdk_times.append(elapsed)
-                for client, times, ok in (
-                    ("ours", transfer, len(transfer)),
-                    ("ours (verified)", verified, len(verified)),
-                    *((("MAVSDK", sdk_times, sdk_ok),) if sdk is not None else ()),
+                for client, times in (
+                    ("ours", transfer),
+                    ("ours (verified)", verified),
+                    *((("MAVSDK", sdk_times),) if sdk is not None else ()),
                 ):
-                    report.figures.append(
-                        Figure(
+                    figures.append(
+                        upload_figure(
                             client=client,
                             condition=vehicle.label,
                             items=n,
-                            seconds=_median(times),
-                            successes=ok,
+                            times_s=times,
                             runs=repeats,
                         )
                     )
             if vehicle is vehicles[-1] and trials > 0:
-                ours_ok = sdk_ok = 0
                 ours_t: list[float] = []
                 sdk_t: list[float] = []
                 for k in range(trials):
@@ -269,7 +255,6 @@ def run_upload_bench(
                     log(f"success trial {k + 1}/{trials}, {vehicle.label}")
                     result = asyncio.run(_ours(vehicle, items, opts))
                     if result.accepted:
-                        ours_ok += 1
                         ours_t.append(result.duration_s)
                     if sdk is not None:
                         tag += 1
@@ -278,76 +263,35 @@ def run_upload_bench(
                         ok = sdk.upload(items)
                         elapsed = time.monotonic() - start
                         if ok and asyncio.run(_holds(vehicle, items, opts)):
-                            sdk_ok += 1
                             sdk_t.append(elapsed)
                 label = f"{vehicle.label} x{trials}"
-                report.figures.append(
-                    Figure(
-                        client="ours (verified)",
-                        condition=label,
-                        items=trial_items,
-                        seconds=_median(ours_t),
-                        successes=ours_ok,
-                        runs=trials,
-                    )
-                )
-                report.notes.append(
-                    f"success rate at {vehicle.label}, {trial_items} items: ours "
-                    f"{ours_ok}/{trials} = {100 * ours_ok / trials:.0f} %"
-                    + (
-                        f", MAVSDK {sdk_ok}/{trials} = {100 * sdk_ok / trials:.0f} %"
-                        if sdk is not None
-                        else ""
-                    )
-                )
+                trial_runs = [("ours (verified)", ours_t)]
                 if sdk is not None:
-                    report.figures.append(
-                        Figure(
-                            client="MAVSDK",
+                    trial_runs.append(("MAVSDK", sdk_t))
+                for client, times in trial_runs:
+                    figures.append(
+                        upload_figure(
+                            client=client,
                             condition=label,
                             items=trial_items,
-                            seconds=_median(sdk_t),
-                            successes=sdk_ok,
+                            times_s=times,
                             runs=trials,
+                        )
+                    )
+                for client, times in trial_runs:
+                    figures.append(
+                        _success_rate(
+                            client=client.removesuffix(" (verified)"),
+                            condition=vehicle.label,
+                            items=trial_items,
+                            ok=len(times),
+                            trials=trials,
                         )
                     )
         finally:
             if sdk is not None:
                 sdk.close()
-    return report
+    return figures
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m gcqap_mission.mavlink.bench LABEL=URL ...``: print the figures."""
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("vehicles", nargs="+", help="LABEL=udpout:127.0.0.1:PORT[@SYSID]")
-    parser.add_argument("--sizes", default="100,500")
-    parser.add_argument("--repeats", type=int, default=1)
-    parser.add_argument("--trials", type=int, default=10)
-    parser.add_argument("--trial-items", type=int, default=100)
-    parser.add_argument("--no-mavsdk", action="store_true")
-    args = parser.parse_args(argv)
-    vehicles = []
-    for spec in args.vehicles:
-        label, _, rest = spec.partition("=")
-        url, _, sysid = rest.partition("@")
-        vehicles.append(BenchVehicle(label=label, url=url, system_id=int(sysid or 1)))
-    report = run_upload_bench(
-        vehicles,
-        sizes=[int(s) for s in args.sizes.split(",")],
-        repeats=args.repeats,
-        trials=args.trials,
-        trial_items=args.trial_items,
-        mavsdk=not args.no_mavsdk,
-        log=lambda m: print(f"... {m}", flush=True),  # noqa: T201 - a CLI's progress
-    )
-    for line in report.lines():
-        print(line)  # noqa: T201 - the benchmark's output
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())
-
-
-__all__ = ["BenchReport", "BenchVehicle", "Figure", "bench_plan", "main", "run_upload_bench"]
+__all__ = ["BenchVehicle", "bench_plan", "run_upload_bench", "upload_figure"]
