@@ -41,13 +41,9 @@ from typing import Annotated
 import typer
 from pymavlink.dialects.v20 import common as mav2
 
-try:  # typer >= 0.25 carries its own copy of click
-    from typer._click.exceptions import UsageError
-except ImportError:  # pragma: no cover - older typer on real click
-    from click.exceptions import UsageError  # type: ignore[assignment]
-
 from gcqap_mission.bench.figures import Figure, format_table
 from gcqap_mission.bench.mavlink import BenchVehicle, run_upload_bench
+from gcqap_mission.cli.app import run_app
 from gcqap_mission.errors import ConfigError
 from gcqap_mission.mavlink.client import ClientOptions
 from gcqap_mission.mission.items import MavCmd, MavFrame, MissionType
@@ -356,24 +352,9 @@ def peer_cmd(seconds: float, ports: list[int]) -> None:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the benchmark command line on ``argv``; returns the exit code."""
+    """Run the benchmark command line on ``argv``; returns the exit code (as ``gcqap-mission``)."""
     logging.basicConfig(level=logging.WARNING)
-    command = typer.main.get_command(app)
-    try:
-        command.main(
-            args=list(sys.argv[1:] if argv is None else argv),
-            prog_name="python -m sim_vehicle.bench",
-            standalone_mode=False,
-        )
-    except typer.Exit as exc:
-        return int(exc.exit_code)
-    except UsageError as exc:
-        typer.echo(f"error: {exc.format_message()}".replace("\n", " "), err=True)
-        return 2
-    except ConfigError as exc:
-        typer.echo(f"error: {exc}".replace("\n", " "), err=True)
-        return 2
-    return 0
+    return run_app(app, argv, prog_name="python -m sim_vehicle.bench")
 
 
 if __name__ == "__main__":

@@ -30,6 +30,7 @@ from collections import deque
 from dataclasses import dataclass
 from typing import NamedTuple
 
+from gcqap_mission.mission.geometry import Point, fence_polygons, point_in_polygon
 from gcqap_mission.mission.items import MavCmd, MavFrame, MissionItem
 from sim_vehicle.config import VehicleConfig
 
@@ -102,30 +103,9 @@ class _Vec:
     u: float = 0.0
 
 
-def _polygons(fence: tuple[MissionItem, ...], command: int) -> list[list[tuple[float, float]]]:
-    polys: list[list[tuple[float, float]]] = []
-    i = 0
-    while i < len(fence):
-        it = fence[i]
-        if it.command == command and it.param1 >= 3:
-            n = int(it.param1)
-            polys.append([(v.lat_deg, v.lon_deg) for v in fence[i : i + n]])
-            i += n
-        else:
-            i += 1
-    return polys
-
-
-def _inside(poly: list[tuple[float, float]], lat: float, lon: float) -> bool:
-    """Even-odd ray casting on lat/lon (fine for fences far from the poles and the date line)."""
-    inside = False
-    j = len(poly) - 1
-    for i, (yi, xi) in enumerate(poly):
-        yj, xj = poly[j]
-        if (yi > lat) != (yj > lat) and lon < (xj - xi) * (lat - yi) / (yj - yi) + xi:
-            inside = not inside
-        j = i
-    return inside
+def _lon_lat_polygons(fence: tuple[MissionItem, ...], kind: MavCmd) -> list[list[Point]]:
+    """The polygons of ``kind`` as (lon, lat) degrees, for :func:`point_in_polygon` (x = lon)."""
+    return [[(v.lon_deg, v.lat_deg) for v in group] for group in fence_polygons(fence, kind)]
 
 
 class SimVehicle:
@@ -155,8 +135,8 @@ class SimVehicle:
         self._climb_m_s = config.max_climb_m_s
         self._descent_m_s = config.max_descent_m_s
         self._cos_lat = math.cos(math.radians(config.home_lat_deg))
-        self._inclusion: list[list[tuple[float, float]]] = []
-        self._exclusion: list[list[tuple[float, float]]] = []
+        self._inclusion: list[list[Point]] = []  # (lon, lat) degrees
+        self._exclusion: list[list[Point]] = []
         self._circles_in: list[tuple[float, float, float]] = []  # (n, e, radius)
         self._circles_out: list[tuple[float, float, float]] = []
         self._events: list[VehicleEvent] = []
@@ -222,8 +202,8 @@ class SimVehicle:
 
     def set_fence(self, items: tuple[MissionItem, ...]) -> None:
         """A new FENCE plan was accepted."""
-        self._inclusion = _polygons(items, MavCmd.NAV_FENCE_POLYGON_VERTEX_INCLUSION)
-        self._exclusion = _polygons(items, MavCmd.NAV_FENCE_POLYGON_VERTEX_EXCLUSION)
+        self._inclusion = _lon_lat_polygons(items, MavCmd.NAV_FENCE_POLYGON_VERTEX_INCLUSION)
+        self._exclusion = _lon_lat_polygons(items, MavCmd.NAV_FENCE_POLYGON_VERTEX_EXCLUSION)
         circles = [(it, *self._to_local(it.lat_deg, it.lon_deg)) for it in items]
         self._circles_in = [
             (n, e, it.param1)
@@ -511,10 +491,10 @@ class SimVehicle:
             return
         lat, lon = self._to_geo(self._pos.n, self._pos.e)
         n, e = self._pos.n, self._pos.e
-        inside_incl = any(_inside(p, lat, lon) for p in self._inclusion) or any(
+        inside_incl = any(point_in_polygon(p, lon, lat) for p in self._inclusion) or any(
             math.hypot(n - cn, e - ce) <= r for cn, ce, r in self._circles_in
         )
-        inside_excl = any(_inside(p, lat, lon) for p in self._exclusion) or any(
+        inside_excl = any(point_in_polygon(p, lon, lat) for p in self._exclusion) or any(
             math.hypot(n - cn, e - ce) <= r for cn, ce, r in self._circles_out
         )
         if (regions and not inside_incl) or inside_excl:

@@ -28,7 +28,7 @@ from gcqap_mission.errors import ConfigError, FormatError, GcqapError, LimitViol
 _log = logging.getLogger(__name__)
 
 # Modules of this package that add commands, in help order.
-COMMAND_MODULES = ("plan", "compare", "export", "upload", "bench", "warmup")
+COMMAND_MODULES = ("plan", "compare", "sweep", "size", "export", "upload", "bench", "warmup")
 
 
 def build_app() -> typer.Typer:
@@ -58,21 +58,30 @@ def _fail(message: str, code: int) -> int:
     return code
 
 
-def run(argv: Sequence[str] | None = None) -> int:
-    """Run the CLI on ``argv`` and return the exit code (never raises for user errors)."""
-    app = build_app()
+def run_app(app: typer.Typer, argv: Sequence[str] | None = None, *, prog_name: str) -> int:
+    """Run a Typer ``app`` on ``argv`` (default: the process arguments) and return the exit code.
+
+    The one mapping of errors to exit codes (see the module docstring), shared by every command
+    line of the project (``gcqap-mission``, ``python -m sim_vehicle``, ``python -m
+    sim_vehicle.bench``): usage errors and :class:`ConfigError`, :class:`FormatError`,
+    :class:`LimitViolation` -> 2 with one line naming the option or field; any other
+    :class:`GcqapError` -> 1 with its type; interrupts -> 130. Never raises for these.
+    """
     command = typer.main.get_command(app)
     try:
         result = command.main(
             args=list(sys.argv[1:] if argv is None else argv),
-            prog_name="gcqap-mission",
+            prog_name=prog_name,
             standalone_mode=False,
         )
     except NoArgsIsHelpError as exc:
         typer.echo(exc.ctx.get_help() if exc.ctx else "")
         return 2
     except UsageError as exc:
-        where = f" (see 'gcqap-mission {exc.ctx.info_name} --help')" if exc.ctx else ""
+        where = ""
+        if exc.ctx:
+            name = exc.ctx.command_path if exc.ctx.parent else prog_name
+            where = f" (see '{name} --help')"
         return _fail(exc.format_message().replace("\n", " ") + where, 2)
     except typer.Exit as exc:
         return int(exc.exit_code)
@@ -87,9 +96,14 @@ def run(argv: Sequence[str] | None = None) -> int:
     return int(result) if isinstance(result, int) else 0
 
 
+def run(argv: Sequence[str] | None = None) -> int:
+    """Run the CLI on ``argv`` and return the exit code (never raises for user errors)."""
+    return run_app(build_app(), argv, prog_name="gcqap-mission")
+
+
 def main() -> None:
     """Console-script entry point."""
     sys.exit(run())
 
 
-__all__ = ["COMMAND_MODULES", "build_app", "main", "run"]
+__all__ = ["COMMAND_MODULES", "build_app", "main", "run", "run_app"]

@@ -3,6 +3,8 @@
 - :mod:`.geo`: local plan metres <-> WGS84 (pymap3d) and MAVLink 1e-7 degree integers.
 - :mod:`.items`: our frozen :class:`MissionItem` and the MAVLink enum values we use.
 - :mod:`.limits`: :class:`FlightLimits` and the validator (corridor, fence, speed, schedule).
+- :mod:`.geometry`: planar fence geometry (point in polygon, crossings, FENCE plan polygons),
+  shared by the validator and the simulated vehicles.
 - :mod:`.convert`: :func:`trajectory_to_mission` / :func:`plan_to_missions` -> :class:`UavMission`.
 - :mod:`.qgc_plan`, :mod:`.wpl`, :mod:`.geojson`: QGroundControl .plan, QGC WPL 110, GeoJSON.
 """

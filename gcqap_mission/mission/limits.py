@@ -1,4 +1,4 @@
-"""Flight limits and the mission validator.
+"""Flight limits and the mission validator (the planar geometry is :mod:`.geometry`).
 
 A converted mission is checked against :class:`FlightLimits` on what it *says*, item by item, not on
 the plan it came from, so a hand-edited or corrupted mission is caught as well.
@@ -48,6 +48,14 @@ import numpy as np
 
 from gcqap_mission.errors import ConfigError, LimitViolation
 from gcqap_mission.mission.geo import e7_to_local
+from gcqap_mission.mission.geometry import (
+    Point,
+    distance_to_boundary,
+    edge_crossings,
+    fence_polygons,
+    point_in_polygon,
+    polygon_self_intersects,
+)
 from gcqap_mission.mission.items import MavCmd, MavFrame, MissionItem, MissionType
 from gcqap_mission.model.scenario import GeoOrigin, Scenario
 
@@ -80,7 +88,7 @@ class FlightLimits:
     max_alt_m: float
     max_speed_m_s: float
     slot_s: float
-    fence_m: tuple[tuple[float, float], ...]
+    fence_m: tuple[Point, ...]
     max_accel_m_s2: float | None = None
     altitude_tolerance_m: float = 1e-3
     position_tolerance_m: float = 0.05
@@ -100,7 +108,7 @@ class FlightLimits:
         if len(self.fence_m) < 3:
             raise ConfigError("the fence polygon needs at least 3 vertices", field="fence_m")
         object.__setattr__(self, "fence_m", tuple((float(x), float(y)) for x, y in self.fence_m))
-        if _polygon_self_intersects(self.fence_m):
+        if polygon_self_intersects(self.fence_m):
             raise ConfigError("the fence polygon intersects itself", field="fence_m")
 
     @classmethod
@@ -123,8 +131,8 @@ class FlightLimits:
 
     def contains(self, x_m: float, y_m: float) -> bool:
         """True if (x, y) lies inside the fence or within ``position_tolerance_m`` of its edge."""
-        return _inside(self.fence_m, x_m, y_m) or (
-            _distance_to_boundary(self.fence_m, x_m, y_m) <= self.position_tolerance_m
+        return point_in_polygon(self.fence_m, x_m, y_m) or (
+            distance_to_boundary(self.fence_m, x_m, y_m) <= self.position_tolerance_m
         )
 
 
@@ -330,14 +338,14 @@ def fence_from_items(
 ) -> tuple[tuple[float, float], ...]:
     """The first inclusion polygon of a FENCE plan in local metres, for :class:`FlightLimits`
     (``fence_m``) when the fence is given in latitude/longitude (e.g. read from a .plan file)."""
-    for i, it in enumerate(items):
-        if it.command == MavCmd.NAV_FENCE_POLYGON_VERTEX_INCLUSION:
-            group = items[i : i + int(it.param1)]
-            xs, ys = e7_to_local(
-                np.array([g.x for g in group]), np.array([g.y for g in group]), origin=origin
-            )
-            return tuple((float(x), float(y)) for x, y in zip(xs, ys, strict=True))
-    raise ConfigError("the fence plan has no inclusion polygon", field="fence")
+    polygons = fence_polygons(items, MavCmd.NAV_FENCE_POLYGON_VERTEX_INCLUSION)
+    if not polygons:
+        raise ConfigError("the fence plan has no inclusion polygon", field="fence")
+    group = polygons[0]
+    xs, ys = e7_to_local(
+        np.array([g.x for g in group]), np.array([g.y for g in group]), origin=origin
+    )
+    return tuple((float(x), float(y)) for x, y in zip(xs, ys, strict=True))
 
 
 def check_fence(
@@ -414,85 +422,20 @@ def _check_plan_structure(items: Iterable[MissionItem], kind: MissionType) -> li
     return out
 
 
-# ----------------------------------------------------------------- planar geometry helpers
-def _inside(poly: Sequence[tuple[float, float]], x: float, y: float) -> bool:
-    """Even-odd ray casting."""
-    inside = False
-    n = len(poly)
-    for k in range(n):
-        (x1, y1), (x2, y2) = poly[k], poly[(k + 1) % n]
-        if (y1 > y) != (y2 > y):
-            x_cross = x1 + (y - y1) * (x2 - x1) / (y2 - y1)
-            if x < x_cross:
-                inside = not inside
-    return inside
-
-
-def _point_segment_distance(
-    px: float, py: float, a: tuple[float, float], b: tuple[float, float]
-) -> float:
-    ax, ay = a
-    bx, by = b
-    dx, dy = bx - ax, by - ay
-    length2 = dx * dx + dy * dy
-    t = 0.0 if length2 == 0 else max(0.0, min(1.0, ((px - ax) * dx + (py - ay) * dy) / length2))
-    return math.hypot(px - (ax + t * dx), py - (ay + t * dy))
-
-
-def _distance_to_boundary(poly: Sequence[tuple[float, float]], x: float, y: float) -> float:
-    n = len(poly)
-    return min(_point_segment_distance(x, y, poly[k], poly[(k + 1) % n]) for k in range(n))
-
-
-def _orient(a: tuple[float, float], b: tuple[float, float], c: tuple[float, float]) -> float:
-    return (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0])
-
-
-def _proper_cross(
-    p1: tuple[float, float],
-    p2: tuple[float, float],
-    q1: tuple[float, float],
-    q2: tuple[float, float],
-) -> bool:
-    """True if the open segments p1p2 and q1q2 cross at a single interior point."""
-    d1, d2 = _orient(q1, q2, p1), _orient(q1, q2, p2)
-    d3, d4 = _orient(p1, p2, q1), _orient(p1, p2, q2)
-    return d1 * d2 < 0 and d3 * d4 < 0
-
-
-def _segment_leaves(limits: FlightLimits, a: tuple[float, float], b: tuple[float, float]) -> bool:
+def _segment_leaves(limits: FlightLimits, a: Point, b: Point) -> bool:
     """True if the straight leg a-b, both ends inside, leaves a (non-convex) fence.
 
     The leg is cut where it properly crosses fence edges; it leaves if the midpoint of a piece lies
     outside by more than the tolerance. No leg between inside points leaves a convex fence.
     """
-    poly = limits.fence_m
-    n = len(poly)
-    ts = [0.0, 1.0]
-    for k in range(n):
-        q1, q2 = poly[k], poly[(k + 1) % n]
-        if _proper_cross(a, b, q1, q2):
-            # parameter t of the crossing along a-b
-            denom = _orient(q1, q2, a) - _orient(q1, q2, b)
-            ts.append(_orient(q1, q2, a) / denom)
-    if len(ts) == 2:
+    crossings = edge_crossings(limits.fence_m, a, b)
+    if not crossings:
         return False
-    ts.sort()
+    ts = sorted([0.0, 1.0, *crossings])
     for t0, t1 in zip(ts, ts[1:], strict=False):
         s = 0.5 * (t0 + t1)
         if not limits.contains(a[0] + s * (b[0] - a[0]), a[1] + s * (b[1] - a[1])):
             return True
-    return False
-
-
-def _polygon_self_intersects(poly: Sequence[tuple[float, float]]) -> bool:
-    n = len(poly)
-    for i in range(n):
-        for j in range(i + 1, n):
-            if abs(i - j) in (1, n - 1):
-                continue
-            if _proper_cross(poly[i], poly[(i + 1) % n], poly[j], poly[(j + 1) % n]):
-                return True
     return False
 
 

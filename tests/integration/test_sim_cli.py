@@ -94,6 +94,16 @@ def test_bad_input_exits_2_naming_the_flag(
     assert len(err.splitlines()) == 1 and err.startswith(f"error: {flag}:")
 
 
+@pytest.mark.parametrize("args", [["--vehicles", "abc"], ["--no-such-flag"]])
+def test_usage_errors_exit_2_on_one_line(
+    args: list[str], capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(args) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and err.startswith("error: ")
+    assert err.endswith("(see 'python -m sim_vehicle --help')")
+
+
 def test_main_cli_maps_sim_config_errors_to_exit_2(capsys: pytest.CaptureFixture[str]) -> None:
     assert cli_run(["sim", "--signing-key", "12"]) == 2
     err = capsys.readouterr().err.strip()
