@@ -1,34 +1,135 @@
 """The service's commands, added to ``gcqap-mission`` through the ``gcqap_mission.commands``
-entry point: ``serve`` (the REST API under uvicorn) and ``demo`` (the main job end to end)."""
+entry point: ``serve`` (the REST API under uvicorn), ``keys`` (create, list, revoke API keys)
+and ``demo`` (the main job end to end)."""
 
 from __future__ import annotations
 
+import ipaddress
 from typing import Annotated
 
 import typer
 
+from gcqap_mission.errors import ConfigError
+
+DatabaseOption = Annotated[
+    str | None,
+    typer.Option(help="SQLAlchemy URL of the store (default GCQAP_DATABASE_URL)"),
+]
+
+#: Seconds uvicorn lets open requests finish after SIGTERM/SIGINT before it cancels them.
+GRACEFUL_SHUTDOWN_S = 2
+
+
+def is_loopback(host: str) -> bool:
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host.strip("[]")).is_loopback
+    except ValueError:
+        return False
+
+
+def _settings(database: str | None):  # type: ignore[no-untyped-def]
+    from api.config import Settings
+
+    return Settings() if database is None else Settings(database_url=database)
+
 
 def register(app: typer.Typer) -> None:
-    """Add ``serve`` and ``demo`` to the ``gcqap-mission`` app."""
+    """Add ``serve``, ``keys`` and ``demo`` to the ``gcqap-mission`` app."""
 
     @app.command("serve")
     def serve_cmd(
         host: Annotated[str, typer.Option(help="address to listen on")] = "127.0.0.1",
         port: Annotated[int, typer.Option(min=1, max=65535, help="TCP port")] = 8000,
-        database: Annotated[
-            str | None,
-            typer.Option(help="SQLAlchemy URL of the plan store (default GCQAP_DATABASE_URL)"),
-        ] = None,
+        database: DatabaseOption = None,
         log_level: Annotated[str, typer.Option(help="uvicorn log level")] = "info",
     ) -> None:
-        """Run the REST API (plans, missions, uploads) under uvicorn."""
+        """Run the REST API (/v1) under uvicorn.
+
+        It refuses to listen on a non-loopback address while no API key exists
+        (create one with ``gcqap-mission keys create --role admin``)."""
         import uvicorn
 
-        from api.config import Settings
         from api.main import create_app
+        from api.store import PlanStore
 
-        settings = Settings() if database is None else Settings(database_url=database)
-        uvicorn.run(create_app(settings), host=host, port=port, log_level=log_level)
+        settings = _settings(database)
+        if not is_loopback(host):
+            store = PlanStore(settings.database_url)
+            try:
+                keys = store.active_keys()
+            finally:
+                store.close()
+            if keys == 0:
+                raise ConfigError(
+                    f"refusing to listen on {host} while no API key exists: create one first "
+                    "with 'gcqap-mission keys create --role admin'",
+                    field="--host",
+                )
+        uvicorn.run(
+            create_app(settings),
+            host=host,
+            port=port,
+            log_level=log_level,
+            timeout_graceful_shutdown=GRACEFUL_SHUTDOWN_S,
+        )
+
+    keys = typer.Typer(help="API keys of the REST service: create, list, revoke.")
+    app.add_typer(keys, name="keys")
+
+    @keys.command("create")
+    def keys_create(
+        role: Annotated[str, typer.Option(help="viewer, planner, operator or admin")],
+        name: Annotated[str | None, typer.Option(help="shown in the audit log")] = None,
+        database: DatabaseOption = None,
+    ) -> None:
+        """Create a key and print it, and only it, on stdout (the store keeps its hash)."""
+        from api.store import ROLES, PlanStore
+
+        if role not in ROLES:
+            raise ConfigError(f"must be one of {', '.join(ROLES)}, not {role!r}", field="--role")
+        store = PlanStore(_settings(database).database_url)
+        try:
+            _record, key = store.create_key(role=role, name=name)
+        finally:
+            store.close()
+        typer.echo(key)
+
+    @keys.command("list")
+    def keys_list(database: DatabaseOption = None) -> None:
+        """Every key: id, name, role, first characters, created, revoked."""
+        from api.store import PlanStore
+
+        store = PlanStore(_settings(database).database_url)
+        try:
+            records = store.list_keys()
+        finally:
+            store.close()
+        typer.echo("id                                name  role  prefix  created  revoked")
+        for k in records:
+            revoked = "-" if k.revoked is None else k.revoked.isoformat()
+            typer.echo(
+                f"{k.id}  {k.name}  {k.role}  {k.prefix}...  {k.created.isoformat()}  {revoked}"
+            )
+
+    @keys.command("revoke")
+    def keys_revoke(
+        key: Annotated[str, typer.Argument(help="the key's id (or its name, if unique)")],
+        database: DatabaseOption = None,
+    ) -> None:
+        """Revoke a key: the service refuses it (401) from the next request on."""
+        from api.exceptions import Conflict, UnknownResource
+        from api.store import PlanStore
+
+        store = PlanStore(_settings(database).database_url)
+        try:
+            record = store.revoke_key(key)
+        except (UnknownResource, Conflict) as exc:
+            raise ConfigError(str(exc), field="KEY") from None
+        finally:
+            store.close()
+        typer.echo(f"revoked {record.id} ({record.name}, {record.role})")
 
     @app.command("demo")
     def demo_cmd(

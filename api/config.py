@@ -11,26 +11,45 @@ from functools import lru_cache
 from pydantic import Field, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
+from api.planning import Limits
+
+LOOPBACK_NAMES = ["127.0.0.1", "::1", "localhost"]
+
 
 class Settings(BaseSettings):
     """Settings of the REST service.
 
     Attributes:
-        database_url: SQLAlchemy URL of the plan store (SQLite by default, in the working directory).
-        vehicle_urls: Default upload targets, vehicle i gets UAV i and system id i + 1
-            (``GCQAP_VEHICLE_URLS='["udpout:127.0.0.1:14540", ...]'``).
+        database_url: SQLAlchemy URL of the store (SQLite by default, in the working directory;
+            ``postgresql+psycopg://user:password@host:5432/db`` for PostgreSQL).
+        allowed_hosts: Host names (without port) the service answers to; any other Host header
+            gets 400 (DNS rebinding). ``["*"]`` turns the check off.
+        vehicle_hosts: Hosts (names or IP addresses) vehicle URLs may name; loopback by default.
         signing_key: MAVLink 2 signing key as 64 hex digits; None = unsigned links.
         upload_timeout_s: Overall budget of one plan upload to one vehicle (all attempts).
         plan_workers: Worker threads that run planning jobs (CPU bound, off the event loop).
+        max_queued_jobs: Plan jobs waiting for a worker at most (then 429 with Retry-After).
+        max_body_bytes: Largest request body (then 413).
+        max_users .. max_work: Size limits of one plan job (then 422 naming the field).
     """
 
     model_config = SettingsConfigDict(env_prefix="GCQAP_", env_file=".env", extra="ignore")
 
     database_url: str = "sqlite:///./gcqap.db"
+    allowed_hosts: list[str] = Field(default_factory=lambda: list(LOOPBACK_NAMES))
+    vehicle_hosts: list[str] = Field(default_factory=lambda: list(LOOPBACK_NAMES))
     vehicle_urls: list[str] = Field(default_factory=list)
     signing_key: str | None = None
     upload_timeout_s: float = Field(30.0, gt=0)
     plan_workers: int = Field(1, ge=1, le=16)
+    max_queued_jobs: int = Field(8, ge=0, le=10_000)
+    max_body_bytes: int = Field(1_048_576, ge=1024)
+    max_users: int = Field(2_000, ge=1)
+    max_uavs: int = Field(16, ge=1)
+    max_waypoints: int = Field(200, ge=1)
+    max_episodes: int = Field(20_000, ge=1)
+    max_candidates: int = Field(40_000, ge=1)
+    max_work: float = Field(1e10, gt=0)
 
     @field_validator("signing_key")
     @classmethod
@@ -45,6 +64,24 @@ class Settings(BaseSettings):
             raise ValueError("signing_key must be 64 hex digits (32 bytes)")
         return value
 
+    @field_validator("allowed_hosts", "vehicle_hosts")
+    @classmethod
+    def _hosts(cls, value: list[str]) -> list[str]:
+        hosts = [h.strip().lower().strip("[]") for h in value if h.strip()]
+        if not hosts:
+            raise ValueError("at least one host")
+        return hosts
+
+    def limits(self) -> Limits:
+        return Limits(
+            max_users=self.max_users,
+            max_uavs=self.max_uavs,
+            max_waypoints=self.max_waypoints,
+            max_episodes=self.max_episodes,
+            max_candidates=self.max_candidates,
+            max_work=self.max_work,
+        )
+
 
 @lru_cache(maxsize=1)
 def get_settings() -> Settings:
@@ -52,4 +89,4 @@ def get_settings() -> Settings:
     return Settings()
 
 
-__all__ = ["Settings", "get_settings"]
+__all__ = ["LOOPBACK_NAMES", "Settings", "get_settings"]

@@ -34,6 +34,7 @@ from rich.table import Table
 from api.config import Settings
 from api.main import create_app
 from api.server import serve_in_thread
+from api.store import PlanStore
 from gcqap_mission.cli.plan import summary_table
 from gcqap_mission.errors import LinkError, MissionTimeout
 from gcqap_mission.mavlink.client import MissionClient
@@ -269,8 +270,18 @@ def run_demo(
         settings = Settings(database_url=f"sqlite:///{db}", upload_timeout_s=20.0)
         _section(out, "1. REST service")
         with serve_in_thread(create_app(settings)) as base_url:
-            out.print(f"API listening on {base_url} (plan store {db})")
-            with httpx.Client(base_url=base_url, timeout=PLAN_TIMEOUT_S) as http:
+            out.print(f"API listening on {base_url} (store {db})")
+            keys = PlanStore(settings.database_url, migrate=False)
+            try:
+                _record, key = keys.create_key(role="operator", name="demo")
+            finally:
+                keys.close()
+            out.print(f"API key of role operator created ({key[:12]}...)")
+            with httpx.Client(
+                base_url=f"{base_url}/v1",
+                timeout=PLAN_TIMEOUT_S,
+                headers={"Authorization": f"Bearer {key}"},
+            ) as http:
                 health = _check(http.get("/health"))
                 out.print(f"GET /health -> {health['status']}, version {health['version']}")
 
@@ -279,8 +290,8 @@ def run_demo(
                 with sim_vehicles(vehicles, base_port=base_port, speedup=speedup, out=out) as urls:
                     out.print(f"every vehicle sends HEARTBEAT: {', '.join(urls)}")
 
-                    _section(out, f"3. plan: the letter's scenario, GC-QAP, seed {seed}")
-                    out.print(f"POST /plans?wait=true  scheme=qap seed={seed} oracle=true")
+                    _section(out, f"3. plan: the operational preset, GC-QAP, seed {seed}")
+                    out.print(f"POST /v1/plans?wait=true  scheme=qap seed={seed} oracle=true")
                     t_plan = time.monotonic()
                     job = _check(
                         http.post(

@@ -1,20 +1,10 @@
-"""Domain errors -> HTTP, in one table; every error response is an :class:`~api.schemas.ErrorOut`.
-
-=====================================  ======
-ConfigError, LimitViolation,            422    (with ``field`` / ``reason``)
-FormatError, request validation         422
-MissionRejected, MissionMismatch        409
-PlanNotReady                            409
-MissionTimeout                          504
-LinkError (and any other MavlinkError)  502
-UnknownPlan                             404
-anything else                           500    (logged; never a stack trace in the response)
-=====================================  ======
-"""
+"""The FastAPI exception handlers: every error response is an :class:`~api.problems.ErrorOut`,
+with the status of :data:`api.problems.STATUS_TABLE` (never a stack trace)."""
 
 from __future__ import annotations
 
 import logging
+from collections.abc import Mapping
 from typing import Any
 
 from fastapi import FastAPI, Request
@@ -22,67 +12,17 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
-from api.schemas import ErrorOut
-from api.store import PlanNotReady, UnknownPlan
-from gcqap_mission.errors import (
-    ConfigError,
-    FormatError,
-    GcqapError,
-    LimitViolation,
-    LinkError,
-    MavlinkError,
-    MissionMismatch,
-    MissionRejected,
-    MissionTimeout,
-)
+from api.exceptions import NotAuthenticated, QueueFull, ServiceError
+from api.problems import ErrorOut, error_out, status_for
+from gcqap_mission.errors import GcqapError
 
 _log = logging.getLogger(__name__)
 
-#: First match wins: subclasses before their bases.
-STATUS_TABLE: tuple[tuple[type[BaseException], int], ...] = (
-    (UnknownPlan, 404),
-    (PlanNotReady, 409),
-    (ConfigError, 422),
-    (LimitViolation, 422),
-    (FormatError, 422),
-    (MissionRejected, 409),
-    (MissionMismatch, 409),
-    (MissionTimeout, 504),
-    (LinkError, 502),
-    (MavlinkError, 502),
-)
 
-
-def status_for(exc: BaseException) -> int:
-    """The HTTP status of an exception (500 for anything not in :data:`STATUS_TABLE`)."""
-    for kind, status in STATUS_TABLE:
-        if isinstance(exc, kind):
-            return status
-    return 500
-
-
-def error_out(exc: BaseException) -> ErrorOut:
-    """The response body of a known error: class, one-line message, field and reason."""
-    if status_for(exc) == 500:
-        return ErrorOut(error="InternalError", message="internal error (see the service log)")
-    field = getattr(exc, "field", None)
-    reason: str | None = None
-    if isinstance(exc, LimitViolation):
-        reason = exc.reason or None
-        field = field or (None if exc.seq is None else f"mission.{exc.seq}")
-    elif isinstance(exc, MissionRejected):
-        reason = exc.result_name or str(exc.result)
-    elif isinstance(exc, MissionMismatch) and exc.seq is not None:
-        field = f"seq.{exc.seq}"
-    message = str(exc).replace("\n", " ") or type(exc).__name__
-    plan_id = getattr(exc, "plan_id", None)
-    return ErrorOut(
-        error=type(exc).__name__, message=message, field=field, reason=reason, plan_id=plan_id
+def _respond(status: int, body: ErrorOut, headers: Mapping[str, str] | None = None) -> JSONResponse:
+    return JSONResponse(
+        status_code=status, content=body.model_dump(exclude_none=True), headers=headers
     )
-
-
-def _respond(status: int, body: ErrorOut) -> JSONResponse:
-    return JSONResponse(status_code=status, content=body.model_dump(exclude_none=True))
 
 
 def _field_of(loc: tuple[Any, ...] | list[Any]) -> str:
@@ -116,20 +56,27 @@ async def _domain_handler(_request: Request, exc: Exception) -> JSONResponse:
     status = status_for(exc)
     if status == 500:
         _log.error("unexpected error", exc_info=exc)
-    return _respond(status, error_out(exc))
+    headers: dict[str, str] = {}
+    if isinstance(exc, QueueFull):
+        headers["Retry-After"] = str(exc.retry_after_s)
+    elif isinstance(exc, NotAuthenticated):
+        headers["WWW-Authenticate"] = "Bearer"
+    return _respond(status, error_out(exc), headers)
 
 
 async def _http_handler(_request: Request, exc: Exception) -> JSONResponse:
     assert isinstance(exc, StarletteHTTPException)
-    return _respond(exc.status_code, ErrorOut(error="HTTPException", message=str(exc.detail)))
+    return _respond(
+        exc.status_code, ErrorOut(error="HTTPException", message=str(exc.detail)), exc.headers
+    )
 
 
 def install_error_handlers(app: FastAPI) -> None:
     """Register the handlers on ``app`` (once, from :func:`api.main.create_app`)."""
     app.add_exception_handler(RequestValidationError, _validation_handler)
     app.add_exception_handler(StarletteHTTPException, _http_handler)
-    for kind in (GcqapError, UnknownPlan, PlanNotReady, Exception):
+    for kind in (GcqapError, ServiceError, Exception):
         app.add_exception_handler(kind, _domain_handler)
 
 
-__all__ = ["STATUS_TABLE", "error_out", "install_error_handlers", "status_for"]
+__all__ = ["install_error_handlers"]

@@ -1,96 +1,256 @@
 """Plan jobs: persisted in the :class:`~api.store.PlanStore`, run on worker threads.
 
-Planning is CPU bound (seconds to tens of seconds), so it never runs on the event loop: a
+Planning is CPU bound (seconds to minutes), so it never runs on the event loop: a
 :class:`PlanJobs` owns a small thread pool; ``submit`` stores the job as *queued* and returns at
-once, the worker marks it *running*, then *done* (plan JSON + summary) or *failed* (the error and
-the field to change). ``wait`` lets a request block on the job without blocking the loop.
+once, the worker marks it *running*, then *done* (plan JSON + summary), *failed* (the error and
+the field to change), *cancelled* (``cancel``) or *interrupted* (the service stopped).
+
+Stopping a running job: the planner calls ``progress(episode, episodes)`` after every training
+episode; the job's callback raises :class:`~api.exceptions.JobStopped` once the job is asked to
+stop, which unwinds the planner within one episode. Progress is kept in memory at every episode
+and written to the store at most every ``progress_interval_s``.
+
+This module knows nothing of HTTP: it takes a :class:`~api.planning.PlanRequest` and a
+``summarize`` function (plan -> JSON-able summary) from whoever builds it.
 """
 
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import logging
+import threading
+import time
+from collections.abc import Callable
 from concurrent.futures import Future, ThreadPoolExecutor
+from dataclasses import dataclass, field
+from typing import Any
 
-from api.schemas import PlanIn, PlanSummaryOut
-from api.store import PlanRecord, PlanStore
+from api.exceptions import Conflict, JobStopped, QueueFull
+from api.planning import PlanRequest
+from api.store import PlanRecord, PlanStore, Status
 from gcqap_mission.errors import GcqapError
 from gcqap_mission.model.scenario import Scenario
 from gcqap_mission.planner import Plan, plan
 
 _log = logging.getLogger(__name__)
 
+Summarize = Callable[[Plan], dict[str, Any]]
+#: Called with (plan id, event name, data) from worker threads: "running", "progress", "done"...
+Listener = Callable[[str, str, dict[str, Any]], None]
+
+
+@dataclass(slots=True)
+class _Job:
+    id: str
+    request: PlanRequest
+    scenario: Scenario
+    stop: threading.Event = field(default_factory=threading.Event)
+    stop_status: Status = "cancelled"
+    done: int = 0
+    total: int = 0
+    written_at: float = 0.0
+    future: Future[None] | None = None
+
 
 class PlanJobs:
-    """Runs plan jobs of one store on ``workers`` threads."""
+    """Runs plan jobs of one store on ``workers`` threads.
 
-    def __init__(self, store: PlanStore, *, workers: int = 1) -> None:
+    Args:
+        store: Where jobs are persisted.
+        summarize: A done plan -> its stored summary.
+        workers: Worker threads.
+        max_queued: Jobs waiting for a worker at most (``submit`` raises QueueFull beyond).
+        listener: Told of every job event (the service's event stream and metrics).
+    """
+
+    def __init__(
+        self,
+        store: PlanStore,
+        *,
+        summarize: Summarize,
+        workers: int = 1,
+        max_queued: int = 8,
+        listener: Listener | None = None,
+        progress_interval_s: float = 0.5,
+    ) -> None:
         self.store = store
+        self.workers = workers
+        self.max_queued = max_queued
+        self._summarize = summarize
+        self._listener = listener
+        self._interval_s = progress_interval_s
         self._executor = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="gcqap-plan")
-        self._futures: dict[str, Future[None]] = {}
+        self._jobs: dict[str, _Job] = {}
+        self._lock = threading.Lock()
+        self._closed = False
 
-    def submit(self, request: PlanIn) -> PlanRecord:
-        """Store the job (queued) and start it; returns the stored record."""
-        record = self.store.create_plan(
-            scenario=request.scenario.model_dump(mode="json"),
-            scheme=request.scheme,
-            seed=request.seed,
-            oracle=request.oracle,
-        )
-        future = self._executor.submit(self._run, record.id, request)
-        self._futures[record.id] = future
-        future.add_done_callback(lambda _f: self._futures.pop(record.id, None))
+    # --- submitting ----------------------------------------------------------------------------
+    def submit(
+        self, request: PlanRequest, scenario: Scenario, *, submitted_by: str | None = None
+    ) -> PlanRecord:
+        """Store the job (queued) and start it; returns the stored record.
+
+        Raises:
+            QueueFull: ``max_queued`` jobs already wait for a worker.
+        """
+        with self._lock:
+            if self._closed:
+                raise Conflict("the service is stopping")
+            waiting = sum(1 for j in self._jobs.values() if j.future is not None
+                          and not j.future.running())  # fmt: skip
+            if waiting >= self.max_queued:
+                raise QueueFull(
+                    f"{waiting} plan jobs are waiting for a worker; try again later",
+                    retry_after_s=self._retry_after_s(),
+                )
+            record = self.store.create_plan(
+                scenario=scenario.model_dump(mode="json"),
+                scheme=request.scheme,
+                seed=request.seed,
+                oracle=request.oracle,
+                preset=request.preset,
+                overrides=dict(request.overrides),
+                episodes_total=scenario.learning.episodes,
+                submitted_by=submitted_by,
+            )
+            job = _Job(record.id, request, scenario, total=scenario.learning.episodes)
+            self._jobs[record.id] = job
+            job.future = self._executor.submit(self._run, job)
+        job.future.add_done_callback(lambda _f: self._forget(record.id))
+        self._emit(record.id, "queued", {"status": "queued"})
         return record
+
+    def _retry_after_s(self) -> int:
+        return 5 * max(1, self.max_queued // max(1, self.workers))
+
+    def _forget(self, plan_id: str) -> None:
+        with self._lock:
+            self._jobs.pop(plan_id, None)
+
+    def progress(self, plan_id: str) -> tuple[int, int] | None:
+        """(episodes done, episodes) of a job this process runs, fresher than the store's."""
+        job = self._jobs.get(plan_id)
+        return None if job is None else (job.done, job.total)
 
     async def wait(self, plan_id: str) -> None:
         """Wait for a job started by this process; re-raises its error (ConfigError, ...)."""
-        future = self._futures.get(plan_id)
+        job = self._jobs.get(plan_id)
+        future = None if job is None else job.future
         if future is not None:
-            await asyncio.wrap_future(future)
-        else:  # finished before we looked: the stored status tells
-            record = self.store.get_plan(plan_id)
-            if record.status in ("queued", "running"):
-                raise RuntimeError(f"plan {plan_id} is {record.status} but no worker runs it")
+            await asyncio.shield(asyncio.wrap_future(future))
 
-    def _run(self, plan_id: str, request: PlanIn) -> None:
-        self.store.mark_running(plan_id)
-        try:
-            result = run_plan(
-                request.scenario, scheme=request.scheme, seed=request.seed, oracle=request.oracle
+    # --- stopping ------------------------------------------------------------------------------
+    def cancel(self, plan_id: str) -> PlanRecord:
+        """Cancel a queued or running job (a running one stops within one training episode)."""
+        record = self.store.get_plan(plan_id)
+        if record.status not in ("queued", "running"):
+            raise Conflict(
+                f"plan {plan_id} is {record.status}: only unfinished jobs can be cancelled"
             )
+        job = self._jobs.get(plan_id)
+        if job is not None:
+            job.stop_status = "cancelled"
+            job.stop.set()
+            if job.future is not None and job.future.cancel():  # never started
+                self._stopped(job, "cancelled before it started")
+        else:  # left unfinished by another process
+            self.store.mark_stopped(plan_id, "cancelled", "cancelled")
+        return self.store.get_plan(plan_id)
+
+    def shutdown(self, *, timeout_s: float = 5.0) -> None:
+        """Stop taking jobs, interrupt every unfinished one, wait for the workers."""
+        with self._lock:
+            self._closed = True
+            jobs = list(self._jobs.values())
+        for job in jobs:
+            job.stop_status = "interrupted"
+            job.stop.set()
+        self._executor.shutdown(wait=False, cancel_futures=True)
+        deadline = time.monotonic() + timeout_s
+        for job in jobs:
+            if job.future is not None and not job.future.cancelled():
+                with contextlib.suppress(Exception):  # its outcome is stored already
+                    job.future.result(timeout=max(0.0, deadline - time.monotonic()))
+        n = self.store.interrupt_unfinished("the service stopped before the job finished")
+        if n:
+            _log.warning("%d plan job(s) interrupted at shutdown", n)
+
+    # --- running -------------------------------------------------------------------------------
+    def _emit(self, plan_id: str, event: str, data: dict[str, Any]) -> None:
+        if self._listener is not None:
+            try:
+                self._listener(plan_id, event, data)
+            except Exception:
+                _log.exception("job listener failed")
+
+    def _stopped(self, job: _Job, reason: str) -> None:
+        if self.store.mark_stopped(job.id, job.stop_status, reason):
+            self._emit(job.id, job.stop_status, {"status": job.stop_status, "reason": reason})
+
+    def _run(self, job: _Job) -> None:
+        if job.stop.is_set():
+            self._stopped(job, f"{job.stop_status} before it started")
+            return
+        if not self.store.mark_running(job.id):
+            return
+        self._emit(job.id, "running", {"status": "running", "episodes": job.total})
+
+        def progress(done: int, total: int) -> None:
+            job.done, job.total = done, total
+            if job.stop.is_set():
+                raise JobStopped(job.stop_status)
+            now = time.monotonic()
+            if now - job.written_at >= self._interval_s or done == total:
+                job.written_at = now
+                self.store.set_progress(job.id, done, total)
+                self._emit(job.id, "progress", {"episodes_done": done, "episodes": total})
+
+        t0 = time.perf_counter()
+        try:
+            result = run_plan(job.scenario, job.request, progress=progress)
+            if job.stop.is_set():  # asked to stop after training (evaluation, oracle)
+                raise JobStopped(job.stop_status)
+        except JobStopped:
+            self.store.set_progress(job.id, job.done, job.total)
+            self._stopped(job, f"{job.stop_status} after {job.done} of {job.total} episodes")
+            return
         except GcqapError as exc:
             self.store.mark_failed(
-                plan_id, error=f"{type(exc).__name__}: {exc}", field=getattr(exc, "field", None)
+                job.id, error=f"{type(exc).__name__}: {exc}", field=getattr(exc, "field", None)
             )
+            self._emit(job.id, "failed", {"status": "failed", "error": type(exc).__name__})
             raise
         except Exception:
-            _log.exception("plan job %s crashed", plan_id)
-            self.store.mark_failed(plan_id, error="InternalError: see the service log", field=None)
+            _log.exception("plan job %s crashed", job.id)
+            self.store.mark_failed(job.id, error="InternalError: see the service log", field=None)
+            self._emit(job.id, "failed", {"status": "failed", "error": "InternalError"})
             raise
-        self.store.mark_done(
-            plan_id,
-            plan_json=result.to_json(),
-            summary=PlanSummaryOut.from_domain(result).model_dump(mode="json"),
+        self.store.set_progress(job.id, job.total, job.total)
+        self.store.mark_done(job.id, plan_json=result.to_json(), summary=self._summarize(result))
+        self._emit(
+            job.id, "done", {"status": "done", "duration_s": round(time.perf_counter() - t0, 6)}
         )
 
-    def shutdown(self) -> None:
-        """Stop taking jobs; wait for the running one (queued ones are cancelled)."""
-        self._executor.shutdown(wait=True, cancel_futures=True)
-        n = self.store.fail_unfinished("the service stopped before the job ran")
-        if n:
-            _log.warning("%d queued plan job(s) cancelled at shutdown", n)
 
-
-def run_plan(scenario: Scenario, *, scheme: str, seed: int, oracle: bool) -> Plan:
-    """The planner call of a job (a seam for logging and timing, nothing else)."""
+def run_plan(
+    scenario: Scenario, request: PlanRequest, *, progress: Callable[[int, int], None]
+) -> Plan:
+    """The planner call of a job (a seam for logging, nothing else)."""
     _log.info(
         "planning %s seed %d (%d UAVs, %d users)",
-        scheme,
-        seed,
+        request.scheme,
+        request.seed,
         scenario.num_uavs,
         scenario.num_users,
     )
-    return plan(scenario, scheme=scheme, seed=seed, oracle=oracle)
+    return plan(
+        scenario,
+        scheme=request.scheme,
+        seed=request.seed,
+        oracle=request.oracle,
+        progress=progress,
+    )
 
 
-__all__ = ["PlanJobs", "run_plan"]
+__all__ = ["Listener", "PlanJobs", "Summarize", "run_plan"]

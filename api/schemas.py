@@ -1,7 +1,8 @@
 """Request and response models of the REST API, with ``to_domain()`` / ``from_domain()``.
 
-The scenario is :class:`gcqap_mission.Scenario` itself (frozen, ``extra="forbid"``): one model for
-library, CLI and REST, so the body schema can never drift from the planner's parameters.
+A plan body names a preset and a partial scenario (the JSON of :class:`gcqap_mission.Scenario`);
+:func:`gcqap_mission.presets.preset_scenario` merges and validates it, so the REST scenario can
+never drift from the planner's parameters.
 JSON has no NaN: a NaN (an outage class with no user, a default yaw) is sent as ``null``.
 """
 
@@ -13,7 +14,9 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from api.store import PlanRecord, Status
+from api.planning import PlanRequest
+from api.problems import ErrorOut, error_out, status_for
+from api.store import AuditRecord, KeyRecord, PlanRecord, Role, Status
 from gcqap_mission.learning.evaluate import Evaluation
 from gcqap_mission.mavlink.client import (
     ClientOptions,
@@ -23,8 +26,8 @@ from gcqap_mission.mavlink.client import (
 )
 from gcqap_mission.mission.convert import UavMission
 from gcqap_mission.mission.items import MissionItem, MissionType
-from gcqap_mission.model.scenario import Scenario
 from gcqap_mission.planner import SCHEME_LABELS, Plan
+from gcqap_mission.presets import DEFAULT_PRESET, PRESET_NAMES
 
 SchemeName = Literal["kmeans", "snrp", "qap"]
 
@@ -37,27 +40,41 @@ class _In(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
 
-class ErrorOut(BaseModel):
-    """Every error response: what went wrong and, where one is to blame, the field."""
-
-    error: str = Field(description="error class, e.g. ConfigError, RequestValidationError")
-    message: str
-    field: str | None = None
-    reason: str | None = None
-    plan_id: str | None = Field(None, description="the stored (failed) plan job, if one was made")
-    errors: list[dict[str, Any]] | None = None
-
-
 # --- plans ---------------------------------------------------------------------------------------
 class PlanIn(_In):
-    """``POST /plans``: what to plan. Every field may be left out."""
+    """``POST /v1/plans``: what to plan. Every field may be left out."""
 
-    scenario: Scenario = Field(
-        default_factory=lambda: Scenario(), description="default: the letter's"
+    model_config = ConfigDict(
+        extra="forbid",
+        frozen=True,
+        json_schema_extra={
+            "examples": [
+                {"preset": "operational", "scenario": {"num_uavs": 3, "users": {"count": 100}},
+                 "scheme": "qap", "seed": 0, "oracle": True}
+            ]
+        },
+    )  # fmt: skip
+
+    preset: Literal[PRESET_NAMES] = Field(  # type: ignore[valid-type]
+        DEFAULT_PRESET, description="the named scenario the overrides are merged onto"
+    )
+    scenario: dict[str, Any] = Field(
+        default_factory=dict,
+        description="a partial scenario (the JSON of gcqap_mission.Scenario, any field left out), "
+        "deep-merged onto the preset",
     )
     scheme: SchemeName = "qap"
     seed: int = Field(0, ge=0, le=2**63 - 1)
     oracle: bool = Field(True, description="also compute the best static placement")
+
+    def to_domain(self) -> PlanRequest:
+        return PlanRequest(
+            preset=self.preset,
+            overrides=self.scenario,
+            scheme=self.scheme,
+            seed=self.seed,
+            oracle=self.oracle,
+        )
 
 
 class OutageOut(BaseModel):
@@ -136,34 +153,57 @@ class PlanSummaryOut(BaseModel):
         )
 
 
+class ProgressOut(BaseModel):
+    episodes_done: int
+    episodes: int
+
+
 class PlanOut(BaseModel):
-    """A plan job: its status and, once done, its summary (or, once failed, why)."""
+    """A plan job: its status, progress and, once done, its summary (or, once failed, why)."""
 
     id: str
     status: Status
-    created: dt.datetime
+    created: dt.datetime = Field(description="UTC, with its time zone")
+    started: dt.datetime | None
     finished: dt.datetime | None
+    preset: str | None
     scheme: str
     seed: int
     oracle: bool
+    progress: ProgressOut
+    submitted_by: str | None = Field(None, description="name of the key that submitted it")
     summary: PlanSummaryOut | None = None
     error: ErrorOut | None = None
 
     @classmethod
-    def from_domain(cls, r: PlanRecord) -> PlanOut:
+    def from_domain(cls, r: PlanRecord, live: tuple[int, int] | None = None) -> PlanOut:
+        done, total = live if live is not None else (r.episodes_done, r.episodes_total)
+        if r.status == "done":
+            done = total
+        error = None
+        if r.error is not None:
+            kind = r.error.split(":", 1)[0] if r.status == "failed" else r.status.capitalize()
+            error = ErrorOut(error=kind, message=r.error, field=r.error_field)
         return cls(
             id=r.id,
             status=r.status,
             created=r.created,
+            started=r.started,
             finished=r.finished,
+            preset=r.preset,
             scheme=r.scheme,
             seed=r.seed,
             oracle=r.oracle,
+            progress=ProgressOut(episodes_done=done, episodes=total),
+            submitted_by=r.submitted_by,
             summary=None if r.summary is None else PlanSummaryOut.model_validate(r.summary),
-            error=None
-            if r.error is None
-            else ErrorOut(error=r.error.split(":", 1)[0], message=r.error, field=r.error_field),
+            error=error,
         )
+
+
+def summarize(p: Plan) -> dict[str, Any]:
+    """A done plan's stored summary (the job runner's ``summarize``)."""
+    return PlanSummaryOut.from_domain(p).model_dump(mode="json")
 
 
 # --- missions ------------------------------------------------------------------------------------
@@ -287,8 +327,6 @@ class UploadResultOut(BaseModel):
 
     @classmethod
     def from_domain(cls, r: UploadResult) -> UploadResultOut:
-        from api.errors import error_out
-
         return cls(
             mission_type=_TYPE_NAMES.get(r.mission_type, str(r.mission_type)),
             accepted=r.accepted,
@@ -320,8 +358,6 @@ class VehicleReportOut(BaseModel):
 
     @classmethod
     def from_domain(cls, v: VehicleReport) -> VehicleReportOut:
-        from api.errors import error_out, status_for
-
         results = [UploadResultOut.from_domain(r) for r in v.results]
         mission = next((r for r in v.results if r.mission_type == MissionType.MISSION), None)
         first_error = v.error or next((r.error for r in v.results if r.error is not None), None)
@@ -348,10 +384,64 @@ class UploadOut(BaseModel):
 
 
 class HealthOut(BaseModel):
-    status: Literal["ok"]
+    status: Literal["ok", "degraded"]
     version: str
-    database: str
-    plans: int
+    database: Literal["ok", "unavailable"]
+
+
+# --- keys and audit ------------------------------------------------------------------------------
+class KeyIn(_In):
+    """``POST /v1/keys``: a new key of ``role``."""
+
+    role: Role
+    name: str | None = Field(None, min_length=1, max_length=64)
+
+
+class KeyOut(BaseModel):
+    """A stored key (never the key itself, only its first characters)."""
+
+    id: str
+    name: str
+    role: Role
+    prefix: str
+    created: dt.datetime
+    revoked: dt.datetime | None
+    last_used: dt.datetime | None
+
+    @classmethod
+    def from_domain(cls, k: KeyRecord) -> KeyOut:
+        return cls(
+            id=k.id, name=k.name, role=k.role, prefix=k.prefix, created=k.created,
+            revoked=k.revoked, last_used=k.last_used,
+        )  # fmt: skip
+
+
+class KeyCreatedOut(KeyOut):
+    key: str = Field(description="the key; shown only here, the service keeps its hash only")
+
+
+class AuditOut(BaseModel):
+    """One state-changing request: who (key), what (action, path), target, outcome, when."""
+
+    id: int
+    time: dt.datetime
+    key_id: str | None
+    key_name: str | None
+    role: str | None
+    method: str
+    path: str
+    action: str
+    target: str | None
+    status: int
+    outcome: Literal["ok", "denied", "error"]
+
+    @classmethod
+    def from_domain(cls, a: AuditRecord) -> AuditOut:
+        return cls(
+            id=a.id, time=a.time, key_id=a.key_id, key_name=a.key_name, role=a.role,
+            method=a.method, path=a.path, action=a.action, target=a.target, status=a.status,
+            outcome=a.outcome,  # type: ignore[arg-type]
+        )  # fmt: skip
 
 
 def client_options(*, upload_timeout_s: float, signing_key: str | None) -> ClientOptions:
@@ -363,7 +453,13 @@ def client_options(*, upload_timeout_s: float, signing_key: str | None) -> Clien
 
 
 __all__ = [
+    "AuditOut",
     "ErrorOut",
+    "KeyCreatedOut",
+    "KeyIn",
+    "KeyOut",
+    "ProgressOut",
+    "summarize",
     "HealthOut",
     "ItemOut",
     "MissionsOut",

@@ -1,4 +1,5 @@
-"""The persisted plan store: plans and their uploads, SQLAlchemy 2 (SQLite by default).
+"""The persisted store: plans, uploads, API keys and the audit log (SQLAlchemy 2; SQLite by
+default, PostgreSQL through its URL).
 
 Every write is one transaction (``Session.begin()``): a failed or rejected request rolls back and
 never touches what was stored before. The store is synchronous; the API calls it from worker
@@ -8,65 +9,45 @@ threads (``run_in_threadpool`` / the job executor), never on the event loop.
 from __future__ import annotations
 
 import datetime as dt
+import hashlib
 import json
+import secrets
 import uuid
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any, Literal
+from typing import Any, Literal, get_args
 
-from sqlalchemy import (
-    JSON,
-    DateTime,
-    Float,
-    ForeignKey,
-    Integer,
-    String,
-    Text,
-    create_engine,
-    event,
-    func,
-    select,
-)
+from sqlalchemy import create_engine, event, func, select
 from sqlalchemy.engine import Engine
-from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, sessionmaker
+from sqlalchemy.orm import sessionmaker
 
-Status = Literal["queued", "running", "done", "failed"]
-STATUSES: tuple[Status, ...] = ("queued", "running", "done", "failed")
+from api.exceptions import Conflict, PlanNotReady, UnknownPlan, UnknownResource
+from api.tables import AuditRow, Base, KeyRow, PlanRow, UploadRow
+from gcqap_mission.errors import ConfigError
 
+Status = Literal["queued", "running", "done", "failed", "cancelled", "interrupted"]
+STATUSES: tuple[Status, ...] = get_args(Status)
+UNFINISHED: tuple[Status, ...] = ("queued", "running")
 
-class Base(DeclarativeBase):
-    pass
+Role = Literal["viewer", "planner", "operator", "admin"]
+#: Lowest first: a key of a role may do everything the roles before it may.
+ROLES: tuple[Role, ...] = get_args(Role)
 
-
-class PlanRow(Base):
-    __tablename__ = "plans"
-
-    id: Mapped[str] = mapped_column(String(32), primary_key=True)
-    created: Mapped[dt.datetime] = mapped_column(DateTime(timezone=True))
-    status: Mapped[str] = mapped_column(String(16), index=True)
-    scheme: Mapped[str] = mapped_column(String(16))
-    seed: Mapped[int] = mapped_column(Integer)
-    oracle: Mapped[bool]
-    scenario_json: Mapped[str] = mapped_column(Text)
-    plan_json: Mapped[str | None] = mapped_column(Text, nullable=True)
-    summary: Mapped[dict[str, Any] | None] = mapped_column(JSON, nullable=True)
-    error: Mapped[str | None] = mapped_column(Text, nullable=True)
-    error_field: Mapped[str | None] = mapped_column(String(200), nullable=True)
-    finished: Mapped[dt.datetime | None] = mapped_column(DateTime(timezone=True), nullable=True)
+KEY_PREFIX = "gcqap_"
 
 
-class UploadRow(Base):
-    __tablename__ = "uploads"
+def role_rank(role: str) -> int:
+    return ROLES.index(role)  # type: ignore[arg-type]
 
-    id: Mapped[int] = mapped_column(Integer, primary_key=True, autoincrement=True)
-    plan_id: Mapped[str] = mapped_column(ForeignKey("plans.id"), index=True)
-    created: Mapped[dt.datetime] = mapped_column(DateTime(timezone=True))
-    uav: Mapped[int] = mapped_column(Integer)
-    url: Mapped[str] = mapped_column(String(200))
-    system_id: Mapped[int] = mapped_column(Integer)
-    accepted: Mapped[bool]
-    duration_s: Mapped[float] = mapped_column(Float)
-    report: Mapped[dict[str, Any]] = mapped_column(JSON)
+
+def _now() -> dt.datetime:
+    return dt.datetime.now(dt.UTC)
+
+
+def key_digest(key: str) -> str:
+    """SHA-256 of the key: keys are 256-bit random tokens, so a fast hash cannot be brute-forced
+    (a slow password hash protects low-entropy secrets, which these are not)."""
+    return hashlib.sha256(key.encode()).hexdigest()
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -76,13 +57,19 @@ class PlanRecord:
     id: str
     created: dt.datetime
     status: Status
+    preset: str | None
     scheme: str
     seed: int
     oracle: bool
     scenario: dict[str, Any]
+    overrides: dict[str, Any] | None
+    episodes_done: int
+    episodes_total: int
+    submitted_by: str | None
     summary: dict[str, Any] | None
     error: str | None
     error_field: str | None
+    started: dt.datetime | None
     finished: dt.datetime | None
 
 
@@ -91,70 +78,124 @@ def _record(row: PlanRow) -> PlanRecord:
         id=row.id,
         created=row.created,
         status=row.status,  # type: ignore[arg-type]
+        preset=row.preset,
         scheme=row.scheme,
         seed=row.seed,
         oracle=row.oracle,
         scenario=json.loads(row.scenario_json),
+        overrides=None if row.overrides_json is None else json.loads(row.overrides_json),
+        episodes_done=row.episodes_done,
+        episodes_total=row.episodes_total,
+        submitted_by=row.submitted_by,
         summary=row.summary,
         error=row.error,
         error_field=row.error_field,
+        started=row.started,
         finished=row.finished,
     )
 
 
-def _now() -> dt.datetime:
-    return dt.datetime.now(dt.UTC)
+@dataclass(frozen=True, slots=True, kw_only=True)
+class KeyRecord:
+    """An API key as stored (never the key itself)."""
+
+    id: str
+    name: str
+    role: Role
+    prefix: str
+    created: dt.datetime
+    revoked: dt.datetime | None
+    last_used: dt.datetime | None
 
 
-class UnknownPlan(LookupError):
-    """No plan with this id (mapped to 404)."""
+def _key(row: KeyRow) -> KeyRecord:
+    return KeyRecord(
+        id=row.id,
+        name=row.name,
+        role=row.role,  # type: ignore[arg-type]
+        prefix=row.prefix,
+        created=row.created,
+        revoked=row.revoked,
+        last_used=row.last_used,
+    )
 
-    def __init__(self, plan_id: str) -> None:
-        super().__init__(f"no plan {plan_id!r}")
-        self.plan_id = plan_id
 
-
-class PlanNotReady(RuntimeError):
-    """The plan job has not finished (or failed): it has no plan yet (mapped to 409)."""
-
-    def __init__(self, plan_id: str, status: str) -> None:
-        super().__init__(f"plan {plan_id} is {status}: it has no plan yet")
-        self.plan_id = plan_id
-        self.status = status
+@dataclass(frozen=True, slots=True, kw_only=True)
+class AuditRecord:
+    id: int
+    time: dt.datetime
+    key_id: str | None
+    key_name: str | None
+    role: str | None
+    method: str
+    path: str
+    action: str
+    target: str | None
+    status: int
+    outcome: str
 
 
 class PlanStore:
-    """Plans and uploads in one database.
+    """Plans, uploads, keys and the audit log in one database.
 
     Args:
-        database_url: SQLAlchemy URL (``sqlite:///path.db``); tables are created if missing.
+        database_url: SQLAlchemy URL (``sqlite:///path.db``, ``postgresql+psycopg://...``).
+        migrate: Bring the schema to the newest migration first (the default).
     """
 
-    def __init__(self, database_url: str) -> None:
+    def __init__(self, database_url: str, *, migrate: bool = True) -> None:
         connect_args: dict[str, Any] = {}
-        if database_url.startswith("sqlite"):
+        sqlite = database_url.startswith("sqlite")
+        if sqlite:
             connect_args["check_same_thread"] = False  # sessions are short, one per call
-        self.engine: Engine = create_engine(database_url, connect_args=connect_args)
-        if database_url.startswith("sqlite"):
+        try:
+            self.engine: Engine = create_engine(database_url, connect_args=connect_args)
+        except Exception as exc:  # an unparsable URL or a driver that is not installed
+            raise ConfigError(f"cannot use the database: {exc}", field="database_url") from None
+        if sqlite:
             event.listen(self.engine, "connect", _sqlite_pragmas)
-        Base.metadata.create_all(self.engine)
+        if migrate:
+            Base.metadata.create_all(self.engine)
         self._sessions = sessionmaker(self.engine, expire_on_commit=False)
 
     def close(self) -> None:
         self.engine.dispose()
 
+    def ping(self) -> bool:
+        """The database answers a trivial query."""
+        try:
+            with self._sessions() as s:
+                s.execute(select(1))
+            return True
+        except Exception:
+            return False
+
     # --- plans ---------------------------------------------------------------------------------
     def create_plan(
-        self, *, scenario: dict[str, Any], scheme: str, seed: int, oracle: bool
+        self,
+        *,
+        scenario: dict[str, Any],
+        scheme: str,
+        seed: int,
+        oracle: bool,
+        preset: str | None = None,
+        overrides: dict[str, Any] | None = None,
+        episodes_total: int = 0,
+        submitted_by: str | None = None,
     ) -> PlanRecord:
         row = PlanRow(
             id=uuid.uuid4().hex,
             created=_now(),
             status="queued",
+            preset=preset,
             scheme=scheme,
             seed=seed,
             oracle=oracle,
             scenario_json=json.dumps(scenario, sort_keys=True),
+            overrides_json=None if overrides is None else json.dumps(overrides, sort_keys=True),
+            episodes_done=0,
+            episodes_total=episodes_total,
+            submitted_by=submitted_by,
         )
         with self._sessions.begin() as s:
             s.add(row)
@@ -167,16 +208,24 @@ class PlanStore:
                 raise UnknownPlan(plan_id)
             return _record(row)
 
-    def list_plans(self, *, limit: int = 100, offset: int = 0) -> list[PlanRecord]:
+    def list_plans(
+        self, *, limit: int = 100, offset: int = 0, status: str | None = None
+    ) -> list[PlanRecord]:
         with self._sessions() as s:
+            q = select(PlanRow)
+            if status is not None:
+                q = q.where(PlanRow.status == status)
             rows = s.scalars(
-                select(PlanRow).order_by(PlanRow.created.desc()).limit(limit).offset(offset)
+                q.order_by(PlanRow.created.desc(), PlanRow.id).limit(limit).offset(offset)
             )
             return [_record(r) for r in rows]
 
-    def count_plans(self) -> int:
+    def count_plans(self, *statuses: str) -> int:
         with self._sessions() as s:
-            return int(s.scalar(select(func.count()).select_from(PlanRow)) or 0)
+            q = select(func.count()).select_from(PlanRow)
+            if statuses:
+                q = q.where(PlanRow.status.in_(statuses))
+            return int(s.scalar(q) or 0)
 
     def plan_json(self, plan_id: str) -> str | None:
         """The stored plan JSON (None while the job is not done)."""
@@ -186,38 +235,42 @@ class PlanStore:
                 raise UnknownPlan(plan_id)
             return row.plan_json
 
-    def mark_running(self, plan_id: str) -> None:
+    def _update(self, plan_id: str, *, only_if: Sequence[str] | None = None, **values: Any) -> bool:
         with self._sessions.begin() as s:
             row = s.get(PlanRow, plan_id)
             if row is None:
                 raise UnknownPlan(plan_id)
-            row.status = "running"
+            if only_if is not None and row.status not in only_if:
+                return False
+            for name, value in values.items():
+                setattr(row, name, value)
+            return True
+
+    def mark_running(self, plan_id: str) -> bool:
+        """queued -> running; False if the job is no longer queued (cancelled meanwhile)."""
+        return self._update(plan_id, only_if=("queued",), status="running", started=_now())
+
+    def set_progress(self, plan_id: str, done: int, total: int) -> None:
+        self._update(plan_id, episodes_done=done, episodes_total=total)
 
     def mark_done(self, plan_id: str, *, plan_json: str, summary: dict[str, Any]) -> None:
-        with self._sessions.begin() as s:
-            row = s.get(PlanRow, plan_id)
-            if row is None:
-                raise UnknownPlan(plan_id)
-            row.status, row.plan_json, row.summary, row.finished = (
-                "done",
-                plan_json,
-                summary,
-                _now(),
-            )
+        self._update(plan_id, status="done", plan_json=plan_json, summary=summary, finished=_now())
 
     def mark_failed(self, plan_id: str, *, error: str, field: str | None) -> None:
-        with self._sessions.begin() as s:
-            row = s.get(PlanRow, plan_id)
-            if row is None:
-                raise UnknownPlan(plan_id)
-            row.status, row.error, row.error_field, row.finished = "failed", error, field, _now()
+        self._update(plan_id, status="failed", error=error, error_field=field, finished=_now())
 
-    def fail_unfinished(self, reason: str) -> int:
-        """Mark jobs left queued/running by an earlier process as failed; returns how many."""
+    def mark_stopped(self, plan_id: str, status: Status, reason: str) -> bool:
+        """An unfinished job -> cancelled / interrupted; False if it had finished already."""
+        return self._update(
+            plan_id, only_if=UNFINISHED, status=status, error=reason, finished=_now()
+        )
+
+    def interrupt_unfinished(self, reason: str) -> int:
+        """Mark jobs left queued/running (by this or an earlier process) interrupted."""
         with self._sessions.begin() as s:
-            rows = list(s.scalars(select(PlanRow).where(PlanRow.status.in_(("queued", "running")))))
+            rows = list(s.scalars(select(PlanRow).where(PlanRow.status.in_(UNFINISHED))))
             for row in rows:
-                row.status, row.error, row.finished = "failed", reason, _now()
+                row.status, row.error, row.finished = "interrupted", reason, _now()
             return len(rows)
 
     # --- uploads -------------------------------------------------------------------------------
@@ -250,12 +303,139 @@ class PlanStore:
             )
             return [dict(r.report, created=r.created.isoformat()) for r in rows]
 
+    # --- keys ----------------------------------------------------------------------------------
+    def create_key(self, *, role: str, name: str | None = None) -> tuple[KeyRecord, str]:
+        """A new key of ``role``; returns its record and the key (shown once, never stored)."""
+        if role not in ROLES:
+            raise ConfigError(f"role must be one of {', '.join(ROLES)}", field="role")
+        name = name if name is not None else f"{role}-{secrets.token_hex(3)}"
+        if not (1 <= len(name) <= 64) or not name.isprintable():
+            raise ConfigError("name must be 1 to 64 printable characters", field="name")
+        key = KEY_PREFIX + secrets.token_urlsafe(32)
+        row = KeyRow(
+            id=uuid.uuid4().hex,
+            name=name,
+            role=role,
+            prefix=key[: len(KEY_PREFIX) + 6],
+            digest=key_digest(key),
+            created=_now(),
+        )
+        with self._sessions.begin() as s:
+            s.add(row)
+        return _key(row), key
+
+    def list_keys(self) -> list[KeyRecord]:
+        with self._sessions() as s:
+            return [_key(r) for r in s.scalars(select(KeyRow).order_by(KeyRow.created, KeyRow.id))]
+
+    def revoke_key(self, ident: str) -> KeyRecord:
+        """Revoke the key with this id (or, if unique, this name)."""
+        with self._sessions.begin() as s:
+            row = s.get(KeyRow, ident)
+            if row is None:
+                rows = list(s.scalars(select(KeyRow).where(KeyRow.name == ident)))
+                if len(rows) > 1:
+                    raise Conflict(
+                        f"{len(rows)} keys are named {ident!r}: give the id", field="key"
+                    )
+                if not rows:
+                    raise UnknownResource("key", ident)
+                row = rows[0]
+            if row.revoked is None:
+                row.revoked = _now()
+            return _key(row)
+
+    def authenticate(self, key: str) -> KeyRecord | None:
+        """The active key whose digest matches, or None (unknown or revoked)."""
+        if not key.startswith(KEY_PREFIX) or len(key) > 100:
+            return None
+        digest = key_digest(key)
+        with self._sessions.begin() as s:
+            row = s.scalars(select(KeyRow).where(KeyRow.digest == digest)).first()
+            if row is None or row.revoked is not None:
+                return None
+            if not secrets.compare_digest(row.digest, digest):  # pragma: no cover - same value
+                return None
+            now = _now()
+            if row.last_used is None or (now - row.last_used).total_seconds() > 60:
+                row.last_used = now  # coarse: one write a minute per key at most
+            return _key(row)
+
+    def active_keys(self) -> int:
+        with self._sessions() as s:
+            q = select(func.count()).select_from(KeyRow).where(KeyRow.revoked.is_(None))
+            return int(s.scalar(q) or 0)
+
+    # --- audit ---------------------------------------------------------------------------------
+    def add_audit(
+        self,
+        *,
+        key: KeyRecord | None,
+        method: str,
+        path: str,
+        action: str,
+        target: str | None,
+        status: int,
+    ) -> None:
+        outcome = "ok" if status < 400 else "denied" if status in (401, 403) else "error"
+        with self._sessions.begin() as s:
+            s.add(
+                AuditRow(
+                    time=_now(),
+                    key_id=None if key is None else key.id,
+                    key_name=None if key is None else key.name,
+                    role=None if key is None else key.role,
+                    method=method,
+                    path=path[:300],
+                    action=action[:100],
+                    target=None if target is None else target[:100],
+                    status=status,
+                    outcome=outcome,
+                )
+            )
+
+    def audit(self, *, limit: int = 100, offset: int = 0) -> list[AuditRecord]:
+        with self._sessions() as s:
+            rows = s.scalars(
+                select(AuditRow).order_by(AuditRow.id.desc()).limit(limit).offset(offset)
+            )
+            return [
+                AuditRecord(
+                    id=r.id,
+                    time=r.time,
+                    key_id=r.key_id,
+                    key_name=r.key_name,
+                    role=r.role,
+                    method=r.method,
+                    path=r.path,
+                    action=r.action,
+                    target=r.target,
+                    status=r.status,
+                    outcome=r.outcome,
+                )  # fmt: skip
+                for r in rows
+            ]
+
 
 def _sqlite_pragmas(dbapi_connection: Any, _record: Any) -> None:
     cursor = dbapi_connection.cursor()
     cursor.execute("PRAGMA foreign_keys=ON")
     cursor.execute("PRAGMA busy_timeout=5000")
+    cursor.execute("PRAGMA journal_mode=WAL")
     cursor.close()
 
 
-__all__ = ["STATUSES", "PlanNotReady", "PlanRecord", "PlanStore", "Status", "UnknownPlan"]
+__all__ = [
+    "ROLES",
+    "STATUSES",
+    "AuditRecord",
+    "KeyRecord",
+    "PlanNotReady",
+    "PlanRecord",
+    "PlanStore",
+    "Role",
+    "Status",
+    "UnknownPlan",
+    "key_digest",
+    "role_rank",
+]

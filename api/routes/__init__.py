@@ -1,1 +1,19 @@
-"""One APIRouter per resource."""
+"""One APIRouter per resource, all mounted under ``/v1`` by :func:`api.main.create_app`."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from api.problems import ErrorOut
+
+_ERR = {"model": ErrorOut}
+#: OpenAPI answers every authenticated route may give.
+AUTH_RESPONSES: dict[int | str, dict[str, Any]] = {
+    400: {**_ERR, "description": "the Host header names a host the service does not answer to"},
+    401: {**_ERR, "description": "no API key, or an unknown or revoked one"},
+    403: {**_ERR, "description": "the key's role is too low for this route"},
+    413: {**_ERR, "description": "the request body is over the service's limit"},
+    422: {**_ERR, "description": "bad input; `field` names what to change"},
+}
+NOT_FOUND: dict[int | str, dict[str, Any]] = {404: {**_ERR, "description": "no such resource"}}
+CONFLICT: dict[int | str, dict[str, Any]] = {409: {**_ERR, "description": "not in a state for it"}}

@@ -1,13 +1,13 @@
-"""``GET /health``."""
+"""``GET /v1/health``: the one route that needs no key; it names no file, path or address."""
 
 from __future__ import annotations
 
 from importlib.metadata import PackageNotFoundError, version
 
-from fastapi import APIRouter
+from fastapi import APIRouter, Request
 
-from api.deps import StoreDep
 from api.schemas import HealthOut
+from api.store import PlanStore
 
 router = APIRouter(tags=["health"])
 
@@ -19,12 +19,14 @@ def _version() -> str:
         return "unknown"
 
 
+VERSION = _version()
+
+
 @router.get("/health")
-def health(store: StoreDep) -> HealthOut:
+def health(request: Request) -> HealthOut:
     """The service is up and its database answers."""
+    store: PlanStore = request.app.state.store
+    ok = store.ping()
     return HealthOut(
-        status="ok",
-        version=_version(),
-        database=store.engine.url.render_as_string(hide_password=True),
-        plans=store.count_plans(),
+        status="ok" if ok else "degraded", version=VERSION, database="ok" if ok else "unavailable"
     )

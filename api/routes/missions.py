@@ -9,7 +9,11 @@ from fastapi import APIRouter, Query
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import Response
 
+from api.addresses import check_vehicle_url
+from api.auth import OperatorKey, ViewerKey
 from api.deps import SettingsDep, StoreDep
+from api.exceptions import PlanNotReady
+from api.routes import AUTH_RESPONSES, CONFLICT, NOT_FOUND
 from api.schemas import (
     MissionsOut,
     UavMissionOut,
@@ -19,7 +23,7 @@ from api.schemas import (
     VehicleReportOut,
     client_options,
 )
-from api.store import PlanNotReady, PlanStore
+from api.store import PlanStore
 from gcqap_mission.errors import ConfigError
 from gcqap_mission.mavlink.client import upload_fleet
 from gcqap_mission.mission.convert import UavMission, plan_to_missions
@@ -28,7 +32,7 @@ from gcqap_mission.mission.qgc_plan import dumps_qgc_plan
 from gcqap_mission.mission.wpl import dumps_wpl
 from gcqap_mission.planner import Plan
 
-router = APIRouter(prefix="/plans", tags=["missions"])
+router = APIRouter(prefix="/plans", tags=["missions"], responses={**AUTH_RESPONSES, **NOT_FOUND})
 
 
 def load_missions(store: PlanStore, plan_id: str) -> tuple[UavMission, ...]:
@@ -39,8 +43,8 @@ def load_missions(store: PlanStore, plan_id: str) -> tuple[UavMission, ...]:
     return plan_to_missions(Plan.from_json(text))
 
 
-@router.get("/{plan_id}/missions")
-def get_missions(plan_id: str, store: StoreDep) -> MissionsOut:
+@router.get("/{plan_id}/missions", responses=CONFLICT)
+def get_missions(plan_id: str, _key: ViewerKey, store: StoreDep) -> MissionsOut:
     """Mission, fence and rally items per UAV, checked against the flight limits."""
     missions = load_missions(store, plan_id)
     return MissionsOut(
@@ -61,9 +65,16 @@ _MEDIA = {
 }
 
 
-@router.get("/{plan_id}/export")
+@router.get(
+    "/{plan_id}/export",
+    responses={
+        **CONFLICT,
+        200: {"content": {"application/json": {}, "text/plain": {}, "application/geo+json": {}}},
+    },
+)
 def export_plan(
     plan_id: str,
+    _key: ViewerKey,
     store: StoreDep,
     fmt: Annotated[ExportFormat, Query(alias="format")],
     uav: Annotated[int | None, Query(ge=0)] = None,
@@ -102,9 +113,9 @@ def _vehicles(body: UploadIn, default_urls: list[str]) -> list[VehicleIn]:
     return [VehicleIn(uav=i, url=u, system_id=i + 1) for i, u in enumerate(default_urls)]
 
 
-@router.post("/{plan_id}/upload")
+@router.post("/{plan_id}/upload", responses=CONFLICT)
 async def upload_plan(
-    plan_id: str, body: UploadIn, store: StoreDep, settings: SettingsDep
+    plan_id: str, body: UploadIn, _key: OperatorKey, store: StoreDep, settings: SettingsDep
 ) -> UploadOut:
     """Upload each listed UAV's mission (and fence, rally) to its vehicle, in parallel.
 
@@ -112,6 +123,8 @@ async def upload_plan(
     gets an error in its report (``status`` 504 / 502), the others are unaffected.
     """
     vehicles = _vehicles(body, settings.vehicle_urls)
+    for i, v in enumerate(vehicles):
+        check_vehicle_url(v.url, settings.vehicle_hosts, field=f"vehicles.{i}.url")
     missions = {m.uav: m for m in await run_in_threadpool(load_missions, store, plan_id)}
     for i, v in enumerate(vehicles):
         if v.uav not in missions:
@@ -136,6 +149,6 @@ async def upload_plan(
 
 
 @router.get("/{plan_id}/uploads")
-def list_uploads(plan_id: str, store: StoreDep) -> list[VehicleReportOut]:
+def list_uploads(plan_id: str, _key: ViewerKey, store: StoreDep) -> list[VehicleReportOut]:
     """Every stored per-vehicle upload report of a plan, oldest first."""
     return [VehicleReportOut.model_validate(r) for r in store.uploads(plan_id)]

@@ -1,36 +1,45 @@
-"""Plan jobs: submit, list, status + summary, the full plan JSON."""
+"""Plan jobs: submit, list, status + progress + summary, cancel, re-run, the full plan JSON."""
 
 from __future__ import annotations
 
 from typing import Annotated
 
-from fastapi import APIRouter, Query, Response, status
+from fastapi import APIRouter, Query, Request, Response, status
 from fastapi.concurrency import run_in_threadpool
 
-from api.deps import JobsDep, StoreDep
+from api.auth import PlannerKey, ViewerKey, audit_context
+from api.deps import JobsDep, SettingsDep, StoreDep
+from api.exceptions import Conflict, PlanNotReady
+from api.planning import PlanRequest, check_limits
+from api.problems import ErrorOut
+from api.routes import AUTH_RESPONSES, CONFLICT, NOT_FOUND
 from api.schemas import PlanIn, PlanOut
-from api.store import PlanNotReady
+from api.store import STATUSES, PlanRecord, Status
 from gcqap_mission.errors import GcqapError
 
-router = APIRouter(prefix="/plans", tags=["plans"])
+router = APIRouter(prefix="/plans", tags=["plans"], responses=AUTH_RESPONSES)
 
 
-@router.post("", status_code=status.HTTP_202_ACCEPTED, response_model=PlanOut)
-async def submit_plan(
-    body: PlanIn,
-    jobs: JobsDep,
-    response: Response,
-    wait: Annotated[
-        bool, Query(description="block until the plan is done (200) or failed")
-    ] = False,
+def _out(jobs: JobsDep, record: PlanRecord) -> PlanOut:
+    return PlanOut.from_domain(record, jobs.progress(record.id))
+
+
+async def _submit(
+    request: PlanRequest, jobs: JobsDep, settings: SettingsDep, submitted_by: str
+) -> PlanRecord:
+    def build() -> PlanRecord:
+        scenario = request.scenario()
+        check_limits(scenario, oracle=request.oracle, limits=settings.limits())
+        return jobs.submit(request, scenario, submitted_by=submitted_by)
+
+    return await run_in_threadpool(build)
+
+
+async def _answer(
+    record: PlanRecord, jobs: JobsDep, http: Request, response: Response, wait: bool
 ) -> PlanOut:
-    """Start planning; 202 with the job's id, or with ``?wait=true`` the finished job (200).
-
-    A job that fails with ``wait`` answers like the error itself (422 naming the field); the
-    failed job stays stored with its error.
-    """
-    record = await run_in_threadpool(jobs.submit, body)
-    response.headers["Location"] = f"/plans/{record.id}"
+    audit_context(http)["target"] = record.id
+    response.headers["Location"] = f"/v1/plans/{record.id}"
     if wait:
         try:
             await jobs.wait(record.id)
@@ -39,27 +48,109 @@ async def submit_plan(
             raise
         record = await run_in_threadpool(jobs.store.get_plan, record.id)
         response.status_code = status.HTTP_200_OK
-    return PlanOut.from_domain(record)
+    return _out(jobs, record)
+
+
+WAIT = Annotated[
+    bool, Query(description="block until the job has finished (200): done, cancelled, interrupted")
+]
+SUBMIT_RESPONSES: dict[int | str, dict[str, object]] = {
+    200: {"model": PlanOut, "description": "with `wait=true`: the finished job"},
+    429: {"model": ErrorOut, "description": "too many queued jobs; see Retry-After",
+          "headers": {"Retry-After": {"schema": {"type": "integer"}, "description": "seconds"}}},
+}  # fmt: skip
+
+
+@router.post(
+    "",
+    status_code=status.HTTP_202_ACCEPTED,
+    response_model=PlanOut,
+    responses=SUBMIT_RESPONSES,
+)
+async def submit_plan(
+    body: PlanIn,
+    key: PlannerKey,
+    jobs: JobsDep,
+    settings: SettingsDep,
+    http: Request,
+    response: Response,
+    wait: WAIT = False,
+) -> PlanOut:
+    """Start planning; 202 with the job (queued), or with ``?wait=true`` the finished job (200).
+
+    The scenario is the preset with ``scenario`` deep-merged onto it. A job over the service's
+    limits is refused (422 naming the field); with too many queued jobs, 429 and Retry-After.
+    A job that fails with ``wait`` answers like the error itself (422 naming the field); the
+    failed job stays stored with its error.
+    """
+    record = await _submit(body.to_domain(), jobs, settings, key.name)
+    return await _answer(record, jobs, http, response, wait)
 
 
 @router.get("")
 def list_plans(
+    _key: ViewerKey,
+    jobs: JobsDep,
     store: StoreDep,
     limit: Annotated[int, Query(ge=1, le=1000)] = 100,
     offset: Annotated[int, Query(ge=0)] = 0,
+    status: Annotated[Status | None, Query(description=f"one of {', '.join(STATUSES)}")] = None,
 ) -> list[PlanOut]:
     """Stored plan jobs, newest first."""
-    return [PlanOut.from_domain(r) for r in store.list_plans(limit=limit, offset=offset)]
+    return [_out(jobs, r) for r in store.list_plans(limit=limit, offset=offset, status=status)]
 
 
-@router.get("/{plan_id}")
-def get_plan(plan_id: str, store: StoreDep) -> PlanOut:
-    """A job's status, and its summary once done (outage per class, oracle, timings)."""
-    return PlanOut.from_domain(store.get_plan(plan_id))
+@router.get("/{plan_id}", responses=NOT_FOUND)
+def get_plan(plan_id: str, _key: ViewerKey, jobs: JobsDep, store: StoreDep) -> PlanOut:
+    """A job's status and progress, and its summary once done (outage per class, oracle,
+    timings)."""
+    return _out(jobs, store.get_plan(plan_id))
 
 
-@router.get("/{plan_id}/plan", responses={200: {"content": {"application/json": {}}}})
-def get_plan_json(plan_id: str, store: StoreDep) -> Response:
+@router.post("/{plan_id}/cancel", responses={**NOT_FOUND, **CONFLICT})
+def cancel_plan(plan_id: str, _key: PlannerKey, jobs: JobsDep) -> PlanOut:
+    """Cancel a queued or running job; a running one stops within one training episode.
+
+    409 if the job has finished already."""
+    return _out(jobs, jobs.cancel(plan_id))
+
+
+@router.post(
+    "/{plan_id}/rerun",
+    status_code=status.HTTP_202_ACCEPTED,
+    response_model=PlanOut,
+    responses={**NOT_FOUND, **CONFLICT, **SUBMIT_RESPONSES},
+)
+async def rerun_plan(
+    plan_id: str,
+    key: PlannerKey,
+    jobs: JobsDep,
+    settings: SettingsDep,
+    http: Request,
+    response: Response,
+    wait: WAIT = False,
+) -> PlanOut:
+    """A new job with the same preset, overrides, scheme, seed and oracle as ``plan_id`` (an
+    interrupted, cancelled or failed one, typically)."""
+    old = await run_in_threadpool(jobs.store.get_plan, plan_id)
+    if old.status in ("queued", "running"):
+        raise Conflict(f"plan {plan_id} is {old.status}: wait for it or cancel it first")
+    request = PlanRequest(
+        preset=old.preset or "letter",
+        overrides=old.overrides if old.overrides is not None else old.scenario,
+        scheme=old.scheme,
+        seed=old.seed,
+        oracle=old.oracle,
+    )
+    record = await _submit(request, jobs, settings, key.name)
+    return await _answer(record, jobs, http, response, wait)
+
+
+@router.get(
+    "/{plan_id}/plan",
+    responses={200: {"content": {"application/json": {}}}, **NOT_FOUND, **CONFLICT},
+)
+def get_plan_json(plan_id: str, _key: ViewerKey, store: StoreDep) -> Response:
     """The full plan in the ``gcqap-plan`` JSON format (``Plan.load`` reads it back)."""
     text = store.plan_json(plan_id)
     if text is None:

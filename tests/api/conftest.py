@@ -1,7 +1,10 @@
-"""Fixtures of the REST tests: an app on a temporary SQLite file, driven in-process over ASGI."""
+"""Fixtures of the REST tests: an app on a temporary SQLite file, driven in-process over ASGI
+(``make_client``), or ``gcqap-mission serve`` as a real uvicorn process on a free port
+(``tests/api/served.py``)."""
 
 from __future__ import annotations
 
+import asyncio
 from collections.abc import AsyncIterator, Callable
 from contextlib import AbstractAsyncContextManager, asynccontextmanager
 from pathlib import Path
@@ -12,6 +15,7 @@ import pytest
 
 from api.config import Settings
 from api.main import create_app
+from api.store import PlanStore
 
 # Small enough to plan in well under a second (oracle off), big enough to be a real plan.
 SMALL_SCENARIO: dict[str, Any] = {
@@ -22,15 +26,39 @@ SMALL_SCENARIO: dict[str, Any] = {
     "learning": {"episodes": 5, "slots_per_episode": 10, "eval_rollouts": 2},
 }
 
+# A job that trains for many seconds (tens of thousands of episodes): for progress and cancel.
+LONG_SCENARIO: dict[str, Any] = {
+    **SMALL_SCENARIO,
+    "users": {"count": 200, "seed": 1},
+    "learning": {"episodes": 20_000, "slots_per_episode": 200, "eval_rollouts": 2},
+}
+
 
 def small_body(**changes: Any) -> dict[str, Any]:
-    body: dict[str, Any] = {"scenario": dict(SMALL_SCENARIO), "scheme": "qap", "seed": 3,
-                            "oracle": False}  # fmt: skip
+    body: dict[str, Any] = {"preset": "letter", "scenario": dict(SMALL_SCENARIO), "scheme": "qap",
+                            "seed": 3, "oracle": False}  # fmt: skip
     body.update(changes)
     return body
 
 
-ClientFactory = Callable[..., AbstractAsyncContextManager[httpx.AsyncClient]]
+def long_body(**changes: Any) -> dict[str, Any]:
+    return small_body(scenario=dict(LONG_SCENARIO), **changes)
+
+
+class ApiClient(httpx.AsyncClient):
+    """An httpx client on ``/v1`` of an in-process app, with a key of ``role`` by default."""
+
+    store: PlanStore
+
+    def key(self, role: str, name: str | None = None) -> str:
+        """A new key of ``role`` in the app's store."""
+        return self.store.create_key(role=role, name=name or f"test-{role}")[1]
+
+    def auth(self, role: str) -> dict[str, str]:
+        return {"Authorization": f"Bearer {self.key(role)}"}
+
+
+ClientFactory = Callable[..., AbstractAsyncContextManager[ApiClient]]
 
 
 @pytest.fixture
@@ -40,20 +68,46 @@ def db_url(tmp_path: Path) -> str:
 
 @pytest.fixture
 def make_client(db_url: str) -> ClientFactory:
-    """``async with make_client(**settings) as client``: a fresh app (lifespan run) per block."""
+    """``async with make_client(role=..., **settings) as client``: a fresh app (lifespan run)
+    per block; ``role=None`` sends no key."""
 
     @asynccontextmanager
-    async def factory(**overrides: Any) -> AsyncIterator[httpx.AsyncClient]:
+    async def factory(*, role: str | None = "admin", **overrides: Any) -> AsyncIterator[ApiClient]:
         app = create_app(Settings(**{"database_url": db_url, **overrides}))
         async with app.router.lifespan_context(app):
+            store: PlanStore = app.state.store
+            headers = {}
+            if role is not None:
+                headers["Authorization"] = f"Bearer {store.create_key(role=role, name='test')[1]}"
             transport = httpx.ASGITransport(app=app, raise_app_exceptions=False)
-            async with httpx.AsyncClient(transport=transport, base_url="http://api") as client:
+            async with ApiClient(
+                transport=transport, base_url="http://127.0.0.1/v1", headers=headers
+            ) as client:
+                client.store = store
                 yield client
 
     return factory
 
 
 @pytest.fixture
-async def client(make_client: ClientFactory) -> AsyncIterator[httpx.AsyncClient]:
+async def client(make_client: ClientFactory) -> AsyncIterator[ApiClient]:
     async with make_client() as c:
         yield c
+
+
+async def wait_status(
+    client: httpx.AsyncClient,
+    plan_id: str,
+    until: Callable[[dict[str, Any]], bool],
+    *,
+    timeout_s: float = 60.0,
+) -> dict[str, Any]:
+    """Poll ``GET /plans/{id}`` until ``until(job)``; fails after ``timeout_s``."""
+    loop = asyncio.get_running_loop()
+    deadline = loop.time() + timeout_s
+    while True:
+        job = (await client.get(f"/plans/{plan_id}")).json()
+        if until(job):
+            return job
+        assert loop.time() < deadline, f"plan {plan_id} still {job['status']}: {job}"
+        await asyncio.sleep(0.02)

@@ -1,19 +1,20 @@
-"""The deployment files agree with the settings; ``gcqap-mission serve`` serves and stops."""
+"""The deployment files agree with the settings; ``gcqap-mission serve`` and ``keys`` as real
+processes: keys printed alone, refusing a public address without keys, SIGTERM with a running
+job, restart recovery."""
 
 from __future__ import annotations
 
-import os
 import signal
-import subprocess
-import sys
 import time
 from pathlib import Path
 
 import httpx
 import pytest
+from conftest import long_body, small_body
+from served import Served, cli
 
 from api.config import Settings
-from api.server import bind_loopback
+from api.store import PlanStore
 
 DEPLOY = Path(__file__).resolve().parents[2] / "deploy"
 
@@ -29,43 +30,87 @@ def test_env_example_is_valid_settings() -> None:
     assert service_keys == fields  # every setting documented, nothing stale
     s = Settings(_env_file=DEPLOY / ".env.example")  # type: ignore[call-arg]
     assert len(s.vehicle_urls) == 3 and s.signing_key is None
+    assert s.allowed_hosts == ["127.0.0.1", "localhost", "::1"]
 
 
 @pytest.mark.integration
-def test_serve_command(tmp_path: Path) -> None:
-    with bind_loopback() as probe:
-        port = probe.getsockname()[1]
-    exe = Path(sys.executable).with_name("gcqap-mission")
-    db = tmp_path / "served.db"
-    proc = subprocess.Popen(
-        [
-            str(exe),
-            "serve",
-            "--port",
-            str(port),
-            "--database",
-            f"sqlite:///{db}",
-            "--log-level",
-            "warning",
-        ],  # fmt: skip
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        env={k: v for k, v in os.environ.items() if not k.startswith("GCQAP_")},
-    )
+def test_keys_commands(tmp_path: Path) -> None:
+    db = f"sqlite:///{tmp_path / 'keys.db'}"
+    made = cli("keys", "create", "--role", "planner", "--name", "ci", "--database", db)
+    assert made.returncode == 0, made.stderr
+    key = made.stdout
+    assert key.endswith("\n") and key.count("\n") == 1 and key.startswith("gcqap_")  # only it
+    key = key.strip()
+    store = PlanStore(db)
     try:
-        deadline = time.monotonic() + 20.0
-        while True:
-            try:
-                r = httpx.get(f"http://127.0.0.1:{port}/health", timeout=1.0)
-                break
-            except httpx.TransportError:
-                assert proc.poll() is None, proc.communicate()
-                assert time.monotonic() < deadline, "serve did not start"
-                time.sleep(0.1)
-        assert r.status_code == 200 and r.json()["database"] == f"sqlite:///{db}"
+        record = store.authenticate(key)
+        assert record is not None and record.role == "planner" and record.name == "ci"
+        # only the hash is stored
+        assert key not in (tmp_path / "keys.db").read_bytes().decode("latin-1")
     finally:
-        proc.send_signal(signal.SIGINT)
-        out, err = proc.communicate(timeout=20)
-    assert proc.returncode == 0, err
-    assert db.exists()
+        store.close()
+    listed = cli("keys", "list", "--database", db)
+    assert listed.returncode == 0 and "ci" in listed.stdout and "planner" in listed.stdout
+    assert key not in listed.stdout
+    bad = cli("keys", "create", "--role", "pilot", "--database", db)
+    assert bad.returncode == 2 and "--role" in bad.stderr and "Traceback" not in bad.stderr
+    revoked = cli("keys", "revoke", "ci", "--database", db)
+    assert revoked.returncode == 0, revoked.stderr
+    store = PlanStore(db)
+    try:
+        assert store.authenticate(key) is None
+    finally:
+        store.close()
+    missing = cli("keys", "revoke", "nope", "--database", db)
+    assert missing.returncode == 2 and "nope" in missing.stderr
+
+
+@pytest.mark.integration
+def test_serve_refuses_a_public_address_without_keys(tmp_path: Path) -> None:
+    r = cli("serve", "--host", "0.0.0.0", "--port", "9", "--database",
+            f"sqlite:///{tmp_path / 'none.db'}")  # fmt: skip
+    assert r.returncode == 2
+    assert "refusing to listen on 0.0.0.0 while no API key exists" in r.stderr
+    assert "Traceback" not in r.stderr
+
+
+@pytest.mark.integration
+def test_serve_stops_on_sigterm_with_a_running_job_then_recovers(tmp_path: Path) -> None:
+    db_url = f"sqlite:///{tmp_path / 'served.db'}"
+    key = cli("keys", "create", "--role", "planner", "--database", db_url).stdout.strip()
+    headers = {"Authorization": f"Bearer {key}"}
+    with Served(db_url) as served:
+        r = httpx.get(f"{served.url}/plans", headers=headers)
+        assert r.status_code == 200 and r.json() == []
+        r = httpx.post(f"{served.url}/plans", json=long_body(), headers=headers)
+        assert r.status_code == 202, r.text
+        plan_id = r.json()["id"]
+        deadline = time.monotonic() + 60.0
+        while True:  # running, with progress
+            job = httpx.get(f"{served.url}/plans/{plan_id}", headers=headers).json()
+            if job["status"] == "running" and job["progress"]["episodes_done"] > 0:
+                break
+            assert time.monotonic() < deadline, job
+            time.sleep(0.05)
+        code, seconds, err = served.stop(signal.SIGTERM)
+    # uvicorn re-raises the signal once it has shut down: killed by SIGTERM, after a clean stop
+    # (systemd counts that a clean exit).
+    assert code in (0, -signal.SIGTERM), err
+    assert seconds < 5.0, f"serve took {seconds:.1f} s to stop"
+    assert "Traceback" not in err
+    # Restart: the job shows interrupted, and re-runs.
+    with Served(db_url) as served:
+        job = httpx.get(f"{served.url}/plans/{plan_id}", headers=headers).json()
+        assert job["status"] == "interrupted", job
+        assert 0 < job["progress"]["episodes_done"] < job["progress"]["episodes"]
+        r = httpx.post(f"{served.url}/plans", json=small_body(), headers=headers,
+                       params={"wait": "true"}, timeout=60)  # fmt: skip
+        assert r.status_code == 200 and r.json()["status"] == "done"
+        r = httpx.post(f"{served.url}/plans/{plan_id}/rerun", headers=headers)
+        assert r.status_code == 202 and r.json()["id"] != plan_id
+        assert r.json()["progress"]["episodes"] == job["progress"]["episodes"]
+        r = httpx.post(f"{served.url}/plans/{r.json()['id']}/cancel", headers=headers)
+        assert r.status_code == 200
+        code, seconds, err = served.stop(signal.SIGINT)
+    assert code in (0, 130, -signal.SIGINT) and seconds < 5.0, (code, seconds, err)
+    assert "Traceback" not in err

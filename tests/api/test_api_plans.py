@@ -2,16 +2,15 @@
 
 from __future__ import annotations
 
-import asyncio
 import json
 import math
 
 import httpx
 import pytest
-from conftest import SMALL_SCENARIO, ClientFactory, small_body
+from conftest import SMALL_SCENARIO, ClientFactory, small_body, wait_status
 
 from api.config import Settings, get_settings
-from api.errors import STATUS_TABLE, status_for
+from api.problems import STATUS_TABLE, status_for
 from gcqap_mission.errors import (
     ConfigError,
     FormatError,
@@ -22,8 +21,8 @@ from gcqap_mission.errors import (
     MissionTimeout,
 )
 from gcqap_mission.mission.convert import plan_to_missions
-from gcqap_mission.model.scenario import Scenario
 from gcqap_mission.planner import Plan, plan, plans_equal
+from gcqap_mission.presets import preset_scenario
 
 
 async def _submit_wait(client: httpx.AsyncClient, body: dict) -> dict:
@@ -38,10 +37,20 @@ def _comparable(plan_json: str) -> str:
     return json.dumps(d, sort_keys=True)
 
 
-async def test_health(client: httpx.AsyncClient) -> None:
-    r = await client.get("/health")
-    assert r.status_code == 200
-    assert r.json()["status"] == "ok" and r.json()["plans"] == 0
+async def _count(client: httpx.AsyncClient) -> int:
+    return len((await client.get("/plans")).json())
+
+
+def _aware(stamp: str) -> bool:
+    return stamp.endswith("Z") or stamp.endswith("+00:00")
+
+
+async def test_health_needs_no_key_and_names_no_file(make_client: ClientFactory) -> None:
+    async with make_client(role=None) as client:
+        r = await client.get("/health")
+        assert r.status_code == 200
+        assert r.json() == {"status": "ok", "version": r.json()["version"], "database": "ok"}
+        assert "plans.db" not in r.text and "sqlite" not in r.text
 
 
 async def test_plan_done_with_summary_plan_and_missions(client: httpx.AsyncClient) -> None:
@@ -58,7 +67,7 @@ async def test_plan_done_with_summary_plan_and_missions(client: httpx.AsyncClien
     r = await client.get(f"/plans/{job['id']}/plan")
     assert r.status_code == 200 and r.headers["content-type"] == "application/json"
     stored = Plan.from_json(r.content)
-    direct = plan(Scenario.model_validate(SMALL_SCENARIO), scheme="qap", seed=3, oracle=False)
+    direct = plan(preset_scenario("letter", SMALL_SCENARIO), scheme="qap", seed=3, oracle=False)
     assert plans_equal(stored, direct)
     assert s["outage"]["network"] == stored.evaluation.outage_network
 
@@ -85,14 +94,29 @@ async def test_submit_returns_202_then_done(client: httpx.AsyncClient) -> None:
     assert r.status_code == 202
     job = r.json()
     assert job["status"] in ("queued", "running", "done")
-    assert r.headers["location"] == f"/plans/{job['id']}"
-    for _ in range(200):
-        status = (await client.get(f"/plans/{job['id']}")).json()
-        if status["status"] == "done":
-            break
-        assert status["status"] in ("queued", "running")
-        await asyncio.sleep(0.05)
+    assert r.headers["location"] == f"/v1/plans/{job['id']}"
+    assert _aware(job["created"]) and job["progress"]["episodes"] == 5
+    status = await wait_status(
+        client, job["id"], lambda j: j["status"] not in ("queued", "running")
+    )
     assert status["status"] == "done" and status["summary"]["waypoints"] == 16
+    assert status["progress"] == {"episodes_done": 5, "episodes": 5}
+    assert status["preset"] == "letter" and status["submitted_by"] == "test"
+    # Every timestamp carries its time zone, in GET answers as in POST answers.
+    for stamp in (status["created"], status["started"], status["finished"]):
+        assert _aware(stamp), stamp
+    listed = (await client.get("/plans")).json()[0]
+    assert _aware(listed["created"]) and _aware(listed["finished"])
+
+
+async def test_default_preset_is_operational(client: httpx.AsyncClient) -> None:
+    body = {"scenario": dict(SMALL_SCENARIO), "seed": 2, "oracle": False}
+    r = await client.post("/plans", params={"wait": "true"}, json=body)
+    assert r.status_code == 200, r.text
+    assert r.json()["preset"] == "operational"
+    stored = Plan.from_json((await client.get(f"/plans/{r.json()['id']}/plan")).content)
+    assert stored.scenario == preset_scenario("operational", SMALL_SCENARIO)
+    assert stored.scenario.radio.interference == "rb"
 
 
 async def test_same_seed_same_plan_json(client: httpx.AsyncClient) -> None:
@@ -110,6 +134,7 @@ async def test_same_seed_same_plan_json(client: httpx.AsyncClient) -> None:
         (small_body(seed=-1), "seed"),
         (small_body(seed="zero"), "seed"),
         (small_body(scheme="greedy"), "scheme"),
+        (small_body(preset="nope"), "preset"),
         (small_body(colour="red"), "colour"),  # unknown top-level field
         (small_body(scenario={**SMALL_SCENARIO, "v_maxx": 3}), "scenario.v_maxx"),
         (
@@ -120,6 +145,7 @@ async def test_same_seed_same_plan_json(client: httpx.AsyncClient) -> None:
             small_body(scenario={**SMALL_SCENARIO, "learning": {"episodes": 0}}),
             "scenario.learning.episodes",
         ),
+        (small_body(scenario=[1, 2]), "scenario"),
     ],
 )
 async def test_bad_body_422_names_the_field(
@@ -128,10 +154,10 @@ async def test_bad_body_422_names_the_field(
     r = await client.post("/plans", json=body)
     assert r.status_code == 422, r.text
     err = r.json()
-    assert err["error"] == "RequestValidationError"
-    assert err["field"].startswith(field)
+    assert err["error"] in ("RequestValidationError", "ConfigError")
+    assert err["field"].startswith(field), err
     assert "Traceback" not in r.text
-    assert (await client.get("/health")).json()["plans"] == 0  # nothing stored
+    assert await _count(client) == 0  # nothing stored
 
 
 async def test_not_json_is_422(client: httpx.AsyncClient) -> None:
@@ -150,18 +176,13 @@ async def test_failing_plan_names_field_and_keeps_earlier_plans(
     bad_body = small_body(scenario={**SMALL_SCENARIO, "v_max_m_s": 1})  # disconnected graph
     r = await client.post("/plans", params={"wait": "true"}, json=bad_body)
     assert r.status_code == 422
-    assert r.json()["error"] == "ConfigError" and r.json()["field"] == "v_max_m_s"
+    assert r.json()["error"] == "ConfigError" and r.json()["field"] == "v_max_m_s", r.json()
     failed_id = r.json()["plan_id"]
 
     # Without wait: accepted, then failed with the field.
     r = await client.post("/plans", json=bad_body)
     assert r.status_code == 202
-    for _ in range(200):
-        status = (await client.get(f"/plans/{r.json()['id']}")).json()
-        if status["status"] == "failed":
-            break
-        await asyncio.sleep(0.05)
-    assert status["status"] == "failed"
+    status = await wait_status(client, r.json()["id"], lambda j: j["status"] == "failed")
     assert status["error"]["field"] == "v_max_m_s" and status["summary"] is None
 
     failed = (await client.get(f"/plans/{failed_id}")).json()
@@ -197,7 +218,7 @@ async def test_persists_across_restarts(make_client: ClientFactory) -> None:
         assert again["status"] == "done" and again["summary"] == job["summary"]
         assert (await second.get(f"/plans/{job['id']}/plan")).text == text
         assert (await second.get(f"/plans/{job['id']}/missions")).status_code == 200
-        assert (await second.get("/health")).json()["plans"] == 1
+        assert await _count(second) == 1
 
 
 async def test_upload_body_errors(client: httpx.AsyncClient) -> None:
@@ -210,6 +231,10 @@ async def test_upload_body_errors(client: httpx.AsyncClient) -> None:
     assert r.status_code == 422 and r.json()["field"] == "vehicles.0.system_id"
     r = await client.post(url, json={"vehicles": [{"uav": 0, "url": "tcp:nowhere"}]})
     assert r.status_code == 422 and r.json()["error"] == "ConfigError"
+    for bad in ("udpin:0.0.0.0:14550", "udpout:10.0.0.5:14550", "udpout:224.0.0.1:14550",
+                "udpout:8.8.8.8:14550", "udpout:169.254.1.1:14550"):  # fmt: skip
+        r = await client.post(url, json={"vehicles": [{"uav": 0, "url": bad}]})
+        assert r.status_code == 422 and r.json()["field"] == "vehicles.0.url", (bad, r.text)
     r = await client.post(url, json={})  # no vehicles, and the service has none configured
     assert r.status_code == 422 and r.json()["field"] == "vehicles"
     assert (await client.get(f"/plans/{job['id']}/uploads")).json() == []

@@ -1,0 +1,97 @@
+"""The service's own errors (a leaf module: imports nothing from ``api``).
+
+They sit beside :mod:`gcqap_mission.errors`; :mod:`api.problems` maps both to HTTP statuses.
+"""
+
+from __future__ import annotations
+
+
+class ServiceError(Exception):
+    """Root of the errors the service raises on purpose."""
+
+
+class UnknownResource(ServiceError, LookupError):
+    """No such plan, key, vehicle... (404)."""
+
+    def __init__(self, kind: str, ident: str) -> None:
+        super().__init__(f"no {kind} {ident!r}")
+        self.kind = kind
+        self.ident = ident
+
+
+class UnknownPlan(UnknownResource):
+    """No plan with this id (404)."""
+
+    def __init__(self, plan_id: str) -> None:
+        super().__init__("plan", plan_id)
+        self.plan_id = plan_id
+
+
+class PlanNotReady(ServiceError, RuntimeError):
+    """The plan job has not finished (or failed): it has no plan yet (409)."""
+
+    def __init__(self, plan_id: str, status: str) -> None:
+        super().__init__(f"plan {plan_id} is {status}: it has no plan yet")
+        self.plan_id = plan_id
+        self.status = status
+
+
+class Conflict(ServiceError):
+    """The request conflicts with the resource's state (409), e.g. cancelling a finished job."""
+
+    def __init__(self, message: str, *, field: str | None = None) -> None:
+        super().__init__(message)
+        self.field = field
+
+
+class NotAuthenticated(ServiceError):
+    """No API key, or an unknown or revoked one (401)."""
+
+
+class Forbidden(ServiceError):
+    """The key's role is below the one the route needs (403)."""
+
+    def __init__(self, message: str, *, needed: str, role: str) -> None:
+        super().__init__(message)
+        self.needed = needed
+        self.role = role
+
+
+class QueueFull(ServiceError):
+    """Too many queued jobs (429 with ``Retry-After``)."""
+
+    def __init__(self, message: str, *, retry_after_s: int) -> None:
+        super().__init__(message)
+        self.retry_after_s = retry_after_s
+
+
+class OverLimit(ServiceError, ValueError):
+    """A well-formed request over a configured limit (422 naming the field)."""
+
+    def __init__(self, message: str, *, field: str, limit: float, value: float) -> None:
+        super().__init__(message)
+        self.field = field
+        self.limit = limit
+        self.value = value
+
+
+class JobStopped(ServiceError):
+    """Raised inside a running job to stop it (cancelled by a user, or the service stopping)."""
+
+    def __init__(self, status: str) -> None:
+        super().__init__(f"job {status}")
+        self.status = status
+
+
+__all__ = [
+    "Conflict",
+    "Forbidden",
+    "JobStopped",
+    "NotAuthenticated",
+    "OverLimit",
+    "PlanNotReady",
+    "QueueFull",
+    "ServiceError",
+    "UnknownPlan",
+    "UnknownResource",
+]

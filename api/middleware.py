@@ -1,0 +1,177 @@
+"""Pure ASGI middleware of the service: Host allow-list, request body size, audit log.
+
+- :class:`HostAllowList`: a request whose ``Host`` names no configured host gets 400 (a DNS
+  rebinding page in a browser cannot reach the service through a name it does not know).
+- :class:`BodyLimit`: a body over ``max_bytes`` gets 413 before the application reads it:
+  at once from ``Content-Length``, or after ``max_bytes`` of a chunked body (never read whole).
+- :class:`AuditLog`: every state-changing request (POST, PUT, PATCH, DELETE) is stored once
+  answered: which key, which route, which target, the status, the time.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+from typing import Any
+
+import anyio.to_thread
+from starlette.types import ASGIApp, Message, Receive, Scope, Send
+
+from api.auth import AUDIT_SCOPE_KEY
+from api.problems import ErrorOut
+
+_log = logging.getLogger(__name__)
+
+STATE_CHANGING = frozenset({"POST", "PUT", "PATCH", "DELETE"})
+
+
+async def send_error(
+    send: Send, status: int, body: ErrorOut, headers: dict[str, str] | None = None
+) -> None:
+    payload = json.dumps(body.model_dump(exclude_none=True)).encode()
+    raw = [(b"content-type", b"application/json"), (b"content-length", str(len(payload)).encode())]
+    raw += [(k.encode(), v.encode()) for k, v in (headers or {}).items()]
+    await send({"type": "http.response.start", "status": status, "headers": raw})
+    await send({"type": "http.response.body", "body": payload})
+
+
+def _header(scope: Scope, name: bytes) -> str | None:
+    for key, value in scope.get("headers", ()):
+        if key == name:
+            return value.decode("latin-1")
+    return None
+
+
+def host_name(host_header: str) -> str:
+    """``Host`` without its port, lower case (``[::1]:8000`` -> ``::1``)."""
+    host = host_header.strip().lower()
+    if host.startswith("["):
+        return host[1:].split("]", 1)[0]
+    return host.rsplit(":", 1)[0] if host.count(":") == 1 else host
+
+
+class HostAllowList:
+    def __init__(self, app: ASGIApp, *, hosts: list[str]) -> None:
+        self.app = app
+        self.any = "*" in hosts
+        self.hosts = frozenset(hosts)
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] != "http" or self.any:
+            await self.app(scope, receive, send)
+            return
+        host = _header(scope, b"host")
+        if host is None or host_name(host) not in self.hosts:
+            await send_error(
+                send,
+                400,
+                ErrorOut(
+                    error="HostNotAllowed",
+                    message="this service does not answer to that Host",
+                    field="host",
+                ),  # fmt: skip
+            )
+            return
+        await self.app(scope, receive, send)
+
+
+class _TooLarge(Exception):
+    pass
+
+
+class BodyLimit:
+    def __init__(self, app: ASGIApp, *, max_bytes: int) -> None:
+        self.app = app
+        self.max_bytes = max_bytes
+
+    def _too_large(self) -> ErrorOut:
+        return ErrorOut(
+            error="BodyTooLarge",
+            message=f"the request body is over this service's limit of {self.max_bytes} bytes",
+            field="body",
+        )
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+        length = _header(scope, b"content-length")
+        if length is not None:
+            try:
+                too_large = int(length) > self.max_bytes
+            except ValueError:
+                too_large = False
+            if too_large:
+                await send_error(send, 413, self._too_large(), {"connection": "close"})
+                return
+            await self.app(scope, receive, send)
+            return
+        # No Content-Length (chunked): read at most max_bytes, then hand the body on.
+        chunks: list[Message] = []
+        size = 0
+        while True:
+            message = await receive()
+            chunks.append(message)
+            if message["type"] != "http.request":
+                break
+            size += len(message.get("body", b""))
+            if size > self.max_bytes:
+                await send_error(send, 413, self._too_large(), {"connection": "close"})
+                return
+            if not message.get("more_body", False):
+                break
+
+        async def replay() -> Message:
+            return chunks.pop(0) if chunks else await receive()
+
+        await self.app(scope, replay, send)
+
+
+class AuditLog:
+    def __init__(self, app: ASGIApp, *, store_of: Any, prefix: str = "") -> None:
+        self.app = app
+        self.store_of = store_of  # () -> PlanStore | None (the store opens in the lifespan)
+        self.prefix = prefix  # of the included routers (their routes' paths may lack it)
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] != "http" or scope["method"] not in STATE_CHANGING:
+            await self.app(scope, receive, send)
+            return
+        ctx: dict[str, Any] = scope.setdefault(AUDIT_SCOPE_KEY, {})
+        status = 500
+
+        async def send_status(message: Message) -> None:
+            nonlocal status
+            if message["type"] == "http.response.start":
+                status = int(message["status"])
+            await send(message)
+
+        try:
+            await self.app(scope, receive, send_status)
+        finally:
+            store = self.store_of()
+            if store is not None:
+                route = scope.get("route")
+                route_path = getattr(route, "path", None)
+                if route_path is None:
+                    route_path = scope.get("path", "")
+                elif not route_path.startswith(self.prefix):
+                    route_path = self.prefix + route_path
+                params = scope.get("path_params") or {}
+                target = ctx.get("target") or next(iter(params.values()), None)
+                try:
+                    await anyio.to_thread.run_sync(
+                        lambda: store.add_audit(
+                            key=ctx.get("key"),
+                            method=scope["method"],
+                            path=scope.get("path", ""),
+                            action=ctx.get("action") or f"{scope['method']} {route_path}",
+                            target=None if target is None else str(target),
+                            status=status,
+                        )
+                    )
+                except Exception:
+                    _log.exception("could not write the audit record")
+
+
+__all__ = ["AuditLog", "BodyLimit", "HostAllowList", "host_name", "send_error"]

@@ -1,0 +1,127 @@
+"""Keys and roles on every route, the audit log, the Host allow-list."""
+
+from __future__ import annotations
+
+import httpx
+import pytest
+from conftest import ClientFactory, small_body
+
+from api.config import Settings
+from api.main import create_app
+from api.store import ROLES
+
+# The lowest role of every /v1 route (None: no key needed). A route missing here fails the test.
+ROUTE_ROLES: dict[tuple[str, str], str | None] = {
+    ("GET", "/v1/health"): None,
+    ("GET", "/v1/plans"): "viewer",
+    ("POST", "/v1/plans"): "planner",
+    ("GET", "/v1/plans/{plan_id}"): "viewer",
+    ("POST", "/v1/plans/{plan_id}/cancel"): "planner",
+    ("POST", "/v1/plans/{plan_id}/rerun"): "planner",
+    ("GET", "/v1/plans/{plan_id}/plan"): "viewer",
+    ("GET", "/v1/plans/{plan_id}/missions"): "viewer",
+    ("GET", "/v1/plans/{plan_id}/export"): "viewer",
+    ("POST", "/v1/plans/{plan_id}/upload"): "operator",
+    ("GET", "/v1/plans/{plan_id}/uploads"): "viewer",
+    ("POST", "/v1/keys"): "admin",
+    ("GET", "/v1/keys"): "admin",
+    ("POST", "/v1/keys/{key_id}/revoke"): "admin",
+    ("GET", "/v1/audit"): "admin",
+}
+
+
+def _routes() -> list[tuple[str, str]]:
+    """Every (method, path) of the OpenAPI document."""
+    doc = create_app(Settings(database_url="sqlite://")).openapi()
+    return sorted((m.upper(), path) for path, ops in doc["paths"].items() for m in ops)
+
+
+def test_every_route_is_in_the_table_and_under_v1() -> None:
+    routes = _routes()
+    assert set(routes) == set(ROUTE_ROLES)
+    assert all(path.startswith("/v1/") for _m, path in routes)
+
+
+@pytest.mark.parametrize(("method", "path"), sorted(ROUTE_ROLES))
+async def test_route_auth(make_client: ClientFactory, method: str, path: str) -> None:
+    needed = ROUTE_ROLES[(method, path)]
+    async with make_client(role=None) as client:
+        url = path.removeprefix("/v1").replace("{plan_id}", "nope").replace("{key_id}", "nope")
+
+        async def call(headers: dict[str, str]) -> httpx.Response:
+            return await client.request(method, url, headers=headers, json={})
+
+        if needed is None:
+            assert (await call({})).status_code == 200
+            return
+        r = await call({})
+        assert r.status_code == 401 and r.headers["www-authenticate"] == "Bearer"
+        assert r.json()["error"] == "NotAuthenticated"
+        assert (await call({"Authorization": "Bearer gcqap_wrong"})).status_code == 401
+        assert (await call({"Authorization": "Basic dXNlcjpwYXNz"})).status_code == 401
+        revoked = client.key("admin", "gone")
+        client.store.revoke_key("gone")
+        assert (await call({"Authorization": f"Bearer {revoked}"})).status_code == 401
+        for role in ROLES:
+            r = await call(client.auth(role))
+            if ROLES.index(role) < ROLES.index(needed):
+                assert r.status_code == 403, (role, r.text)
+                assert r.json()["error"] == "Forbidden" and needed in r.json()["reason"]
+            else:
+                assert r.status_code not in (401, 403), (role, r.text)
+
+
+async def test_audit_log_names_the_key_the_target_and_the_outcome(
+    make_client: ClientFactory,
+) -> None:
+    async with make_client(role="admin") as client:
+        planner = client.auth("planner")
+        viewer = client.auth("viewer")
+        r = await client.post("/plans", json=small_body(), headers=planner, params={"wait": "true"})
+        assert r.status_code == 200
+        plan_id = r.json()["id"]
+        assert (await client.post("/plans", json=small_body(), headers=viewer)).status_code == 403
+        assert (await client.post(f"/plans/{plan_id}/cancel", headers=planner)).status_code == 409
+        assert (await client.post("/plans", json={"seed": -1}, headers=planner)).status_code == 422
+        made = await client.post("/keys", json={"role": "viewer", "name": "ops-screen"})
+        assert made.status_code == 201 and made.json()["key"].startswith("gcqap_")
+        await client.get("/plans", headers=planner)  # reads are not audited
+
+        assert (await client.get("/audit", headers=planner)).status_code == 403
+        log = (await client.get("/audit")).json()
+        assert [(a["method"], a["action"], a["status"], a["outcome"], a["key_name"]) for a in log] == [
+            ("POST", "POST /v1/keys", 201, "ok", "test"),
+            ("POST", "POST /v1/plans", 422, "error", "test-planner"),
+            ("POST", "POST /v1/plans/{plan_id}/cancel", 409, "error", "test-planner"),
+            ("POST", "POST /v1/plans", 403, "denied", "test-viewer"),
+            ("POST", "POST /v1/plans", 200, "ok", "test-planner"),
+        ]  # fmt: skip
+        assert log[4]["target"] == plan_id and log[2]["target"] == plan_id
+        assert log[0]["target"] == made.json()["id"] and log[0]["role"] == "admin"
+        assert all(a["time"].endswith("Z") or a["time"].endswith("+00:00") for a in log)
+        assert made.json()["key"] not in (await client.get("/audit")).text
+
+        keys = (await client.get("/keys")).json()
+        assert {k["name"] for k in keys} >= {"test", "test-planner", "ops-screen"}
+        assert all("key" not in k and "digest" not in k for k in keys)
+        r = await client.post(f"/keys/{made.json()['id']}/revoke")
+        assert r.status_code == 200 and r.json()["revoked"] is not None
+        gone = {"Authorization": f"Bearer {made.json()['key']}"}
+        assert (await client.get("/plans", headers=gone)).status_code == 401
+        r = await client.post("/keys", json={"role": "pilot"})
+        assert r.status_code == 422 and r.json()["field"] == "role"
+
+
+async def test_host_header_allow_list(make_client: ClientFactory) -> None:
+    async with make_client(role=None) as client:
+        for host in ("127.0.0.1", "localhost:8000", "[::1]:8000", "LOCALHOST"):
+            r = await client.get("/health", headers={"Host": host})
+            assert r.status_code == 200, host
+        for host in ("evil.example", "evil.example:8000", "127.0.0.1.evil.example", ""):
+            r = await client.get("/health", headers={"Host": host})
+            assert r.status_code == 400, host
+            assert r.json()["error"] == "HostNotAllowed"
+    async with make_client(role=None, allowed_hosts=["gcqap.example"]) as client:
+        r = await client.get("/health", headers={"Host": "gcqap.example"})
+        assert r.status_code == 200
+        assert (await client.get("/health")).status_code == 400  # 127.0.0.1 is not listed
