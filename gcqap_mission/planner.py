@@ -8,6 +8,7 @@ through the named streams of :mod:`gcqap_mission.rng`.
 from __future__ import annotations
 
 import json
+import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -140,6 +141,11 @@ class Plan:
                 "tuples_scored": self.oracle.tuples_scored,
                 "exhaustive": self.oracle.exhaustive,
                 "wall_time_s": self.oracle.wall_time_s,
+                "objective": self.oracle.objective,
+                "objective_se": self.oracle.objective_se,
+                "runner_up_gap": self.oracle.runner_up_gap,
+                "runner_up_gap_se": self.oracle.runner_up_gap_se,
+                "candidates_raced": self.oracle.candidates_raced,
             },
             "timings_s": dict(self.timings_s),
             "users": {"xy_m": self.user_xy_m.tolist(), "priority": self.is_priority.tolist()},
@@ -201,6 +207,11 @@ class Plan:
                     tuples_scored=int(oracle["tuples_scored"]),
                     exhaustive=bool(oracle["exhaustive"]),
                     wall_time_s=float(oracle["wall_time_s"]),
+                    objective=float(oracle.get("objective", math.nan)),
+                    objective_se=float(oracle.get("objective_se", math.nan)),
+                    runner_up_gap=float(oracle.get("runner_up_gap", math.nan)),
+                    runner_up_gap_se=float(oracle.get("runner_up_gap_se", math.nan)),
+                    candidates_raced=int(oracle.get("candidates_raced", 0)),
                 ),
                 timings_s={str(k): float(v) for k, v in data.get("timings_s", {}).items()},
                 user_xy_m=np.array(data["users"]["xy_m"], dtype=np.float64).reshape(-1, 2),
@@ -311,11 +322,22 @@ def plan(
     rs = streams(seed)
     lp = scenario.learning
     env, exploration = training_env(scenario, prep, seed=seed)
-    training = train(env, lp, exploration=exploration, progress=progress)
-    timings["training"] = training.wall_time_s
     start = start_waypoints(prep.graph, scenario.launch_points())
-    t_eval = time.perf_counter()
-    paths = greedy_rollout(training.q_tables, prep.graph, start, lp.slots_per_episode)
+    if lp.reward_samples is None:  # the letter's learner
+        training = train(env, lp, exploration=exploration, progress=progress)
+        timings["training"] = training.wall_time_s
+        t_eval = time.perf_counter()
+        paths = greedy_rollout(training.q_tables, prep.graph, start, lp.slots_per_episode)
+    else:  # the expected-reward learner; its rollouts are part of its run selection
+        from gcqap_mission.learning.expected import train_expected
+
+        expected = train_expected(
+            env, lp, rng=generator(rs["training"]), exploration=exploration, start=start,
+            progress=progress,
+        )  # fmt: skip
+        training, paths = expected.training, expected.paths
+        timings["training"] = training.wall_time_s
+        t_eval = time.perf_counter()
     evaluation = evaluate_paths(
         paths,
         env.path_loss_table_db,

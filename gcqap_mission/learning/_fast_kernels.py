@@ -495,3 +495,186 @@ def eval_slots(  # type: ignore[no-untyped-def]
         out_counts[b, 0] = o_pr
         out_counts[b, 1] = o_nr
         out_counts[b, 2] = o_pr + o_nr
+
+
+@njit(cache=True, error_model="numpy")
+def objective_samples(  # type: ignore[no-untyped-def]
+    tup,  # (N,) int64 waypoints (a UAV's fading row is its waypoint's: common random numbers)
+    fading,  # (S, M, K)
+    keys,  # (S, K) under "rb", else (0, K)
+    gain_tab,
+    txw_tab,
+    is_pr,
+    noise_w,
+    thr_lin,
+    mu_pr,
+    mu_nr,
+    rb,
+    blocks,
+    out,  # (S,) out: the letter's objective of each draw, on conditional outage probabilities
+):
+    """``mu_pr P_pr + mu_nr P_nr`` of a static placement per draw, with each user's outage
+    probability given the draw but its own signal fading (docs/MODEL.md eq. (M12);
+    :func:`gcqap_mission.model.radio.conditional_outage_probability` is the numpy reference)."""
+    n_uav = tup.shape[0]
+    k_users = gain_tab.shape[1]
+    gain = np.empty((n_uav, k_users))
+    rx = np.empty((n_uav, k_users))
+    serving = np.empty(k_users, dtype=np.int64)
+    sinr = np.empty(k_users)
+    outage = np.empty(k_users, dtype=np.bool_)
+    reward = np.empty(n_uav)
+    row = np.empty(k_users)
+    per_block = np.empty((n_uav, max(blocks, 1)))
+    block = np.empty(k_users, dtype=np.int64)
+    counts = np.empty((n_uav, 4), dtype=np.int64)
+    no_keys = np.empty(0)
+    n_prio = 0
+    for k in range(k_users):
+        if is_pr[k]:
+            n_prio += 1
+    n_non = k_users - n_prio
+    for s in range(fading.shape[0]):
+        slot(
+            tup, fading[s], tup, gain_tab, txw_tab, is_pr, noise_w, thr_lin, mu_pr, mu_nr, rb,
+            blocks, keys[s] if rb else no_keys, gain, rx, serving, sinr, outage, reward, row,
+            per_block, block, counts,
+        )  # fmt: skip
+        p_pr = 0.0
+        p_nr = 0.0
+        for k in range(k_users):
+            sv = serving[k]
+            gbar = gain_tab[tup[sv], k]
+            c = 0.0
+            for n in range(n_uav):
+                if n != sv:
+                    v = gain[n, k] / gbar
+                    if v > c:
+                        c = v
+            # the interference at the serving UAV, as slot() formed it
+            interf = max(per_block[sv, block[k]] - rx[sv, k], 0.0) if rb else per_block[sv, 0]
+            x = thr_lin * (noise_w + interf) / (row[k] * gbar) - c
+            p = -np.expm1(-x) if x > 0.0 else 0.0
+            if is_pr[k]:
+                p_pr += p
+            else:
+                p_nr += p
+        out[s] = mu_pr * (p_pr / n_prio if n_prio > 0 else 0.0) + mu_nr * (
+            p_nr / n_non if n_non > 0 else 0.0
+        )
+
+
+@njit(cache=True, error_model="numpy", nogil=True)
+def conditional_scores(  # type: ignore[no-untyped-def]
+    tuples, fading, keys, gain_tab, txw_tab, is_pr, noise_w, thr_lin, mu_pr, mu_nr, rb, blocks, out
+):
+    """:func:`objective_samples` of each tuple (C, N) into ``out`` (C, S)."""
+    for c in range(tuples.shape[0]):
+        objective_samples(
+            tuples[c], fading, keys, gain_tab, txw_tab, is_pr, noise_w, thr_lin, mu_pr, mu_nr,
+            rb, blocks, out[c],
+        )  # fmt: skip
+
+
+@njit(cache=True, error_model="numpy")
+def placement_reward(  # type: ignore[no-untyped-def]
+    pos,
+    srt,
+    cache,
+    fading,
+    keys,
+    gain_tab,
+    txw_tab,
+    is_pr,
+    noise_w,
+    thr_lin,
+    mu_pr,
+    mu_nr,
+    rb,
+    blocks,
+    scratch,
+):
+    """Minus the expected objective of the placement ``pos`` (any order; UAVs may share a
+    waypoint), from ``cache`` (sorted placement in base M -> value) or computed and stored."""
+    n_uav = pos.shape[0]
+    m = gain_tab.shape[0]
+    for i in range(n_uav):
+        srt[i] = pos[i]
+    srt.sort()
+    key = 0
+    for i in range(n_uav):
+        key = key * m + srt[i]
+    if key in cache:
+        return cache[key]
+    objective_samples(
+        srt, fading, keys, gain_tab, txw_tab, is_pr, noise_w, thr_lin, mu_pr, mu_nr, rb, blocks,
+        scratch,
+    )  # fmt: skip
+    r = -(pairwise_sum(scratch, 0, scratch.shape[0]) / scratch.shape[0])
+    cache[key] = r
+    return r
+
+
+@njit(cache=True, error_model="numpy", nogil=True)
+def train_expected(  # type: ignore[no-untyped-def]
+    q,  # (N, M, M) updated in place
+    starts,  # (E, N) int64
+    u_explore,  # (N, E, T)
+    u_action,  # (N, E, T)
+    eps,  # (E,)
+    alpha,
+    gamma,
+    feas_ptr,
+    feas_idx,
+    cache,  # numba typed Dict int64 -> float64, shared across runs
+    fading,  # (S, M, K) common draws of the expected reward
+    keys,  # (S, K) or (0, K)
+    gain_tab,
+    txw_tab,
+    is_pr,
+    noise_w,
+    thr_lin,
+    mu_pr,
+    mu_nr,
+    rb,
+    blocks,
+    returns,  # (E,) out: summed reward per episode
+):
+    """Independent Q-learning on the expected team objective (the learner of docs/MODEL.md
+    section "The expected-reward learner"): each step every UAV's reward is minus the letter's
+    objective of the joint placement, its expectation over ``fading``'s common draws."""
+    n_uav = starts.shape[1]
+    n_ep = starts.shape[0]
+    t_max = u_explore.shape[2]
+    pos = np.empty(n_uav, dtype=np.int64)
+    act = np.empty(n_uav, dtype=np.int64)
+    srt = np.empty(n_uav, dtype=np.int64)
+    scratch = np.empty(fading.shape[0])
+    one_minus_alpha = 1.0 - alpha
+    for e in range(n_ep):
+        for i in range(n_uav):
+            pos[i] = starts[e, i]
+        total = 0.0
+        ep_eps = eps[e]
+        for t in range(t_max):
+            for i in range(n_uav):
+                s = pos[i]
+                lo = feas_ptr[s]
+                hi = feas_ptr[s + 1]
+                if u_explore[i, e, t] < ep_eps:
+                    act[i] = feas_idx[lo + int(u_action[i, e, t] * (hi - lo))]
+                else:
+                    act[i] = _greedy(q[i, s], feas_idx, lo, hi)
+            r = placement_reward(
+                act, srt, cache, fading, keys, gain_tab, txw_tab, is_pr, noise_w, thr_lin, mu_pr,
+                mu_nr, rb, blocks, scratch,
+            )  # fmt: skip
+            for i in range(n_uav):
+                s = pos[i]
+                a = act[i]
+                target = r + gamma * _max_feasible(q[i, a], feas_idx, feas_ptr[a], feas_ptr[a + 1])
+                q[i, s, a] = one_minus_alpha * q[i, s, a] + alpha * target
+            for i in range(n_uav):
+                pos[i] = act[i]
+            total += r
+        returns[e] = total

@@ -12,7 +12,7 @@ import numpy as np
 from gcqap_mission._typing import BoolArray, FloatArray, IntArray
 from gcqap_mission.condensation.graph import WaypointGraph
 from gcqap_mission.model.params import RadioParams
-from gcqap_mission.model.radio import SlotBatch, evaluate_slots
+from gcqap_mission.model.radio import SlotBatch, conditional_outage_probability, evaluate_slots
 from gcqap_mission.model.scenario import OracleParams
 
 # Slots evaluated per vectorised call (bounds memory at about CHUNK * N * K * 8 bytes per array).
@@ -172,6 +172,12 @@ class OracleResult:
     tuples_scored: int
     exhaustive: bool
     wall_time_s: float
+    # The race on fresh draws that picked the winner (the letter's objective, mu_pr P_pr + mu_nr P_nr)
+    objective: float = math.nan  # the winner's, mean over the race draws
+    objective_se: float = math.nan  # its standard error
+    runner_up_gap: float = math.nan  # runner-up's objective minus the winner's (paired draws)
+    runner_up_gap_se: float = math.nan
+    candidates_raced: int = 0
 
 
 def _score_tuples(
@@ -182,7 +188,11 @@ def _score_tuples(
     is_priority: BoolArray,
     radio: RadioParams,
 ) -> FloatArray:
-    """Letter objective of each static tuple (C, N) under common fading (S, M, K): (C,)."""
+    """Letter objective of each static tuple (C, N) under common fading (S, M, K): (C,).
+
+    The numpy specification of the indicator scoring (outage counted per draw); the oracle scores
+    with conditional outage probabilities (:func:`conditional_objective_samples`).
+    """
     s = fading.shape[0]
     scores = np.empty(tuples.shape[0])
     per = max(1, _CHUNK_SLOTS // s)
@@ -199,6 +209,34 @@ def _score_tuples(
     return scores
 
 
+def conditional_objective_samples(
+    tuples: IntArray,
+    table: FloatArray,
+    fading: FloatArray,
+    keys: FloatArray | None,
+    is_priority: BoolArray,
+    radio: RadioParams,
+) -> FloatArray:
+    """(C, S): the letter's objective of each static tuple (C, N) per common draw (S, M, K), each
+    user's outage counted as its conditional probability (docs/MODEL.md eq. (M12)).
+
+    The numpy specification of the oracle's scoring kernel (``OracleScorer.samples``).
+    """
+    c_tuples, n = tuples.shape
+    s = fading.shape[0]
+    pr = np.asarray(is_priority, dtype=bool)
+    n_pr, n_nr = int(pr.sum()), int((~pr).sum())
+    out = np.empty((c_tuples, s))
+    for c in range(c_tuples):
+        tup = tuples[c]
+        pl = np.broadcast_to(table[tup], (s, n, table.shape[1]))
+        p = conditional_outage_probability(pl, fading[:, tup, :], radio, rb_keys=keys)
+        f_pr = p[:, pr].sum(axis=1) / n_pr if n_pr else np.zeros(s)
+        f_nr = p[:, ~pr].sum(axis=1) / n_nr if n_nr else np.zeros(s)
+        out[c] = radio.mu_pr * f_pr + radio.mu_nr * f_nr
+    return out
+
+
 def static_oracle(
     graph: WaypointGraph,
     path_loss_table_db: FloatArray,
@@ -211,38 +249,47 @@ def static_oracle(
     rollouts: int,
     rng: np.random.Generator,
 ) -> OracleResult:
-    """Best static placement by the letter's objective, then evaluated like a plan.
+    """Best static placement by the letter's objective, picked by a race on fresh draws.
 
-    Every tuple of distinct waypoints is scored on the same ``fading_samples`` draws (common random
-    numbers), exhaustively when C(M, N) <= ``exhaustive_limit``; otherwise by coordinate-descent
-    local search (move one UAV to the waypoint that lowers the score most, until none does) from
-    ``restarts`` random tuples. The winner is re-evaluated on fresh fading, like a plan's
-    trajectories, so its outage is an unbiased estimate.
+    1. Screening: every tuple of distinct waypoints is scored on the same ``fading_samples`` draws
+       (common random numbers) with conditional outage probabilities (eq. (M12), far less noise
+       than counting outages), exhaustively when C(M, N) <= ``exhaustive_limit``; otherwise by
+       coordinate-descent local search (move one UAV to the waypoint that lowers the score most,
+       until none does) from ``restarts`` random tuples.
+    2. Race: the ``race_candidates`` best-screened tuples are scored again on ``race_samples``
+       fresh common draws; the lowest mean wins. The screening's winner-of-many bias does not
+       reach the race (its draws are independent of the screening), and the result states the
+       winner's standard error and its paired margin over the runner-up.
+    3. The winner is evaluated on fresh fading like a plan's trajectories (outage indicators).
 
-    Stream: ``rng.standard_exponential((S, M, K))``, ``rng.random((S, K))`` under "rb", then the
-    local search's random starts, then the final evaluation's draws.
+    Stream: ``rng.standard_exponential((S, M, K))``, ``rng.random((S, K))`` under "rb", the local
+    search's random starts, then per chunk of at most 128 race draws ``standard_exponential`` and
+    ``random`` likewise, then the final evaluation's draws.
     """
     from gcqap_mission.learning.fast import OracleScorer  # numba loads when needed
 
     m, k = path_loss_table_db.shape
-    # the numba kernel (the same floats as _score_tuples); loaded before the clock starts
+    rb = radio.interference == "rb"
+    # the numba kernel (the same floats as conditional_objective_samples); loaded before the clock
     scorer = OracleScorer.build(path_loss_table_db, is_priority, radio, num_uavs)
     start = time.perf_counter()
     fading = rng.standard_exponential((params.fading_samples, m, k))
-    keys = rng.random((params.fading_samples, k)) if radio.interference == "rb" else None
+    keys = rng.random((params.fading_samples, k)) if rb else None
     n_tuples = math.comb(m, num_uavs)
+    screened: dict[tuple[int, ...], float] = {}
     if n_tuples <= params.exhaustive_limit:
         tuples = np.array(list(combinations(range(m), num_uavs)), dtype=np.int64).reshape(
             -1, num_uavs
         )
-        scores = scorer.score(tuples, fading, keys)
-        best = tuple(int(v) for v in tuples[int(np.argmin(scores))])
+        scores = scorer.samples(tuples, fading, keys).mean(axis=1)
+        screened = {tuple(int(v) for v in t): float(sc) for t, sc in zip(tuples, scores, strict=True)}
         scored, exhaustive = len(tuples), True
     else:
-        best_score, best, scored, exhaustive = math.inf, (), 0, False
+        scored, exhaustive = 0, False
         for _ in range(params.restarts):
             cur = np.sort(rng.choice(m, size=num_uavs, replace=False))
-            cur_score = float(scorer.score(cur[None], fading, keys)[0])
+            cur_score = float(scorer.samples(cur[None], fading, keys).mean())
+            screened[tuple(int(v) for v in cur)] = cur_score
             improved = True
             while improved:
                 improved = False
@@ -251,13 +298,33 @@ def static_oracle(
                     cands = np.setdiff1d(np.arange(m), others)
                     trial = np.repeat(cur[None], cands.size, axis=0)
                     trial[:, i] = cands
-                    sc = scorer.score(trial, fading, keys)
+                    sc = scorer.samples(trial, fading, keys).mean(axis=1)
                     scored += cands.size
+                    for t, v in zip(trial, sc, strict=True):
+                        screened[tuple(sorted(int(x) for x in t))] = float(v)
                     j = int(np.argmin(sc))
                     if sc[j] < cur_score - 1e-12:
                         cur, cur_score, improved = np.sort(trial[j]), float(sc[j]), True
-            if cur_score < best_score:
-                best_score, best = cur_score, tuple(int(v) for v in cur)
+    # the race: leading candidates (ties by tuple order) on fresh draws
+    leaders = sorted(screened.items(), key=lambda kv: (kv[1], kv[0]))[: params.race_candidates]
+    cand = np.array([t for t, _ in leaders], dtype=np.int64).reshape(-1, num_uavs)
+    per_draw = np.empty((cand.shape[0], params.race_samples))
+    for lo in range(0, params.race_samples, 128):
+        hi = min(lo + 128, params.race_samples)
+        f = rng.standard_exponential((hi - lo, m, k))
+        kk = rng.random((hi - lo, k)) if rb else None
+        per_draw[:, lo:hi] = scorer.samples(cand, f, kk)
+    means = per_draw.mean(axis=1)
+    order = np.argsort(means, kind="stable")
+    win = int(order[0])
+    best = tuple(int(v) for v in cand[win])
+    s2 = params.race_samples
+    objective_se = float(per_draw[win].std(ddof=1) / math.sqrt(s2))
+    if cand.shape[0] > 1:
+        diff = per_draw[int(order[1])] - per_draw[win]
+        gap, gap_se = float(diff.mean()), float(diff.std(ddof=1) / math.sqrt(s2))
+    else:
+        gap, gap_se = math.nan, math.nan
     paths = np.repeat(np.array(best, dtype=np.int64)[:, None], slots + 1, axis=1)
     # The winner's evaluation is small (R x T slots): numpy, like the plan's own evaluation.
     evaluation = evaluate_paths(
@@ -270,12 +337,18 @@ def static_oracle(
         tuples_scored=scored,
         exhaustive=exhaustive,
         wall_time_s=time.perf_counter() - start,
+        objective=float(means[win]),
+        objective_se=objective_se,
+        runner_up_gap=gap,
+        runner_up_gap_se=gap_se,
+        candidates_raced=int(cand.shape[0]),
     )
 
 
 __all__ = [
     "Evaluation",
     "OracleResult",
+    "conditional_objective_samples",
     "evaluate_paths",
     "greedy_rollout",
     "start_waypoints",

@@ -168,10 +168,10 @@ class OracleScorer:
         scorer = cls(SlotTables.build(path_loss_table_db, is_priority, radio, n))
         m, k = path_loss_table_db.shape
         # no tuple, the real call's types: loads the kernel
-        scorer.score(
-            np.empty((0, n), dtype=np.int64), np.ones((1, m, k)),
-            np.zeros((1, k)) if scorer.tables.rb else None,
-        )  # fmt: skip
+        no_tuple = np.empty((0, n), dtype=np.int64)
+        one_draw = np.ones((1, m, k)), np.zeros((1, k)) if scorer.tables.rb else None
+        scorer.score(no_tuple, *one_draw)
+        scorer.samples(no_tuple, *one_draw)
         return scorer
 
     def score(
@@ -188,6 +188,25 @@ class OracleScorer:
             t.gain_lin, t.tx_w, t.is_priority, t.noise_w, t.threshold_lin, t.mu_pr, t.mu_nr,
             t.rb, t.blocks,
         )  # fmt: skip
+
+    def samples(
+        self, tuples: IntArray, fading: FloatArray, keys: FloatArray | None = None
+    ) -> FloatArray:
+        """(C, S): the letter's objective of each tuple per draw, on conditional outage
+        probabilities (the same floats' specification: ``conditional_objective_samples``)."""
+        t = self.tables
+        if t.rb and keys is None:
+            raise ValueError("interference='rb' needs the block-order keys")
+        k = t.gain_lin.shape[1]
+        tup = np.ascontiguousarray(tuples, dtype=np.int64)
+        out = np.empty((tup.shape[0], fading.shape[0]))
+        kern.conditional_scores(
+            tup, np.ascontiguousarray(fading, dtype=np.float64),
+            np.ascontiguousarray(keys, dtype=np.float64) if t.rb else np.empty((0, k)),
+            t.gain_lin, t.tx_w, t.is_priority, t.noise_w, t.threshold_lin, t.mu_pr, t.mu_nr,
+            t.rb, t.blocks, out,
+        )  # fmt: skip
+        return out
 
 
 def oracle_scores_fast(

@@ -102,6 +102,67 @@ def _rb_blocks(serving: IntArray, keys: FloatArray, num_uavs: int, blocks: int) 
     return block
 
 
+@dataclass(frozen=True, slots=True)
+class _Uplink:
+    """The intermediate quantities of B slots (shapes in the comments)."""
+
+    large_scale_gain: FloatArray  # (B, N, K) 10^(-L/10)
+    gain: FloatArray  # (B, N, K) with fading
+    serving: IntArray  # (B, K)
+    tx_dbm: FloatArray  # (B, K)
+    tx_w: FloatArray  # (B, K)
+    served: BoolArray  # (B, N, K)
+    signal_w: FloatArray  # (B, K)
+    interference_w: FloatArray  # (B, K)
+    bandwidth_hz: float
+
+
+def _uplink(
+    path_loss_db_bnk: FloatArray,
+    fading_bnk: FloatArray | None,
+    params: RadioParams,
+    rb_keys: FloatArray | None,
+) -> _Uplink:
+    pl = np.asarray(path_loss_db_bnk, dtype=np.float64)
+    batch, num_uavs, num_users = pl.shape
+    large_scale = db_to_lin(-pl)
+    gain = large_scale
+    if fading_bnk is not None:
+        gain = large_scale * fading_bnk
+    # Same transmit power towards every UAV: max received power == max gain; argmax ties -> lowest n.
+    serving = np.argmax(gain, axis=1)  # (B, K)
+    pl_serving = np.take_along_axis(pl, serving[:, None, :], axis=1)[:, 0, :]
+    tx_dbm = np.minimum(
+        params.p_max_dbm,
+        params.p0_dbm + params.alpha_ol * pl_serving + 10.0 * np.log10(params.resource_blocks),
+    )
+    tx_w = dbm_to_w(tx_dbm)
+    rx_w = tx_w[:, None, :] * gain  # (B, N, K) power of user k received at UAV n
+    signal_w = np.take_along_axis(rx_w, serving[:, None, :], axis=1)[:, 0, :]
+    served = serving[:, None, :] == np.arange(num_uavs)[None, :, None]  # (B, N, K)
+    if params.interference == "full":
+        interference_at_w = np.where(served, 0.0, rx_w).sum(axis=2)  # (B, N)
+        interference_w = np.take_along_axis(interference_at_w, serving, axis=1)
+        bandwidth_hz = params.bandwidth_hz
+    else:
+        blocks = params.blocks_for(num_users, num_uavs)
+        keys = (
+            np.broadcast_to(np.arange(num_users, dtype=np.float64), (batch, num_users))
+            if rb_keys is None
+            else np.asarray(rb_keys, dtype=np.float64)
+        )
+        block = _rb_blocks(serving, keys, num_uavs, blocks)
+        on_block = block[:, :, None] == np.arange(blocks)[None, None, :]  # (B, K, R)
+        per_block_w = np.einsum("bnk,bkr->bnr", rx_w, on_block.astype(np.float64))
+        same_w = per_block_w[np.arange(batch)[:, None], serving, block]  # (B, K) incl. own signal
+        # Own signal is removed by subtraction; clip the rounding residue at zero.
+        interference_w = np.maximum(same_w - signal_w, 0.0)
+        bandwidth_hz = params.bandwidth_hz / blocks
+    return _Uplink(
+        large_scale, gain, serving, tx_dbm, tx_w, served, signal_w, interference_w, bandwidth_hz
+    )
+
+
 def evaluate_slots(
     path_loss_db_bnk: FloatArray,
     fading_bnk: FloatArray | None,
@@ -123,39 +184,11 @@ def evaluate_slots(
     Returns:
         A :class:`SlotBatch`.
     """
-    pl = np.asarray(path_loss_db_bnk, dtype=np.float64)
-    batch, num_uavs, num_users = pl.shape
-    gain = db_to_lin(-pl)
-    if fading_bnk is not None:
-        gain = gain * fading_bnk
-    # Same transmit power towards every UAV: max received power == max gain; argmax ties -> lowest n.
-    serving = np.argmax(gain, axis=1)  # (B, K)
-    pl_serving = np.take_along_axis(pl, serving[:, None, :], axis=1)[:, 0, :]
-    tx_dbm = np.minimum(
-        params.p_max_dbm,
-        params.p0_dbm + params.alpha_ol * pl_serving + 10.0 * np.log10(params.resource_blocks),
-    )
-    rx_w = dbm_to_w(tx_dbm)[:, None, :] * gain  # (B, N, K) power of user k received at UAV n
-    signal_w = np.take_along_axis(rx_w, serving[:, None, :], axis=1)[:, 0, :]
-    served = serving[:, None, :] == np.arange(num_uavs)[None, :, None]  # (B, N, K)
-    if params.interference == "full":
-        interference_at_w = np.where(served, 0.0, rx_w).sum(axis=2)  # (B, N)
-        interference_w = np.take_along_axis(interference_at_w, serving, axis=1)
-        bandwidth_hz = params.bandwidth_hz
-    else:
-        blocks = params.blocks_for(num_users, num_uavs)
-        keys = (
-            np.broadcast_to(np.arange(num_users, dtype=np.float64), (batch, num_users))
-            if rb_keys is None
-            else np.asarray(rb_keys, dtype=np.float64)
-        )
-        block = _rb_blocks(serving, keys, num_uavs, blocks)
-        on_block = block[:, :, None] == np.arange(blocks)[None, None, :]  # (B, K, R)
-        per_block_w = np.einsum("bnk,bkr->bnr", rx_w, on_block.astype(np.float64))
-        same_w = per_block_w[np.arange(batch)[:, None], serving, block]  # (B, K) incl. own signal
-        # Own signal is removed by subtraction; clip the rounding residue at zero.
-        interference_w = np.maximum(same_w - signal_w, 0.0)
-        bandwidth_hz = params.bandwidth_hz / blocks
+    u = _uplink(path_loss_db_bnk, fading_bnk, params, rb_keys)
+    serving, tx_dbm, served = u.serving, u.tx_dbm, u.served
+    num_users = serving.shape[1]
+    batch = serving.shape[0]
+    signal_w, interference_w, bandwidth_hz = u.signal_w, u.interference_w, u.bandwidth_hz
     sinr = signal_w / (dbm_to_w(params.noise_dbm) + interference_w)
     outage = sinr < db_to_lin(params.sinr_threshold_db)
     rate = bandwidth_hz * np.log2(1.0 + sinr)
@@ -190,6 +223,37 @@ def evaluate_slots(
         outage_non_priority=out_non,
         outage_network=outage.mean(axis=1),
     )
+
+
+def conditional_outage_probability(
+    path_loss_db_bnk: FloatArray,
+    fading_bnk: FloatArray,
+    params: RadioParams,
+    *,
+    rb_keys: FloatArray | None = None,
+) -> FloatArray:
+    """Each user's outage probability given every draw but its own fading to its serving UAV.
+
+    docs/MODEL.md eq. (M12): user k is served by s iff ``|f_ks|^2 > c = max_{n != s} g_kn / gbar_ks``
+    (``gbar`` the large-scale gain, ``g`` the instantaneous one); given the other draws, and so the
+    interference I_k, the memoryless Rayleigh power makes ``|f_ks|^2 = c + Exp(1)`` on that event, so
+    ``P(outage | rest) = 1 - exp(-max(0, y - c))`` with ``y = gamma_th (sigma^2 + I_k) / (p_k gbar_ks)``.
+    Its mean over draws is the outage probability itself (the same expectation as the outage
+    indicator's), with less variance (Rao-Blackwell): it takes the fading of the signal out of
+    the noise.
+
+    Returns:
+        (B, K) probabilities, for the draws ``fading_bnk`` (B, N, K) and ``rb_keys`` (B, K).
+    """
+    u = _uplink(path_loss_db_bnk, fading_bnk, params, rb_keys)
+    gbar_s = np.take_along_axis(u.large_scale_gain, u.serving[:, None, :], axis=1)[:, 0, :]
+    c = np.where(u.served, 0.0, u.gain / gbar_s[:, None, :]).max(axis=1)  # (B, K)
+    y = (
+        db_to_lin(params.sinr_threshold_db)
+        * (dbm_to_w(params.noise_dbm) + u.interference_w)
+        / (u.tx_w * gbar_s)
+    )
+    return -np.expm1(-np.maximum(y - c, 0.0))  # type: ignore[no-any-return]
 
 
 @dataclass(frozen=True, slots=True)
@@ -285,6 +349,7 @@ __all__ = [
     "SlotBatch",
     "UplinkReport",
     "elevation_deg",
+    "conditional_outage_probability",
     "evaluate_slots",
     "evaluate_uplink",
     "excess_loss_db",

@@ -90,8 +90,27 @@ class LearningParams(Frozen):
     discount: float = Field(0.9, ge=0, lt=1, description="zeta (gamma) of the TD target")
     epsilon_decay: float = Field(0.99, gt=0, le=1, description="epsilon = max(min, decay^episode)")
     epsilon_min: float = Field(0.05, ge=0, le=1)
-    reward: Literal["independent", "team"] = Field(
-        "independent", description='"team": every UAV learns from the system reward'
+    reward: Literal["independent", "team", "objective"] = Field(
+        "independent",
+        description='"independent": each UAV its own eq. (M9) reward (the letter); "team": every '
+        'UAV the system reward; "objective": every UAV minus the letter\'s objective eq. (M10) of '
+        "the joint placement (needs reward_samples)",
+    )
+    reward_samples: int | None = Field(
+        None,
+        ge=1,
+        le=4096,
+        description="None: one fresh fading draw per slot (the letter); S: the expected reward of "
+        "the joint placement over S common draws with conditional outage probabilities, cached "
+        "per placement (the expected-reward learner, gcqap_mission.learning.expected)",
+    )
+    restarts: int = Field(
+        1, ge=1, le=64, description="independent training runs; the best greedy rollout is kept"
+    )
+    settle: bool = Field(
+        False,
+        description="hold the best placement of a greedy rollout's final cycle when holding "
+        "earns at least the cycle's mean",
     )
     eval_rollouts: int = Field(
         20, ge=1, description="greedy rollouts with fresh fading to evaluate"
@@ -102,6 +121,19 @@ class LearningParams(Frozen):
         "(same result, bit for bit)",
     )
 
+    @model_validator(mode="after")
+    def _check(self) -> Self:
+        if self.reward_samples is None:
+            if self.reward == "objective":
+                raise ValueError('reward "objective" needs reward_samples (e.g. 16)')
+            if self.restarts != 1 or self.settle:
+                raise ValueError(
+                    "restarts and settle belong to the expected-reward learner: set reward_samples"
+                )
+        elif self.reward != "objective":
+            raise ValueError('reward_samples needs reward "objective"')
+        return self
+
 
 class OracleParams(Frozen):
     """The best static placement on the graph (MODEL.md "Measuring a plan")."""
@@ -109,6 +141,12 @@ class OracleParams(Frozen):
     exhaustive_limit: int = Field(20_000, ge=1, description="search all tuples up to this many")
     fading_samples: int = Field(64, ge=1, description="common fading draws scoring every tuple")
     restarts: int = Field(8, ge=1, description="local-search restarts when not exhaustive")
+    race_candidates: int = Field(
+        32, ge=1, description="the leading placements re-scored on fresh draws to pick the winner"
+    )
+    race_samples: int = Field(
+        1024, ge=2, description="fresh draws each raced placement is scored on"
+    )
 
 
 class MissionParams(Frozen):

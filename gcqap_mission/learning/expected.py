@@ -1,0 +1,202 @@
+"""The expected-reward learner: independent Q-learning that reaches the best placement the graph allows.
+
+The letter's learner (:mod:`~gcqap_mission.learning.trainer`) learns from one fresh fading draw per
+slot: its rewards are so noisy that the differences between neighbouring moves drown (docs/MODEL.md,
+"Learning"). This learner keeps the method, one Q-table per UAV over its own waypoint, epsilon-greedy
+over feasible moves, the TD update of eq. (M15), and changes the learning signal (``reward =
+"objective"``, ``reward_samples = S``):
+
+- every UAV learns from minus the letter's objective ``mu_pr P_pr + mu_nr P_nr`` (eq. (M10)) of the
+  joint placement, so no UAV gains by serving nobody and the learner optimises what the oracle
+  measures;
+- that reward is its expectation over S common draws (the same draws for every placement, so
+  comparisons between moves are not fading noise), each user's outage counted as its conditional
+  probability given the draw but its own signal fading (eq. (M12), a Rao-Blackwellisation: 2-10x
+  less variance than the outage indicator, same mean); values are cached per joint placement;
+- ``restarts`` independent runs share the cache; the plan keeps the run whose greedy rollout from the
+  launch waypoints earns the most (by the same expected reward);
+- ``settle``: a greedy rollout ends in a cycle of joint placements (the policies are deterministic);
+  when holding the cycle's best placement earns at least the cycle's mean, the rollout holds it
+  instead of flying back and forth.
+
+Random streams: from ``rng`` (the env's "training" stream) the S draws ``standard_exponential((S, M,
+K))`` and under "rb" ``random((S, K))``, then per run the episode starts (the first N of
+``argsort(random((E, M)))`` per episode); from each UAV's exploration generator per run
+``u_explore = random((E, T))`` then ``u_action = random((E, T))``.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from gcqap_mission._typing import FloatArray, IntArray
+from gcqap_mission.errors import ConfigError
+from gcqap_mission.learning import _fast_kernels as kern
+from gcqap_mission.learning.env import WaypointEnv
+from gcqap_mission.learning.evaluate import greedy_rollout
+from gcqap_mission.learning.fast import SlotTables, feasible_csr
+from gcqap_mission.learning.trainer import Progress, TrainingResult, epsilon_at
+from gcqap_mission.model.scenario import LearningParams
+
+_EPISODES_PER_CALL = 100  # progress granularity
+
+
+class PlacementValues:
+    """Minus the expected objective of joint placements on common draws, cached per placement."""
+
+    def __init__(self, env: WaypointEnv, fading: FloatArray, keys: FloatArray | None) -> None:
+        from numba import typed, types
+
+        m, n = env.graph.size, env.num_uavs
+        if n * math.log2(max(m, 2)) >= 62:
+            raise ConfigError(
+                f"{m} waypoints and {n} UAVs have too many joint placements to cache; "
+                "leave learning.reward_samples unset (the letter's learner)",
+                field="learning.reward_samples",
+            )
+        self.tables = SlotTables.build(env.path_loss_table_db, env.is_priority, env.radio, n)
+        k = env.user_xy_m.shape[0]
+        self.fading = np.ascontiguousarray(fading, dtype=np.float64)
+        self.keys = (
+            np.ascontiguousarray(keys, dtype=np.float64) if keys is not None else np.empty((0, k))
+        )
+        self.cache = typed.Dict.empty(key_type=types.int64, value_type=types.float64)
+        self._srt = np.empty(n, dtype=np.int64)
+        self._scratch = np.empty(self.fading.shape[0])
+
+    @property
+    def evaluated(self) -> int:
+        """Distinct joint placements evaluated so far."""
+        return len(self.cache)
+
+    def kernel_args(self) -> tuple[object, ...]:
+        t = self.tables
+        return (
+            self.cache, self.fading, self.keys, t.gain_lin, t.tx_w, t.is_priority, t.noise_w,
+            t.threshold_lin, t.mu_pr, t.mu_nr, t.rb, t.blocks,
+        )  # fmt: skip
+
+    def reward(self, placement: IntArray) -> float:
+        """Minus the expected objective of ``placement`` (N waypoints, any order)."""
+        t = self.tables
+        return float(
+            kern.placement_reward(
+                np.ascontiguousarray(placement, dtype=np.int64), self._srt, self.cache,
+                self.fading, self.keys, t.gain_lin, t.tx_w, t.is_priority, t.noise_w,
+                t.threshold_lin, t.mu_pr, t.mu_nr, t.rb, t.blocks, self._scratch,
+            )
+        )  # fmt: skip
+
+    def path_reward(self, paths: IntArray) -> float:
+        """Summed reward of slots 1..T of ``paths`` (N, T + 1)."""
+        return sum(self.reward(paths[:, t]) for t in range(1, paths.shape[1]))
+
+
+def settle(paths: IntArray, values: PlacementValues) -> IntArray:
+    """Replace the greedy rollout's final cycle of joint placements by a hold at its best one when
+    holding earns at least the cycle's mean (the module docstring's rule); else ``paths``."""
+    slots = paths.shape[1] - 1
+    seen: dict[tuple[int, ...], int] = {}
+    for t in range(slots + 1):
+        state = tuple(int(v) for v in paths[:, t])
+        if state in seen:
+            t0 = seen[state]
+            break
+        seen[state] = t
+    else:
+        return paths  # no repeat within the horizon
+    cycle = [paths[:, j] for j in range(t0, t)]
+    if len(cycle) == 1:
+        return paths
+    rewards = [values.reward(c) for c in cycle]
+    best = int(np.argmax(rewards))
+    if rewards[best] < float(np.mean(rewards)):
+        return paths  # cycling pays more than holding any of its placements
+    hold_from = t0 + best
+    out = paths.copy()
+    out[:, hold_from:] = paths[:, hold_from][:, None]
+    return out
+
+
+@dataclass(frozen=True, slots=True)
+class ExpectedTraining:
+    training: TrainingResult  # the kept run's Q-tables and returns
+    paths: IntArray  # (N, T + 1) its greedy rollout from the start waypoints (settled if asked)
+    placements_evaluated: int
+    run_rewards: tuple[float, ...]  # each run's greedy-rollout reward
+
+
+def train_expected(
+    env: WaypointEnv,
+    params: LearningParams,
+    *,
+    rng: np.random.Generator,
+    exploration: Sequence[np.random.Generator],
+    start: IntArray,
+    progress: Progress | None = None,
+) -> ExpectedTraining:
+    """Train ``params.restarts`` runs on the expected team objective; keep the best (see module)."""
+    if params.reward_samples is None:
+        raise ConfigError("the expected-reward learner needs reward_samples", field="learning")
+    n, m, t_max = env.num_uavs, env.graph.size, env.slots_per_episode
+    k = env.user_xy_m.shape[0]
+    fading = rng.standard_exponential((params.reward_samples, m, k))
+    keys = rng.random((params.reward_samples, k)) if env.radio.interference == "rb" else None
+    values = PlacementValues(env, fading, keys)
+    ptr, idx = feasible_csr(env)
+    episodes = params.episodes
+    eps = np.array([epsilon_at(e, params) for e in range(episodes)])
+    alpha, gamma = float(params.step_size), float(params.discount)
+    vargs = values.kernel_args()
+    # nothing to do, the real call's types: loads (or compiles) the kernel before the clock starts
+    kern.train_expected(
+        np.zeros((n, m, m)), np.zeros((0, n), dtype=np.int64), np.empty((n, 0, t_max)),
+        np.empty((n, 0, t_max)), eps[:0], alpha, gamma, ptr, idx, *vargs, np.empty(0),
+    )  # fmt: skip
+    values.reward(np.asarray(start, dtype=np.int64))  # loads placement_reward too
+    clock = time.perf_counter()
+    total = params.restarts * episodes
+    best: tuple[float, FloatArray, FloatArray, IntArray] | None = None
+    run_rewards = []
+    for run in range(params.restarts):
+        q = np.zeros((n, m, m))
+        starts = np.argsort(rng.random((episodes, m)), axis=1, kind="stable")[:, :n]
+        starts = np.ascontiguousarray(starts, dtype=np.int64)
+        u_explore = np.stack([g.random((episodes, t_max)) for g in exploration])
+        u_action = np.stack([g.random((episodes, t_max)) for g in exploration])
+        returns = np.zeros(episodes)
+        for lo in range(0, episodes, _EPISODES_PER_CALL):
+            hi = min(lo + _EPISODES_PER_CALL, episodes)
+            kern.train_expected(
+                q, starts[lo:hi], np.ascontiguousarray(u_explore[:, lo:hi]),
+                np.ascontiguousarray(u_action[:, lo:hi]), eps[lo:hi], alpha, gamma, ptr, idx,
+                *vargs, returns[lo:hi],
+            )  # fmt: skip
+            if progress is not None:
+                progress(run * episodes + hi, total)
+        paths = greedy_rollout(q, env.graph, start, t_max)
+        earned = values.path_reward(paths)
+        run_rewards.append(earned)
+        if best is None or earned > best[0]:
+            best = (earned, q, returns, paths)
+    assert best is not None  # restarts >= 1
+    _, q, returns, paths = best
+    if params.settle:
+        paths = settle(paths, values)
+    wall = time.perf_counter() - clock
+    return ExpectedTraining(
+        training=TrainingResult(
+            q_tables=q, episode_returns=returns, wall_time_s=wall, steps=total * t_max
+        ),
+        paths=paths,
+        placements_evaluated=values.evaluated,
+        run_rewards=tuple(run_rewards),
+    )
+
+
+__all__ = ["ExpectedTraining", "PlacementValues", "settle", "train_expected"]
