@@ -1,0 +1,205 @@
+"""Every backend and worker count gives the same rows, bit for bit (timings aside)."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import threading
+import urllib.error
+import urllib.request
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from gcqap_mission.errors import ConfigError
+from gcqap_mission.sweep import TIMING_COLUMNS, DaskBackend, LocalBackend, run_sweep, spec_from_dict
+from gcqap_mission.sweep.backends import MALLOC_TRIM_THRESHOLD_BYTES, BackendError
+
+distributed = pytest.importorskip("distributed")
+psutil = pytest.importorskip("psutil")
+
+SMALL = {
+    "users": {"count": 40, "priority_fraction": 0.2},
+    "num_waypoints": 16,
+    "v_max_m_s": 20.0,
+    "grid_spacing_m": 50.0,
+    "learning": {"episodes": 4, "slots_per_episode": 20, "eval_rollouts": 4},
+}
+SPEC = {
+    "preset": "letter",
+    "scenario": SMALL,
+    "grid": {"radio.mu_pr": [15, 60], "num_uavs": [2, 20]},  # 20 UAVs fail: errors match too
+    "schemes": ["qap", "kmeans"],
+    "seeds": 2,
+    "oracle": True,
+}
+
+
+def _figures(df: pd.DataFrame) -> pd.DataFrame:
+    keep = [c for c in df.columns if c not in TIMING_COLUMNS]
+    return df[keep].sort_values("hash").reset_index(drop=True)
+
+
+@pytest.fixture(scope="module")
+def reference() -> pd.DataFrame:
+    """The sweep planned in this process, one plan after another."""
+    return _figures(run_sweep(spec_from_dict(SPEC)).rows)
+
+
+def test_local_pool_gives_the_same_rows(reference, tmp_path):
+    with LocalBackend(jobs=2) as backend:
+        out = run_sweep(spec_from_dict(SPEC), results=tmp_path / "r.parquet", backend=backend)
+    assert out.failed == 8
+    pd.testing.assert_frame_equal(_figures(out.rows), reference)
+    assert out.rows["worker"].nunique() == 2  # both workers planned
+
+
+def test_dask_local_cluster_gives_the_same_rows(reference, tmp_path):
+    with DaskBackend(workers=2) as backend:
+        client = backend.client
+        info = client.scheduler_info()
+        assert info["address"].startswith("tcp://127.0.0.1:")
+        # the scheduler's HTTP routes listen on loopback, without the dashboard's pages
+        http_port = info["services"]["dashboard"]
+        with pytest.raises(urllib.error.HTTPError) as missing:
+            urllib.request.urlopen(f"http://127.0.0.1:{http_port}/status", timeout=10)
+        assert missing.value.code == 404
+        workers = info["workers"]
+        assert len(workers) == 2 and all(w["nthreads"] == 1 for w in workers.values())
+        assert all(a.startswith("tcp://127.0.0.1:") for a in workers)
+
+        def probe():
+            from threadpoolctl import threadpool_info
+
+            return os.environ.get("MALLOC_TRIM_THRESHOLD_"), [
+                lib["num_threads"] for lib in threadpool_info()
+            ]
+
+        for trim, threads in client.run(probe).values():
+            assert trim == str(MALLOC_TRIM_THRESHOLD_BYTES)
+            assert threads and set(threads) == {1}
+        pids = set(client.run(os.getpid).values())
+        assert os.getpid() not in pids  # worker processes, not threads of this one
+        for pid in (os.getpid(), *pids):  # driver (scheduler, nannies) and workers
+            listening = [
+                c.laddr.ip
+                for c in psutil.Process(pid).net_connections(kind="inet")
+                if c.status == psutil.CONN_LISTEN
+            ]
+            assert listening and set(listening) == {"127.0.0.1"}, (pid, listening)
+        out = run_sweep(spec_from_dict(SPEC), results=tmp_path / "r.parquet", backend=backend)
+    pd.testing.assert_frame_equal(_figures(out.rows), reference)
+    assert pd.read_parquet(tmp_path / "r.parquet")["hash"].is_unique
+
+
+def _wait_for_file(path: Path, proc: subprocess.Popen, timeout_s: float = 60.0) -> None:
+    """Wait (on the scheduler writing its address) without a fixed sleep."""
+    import time
+
+    deadline = time.monotonic() + timeout_s
+    while not (path.exists() and path.stat().st_size > 0):
+        if proc.poll() is not None:
+            raise AssertionError(f"dask scheduler exited with {proc.returncode}")
+        if time.monotonic() > deadline:
+            raise AssertionError("dask scheduler did not start")
+        threading.Event().wait(0.05)
+
+
+def test_separate_scheduler_and_worker_processes_give_the_same_rows(reference, tmp_path):
+    """`dask scheduler` and 2 `dask worker` processes on loopback, the sweep CLI pointed at it."""
+    from gcqap_mission.cli import app
+
+    dask_exe = str(Path(sys.executable).with_name("dask"))
+    sched_file = tmp_path / "scheduler.json"
+    env = {**os.environ, "MALLOC_TRIM_THRESHOLD_": str(MALLOC_TRIM_THRESHOLD_BYTES)}
+    logs = (tmp_path / "dask.log").open("w")
+    scheduler = subprocess.Popen(
+        [dask_exe, "scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
+         "--scheduler-file", str(sched_file)],
+        stdout=logs, stderr=subprocess.STDOUT, env=env,
+    )  # fmt: skip
+    workers: list[subprocess.Popen] = []
+    try:
+        _wait_for_file(sched_file, scheduler)
+        address = json.loads(sched_file.read_text())["address"]
+        assert address.startswith("tcp://127.0.0.1:")
+        for _ in range(2):
+            workers.append(
+                subprocess.Popen(
+                    [
+                        dask_exe,
+                        "worker",
+                        address,
+                        "--nthreads",
+                        "1",
+                        "--nworkers",
+                        "1",
+                        "--host",
+                        "127.0.0.1",
+                        "--no-dashboard",
+                        "--memory-limit",
+                        "2GiB",
+                    ],
+                    stdout=logs,
+                    stderr=subprocess.STDOUT,
+                    env=env,
+                )  # fmt: skip
+            )
+        with distributed.Client(address, timeout=30) as client:
+            client.wait_for_workers(2, timeout=60)
+        spec = tmp_path / "spec.json"
+        spec.write_text(json.dumps(SPEC))
+        res = tmp_path / "r.parquet"
+        code = app.run(
+            ["sweep", str(spec), "--results", str(res), "--backend", "dask", "--scheduler", address]
+        )
+        assert code == 0
+        rows = pd.read_parquet(res)
+        pd.testing.assert_frame_equal(_figures(rows), reference)
+        assert rows["worker"].nunique() == 2
+        assert not any(w.startswith(f"{os.uname().nodename}:{os.getpid()}") for w in rows["worker"])
+    finally:
+        for w in workers:  # workers before the scheduler
+            w.send_signal(signal.SIGTERM)
+        for w in workers:
+            w.wait(timeout=60)
+        scheduler.send_signal(signal.SIGTERM)
+        scheduler.wait(timeout=60)
+        logs.close()
+
+
+def test_unreachable_scheduler_is_a_backend_error():
+    with (
+        pytest.raises(BackendError) as err,
+        DaskBackend(scheduler="tcp://127.0.0.1:9", connect_timeout_s=1.0),
+    ):
+        pass
+    assert "tcp://127.0.0.1:9" in str(err.value)
+
+
+@pytest.mark.parametrize("address", ["127.0.0.1:8786", "tcp://host", "http://h:1"])
+def test_bad_scheduler_address_names_the_field(address):
+    with pytest.raises(ConfigError) as err:
+        DaskBackend(scheduler=address)
+    assert err.value.field == "scheduler"
+
+
+def test_cancel_keeps_finished_rows_and_stops_early(tmp_path):
+    cancel = threading.Event()
+
+    def progress(done, total):
+        if done == 2:
+            cancel.set()
+
+    spec = spec_from_dict({**SPEC, "grid": {"num_uavs": [2, 3]}, "seeds": 6})
+    with LocalBackend(jobs=2) as backend:
+        out = run_sweep(
+            spec, results=tmp_path / "r.parquet", backend=backend, progress=progress, cancel=cancel
+        )
+    assert out.cancelled and 2 <= out.ran < out.total
+    stored = pd.read_parquet(tmp_path / "r.parquet")
+    assert len(stored) == out.ran and stored["hash"].is_unique
