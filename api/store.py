@@ -21,8 +21,9 @@ from sqlalchemy import create_engine, event, func, select
 from sqlalchemy.engine import Engine
 from sqlalchemy.orm import sessionmaker
 
+from api import migrations
 from api.exceptions import Conflict, PlanNotReady, UnknownPlan, UnknownResource
-from api.tables import AuditRow, Base, KeyRow, PlanRow, UploadRow
+from api.tables import AuditRow, KeyRow, PlanRow, UploadRow
 from gcqap_mission.errors import ConfigError
 
 Status = Literal["queued", "running", "done", "failed", "cancelled", "interrupted"]
@@ -140,7 +141,8 @@ class PlanStore:
 
     Args:
         database_url: SQLAlchemy URL (``sqlite:///path.db``, ``postgresql+psycopg://...``).
-        migrate: Bring the schema to the newest migration first (the default).
+        migrate: Bring the schema to the newest Alembic migration first (the default; see
+            :mod:`api.migrations`).
     """
 
     def __init__(self, database_url: str, *, migrate: bool = True) -> None:
@@ -155,7 +157,7 @@ class PlanStore:
         if sqlite:
             event.listen(self.engine, "connect", _sqlite_pragmas)
         if migrate:
-            Base.metadata.create_all(self.engine)
+            migrations.upgrade(self.engine)
         self._sessions = sessionmaker(self.engine, expire_on_commit=False)
 
     def close(self) -> None:

@@ -5,13 +5,16 @@
 from __future__ import annotations
 
 import asyncio
-from collections.abc import AsyncIterator, Callable
+import os
+import uuid
+from collections.abc import AsyncIterator, Callable, Iterator
 from contextlib import AbstractAsyncContextManager, asynccontextmanager
 from pathlib import Path
 from typing import Any
 
 import httpx
 import pytest
+from pg import PostgresServer, why_unavailable
 
 from api.config import Settings
 from api.main import create_app
@@ -111,3 +114,22 @@ async def wait_status(
             return job
         assert loop.time() < deadline, f"plan {plan_id} still {job['status']}: {job}"
         await asyncio.sleep(0.02)
+
+
+@pytest.fixture(scope="session")
+def pg_server() -> Iterator[PostgresServer]:
+    """One PostgreSQL server for the session (skips with the reason where none can run)."""
+    reason = why_unavailable()
+    if reason is not None:
+        if os.environ.get("POSTGRES_TESTS") == "required":  # make test-postgres
+            pytest.fail(reason)
+        pytest.skip(reason)
+    with PostgresServer() as server:
+        yield server
+
+
+@pytest.fixture
+def pg_url(pg_server: PostgresServer, request: pytest.FixtureRequest) -> str:
+    """A fresh, empty database on the session's server."""
+    name = "t_" + uuid.uuid4().hex[:12]
+    return pg_server.create_database(name)

@@ -1,0 +1,136 @@
+"""The store on SQLite and on a real PostgreSQL server: Alembic migrations (empty database,
+first-release database, down and up again), aware timestamps, and the API through HTTP."""
+
+from __future__ import annotations
+
+import datetime as dt
+from pathlib import Path
+
+import httpx
+import pytest
+from alembic.autogenerate import compare_metadata
+from alembic.migration import MigrationContext
+from conftest import ClientFactory, long_body, small_body, wait_status
+from served import Served, cli
+from sqlalchemy import create_engine, inspect, text
+
+from api import migrations
+from api.store import PlanStore
+from api.tables import Base
+
+
+@pytest.fixture(params=["sqlite", "postgresql"])
+def any_db_url(request: pytest.FixtureRequest, tmp_path: Path) -> str:
+    if request.param == "sqlite":
+        return f"sqlite:///{tmp_path / 'store.db'}"
+    return request.getfixturevalue("pg_url")  # skips where no PostgreSQL server can run
+
+
+def _tables(url: str) -> set[str]:
+    engine = create_engine(url)
+    try:
+        return set(inspect(engine).get_table_names())
+    finally:
+        engine.dispose()
+
+
+def test_migrations_build_the_schema_the_tables_declare(any_db_url: str) -> None:
+    engine = create_engine(any_db_url)
+    try:
+        migrations.upgrade(engine)
+        assert migrations.current(engine) == migrations.head() == "0002"
+        with engine.connect() as conn:
+            diff = compare_metadata(
+                MigrationContext.configure(conn, opts={"compare_type": True}), Base.metadata
+            )
+        assert diff == []
+        migrations.downgrade(engine, "base")
+        assert _tables(any_db_url) == {"alembic_version"}
+        migrations.upgrade(engine)
+        assert {"plans", "uploads", "api_keys", "audit"} <= _tables(any_db_url)
+    finally:
+        engine.dispose()
+
+
+def test_a_first_release_database_is_upgraded_in_place(any_db_url: str) -> None:
+    engine = create_engine(any_db_url)
+    try:
+        migrations.upgrade(engine, migrations.FIRST)
+        with engine.begin() as conn:
+            conn.execute(text("DROP TABLE alembic_version"))  # as create_all left it
+            conn.execute(
+                text(
+                    "INSERT INTO plans (id, created, status, scheme, seed, oracle, scenario_json)"
+                    " VALUES ('old', :t, 'done', 'qap', 1, false, '{}')"
+                ),
+                {"t": dt.datetime(2026, 1, 2, 3, 4, 5)},
+            )
+    finally:
+        engine.dispose()
+    store = PlanStore(any_db_url)
+    try:
+        assert migrations.current(store.engine) == migrations.head()
+        old = store.get_plan("old")
+        assert old.status == "done" and old.episodes_done == 0 and old.preset is None
+        assert old.created.tzinfo is not None
+    finally:
+        store.close()
+
+
+def test_store_keeps_aware_times_keys_and_audit(any_db_url: str) -> None:
+    store = PlanStore(any_db_url)
+    try:
+        rec = store.create_plan(scenario={"a": 1}, scheme="qap", seed=1, oracle=False)
+        assert store.mark_running(rec.id) and not store.mark_running(rec.id)
+        store.set_progress(rec.id, 3, 10)
+        assert store.mark_stopped(rec.id, "cancelled", "asked")
+        again = store.get_plan(rec.id)
+        assert again.status == "cancelled" and (again.episodes_done, again.episodes_total) == (
+            3,
+            10,
+        )
+        for stamp in (again.created, again.started, again.finished):
+            assert stamp is not None and stamp.utcoffset() == dt.timedelta(0)
+        assert again.created <= again.started <= again.finished  # type: ignore[operator]
+        key_rec, key = store.create_key(role="operator", name="ops")
+        assert store.authenticate(key) == store.authenticate(key)  # same record
+        assert store.authenticate(key + "x") is None and store.active_keys() == 1
+        store.add_audit(key=key_rec, method="POST", path="/v1/x", action="POST /v1/x",
+                        target="t", status=201)  # fmt: skip
+        (entry,) = store.audit()
+        assert entry.key_name == "ops" and entry.outcome == "ok" and entry.time.tzinfo is not None
+        store.revoke_key(key_rec.id)
+        assert store.authenticate(key) is None and store.active_keys() == 0
+    finally:
+        store.close()
+
+
+async def test_api_on_each_database(make_client: ClientFactory, any_db_url: str) -> None:
+    async with make_client(database_url=any_db_url) as client:
+        r = await client.post("/plans", json=small_body(), params={"wait": "true"})
+        assert r.status_code == 200 and r.json()["status"] == "done", r.text
+        done = r.json()
+        assert (await client.get(f"/plans/{done['id']}/missions")).status_code == 200
+        long = (await client.post("/plans", json=long_body())).json()
+        await wait_status(client, long["id"], lambda j: j["progress"]["episodes_done"] > 0)
+    # The app stopped with the long job running: it is interrupted, the rest is there.
+    async with make_client(database_url=any_db_url) as client:
+        assert (await client.get(f"/plans/{long['id']}")).json()["status"] == "interrupted"
+        again = (await client.get(f"/plans/{done['id']}")).json()
+        assert again["summary"] == done["summary"] and again["finished"] == done["finished"]
+        log = (await client.get("/audit")).json()
+        assert [a["target"] for a in log] == [long["id"], done["id"]]
+
+
+@pytest.mark.integration
+def test_served_on_postgresql(pg_url: str) -> None:
+    key = cli("keys", "create", "--role", "viewer", "--database", pg_url)
+    assert key.returncode == 0, key.stderr
+    with Served(pg_url) as served:
+        r = httpx.get(
+            f"{served.url}/plans", headers={"Authorization": f"Bearer {key.stdout.strip()}"}
+        )
+        assert r.status_code == 200 and r.json() == []
+        assert "postgresql" not in httpx.get(f"{served.url}/health").text
+        code, seconds, err = served.stop()
+    assert seconds < 5.0 and "Traceback" not in err, (code, err)
