@@ -14,8 +14,9 @@ from typing import Annotated
 import typer
 
 from gcqap_mission.errors import ConfigError, MavlinkError
-from gcqap_mission.mavlink.client import ClientOptions, UploadResult, VehicleTarget, upload_vehicle
+from gcqap_mission.mavlink.client import ClientOptions, UploadResult
 from gcqap_mission.mavlink.codec import Signing
+from gcqap_mission.mavlink.fleet import VehicleTarget, upload_vehicle
 from gcqap_mission.mavlink.transport import UdpUrl
 from gcqap_mission.mission.convert import fence_items, mission_for_uav, rally_items
 from gcqap_mission.mission.items import MissionType

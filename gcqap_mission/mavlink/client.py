@@ -15,12 +15,14 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import importlib
 import logging
 import math
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from types import TracebackType
+from typing import Any
 
 from gcqap_mission.errors import (
     ConfigError,
@@ -211,12 +213,6 @@ class MissionClient:
         )
         self.target_system = target_system
         self.target_component = target_component
-        self.timeout_s = opts.timeout_s
-        self.item_timeout_s = opts.item_timeout_s
-        self.silence_s = opts.silence_s
-        self.deadline_s = opts.deadline_s
-        self.heartbeat_period_s = opts.heartbeat_period_s
-        self.lookahead = opts.lookahead
         self._clock = clock
         self._lock = asyncio.Lock()
         self._inbox: asyncio.Queue[MissionEvent] | None = None
@@ -262,7 +258,7 @@ class MissionClient:
         if self._tasks:
             return
         self._tasks.append(asyncio.create_task(self._receive_loop()))
-        if self.heartbeat_period_s > 0:
+        if self.options.heartbeat_period_s > 0:
             self._tasks.append(asyncio.create_task(self._heartbeat_loop()))
 
     async def aclose(self) -> None:
@@ -292,7 +288,7 @@ class MissionClient:
     async def _heartbeat_loop(self) -> None:
         while True:
             self._send_raw(self._codec.heartbeat())
-            await asyncio.sleep(self.heartbeat_period_s)
+            await asyncio.sleep(self.options.heartbeat_period_s)
 
     async def _receive_loop(self) -> None:
         while True:
@@ -388,11 +384,11 @@ class MissionClient:
                 mission_type=mission_type,
                 expect_plan_id=expect_plan_id,
                 deadline_s=remaining_s,
-                timeout_s=self.timeout_s,
-                item_timeout_s=self.item_timeout_s,
-                silence_s=self.silence_s,
+                timeout_s=self.options.timeout_s,
+                item_timeout_s=self.options.item_timeout_s,
+                silence_s=self.options.silence_s,
             ),
-            self.deadline_s if self.deadline_s is not None else 60.0,
+            self.options.deadline_s if self.options.deadline_s is not None else 60.0,
         )
         assert isinstance(sm, MissionDownload)
         outcome = sm.outcome()  # raises the last attempt's error
@@ -414,11 +410,11 @@ class MissionClient:
             lambda remaining_s: MissionClear(
                 mission_type=mission_type,
                 deadline_s=remaining_s,
-                timeout_s=self.timeout_s,
-                item_timeout_s=self.item_timeout_s,
-                silence_s=self.silence_s,
+                timeout_s=self.options.timeout_s,
+                item_timeout_s=self.options.item_timeout_s,
+                silence_s=self.options.silence_s,
             ),
-            self.deadline_s if self.deadline_s is not None else 10.0,
+            self.options.deadline_s if self.options.deadline_s is not None else 10.0,
         )
         sm.outcome()
         kinds = (
@@ -435,7 +431,7 @@ class MissionClient:
 
     def _may_retry(self, sm: Transfer, end_s: float) -> bool:
         error = sm.error
-        if self._clock() + self.timeout_s >= end_s:
+        if self._clock() + self.options.timeout_s >= end_s:
             return False
         if isinstance(error, MissionRejected):
             return error.result in RETRYABLE_RESULTS
@@ -447,8 +443,8 @@ class MissionClient:
 
     def _backoff_s(self, error: MavlinkError | None) -> float:
         if isinstance(error, MissionRejected) and error.result == MissionResult.DENIED:
-            return self.timeout_s  # busy with another transfer: give it time to end
-        return self.item_timeout_s
+            return self.options.timeout_s  # busy with another transfer: give it time to end
+        return self.options.item_timeout_s
 
     async def upload(
         self, items: Sequence[MissionItem], mission_type: int = MissionType.MISSION
@@ -462,7 +458,8 @@ class MissionClient:
         plan = tuple(items)
         MissionUpload(items=plan, mission_type=mission_type)  # validate before any traffic
         start_s = self._clock()
-        budget_s = self.deadline_s if self.deadline_s is not None else 15.0 + 1.0 * len(plan)
+        deadline_s = self.options.deadline_s
+        budget_s = deadline_s if deadline_s is not None else 15.0 + 1.0 * len(plan)
         end_s = start_s + budget_s
         retries = attempts = 0
         ack_plan_id = 0
@@ -474,10 +471,10 @@ class MissionClient:
                 items=plan,
                 mission_type=mission_type,
                 deadline_s=max(0.0, end_s - self._clock()),
-                lookahead=self.lookahead,
-                timeout_s=self.timeout_s,
-                item_timeout_s=self.item_timeout_s,
-                silence_s=self.silence_s,
+                lookahead=self.options.lookahead,
+                timeout_s=self.options.timeout_s,
+                item_timeout_s=self.options.item_timeout_s,
+                silence_s=self.options.silence_s,
             )
             await self._run(sm)
             retries += sm.retries
@@ -534,109 +531,25 @@ class MissionClient:
         )
 
 
-@dataclass(frozen=True, slots=True, kw_only=True)
-class VehicleTarget:
-    """One vehicle of a fleet upload: where it is and what it gets (None = leave that plan)."""
-
-    uav: int
-    url: str
-    system_id: int = 1
-    mission: tuple[MissionItem, ...] = ()
-    fence: tuple[MissionItem, ...] | None = None
-    rally: tuple[MissionItem, ...] | None = None
+# The fleet fan-out (VehicleTarget, VehicleReport, FleetReport, upload_vehicle, upload_fleet) lives
+# in gcqap_mission.mavlink.fleet. Its names stay importable from here for callers that have not moved
+# yet; they resolve on first use, so this module does not import fleet (which imports this one).
+_MOVED_TO_FLEET = frozenset(
+    {"FleetReport", "VehicleReport", "VehicleTarget", "upload_fleet", "upload_vehicle"}
+)
 
 
-@dataclass(frozen=True, slots=True, kw_only=True)
-class VehicleReport:
-    """One vehicle's outcome in a fleet upload."""
-
-    uav: int
-    url: str
-    system_id: int
-    results: tuple[UploadResult, ...] = ()
-    error: MavlinkError | None = None  # link failure before / outside the uploads
-    duration_s: float = 0.0
-
-    @property
-    def accepted(self) -> bool:
-        return self.error is None and all(r.accepted for r in self.results)
-
-
-@dataclass(frozen=True, slots=True, kw_only=True)
-class FleetReport:
-    """Every vehicle's report, in target order."""
-
-    vehicles: tuple[VehicleReport, ...] = field(default_factory=tuple)
-    duration_s: float = 0.0
-
-    @property
-    def accepted(self) -> bool:
-        return all(v.accepted for v in self.vehicles)
-
-
-async def upload_vehicle(
-    target: VehicleTarget, *, options: ClientOptions | None = None
-) -> VehicleReport:
-    """Upload a target's mission (then fence, then rally) over its own link and client."""
-    start_s = time.monotonic()
-    results: list[UploadResult] = []
-    try:
-        client = await MissionClient.connect(
-            target.url, target_system=target.system_id, options=options
-        )
-        async with client:
-            plans = [(MissionType.MISSION, target.mission)]
-            if target.fence is not None:
-                plans.append((MissionType.FENCE, target.fence))
-            if target.rally is not None:
-                plans.append((MissionType.RALLY, target.rally))
-            for kind, items in plans:
-                result = await client.upload(items, kind)
-                results.append(result)
-                if not result.accepted:
-                    break  # do not fly a new fence with an old mission, or the reverse
-    except MavlinkError as exc:
-        return VehicleReport(
-            uav=target.uav,
-            url=target.url,
-            system_id=target.system_id,
-            results=tuple(results),
-            error=exc,
-            duration_s=time.monotonic() - start_s,
-        )
-    return VehicleReport(
-        uav=target.uav,
-        url=target.url,
-        system_id=target.system_id,
-        results=tuple(results),
-        duration_s=time.monotonic() - start_s,
-    )
-
-
-async def upload_fleet(
-    targets: Sequence[VehicleTarget], *, options: ClientOptions | None = None
-) -> FleetReport:
-    """Upload to every vehicle in parallel; each vehicle's result is reported separately.
-
-    Args:
-        targets: One entry per UAV.
-        options: Client settings (signing, timeouts, ...), the same for all.
-    """
-    start_s = time.monotonic()
-    reports = await asyncio.gather(*(upload_vehicle(t, options=options) for t in targets))
-    return FleetReport(vehicles=tuple(reports), duration_s=time.monotonic() - start_s)
+def __getattr__(name: str) -> Any:
+    if name in _MOVED_TO_FLEET:
+        return getattr(importlib.import_module("gcqap_mission.mavlink.fleet"), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 __all__ = [
     "RETRYABLE_RESULTS",
     "ClientOptions",
     "DownloadResult",
-    "FleetReport",
     "MissionClient",
     "UploadResult",
-    "VehicleReport",
-    "VehicleTarget",
     "compare_plans",
-    "upload_fleet",
-    "upload_vehicle",
 ]

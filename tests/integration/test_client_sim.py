@@ -8,14 +8,9 @@ import dataclasses
 import pytest
 
 from gcqap_mission.errors import MissionRejected, MissionTimeout
-from gcqap_mission.mavlink.client import (
-    ClientOptions,
-    MissionClient,
-    UploadResult,
-    VehicleTarget,
-    upload_fleet,
-)
+from gcqap_mission.mavlink.client import ClientOptions, MissionClient, UploadResult
 from gcqap_mission.mavlink.codec import Signing
+from gcqap_mission.mavlink.fleet import VehicleTarget, upload_fleet
 from gcqap_mission.mission.items import MavCmd, MavFrame, MissionItem, MissionResult, MissionType
 from sim_vehicle.config import VehicleConfig
 from sim_vehicle.fleet import SimFleet
