@@ -74,6 +74,10 @@ def register(app: typer.Typer) -> None:
         ] = None,
         seeds: Annotated[int, typer.Option(help="seeds (user layouts) per point, >= 2")] = 10,
         preset: Annotated[str | None, typer.Option(help="scenario preset")] = None,
+        scenario: Annotated[
+            Path | None,
+            typer.Option(help="partial scenario JSON deep-merged onto the preset"),
+        ] = None,
         scheme: Annotated[str, typer.Option(help="kmeans, snrp or qap")] = "qap",
         backend: BackendOption = BackendOpt.local,
         jobs: JobsOpt = None,
@@ -100,6 +104,17 @@ def register(app: typer.Typer) -> None:
             raise ConfigError(f"unknown scheme {scheme!r}; choose kmeans, snrp or qap",
                               field="--scheme")  # fmt: skip
         alts = _altitudes(altitudes)
+        overrides = None
+        if scenario is not None:
+            import json
+
+            try:
+                overrides = json.loads(scenario.read_text())
+            except OSError as exc:
+                raise ConfigError(f"cannot read {scenario}: {exc.strerror}",
+                                  field="--scenario") from None  # fmt: skip
+            except json.JSONDecodeError as exc:
+                raise ConfigError(f"not JSON: {exc}", field="--scenario") from None
         name = preset or DEFAULT_PRESET
         runner = make_backend(backend, jobs, scheduler)
         try:
@@ -108,6 +123,7 @@ def register(app: typer.Typer) -> None:
                     target_priority_outage=target_priority_outage,
                     target_network_outage=target_network_outage,
                     preset=name,
+                    scenario=overrides,
                     min_uavs=min_uavs,
                     max_uavs=max_uavs,
                     altitudes_m=alts,

@@ -1,0 +1,209 @@
+"""gcqap-mission sweep and size end to end: exit codes, files, a killed driver resumed."""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from gcqap_mission.cli.app import run
+from gcqap_mission.sweep import expand, read_rows, spec_from_dict
+from gcqap_mission.sweep.sizing import size_fleet
+from gcqap_mission.sweep.store import JOURNAL
+
+SMALL = {
+    "users": {"count": 40, "priority_fraction": 0.2},
+    "num_waypoints": 16,
+    "v_max_m_s": 20.0,
+    "grid_spacing_m": 50.0,
+    "learning": {"episodes": 4, "slots_per_episode": 20, "eval_rollouts": 4},
+}
+SPEC = {
+    "preset": "letter",
+    "scenario": SMALL,
+    "grid": {"radio.mu_pr": [15, 60], "num_uavs": [2, 3]},
+    "schemes": ["qap", "kmeans"],
+    "seeds": 2,
+}
+
+
+def _write(tmp_path: Path, data: object, name: str = "spec.json") -> Path:
+    p = tmp_path / name
+    p.write_text(json.dumps(data))
+    return p
+
+
+@pytest.mark.parametrize(
+    ("spec", "needle"),
+    [
+        ({**SPEC, "grid": {"radio.mu_prr": [1]}}, "grid.radio.mu_prr"),
+        ({**SPEC, "seeds": "five"}, "seeds"),
+        ({**SPEC, "grid": {}}, "grid"),
+        ({**SPEC, "grid": {"num_uavs": []}}, "grid.num_uavs"),
+        (
+            {
+                **SPEC,
+                "grid": {"radio.mu_pr": list(range(1000)), "num_uavs": list(range(1, 11))},
+                "seeds": 1000,
+            },
+            "grid",
+        ),  # fmt: skip
+        ({**SPEC, "schemes": ["qaap"]}, "schemes.0"),
+        ({**SPEC, "grid": {"num_uavs": ["x"]}}, "grid.num_uavs"),
+    ],
+)
+def test_bad_spec_exits_2_naming_the_field(tmp_path, capsys, spec, needle):
+    path = _write(tmp_path, spec)
+    assert run(["sweep", str(path), "--results", str(tmp_path / "r.parquet")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith(f"error: {needle}: "), err
+    assert not (tmp_path / "r.parquet").exists()
+
+
+def test_ten_million_cells_say_yes(tmp_path, capsys):
+    big = {**SPEC, "grid": {"radio.mu_pr": list(range(1000)), "num_uavs": list(range(1, 11))},
+           "schemes": ["qap"], "seeds": 1000}  # fmt: skip
+    assert run(["sweep", str(_write(tmp_path, big)), "--results", str(tmp_path / "r")]) == 2
+    assert "--yes" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    ("args", "needle"),
+    [
+        (["--scheduler", "tcp://127.0.0.1:1"], "--scheduler"),
+        (["--backend", "dask", "--scheduler", "nowhere"], "--scheduler"),
+        (["--backend", "gpu"], "--backend"),
+        (["--jobs", "0"], "--jobs"),
+    ],
+)
+def test_bad_options_exit_2(tmp_path, capsys, args, needle):
+    path = _write(tmp_path, SPEC)
+    assert run(["sweep", str(path), "--results", str(tmp_path / "r.parquet"), *args]) == 2
+    assert needle in capsys.readouterr().err
+
+
+def test_sweep_writes_rows_and_the_summary_and_resumes(tmp_path, capsys):
+    path = tmp_path / "spec.yaml"
+    path.write_text(
+        "preset: letter\n"
+        f"scenario: {json.dumps(SMALL)}\n"
+        "grid:\n  radio.mu_pr: [15, 60]\n  num_uavs: [2, 3]\n"
+        "schemes: [qap, kmeans]\nseeds: 2\n"
+    )
+    res = tmp_path / "out.parquet"
+    assert run(["sweep", str(path), "--results", str(res), "--jobs", "2"]) == 0
+    captured = capsys.readouterr()
+    assert "16 cells: 16 run now" in captured.err
+    assert "outage, mean ± 95 % CI over 2 seeds" in captured.out
+    df = pd.read_parquet(res)
+    assert len(df) == 16 and df["error"].isna().all()
+    summary = pd.read_csv(tmp_path / "out.summary.csv")
+    assert len(summary) == 8 and {"outage_priority_mean", "outage_priority_ci95"} <= set(summary)
+    assert (tmp_path / "out.summary.md").read_text().count("\n| letter |") == 8
+    assert run(["sweep", str(path), "--results", str(res)]) == 0
+    assert "16 cells: 0 run now" in capsys.readouterr().err
+
+
+def test_killed_driver_resumes_without_running_a_cell_twice(tmp_path, capsys):
+    """kill -9 of the driver mid-sweep, then the same command: every cell stored exactly once,
+    the rerun runs only the cells the killed run had not finished."""
+    spec = {**SPEC, "grid": {"num_uavs": [2, 3]}, "schemes": ["qap", "kmeans"], "seeds": 30,
+            "oracle": False}  # fmt: skip
+    path = _write(tmp_path, spec)
+    cells = {c.hash for c in expand(spec_from_dict(spec))}
+    res = tmp_path / "r.parquet"
+    exe = str(Path(sys.executable).with_name("gcqap-mission"))
+    proc = subprocess.Popen(
+        [exe, "sweep", str(path), "--results", str(res)],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    deadline = time.monotonic() + 120
+    journal = res / JOURNAL
+    try:
+        while True:  # wait for the event: ten rows finished
+            if journal.exists() and journal.read_text().count("\n") >= 10:
+                break
+            assert proc.poll() is None, "the sweep ended before it could be killed"
+            assert time.monotonic() < deadline, "no rows appeared"
+            threading.Event().wait(0.02)
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == -signal.SIGKILL
+    before = read_rows(res)
+    kept = set(before["hash"])
+    assert 10 <= len(kept) < len(cells) and len(before) == len(kept)
+    assert run(["sweep", str(path), "--results", str(res)]) == 0
+    line = capsys.readouterr().err
+    m = re.search(r"(\d+) cells: (\d+) run now .*?, (\d+) already stored", line)
+    assert m, line
+    total, ran, skipped = map(int, m.groups())
+    assert (total, ran, skipped) == (len(cells), len(cells) - len(kept), len(kept))
+    after = pd.read_parquet(res)
+    assert len(after) == len(cells) and after["hash"].is_unique and set(after["hash"]) == cells
+    first_run = before["run_id"].iloc[0]
+    assert set(after.loc[after["run_id"] == first_run, "hash"]) == kept
+    assert not journal.exists()
+
+
+def test_size_finds_the_smallest_fleet_and_stops(tmp_path):
+    rb = {**SMALL, "radio": {"interference": "rb"}}  # where placement and fleet size matter
+    common = {"preset": "letter", "scenario": rb, "altitudes_m": [60, 100], "seeds": 3}
+    # an unreachable target sweeps every size and reports the closest point
+    never = size_fleet(target_priority_outage=0.0, max_uavs=3, **common)
+    assert never.answer is None and len(never.points) == 6
+    assert never.best is min(never.points, key=lambda p: p.excess)
+    # a target first met at some size: that size, the best altitude there, and nothing beyond
+    highs = {(p.num_uavs, p.altitude_m): p.high["outage_priority"] for p in never.points}
+    target = min(highs[(3, 60.0)], highs[(3, 100.0)])
+    smallest = min(n for (n, _a), h in highs.items() if h <= target)
+    found = size_fleet(target_priority_outage=target, max_uavs=3, **common)
+    assert found.answer is not None and found.answer.num_uavs == smallest
+    assert found.answer.high["outage_priority"] <= target
+    assert max(p.num_uavs for p in found.points) == smallest
+    for p in found.points:
+        assert p.high == never.points[never.points.index(next(
+            q for q in never.points if (q.num_uavs, q.altitude_m) == (p.num_uavs, p.altitude_m)
+        ))].high  # fmt: skip
+
+
+def test_size_cli_prints_the_curve_and_draws_it(tmp_path, capsys):
+    sc = _write(tmp_path, SMALL, "small.json")
+    png = tmp_path / "curve.png"
+    args = ["size", "--target-priority-outage", "0", "--max-uavs", "2", "--seeds", "2",
+            "--altitudes", "60,100", "--preset", "letter", "--scenario", str(sc),
+            "--plot", str(png), "--jobs", "2"]  # fmt: skip
+    assert run(args) == 0
+    out = capsys.readouterr().out
+    assert "no fleet of 1 to 2 UAVs meets priority outage ≤ 0" in out and "closest:" in out
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert out.count("\n") >= 5  # the table: 2 sizes x 2 altitudes
+
+
+@pytest.mark.parametrize(
+    ("args", "needle"),
+    [
+        (["--altitudes", "60,150"], "--altitudes"),  # above the letter's 120 m ceiling
+        (["--altitudes", "60,x"], "--altitudes"),
+        (["--seeds", "1"], "--seeds"),
+        (["--max-uavs", "40"], "--max-uavs"),
+        (["--target-network-outage", "2"], "--target-network-outage"),
+        (["--preset", "paper"], "preset"),
+    ],
+)
+def test_size_bad_input_exits_2(capsys, args, needle):
+    assert run(["size", "--target-priority-outage", "0.1", *args]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and needle in err[0], err
