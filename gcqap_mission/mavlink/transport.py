@@ -155,6 +155,11 @@ class MemoryTransport:
     async def recv(self) -> bytes:
         return await self._inbox.get()
 
+    @property
+    def pending(self) -> int:
+        """Datagrams delivered to this end and not read yet."""
+        return self._inbox.qsize()
+
     def close(self) -> None:
         self.closed = True
 

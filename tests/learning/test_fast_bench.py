@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import json
 
+import pytest
+
 from gcqap_mission.cli.app import run
 
 
@@ -32,6 +34,7 @@ def test_bench_quick_runs_and_prints_the_figures(capsys, tmp_path):
         assert name in out, name
 
 
+@pytest.mark.slow  # the parent must outgrow the child's ~200 MB peak: it touches 800 MB
 def test_child_peak_rss_is_its_own_not_the_parents():
     """A subprocess's ``ru_maxrss`` on Linux also holds the (v)forking parent's high-water mark;
     the bench reads the child's own ``VmHWM``, so a big parent does not inflate the figure."""

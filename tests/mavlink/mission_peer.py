@@ -39,6 +39,9 @@ class PeerVehicle:
     max_retries: int | None = None  # cancel the upload after this many re-requests of one item
     rerequest_on_duplicate: bool = True
     stall_after: int | None = None  # stop requesting after this many items (a hung vehicle)
+    # called with each event before the vehicle handles it (and before its answer is sent), so a
+    # test can act at an exact point of a transfer instead of sleeping and hoping
+    on_receive: Callable[[MissionEvent], None] | None = None
 
     plans: dict[int, tuple[MissionItem, ...]] = field(default_factory=dict)
     plan_ids: dict[int, int] = field(default_factory=dict)
@@ -54,6 +57,8 @@ class PeerVehicle:
 
     def receive(self, event: MissionEvent, now_s: float) -> list[MissionEvent]:
         self.received.append(event)
+        if self.on_receive is not None:
+            self.on_receive(event)
         if isinstance(event, Count):
             if self.reject_count_with is not None:
                 return [Ack(result=self.reject_count_with, mission_type=event.mission_type)]

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import asyncio
 import random
-from collections.abc import AsyncIterator
+import time
+from collections.abc import AsyncIterator, Callable
 
 import pytest
 from mission_peer import PeerVehicle, serve
@@ -13,19 +14,37 @@ from test_protocol import OLD, plan, vehicle
 from gcqap_mission.errors import ConfigError, MissionMismatch, MissionRejected, MissionTimeout
 from gcqap_mission.mavlink.client import ClientOptions, MissionClient, compare_plans
 from gcqap_mission.mavlink.codec import Codec, Signing
-from gcqap_mission.mavlink.protocol import Ack
-from gcqap_mission.mavlink.transport import UdpUrl, memory_pair
+from gcqap_mission.mavlink.protocol import Ack, Count, ItemInt, MissionEvent
+from gcqap_mission.mavlink.transport import MemoryTransport, UdpUrl, memory_pair
 from gcqap_mission.mission.items import MissionResult, MissionType
 
 FAST = ClientOptions(timeout_s=0.3, item_timeout_s=0.05, silence_s=1.0, heartbeat_period_s=0.2)
 
 
+class FrozenClock:
+    """A client clock that stands still: no timeout of the client can fire, so every resend or
+    new attempt in a test run on it comes from what the vehicle sent, never from machine load."""
+
+    def __init__(self, now_s: float = 1000.0) -> None:
+        self.now_s = now_s
+
+    def __call__(self) -> float:
+        return self.now_s
+
+
 class Rig:
-    def __init__(self, v: PeerVehicle, options: ClientOptions = FAST, **serve_kw: object) -> None:
+    def __init__(
+        self,
+        v: PeerVehicle,
+        options: ClientOptions = FAST,
+        *,
+        clock: Callable[[], float] = time.monotonic,
+        **serve_kw: object,
+    ) -> None:
         self.vehicle = v
         ground, air = memory_pair()
-        self.air = air
-        self.client = MissionClient(ground, target_system=1, options=options)
+        self.ground, self.air = ground, air
+        self.client = MissionClient(ground, target_system=1, options=options, clock=clock)
         self.task = asyncio.create_task(serve(air, v, **serve_kw))  # type: ignore[arg-type]
 
 
@@ -69,19 +88,20 @@ async def test_rejected_upload_reports_what_vehicle_still_holds() -> None:
 
 
 async def test_vehicle_cancel_is_retried_with_a_new_transfer() -> None:
-    r = Rig(vehicle(reject_item_with=(2, MissionResult.OPERATION_CANCELLED)))
+    v = vehicle(reject_item_with=(2, MissionResult.OPERATION_CANCELLED))
 
-    async def heal() -> None:
-        while len(r.vehicle.received) < 4:
-            await asyncio.sleep(0.01)
-        r.vehicle.reject_item_with = None
+    def heal(event: MissionEvent) -> None:
+        """The COUNT of a new transfer after the cancelled one: this time, accept the plan."""
+        if isinstance(event, Count) and any(isinstance(e, ItemInt) for e in v.received):
+            v.reject_item_with = None
 
+    v.on_receive = heal
+    r = Rig(v, clock=FrozenClock())
     async with r.client:
-        healer = asyncio.create_task(heal())
         result = await r.client.upload(plan(6))
-        await healer
     r.task.cancel()
     assert result.accepted and result.attempts == 2 and r.vehicle.plans[0] == plan(6)
+    assert result.retries == 0  # the frozen clock: the new attempt came from the cancel alone
 
 
 async def test_lossy_link_uploads_verified_or_clean_failure() -> None:
@@ -112,36 +132,90 @@ async def test_silent_vehicle_fails_with_timeout() -> None:
     assert result.vehicle_items is None and result.attempts == 1
 
 
-async def test_messages_from_other_systems_and_stale_ones_are_ignored(rig: Rig) -> None:
-    other = Codec(system_id=9, component_id=1)
-    stale = Codec(system_id=1, component_id=1)
-    rig.air.send(
-        stale.encode(Ack(result=MissionResult.DENIED), target_system=255, target_component=190)
-    )  # before the transfer: never delivered
-    await asyncio.sleep(0.02)
-    task = asyncio.create_task(rig.client.upload(plan(8)))
-    await asyncio.sleep(0.005)
-    rig.air.send(
-        other.encode(Ack(result=MissionResult.DENIED), target_system=255, target_component=190)
+async def _settle(transport: MemoryTransport) -> None:
+    """Until the client's receive loop has read (and so handled) everything sent to it."""
+    while transport.pending:
+        await asyncio.sleep(0)
+
+
+def _inject_at_item(v: PeerVehicle, seq: int, send: Callable[[], None]) -> list[int]:
+    """Call ``send`` when the vehicle receives item ``seq``: mid-transfer, before its next REQUEST
+    (the link is in order, so the client reads what ``send`` sent first). Returns a log of it."""
+    sent: list[int] = []
+
+    def tap(event: MissionEvent) -> None:
+        if isinstance(event, ItemInt) and event.item.seq == seq and not sent:
+            send()
+            sent.append(seq)
+
+    v.on_receive = tap
+    return sent
+
+
+def _denied(codec: Codec, *, target_system: int) -> bytes:
+    return codec.encode(
+        Ack(result=MissionResult.DENIED), target_system=target_system, target_component=190
     )
-    rig.air.send(
-        stale.encode(Ack(result=MissionResult.DENIED), target_system=77, target_component=190)
-    )  # for another GCS
-    result = await task
-    assert result.accepted
 
 
-async def test_cancel_of_the_task_cancels_on_the_wire(rig: Rig) -> None:
-    rig.vehicle.stall_after = 20
-    task = asyncio.create_task(rig.client.upload(plan(40)))
-    while len(rig.vehicle.received) < 21:
-        await asyncio.sleep(0.001)
-    task.cancel()
-    with pytest.raises(asyncio.CancelledError):
-        await task
-    await asyncio.sleep(0.05)
-    assert rig.vehicle.received[-1] == Ack(result=MissionResult.OPERATION_CANCELLED)
-    assert rig.vehicle.plans[0] == OLD
+async def test_messages_from_other_systems_and_stale_ones_are_ignored() -> None:
+    """A DENIED from another system, one addressed to another GCS (both mid-transfer) and a stale
+    one from before the transfer all leave the upload alone: one attempt, no resend (the client's
+    clock stands still, so nothing but such an ACK could start a second attempt)."""
+    other, same = Codec(system_id=9, component_id=1), Codec(system_id=1, component_id=1)
+    v = vehicle()
+    r = Rig(v, clock=FrozenClock())
+
+    def foreign() -> None:
+        r.air.send(_denied(other, target_system=255))
+        r.air.send(_denied(same, target_system=77))  # for another GCS
+
+    injected = _inject_at_item(v, 3, foreign)
+    async with r.client:
+        r.air.send(_denied(same, target_system=255))  # before the transfer: never delivered
+        await _settle(r.ground)
+        result = await r.client.upload(plan(8))
+    r.task.cancel()
+    assert injected == [3]
+    assert result.accepted and result.attempts == 1 and result.retries == 0
+
+
+async def test_a_denied_ack_mid_transfer_is_acted_on() -> None:
+    """The control for the test above: the same injection, but from the vehicle to us, ends the
+    first attempt (DENIED is retried with a new transfer)."""
+    same = Codec(system_id=1, component_id=1)
+    v = vehicle()
+    r = Rig(v, clock=FrozenClock())
+    injected = _inject_at_item(v, 3, lambda: r.air.send(_denied(same, target_system=255)))
+    async with r.client:
+        result = await r.client.upload(plan(8))
+    r.task.cancel()
+    assert injected == [3]
+    assert result.accepted and result.attempts == 2 and result.retries == 0
+
+
+async def test_cancel_of_the_task_cancels_on_the_wire() -> None:
+    v = vehicle(stall_after=20)
+    r = Rig(v, clock=FrozenClock())
+    stalled, cancel_seen = asyncio.Event(), asyncio.Event()
+
+    def tap(event: MissionEvent) -> None:
+        if isinstance(event, ItemInt) and event.item.seq == 19:
+            stalled.set()  # the vehicle holds 20 items and will request no more
+        if isinstance(event, Ack):
+            cancel_seen.set()
+
+    v.on_receive = tap
+    async with r.client:
+        task = asyncio.create_task(r.client.upload(plan(40)))
+        await stalled.wait()
+        task.cancel()
+        with pytest.raises(asyncio.CancelledError):
+            await task
+        await asyncio.wait_for(cancel_seen.wait(), 10.0)
+    r.task.cancel()
+    assert v.received[-1] == Ack(result=MissionResult.OPERATION_CANCELLED)
+    assert v.plans[0] == OLD
 
 
 async def test_heartbeats_flow_both_ways(rig: Rig) -> None:
