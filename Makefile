@@ -34,9 +34,10 @@ test-postgres: $(STAMP)
 	fi
 	POSTGRES_TESTS=required $(PY) -m pytest tests/api/test_api_databases.py -v $(PYTEST_ARGS)
 
+# Markdown is left out of the format check: ruff would reflow the aligned examples in the docs.
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .
-	$(VENV)/bin/ruff format --check .
+	$(VENV)/bin/ruff format --check --extend-exclude '*.md' .
 	$(VENV)/bin/mypy
 	$(VENV)/bin/lint-imports
 
