@@ -84,24 +84,31 @@ class LocalBackend:
 
     name = "local"
 
-    def __init__(self, *, jobs: int = 1, window: int | None = None) -> None:
+    def __init__(
+        self, *, jobs: int = 1, window: int | None = None, max_pool_restarts: int = 3
+    ) -> None:
         if jobs < 1:
             raise ConfigError("needs at least 1", field="jobs")
         self.workers = jobs
         self._window = window or 4 * jobs
+        self._max_restarts = max_pool_restarts
         self._pool: ProcessPoolExecutor | None = None
         self.leftover: list[dict[str, Any]] = []
+        self.pool_restarts = 0
+
+    def _start_pool(self) -> None:
+        import multiprocessing
+
+        # spawn: a fresh interpreter per worker (never a fork of a process holding threads)
+        self._pool = ProcessPoolExecutor(
+            max_workers=self.workers,
+            mp_context=multiprocessing.get_context("spawn"),
+            initializer=local_worker_init,
+        )
 
     def __enter__(self) -> LocalBackend:
         if self.workers > 1:
-            import multiprocessing
-
-            # spawn: a fresh interpreter per worker (never a fork of a process holding threads)
-            self._pool = ProcessPoolExecutor(
-                max_workers=self.workers,
-                mp_context=multiprocessing.get_context("spawn"),
-                initializer=local_worker_init,
-            )
+            self._start_pool()
         return self
 
     def __exit__(self, *exc_info: object) -> None:
@@ -119,15 +126,16 @@ class LocalBackend:
                     return
                 yield run_task(task)
             return
-        pool = self._pool
         pending: dict[Future[dict[str, Any]], Task] = {}
+        retry: list[Task] = []  # in flight when a worker died: run again on the new pool
 
         def fill() -> None:
+            assert self._pool is not None
             while len(pending) < self._window:
-                task = next(tasks, None)
+                task = retry.pop() if retry else next(tasks, None)
                 if task is None:
                     return
-                pending[pool.submit(run_task, task)] = task
+                pending[self._pool.submit(run_task, task)] = task
 
         try:
             fill()
@@ -135,21 +143,48 @@ class LocalBackend:
                 if cancel is not None and cancel.is_set():
                     return
                 done, _ = wait(pending, timeout=0.5, return_when=FIRST_COMPLETED)
+                broken = False
                 for fut in done:
                     task = pending.pop(fut)
                     try:
                         result = fut.result()
-                    except BrokenProcessPool as exc:
-                        raise BackendError(
-                            "a worker process died (out of memory or killed); the finished rows "
-                            "are kept, rerun the sweep to resume"
-                        ) from exc
+                    except BrokenProcessPool:
+                        retry.append(task)
+                        broken = True
+                        continue
                     except Exception as exc:  # pickling, a worker failing to start
                         result = _infrastructure_failure(task, exc)
                     yield result
+                if broken:
+                    yield from self._restart(pending, retry)
                 fill()
         finally:
             self._harvest(pending)
+
+    def _restart(
+        self, pending: dict[Future[dict[str, Any]], Task], retry: list[Task]
+    ) -> list[dict[str, Any]]:
+        """A worker died (killed, out of memory): every plan in flight is lost with the pool.
+        Finished rows are stored already; start a new pool and run the lost plans again."""
+        self.pool_restarts += 1
+        if self.pool_restarts > self._max_restarts:
+            raise BackendError(
+                f"worker processes died {self.pool_restarts} times (out of memory or killed); "
+                "the finished rows are kept, rerun the sweep to resume"
+            )
+        _log.warning("a worker process died; restarting the pool (%d)", self.pool_restarts)
+        finished = []
+        for fut, task in list(pending.items()):
+            # finished before the pool broke: keep; otherwise lost with the pool
+            if fut.done() and not fut.cancelled() and fut.exception() is None:
+                finished.append(fut.result())
+            else:
+                retry.append(task)
+            del pending[fut]
+        assert self._pool is not None
+        self._pool.shutdown(wait=True, cancel_futures=True)
+        self._start_pool()
+        return finished
 
     def _harvest(self, pending: dict[Future[dict[str, Any]], Task]) -> None:
         """On a cancel: drop what has not started; keep what the running workers finish."""

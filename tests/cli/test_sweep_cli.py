@@ -207,3 +207,43 @@ def test_size_bad_input_exits_2(capsys, args, needle):
     assert run(["size", "--target-priority-outage", "0.1", *args]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and needle in err[0], err
+
+
+def test_ctrl_c_keeps_the_finished_rows(tmp_path, capsys):
+    """SIGINT (Ctrl-C) of a sweep on worker processes: exit 130, the finished rows in a part
+    file, the workers gone, and the same command finishes the sweep."""
+    psutil = pytest.importorskip("psutil")  # comes with the dask extra
+    spec = {**SPEC, "grid": {"num_uavs": [2, 3]}, "schemes": ["qap", "kmeans"], "seeds": 40,
+            "oracle": False}  # fmt: skip
+    path = _write(tmp_path, spec)
+    res = tmp_path / "r.parquet"
+    exe = str(Path(sys.executable).with_name("gcqap-mission"))
+    proc = subprocess.Popen(
+        [exe, "sweep", str(path), "--results", str(res), "--jobs", "2"],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    journal = res / JOURNAL
+    deadline = time.monotonic() + 120
+    try:
+        while not (journal.exists() and journal.read_text().count("\n") >= 5):
+            assert proc.poll() is None, "the sweep ended before Ctrl-C"
+            assert time.monotonic() < deadline, "no rows appeared"
+            threading.Event().wait(0.02)
+        workers = psutil.Process(proc.pid).children(recursive=True)
+        assert workers
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=120)
+        _, alive = psutil.wait_procs(workers, timeout=30)
+        assert not alive, alive
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 130, err
+    assert "interrupted: the finished rows are in" in err and "Traceback" not in err
+    kept = pd.read_parquet(res)  # in a part now, not only in the journal
+    assert len(kept) >= 5 and kept["hash"].is_unique
+    assert run(["sweep", str(path), "--results", str(res)]) == 0
+    assert f"160 cells: {160 - len(kept)} run now" in capsys.readouterr().err
+    assert len(pd.read_parquet(res)) == 160

@@ -203,3 +203,47 @@ def test_cancel_keeps_finished_rows_and_stops_early(tmp_path):
     assert out.cancelled and 2 <= out.ran < out.total
     stored = pd.read_parquet(tmp_path / "r.parquet")
     assert len(stored) == out.ran and stored["hash"].is_unique
+
+
+def _kill_a_worker_once(results: Path, killed: list[int]):
+    """A progress callback: after the 3rd row, SIGKILL the worker process that planned it."""
+
+    def progress(done, total):
+        if done == 3 and not killed:
+            last = json.loads((results / "_journal.jsonl").read_text().splitlines()[-1])
+            pid = int(last["worker"].rsplit(":", 1)[1])
+            os.kill(pid, signal.SIGKILL)
+            killed.append(pid)
+
+    return progress
+
+
+def test_local_pool_survives_a_killed_worker(reference, tmp_path):
+    """A lost worker: the plans it held run again on a new pool; no row lost or doubled."""
+    res = tmp_path / "r.parquet"
+    killed: list[int] = []
+    with LocalBackend(jobs=2) as backend:
+        out = run_sweep(
+            spec_from_dict(SPEC), results=res, backend=backend,
+            progress=_kill_a_worker_once(res, killed),
+        )  # fmt: skip
+        assert backend.pool_restarts == 1
+    assert killed and not out.cancelled
+    stored = pd.read_parquet(res)
+    assert len(stored) == 16 and stored["hash"].is_unique
+    pd.testing.assert_frame_equal(_figures(stored), reference)
+
+
+def test_dask_survives_a_killed_worker(reference, tmp_path):
+    """dask.distributed reschedules the plans of a lost worker; its nanny restarts it."""
+    res = tmp_path / "r.parquet"
+    killed: list[int] = []
+    with DaskBackend(workers=2) as backend:
+        out = run_sweep(
+            spec_from_dict(SPEC), results=res, backend=backend,
+            progress=_kill_a_worker_once(res, killed),
+        )  # fmt: skip
+    assert killed and not out.cancelled
+    stored = pd.read_parquet(res)
+    assert len(stored) == 16 and stored["hash"].is_unique
+    pd.testing.assert_frame_equal(_figures(stored), reference)
