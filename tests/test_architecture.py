@@ -42,3 +42,24 @@ def test_import_layer_contracts_hold():
         [str(exe), "--no-cache"], capture_output=True, text=True, cwd=ROOT, timeout=240
     )
     assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-2000:]
+
+
+def test_the_figure_record_loads_no_benchmark_and_no_mavlink():
+    """``sim_vehicle.bench`` and the CLI import the shared Figure record; it must stay light."""
+    code = (
+        "import sys, gcqap_mission.bench; "
+        "bad = [m for m in ('gcqap_mission.bench.planning', 'gcqap_mission.bench.mavlink', "
+        "'gcqap_mission.mavlink', 'mavsdk', 'sim_vehicle') if m in sys.modules]; "
+        "print(bad)"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=ROOT
+    )
+    assert out.stdout.strip() == "[]"
+
+
+def test_cli_entry_points_share_one_exit_code_mapping():
+    """Every command line of the project runs through ``run_app``: one table of exit codes."""
+    for path in ("sim_vehicle/__main__.py", "sim_vehicle/bench.py"):
+        source = (ROOT / path).read_text()
+        assert "run_app(" in source and "standalone_mode" not in source, path
