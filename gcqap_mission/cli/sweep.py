@@ -219,6 +219,13 @@ def register(app: typer.Typer) -> None:
             f"rows in {results}",
             err=True,
         )
+        if out.ran:
+            err(
+                f"wall {out.wall_s:.1f} s; per plan: {out.mean_cell_s:.4f} s in a worker, "
+                f"{out.overhead_per_plan_s(runner.workers):.4f} s backend overhead "
+                "(wall x workers / plans - worker time)",
+                err=True,
+            )
         if out.failed:
             first = out.rows[out.rows["error"].notna()].iloc[0]
             err(f"first failure ({first['scheme']}, seed {first['seed']}): {first['error']}",

@@ -14,20 +14,21 @@
 from gcqap_mission.sweep.aggregate import aggregate, mean_ci, to_markdown, write_summary
 from gcqap_mission.sweep.backends import BackendError, DaskBackend, LocalBackend, dask_available
 from gcqap_mission.sweep.cells import Cell, cell_hash, code_version, expand, scenario_cells
-from gcqap_mission.sweep.engine import SweepOutcome, run_cells, run_sweep
+from gcqap_mission.sweep.engine import CellFailed, SweepOutcome, run_cells, run_sweep
 from gcqap_mission.sweep.spec import SweepSpec, load_spec, parse_spec, spec_from_dict
 from gcqap_mission.sweep.store import ResultsStore, read_rows
 from gcqap_mission.sweep.worker import TIMING_COLUMNS, limit_threads
 
 __all__ = [
-    "TIMING_COLUMNS",
     "BackendError",
     "Cell",
+    "CellFailed",
     "DaskBackend",
     "LocalBackend",
     "ResultsStore",
     "SweepOutcome",
     "SweepSpec",
+    "TIMING_COLUMNS",
     "aggregate",
     "cell_hash",
     "code_version",

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from gcqap_mission.errors import ConfigError
+from gcqap_mission.errors import ConfigError, GcqapError
 from gcqap_mission.sweep.backends import Backend, LocalBackend
 from gcqap_mission.sweep.cells import Cell, code_version, expand, git_commit
 from gcqap_mission.sweep.spec import SweepSpec
@@ -33,6 +33,18 @@ if TYPE_CHECKING:
 _log = logging.getLogger(__name__)
 
 Progress = Callable[[int, int], None]
+
+
+class CellFailed(GcqapError):
+    """A plan of a sweep failed with an error other than a configuration error.
+
+    Attributes:
+        cell: The cell's hash (its row in the results).
+    """
+
+    def __init__(self, message: str, *, cell: str) -> None:
+        super().__init__(message)
+        self.cell = cell
 
 
 @dataclass(frozen=True)
@@ -50,6 +62,7 @@ class SweepOutcome:
         cancelled: The run stopped early (Ctrl-C, ``cancel``); finished rows are stored.
         wall_s: Wall time of this call's runs.
         results: The results directory (``None``: kept in memory).
+        run_id: This call's id (the ``run_id`` column of the rows it ran).
     """
 
     rows: pd.DataFrame
@@ -61,6 +74,43 @@ class SweepOutcome:
     cancelled: bool
     wall_s: float
     results: Path | None
+    run_id: str = ""
+
+    @property
+    def mean_cell_s(self) -> float:
+        """Mean time a worker spent on one of this call's cells (plan and scenario set-up)."""
+        if self.rows.empty:
+            return float("nan")
+        mine = self.rows[self.rows["run_id"] == self.run_id]
+        return float(mine["time_cell_s"].mean()) if len(mine) else float("nan")
+
+    def raise_for_errors(self) -> None:
+        """Raise the first failed row's error (for callers that need every plan, e.g. a table):
+        :class:`ConfigError` with its field for a configuration error, else :class:`CellFailed`.
+        """
+        if self.rows.empty:
+            return
+        failed = self.rows[self.rows["error"].notna()]
+        if failed.empty:
+            return
+        row = failed.iloc[0]
+        message = str(row["error"])
+        field = row.get("error_field")
+        if row["error_type"] == "ConfigError":
+            if isinstance(field, str) and message.startswith(f"{field}: "):
+                message = message[len(field) + 2 :]
+            raise ConfigError(message, field=field if isinstance(field, str) else None)
+        raise CellFailed(
+            f"{row['error_type']} in the {row['scheme']} plan of seed {row['seed']}: {message}",
+            cell=str(row["hash"]),
+        )
+
+    def overhead_per_plan_s(self, workers: int) -> float:
+        """Wall time per plan and worker beyond the worker's own time on it: what the backend
+        (start-up, scheduling, transfer, the driver's writes) adds to each plan."""
+        if not self.ran:
+            return float("nan")
+        return self.wall_s * workers / self.ran - self.mean_cell_s
 
 
 def _param_types(cells: Sequence[Cell]) -> tuple[tuple[str, ...], dict[str, Any]]:
@@ -190,6 +240,7 @@ def run_cells(
         cancelled=cancelled,
         wall_s=wall_s,
         results=None if results is None else Path(results),
+        run_id=run_id,
     )
 
 
@@ -219,4 +270,4 @@ def run_sweep(
     )
 
 
-__all__ = ["Progress", "SweepOutcome", "run_cells", "run_sweep"]
+__all__ = ["CellFailed", "Progress", "SweepOutcome", "run_cells", "run_sweep"]

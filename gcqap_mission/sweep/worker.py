@@ -119,7 +119,7 @@ def empty_figures() -> dict[str, Any]:
     out.update(dict.fromkeys(INT_FIGURES))
     out.update(dict.fromkeys(ORACLE_FLAGS))
     out.update(dict.fromkeys(_PLAN_TIMINGS, math.nan))
-    out.update(error=None, error_type=None)
+    out.update(error=None, error_type=None, error_field=None)
     return out
 
 
@@ -141,6 +141,8 @@ def run_task(task: Task) -> dict[str, Any]:
     except Exception as exc:  # a failing cell is data: recorded, and the sweep goes on
         out["error"] = f"{exc}".replace("\n", " ") or type(exc).__name__
         out["error_type"] = type(exc).__name__
+        field = getattr(exc, "field", None)
+        out["error_field"] = field if isinstance(field, str) else None
     else:
         for f in EVALUATION_FIGURES:
             out[f] = float(getattr(p.evaluation, f))

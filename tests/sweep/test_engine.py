@@ -200,3 +200,29 @@ def test_summary_is_mean_and_t_interval_over_seeds(tmp_path):
     assert "| num_uavs |" in md.replace("| preset | scheme ", "") and " ± " in md
     assert mean_ci([0.5])[1] != mean_ci([0.5])[1]  # one seed: no interval (nan)
     assert mean_ci([math.nan, 0.2, 0.4])[2] == 2
+
+
+def test_raise_for_errors_gives_the_plan_s_own_error(small_scenario):
+    """What a table that needs every plan (compare) does with a failed cell: the same error,
+    field included, as planning it directly."""
+    bad = small_scenario.with_updates(v_max_m_s=1.0, num_waypoints=10)  # graph falls apart
+    out = run_cells(scenario_cells(bad, schemes=["qap"], seeds=[0]))
+    assert out.failed == 1
+    from gcqap_mission.planner import plan
+
+    with pytest.raises(ConfigError) as direct:
+        plan(bad, scheme="qap", seed=0)
+    with pytest.raises(ConfigError) as via:
+        out.raise_for_errors()
+    assert via.value.field == direct.value.field == "v_max_m_s"
+    assert str(via.value) == str(direct.value)
+    run_cells(scenario_cells(small_scenario, schemes=["kmeans"], seeds=[0])).raise_for_errors()
+
+
+def test_public_surface_is_sorted_and_complete():
+    from inspect import ismodule
+
+    import gcqap_mission.sweep as pkg
+
+    assert pkg.__all__ == sorted(pkg.__all__)
+    assert pkg.__all__ == sorted(n for n, v in vars(pkg).items() if n[0] != "_" and not ismodule(v))
