@@ -24,7 +24,10 @@ class Settings(BaseSettings):
             ``postgresql+psycopg://user:password@host:5432/db`` for PostgreSQL).
         allowed_hosts: Host names (without port) the service answers to; any other Host header
             gets 400 (DNS rebinding). ``["*"]`` turns the check off.
-        vehicle_hosts: Hosts (names or IP addresses) vehicle URLs may name; loopback by default.
+        vehicle_hosts: Hosts (IP addresses or CIDR networks, ``localhost``) registered vehicle
+            URLs may name; loopback by default.
+        link_timeout_s: A vehicle link is lost when no HEARTBEAT came for this long.
+        event_retention: Events kept for ``GET /v1/events`` replays (Last-Event-ID).
         signing_key: MAVLink 2 signing key as 64 hex digits; None = unsigned links.
         upload_timeout_s: Overall budget of one plan upload to one vehicle (all attempts).
         plan_workers: Worker threads that run planning jobs (CPU bound, off the event loop).
@@ -38,9 +41,10 @@ class Settings(BaseSettings):
     database_url: str = "sqlite:///./gcqap.db"
     allowed_hosts: list[str] = Field(default_factory=lambda: list(LOOPBACK_NAMES))
     vehicle_hosts: list[str] = Field(default_factory=lambda: list(LOOPBACK_NAMES))
-    vehicle_urls: list[str] = Field(default_factory=list)
     signing_key: str | None = None
     upload_timeout_s: float = Field(30.0, gt=0)
+    link_timeout_s: float = Field(3.0, gt=0)
+    event_retention: int = Field(5000, ge=10)
     plan_workers: int = Field(1, ge=1, le=16)
     max_queued_jobs: int = Field(8, ge=0, le=10_000)
     max_body_bytes: int = Field(1_048_576, ge=1024)

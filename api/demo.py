@@ -176,24 +176,21 @@ def _missions_table(missions: dict[str, Any]) -> Table:
     return t
 
 
-def _upload_table(upload: dict[str, Any]) -> Table:
-    t = Table(title=f"upload of plan {upload['plan_id'][:8]}: accepted {upload['accepted']} "
-                    f"in {upload['duration_s']:.2f} s")  # fmt: skip
-    for col in ("UAV", "vehicle", "sysid", "accepted", "items", "plan id", "plans", "time [s]",
-                "retries", "error"):  # fmt: skip
+def _upload_table(upload: dict[str, Any], names: dict[str, str]) -> Table:
+    t = Table(title=f"upload {upload['id'][:8]} of plan {upload['plan_id'][:8]}: accepted "
+                    f"{upload['accepted']} in {upload['duration_s']:.2f} s")  # fmt: skip
+    for col in ("UAV", "vehicle", "accepted", "plans", "plan ids", "time [s]", "retries", "error"):
         t.add_column(col)
     for v in upload["vehicles"]:
         err = v.get("error")
         t.add_row(
             str(v["uav"]),
-            v["url"],
-            str(v["system_id"]),
+            names[v["vehicle_id"]],
             "yes" if v["accepted"] else "NO",
-            str(v["items"]),
-            str(v["plan_id"]),
             ", ".join(f"{r['mission_type']} {r['items']}" for r in v["results"]),
+            ", ".join(str(r["plan_id"]) for r in v["results"]),
             f"{v['duration_s']:.3f}",
-            str(v["retries"]),
+            str(sum(r["retries"] for r in v["results"])),
             "" if not err else f"{err['error']}: {err['message']}",
         )
     return t
@@ -311,16 +308,20 @@ def run_demo(
                     out.print(_missions_table(missions))
 
                     _section(out, "5. upload to the vehicles")
-                    body = {
-                        "vehicles": [  # UAV i flies on vehicle i (system id i + 1)
-                            {"uav": m["uav"], "url": url, "system_id": i + 1}
-                            for i, (m, url) in enumerate(zip(missions["uavs"], urls, strict=False))
-                        ],
-                        "fence": True,
-                        "rally": True,
-                    }
-                    upload = _check(http.post(f"/plans/{plan_id}/upload", json=body))
-                    out.print(_upload_table(upload))
+                    names: dict[str, str] = {}
+                    assignments = []
+                    for i, (m, url) in enumerate(zip(missions["uavs"], urls, strict=False)):
+                        v = _check(http.post("/vehicles", json={
+                            "name": f"sim-{i + 1}", "url": url, "system_id": i + 1}))  # fmt: skip
+                        names[v["id"]] = v["name"]
+                        assignments.append({"uav": m["uav"], "vehicle_id": v["id"]})
+                    out.print(f"POST /v1/vehicles: {', '.join(names.values())} registered")
+                    body = {"assignments": assignments, "fence": True, "rally": True}
+                    upload = _check(http.post(f"/plans/{plan_id}/uploads", json=body))
+                    while upload["status"] == "running":
+                        time.sleep(0.05)
+                        upload = _check(http.get(f"/uploads/{upload['id']}"))
+                    out.print(_upload_table(upload, names))
                     if not upload["accepted"]:
                         out.print("[bold red]not every vehicle accepted its plans")
                         return 1

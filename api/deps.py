@@ -1,4 +1,4 @@
-"""Shared dependencies as ``Annotated`` aliases (settings, plan store, plan jobs)."""
+"""Shared dependencies as ``Annotated`` aliases (settings, store, plan jobs, fleet, events)."""
 
 from __future__ import annotations
 
@@ -7,6 +7,8 @@ from typing import Annotated
 from fastapi import Depends, Request
 
 from api.config import Settings, get_settings
+from api.events import EventBus
+from api.fleet import Fleet
 from api.jobs import PlanJobs
 from api.store import PlanStore
 
@@ -19,8 +21,18 @@ def _jobs(request: Request) -> PlanJobs:
     return request.app.state.jobs  # type: ignore[no-any-return]
 
 
+def _fleet(request: Request) -> Fleet:
+    return request.app.state.fleet  # type: ignore[no-any-return]
+
+
+def _bus(request: Request) -> EventBus:
+    return request.app.state.bus  # type: ignore[no-any-return]
+
+
 SettingsDep = Annotated[Settings, Depends(get_settings)]
 StoreDep = Annotated[PlanStore, Depends(_store)]
 JobsDep = Annotated[PlanJobs, Depends(_jobs)]
+FleetDep = Annotated[Fleet, Depends(_fleet)]
+BusDep = Annotated[EventBus, Depends(_bus)]
 
-__all__ = ["JobsDep", "SettingsDep", "StoreDep"]
+__all__ = ["BusDep", "FleetDep", "JobsDep", "SettingsDep", "StoreDep"]

@@ -1,7 +1,8 @@
 """The FastAPI application factory.
 
 ``create_app(settings)`` builds an app whose lifespan opens the store and the job runner (and
-closes them: running jobs are interrupted and marked so). Everything is under ``/v1``; every
+closes them: running jobs are interrupted and marked so), the event bus and the fleet (one
+MAVLink link per registered vehicle, re-opened at start). Everything is under ``/v1``; every
 route but ``GET /v1/health`` needs an API key (:mod:`api.auth`). The middleware, outermost
 first: Host allow-list, body size limit, audit log (:mod:`api.middleware`).
 
@@ -10,17 +11,22 @@ Run it with ``gcqap-mission serve`` or ``uvicorn --factory api.main:create_app``
 
 from __future__ import annotations
 
+import asyncio
 import logging
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
+from typing import Any
 
 from fastapi import FastAPI
+from fastapi.concurrency import run_in_threadpool
 
 from api.config import Settings, get_settings
 from api.errors import install_error_handlers
+from api.events import EventBus
+from api.fleet import Fleet
 from api.jobs import PlanJobs
 from api.middleware import AuditLog, BodyLimit, HostAllowList
-from api.routes import admin, health, missions, plans
+from api.routes import admin, health, missions, plans, vehicles
 from api.schemas import summarize
 from api.store import PlanStore
 
@@ -35,18 +41,39 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
-        store = PlanStore(s.database_url)
+        store = await run_in_threadpool(PlanStore, s.database_url)
         stale = store.interrupt_unfinished("the service stopped before the job finished")
         if stale:
             _log.warning("%d unfinished plan job(s) from an earlier run marked interrupted", stale)
+        bus = EventBus(retention=s.event_retention)
+        bus.bind(asyncio.get_running_loop())
+
+        def on_job(plan_id: str, event: str, data: dict[str, Any]) -> None:
+            bus.publish(f"plan.{event}", data, plan_id=plan_id)
+
         jobs = PlanJobs(
-            store, summarize=summarize, workers=s.plan_workers, max_queued=s.max_queued_jobs
+            store,
+            summarize=summarize,
+            workers=s.plan_workers,
+            max_queued=s.max_queued_jobs,
+            listener=on_job,
         )
-        app.state.store, app.state.jobs = store, jobs
+        fleet = Fleet(
+            store,
+            bus=bus,
+            vehicle_hosts=s.vehicle_hosts,
+            signing_key=s.signing_key,
+            link_timeout_s=s.link_timeout_s,
+            upload_timeout_s=s.upload_timeout_s,
+        )
+        app.state.store, app.state.jobs, app.state.bus, app.state.fleet = store, jobs, bus, fleet
         try:
+            await fleet.start()
             yield
         finally:
-            jobs.shutdown()
+            bus.close()
+            await fleet.close()
+            await run_in_threadpool(jobs.shutdown)
             store.close()
 
     app = FastAPI(
@@ -57,7 +84,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     )
     app.dependency_overrides[get_settings] = lambda: s
     install_error_handlers(app)
-    for router in (health.router, plans.router, missions.router, admin.router):
+    for router in (health.router, plans.router, missions.router, vehicles.router, admin.router):
         app.include_router(router, prefix=API_PREFIX)
     app.add_middleware(
         AuditLog, store_of=lambda: getattr(app.state, "store", None), prefix=API_PREFIX

@@ -15,17 +15,11 @@ from typing import Any, Literal
 from pydantic import BaseModel, ConfigDict, Field
 
 from api.planning import PlanRequest
-from api.problems import ErrorOut, error_out, status_for
+from api.problems import ErrorOut
 from api.store import AuditRecord, KeyRecord, PlanRecord, Role, Status
 from gcqap_mission.learning.evaluate import Evaluation
-from gcqap_mission.mavlink.client import (
-    ClientOptions,
-    UploadResult,
-    VehicleReport,
-    VehicleTarget,
-)
 from gcqap_mission.mission.convert import UavMission
-from gcqap_mission.mission.items import MissionItem, MissionType
+from gcqap_mission.mission.items import MissionItem
 from gcqap_mission.planner import SCHEME_LABELS, Plan
 from gcqap_mission.presets import DEFAULT_PRESET, PRESET_NAMES
 
@@ -277,112 +271,6 @@ class MissionsOut(BaseModel):
     uavs: list[UavMissionOut]
 
 
-# --- uploads -------------------------------------------------------------------------------------
-class VehicleIn(_In):
-    uav: int = Field(ge=0, description="UAV index in the plan")
-    url: str = Field(min_length=1, description="udpout:HOST:PORT (vehicle listens) or udpin:")
-    system_id: int = Field(1, ge=1, le=255)
-
-
-class UploadIn(_In):
-    """``POST /plans/{id}/upload``: the vehicles (default: the service's ``vehicle_urls``)."""
-
-    vehicles: list[VehicleIn] | None = Field(None, min_length=1)
-    fence: bool = True
-    rally: bool = True
-
-    def to_domain(
-        self, missions: dict[int, UavMission], vehicles: list[VehicleIn]
-    ) -> list[VehicleTarget]:
-        return [
-            VehicleTarget(
-                uav=v.uav,
-                url=v.url,
-                system_id=v.system_id,
-                mission=missions[v.uav].mission,
-                fence=missions[v.uav].fence if self.fence and missions[v.uav].fence else None,
-                rally=missions[v.uav].rally if self.rally and missions[v.uav].rally else None,
-            )
-            for v in vehicles
-        ]
-
-
-_TYPE_NAMES: dict[int, str] = {
-    MissionType.MISSION: "mission",
-    MissionType.FENCE: "fence",
-    MissionType.RALLY: "rally",
-}
-
-
-class UploadResultOut(BaseModel):
-    mission_type: str
-    accepted: bool
-    items: int
-    plan_id: int
-    duration_s: float
-    retries: int
-    attempts: int
-    ack_lost: bool
-    error: ErrorOut | None
-
-    @classmethod
-    def from_domain(cls, r: UploadResult) -> UploadResultOut:
-        return cls(
-            mission_type=_TYPE_NAMES.get(r.mission_type, str(r.mission_type)),
-            accepted=r.accepted,
-            items=len(r.items),
-            plan_id=r.plan_id,
-            duration_s=r.duration_s,
-            retries=r.retries,
-            attempts=r.attempts,
-            ack_lost=r.ack_lost,
-            error=None if r.error is None else error_out(r.error),
-        )
-
-
-class VehicleReportOut(BaseModel):
-    """One vehicle: accepted only if every plan sent was read back equal; its mission's items and
-    plan id; the first error (with the HTTP status it maps to in ``error.reason``-free form)."""
-
-    uav: int
-    url: str
-    system_id: int
-    accepted: bool
-    items: int
-    plan_id: int
-    duration_s: float
-    retries: int
-    error: ErrorOut | None
-    status: int = Field(description="HTTP status this vehicle's outcome maps to (200 = accepted)")
-    results: list[UploadResultOut]
-
-    @classmethod
-    def from_domain(cls, v: VehicleReport) -> VehicleReportOut:
-        results = [UploadResultOut.from_domain(r) for r in v.results]
-        mission = next((r for r in v.results if r.mission_type == MissionType.MISSION), None)
-        first_error = v.error or next((r.error for r in v.results if r.error is not None), None)
-        return cls(
-            uav=v.uav,
-            url=v.url,
-            system_id=v.system_id,
-            accepted=v.accepted,
-            items=0 if mission is None else len(mission.items),
-            plan_id=0 if mission is None else mission.plan_id,
-            duration_s=v.duration_s,
-            retries=sum(r.retries for r in v.results),
-            error=None if first_error is None else error_out(first_error),
-            status=200 if first_error is None else status_for(first_error),
-            results=results,
-        )
-
-
-class UploadOut(BaseModel):
-    plan_id: str
-    accepted: bool
-    duration_s: float
-    vehicles: list[VehicleReportOut]
-
-
 class HealthOut(BaseModel):
     status: Literal["ok", "degraded"]
     version: str
@@ -444,14 +332,6 @@ class AuditOut(BaseModel):
         )  # fmt: skip
 
 
-def client_options(*, upload_timeout_s: float, signing_key: str | None) -> ClientOptions:
-    """Client settings of the service's uploads."""
-    from gcqap_mission.mavlink.codec import Signing
-
-    signing = None if signing_key is None else Signing.from_hex(signing_key)
-    return ClientOptions(deadline_s=upload_timeout_s, signing=signing)
-
-
 __all__ = [
     "AuditOut",
     "ErrorOut",
@@ -469,10 +349,4 @@ __all__ = [
     "PlanOut",
     "PlanSummaryOut",
     "UavMissionOut",
-    "UploadIn",
-    "UploadOut",
-    "UploadResultOut",
-    "VehicleIn",
-    "VehicleReportOut",
-    "client_options",
 ]

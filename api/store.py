@@ -23,7 +23,7 @@ from sqlalchemy.orm import sessionmaker
 
 from api import migrations
 from api.exceptions import Conflict, PlanNotReady, UnknownPlan, UnknownResource
-from api.tables import AuditRow, KeyRow, PlanRow, UploadRow
+from api.tables import AuditRow, FlightRow, KeyRow, PlanRow, UploadJobRow, UploadRow, VehicleRow
 from gcqap_mission.errors import ConfigError
 
 Status = Literal["queued", "running", "done", "failed", "cancelled", "interrupted"]
@@ -419,6 +419,178 @@ class PlanStore:
             ]
 
 
+@dataclass(frozen=True, slots=True, kw_only=True)
+class VehicleRecord:
+    id: str
+    name: str
+    url: str
+    system_id: int
+    signing: bool
+    created: dt.datetime
+    held: dict[str, Any] | None
+
+
+def _vehicle(row: VehicleRow) -> VehicleRecord:
+    return VehicleRecord(
+        id=row.id, name=row.name, url=row.url, system_id=row.system_id, signing=row.signing,
+        created=row.created, held=row.held,
+    )  # fmt: skip
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class JobDoc:
+    """An upload job or a flight: status, times and its JSON document."""
+
+    id: str
+    plan_id: str
+    created: dt.datetime
+    finished: dt.datetime | None
+    status: str
+    submitted_by: str | None
+    doc: dict[str, Any]
+
+
+def _doc(row: UploadJobRow | FlightRow) -> JobDoc:
+    return JobDoc(
+        id=row.id, plan_id=row.plan_id, created=row.created, finished=row.finished,
+        status=row.status, submitted_by=row.submitted_by, doc=row.doc,
+    )  # fmt: skip
+
+
+class FleetStore:
+    """Vehicles, upload jobs and flights (the same database as :class:`PlanStore`)."""
+
+    def __init__(self, plans: PlanStore) -> None:
+        self.plans = plans
+        self._sessions = plans._sessions
+
+    # --- vehicles ------------------------------------------------------------------------------
+    def create_vehicle(
+        self, *, name: str, url: str, system_id: int, signing: bool
+    ) -> VehicleRecord:
+        with self._sessions.begin() as s:
+            if s.scalars(select(VehicleRow).where(VehicleRow.name == name)).first() is not None:
+                raise Conflict(f"a vehicle is already named {name!r}", field="name")
+            for row in s.scalars(select(VehicleRow).where(VehicleRow.url == url)):
+                if row.system_id == system_id:
+                    raise Conflict(
+                        f"vehicle {row.name!r} is registered at {url} with system id {system_id}",
+                        field="url",
+                    )
+            row = VehicleRow(
+                id=uuid.uuid4().hex, name=name, url=url, system_id=system_id, signing=signing,
+                created=_now(), held=None,
+            )  # fmt: skip
+            s.add(row)
+        return _vehicle(row)
+
+    def vehicles(self) -> list[VehicleRecord]:
+        with self._sessions() as s:
+            rows = s.scalars(select(VehicleRow).order_by(VehicleRow.created, VehicleRow.id))
+            return [_vehicle(r) for r in rows]
+
+    def vehicle(self, vehicle_id: str) -> VehicleRecord:
+        with self._sessions() as s:
+            row = s.get(VehicleRow, vehicle_id)
+            if row is None:
+                raise UnknownResource("vehicle", vehicle_id)
+            return _vehicle(row)
+
+    def delete_vehicle(self, vehicle_id: str) -> None:
+        with self._sessions.begin() as s:
+            row = s.get(VehicleRow, vehicle_id)
+            if row is None:
+                raise UnknownResource("vehicle", vehicle_id)
+            s.delete(row)
+
+    def set_held(self, vehicle_id: str, held: dict[str, Any] | None) -> None:
+        with self._sessions.begin() as s:
+            row = s.get(VehicleRow, vehicle_id)
+            if row is None:
+                raise UnknownResource("vehicle", vehicle_id)
+            row.held = held
+
+    # --- upload jobs and flights ----------------------------------------------------------------
+    def _create(
+        self, table: Any, *, plan_id: str, status: str,
+        submitted_by: str | None, doc: dict[str, Any],
+    ) -> JobDoc:  # fmt: skip
+        with self._sessions.begin() as s:
+            if s.get(PlanRow, plan_id) is None:
+                raise UnknownPlan(plan_id)
+            row = table(
+                id=uuid.uuid4().hex, plan_id=plan_id, created=_now(), status=status,
+                submitted_by=submitted_by, doc=doc,
+            )  # fmt: skip
+            s.add(row)
+        return _doc(row)
+
+    def _get(self, table: Any, ident: str, kind: str) -> JobDoc:
+        with self._sessions() as s:
+            row = s.get(table, ident)
+            if row is None:
+                raise UnknownResource(kind, ident)
+            return _doc(row)
+
+    def _set(
+        self, table: Any, ident: str, *, status: str,
+        doc: dict[str, Any], finished: bool = False,
+    ) -> None:  # fmt: skip
+        with self._sessions.begin() as s:
+            row = s.get(table, ident)
+            if row is None:
+                raise UnknownResource(table.__tablename__, ident)
+            row.status, row.doc = status, doc
+            if finished:
+                row.finished = _now()
+
+    def _list(self, table: Any, plan_id: str | None, limit: int) -> list[JobDoc]:
+        with self._sessions() as s:
+            q = select(table)
+            if plan_id is not None:
+                q = q.where(table.plan_id == plan_id)
+            rows = s.scalars(q.order_by(table.created.desc(), table.id).limit(limit))
+            return [_doc(r) for r in rows]
+
+    def create_upload(self, **kw: Any) -> JobDoc:
+        return self._create(UploadJobRow, **kw)
+
+    def upload(self, upload_id: str) -> JobDoc:
+        return self._get(UploadJobRow, upload_id, "upload")
+
+    def set_upload(self, upload_id: str, **kw: Any) -> None:
+        self._set(UploadJobRow, upload_id, **kw)
+
+    def uploads(self, plan_id: str | None = None, limit: int = 100) -> list[JobDoc]:
+        return self._list(UploadJobRow, plan_id, limit)
+
+    def create_flight(self, **kw: Any) -> JobDoc:
+        return self._create(FlightRow, **kw)
+
+    def flight(self, flight_id: str) -> JobDoc:
+        return self._get(FlightRow, flight_id, "flight")
+
+    def set_flight(self, flight_id: str, **kw: Any) -> None:
+        self._set(FlightRow, flight_id, **kw)
+
+    def flights(self, plan_id: str | None = None, limit: int = 100) -> list[JobDoc]:
+        return self._list(FlightRow, plan_id, limit)
+
+    def interrupt_unfinished(self) -> int:
+        """Upload jobs and flights left running by an earlier process: interrupted."""
+        n = 0
+        with self._sessions.begin() as s:
+            tables: tuple[Any, ...] = (UploadJobRow, FlightRow)
+            for table in tables:
+                q = select(table).where(
+                    table.status.in_(("queued", "running", "flying", "starting"))
+                )
+                for row in s.scalars(q):
+                    row.status, row.finished = "interrupted", _now()
+                    n += 1
+        return n
+
+
 def _sqlite_pragmas(dbapi_connection: Any, _record: Any) -> None:
     cursor = dbapi_connection.cursor()
     cursor.execute("PRAGMA foreign_keys=ON")
@@ -429,6 +601,9 @@ def _sqlite_pragmas(dbapi_connection: Any, _record: Any) -> None:
 
 __all__ = [
     "ROLES",
+    "FleetStore",
+    "JobDoc",
+    "VehicleRecord",
     "STATUSES",
     "AuditRecord",
     "KeyRecord",

@@ -129,4 +129,56 @@ class AuditRow(Base):
     outcome: Mapped[str] = mapped_column(String(16))
 
 
-__all__ = ["AuditRow", "Base", "KeyRow", "PlanRow", "UploadRow", "UtcDateTime"]
+class VehicleRow(Base):
+    """A registered vehicle, and the plan the service last uploaded to it (``held``)."""
+
+    __tablename__ = "vehicles"
+
+    id: Mapped[str] = mapped_column(String(32), primary_key=True)
+    name: Mapped[str] = mapped_column(String(64), unique=True)
+    url: Mapped[str] = mapped_column(String(200))
+    system_id: Mapped[int] = mapped_column(Integer)
+    signing: Mapped[bool]
+    created: Mapped[dt.datetime] = mapped_column(UtcDateTime())
+    held: Mapped[dict[str, Any] | None] = mapped_column(JSON, nullable=True)
+
+
+class UploadJobRow(Base):
+    """An upload job: a plan's UAVs to registered vehicles, with a report per vehicle."""
+
+    __tablename__ = "upload_jobs"
+
+    id: Mapped[str] = mapped_column(String(32), primary_key=True)
+    plan_id: Mapped[str] = mapped_column(ForeignKey("plans.id"), index=True)
+    created: Mapped[dt.datetime] = mapped_column(UtcDateTime())
+    finished: Mapped[dt.datetime | None] = mapped_column(UtcDateTime(), nullable=True)
+    status: Mapped[str] = mapped_column(String(16))
+    submitted_by: Mapped[str | None] = mapped_column(String(64), nullable=True)
+    doc: Mapped[dict[str, Any]] = mapped_column(JSON)
+
+
+class FlightRow(Base):
+    """A flight: a plan flown by registered vehicles, its start and its outcome per vehicle."""
+
+    __tablename__ = "flights"
+
+    id: Mapped[str] = mapped_column(String(32), primary_key=True)
+    plan_id: Mapped[str] = mapped_column(ForeignKey("plans.id"), index=True)
+    created: Mapped[dt.datetime] = mapped_column(UtcDateTime())
+    finished: Mapped[dt.datetime | None] = mapped_column(UtcDateTime(), nullable=True)
+    status: Mapped[str] = mapped_column(String(16))
+    submitted_by: Mapped[str | None] = mapped_column(String(64), nullable=True)
+    doc: Mapped[dict[str, Any]] = mapped_column(JSON)
+
+
+__all__ = [
+    "AuditRow",
+    "Base",
+    "FlightRow",
+    "KeyRow",
+    "PlanRow",
+    "UploadJobRow",
+    "UploadRow",
+    "UtcDateTime",
+    "VehicleRow",
+]

@@ -2,7 +2,7 @@
 #
 # The vehicles listen on 127.0.0.1 (loopback only, like the tests), so the simulator shares the
 # API container's network namespace: the API reaches vehicle i at udpout:127.0.0.1:BASE+i.
-# GCQAP_VEHICLE_URLS must list GCQAP_SIM_VEHICLES urls from GCQAP_SIM_BASE_PORT on.
+# Register them with POST /v1/vehicles (url udpout:127.0.0.1:BASE+i, system id i + 1).
 services:
   api:
     build:

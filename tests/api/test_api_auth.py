@@ -21,8 +21,13 @@ ROUTE_ROLES: dict[tuple[str, str], str | None] = {
     ("GET", "/v1/plans/{plan_id}/plan"): "viewer",
     ("GET", "/v1/plans/{plan_id}/missions"): "viewer",
     ("GET", "/v1/plans/{plan_id}/export"): "viewer",
-    ("POST", "/v1/plans/{plan_id}/upload"): "operator",
+    ("POST", "/v1/plans/{plan_id}/uploads"): "operator",
     ("GET", "/v1/plans/{plan_id}/uploads"): "viewer",
+    ("GET", "/v1/uploads/{upload_id}"): "viewer",
+    ("POST", "/v1/vehicles"): "operator",
+    ("GET", "/v1/vehicles"): "viewer",
+    ("GET", "/v1/vehicles/{vehicle_id}"): "viewer",
+    ("DELETE", "/v1/vehicles/{vehicle_id}"): "operator",
     ("POST", "/v1/keys"): "admin",
     ("GET", "/v1/keys"): "admin",
     ("POST", "/v1/keys/{key_id}/revoke"): "admin",
@@ -46,7 +51,9 @@ def test_every_route_is_in_the_table_and_under_v1() -> None:
 async def test_route_auth(make_client: ClientFactory, method: str, path: str) -> None:
     needed = ROUTE_ROLES[(method, path)]
     async with make_client(role=None) as client:
-        url = path.removeprefix("/v1").replace("{plan_id}", "nope").replace("{key_id}", "nope")
+        url = path.removeprefix("/v1")
+        for name in ("plan_id", "key_id", "upload_id", "vehicle_id", "flight_id"):
+            url = url.replace("{" + name + "}", "nope")
 
         async def call(headers: dict[str, str]) -> httpx.Response:
             return await client.request(method, url, headers=headers, json={})

@@ -38,7 +38,7 @@ def test_migrations_build_the_schema_the_tables_declare(any_db_url: str) -> None
     engine = create_engine(any_db_url)
     try:
         migrations.upgrade(engine)
-        assert migrations.current(engine) == migrations.head() == "0002"
+        assert migrations.current(engine) == migrations.head() == "0003"
         with engine.connect() as conn:
             diff = compare_metadata(
                 MigrationContext.configure(conn, opts={"compare_type": True}), Base.metadata
@@ -47,7 +47,15 @@ def test_migrations_build_the_schema_the_tables_declare(any_db_url: str) -> None
         migrations.downgrade(engine, "base")
         assert _tables(any_db_url) == {"alembic_version"}
         migrations.upgrade(engine)
-        assert {"plans", "uploads", "api_keys", "audit"} <= _tables(any_db_url)
+        assert {
+            "plans",
+            "uploads",
+            "api_keys",
+            "audit",
+            "vehicles",
+            "upload_jobs",
+            "flights",
+        } <= _tables(any_db_url)
     finally:
         engine.dispose()
 

@@ -29,7 +29,7 @@ def test_env_example_is_valid_settings() -> None:
     fields = {f"GCQAP_{name.upper()}" for name in Settings.model_fields}
     assert service_keys == fields  # every setting documented, nothing stale
     s = Settings(_env_file=DEPLOY / ".env.example")  # type: ignore[call-arg]
-    assert len(s.vehicle_urls) == 3 and s.signing_key is None
+    assert s.vehicle_hosts == ["127.0.0.1", "::1", "localhost"] and s.signing_key is None
     assert s.allowed_hosts == ["127.0.0.1", "localhost", "::1"]
 
 

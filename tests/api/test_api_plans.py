@@ -204,7 +204,7 @@ async def test_unknown_id_404(client: httpx.AsyncClient) -> None:
         assert r.status_code == 404, path
         assert r.json()["error"] == "UnknownPlan"
     r = await client.post(
-        "/plans/nope/upload", json={"vehicles": [{"uav": 0, "url": "udpout:127.0.0.1:9"}]}
+        "/plans/nope/uploads", json={"assignments": [{"uav": 0, "vehicle_id": "x"}]}
     )
     assert r.status_code == 404
 
@@ -219,25 +219,6 @@ async def test_persists_across_restarts(make_client: ClientFactory) -> None:
         assert (await second.get(f"/plans/{job['id']}/plan")).text == text
         assert (await second.get(f"/plans/{job['id']}/missions")).status_code == 200
         assert await _count(second) == 1
-
-
-async def test_upload_body_errors(client: httpx.AsyncClient) -> None:
-    job = await _submit_wait(client, small_body())
-    url = f"/plans/{job['id']}/upload"
-    r = await client.post(url, json={"vehicles": [{"uav": 7, "url": "udpout:127.0.0.1:9"}]})
-    assert r.status_code == 422 and r.json()["field"] == "vehicles.0.uav"
-    r = await client.post(url, json={"vehicles": [{"uav": 0, "url": "udpout:127.0.0.1:9",
-                                                   "system_id": 0}]})  # fmt: skip
-    assert r.status_code == 422 and r.json()["field"] == "vehicles.0.system_id"
-    r = await client.post(url, json={"vehicles": [{"uav": 0, "url": "tcp:nowhere"}]})
-    assert r.status_code == 422 and r.json()["error"] == "ConfigError"
-    for bad in ("udpin:0.0.0.0:14550", "udpout:10.0.0.5:14550", "udpout:224.0.0.1:14550",
-                "udpout:8.8.8.8:14550", "udpout:169.254.1.1:14550"):  # fmt: skip
-        r = await client.post(url, json={"vehicles": [{"uav": 0, "url": bad}]})
-        assert r.status_code == 422 and r.json()["field"] == "vehicles.0.url", (bad, r.text)
-    r = await client.post(url, json={})  # no vehicles, and the service has none configured
-    assert r.status_code == 422 and r.json()["field"] == "vehicles"
-    assert (await client.get(f"/plans/{job['id']}/uploads")).json() == []
 
 
 def test_status_table() -> None:
@@ -261,11 +242,11 @@ def test_status_table() -> None:
 
 def test_settings_from_environment(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setenv("GCQAP_DATABASE_URL", "sqlite:///elsewhere.db")
-    monkeypatch.setenv("GCQAP_VEHICLE_URLS", '["udpout:127.0.0.1:14540"]')
+    monkeypatch.setenv("GCQAP_VEHICLE_HOSTS", '["127.0.0.1", "10.0.0.0/8"]')
     monkeypatch.setenv("GCQAP_UPLOAD_TIMEOUT_S", "3.5")
     s = Settings()
     assert s.database_url == "sqlite:///elsewhere.db"
-    assert s.vehicle_urls == ["udpout:127.0.0.1:14540"] and s.upload_timeout_s == 3.5
+    assert s.vehicle_hosts == ["127.0.0.1", "10.0.0.0/8"] and s.upload_timeout_s == 3.5
     get_settings.cache_clear()
     try:
         assert get_settings() is get_settings()

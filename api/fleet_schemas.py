@@ -1,0 +1,225 @@
+"""Request and response models of vehicles, uploads and flights."""
+
+from __future__ import annotations
+
+import datetime as dt
+from typing import Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from api.links import VehicleLink
+from api.store import JobDoc, VehicleRecord
+
+
+class _In(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class VehicleIn(_In):
+    """``POST /v1/vehicles``: a vehicle to register (its URL's host must be on the allow-list)."""
+
+    model_config = ConfigDict(
+        extra="forbid",
+        frozen=True,
+        json_schema_extra={
+            "examples": [
+                {"name": "uav-1", "url": "udpout:127.0.0.1:14540", "system_id": 1, "signing": False}
+            ]  # fmt: skip
+        },
+    )
+
+    name: str = Field(min_length=1, max_length=64, pattern=r"^[A-Za-z0-9_.-]+$")
+    url: str = Field(min_length=1, max_length=200,
+                     description="udpout:HOST:PORT (the vehicle listens) or udpin:HOST:PORT")  # fmt: skip
+    system_id: int = Field(1, ge=1, le=254)
+    signing: bool = Field(False, description="sign the link with the service's GCQAP_SIGNING_KEY")
+
+
+class PositionOut(BaseModel):
+    lat_deg: float
+    lon_deg: float
+    alt_amsl_m: float
+    relative_alt_m: float
+    ground_speed_m_s: float
+    time: dt.datetime
+
+
+class StatusTextOut(BaseModel):
+    time: dt.datetime
+    severity: int
+    text: str
+
+
+class MissionStateOut(BaseModel):
+    current: int | None = Field(description="the item the vehicle flies to (MISSION_CURRENT.seq)")
+    total: int | None
+    state: int | None = Field(description="MISSION_CURRENT.mission_state")
+    reached: list[int] = Field(description="items reached (MISSION_ITEM_REACHED), in order")
+    reported_ids: dict[str, int] | None = Field(
+        description="the mission / fence / rally plan ids the vehicle reports (None: it reports "
+        "none)"
+    )
+
+
+class HeldOut(BaseModel):
+    """The plan the service last uploaded to the vehicle (plans are immutable: the upload id is
+    the version)."""
+
+    plan_id: str
+    upload_id: str
+    uav: int
+    fence: bool
+    rally: bool
+    ids: dict[str, int]
+
+
+class VehicleOut(BaseModel):
+    id: str
+    name: str
+    url: str
+    system_id: int
+    signing: bool
+    created: dt.datetime
+    link: Literal["connecting", "up", "lost"]
+    heartbeat_age_s: float | None
+    last_heartbeat: dt.datetime | None
+    armed: bool | None
+    mode: str | None
+    landed_state: str | None
+    position: PositionOut | None
+    mission: MissionStateOut
+    statustext: list[StatusTextOut]
+    holds: HeldOut | None
+    in_sync: bool | None = Field(
+        description="holds exactly the plan (id and upload) last uploaded to it; null: cannot "
+        "tell now (link not up)"
+    )
+    in_sync_method: Literal["mission_ids", "download"] | None
+    in_sync_reason: str | None
+
+    @classmethod
+    def build(cls, v: VehicleRecord, link: VehicleLink | None, sync: dict[str, Any]) -> VehicleOut:
+        s = link.state if link is not None else None
+        pos = None if s is None or s.position is None else s.position
+        age = None if s is None else s.heartbeat_age_s()
+        return cls(
+            id=v.id,
+            name=v.name,
+            url=v.url,
+            system_id=v.system_id,
+            signing=v.signing,
+            created=v.created,
+            link="connecting" if s is None else s.link,  # type: ignore[arg-type]
+            heartbeat_age_s=None if age is None else round(age, 3),
+            last_heartbeat=None if s is None else s.last_heartbeat,
+            armed=None if s is None else s.armed,
+            mode=None if s is None else s.mode,
+            landed_state=None if s is None else s.landed_state,
+            position=None
+            if pos is None
+            else PositionOut(
+                lat_deg=pos.lat_deg,
+                lon_deg=pos.lon_deg,
+                alt_amsl_m=pos.alt_amsl_m,
+                relative_alt_m=pos.relative_alt_m,
+                ground_speed_m_s=pos.ground_speed_m_s,
+                time=pos.time,
+            ),  # fmt: skip
+            mission=MissionStateOut(
+                current=None if s is None else s.mission_seq,
+                total=None if s is None else s.mission_total,
+                state=None if s is None else s.mission_state,
+                reached=[] if s is None else [seq for seq, _t in s.reached],
+                reported_ids=None if s is None else s.reported_ids,
+            ),
+            statustext=[]
+            if s is None
+            else [StatusTextOut(time=t, severity=sev, text=txt) for t, sev, txt in s.statustext],
+            holds=None if v.held is None else HeldOut.model_validate(v.held),
+            in_sync=sync["in_sync"],
+            in_sync_method=sync["method"],
+            in_sync_reason=sync["reason"],
+        )
+
+
+class AssignmentIn(_In):
+    uav: int = Field(ge=0, description="UAV index in the plan")
+    vehicle_id: str = Field(min_length=1, max_length=32)
+
+
+class UploadIn(_In):
+    """``POST /v1/plans/{id}/uploads``: which registered vehicle flies which UAV."""
+
+    model_config = ConfigDict(
+        extra="forbid",
+        frozen=True,
+        json_schema_extra={
+            "examples": [
+                {
+                    "assignments": [{"uav": 0, "vehicle_id": "VEHICLE_ID"}],
+                    "fence": True,
+                    "rally": True,
+                }
+            ]  # fmt: skip
+        },
+    )
+
+    assignments: list[AssignmentIn] = Field(min_length=1, max_length=64)
+    fence: bool = True
+    rally: bool = True
+
+
+class UploadResultOut(BaseModel):
+    mission_type: str
+    accepted: bool
+    items: int
+    plan_id: int = Field(description="the vehicle's id of the new plan (0: it reports none)")
+    duration_s: float
+    retries: int
+    attempts: int
+    error: dict[str, Any] | None
+
+
+class UploadVehicleOut(BaseModel):
+    vehicle_id: str
+    uav: int
+    status: Literal["pending", "uploading", "done", "failed"]
+    step: str | None
+    accepted: bool
+    results: list[UploadResultOut]
+    error: dict[str, Any] | None
+    duration_s: float | None
+
+
+class UploadOut(BaseModel):
+    id: str
+    plan_id: str
+    status: Literal["running", "done", "failed", "interrupted"]
+    created: dt.datetime
+    finished: dt.datetime | None
+    submitted_by: str | None
+    accepted: bool | None
+    duration_s: float | None
+    fence: bool
+    rally: bool
+    vehicles: list[UploadVehicleOut]
+
+    @classmethod
+    def from_domain(cls, j: JobDoc) -> UploadOut:
+        d = j.doc
+        return cls(
+            id=j.id, plan_id=j.plan_id, status=j.status,  # type: ignore[arg-type]
+            created=j.created, finished=j.finished, submitted_by=j.submitted_by,
+            accepted=d.get("accepted"), duration_s=d.get("duration_s"), fence=d["fence"],
+            rally=d["rally"], vehicles=[UploadVehicleOut.model_validate(v) for v in d["vehicles"]],
+        )  # fmt: skip
+
+
+__all__ = [
+    "AssignmentIn",
+    "HeldOut",
+    "UploadIn",
+    "UploadOut",
+    "VehicleIn",
+    "VehicleOut",
+]

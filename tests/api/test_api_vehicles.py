@@ -1,0 +1,230 @@
+"""Registered vehicles against simulated ones (a subprocess on free loopback ports): links and
+state, the URL allow-list, uploads as jobs, in_sync by reported plan ids and by download."""
+
+from __future__ import annotations
+
+import asyncio
+import io
+from collections.abc import Iterator
+from typing import Any
+
+import httpx
+import pytest
+from conftest import ApiClient, ClientFactory, small_body
+from rich.console import Console
+
+from api import links
+from api.demo import free_udp_base_port, sim_vehicles
+from gcqap_mission.mavlink.client import MissionClient
+from gcqap_mission.mission.items import MissionType
+
+pytestmark = pytest.mark.integration
+
+
+@pytest.fixture(scope="module")
+def vehicle_urls() -> Iterator[list[str]]:
+    base = free_udp_base_port(3)
+    with sim_vehicles(3, base_port=base, speedup=20.0, out=Console(file=io.StringIO())) as urls:
+        yield urls
+
+
+async def until(client: httpx.AsyncClient, path: str, pred: Any, timeout_s: float = 20.0) -> Any:
+    """GET ``path`` until ``pred(body)``; fails after ``timeout_s``."""
+    loop = asyncio.get_running_loop()
+    deadline = loop.time() + timeout_s
+    while True:
+        body = (await client.get(path)).json()
+        if pred(body):
+            return body
+        assert loop.time() < deadline, body
+        await asyncio.sleep(0.05)
+
+
+async def register(client: ApiClient, urls: list[str]) -> list[dict[str, Any]]:
+    out = []
+    for i, url in enumerate(urls):
+        r = await client.post(
+            "/vehicles", json={"name": f"uav-{i}", "url": url, "system_id": i + 1}
+        )
+        assert r.status_code == 201, r.text
+        assert r.headers["location"] == f"/v1/vehicles/{r.json()['id']}"
+        out.append(r.json())
+    for v in out:
+        await until(client, f"/vehicles/{v['id']}",
+                    lambda b: b["link"] == "up" and b["position"] is not None)  # fmt: skip
+    return out
+
+
+async def plan_and_upload(client: ApiClient, vehicles: list[dict[str, Any]], **extra: Any) -> dict:
+    job = (await client.post("/plans", params={"wait": "true"}, json=small_body())).json()
+    body = {"assignments": [{"uav": i, "vehicle_id": v["id"]} for i, v in enumerate(vehicles)],
+            **extra}  # fmt: skip
+    r = await client.post(f"/plans/{job['id']}/uploads", json=body)
+    assert r.status_code == 202, r.text
+    assert (
+        r.json()["status"] == "running" and r.headers["location"] == f"/v1/uploads/{r.json()['id']}"
+    )
+    return await until(client, f"/uploads/{r.json()['id']}", lambda b: b["status"] != "running")
+
+
+async def test_register_link_state_upload_and_in_sync(
+    client: ApiClient, vehicle_urls: list[str]
+) -> None:
+    vehicles = await register(client, vehicle_urls)
+    v0 = (await client.get(f"/vehicles/{vehicles[0]['id']}")).json()
+    assert v0["armed"] is False and v0["mode"] == "hold" and v0["heartbeat_age_s"] < 3
+    assert v0["in_sync"] is False and v0["holds"] is None  # nothing uploaded yet
+    assert abs(v0["position"]["lat_deg"] - 47.397742) < 0.05
+    assert v0["last_heartbeat"].endswith("Z") or v0["last_heartbeat"].endswith("+00:00")
+
+    upload = await plan_and_upload(client, vehicles)
+    assert upload["status"] == "done" and upload["accepted"] is True, upload
+    missions = (await client.get(f"/plans/{upload['plan_id']}/missions")).json()["uavs"]
+    for v, m in zip(upload["vehicles"], missions, strict=True):
+        assert v["status"] == "done" and v["accepted"] and v["error"] is None
+        assert [r["mission_type"] for r in v["results"]] == ["mission", "fence", "rally"]
+        assert [r["items"] for r in v["results"]] == [len(m["mission"]), len(m["fence"]),
+                                                      len(m["rally"])]  # fmt: skip
+        assert all(r["accepted"] and r["plan_id"] != 0 for r in v["results"])
+    listed = await until(client, "/vehicles", lambda b: all(x["in_sync"] for x in b))
+    for x, v in zip(listed, upload["vehicles"], strict=True):
+        assert x["in_sync_method"] == "mission_ids"
+        assert (
+            x["holds"]["plan_id"] == upload["plan_id"] and x["holds"]["upload_id"] == upload["id"]
+        )
+        assert x["holds"]["ids"]["mission"] == v["results"][0]["plan_id"]
+        assert x["mission"]["reported_ids"]["mission"] == v["results"][0]["plan_id"]
+    jobs = (await client.get(f"/plans/{upload['plan_id']}/uploads")).json()
+    assert [j["id"] for j in jobs] == [upload["id"]]
+
+    # Another ground station changes vehicle 1's mission: no longer in sync.
+    other = await MissionClient.connect(vehicle_urls[1], target_system=2)
+    async with other:
+        held = await other.download(MissionType.MISSION)
+        result = await other.upload(held.items[:-1], MissionType.MISSION)
+        assert result.accepted
+    v1 = await until(client, f"/vehicles/{vehicles[1]['id']}", lambda b: b["in_sync"] is False)
+    assert v1["in_sync_method"] == "mission_ids" and "mission plan id" in v1["in_sync_reason"]
+    assert (await client.get(f"/vehicles/{vehicles[0]['id']}")).json()["in_sync"] is True
+
+
+async def test_in_sync_by_download_when_the_vehicle_reports_no_ids(
+    client: ApiClient, vehicle_urls: list[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from api import telemetry as tm
+
+    original = links.VehicleLink._on_message
+
+    def without_ids(self: links.VehicleLink, msg: tm.Message) -> None:
+        if msg.msgid == tm.MISSION_CURRENT:  # as a vehicle that predates the id extensions
+            msg = tm.Message(
+                msg.msgid, msg.src_system, msg.src_component, (*msg.fields[:4], 0, 0, 0)
+            )
+        original(self, msg)
+
+    monkeypatch.setattr(links.VehicleLink, "_on_message", without_ids)
+    vehicles = await register(client, vehicle_urls[:1])
+    upload = await plan_and_upload(client, vehicles, rally=False)
+    assert upload["accepted"] and [r["mission_type"] for r in upload["vehicles"][0]["results"]] == [
+        "mission", "fence"]  # fmt: skip
+    v = (await client.get(f"/vehicles/{vehicles[0]['id']}")).json()
+    assert v["mission"]["reported_ids"] is None
+    assert v["in_sync"] is True and v["in_sync_method"] == "download"
+    other = await MissionClient.connect(vehicle_urls[0], target_system=1)
+    async with other:
+        held = await other.download(MissionType.MISSION)
+        assert (await other.upload(held.items[:-1], MissionType.MISSION)).accepted
+    v = (await client.get(f"/vehicles/{vehicles[0]['id']}")).json()
+    assert v["in_sync"] is False and v["in_sync_method"] == "download"
+    assert v["in_sync_reason"].startswith("mission")
+
+
+@pytest.mark.parametrize(
+    ("body", "status", "field"),
+    [
+        ({"name": "a", "url": "udpin:0.0.0.0:14550"}, 422, "url"),
+        ({"name": "a", "url": "udpin:[::]:14550"}, 422, "url"),
+        ({"name": "a", "url": "udpout:10.0.0.5:14550"}, 422, "url"),
+        ({"name": "a", "url": "udpout:192.168.1.7:14550"}, 422, "url"),
+        ({"name": "a", "url": "udpout:169.254.1.1:14550"}, 422, "url"),
+        ({"name": "a", "url": "udpout:224.0.0.1:14550"}, 422, "url"),
+        ({"name": "a", "url": "udpout:255.255.255.255:14550"}, 422, "url"),
+        ({"name": "a", "url": "udpout:8.8.8.8:14550"}, 422, "url"),
+        ({"name": "a", "url": "tcp:127.0.0.1:5760"}, 422, "url"),
+        ({"name": "a", "url": "udpout:127.0.0.1:14550", "system_id": 0}, 422, "system_id"),
+        ({"name": "a b", "url": "udpout:127.0.0.1:14550"}, 422, "name"),
+        ({"name": "a", "url": "udpout:127.0.0.1:14550", "signing": True}, 422, "signing"),
+        ({"name": "a", "url": "udpout:127.0.0.1:14550", "colour": 1}, 422, "colour"),
+    ],
+)
+async def test_registration_refused(client: ApiClient, body: dict, status: int, field: str) -> None:
+    r = await client.post("/vehicles", json=body)
+    assert r.status_code == status, r.text
+    assert r.json()["field"] == field
+    assert (await client.get("/vehicles")).json() == []
+
+
+async def test_vehicle_hosts_setting_widens_the_allow_list(make_client: ClientFactory) -> None:
+    async with make_client(vehicle_hosts=["127.0.0.0/8", "10.1.0.0/16"]) as client:
+        r = await client.post("/vehicles", json={"name": "lan", "url": "udpout:10.1.2.3:14550"})
+        assert r.status_code == 201, r.text
+        r = await client.post("/vehicles", json={"name": "lan2", "url": "udpout:10.2.2.3:14550"})
+        assert r.status_code == 422
+        r = await client.post("/vehicles", json={"name": "lan", "url": "udpout:127.0.0.1:9"})
+        assert r.status_code == 409 and r.json()["field"] == "name"
+        r = await client.post("/vehicles", json={"name": "x", "url": "udpout:10.1.2.3:14550"})
+        assert r.status_code == 409 and r.json()["field"] == "url"
+        vid = (await client.get("/vehicles")).json()[0]["id"]
+        assert (await client.delete(f"/vehicles/{vid}")).status_code == 204
+        assert (await client.get(f"/vehicles/{vid}")).status_code == 404
+
+
+async def test_upload_errors(client: ApiClient, vehicle_urls: list[str]) -> None:
+    vehicles = await register(client, vehicle_urls[:1])
+    job = (await client.post("/plans", params={"wait": "true"}, json=small_body())).json()
+    url = f"/plans/{job['id']}/uploads"
+    vid = vehicles[0]["id"]
+    cases = [
+        ({"assignments": [{"uav": 7, "vehicle_id": vid}]}, 422, "assignments.0.uav"),
+        ({"assignments": [{"uav": 0, "vehicle_id": "nope"}]}, 404, None),
+        (
+            {"assignments": [{"uav": 0, "vehicle_id": vid}, {"uav": 1, "vehicle_id": vid}]},
+            422,
+            "assignments.1.vehicle_id",
+        ),  # fmt: skip
+        ({"assignments": []}, 422, "assignments"),
+        (
+            {"assignments": [{"uav": 0, "url": "udpout:127.0.0.1:9"}]},
+            422,
+            "assignments.0.vehicle_id",
+        ),
+    ]
+    for body, status, field in cases:
+        r = await client.post(url, json=body)
+        assert r.status_code == status, (body, r.text)
+        if field is not None:
+            assert r.json()["field"] == field, r.json()
+    assert (await client.post("/plans/nope/uploads", json=cases[0][0])).status_code == 404
+    assert (await client.get("/uploads/nope")).status_code == 404
+    assert (await client.get(url)).json() == []
+
+
+async def test_a_vehicle_that_stops_answering_is_lost_and_its_upload_fails(
+    make_client: ClientFactory,
+) -> None:
+    import socket
+
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:  # a port where nothing answers
+        s.bind(("127.0.0.1", 0))
+        dead = f"udpout:127.0.0.1:{s.getsockname()[1]}"
+    async with make_client(upload_timeout_s=1.5) as client:
+        r = await client.post("/vehicles", json={"name": "ghost", "url": dead})
+        assert r.status_code == 201 and r.json()["link"] == "connecting"
+        job = (await client.post("/plans", params={"wait": "true"}, json=small_body())).json()
+        r = await client.post(f"/plans/{job['id']}/uploads",
+                              json={"assignments": [{"uav": 0, "vehicle_id": r.json()["id"]}]})  # fmt: skip
+        done = await until(client, f"/uploads/{r.json()['id']}", lambda b: b["status"] != "running")
+        assert done["status"] == "failed" and done["accepted"] is False
+        (v,) = done["vehicles"]
+        assert v["status"] == "failed" and v["error"]["error"] in ("MissionTimeout", "LinkError")
+        assert "Traceback" not in str(done)
