@@ -4,8 +4,9 @@
   each UAV's own reward (eq. R2), 400 episodes at a constant step size, speed changes at once.
   ``preset_scenario("letter")`` plans exactly what ``Scenario()`` plans.
 - ``operational``: the regime where placement matters and a plan worth flying: per-cell resource
-  blocks, the learner that reaches the best placement the graph allows, and slots long enough
-  for a multirotor at 3 m/s^2 to fly every 300 m edge from rest to rest on the schedule.
+  blocks, the expected-reward learner (:mod:`gcqap_mission.learning.expected`), which reaches the
+  best placement the graph allows, and slots long enough for a multirotor at 3 m/s^2 to fly every
+  300 m edge from rest to rest on the schedule.
 
 Each preset's choices and the reason for each are :data:`PRESET_NOTES` (the README's table and the
 plan summary print them). A preset is a starting point: ``preset_scenario(name, overrides)``
@@ -31,7 +32,12 @@ _OVERRIDES: dict[str, dict[str, Any]] = {
     "operational": {
         "radio": {"interference": "rb"},
         "learning": {
-            "reward": "team",
+            "reward": "objective",
+            "reward_samples": 16,
+            "episodes": 700,
+            "epsilon_decay": 0.993,
+            "restarts": 12,
+            "settle": True,
         },
         "slot_s": 25.0,
         "max_accel_m_s2": 3.0,
@@ -49,8 +55,15 @@ PRESET_NOTES: dict[str, tuple[tuple[str, str, str], ...]] = {
     "operational": (
         ("interference", "per-cell resource blocks (rb)", "under full reuse ~67 interferers reach "
          "every UAV and no placement helps; with blocks placement matters"),
-        ("reward", "team", "each UAV learns from the system reward, so no UAV gains by "
-         "serving nobody"),
+        ("reward", "the letter's objective, expected", "every UAV learns from minus "
+         "mu_pr P_pr + mu_nr P_nr of the joint placement (what the oracle measures; no UAV gains "
+         "by serving nobody), averaged over up to 16 common draws with conditional outage "
+         "probabilities: the fading noise that drowns the letter's learner is gone"),
+        ("learner", "12 runs x 700 episodes, epsilon 0.993^e", "independent runs share the "
+         "reward store; the best greedy rollout is kept (one run ends in a poorer equilibrium "
+         "of the independent learners now and then)"),
+        ("trajectories", "settle", "a greedy rollout that ends flying back and forth holds its "
+         "best placement when holding earns at least as much"),
         ("timing", "25 s slots at 3 m/s^2", "a multirotor at PX4's default acceleration flies "
          "every 300 m edge rest to rest in a slot (5 s to speed up and brake, 20 s at 15 m/s): "
          "the letter's graph, flyable on the schedule"),

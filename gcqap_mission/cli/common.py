@@ -2,17 +2,38 @@
 
 from __future__ import annotations
 
+import json
 import sys
 from collections.abc import Iterator
 from contextlib import contextmanager
+from enum import StrEnum
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
 
+import typer
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
 from gcqap_mission.errors import ConfigError
 from gcqap_mission.model.scenario import Scenario, scenario_from_dict
+from gcqap_mission.presets import DEFAULT_PRESET, PRESET_NAMES, preset_scenario
+
+PresetOpt = StrEnum("PresetOpt", {name: name for name in PRESET_NAMES})  # type: ignore[misc]
+
+# plan, compare and reproduce share it
+PresetOption = Annotated[
+    PresetOpt | None,  # type: ignore[valid-type]
+    typer.Option(
+        "--preset",
+        help="named scenario and learner: operational (default: per-cell resource blocks, the "
+        "expected-reward learner, 3 m/s^2 vehicles) or letter (the letter as written)",
+    ),
+]
+
+
+def preset_value(option: object) -> str | None:
+    """The preset name of a ``--preset`` value (None when not given)."""
+    return None if option is None else str(getattr(option, "value", option))
 
 
 def console() -> Console:
@@ -25,14 +46,28 @@ def console() -> Console:
 def load_scenario(
     path: Path | None,
     *,
+    preset: str | None = None,
     episodes: int | None = None,
     interference: str | None = None,
     reward: str | None = None,
     users_seed: int | None = None,
     max_accel_m_s2: float | None = None,
 ) -> Scenario:
-    """The scenario of ``path`` (or the defaults) with command-line overrides applied."""
-    base = Scenario.load(path) if path is not None else Scenario()
+    """Preset ``preset`` (else the file's ``preset``, else the default, operational) with the
+    scenario file ``path`` (a partial scenario: any field may be left out) and the command-line
+    overrides applied on top."""
+    overrides: dict[str, Any] | None = None
+    if path is not None:
+        try:
+            overrides = json.loads(Path(path).read_text())
+        except OSError as exc:
+            raise ConfigError(f"cannot read {path}: {exc.strerror}", field="scenario") from None
+        except json.JSONDecodeError as exc:
+            raise ConfigError(f"{path} is not JSON: {exc}", field="scenario") from None
+        if not isinstance(overrides, dict):
+            raise ConfigError(f"{path} does not hold a JSON object", field="scenario")
+        preset = preset or overrides.get("preset")
+    base = preset_scenario(preset or DEFAULT_PRESET, overrides)
     data: dict[str, Any] = base.model_dump()
     if episodes is not None:
         data["learning"]["episodes"] = episodes

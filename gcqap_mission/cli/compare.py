@@ -16,7 +16,13 @@ import typer
 from rich.markup import escape
 from rich.table import Table
 
-from gcqap_mission.cli.common import console, load_scenario, progress_bar
+from gcqap_mission.cli.common import (
+    PresetOption,
+    console,
+    load_scenario,
+    preset_value,
+    progress_bar,
+)
 from gcqap_mission.cli.plan import InterferenceOpt, MaxAccelOpt, RewardOpt, _PlainTable
 from gcqap_mission.model.scenario import Scenario
 from gcqap_mission.planner import SCHEME_LABELS, SCHEMES, plan
@@ -134,12 +140,15 @@ def register(app: typer.Typer) -> None:
             int, typer.Option(min=1, help="number of seeds (scenarios) to average")
         ] = 10,
         first_seed: Annotated[int, typer.Option(min=0, help="first seed")] = 0,
+        preset: PresetOption = None,
         scenario: Annotated[
-            Path | None, typer.Option(help="scenario JSON (default: the letter's)")
+            Path | None, typer.Option(help="scenario JSON, applied on the preset")
         ] = None,
         episodes: Annotated[int | None, typer.Option(min=1, help="training episodes")] = None,
         interference: Annotated[InterferenceOpt | None, typer.Option(help="full or rb")] = None,
-        reward: Annotated[RewardOpt | None, typer.Option(help="independent or team")] = None,
+        reward: Annotated[
+            RewardOpt | None, typer.Option(help="independent, team or objective")
+        ] = None,
         max_accel: MaxAccelOpt = None,
         json_out: Annotated[
             Path | None, typer.Option("--json", help="write raw per-seed figures")
@@ -158,6 +167,7 @@ def register(app: typer.Typer) -> None:
         """
         base = load_scenario(
             scenario,
+            preset=preset_value(preset),
             episodes=episodes,
             interference=None if interference is None else interference.value,
             reward=None if reward is None else reward.value,
@@ -168,7 +178,8 @@ def register(app: typer.Typer) -> None:
                 base, seeds=seeds, first_seed=first_seed, jobs=jobs, progress=advance
             )
         title = (
-            f"{seeds} seeds from {first_seed}, interference={base.radio.interference}, "
+            f"{seeds} seeds from {first_seed}, preset {base.preset}, "
+            f"interference={base.radio.interference}, "
             f"reward={base.learning.reward}, {base.learning.episodes} episodes"
         )
         console().print(compare_table(results, title))

@@ -10,8 +10,16 @@ import typer
 from rich.markup import escape
 from rich.table import Table
 
-from gcqap_mission.cli.common import console, fmt_outage, load_scenario, progress_bar
+from gcqap_mission.cli.common import (
+    PresetOption,
+    console,
+    fmt_outage,
+    load_scenario,
+    preset_value,
+    progress_bar,
+)
 from gcqap_mission.planner import SCHEME_LABELS, Plan, plan
+from gcqap_mission.presets import PRESET_NOTES
 
 
 class SchemeOpt(StrEnum):
@@ -28,6 +36,7 @@ class InterferenceOpt(StrEnum):
 class RewardOpt(StrEnum):
     independent = "independent"
     team = "team"
+    objective = "objective"
 
 
 # plan and compare share it
@@ -55,6 +64,10 @@ def summary_table(p: Plan) -> Table:
     t.add_column("quantity")
     t.add_column("value", justify="right")
     sc = p.scenario
+    if sc.preset is not None:
+        t.add_row("preset", sc.preset)
+        for setting, value, _why in PRESET_NOTES.get(sc.preset, ()):
+            t.add_row(f"  {setting}", value)
     t.add_row("candidate points |V|", str(p.candidate_count))
     t.add_row("waypoints M / graph edges", f"{len(p.waypoints_m)} / {len(p.graph.edges())}")
     t.add_row(
@@ -83,26 +96,43 @@ def summary_table(p: Plan) -> Table:
         t.add_row(
             "oracle waypoints / tuples scored", f"{p.oracle.waypoints} / {p.oracle.tuples_scored}"
         )
+        if p.oracle.candidates_raced:
+            t.add_row(
+                "oracle objective (race of the leaders)",
+                f"{p.oracle.objective:.3f} +/- {p.oracle.objective_se:.3f}, runner-up "
+                f"+{p.oracle.runner_up_gap:.3f} +/- {p.oracle.runner_up_gap_se:.3f}",
+            )
+            t.add_row(
+                "plan objective mu_pr P_pr + mu_nr P_nr",
+                f"{e.objective(sc.radio.mu_pr, sc.radio.mu_nr):.3f}",
+            )
     return t
 
 
 def register(app: typer.Typer) -> None:
     @app.command("plan")
     def plan_cmd(
+        preset: PresetOption = None,
         scenario: Annotated[
-            Path | None, typer.Option(help="scenario JSON file (default: the letter's scenario)")
+            Path | None,
+            typer.Option(
+                help="scenario JSON file, applied on the preset (any field may be left out)"
+            ),
         ] = None,
         scheme: Annotated[SchemeOpt, typer.Option(help="condensation scheme")] = SchemeOpt.qap,
         seed: Annotated[int, typer.Option(min=0, help="root of every random draw")] = 0,
         episodes: Annotated[
-            int | None, typer.Option(min=1, help="training episodes (default: the scenario's, 400)")
+            int | None, typer.Option(min=1, help="training episodes (default: the preset's)")
         ] = None,
         interference: Annotated[
             InterferenceOpt | None,
             typer.Option(help="full reuse (the letter) or per-cell resource blocks"),
         ] = None,
         reward: Annotated[
-            RewardOpt | None, typer.Option(help="each UAV's own reward or the system reward")
+            RewardOpt | None,
+            typer.Option(
+                help="each UAV's own reward, the system reward, or the letter's objective"
+            ),
         ] = None,
         max_accel: MaxAccelOpt = None,
         oracle: Annotated[
@@ -116,6 +146,7 @@ def register(app: typer.Typer) -> None:
         """Plan UAV trajectories: condense the candidate grid, learn, roll out and measure outage."""
         sc = load_scenario(
             scenario,
+            preset=preset_value(preset),
             episodes=episodes,
             interference=None if interference is None else interference.value,
             reward=None if reward is None else reward.value,

@@ -175,7 +175,7 @@ def slot(  # type: ignore[no-untyped-def]
     mu_nr,
     rb,  # bool: interference "rb"
     blocks,  # R (rb only)
-    keys,  # (K,) block-order keys (rb only)
+    order,  # (K,) int64 users in ascending block-order key, ties by index (rb only)
     # scratch and outputs
     gain,  # (N, K)
     rx,  # (N, K)
@@ -227,8 +227,6 @@ def slot(  # type: ignore[no-untyped-def]
             for k in range(k_users):
                 rx[n, k] = row[k] * gain[n, k]
         # a cell's users take blocks 0..R-1 in key order (stable), cyclically
-        order = np.empty(k_users, dtype=np.int64)
-        stable_argsort(keys, order, np.empty(k_users, dtype=np.int64))
         for n in range(n_uav):
             counts[n, 0] = 0
         for j in range(k_users):
@@ -351,7 +349,9 @@ def train_episode(  # type: ignore[no-untyped-def]
     per_block = np.empty((n_uav, max(blocks, 1)))
     block = np.empty(k_users, dtype=np.int64)
     counts = np.empty((n_uav, 4), dtype=np.int64)
-    no_keys = np.empty(0)
+    no_order = np.empty(0, dtype=np.int64)
+    order = np.empty(k_users, dtype=np.int64)
+    order_tmp = np.empty(k_users, dtype=np.int64)
     one_minus_alpha = 1.0 - alpha
     total = 0.0
     if rb:
@@ -375,10 +375,11 @@ def train_episode(  # type: ignore[no-untyped-def]
                 act[i] = feas_idx[lo + int(u_action[i, t] * (hi - lo))]
             else:
                 act[i] = _greedy(q[i, s], feas_idx, lo, hi)
-        keys = rb_keys[t] if rb else no_keys
+        if rb:
+            stable_argsort(rb_keys[t], order, order_tmp)
         slot(
             act, fading[t if rb else 0], rows, gain_tab, txw_tab, is_pr, noise_w, thr_lin, mu_pr, mu_nr,
-            rb, blocks, keys, gain, rx, serving, sinr, outage, reward, row, per_block, block,
+            rb, blocks, order if rb else no_order, gain, rx, serving, sinr, outage, reward, row, per_block, block,
             counts,
         )  # fmt: skip
         system = pairwise_sum(reward, 0, n_uav)
@@ -432,7 +433,11 @@ def oracle_scores(  # type: ignore[no-untyped-def]
     per_block = np.empty((n_uav, max(blocks, 1)))
     block = np.empty(k_users, dtype=np.int64)
     counts = np.empty((n_uav, 4), dtype=np.int64)
-    no_keys = np.empty(0)
+    orders = np.empty((s_samples if rb else 0, k_users), dtype=np.int64)
+    order_tmp = np.empty(k_users, dtype=np.int64)
+    for s in range(orders.shape[0]):  # each draw's block order, once for every tuple
+        stable_argsort(keys[s], orders[s], order_tmp)
+    no_order = np.empty(0, dtype=np.int64)
     frac_pr = np.empty(s_samples)
     frac_nr = np.empty(s_samples)
     scores = np.empty(c_tuples)
@@ -441,7 +446,7 @@ def oracle_scores(  # type: ignore[no-untyped-def]
         for s in range(s_samples):
             o_pr, o_nr = slot(
                 tup, fading[s], tup, gain_tab, txw_tab, is_pr, noise_w, thr_lin, mu_pr, mu_nr,
-                rb, blocks, keys[s] if rb else no_keys, gain, rx, serving, sinr, outage, reward,
+                rb, blocks, orders[s] if rb else no_order, gain, rx, serving, sinr, outage, reward,
                 row, per_block, block, counts,
             )  # fmt: skip
             frac_pr[s] = o_pr / n_prio if n_prio > 0 else 0.0
@@ -482,14 +487,14 @@ def eval_slots(  # type: ignore[no-untyped-def]
     per_block = np.empty((n_uav, 1))
     block = np.empty(k_users, dtype=np.int64)
     counts = np.empty((n_uav, 4), dtype=np.int64)
-    no_keys = np.empty(0)
+    no_order = np.empty(0, dtype=np.int64)
     for b in range(b_slots):
         t = b % slots
         for n in range(n_uav):
             pos[n] = paths[n, t + 1]
         o_pr, o_nr = slot(
             pos, fading[b], rows, gain_tab, txw_tab, is_pr, noise_w, thr_lin, mu_pr, mu_nr,
-            False, 1, no_keys, gain, rx, serving, sinr_out[b], outage, reward_out[b], row,
+            False, 1, no_order, gain, rx, serving, sinr_out[b], outage, reward_out[b], row,
             per_block, block, counts,
         )  # fmt: skip
         out_counts[b, 0] = o_pr
@@ -501,9 +506,11 @@ def eval_slots(  # type: ignore[no-untyped-def]
 def objective_samples(  # type: ignore[no-untyped-def]
     tup,  # (N,) int64 waypoints (a UAV's fading row is its waypoint's: common random numbers)
     fading,  # (S, M, K)
-    keys,  # (S, K) under "rb", else (0, K)
+    orders,  # (S, K) int64 under "rb": each draw's users in ascending block-order key; else (0, K)
     gain_tab,
     txw_tab,
+    cond_a,  # (M, K) gamma_th / (p_tx gbar) of a user served from the waypoint
+    cond_b,  # (M, K) 1 / gbar
     is_pr,
     noise_w,
     thr_lin,
@@ -515,7 +522,8 @@ def objective_samples(  # type: ignore[no-untyped-def]
 ):
     """``mu_pr P_pr + mu_nr P_nr`` of a static placement per draw, with each user's outage
     probability given the draw but its own signal fading (docs/MODEL.md eq. (M12);
-    :func:`gcqap_mission.model.radio.conditional_outage_probability` is the numpy reference)."""
+    :func:`gcqap_mission.model.radio.conditional_outage_probability` is the numpy reference):
+    ``1 - exp(-max(0, (sigma^2 + I) gamma_th / (p gbar) - max_{n != s} g_n / gbar))``."""
     n_uav = tup.shape[0]
     k_users = gain_tab.shape[1]
     gain = np.empty((n_uav, k_users))
@@ -528,63 +536,50 @@ def objective_samples(  # type: ignore[no-untyped-def]
     per_block = np.empty((n_uav, max(blocks, 1)))
     block = np.empty(k_users, dtype=np.int64)
     counts = np.empty((n_uav, 4), dtype=np.int64)
-    no_keys = np.empty(0)
+    no_order = np.empty(0, dtype=np.int64)
+    x = np.empty(k_users)
+    w_pr = np.empty(k_users)
     n_prio = 0
     for k in range(k_users):
         if is_pr[k]:
             n_prio += 1
     n_non = k_users - n_prio
+    c_pr = mu_pr / n_prio if n_prio > 0 else 0.0
+    c_nr = mu_nr / n_non if n_non > 0 else 0.0
+    for k in range(k_users):
+        w_pr[k] = c_pr if is_pr[k] else c_nr
     for s in range(fading.shape[0]):
         slot(
             tup, fading[s], tup, gain_tab, txw_tab, is_pr, noise_w, thr_lin, mu_pr, mu_nr, rb,
-            blocks, keys[s] if rb else no_keys, gain, rx, serving, sinr, outage, reward, row,
+            blocks, orders[s] if rb else no_order, gain, rx, serving, sinr, outage, reward, row,
             per_block, block, counts,
         )  # fmt: skip
-        p_pr = 0.0
-        p_nr = 0.0
         for k in range(k_users):
             sv = serving[k]
-            gbar = gain_tab[tup[sv], k]
-            c = 0.0
+            w = tup[sv]
+            other = 0.0  # the strongest instantaneous gain among the other UAVs
             for n in range(n_uav):
-                if n != sv:
-                    v = gain[n, k] / gbar
-                    if v > c:
-                        c = v
+                if n != sv and gain[n, k] > other:
+                    other = gain[n, k]
             # the interference at the serving UAV, as slot() formed it
             interf = max(per_block[sv, block[k]] - rx[sv, k], 0.0) if rb else per_block[sv, 0]
-            x = thr_lin * (noise_w + interf) / (row[k] * gbar) - c
-            p = -np.expm1(-x) if x > 0.0 else 0.0
-            if is_pr[k]:
-                p_pr += p
-            else:
-                p_nr += p
-        out[s] = mu_pr * (p_pr / n_prio if n_prio > 0 else 0.0) + mu_nr * (
-            p_nr / n_non if n_non > 0 else 0.0
-        )
+            xk = (noise_w + interf) * cond_a[w, k] - other * cond_b[w, k]
+            x[k] = xk if xk > 0.0 else 0.0
+        total = 0.0
+        for k in range(k_users):
+            total += w_pr[k] * (1.0 - np.exp(-x[k]))
+        out[s] = total
 
 
 @njit(cache=True, error_model="numpy", nogil=True)
 def conditional_scores(  # type: ignore[no-untyped-def]
-    tuples, fading, keys, gain_tab, txw_tab, is_pr, noise_w, thr_lin, mu_pr, mu_nr, rb, blocks, out
-):
-    """:func:`objective_samples` of each tuple (C, N) into ``out`` (C, S)."""
-    for c in range(tuples.shape[0]):
-        objective_samples(
-            tuples[c], fading, keys, gain_tab, txw_tab, is_pr, noise_w, thr_lin, mu_pr, mu_nr,
-            rb, blocks, out[c],
-        )  # fmt: skip
-
-
-@njit(cache=True, error_model="numpy")
-def placement_reward(  # type: ignore[no-untyped-def]
-    pos,
-    srt,
-    cache,
+    tuples,
     fading,
-    keys,
+    orders,
     gain_tab,
     txw_tab,
+    cond_a,
+    cond_b,
     is_pr,
     noise_w,
     thr_lin,
@@ -592,27 +587,87 @@ def placement_reward(  # type: ignore[no-untyped-def]
     mu_nr,
     rb,
     blocks,
-    scratch,
+    out,
 ):
-    """Minus the expected objective of the placement ``pos`` (any order; UAVs may share a
-    waypoint), from ``cache`` (sorted placement in base M -> value) or computed and stored."""
+    """:func:`objective_samples` of each tuple (C, N) into ``out`` (C, S)."""
+    for c in range(tuples.shape[0]):
+        objective_samples(
+            tuples[c], fading, orders, gain_tab, txw_tab, cond_a, cond_b, is_pr, noise_w, thr_lin, mu_pr, mu_nr,
+            rb, blocks, out[c],
+        )  # fmt: skip
+
+
+@njit(cache=True, error_model="numpy")
+def placement_reward(  # type: ignore[no-untyped-def]
+    pos,  # (N,) int64 the joint placement, any order (UAVs may share a waypoint)
+    srt,  # (N,) int64 scratch
+    index,  # typed Dict int64 -> int64: placement key -> store slot (unused when dense)
+    dense,  # bool: the store is indexed by the key itself (M^N slots)
+    sums,  # (C,) summed objective of the draws used so far, per slot
+    used,  # (C,) int64 draws used
+    visits,  # (C,) int64 lookups
+    counter,  # (1,) int64 slots taken (dict store)
+    first,  # draws at a placement's first visit
+    fading,  # (S, M, K): the common draws, S the most a placement is scored on
+    orders,
+    gain_tab,
+    txw_tab,
+    cond_a,
+    cond_b,
+    is_pr,
+    noise_w,
+    thr_lin,
+    mu_pr,
+    mu_nr,
+    rb,
+    blocks,
+    scratch,  # (S,)
+):
+    """Minus the expected objective of the placement ``pos`` on common draws, refined with use.
+
+    A placement is keyed by its sorted waypoints in base M. Its first visit scores it on the first
+    ``first`` draws; whenever its visits reach its draws, the next as many draws are added (4, 8,
+    16, ... up to S): the placements the learner keeps coming back to, the ones its greedy policy
+    is decided on, are known to S draws, while the many an exploring UAV passes once cost little.
+    The value is the mean over the draws used so far.
+    """
     n_uav = pos.shape[0]
     m = gain_tab.shape[0]
-    for i in range(n_uav):
-        srt[i] = pos[i]
-    srt.sort()
+    for i in range(n_uav):  # insertion sort: N is small
+        v = pos[i]
+        j = i
+        while j > 0 and srt[j - 1] > v:
+            srt[j] = srt[j - 1]
+            j -= 1
+        srt[j] = v
     key = 0
     for i in range(n_uav):
         key = key * m + srt[i]
-    if key in cache:
-        return cache[key]
-    objective_samples(
-        srt, fading, keys, gain_tab, txw_tab, is_pr, noise_w, thr_lin, mu_pr, mu_nr, rb, blocks,
-        scratch,
-    )  # fmt: skip
-    r = -(pairwise_sum(scratch, 0, scratch.shape[0]) / scratch.shape[0])
-    cache[key] = r
-    return r
+    if dense:
+        at = key
+    elif key in index:
+        at = index[key]
+    else:
+        at = counter[0]
+        index[key] = at
+        counter[0] = at + 1
+    seen = visits[at] + 1
+    visits[at] = seen
+    u = used[at]
+    s_max = fading.shape[0]
+    if u < s_max and seen >= u:
+        nu = min(s_max, max(first, 2 * u))
+        part = scratch[: nu - u]
+        objective_samples(
+            srt, fading[u:nu], orders[u:nu] if rb else orders, gain_tab, txw_tab, cond_a, cond_b,
+            is_pr, noise_w, thr_lin, mu_pr, mu_nr, rb, blocks, part,
+        )  # fmt: skip
+        add = 0.0
+        for x in part:
+            add += x
+        sums[at] += add
+        used[at] = nu
+    return -(sums[at] / used[at])
 
 
 @njit(cache=True, error_model="numpy", nogil=True)
@@ -626,11 +681,19 @@ def train_expected(  # type: ignore[no-untyped-def]
     gamma,
     feas_ptr,
     feas_idx,
-    cache,  # numba typed Dict int64 -> float64, shared across runs
+    index,  # the placement store of placement_reward, shared across runs
+    dense,
+    sums,
+    used,
+    visits,
+    counter,
+    first,
     fading,  # (S, M, K) common draws of the expected reward
-    keys,  # (S, K) or (0, K)
+    orders,  # (S, K) int64 block orders of the draws, or (0, K)
     gain_tab,
     txw_tab,
+    cond_a,
+    cond_b,
     is_pr,
     noise_w,
     thr_lin,
@@ -666,7 +729,7 @@ def train_expected(  # type: ignore[no-untyped-def]
                 else:
                     act[i] = _greedy(q[i, s], feas_idx, lo, hi)
             r = placement_reward(
-                act, srt, cache, fading, keys, gain_tab, txw_tab, is_pr, noise_w, thr_lin, mu_pr,
+                act, srt, index, dense, sums, used, visits, counter, first, fading, orders, gain_tab, txw_tab, cond_a, cond_b, is_pr, noise_w, thr_lin, mu_pr,
                 mu_nr, rb, blocks, scratch,
             )  # fmt: skip
             for i in range(n_uav):

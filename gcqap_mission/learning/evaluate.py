@@ -282,7 +282,9 @@ def static_oracle(
             -1, num_uavs
         )
         scores = scorer.samples(tuples, fading, keys).mean(axis=1)
-        screened = {tuple(int(v) for v in t): float(sc) for t, sc in zip(tuples, scores, strict=True)}
+        screened = {
+            tuple(int(v) for v in t): float(sc) for t, sc in zip(tuples, scores, strict=True)
+        }
         scored, exhaustive = len(tuples), True
     else:
         scored, exhaustive = 0, False

@@ -39,56 +39,71 @@ from gcqap_mission.errors import ConfigError
 from gcqap_mission.learning import _fast_kernels as kern
 from gcqap_mission.learning.env import WaypointEnv
 from gcqap_mission.learning.evaluate import greedy_rollout
-from gcqap_mission.learning.fast import SlotTables, feasible_csr
+from gcqap_mission.learning.fast import SlotTables, block_orders, feasible_csr
 from gcqap_mission.learning.trainer import Progress, TrainingResult, epsilon_at
 from gcqap_mission.model.scenario import LearningParams
 
 _EPISODES_PER_CALL = 100  # progress granularity
+_DENSE_LIMIT = 2**21  # placements kept in dense arrays (3 x 16 MiB) rather than behind a dict
+_FIRST_DRAWS = 4  # draws scoring a placement at its first visit
 
 
 class PlacementValues:
-    """Minus the expected objective of joint placements on common draws, cached per placement."""
+    """Minus the expected objective of joint placements on common draws, stored per placement and
+    refined with use (:func:`~gcqap_mission.learning._fast_kernels.placement_reward`)."""
 
-    def __init__(self, env: WaypointEnv, fading: FloatArray, keys: FloatArray | None) -> None:
+    def __init__(
+        self, env: WaypointEnv, fading: FloatArray, keys: FloatArray | None, *, capacity: int
+    ) -> None:
         from numba import typed, types
 
         m, n = env.graph.size, env.num_uavs
         if n * math.log2(max(m, 2)) >= 62:
             raise ConfigError(
-                f"{m} waypoints and {n} UAVs have too many joint placements to cache; "
+                f"{m} waypoints and {n} UAVs have too many joint placements to key; "
                 "leave learning.reward_samples unset (the letter's learner)",
                 field="learning.reward_samples",
             )
         self.tables = SlotTables.build(env.path_loss_table_db, env.is_priority, env.radio, n)
         k = env.user_xy_m.shape[0]
         self.fading = np.ascontiguousarray(fading, dtype=np.float64)
-        self.keys = (
-            np.ascontiguousarray(keys, dtype=np.float64) if keys is not None else np.empty((0, k))
-        )
-        self.cache = typed.Dict.empty(key_type=types.int64, value_type=types.float64)
+        self.orders = block_orders(keys, k, self.tables.rb)
+        self.index = typed.Dict.empty(key_type=types.int64, value_type=types.int64)
+        # a dense store where it is small (a lookup is then a load, not a hash probe)
+        self.dense = m**n <= _DENSE_LIMIT
+        slots = m**n if self.dense else min(capacity, math.comb(m + n - 1, n))
+        self.sums = np.zeros(slots)
+        self.used = np.zeros(slots, dtype=np.int64)
+        self.visits = np.zeros(slots, dtype=np.int64)
+        self.counter = np.zeros(1, dtype=np.int64)
         self._srt = np.empty(n, dtype=np.int64)
         self._scratch = np.empty(self.fading.shape[0])
 
     @property
     def evaluated(self) -> int:
-        """Distinct joint placements evaluated so far."""
-        return len(self.cache)
+        """Distinct joint placements scored so far."""
+        return int(np.count_nonzero(self.used))
+
+    @property
+    def draws_used(self) -> int:
+        """Placement-draw evaluations so far."""
+        return int(self.used.sum())
 
     def kernel_args(self) -> tuple[object, ...]:
         t = self.tables
         return (
-            self.cache, self.fading, self.keys, t.gain_lin, t.tx_w, t.is_priority, t.noise_w,
-            t.threshold_lin, t.mu_pr, t.mu_nr, t.rb, t.blocks,
+            self.index, self.dense, self.sums, self.used, self.visits, self.counter,
+            min(_FIRST_DRAWS, self.fading.shape[0]), self.fading, self.orders, t.gain_lin, t.tx_w,
+            t.cond_a, t.cond_b, t.is_priority, t.noise_w, t.threshold_lin, t.mu_pr, t.mu_nr, t.rb,
+            t.blocks,
         )  # fmt: skip
 
     def reward(self, placement: IntArray) -> float:
         """Minus the expected objective of ``placement`` (N waypoints, any order)."""
-        t = self.tables
         return float(
             kern.placement_reward(
-                np.ascontiguousarray(placement, dtype=np.int64), self._srt, self.cache,
-                self.fading, self.keys, t.gain_lin, t.tx_w, t.is_priority, t.noise_w,
-                t.threshold_lin, t.mu_pr, t.mu_nr, t.rb, t.blocks, self._scratch,
+                np.ascontiguousarray(placement, dtype=np.int64), self._srt, *self.kernel_args(),
+                self._scratch,
             )
         )  # fmt: skip
 
@@ -128,6 +143,7 @@ class ExpectedTraining:
     training: TrainingResult  # the kept run's Q-tables and returns
     paths: IntArray  # (N, T + 1) its greedy rollout from the start waypoints (settled if asked)
     placements_evaluated: int
+    draws_used: int  # placement-draw evaluations of the expected reward
     run_rewards: tuple[float, ...]  # each run's greedy-rollout reward
 
 
@@ -147,9 +163,11 @@ def train_expected(
     k = env.user_xy_m.shape[0]
     fading = rng.standard_exponential((params.reward_samples, m, k))
     keys = rng.random((params.reward_samples, k)) if env.radio.interference == "rb" else None
-    values = PlacementValues(env, fading, keys)
-    ptr, idx = feasible_csr(env)
     episodes = params.episodes
+    values = PlacementValues(
+        env, fading, keys, capacity=params.restarts * (episodes + 1) * t_max + t_max + 1
+    )
+    ptr, idx = feasible_csr(env)
     eps = np.array([epsilon_at(e, params) for e in range(episodes)])
     alpha, gamma = float(params.step_size), float(params.discount)
     vargs = values.kernel_args()
@@ -195,6 +213,7 @@ def train_expected(
         ),
         paths=paths,
         placements_evaluated=values.evaluated,
+        draws_used=values.draws_used,
         run_rewards=tuple(run_rewards),
     )
 

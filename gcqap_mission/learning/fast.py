@@ -41,6 +41,8 @@ class SlotTables:
     mu_nr: float
     rb: bool
     blocks: int  # R under "rb", else 1
+    cond_a: FloatArray  # (M, K) gamma_th / (tx_w gain_lin): the conditional outage's scale
+    cond_b: FloatArray  # (M, K) 1 / gain_lin
 
     @classmethod
     def build(
@@ -54,17 +56,30 @@ class SlotTables:
             radio.p0_dbm + radio.alpha_ol * pl + 10.0 * np.log10(radio.resource_blocks),
         )
         rb = radio.interference == "rb"
+        gain = np.ascontiguousarray(db_to_lin(-pl))
+        tx_w = np.ascontiguousarray(dbm_to_w(tx_dbm))
+        threshold = float(db_to_lin(radio.sinr_threshold_db))
         return cls(
-            gain_lin=np.ascontiguousarray(db_to_lin(-pl)),
-            tx_w=np.ascontiguousarray(dbm_to_w(tx_dbm)),
+            gain_lin=gain,
+            tx_w=tx_w,
             is_priority=np.ascontiguousarray(is_priority, dtype=np.bool_),
             noise_w=float(dbm_to_w(radio.noise_dbm)),
-            threshold_lin=float(db_to_lin(radio.sinr_threshold_db)),
+            threshold_lin=threshold,
             mu_pr=float(radio.mu_pr),
             mu_nr=float(radio.mu_nr),
             rb=rb,
             blocks=radio.blocks_for(k, n) if rb else 1,
+            cond_a=np.ascontiguousarray(threshold / (tx_w * gain)),
+            cond_b=np.ascontiguousarray(1.0 / gain),
         )
+
+
+def block_orders(keys: FloatArray | None, num_users: int, rb: bool) -> IntArray:
+    """(S, K) each draw's users in ascending block-order key, ties by index (``kind="stable"``, as
+    the kernels' own ``stable_argsort``); (0, K) when not under "rb"."""
+    if not rb or keys is None:
+        return np.empty((0, num_users), dtype=np.int64)
+    return np.ascontiguousarray(np.argsort(keys, axis=1, kind="stable"), dtype=np.int64)
 
 
 def feasible_csr(env: WaypointEnv) -> tuple[IntArray, IntArray]:
@@ -201,9 +216,8 @@ class OracleScorer:
         tup = np.ascontiguousarray(tuples, dtype=np.int64)
         out = np.empty((tup.shape[0], fading.shape[0]))
         kern.conditional_scores(
-            tup, np.ascontiguousarray(fading, dtype=np.float64),
-            np.ascontiguousarray(keys, dtype=np.float64) if t.rb else np.empty((0, k)),
-            t.gain_lin, t.tx_w, t.is_priority, t.noise_w, t.threshold_lin, t.mu_pr, t.mu_nr,
+            tup, np.ascontiguousarray(fading, dtype=np.float64), block_orders(keys, k, t.rb),
+            t.gain_lin, t.tx_w, t.cond_a, t.cond_b, t.is_priority, t.noise_w, t.threshold_lin, t.mu_pr, t.mu_nr,
             t.rb, t.blocks, out,
         )  # fmt: skip
         return out
