@@ -16,8 +16,8 @@ over feasible moves, the TD update of eq. (M15), and changes the learning signal
 - ``restarts`` independent runs share the cache; the plan keeps the run whose greedy rollout from the
   launch waypoints earns the most (by the same expected reward);
 - ``settle``: a greedy rollout ends in a cycle of joint placements (the policies are deterministic);
-  when holding the cycle's best placement earns at least the cycle's mean, the rollout holds it
-  instead of flying back and forth.
+  with static users a placement's reward does not change with time, so holding the cycle's best
+  placement earns at least the cycle's mean: the rollout holds it instead of flying back and forth.
 
 Random streams: from ``rng`` (the env's "training" stream) the S draws ``standard_exponential((S, M,
 K))`` and under "rb" ``random((S, K))``, then per run the episode starts (the first N of
@@ -113,8 +113,8 @@ class PlacementValues:
 
 
 def settle(paths: IntArray, values: PlacementValues) -> IntArray:
-    """Replace the greedy rollout's final cycle of joint placements by a hold at its best one when
-    holding earns at least the cycle's mean (the module docstring's rule); else ``paths``."""
+    """The greedy rollout with its final cycle of joint placements replaced by a hold at the
+    cycle's best placement (the first one reached of the best); ``paths`` if it ends holding."""
     slots = paths.shape[1] - 1
     seen: dict[tuple[int, ...], int] = {}
     for t in range(slots + 1):
@@ -128,10 +128,9 @@ def settle(paths: IntArray, values: PlacementValues) -> IntArray:
     cycle = [paths[:, j] for j in range(t0, t)]
     if len(cycle) == 1:
         return paths
-    rewards = [values.reward(c) for c in cycle]
-    best = int(np.argmax(rewards))
-    if rewards[best] < float(np.mean(rewards)):
-        return paths  # cycling pays more than holding any of its placements
+    # With static users the reward of a placement does not change with time, so the best placement
+    # of a cycle earns at least the cycle's mean: flying the cycle never pays more than holding it.
+    best = int(np.argmax([values.reward(c) for c in cycle]))
     hold_from = t0 + best
     out = paths.copy()
     out[:, hold_from:] = paths[:, hold_from][:, None]

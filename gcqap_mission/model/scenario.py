@@ -109,8 +109,8 @@ class LearningParams(Frozen):
     )
     settle: bool = Field(
         False,
-        description="hold the best placement of a greedy rollout's final cycle when holding "
-        "earns at least the cycle's mean",
+        description="hold the best placement of a greedy rollout's final cycle (with static "
+        "users it earns at least the cycle's mean) instead of flying back and forth",
     )
     eval_rollouts: int = Field(
         20, ge=1, description="greedy rollouts with fresh fading to evaluate"

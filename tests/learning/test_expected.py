@@ -1,0 +1,125 @@
+"""The expected-reward learner and its conditional outage estimator."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from gcqap_mission.learning.evaluate import conditional_objective_samples
+from gcqap_mission.learning.expected import settle
+from gcqap_mission.learning.fast import OracleScorer
+from gcqap_mission.model.params import RadioParams
+from gcqap_mission.model.radio import conditional_outage_probability, evaluate_slots, path_loss_db
+from gcqap_mission.planner import condense, plan, plans_equal, training_env
+from gcqap_mission.presets import preset_scenario
+
+SMALL = {
+    "users": {"count": 40, "priority_fraction": 0.2, "seed": 3},
+    "num_waypoints": 16,
+    "v_max_m_s": 20.0,
+    "grid_spacing_m": 50.0,
+    "learning": {"episodes": 60, "slots_per_episode": 20, "eval_rollouts": 4, "restarts": 2},
+}
+
+
+def _layout(rng: np.random.Generator, n: int = 3, k: int = 30) -> tuple[np.ndarray, np.ndarray]:
+    uav = rng.uniform(0, 1000, (n, 2))
+    users = rng.uniform(0, 1000, (k, 2))
+    return path_loss_db(uav, users, altitude_m=100.0, params=RadioParams()), rng.random(k) < 0.3
+
+
+@pytest.mark.parametrize("interference", ["full", "rb"])
+def test_conditional_outage_has_the_indicators_mean_and_less_spread(interference: str) -> None:
+    rng = np.random.default_rng(11)
+    pl, _ = _layout(rng)
+    radio = RadioParams(interference=interference, p0_dbm=-70.0)
+    b = 20_000
+    fading = rng.standard_exponential((b, 3, pl.shape[1]))
+    keys = rng.random((b, pl.shape[1]))
+    batch = np.broadcast_to(pl, (b, *pl.shape))
+    p = conditional_outage_probability(batch, fading, radio, rb_keys=keys)
+    ind = evaluate_slots(batch, fading, np.zeros(pl.shape[1], bool), radio, rb_keys=keys).outage
+    assert ((p >= 0) & (p <= 1)).all()
+    # per user: the same expectation (5 standard errors), never more spread than the indicator
+    se = ind.std(axis=0) / np.sqrt(b) + 1e-12
+    assert (np.abs(p.mean(axis=0) - ind.mean(axis=0)) < 5 * se + 1e-3).all()
+    assert (p.std(axis=0) <= ind.std(axis=0) + 1e-3).all()  # Rao-Blackwell, up to sampling
+    assert p.std(axis=0).sum() < 0.9 * ind.std(axis=0).sum()
+
+
+@pytest.mark.parametrize("interference", ["full", "rb"])
+def test_kernel_scores_are_the_numpy_specification(interference: str) -> None:
+    rng = np.random.default_rng(5)
+    m, k, n = 7, 25, 3
+    table = path_loss_db(
+        rng.uniform(0, 800, (m, 2)), rng.uniform(0, 800, (k, 2)), altitude_m=90.0,
+        params=RadioParams(),
+    )  # fmt: skip
+    is_pr = rng.random(k) < 0.25
+    radio = RadioParams(interference=interference)
+    tuples = np.array([[0, 1, 2], [1, 4, 6], [2, 3, 5], [3, 3, 5]])  # a shared waypoint too
+    fading = rng.standard_exponential((9, m, k))
+    keys = rng.random((9, k)) if interference == "rb" else None
+    scorer = OracleScorer.build(table, is_pr, radio, n)
+    fast = scorer.samples(tuples, fading, keys)
+    ref = conditional_objective_samples(tuples, table, fading, keys, is_pr, radio)
+    np.testing.assert_allclose(fast, ref, rtol=1e-12, atol=1e-12)
+
+
+class _Rewards:
+    """Placement rewards for the settling rule, by sorted placement."""
+
+    def __init__(self, table: dict[tuple[int, ...], float]) -> None:
+        self.table = table
+
+    def reward(self, placement: np.ndarray) -> float:
+        return self.table[tuple(sorted(int(v) for v in placement))]
+
+
+def _oscillating() -> np.ndarray:
+    # UAV 0 flies 0 -> 2 and then back and forth between 2 and 3; UAV 1 holds 5
+    u0 = [0, 1, 2] + [3, 2] * 4
+    return np.array([u0, [5] * len(u0)])
+
+
+def test_settle_holds_the_best_placement_of_a_back_and_forth() -> None:
+    paths = _oscillating()
+    values = _Rewards({(0, 5): -9.0, (1, 5): -8.0, (2, 5): -1.0, (3, 5): -3.0})
+    out = settle(paths, values)  # type: ignore[arg-type]
+    assert out[:, :3].tolist() == paths[:, :3].tolist()  # the approach is kept
+    assert (out[0, 2:] == 2).all() and (out[1] == 5).all()  # then it holds at the better end
+
+
+def test_settle_leaves_a_rollout_that_ends_holding() -> None:
+    paths = np.array([[0, 1, 2, 2, 2], [5, 5, 5, 5, 5]])
+    values = _Rewards({})  # no placement needs scoring
+    assert (settle(paths, values) == paths).all()  # type: ignore[arg-type]
+    no_repeat = np.array([[0, 1, 2, 3], [5, 5, 5, 5]])
+    assert (settle(no_repeat, values) == no_repeat).all()  # type: ignore[arg-type]
+
+
+def test_operational_plans_are_deterministic_and_their_trajectories_settle() -> None:
+    sc = preset_scenario("operational", SMALL)
+    a = plan(sc, scheme="qap", seed=2, oracle=False)
+    b = plan(sc, scheme="qap", seed=2, oracle=False)
+    assert plans_equal(a, b)
+    paths = np.array([t.waypoint_indices for t in a.trajectories])
+    # the joint greedy rollout ends holding one placement: no back-and-forth at the end
+    last_move = max(
+        (t for t in range(1, paths.shape[1]) if (paths[:, t] != paths[:, t - 1]).any()),
+        default=0,
+    )
+    assert (paths[:, last_move:] == paths[:, [-1]]).all()
+    assert last_move < paths.shape[1] - 1
+
+
+def test_the_expected_learner_refuses_fleets_it_cannot_key() -> None:
+    from gcqap_mission.errors import ConfigError
+    from gcqap_mission.learning.expected import PlacementValues
+
+    sc = preset_scenario("operational", SMALL | {"num_uavs": 16, "num_waypoints": 16})
+    prep = condense(sc, scheme="kmeans", seed=0)
+    env, _ = training_env(sc, prep, seed=0)
+    with pytest.raises(ConfigError) as exc:
+        PlacementValues(env, np.ones((1, 16, 40)), np.zeros((1, 40)), capacity=10)
+    assert exc.value.field == "learning.reward_samples"
