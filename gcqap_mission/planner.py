@@ -304,7 +304,7 @@ def plan(
     """Plan trajectories for the scenario's fleet with one condensation scheme.
 
     Args:
-        scenario: The scenario (every default from MODEL.md).
+        scenario: The scenario (every default from docs/MODEL.md).
         scheme: ``"kmeans"``, ``"snrp"`` or ``"qap"``.
         seed: Root of every random draw.
         oracle: Also compute the best static placement on the same graph.

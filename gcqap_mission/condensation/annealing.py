@@ -1,4 +1,4 @@
-"""GC-QAP: quantum-inspired annealing over M-subsets of the candidate grid (MODEL.md).
+"""GC-QAP: quantum-inspired annealing over M-subsets of the candidate grid (docs/MODEL.md section 3, cost (M13)).
 
 The state is a set of M distinct grid points. A proposal moves one centroid either to a nearby free
 grid point (a local move within ``local_radius_m``) or, as a "quantum jump", to any free grid point;

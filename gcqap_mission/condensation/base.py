@@ -58,7 +58,7 @@ class CondenseInput:
         )
 
     def snr_proxy_db(self) -> FloatArray:
-        """MODEL.md's SNR proxy ``Gamma[v, k] = P_max - L_eff - sigma^2`` (dB), (V, K)."""
+        """docs/MODEL.md's SNR proxy ``Gamma[v, k] = P_max - L_eff - sigma^2`` (dB), (V, K)."""
         radio = self.scenario.radio
         return radio.p_max_dbm - self.path_loss_db() - radio.noise_dbm
 

@@ -1,6 +1,6 @@
 """GC-SNRP: rank candidates by a priority-weighted SNR proxy, keep them under spatial diversity.
 
-MODEL.md: ``Gamma[v, k] = P_max - L_eff(v, k) - sigma^2`` dB (no power control, fading or
+docs/MODEL.md section 3: ``Gamma[v, k] = P_max - L_eff(v, k) - sigma^2`` dB (no power control, fading or
 interference); score(v) = weighted mean over users (weight 4 for priority users); take candidates
 by descending score (stable order), keep one if it is at least d_min from every kept one, until M;
 with fewer than M, shrink d_min by 10 % and start again. Deterministic: no randomness at all.

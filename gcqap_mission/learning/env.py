@@ -4,7 +4,7 @@ Agents ``"uav_0" .. "uav_{N-1}"``; each observes its own waypoint index; an acti
 the next waypoint, feasible only along a graph edge or as a stay (``infos[agent]["action_mask"]``).
 Each step moves every UAV, draws nothing (the episode's fading was drawn at reset, as one
 ``(T, N, K)`` block, so that every engine consumes the same random stream), evaluates the slot's
-uplink (MODEL.md radio model) and hands each UAV its eq. reward2 (or the system reward under
+uplink (docs/MODEL.md section 2) and hands each UAV its eq. (M9) reward (or the system reward under
 ``reward="team"``). Episodes are truncated after T slots; nothing terminates them.
 
 Random stream contract (shared with the fast engine; changing it changes every plan):

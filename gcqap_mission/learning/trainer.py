@@ -1,4 +1,4 @@
-"""Independent Q-learning, one table per UAV, on the waypoint MDP (MODEL.md "Learning").
+"""Independent Q-learning, one table per UAV, on the waypoint MDP (docs/MODEL.md section 4, (M14) and (M15)).
 
 ``Q_n`` is an (M, M) table: state = own waypoint, action = next waypoint (only feasible entries
 are ever read or written). Q starts at 0; epsilon-greedy with ``epsilon = max(eps_min,

@@ -1,4 +1,4 @@
-"""Frozen, validated parameter sets. Every default is MODEL.md's (``../shared/paper/MODEL.md``).
+"""Frozen, validated parameter sets. Every default is docs/MODEL.md's.
 
 They are pydantic models so that one definition serves the library, the CLI's JSON files and the
 REST bodies alike (``extra="forbid"``: a misspelt field is an error, not a silent default).
@@ -21,7 +21,7 @@ class Frozen(BaseModel):
 
 
 class RadioParams(Frozen):
-    """The uplink radio model of one slot (MODEL.md, "Radio model").
+    """The uplink radio model of one slot (docs/MODEL.md section 2).
 
     Attributes mirror the letter's symbols; units are in the names or the docstrings.
     """
@@ -33,7 +33,7 @@ class RadioParams(Frozen):
     kappa_los_db: float = Field(1.0, description="excess loss in LoS, dB")
     kappa_nlos_db: float = Field(20.0, description="excess loss in NLoS, dB")
     kappa_mixing: Literal["linear", "db"] = Field(
-        "linear", description="mix the excess losses in linear scale (MODEL.md) or in dB"
+        "linear", description="mix the excess losses in linear scale (docs/MODEL.md (M3)) or in dB"
     )
     carrier_hz: float = Field(2e9, gt=0, description="carrier frequency f_c")
     noise_dbm: float = Field(-90.0, description="thermal noise power sigma^2")

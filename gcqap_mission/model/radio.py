@@ -1,4 +1,4 @@
-"""The uplink radio model of one slot (MODEL.md "Radio model"), vectorised over a batch of slots.
+"""The uplink radio model of one slot (docs/MODEL.md section 2), vectorised over a batch of slots.
 
 Geometry and large-scale loss are deterministic; fading is sampled elsewhere and handed in
 (sample, then evaluate). :func:`evaluate_slots` is the one implementation of association, power
@@ -82,7 +82,7 @@ class SlotBatch:
     sinr_lin: FloatArray  # (B, K)
     outage: BoolArray  # (B, K)
     rate_bps: FloatArray  # (B, K)
-    reward: FloatArray  # (B, N), eq. reward2
+    reward: FloatArray  # (B, N), eq. (M9)
     outage_priority: FloatArray  # (B,) nan where there is no priority user
     outage_non_priority: FloatArray  # (B,) nan where there is no non-priority user
     outage_network: FloatArray  # (B,)
@@ -179,7 +179,7 @@ def evaluate_slots(
         is_priority: (K,) priority labels.
         params: Radio parameters.
         rb_keys: (B, K) keys that order each cell's users for block assignment under
-            ``interference="rb"`` (uniform draws give the random order of MODEL.md); None = index order.
+            ``interference="rb"`` (uniform draws give the random order of docs/MODEL.md (M7)); None = index order.
 
     Returns:
         A :class:`SlotBatch`.
@@ -267,7 +267,7 @@ class UplinkReport:
     sinr_db: FloatArray  # (K,)
     outage: BoolArray  # (K,)
     rate_bps: FloatArray  # (K,)
-    reward: FloatArray  # (N,) eq. reward2 per UAV
+    reward: FloatArray  # (N,) eq. (M9) per UAV
     outage_priority: float  # nan if there is no priority user
     outage_non_priority: float  # nan if there is no non-priority user
     outage_network: float
@@ -288,7 +288,7 @@ def evaluate_uplink(
     altitude_m: float | FloatArray = 100.0,
     rng: np.random.Generator | None = None,
 ) -> UplinkReport:
-    """Evaluate one uplink slot exactly as MODEL.md describes.
+    """Evaluate one uplink slot exactly as docs/MODEL.md section 2 describes.
 
     Args:
         uav_xy_m: UAV horizontal positions, (N, 2), metres.

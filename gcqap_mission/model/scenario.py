@@ -1,6 +1,6 @@
 """The scenario: area, users, fleet, flight limits and every knob of the planner, in one frozen model.
 
-Defaults are the letter's simulation section with MODEL.md's resolutions: 1000 m x 1000 m, N = 3
+Defaults are the letter's simulation section with docs/MODEL.md's resolutions: 1000 m x 1000 m, N = 3
 UAVs at 100 m, K = 100 users (20 % priority), M = 33 waypoints, 400 episodes x 100 slots,
 v_max = 15 m/s, Delta_t = 20 s, corridor [50, 120] m. A scenario round-trips through JSON
 (:meth:`Scenario.to_json` / :meth:`Scenario.from_json`).
@@ -50,7 +50,7 @@ class GeoOrigin(Frozen):
 
 
 class AnnealingParams(Frozen):
-    """GC-QAP quantum-inspired annealing (MODEL.md "Condensation")."""
+    """GC-QAP quantum-inspired annealing (docs/MODEL.md section 3)."""
 
     cost: Literal["weighted", "geo", "snr"] = "weighted"
     priority_weight: float = Field(4.0, gt=0, description="w_k of priority users in the cost")
@@ -73,7 +73,7 @@ class AnnealingParams(Frozen):
 
 
 class SnrpParams(Frozen):
-    """GC-SNRP (MODEL.md "Condensation")."""
+    """GC-SNRP (docs/MODEL.md section 3)."""
 
     priority_weight: float = Field(4.0, gt=0)
     d_min_m: float = Field(
@@ -82,7 +82,7 @@ class SnrpParams(Frozen):
 
 
 class LearningParams(Frozen):
-    """Independent Q-learning (MODEL.md "Learning")."""
+    """Independent Q-learning (docs/MODEL.md section 4)."""
 
     episodes: int = Field(400, ge=1)
     slots_per_episode: int = Field(100, ge=1, description="T, slots per episode and per rollout")
@@ -136,7 +136,7 @@ class LearningParams(Frozen):
 
 
 class OracleParams(Frozen):
-    """The best static placement on the graph (MODEL.md "Measuring a plan")."""
+    """The best static placement on the graph (docs/MODEL.md section 5)."""
 
     exhaustive_limit: int = Field(20_000, ge=1, description="search all tuples up to this many")
     fading_samples: int = Field(64, ge=1, description="common fading draws scoring every tuple")

@@ -41,7 +41,7 @@ def test_parallel_env_contract_and_rewards_match_the_radio_model():
     assert infos["uav_0"]["action_mask"].tolist() == [1, 1, 0, 0]
     res = env.step({"uav_0": 1, "uav_1": 3})
     assert res.observations == {"uav_0": 1, "uav_1": 3}
-    # The reward is eq. reward2 of the slot with the episode's first fading draw.
+    # The reward is eq. (M9) of the slot with the episode's first fading draw.
     rep = evaluate_uplink(
         env.graph.points_m[[1, 3]], env.user_xy_m, env.is_priority, fading=env.fading[0]
     )

@@ -33,7 +33,7 @@ def scalar_loss_db(ux, uy, kx, ky, h, p: RadioParams) -> float:
 
 
 def scalar_slot(uavs, users, prio, fading, h, p: RadioParams, blocks=None):
-    """Straight loops over users, one at a time, as MODEL.md reads."""
+    """Straight loops over users, one at a time, as docs/MODEL.md reads."""
     n, k = len(uavs), len(users)
     L = [[scalar_loss_db(*uavs[i], *users[j], h, p) for j in range(k)] for i in range(n)]
     g = [[10 ** (-L[i][j] / 10) * fading[i][j] for j in range(k)] for i in range(n)]
@@ -183,7 +183,7 @@ def test_outage_threshold_is_strict():
 
 
 def test_full_reuse_default_puts_nearly_everyone_in_outage():
-    # MODEL.md's known fact: with the letter's defaults (100 users at once) almost every user is in outage.
+    # docs/MODEL.md's known fact: with the letter's defaults (100 users at once) almost every user is in outage.
     rng = np.random.default_rng(1)
     users = rng.uniform(0, 1000, (100, 2))
     prio = np.arange(100) < 20
