@@ -9,6 +9,7 @@ from fastapi import Depends, Request
 from api.config import Settings, get_settings
 from api.events import EventBus
 from api.fleet import Fleet
+from api.flights import Flights
 from api.jobs import PlanJobs
 from api.store import PlanStore
 
@@ -25,6 +26,10 @@ def _fleet(request: Request) -> Fleet:
     return request.app.state.fleet  # type: ignore[no-any-return]
 
 
+def _flights(request: Request) -> Flights:
+    return request.app.state.flights  # type: ignore[no-any-return]
+
+
 def _bus(request: Request) -> EventBus:
     return request.app.state.bus  # type: ignore[no-any-return]
 
@@ -34,5 +39,6 @@ StoreDep = Annotated[PlanStore, Depends(_store)]
 JobsDep = Annotated[PlanJobs, Depends(_jobs)]
 FleetDep = Annotated[Fleet, Depends(_fleet)]
 BusDep = Annotated[EventBus, Depends(_bus)]
+FlightsDep = Annotated[Flights, Depends(_flights)]
 
-__all__ = ["BusDep", "FleetDep", "JobsDep", "SettingsDep", "StoreDep"]
+__all__ = ["BusDep", "FleetDep", "FlightsDep", "JobsDep", "SettingsDep", "StoreDep"]

@@ -44,6 +44,14 @@ class Conflict(ServiceError):
         self.field = field
 
 
+class NotReady(ServiceError):
+    """A flight's readiness check failed (409): the reasons per vehicle; nothing was sent."""
+
+    def __init__(self, message: str, vehicles: list[dict[str, object]]) -> None:
+        super().__init__(message)
+        self.vehicles = vehicles
+
+
 class NotAuthenticated(ServiceError):
     """No API key, or an unknown or revoked one (401)."""
 
@@ -88,6 +96,7 @@ __all__ = [
     "Forbidden",
     "JobStopped",
     "NotAuthenticated",
+    "NotReady",
     "OverLimit",
     "PlanNotReady",
     "QueueFull",

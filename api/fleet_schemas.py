@@ -129,7 +129,7 @@ class VehicleOut(BaseModel):
                 current=None if s is None else s.mission_seq,
                 total=None if s is None else s.mission_total,
                 state=None if s is None else s.mission_state,
-                reached=[] if s is None else [seq for seq, _t in s.reached],
+                reached=[] if s is None else [seq for seq, _t, _b in s.reached],
                 reported_ids=None if s is None else s.reported_ids,
             ),
             statustext=[]
@@ -215,8 +215,93 @@ class UploadOut(BaseModel):
         )  # fmt: skip
 
 
+class FlightIn(_In):
+    """``POST /v1/flights``: fly a plan with registered vehicles that hold it."""
+
+    model_config = ConfigDict(
+        extra="forbid",
+        frozen=True,
+        json_schema_extra={
+            "examples": [{"plan_id": "PLAN_ID", "assignments": [{"uav": 0, "vehicle_id": "ID"}]}]
+        },
+    )
+
+    plan_id: str = Field(min_length=1, max_length=32)
+    assignments: list[AssignmentIn] = Field(min_length=1, max_length=64)
+
+
+class CommandIn(_In):
+    """``POST /v1/flights/{id}/commands``: one command to the whole flight or some vehicles."""
+
+    command: Literal["pause", "resume", "rtl", "land"]
+    vehicles: list[str] | None = Field(None, min_length=1, description="default: every vehicle")
+
+
+class CommandResultOut(BaseModel):
+    vehicle_id: str
+    command: str
+    accepted: bool
+    result: str = Field(description="MAV_RESULT name (accepted, denied, ...) or timeout")
+
+
+class LagOut(BaseModel):
+    seq: int
+    planned_s: float = Field(description="planned reach time after the first waypoint [s]")
+    reached_s: float | None
+    lag_s: float | None
+
+
+class FlightVehicleOut(BaseModel):
+    vehicle_id: str
+    uav: int
+    state: Literal["starting", "flying", "paused", "rtl", "landing", "landed", "lost", "aborted"]
+    current_item: int | None
+    items: int
+    slot: int | None = Field(description="the plan's slot the vehicle is in (its clock)")
+    slots: int
+    reached: list[dict[str, Any]]
+    schedule_lag: list[LagOut]
+    max_lag_s: float | None
+    mean_lag_s: float | None
+    track_points: int
+    t0_s: float | None = Field(description="vehicle clock when it reached its first waypoint")
+
+
+class FlightOut(BaseModel):
+    """A flight: its start (arm and start results, spread), each vehicle's state, the commands
+    sent, and ``result``: the outage at the flown positions beside the planned ones (and the
+    plan's own prediction), the per-slot flown tracks."""
+
+    id: str
+    plan_id: str
+    status: Literal["flying", "done", "aborted", "interrupted"]
+    created: dt.datetime
+    finished: dt.datetime | None
+    submitted_by: str | None
+    assignments: list[dict[str, Any]]
+    start: dict[str, Any]
+    vehicles: list[FlightVehicleOut]
+    commands: list[dict[str, Any]]
+    result: dict[str, Any] | None
+
+    @classmethod
+    def from_domain(cls, j: JobDoc) -> FlightOut:
+        d = j.doc
+        return cls(
+            id=j.id, plan_id=j.plan_id, status=j.status,  # type: ignore[arg-type]
+            created=j.created, finished=j.finished, submitted_by=j.submitted_by,
+            assignments=d["assignments"], start=d["start"],
+            vehicles=[FlightVehicleOut.model_validate(v) for v in d["vehicles"]],
+            commands=d["commands"], result=d.get("result"),
+        )  # fmt: skip
+
+
 __all__ = [
     "AssignmentIn",
+    "CommandIn",
+    "CommandResultOut",
+    "FlightIn",
+    "FlightOut",
     "HeldOut",
     "UploadIn",
     "UploadOut",

@@ -47,6 +47,8 @@ class Position:
     relative_alt_m: float
     ground_speed_m_s: float
     time: dt.datetime
+    boot_s: float  # the vehicle's clock (time_boot_ms): simulated vehicles run it accelerated
+    received_s: float  # our monotonic clock at receipt
 
 
 @dataclass(slots=True)
@@ -65,10 +67,22 @@ class VehicleState:
     mission_total: int | None = None
     mission_state: int | None = None
     reported_ids: dict[str, int] | None = None  # mission / fence / rally plan ids, if reported
-    reached: list[tuple[int, dt.datetime]] = field(default_factory=list)
+    reached: list[tuple[int, dt.datetime, float | None]] = field(default_factory=list)
     statustext: deque[tuple[dt.datetime, int, str]] = field(
         default_factory=lambda: deque(maxlen=20)
     )
+    recent: deque[Position] = field(default_factory=lambda: deque(maxlen=30))
+
+    def vehicle_time_s(self, now_s: float | None = None) -> float | None:
+        """The vehicle's clock now, from the newest position's time_boot_ms advanced at the rate
+        the vehicle's clock ran over the last positions (a simulation may run it faster)."""
+        if not self.recent:
+            return None
+        first, last = self.recent[0], self.recent[-1]
+        span = last.received_s - first.received_s
+        rate = (last.boot_s - first.boot_s) / span if span > 0.2 else 1.0
+        now = time.monotonic() if now_s is None else now_s
+        return last.boot_s + max(0.0, now - last.received_s) * max(rate, 0.0)
 
     def heartbeat_age_s(self, now_s: float | None = None) -> float | None:
         if self.last_heartbeat_s is None:
@@ -200,7 +214,7 @@ class VehicleLink:
             if changed:
                 self._emit("state", changed)
         elif msg.msgid == tm.GLOBAL_POSITION_INT:
-            _t, lat, lon, alt, rel, vx, vy, _vz, _hdg = f
+            boot_ms, lat, lon, alt, rel, vx, vy, _vz, _hdg = f
             pos = Position(
                 lat_deg=int(lat) * 1e-7,  # type: ignore[call-overload]
                 lon_deg=int(lon) * 1e-7,  # type: ignore[call-overload]
@@ -208,8 +222,13 @@ class VehicleLink:
                 relative_alt_m=int(rel) / 1000.0,  # type: ignore[call-overload]
                 ground_speed_m_s=math.hypot(int(vx), int(vy)) / 100.0,  # type: ignore[call-overload]
                 time=_utc(),
+                boot_s=int(boot_ms) / 1000.0,  # type: ignore[call-overload]
+                received_s=time.monotonic(),
             )
+            if s.recent and pos.boot_s < s.recent[-1].boot_s:
+                s.recent.clear()  # the vehicle rebooted
             s.position = pos
+            s.recent.append(pos)
             for cb in list(self._position_listeners):
                 cb(pos)
         elif msg.msgid == tm.MISSION_CURRENT:
@@ -223,7 +242,7 @@ class VehicleLink:
                 s.reported_ids = None
         elif msg.msgid == tm.MISSION_ITEM_REACHED:
             seq = int(f[0])  # type: ignore[call-overload]
-            s.reached.append((seq, _utc()))
+            s.reached.append((seq, _utc(), s.vehicle_time_s()))
             self._emit("item_reached", {"seq": seq})
         elif msg.msgid == tm.STATUSTEXT:
             severity, raw = int(f[0]), bytes(f[1])  # type: ignore[call-overload, arg-type]

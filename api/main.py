@@ -24,9 +24,11 @@ from api.config import Settings, get_settings
 from api.errors import install_error_handlers
 from api.events import EventBus
 from api.fleet import Fleet
+from api.flights import Flights
 from api.jobs import PlanJobs
 from api.middleware import AuditLog, BodyLimit, HostAllowList
 from api.routes import admin, health, missions, plans, vehicles
+from api.routes import flights as flight_routes
 from api.schemas import summarize
 from api.store import PlanStore
 
@@ -66,12 +68,15 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             link_timeout_s=s.link_timeout_s,
             upload_timeout_s=s.upload_timeout_s,
         )
-        app.state.store, app.state.jobs, app.state.bus, app.state.fleet = store, jobs, bus, fleet
+        flights = Flights(fleet, bus=bus)
+        app.state.store, app.state.jobs, app.state.bus = store, jobs, bus
+        app.state.fleet, app.state.flights = fleet, flights
         try:
             await fleet.start()
             yield
         finally:
             bus.close()
+            await flights.close()
             await fleet.close()
             await run_in_threadpool(jobs.shutdown)
             store.close()
@@ -84,8 +89,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     )
     app.dependency_overrides[get_settings] = lambda: s
     install_error_handlers(app)
-    for router in (health.router, plans.router, missions.router, vehicles.router, admin.router):
-        app.include_router(router, prefix=API_PREFIX)
+    for module in (health, plans, missions, vehicles, flight_routes, admin):
+        app.include_router(module.router, prefix=API_PREFIX)
     app.add_middleware(
         AuditLog, store_of=lambda: getattr(app.state, "store", None), prefix=API_PREFIX
     )

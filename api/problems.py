@@ -8,7 +8,7 @@ QueueFull                               429    (``Retry-After``)
 ConfigError, LimitViolation, OverLimit  422    (with ``field`` / ``reason``)
 FormatError, request validation         422
 MissionRejected, MissionMismatch        409
-PlanNotReady, Conflict                  409
+PlanNotReady, Conflict, NotReady        409    (NotReady: ``errors`` per vehicle)
 MissionTimeout                          504
 LinkError (and any other MavlinkError)  502
 anything else                           500    (logged; never a stack trace in the response)
@@ -28,6 +28,7 @@ from api.exceptions import (
     Conflict,
     Forbidden,
     NotAuthenticated,
+    NotReady,
     OverLimit,
     PlanNotReady,
     QueueFull,
@@ -64,6 +65,7 @@ STATUS_TABLE: tuple[tuple[type[BaseException], int], ...] = (
     (QueueFull, 429),
     (OverLimit, 422),
     (PlanNotReady, 409),
+    (NotReady, 409),
     (Conflict, 409),
     (ConfigError, 422),
     (LimitViolation, 422),
@@ -103,8 +105,14 @@ def error_out(exc: BaseException) -> ErrorOut:
         reason = f"limit {exc.limit:g}, asked {exc.value:g}"
     message = str(exc).replace("\n", " ") or type(exc).__name__
     plan_id = getattr(exc, "plan_id", None)
+    errors = list(exc.vehicles) if isinstance(exc, NotReady) else None
     return ErrorOut(
-        error=type(exc).__name__, message=message, field=field, reason=reason, plan_id=plan_id
+        error=type(exc).__name__,
+        message=message,
+        field=field,
+        reason=reason,
+        plan_id=plan_id,
+        errors=errors,
     )
 
 

@@ -52,6 +52,7 @@ class ApiClient(httpx.AsyncClient):
     """An httpx client on ``/v1`` of an in-process app, with a key of ``role`` by default."""
 
     store: PlanStore
+    app: Any
 
     def key(self, role: str, name: str | None = None) -> str:
         """A new key of ``role`` in the app's store."""
@@ -86,7 +87,7 @@ def make_client(db_url: str) -> ClientFactory:
             async with ApiClient(
                 transport=transport, base_url="http://127.0.0.1/v1", headers=headers
             ) as client:
-                client.store = store
+                client.store, client.app = store, app
                 yield client
 
     return factory

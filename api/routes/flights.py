@@ -1,0 +1,71 @@
+"""Flights: readiness check and synchronised start, commands, state and flown-vs-planned."""
+
+from __future__ import annotations
+
+from typing import Annotated, Any
+
+from fastapi import APIRouter, Query, Request, Response, status
+from fastapi.concurrency import run_in_threadpool
+
+from api.auth import OperatorKey, ViewerKey, audit_context
+from api.deps import FlightsDep
+from api.fleet import Assignment
+from api.fleet_schemas import CommandIn, CommandResultOut, FlightIn, FlightOut
+from api.problems import ErrorOut
+from api.routes import AUTH_RESPONSES, CONFLICT, NOT_FOUND
+
+router = APIRouter(prefix="/flights", tags=["flights"], responses=AUTH_RESPONSES)
+
+NOT_READY: dict[int | str, dict[str, Any]] = {
+    409: {
+        "model": ErrorOut,
+        "description": "a vehicle is not ready (`errors`: the reasons per vehicle); nothing "
+        "was sent to any vehicle",
+    }
+}
+
+
+@router.post("", status_code=status.HTTP_201_CREATED, responses={**NOT_FOUND, **NOT_READY})
+async def start_flight(
+    body: FlightIn, key: OperatorKey, flights: FlightsDep, http: Request, response: Response
+) -> FlightOut:
+    """Check every vehicle (link up, holds this plan's UAV in sync, disarmed, position known);
+    all ready: arm them all, then start every mission back to back (``start.start_spread_s``:
+    the spread of the acknowledged starts). Any not ready: 409, nothing sent."""
+    job = await flights.start(
+        body.plan_id,
+        [Assignment(a.uav, a.vehicle_id) for a in body.assignments],
+        submitted_by=key.name,
+    )
+    audit_context(http)["target"] = job.id
+    response.headers["Location"] = f"/v1/flights/{job.id}"
+    return FlightOut.from_domain(job)
+
+
+@router.get("")
+async def list_flights(
+    _key: ViewerKey,
+    flights: FlightsDep,
+    plan_id: str | None = None,
+    limit: Annotated[int, Query(ge=1, le=1000)] = 100,
+) -> list[FlightOut]:
+    """Flights, newest first (stored state; ``GET /v1/flights/{id}`` is live)."""
+    jobs = await run_in_threadpool(flights.fleet.store.flights, plan_id, limit)
+    return [FlightOut.from_domain(j) for j in jobs]
+
+
+@router.get("/{flight_id}", responses=NOT_FOUND)
+async def get_flight(flight_id: str, _key: ViewerKey, flights: FlightsDep) -> FlightOut:
+    """Each vehicle's state (current item, slot of the plan, reached items, schedule lag per
+    waypoint) and flown against planned outage."""
+    return FlightOut.from_domain(await flights.view(flight_id))
+
+
+@router.post("/{flight_id}/commands", responses={**NOT_FOUND, **CONFLICT})
+async def command_flight(
+    flight_id: str, body: CommandIn, _key: OperatorKey, flights: FlightsDep
+) -> list[CommandResultOut]:
+    """pause (hold), resume (the mission from its current item), rtl or land, for the whole
+    flight or the listed vehicles; each acknowledged or reported failed per vehicle."""
+    results = await flights.command(flight_id, body.command, body.vehicles)
+    return [CommandResultOut.model_validate(r) for r in results]

@@ -1,0 +1,178 @@
+"""Flights against simulated vehicles: the readiness check failing for each reason with nothing
+sent, the synchronised start, commands, flown against planned, a vehicle killed mid-flight."""
+
+from __future__ import annotations
+
+import io
+import signal
+import subprocess
+from collections.abc import Iterator
+from typing import Any
+
+import pytest
+from conftest import ApiClient, small_body
+from rich.console import Console
+from test_api_vehicles import register, until
+
+from api import telemetry as tm
+from api.demo import free_udp_base_port, sim_command, sim_vehicles
+from gcqap_mission.mavlink.client import MissionClient
+from gcqap_mission.mission.items import MissionType
+
+pytestmark = pytest.mark.integration
+
+SPEEDUP = 50.0
+
+
+@pytest.fixture(scope="module")
+def fleet_urls() -> Iterator[list[str]]:
+    base = free_udp_base_port(3)
+    with sim_vehicles(3, base_port=base, speedup=SPEEDUP, out=Console(file=io.StringIO())) as urls:
+        yield urls
+
+
+async def plan_upload(client: ApiClient, vehicles: list[dict[str, Any]]) -> str:
+    job = (await client.post("/plans", params={"wait": "true"}, json=small_body())).json()
+    body = {"assignments": [{"uav": i, "vehicle_id": v["id"]} for i, v in enumerate(vehicles)]}
+    r = await client.post(f"/plans/{job['id']}/uploads", json=body)
+    done = await until(client, f"/uploads/{r.json()['id']}", lambda b: b["status"] != "running")
+    assert done["accepted"], done
+    await until(client, "/vehicles", lambda b: all(v["in_sync"] for v in b if v["holds"]))
+    return job["id"]
+
+
+def flight_body(plan_id: str, vehicles: list[dict[str, Any]]) -> dict[str, Any]:
+    return {"plan_id": plan_id,
+            "assignments": [{"uav": i, "vehicle_id": v["id"]} for i, v in enumerate(vehicles)]}  # fmt: skip
+
+
+async def test_flight_lifecycle(client: ApiClient, fleet_urls: list[str]) -> None:
+    vehicles = await register(client, fleet_urls)
+    plan_id = await plan_upload(client, vehicles)
+    r = await client.post("/flights", json=flight_body(plan_id, vehicles))
+    assert r.status_code == 201, r.text
+    flight = r.json()
+    assert flight["status"] == "flying" and r.headers["location"] == f"/v1/flights/{flight['id']}"
+    start = flight["start"]
+    assert set(start["arm"].values()) == {"accepted"} == set(start["mission_start"].values())
+    assert 0 <= start["start_spread_s"] < 0.5 and start["send_spread_s"] < 0.05
+    # pause one vehicle, then resume it: each acknowledged
+    vid = vehicles[1]["id"]
+    r = await client.post(f"/flights/{flight['id']}/commands", json={"command": "pause",
+                                                                   "vehicles": [vid]})  # fmt: skip
+    assert r.status_code == 200 and r.json() == [
+        {"vehicle_id": vid, "command": "pause", "accepted": True, "result": "accepted"}]  # fmt: skip
+    await until(client, f"/flights/{flight['id']}",
+                lambda b: b["vehicles"][1]["state"] == "paused")  # fmt: skip
+    r = await client.post(f"/flights/{flight['id']}/commands", json={"command": "resume",
+                                                                   "vehicles": [vid]})  # fmt: skip
+    assert r.json()[0]["accepted"]
+    live = await until(client, f"/flights/{flight['id']}",
+                       lambda b: all(v["slot"] is not None and v["slot"] >= 1 for v in b["vehicles"]))  # fmt: skip
+    assert live["status"] == "flying" and live["result"]["slots"] >= 1
+    r = await client.post(f"/flights/{flight['id']}/commands", json={"command": "jump"})
+    assert r.status_code == 422 and r.json()["field"] == "command"
+    r = await client.post(f"/flights/{flight['id']}/commands",
+                          json={"command": "rtl", "vehicles": ["nope"]})  # fmt: skip
+    assert r.status_code == 422 and r.json()["field"] == "vehicles.0"
+    done = await until(client, f"/flights/{flight['id']}", lambda b: b["status"] == "done",
+                       timeout_s=60)  # fmt: skip
+    assert [v["state"] for v in done["vehicles"]] == ["landed"] * 3
+    res = done["result"]
+    assert res["slots"] >= 5 and set(res["flown"]) == {"priority", "non_priority", "network"}
+    for cls in ("priority", "non_priority", "network"):
+        assert 0.0 <= res["flown"][cls] <= 1.0 and 0.0 <= res["planned"][cls] <= 1.0
+    assert res["position_error_m"]["mean"] < 100.0
+    for v in done["vehicles"]:
+        assert v["schedule_lag"] and all(r["lag_s"] is not None for r in v["schedule_lag"])
+        assert v["reached"] and v["track_points"] > 10
+    # vehicle 1 was paused: its lag is larger than vehicle 2's at its last waypoint
+    assert done["vehicles"][1]["max_lag_s"] > done["vehicles"][2]["max_lag_s"]
+    r = await client.post(f"/flights/{flight['id']}/commands", json={"command": "rtl"})
+    assert r.status_code == 409
+    assert [f["id"] for f in (await client.get("/flights")).json()] == [flight["id"]]
+
+
+async def test_readiness_fails_for_each_reason_and_sends_nothing(
+    client: ApiClient, fleet_urls: list[str]
+) -> None:
+    vehicles = await register(client, fleet_urls)
+    plan_id = await plan_upload(client, vehicles[:2])  # vehicle 2 holds no plan
+    # vehicle 1 then gets another mission from another ground station: not in sync
+    other = await MissionClient.connect(fleet_urls[1], target_system=2)
+    async with other:
+        held = await other.download(MissionType.MISSION)
+        assert (await other.upload(held.items[:-1], MissionType.MISSION)).accepted
+    await until(client, f"/vehicles/{vehicles[1]['id']}", lambda b: b["in_sync"] is False)
+    # a vehicle that does not answer: link not up, no position
+    dead = (
+        await client.post("/vehicles", json={"name": "ghost", "url": "udpout:127.0.0.1:9"})
+    ).json()
+    before = (await client.get("/vehicles")).json()
+    body = {"plan_id": plan_id, "assignments": [
+        {"uav": 0, "vehicle_id": vehicles[0]["id"]}, {"uav": 1, "vehicle_id": vehicles[1]["id"]},
+        {"uav": 2, "vehicle_id": vehicles[2]["id"]}]}  # fmt: skip
+    body_dead = {"plan_id": plan_id, "assignments": [{"uav": 0, "vehicle_id": dead["id"]}]}
+    r = await client.post("/flights", json=body)
+    assert r.status_code == 409, r.text
+    err = r.json()
+    assert err["error"] == "NotReady"
+    reasons = {e["vehicle_id"]: e for e in err["errors"]}
+    assert reasons[vehicles[0]["id"]]["ready"] is True
+    assert any("not in sync" in x for x in reasons[vehicles[1]["id"]]["reasons"])
+    assert any("holds no plan" in x for x in reasons[vehicles[2]["id"]]["reasons"])
+    r = await client.post("/flights", json=body_dead)
+    assert r.status_code == 409
+    (ghost,) = r.json()["errors"]
+    assert {"link connecting", "position unknown", "armed state unknown"} <= set(ghost["reasons"])
+    # armed: arm vehicle 0 (as another operator would), then ask again
+    link = client.app.state.fleet.links[vehicles[0]["id"]]
+    assert (await link.command(tm.MAV_CMD_COMPONENT_ARM_DISARM, (1.0,))).accepted
+    await until(client, f"/vehicles/{vehicles[0]['id']}", lambda b: b["armed"] is True)
+    r = await client.post(
+        "/flights", json={"plan_id": plan_id, "assignments": body["assignments"][:1]}
+    )
+    assert r.status_code == 409 and "armed" in r.json()["errors"][0]["reasons"]
+    assert (await link.command(tm.MAV_CMD_COMPONENT_ARM_DISARM, (0.0,))).accepted
+    # nothing was sent: no vehicle started a mission, none is armed
+    await until(client, f"/vehicles/{vehicles[0]['id']}", lambda b: b["armed"] is False)
+    after = (await client.get("/vehicles")).json()
+    for b, a in zip(before, after, strict=True):
+        assert a["armed"] in (False, None) and a["mode"] == b["mode"]
+        assert a["mission"]["reached"] == b["mission"]["reached"]
+    assert (await client.get("/flights")).json() == []
+    r = await client.post("/flights", json={"plan_id": "nope", "assignments": body["assignments"]})
+    assert r.status_code == 404
+
+
+async def test_a_vehicle_killed_mid_flight(client: ApiClient) -> None:
+    base = free_udp_base_port(2)
+    proc = subprocess.Popen(sim_command(2, base_port=base, speedup=SPEEDUP),
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
+    try:
+        urls = [f"udpout:127.0.0.1:{base + i}" for i in range(2)]
+        vehicles = await register(client, urls)
+        plan_id = await plan_upload(client, vehicles)
+        bus = client.app.state.bus
+        last = bus.since(0)[-1].id if bus.since(0) else 0
+        flight = (await client.post("/flights", json=flight_body(plan_id, vehicles))).json()
+        assert flight["status"] == "flying"
+        await until(client, f"/flights/{flight['id']}",
+                    lambda b: all(v["slot"] is not None for v in b["vehicles"]))  # fmt: skip
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+        lost = await until(client, f"/flights/{flight['id']}",
+                           lambda b: any(v["state"] == "lost" for v in b["vehicles"]), timeout_s=15)  # fmt: skip
+        assert {v["state"] for v in lost["vehicles"]} == {"lost"} or lost["status"] == "flying"
+        kinds = [(e.kind, e.vehicle_id) for e in bus.since(last)]
+        assert ("vehicle.link_lost", vehicles[0]["id"]) in kinds
+        assert ("flight.vehicle_lost", vehicles[0]["id"]) in kinds
+        done = await until(client, f"/flights/{flight['id']}", lambda b: b["status"] == "done",
+                           timeout_s=15)  # fmt: skip
+        assert [v["state"] for v in done["vehicles"]] == ["lost", "lost"]
+        v = (await client.get(f"/vehicles/{vehicles[0]['id']}")).json()
+        assert v["link"] == "lost" and v["in_sync"] is None
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
