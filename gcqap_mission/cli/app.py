@@ -28,7 +28,17 @@ from gcqap_mission.errors import ConfigError, FormatError, GcqapError, LimitViol
 _log = logging.getLogger(__name__)
 
 # Modules of this package that add commands, in help order.
-COMMAND_MODULES = ("plan", "compare", "sweep", "size", "export", "upload", "bench", "warmup")
+COMMAND_MODULES = (
+    "plan",
+    "compare",
+    "reproduce",
+    "sweep",
+    "size",
+    "export",
+    "upload",
+    "bench",
+    "warmup",
+)
 
 
 def build_app() -> typer.Typer:
