@@ -200,6 +200,39 @@ def run_benchmarks(
         o.append(p.timings_s["oracle"])
     figs.append(Figure("static oracle (measurement aid)", statistics.median(o), "s", "", None))
 
+    say("whole plan, operational preset")
+    from gcqap_mission.presets import preset_scenario
+
+    small = {
+        "users": {"count": 40, "seed": 3},
+        "num_waypoints": 16,
+        "grid_spacing_m": 50.0,
+        "learning": {"episodes": 40, "slots_per_episode": 20, "eval_rollouts": 2},
+    }
+    operational = preset_scenario("operational", small if quick else None)
+    plan(operational, scheme="qap", seed=0, oracle=False)  # its kernels loaded once
+    op_parts: dict[str, list[float]] = {"condensation": [], "training": [], "evaluation": []}
+    op_wall, op_cpu = [], []
+    for _ in range(reps):
+        c0 = time.process_time()
+        t = time.perf_counter()
+        p = plan(operational, scheme="qap", seed=0, oracle=False)
+        plan_to_missions(p)
+        op_wall.append(time.perf_counter() - t)
+        op_cpu.append(time.process_time() - c0)
+        for key in op_parts:
+            op_parts[key].append(p.timings_s[key])
+    w = statistics.median(op_wall)
+    figs.append(Figure("whole plan, operational (qap, incl. missions)", w, "s", "< 1 s", w < 1.0))
+    wc = statistics.median(op_cpu)
+    figs.append(Figure("  whole plan, operational, CPU time", wc, "s", "< 1 s", wc < 1.0))
+    for key, vals in op_parts.items():
+        figs.append(Figure(f"  of which {key}", statistics.median(vals), "s", "", None))
+    p = plan(operational, scheme="qap", seed=0, oracle=True)
+    figs.append(
+        Figure("operational oracle (screening + race)", p.timings_s["oracle"], "s", "", None)
+    )
+
     say("GC-k-means vs scikit-learn KMeans")
     from sklearn.cluster import KMeans
 
