@@ -1,5 +1,7 @@
 """The async mission client: protocol state machines + codec + transport, on a monotonic clock.
 
+One vehicle per client; uploading to a fleet is :mod:`gcqap_mission.mavlink.fleet`.
+
 :class:`MissionClient` uploads, downloads and clears MISSION, FENCE and RALLY plans of one vehicle
 and sends a ground-station HEARTBEAT at 1 Hz while open. Every upload is *verified*: afterwards the
 plan is downloaded and compared item by item (and by plan id), so ``UploadResult.accepted`` means
@@ -15,14 +17,12 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
-import importlib
 import logging
 import math
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from types import TracebackType
-from typing import Any
 
 from gcqap_mission.errors import (
     ConfigError,
@@ -529,20 +529,6 @@ class MissionClient:
             vehicle_items=held.items if held is not None else None,
             vehicle_plan_id=held.plan_id if held is not None else None,
         )
-
-
-# The fleet fan-out (VehicleTarget, VehicleReport, FleetReport, upload_vehicle, upload_fleet) lives
-# in gcqap_mission.mavlink.fleet. Its names stay importable from here for callers that have not moved
-# yet; they resolve on first use, so this module does not import fleet (which imports this one).
-_MOVED_TO_FLEET = frozenset(
-    {"FleetReport", "VehicleReport", "VehicleTarget", "upload_fleet", "upload_vehicle"}
-)
-
-
-def __getattr__(name: str) -> Any:
-    if name in _MOVED_TO_FLEET:
-        return getattr(importlib.import_module("gcqap_mission.mavlink.fleet"), name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 __all__ = [

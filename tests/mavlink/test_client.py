@@ -273,13 +273,3 @@ def test_good_urls() -> None:
         mode="udpout", host="127.0.0.1", port=14550
     )
     assert UdpUrl.parse("udpin://localhost:9").host == "127.0.0.1"
-
-
-def test_fleet_names_stay_importable_from_the_client_module() -> None:
-    """The fleet fan-out moved to ``mavlink/fleet.py``; callers of the old names get the same objects."""
-    from gcqap_mission.mavlink import client, fleet
-
-    for name in fleet.__all__:
-        assert getattr(client, name) is getattr(fleet, name)
-    with pytest.raises(AttributeError):
-        _ = client.no_such_name
