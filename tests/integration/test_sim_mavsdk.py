@@ -214,7 +214,12 @@ def test_arm_start_and_fly_the_mission_to_the_end() -> None:
         assert wait_until(lambda: v.mission_state is MissionState.COMPLETE, timeout_s=60.0)
         assert wait_until(lambda: not v.armed, timeout_s=10.0)
         assert wait_until(lambda: not telemetry.armed(), timeout_s=5.0)
-        time.sleep(1.2)  # one more MISSION_CURRENT period
+
+        def reported_last_item() -> bool:  # MAVSDK reports current == total at the last item
+            with lock:
+                return bool(progress) and progress[-1][0] == len(items)
+
+        assert wait_until(reported_last_item, timeout_s=10.0), progress
         with lock:
             seen_positions, seen_progress = list(positions), list(progress)
         assert SdkFlightMode.MISSION in modes

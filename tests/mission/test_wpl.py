@@ -7,7 +7,7 @@ import math
 import os
 import subprocess
 import sys
-import time
+import threading
 from pathlib import Path
 
 import numpy as np
@@ -164,8 +164,20 @@ def test_mavproxy_wp_load_uploads_our_wpl_unchanged(tmp_path: Path) -> None:
             cwd=tmp_path,
             text=True,
         )
+        lines: list[str] = []
+        detected = threading.Event()
+
+        def read_output() -> None:
+            assert proc.stdout is not None
+            for line in proc.stdout:
+                lines.append(line)
+                if line.startswith("Detected vehicle"):  # MAVProxy heard its heartbeat
+                    detected.set()
+
+        reader = threading.Thread(target=read_output, daemon=True)
+        reader.start()
         try:
-            time.sleep(1.0)  # let MAVProxy see the vehicle's heartbeat
+            assert detected.wait(20.0), "".join(lines)[-2000:]
             assert proc.stdin is not None
             proc.stdin.write(f"wp load {path}\n")
             proc.stdin.flush()
@@ -173,11 +185,17 @@ def test_mavproxy_wp_load_uploads_our_wpl_unchanged(tmp_path: Path) -> None:
                 lambda: len(v.plan(MissionType.MISSION)) == len(m.mission), timeout_s=20.0
             )
         finally:
+            if proc.stdin is not None:
+                proc.stdin.close()
             try:
-                out, _ = proc.communicate(timeout=10)
+                proc.wait(timeout=10)
             except subprocess.TimeoutExpired:
                 proc.kill()
-                out, _ = proc.communicate()
+                proc.wait()
+            reader.join(timeout=10)
+            if proc.stdout is not None:
+                proc.stdout.close()
+        out = "".join(lines)
         held = v.plan(MissionType.MISSION)
     diffs = {
         it.seq: it.differences(ours) for it, ours in zip(held, m.mission, strict=True) if it != ours
