@@ -29,6 +29,7 @@ from gcqap_mission.sweep.worker import (
     empty_figures,
     limit_threads,
     local_worker_init,
+    one_thread,
     run_task,
 )
 
@@ -78,7 +79,8 @@ def _infrastructure_failure(task: Task, exc: BaseException) -> dict[str, Any]:
 class LocalBackend:
     """Plans on this machine: in this process (``jobs=1``) or ``jobs`` spawned worker processes.
 
-    Workers start with one BLAS/OpenMP thread and leave Ctrl-C to the driver. ``leftover`` holds
+    Plans run with one BLAS/OpenMP thread either way (in this process for the duration of
+    :meth:`run`); workers leave Ctrl-C to the driver. ``leftover`` holds
     the figures of plans that finished while a run was being cancelled.
     """
 
@@ -121,10 +123,11 @@ class LocalBackend:
     ) -> Iterator[dict[str, Any]]:
         self.leftover = []
         if self._pool is None:
-            for task in tasks:
-                if cancel is not None and cancel.is_set():
-                    return
-                yield run_task(task)
+            with one_thread():  # as in a worker, or the figures could differ in the last bits
+                for task in tasks:
+                    if cancel is not None and cancel.is_set():
+                        return
+                    yield run_task(task)
             return
         pending: dict[Future[dict[str, Any]], Task] = {}
         retry: list[Task] = []  # in flight when a worker died: run again on the new pool
@@ -327,7 +330,7 @@ class DaskBackend:
 
         self.leftover = []
         client = self._client
-        window = self._window_arg or 4 * self.workers
+        window = self._window_arg or max(16, 4 * self.workers)
         by_key: dict[str, Task] = {}
 
         def submit(task: Task) -> Any:
@@ -342,16 +345,19 @@ class DaskBackend:
                 break
         if not first:
             return
-        queue = as_completed(first)
+        # with_results: the client fetches results as tasks finish, not one round trip each
+        queue = as_completed(first, with_results=True, raise_errors=False)
         outstanding = set(first)
         try:
-            for fut in queue:
+            for fut, value in queue:
                 outstanding.discard(fut)
                 task = by_key.pop(fut.key)
-                try:
-                    result = fut.result()
-                except Exception as exc:  # KilledWorker: the cell took down its workers
-                    result = _infrastructure_failure(task, exc)
+                if fut.status == "error":  # KilledWorker: the cell took down its workers
+                    result = _infrastructure_failure(task, value[1])
+                elif isinstance(value, BaseException):  # cancelled by someone else
+                    result = _infrastructure_failure(task, value)
+                else:
+                    result = value
                 fut.release()
                 yield result
                 if cancel is not None and cancel.is_set():

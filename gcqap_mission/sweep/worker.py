@@ -76,10 +76,27 @@ def limit_threads() -> None:
         os.environ.setdefault(key, value)  # scikit-learn's OpenMP runtime loads later
     if _LIMITS:
         return
-    import numpy  # noqa: F401 - load BLAS, so the limit reaches it
     from threadpoolctl import threadpool_limits
 
+    _load_thread_pools()
     _LIMITS.append(threadpool_limits(limits=1))
+
+
+def _load_thread_pools() -> None:
+    """Load numpy's BLAS and scikit-learn's OpenMP runtime, so a thread limit reaches both (a
+    library loaded after the limit would start its own threads: k-means inertia then sums in
+    another order and differs in the last bits)."""
+    import numpy  # noqa: F401 - BLAS
+    import sklearn.cluster  # noqa: F401 - GC-k-means imports it lazily; its OpenMP runtime
+
+
+def one_thread() -> Any:
+    """A context holding every loaded thread pool (BLAS, OpenMP) at one thread: plans run in
+    the caller's process then compute exactly what they compute in a worker."""
+    from threadpoolctl import threadpool_limits
+
+    _load_thread_pools()
+    return threadpool_limits(limits=1)
 
 
 def local_worker_init() -> None:
@@ -175,5 +192,6 @@ __all__ = [
     "empty_figures",
     "limit_threads",
     "local_worker_init",
+    "one_thread",
     "run_task",
 ]

@@ -247,3 +247,21 @@ def test_dask_survives_a_killed_worker(reference, tmp_path):
     stored = pd.read_parquet(res)
     assert len(stored) == 16 and stored["hash"].is_unique
     pd.testing.assert_frame_equal(_figures(stored), reference)
+
+
+def test_in_process_plans_run_on_one_thread_like_workers():
+    """jobs=1 plans in the caller's process with every thread pool at one thread while it runs
+    (scikit-learn's k-means inertia sums in another order on more threads), then restores them."""
+    from threadpoolctl import threadpool_info
+
+    from gcqap_mission.sweep.cells import expand
+    from gcqap_mission.sweep.worker import Task
+
+    seen = []
+    task = Task.of(expand(spec_from_dict({**SPEC, "grid": {"num_uavs": [2]}}))[0])
+    with LocalBackend(jobs=1) as backend:
+        for _ in backend.run(iter([task])):
+            seen.append({lib["internal_api"]: lib["num_threads"] for lib in threadpool_info()})
+    assert seen and set(seen[0].values()) == {1}, seen
+    apis = {lib["internal_api"] for lib in threadpool_info()}
+    assert "openmp" in apis  # scikit-learn's runtime was loaded, and so limited
