@@ -75,11 +75,15 @@ def plot_plan(p: Plan, path: str | Path) -> None:
     plt.close(fig)
 
 
-__all__ = ["plot_plan"]
-
-
 def plot_reproduction(
-    rows: Sequence[Mapping[str, Any]], summary: Any, out_dir: Path
+    rows: Sequence[Mapping[str, Any]],
+    summary: Any,
+    out_dir: Path,
+    *,
+    configs: Sequence[str],
+    classes: Sequence[str],
+    mu_values: Sequence[float],
+    mu_presets: Sequence[str],
 ) -> dict[str, Path]:
     """The letter's Fig. 2a-d and Fig. 3 from the reproduction's rows; returns the PNG paths."""
     import matplotlib
@@ -88,11 +92,9 @@ def plot_reproduction(
     import matplotlib.pyplot as plt
 
     from gcqap_mission.model.radio import path_loss_db
-    from gcqap_mission.reproduce import CLASSES, CONFIGS, MU_PR_PRESETS, MU_PR_VALUES
 
     out: dict[str, Path] = {}
     colours = {"kmeans": "tab:orange", "snrp": "tab:green", "qap": "tab:blue"}
-    configs = [c for c, _, _ in CONFIGS]
 
     # Fig. 2a: reward against episode, mean and band (one standard deviation) over seeds
     fig, axes = plt.subplots(1, len(configs), figsize=(5 * len(configs), 4), squeeze=False)
@@ -117,13 +119,13 @@ def plot_reproduction(
     for ax, name in zip(axes[0], configs, strict=True):
         for j, scheme in enumerate(("kmeans", "snrp", "qap")):
             t = summary.table[(name, scheme)]
-            xs = np.arange(len(CLASSES)) + (j - 1) * 0.27
-            means = [t[f"outage_{c}"][0] for c in CLASSES]
-            errs = [np.nan_to_num(t[f"outage_{c}"][1]) for c in CLASSES]
+            xs = np.arange(len(classes)) + (j - 1) * 0.27
+            means = [t[f"outage_{c}"][0] for c in classes]
+            errs = [np.nan_to_num(t[f"outage_{c}"][1]) for c in classes]
             ax.bar(xs, means, 0.25, yerr=errs, color=colours[scheme], label=SCHEME_LABELS[scheme])
-            ax.scatter(xs, [t[f"oracle_outage_{c}"][0] for c in CLASSES], marker="_", s=200,
+            ax.scatter(xs, [t[f"oracle_outage_{c}"][0] for c in classes], marker="_", s=200,
                        c="k", zorder=3, label="oracle" if j == 0 else None)  # fmt: skip
-        ax.set_xticks(range(len(CLASSES)), ["priority", "non-priority", "network"])
+        ax.set_xticks(range(len(classes)), ["priority", "non-priority", "network"])
         ax.set_ylim(0, 1.05)
         ax.set_title(f"{name}: outage (95 % CI), oracle as ticks", fontsize=9)
         ax.legend(fontsize=7)
@@ -152,16 +154,12 @@ def plot_reproduction(
         out["fig2c_trajectory"] = _save(fig, out_dir / "fig2c_trajectory.png")
 
     # Fig. 2d: outage against mu_pr (GC-QAP)
-    fig, axes = plt.subplots(
-        1, len(MU_PR_PRESETS), figsize=(5 * len(MU_PR_PRESETS), 4), squeeze=False
-    )
-    for ax, preset in zip(axes[0], MU_PR_PRESETS, strict=True):
-        for c, style in zip(CLASSES, ("-o", "-s", "-^"), strict=True):
-            m = [summary.mu_pr[(preset, mu)][f"outage_{c}"][0] for mu in MU_PR_VALUES]
-            h = [
-                np.nan_to_num(summary.mu_pr[(preset, mu)][f"outage_{c}"][1]) for mu in MU_PR_VALUES
-            ]
-            ax.errorbar(MU_PR_VALUES, m, yerr=h, fmt=style, capsize=3, label=c.replace("_", "-"))
+    fig, axes = plt.subplots(1, len(mu_presets), figsize=(5 * len(mu_presets), 4), squeeze=False)
+    for ax, preset in zip(axes[0], mu_presets, strict=True):
+        for c, style in zip(classes, ("-o", "-s", "-^"), strict=True):
+            m = [summary.mu_pr[(preset, mu)][f"outage_{c}"][0] for mu in mu_values]
+            h = [np.nan_to_num(summary.mu_pr[(preset, mu)][f"outage_{c}"][1]) for mu in mu_values]
+            ax.errorbar(mu_values, m, yerr=h, fmt=style, capsize=3, label=c.replace("_", "-"))
         ax.set_xlabel("mu_pr")
         ax.set_ylabel("outage")
         ax.set_title(f"{preset}: GC-QAP outage against mu_pr (95 % CI)", fontsize=9)
@@ -208,3 +206,6 @@ def _save(fig: Any, path: Path) -> Path:
 
     plt.close(fig)
     return path
+
+
+__all__ = ["plot_plan", "plot_reproduction"]

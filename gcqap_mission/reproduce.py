@@ -443,7 +443,10 @@ def write_outputs(
     written = {"csv": out_dir / "reproduction.csv"}
     write_csv(rows, written["csv"])
     s = summarise(rows)
-    figs = plot_reproduction(rows, s, out_dir)
+    figs = plot_reproduction(
+        rows, s, out_dir, configs=[c for c, _, _ in CONFIGS], classes=CLASSES,
+        mu_values=MU_PR_VALUES, mu_presets=MU_PR_PRESETS,
+    )  # fmt: skip
     written.update(figs)
     if report is not None:
         rel = {k: os.path.relpath(v, report.parent) for k, v in figs.items()}

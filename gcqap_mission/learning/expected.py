@@ -40,7 +40,7 @@ from gcqap_mission.learning import _fast_kernels as kern
 from gcqap_mission.learning.env import WaypointEnv
 from gcqap_mission.learning.evaluate import greedy_rollout
 from gcqap_mission.learning.fast import SlotTables, block_orders, feasible_csr
-from gcqap_mission.learning.trainer import Progress, TrainingResult, epsilon_at
+from gcqap_mission.learning.training import Progress, TrainingResult, epsilon_at
 from gcqap_mission.model.scenario import LearningParams
 
 _EPISODES_PER_CALL = 100  # progress granularity
@@ -100,12 +100,8 @@ class PlacementValues:
 
     def reward(self, placement: IntArray) -> float:
         """Minus the expected objective of ``placement`` (N waypoints, any order)."""
-        return float(
-            kern.placement_reward(
-                np.ascontiguousarray(placement, dtype=np.int64), self._srt, *self.kernel_args(),
-                self._scratch,
-            )
-        )  # fmt: skip
+        pos = np.ascontiguousarray(placement, dtype=np.int64)
+        return float(kern.placement_reward(*(pos, self._srt, *self.kernel_args(), self._scratch)))
 
     def path_reward(self, paths: IntArray) -> float:
         """Summed reward of slots 1..T of ``paths`` (N, T + 1)."""
@@ -171,10 +167,11 @@ def train_expected(
     alpha, gamma = float(params.step_size), float(params.discount)
     vargs = values.kernel_args()
     # nothing to do, the real call's types: loads (or compiles) the kernel before the clock starts
-    kern.train_expected(
+    no_episode = (
         np.zeros((n, m, m)), np.zeros((0, n), dtype=np.int64), np.empty((n, 0, t_max)),
         np.empty((n, 0, t_max)), eps[:0], alpha, gamma, ptr, idx, *vargs, np.empty(0),
     )  # fmt: skip
+    kern.train_expected(*no_episode)
     values.reward(np.asarray(start, dtype=np.int64))  # loads placement_reward too
     clock = time.perf_counter()
     total = params.restarts * episodes
@@ -189,11 +186,12 @@ def train_expected(
         returns = np.zeros(episodes)
         for lo in range(0, episodes, _EPISODES_PER_CALL):
             hi = min(lo + _EPISODES_PER_CALL, episodes)
-            kern.train_expected(
+            call = (
                 q, starts[lo:hi], np.ascontiguousarray(u_explore[:, lo:hi]),
                 np.ascontiguousarray(u_action[:, lo:hi]), eps[lo:hi], alpha, gamma, ptr, idx,
                 *vargs, returns[lo:hi],
             )  # fmt: skip
+            kern.train_expected(*call)
             if progress is not None:
                 progress(run * episodes + hi, total)
         paths = greedy_rollout(q, env.graph, start, t_max)

@@ -22,7 +22,7 @@ import numpy as np
 from gcqap_mission._typing import BoolArray, FloatArray, IntArray
 from gcqap_mission.learning import _fast_kernels as kern
 from gcqap_mission.learning.env import WaypointEnv
-from gcqap_mission.learning.trainer import Progress, TrainingResult, epsilon_at
+from gcqap_mission.learning.training import Progress, TrainingResult, epsilon_at
 from gcqap_mission.model.params import RadioParams
 from gcqap_mission.model.scenario import LearningParams
 from gcqap_mission.units import db_to_lin, dbm_to_w

@@ -14,28 +14,13 @@ iff ``u_explore[t] < epsilon`` and then takes ``feasible[floor(u_action[t] * len
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from collections.abc import Sequence
 
 import numpy as np
 
-from gcqap_mission._typing import FloatArray
 from gcqap_mission.learning.env import WaypointEnv
+from gcqap_mission.learning.training import Progress, TrainingResult, epsilon_at
 from gcqap_mission.model.scenario import LearningParams
-
-Progress = Callable[[int, int], None]
-
-
-@dataclass(frozen=True, slots=True)
-class TrainingResult:
-    q_tables: FloatArray  # (N, M, M)
-    episode_returns: FloatArray  # (E,) system reward summed over the episode's slots
-    wall_time_s: float
-    steps: int
-
-
-def epsilon_at(episode: int, params: LearningParams) -> float:
-    return max(params.epsilon_min, params.epsilon_decay**episode)
 
 
 def train_reference(

@@ -1,0 +1,31 @@
+"""What both training engines share: the result record, the progress callback, the epsilon schedule.
+
+A leaf of the learning package: the reference trainer (:mod:`~gcqap_mission.learning.trainer`), the
+fast engine (:mod:`~gcqap_mission.learning.fast`) and the expected-reward learner
+(:mod:`~gcqap_mission.learning.expected`) import it; it imports none of them.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from gcqap_mission._typing import FloatArray
+from gcqap_mission.model.scenario import LearningParams
+
+Progress = Callable[[int, int], None]
+
+
+@dataclass(frozen=True, slots=True)
+class TrainingResult:
+    q_tables: FloatArray  # (N, M, M)
+    episode_returns: FloatArray  # (E,) system reward summed over the episode's slots
+    wall_time_s: float
+    steps: int
+
+
+def epsilon_at(episode: int, params: LearningParams) -> float:
+    return max(params.epsilon_min, params.epsilon_decay**episode)
+
+
+__all__ = ["Progress", "TrainingResult", "epsilon_at"]
