@@ -51,6 +51,11 @@ def make_backend(backend: BackendOpt, jobs: int | None, scheduler: str | None) -
         if scheduler is not None:
             raise ConfigError("needs --backend dask", field="--scheduler")
         return LocalBackend(jobs=jobs or 1)
+    if scheduler is not None and jobs is not None:
+        raise ConfigError(
+            "sets the workers of a LocalCluster; the cluster at --scheduler has its own",
+            field="--jobs",
+        )
     try:
         return DaskBackend(scheduler=scheduler, workers=jobs or 2)
     except ConfigError as exc:

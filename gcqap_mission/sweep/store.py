@@ -6,6 +6,7 @@
       part-<run>-<n>.parquet   rows, written atomically (temporary name, then rename)
       _journal.jsonl           rows finished since the last part, one JSON line each, appended
                                and flushed to the OS as each plan completes
+      _lock                    held (flock) by the one driver writing here
 
 A row is in the journal the moment its plan completes, so killing the driver (``kill -9``) loses
 none: the next run moves the journal's rows into a part before it starts. Readers skip names
@@ -37,6 +38,7 @@ if TYPE_CHECKING:
 _log = logging.getLogger(__name__)
 
 JOURNAL = "_journal.jsonl"
+LOCK = "_lock"
 _PART_PREFIX = "part-"
 
 # Columns every row has, before the cell's parameters and after them.
@@ -155,8 +157,13 @@ class ResultsStore:
         self._journal: Any = None
         self._last_flush = time.monotonic()
         self._stored: dict[str, bool] = {}  # hash -> failed?
+        self._lock: Any = None
         if self.path is not None:
-            self._open()
+            try:
+                self._open()
+            except BaseException:
+                self.close()
+                raise
 
     # ------------------------------------------------------------------ opening, recovery
     def _open(self) -> None:
@@ -170,6 +177,7 @@ class ResultsStore:
                 field="results",
             )
         self.path.mkdir(parents=True, exist_ok=True)
+        self._lock = _lock(self.path)
         for stale in self.path.glob(".*.tmp"):
             stale.unlink()  # an interrupted part write: its rows are still in the journal
         parts = self._part_files()
@@ -319,15 +327,43 @@ class ResultsStore:
         return read_rows(self.path)
 
     def close(self) -> None:
-        """Flush the journal into a part and release the file (rows stay, resumable)."""
-        if self.path is None or self._journal is None:
+        """Flush the journal into a part and release the directory (rows stay, resumable)."""
+        if self.path is None:
             return
-        self.flush()
-        self._journal.close()
-        self._journal = None
-        journal = self.path / JOURNAL
-        if journal.exists() and journal.stat().st_size == 0:
-            journal.unlink()
+        if self._journal is not None:
+            self.flush()
+            self._journal.close()
+            self._journal = None
+            journal = self.path / JOURNAL
+            if journal.exists() and journal.stat().st_size == 0:
+                journal.unlink()
+        if self._lock is not None:
+            self._lock.close()  # releases the lock
+            self._lock = None
+
+
+def _lock(path: Path) -> Any:
+    """Hold the results directory for this process (two drivers would interleave the journal).
+    The lock dies with the process, so a killed driver never leaves it behind."""
+    import fcntl
+
+    handle = (path / LOCK).open("a+")
+    try:
+        fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        handle.seek(0)
+        owner = handle.read().strip() or "another process"
+        handle.close()
+        raise ConfigError(
+            f"{path} is in use by another sweep ({owner}); wait for it or use another results "
+            "directory",
+            field="results",
+        ) from None
+    handle.seek(0)
+    handle.truncate()
+    handle.write(f"pid {os.getpid()}")
+    handle.flush()
+    return handle
 
 
 def _parse_time(text: str) -> Any:

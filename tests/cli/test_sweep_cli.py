@@ -83,6 +83,7 @@ def test_ten_million_cells_say_yes(tmp_path, capsys):
         (["--backend", "dask", "--scheduler", "nowhere"], "--scheduler"),
         (["--backend", "gpu"], "--backend"),
         (["--jobs", "0"], "--jobs"),
+        (["--backend", "dask", "--scheduler", "tcp://127.0.0.1:1", "--jobs", "2"], "--jobs"),
     ],
 )
 def test_bad_options_exit_2(tmp_path, capsys, args, needle):

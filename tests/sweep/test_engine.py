@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import threading
 
 import numpy as np
@@ -226,3 +227,15 @@ def test_public_surface_is_sorted_and_complete():
 
     assert pkg.__all__ == sorted(pkg.__all__)
     assert pkg.__all__ == sorted(n for n, v in vars(pkg).items() if n[0] != "_" and not ismodule(v))
+
+
+def test_one_driver_at_a_time_per_results_directory(tmp_path):
+    from gcqap_mission.sweep.store import ResultsStore, results_schema
+
+    res = tmp_path / "r.parquet"
+    first = ResultsStore(res, results_schema({}))
+    with pytest.raises(ConfigError) as err:
+        ResultsStore(res, results_schema({}))
+    assert err.value.field == "results" and f"pid {os.getpid()}" in str(err.value)
+    first.close()
+    ResultsStore(res, results_schema({})).close()  # free again
