@@ -233,6 +233,22 @@ def _one_thread_plugin() -> Any:
     return OneThreadPerWorker()
 
 
+def _check_worker_versions(client: Any) -> None:
+    """Workers someone else started must run this version: a cell's hash names the version its
+    row was computed with."""
+    from gcqap_mission.sweep.cells import code_version
+
+    mine = code_version()
+    theirs = client.run(code_version)
+    other = {addr: v for addr, v in theirs.items() if v != mine}
+    if other:
+        addr, version = next(iter(other.items()))
+        raise BackendError(
+            f"the worker at {addr} runs gcqap-mission {version}, this driver {mine}: install the "
+            "same version on every worker"
+        )
+
+
 class DaskBackend:
     """Plans on dask.distributed: a :class:`distributed.LocalCluster` of ``workers`` processes
     on this machine, or the existing cluster whose scheduler listens at ``scheduler``.
@@ -306,6 +322,7 @@ class DaskBackend:
                         f"no dask scheduler answered at {self.scheduler}: {exc}"
                     ) from None
                 self.workers = max(1, len(self._client.scheduler_info()["workers"]))
+                _check_worker_versions(self._client)
             self._client.register_plugin(_one_thread_plugin())
         except BaseException:
             self.__exit__(None, None, None)

@@ -265,3 +265,21 @@ def test_in_process_plans_run_on_one_thread_like_workers():
     assert seen and set(seen[0].values()) == {1}, seen
     apis = {lib["internal_api"] for lib in threadpool_info()}
     assert "openmp" in apis  # scikit-learn's runtime was loaded, and so limited
+
+
+def test_workers_of_another_version_are_refused():
+    from gcqap_mission.sweep.backends import _check_worker_versions
+    from gcqap_mission.sweep.cells import code_version
+
+    class Client:
+        def __init__(self, versions):
+            self.versions = versions
+
+        def run(self, fn):
+            assert fn is code_version
+            return self.versions
+
+    _check_worker_versions(Client({"tcp://127.0.0.1:1": code_version()}))
+    with pytest.raises(BackendError) as err:
+        _check_worker_versions(Client({"tcp://127.0.0.1:1": code_version(), "tcp://h:2": "0.0.1"}))
+    assert "tcp://h:2" in str(err.value) and "0.0.1" in str(err.value)
