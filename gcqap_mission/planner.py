@@ -12,16 +12,20 @@ import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any
 
 import numpy as np
 
 from gcqap_mission._typing import BoolArray, FloatArray
-from gcqap_mission.condensation.annealing import AnnealingCondenser
-from gcqap_mission.condensation.base import CandidateGrid, CondensedSet, CondenseInput, Condenser
+from gcqap_mission.condensation.base import CandidateGrid, CondensedSet, CondenseInput
 from gcqap_mission.condensation.graph import WaypointGraph, build_graph
-from gcqap_mission.condensation.kmeans import KMeansCondenser
-from gcqap_mission.condensation.snrp import SnrRankCondenser
+from gcqap_mission.condensation.registry import (
+    SCHEME_LABELS,
+    SCHEMES,
+    Scheme,
+    make_condenser,
+    scheme_spec,
+)
 from gcqap_mission.errors import ConfigError, FormatError
 from gcqap_mission.learning.env import WaypointEnv
 from gcqap_mission.learning.evaluate import (
@@ -36,39 +40,7 @@ from gcqap_mission.learning.trainer import Progress, train
 from gcqap_mission.model.scenario import Scenario, config_error_from
 from gcqap_mission.rng import generator, spawn_generators, streams
 
-Scheme = Literal["kmeans", "snrp", "qap"]
-SCHEMES: tuple[Scheme, ...] = ("kmeans", "snrp", "qap")
-SCHEME_LABELS = {"kmeans": "GC-k-means", "snrp": "GC-SNRP", "qap": "GC-QAP"}
 PLAN_FORMAT_VERSION = 1
-
-
-def make_condenser(scheme: str, scenario: Scenario) -> Condenser:
-    """The condenser of ``scheme`` with the scenario's knobs."""
-    if scheme == "kmeans":
-        return KMeansCondenser()
-    if scheme == "snrp":
-        return SnrRankCondenser(
-            priority_weight=scenario.snrp.priority_weight, d_min_m=scenario.snrp.d_min_m
-        )
-    if scheme == "qap":
-        a = scenario.annealing
-        return AnnealingCondenser(
-            cost=a.cost,
-            priority_weight=a.priority_weight,
-            t0=a.t0,
-            t_min=a.t_min,
-            rho=a.rho,
-            max_levels=a.max_levels,
-            proposals_per_level=a.proposals_per_level,
-            local_radius_m=a.local_radius_m,
-            jump_probability_max=a.jump_probability_max,
-            jump_probability_min=a.jump_probability_min,
-            flat_levels=a.flat_levels,
-            flat_tolerance=a.flat_tolerance,
-        )
-    raise ConfigError(
-        f"unknown scheme {scheme!r}; choose one of {', '.join(SCHEMES)}", field="scheme"
-    )
 
 
 @dataclass(frozen=True, slots=True)
@@ -254,7 +226,7 @@ class Prepared:
     graph: WaypointGraph
 
 
-def condense(scenario: Scenario, *, scheme: str = "qap", seed: int = 0) -> Prepared:
+def condense(scenario: Scenario, *, scheme: Scheme = "qap", seed: int = 0) -> Prepared:
     """Users, candidate grid, condensation and the waypoint graph, with every check."""
     scenario.check_altitude()
     if scenario.num_waypoints < scenario.num_uavs:
@@ -317,7 +289,7 @@ def plan(
         raise ConfigError("seed must be >= 0", field="seed")
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
-    prep = condense(scenario, scheme=scheme, seed=seed)
+    prep = condense(scenario, scheme=scheme_spec(scheme).id, seed=seed)
     timings["condensation"] = prep.condensed.wall_time_s
     rs = streams(seed)
     lp = scenario.learning
@@ -410,6 +382,7 @@ __all__ = [
     "PLAN_FORMAT_VERSION",
     "SCHEMES",
     "SCHEME_LABELS",
+    "Scheme",
     "Plan",
     "Prepared",
     "Trajectory",

@@ -27,15 +27,22 @@ from typing import Literal
 import numpy as np
 
 from gcqap_mission._typing import FloatArray, IntArray
-from gcqap_mission.condensation import _fast_facility as _ff
 from gcqap_mission.condensation.base import (
     CondensedSet,
     CondenseInput,
     Stopwatch,
     check_budget,
 )
+from gcqap_mission.model.scenario import AnnealingParams
 
 Cost = Literal["weighted", "geo", "snr"]
+
+
+def _kernels():  # type: ignore[no-untyped-def]
+    """The numba kernels, imported on first use: ``import gcqap_mission`` stays free of numba."""
+    from gcqap_mission.condensation import _fast_facility
+
+    return _fast_facility
 
 
 def cost_matrix(
@@ -85,11 +92,11 @@ class _Facility:
         self._refresh()
 
     def _refresh(self) -> None:
-        _ff.best_two(self.d, self.selected, self.best_pos, self.best, self.second)
+        _kernels().best_two(self.d, self.selected, self.best_pos, self.best, self.second)
         self.cost = float(self.w @ self.best)
 
     def cost_if_replaced(self, pos: int, new_v: int) -> float:
-        _ff.replaced_distances(
+        _kernels().replaced_distances(
             self.d, self.best_pos, self.best, self.second, pos, new_v, self._trial
         )
         return float(self.w @ self._trial)
@@ -117,6 +124,11 @@ class AnnealingCondenser:
     flat_tolerance: float = 1e-9
     name: str = "qap"
 
+    @classmethod
+    def from_params(cls, params: AnnealingParams) -> AnnealingCondenser:
+        """Built from its parameter set (the scheme registry's way)."""
+        return cls(**params.model_dump())
+
     def jump_probability(self, temperature: float) -> float:
         """P(quantum jump) falling log-linearly from ``jump_probability_max`` at T0 to the min."""
         frac = math.log(temperature / self.t_min) / math.log(self.t0 / self.t_min)
@@ -130,7 +142,7 @@ class AnnealingCondenser:
         self, data: CondenseInput, *, budget: int, rng: np.random.Generator
     ) -> CondensedSet:
         check_budget(budget, data.grid)
-        _ff.load_kernels()  # numba's one-off start is not the algorithm's time
+        _kernels().load_kernels()  # numba's one-off start is not the algorithm's time
         with Stopwatch() as sw:
             d, w = cost_matrix(data, self.cost, self.priority_weight)
             selected, cost, levels = self.anneal(d, w, data.grid.points_m, budget=budget, rng=rng)
@@ -159,6 +171,7 @@ class AnnealingCondenser:
     ) -> tuple[IntArray, float, int]:
         """Anneal; returns (best selection sorted by grid index, its cost, levels run)."""
         n_grid = points_m.shape[0]
+        _ff = _kernels()
         nb_ptr, nb_idx = _ff.neighbourhoods_csr(
             np.ascontiguousarray(points_m, dtype=np.float64), float(self.local_radius_m)
         )

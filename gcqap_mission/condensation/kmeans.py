@@ -26,6 +26,12 @@ class KMeansCondenser:
     tol: float = 1e-4
     name: str = "kmeans"
 
+    @classmethod
+    def from_params(cls, params: None) -> KMeansCondenser:
+        """Built from its parameter set (the scheme registry's way)."""
+        del params  # it has none: the letter's baseline as scikit-learn runs it
+        return cls()
+
     def condense(
         self, data: CondenseInput, *, budget: int, rng: np.random.Generator
     ) -> CondensedSet:

@@ -19,6 +19,7 @@ from gcqap_mission.condensation.base import (
     Stopwatch,
     check_budget,
 )
+from gcqap_mission.model.scenario import SnrpParams
 
 
 def snrp_scores(data: CondenseInput, *, priority_weight: float) -> FloatArray:
@@ -55,6 +56,11 @@ class SnrRankCondenser:
     priority_weight: float = 4.0
     d_min_m: float = 150.0
     name: str = "snrp"
+
+    @classmethod
+    def from_params(cls, params: SnrpParams) -> SnrRankCondenser:
+        """Built from its parameter set (the scheme registry's way)."""
+        return cls(**params.model_dump())
 
     def condense(
         self, data: CondenseInput, *, budget: int, rng: np.random.Generator
