@@ -292,7 +292,9 @@ class Fleet:
                         "fence": bool(doc["fence"] and m.fence),
                         "rally": bool(doc["rally"] and m.rally), "ids": ids}  # fmt: skip
                 await run_in_threadpool(self.store.set_held, vid, held)
-            self.bus.publish("upload.vehicle_done", {"vehicle_id": vid, "accepted": accepted},
+            retries = sum(int(r["retries"]) for r in entry["results"])
+            self.bus.publish("upload.vehicle_done",
+                             {"vehicle_id": vid, "accepted": accepted, "retries": retries},
                              plan_id=plan_id, upload_id=upload_id, vehicle_id=vid)  # fmt: skip
 
         try:

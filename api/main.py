@@ -26,8 +26,9 @@ from api.events import EventBus
 from api.fleet import Fleet
 from api.flights import Flights
 from api.jobs import PlanJobs
+from api.metrics import HttpMetrics, ServiceMetrics
 from api.middleware import AuditLog, BodyLimit, HostAllowList
-from api.routes import admin, health, missions, plans, vehicles
+from api.routes import admin, events, health, missions, plans, vehicles
 from api.routes import flights as flight_routes
 from api.schemas import summarize
 from api.store import PlanStore
@@ -49,6 +50,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             _log.warning("%d unfinished plan job(s) from an earlier run marked interrupted", stale)
         bus = EventBus(retention=s.event_retention)
         bus.bind(asyncio.get_running_loop())
+        bus.tap(metrics.on_event)
 
         def on_job(plan_id: str, event: str, data: dict[str, Any]) -> None:
             bus.publish(f"plan.{event}", data, plan_id=plan_id)
@@ -88,12 +90,16 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         lifespan=lifespan,
     )
     app.dependency_overrides[get_settings] = lambda: s
+    metrics = ServiceMetrics(lambda: app.state)
+    app.state.metrics = metrics
     install_error_handlers(app)
-    for module in (health, plans, missions, vehicles, flight_routes, admin):
+    for module in (health, plans, missions, vehicles, flight_routes, events, admin):
         app.include_router(module.router, prefix=API_PREFIX)
+    app.include_router(events.metrics_router)
     app.add_middleware(
         AuditLog, store_of=lambda: getattr(app.state, "store", None), prefix=API_PREFIX
     )
+    app.add_middleware(HttpMetrics, metrics_of=lambda: metrics, prefix=API_PREFIX)
     app.add_middleware(BodyLimit, max_bytes=s.max_body_bytes)
     app.add_middleware(HostAllowList, hosts=s.allowed_hosts)
     return app

@@ -32,6 +32,8 @@ ROUTE_ROLES: dict[tuple[str, str], str | None] = {
     ("GET", "/v1/flights"): "viewer",
     ("GET", "/v1/flights/{flight_id}"): "viewer",
     ("POST", "/v1/flights/{flight_id}/commands"): "operator",
+    ("GET", "/v1/events"): "viewer",
+    ("GET", "/metrics"): "viewer",
     ("POST", "/v1/keys"): "admin",
     ("GET", "/v1/keys"): "admin",
     ("POST", "/v1/keys/{key_id}/revoke"): "admin",
@@ -48,19 +50,21 @@ def _routes() -> list[tuple[str, str]]:
 def test_every_route_is_in_the_table_and_under_v1() -> None:
     routes = _routes()
     assert set(routes) == set(ROUTE_ROLES)
-    assert all(path.startswith("/v1/") for _m, path in routes)
+    assert all(path.startswith("/v1/") for _m, path in routes if path != "/metrics")
 
 
 @pytest.mark.parametrize(("method", "path"), sorted(ROUTE_ROLES))
 async def test_route_auth(make_client: ClientFactory, method: str, path: str) -> None:
     needed = ROUTE_ROLES[(method, path)]
     async with make_client(role=None) as client:
-        url = path.removeprefix("/v1")
+        url = path.removeprefix("/v1") if path.startswith("/v1") else f"../{path.lstrip('/')}"
         for name in ("plan_id", "key_id", "upload_id", "vehicle_id", "flight_id"):
             url = url.replace("{" + name + "}", "nope")
 
+        params = {"timeout_s": 0.05} if path == "/v1/events" else None
+
         async def call(headers: dict[str, str]) -> httpx.Response:
-            return await client.request(method, url, headers=headers, json={})
+            return await client.request(method, url, headers=headers, json={}, params=params)
 
         if needed is None:
             assert (await call({})).status_code == 200

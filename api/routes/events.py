@@ -1,0 +1,105 @@
+"""``GET /v1/events``: server-sent events, filtered, resumable with ``Last-Event-ID``;
+``GET /metrics``: Prometheus text format."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+from collections.abc import AsyncIterator
+from typing import Annotated
+
+from fastapi import APIRouter, Header, Query, Request
+from fastapi.responses import Response, StreamingResponse
+
+from api.auth import ViewerKey
+from api.deps import BusDep
+from api.events import Event
+from api.metrics import CONTENT_TYPE
+from api.routes import AUTH_RESPONSES
+
+router = APIRouter(tags=["events"], responses=AUTH_RESPONSES)
+metrics_router = APIRouter(tags=["metrics"], responses=AUTH_RESPONSES)
+
+
+def _matches(e: Event, plan_id: str | None, vehicle_id: str | None, flight_id: str | None,
+             kinds: list[str] | None) -> bool:  # fmt: skip
+    if plan_id is not None and e.plan_id != plan_id:
+        return False
+    if vehicle_id is not None and e.vehicle_id != vehicle_id:
+        return False
+    if flight_id is not None and e.flight_id != flight_id:
+        return False
+    return kinds is None or any(e.kind == k or e.kind.startswith(k + ".") for k in kinds)
+
+
+@router.get(
+    "/events",
+    response_class=StreamingResponse,
+    responses={
+        200: {
+            "content": {"text/event-stream": {}},
+            "description": "`id:`, `event:` (the kind) and `data:` (JSON) per event",
+        }
+    },  # fmt: skip
+)
+async def events(
+    request: Request,
+    _key: ViewerKey,
+    bus: BusDep,
+    plan_id: str | None = None,
+    vehicle_id: str | None = None,
+    flight_id: str | None = None,
+    kind: Annotated[
+        list[str] | None,
+        Query(
+            description="plan, upload, vehicle, flight, or a full kind such as vehicle.link_lost"
+        ),
+    ] = None,  # fmt: skip
+    last_event_id: Annotated[str | None, Header(alias="Last-Event-ID")] = None,
+    after: Annotated[int | None, Query(ge=0, description="as Last-Event-ID")] = None,
+    max_events: Annotated[
+        int | None, Query(ge=1, description="end the stream after this many")
+    ] = None,
+    timeout_s: Annotated[
+        float | None, Query(gt=0, description="end the stream after this long")
+    ] = None,
+) -> StreamingResponse:
+    """Plan progress/done/failed, upload progress/done, vehicle state and link lost/regained,
+    items reached, flight state and commands, as server-sent events. A client that reconnects
+    with ``Last-Event-ID`` gets every retained event after it first (an ``event: gap`` comes
+    first if some were no longer retained)."""
+    start = after if after is not None else 0
+    if last_event_id is not None and last_event_id.strip().isdigit():
+        start = int(last_event_id.strip())
+
+    loop = asyncio.get_running_loop()
+    end = None if timeout_s is None else loop.time() + timeout_s
+
+    async def stream() -> AsyncIterator[bytes]:
+        sent = 0
+        if start and start + 1 < bus.oldest_id:
+            yield f"event: gap\ndata: {json.dumps({'missed_before': bus.oldest_id})}\n\n".encode()
+        yield b"retry: 1000\n\n"
+        keepalive = 15.0 if end is None else min(15.0, max(0.01, end - loop.time()))
+        async for e in bus.follow(start, keepalive_s=keepalive):
+            if await request.is_disconnected() or (end is not None and loop.time() >= end):
+                return
+            if e is None:
+                yield b": keep-alive\n\n"
+                continue
+            if not _matches(e, plan_id, vehicle_id, flight_id, kind):
+                continue
+            yield f"id: {e.id}\nevent: {e.kind}\ndata: {json.dumps(e.json())}\n\n".encode()
+            sent += 1
+            if max_events is not None and sent >= max_events:
+                return
+
+    return StreamingResponse(stream(), media_type="text/event-stream",
+                             headers={"Cache-Control": "no-store", "X-Accel-Buffering": "no"})  # fmt: skip
+
+
+@metrics_router.get("/metrics", response_class=Response,
+                    responses={200: {"content": {CONTENT_TYPE: {}}}})  # fmt: skip
+async def metrics(request: Request, _key: ViewerKey) -> Response:
+    """Prometheus text format (scrape with ``authorization: {credentials: KEY}``)."""
+    return Response(request.app.state.metrics.render(), media_type=CONTENT_TYPE)
