@@ -68,6 +68,8 @@ class Cell:
         oracle: Whether the plan computes the static oracle.
         vary_users: Whether ``seed`` also draws a generated user layout.
         preset: The preset the scenario was built from (``None`` for a bare Scenario).
+        keep_plan: Store the whole plan's JSON in the row (``plan_json``); not part of the hash
+            (it changes no figure).
     """
 
     hash: str
@@ -78,6 +80,7 @@ class Cell:
     oracle: bool
     vary_users: bool
     preset: str | None
+    keep_plan: bool = False
 
     def scenario(self) -> Scenario:
         """The scenario this cell plans (the seed's user layout applied)."""
@@ -245,10 +248,12 @@ def scenario_cells(
     oracle: bool = True,
     vary_users: bool = True,
     params: Mapping[str, Any] | None = None,
+    keep_plan: bool | Iterable[int] = False,
     version: str | None = None,
 ) -> list[Cell]:
     """Cells of one ready-made Scenario (what ``compare`` and ``reproduce`` run): every scheme x
-    every seed. ``params`` labels the cells (columns of the rows), e.g. ``{"num_uavs": 3}``."""
+    every seed. ``params`` labels the cells (columns of the rows), e.g. ``{"num_uavs": 3}``;
+    ``keep_plan`` (all cells, or the seeds listed) stores each plan's JSON in its row."""
     from gcqap_mission.planner import make_condenser
 
     for scheme in schemes:
@@ -266,8 +271,9 @@ def scenario_cells(
         keys=(),
         version=version,
     )
-    if params:
-        labels = tuple(params.items())
+    keep = set(seeds) if keep_plan is True else set() if keep_plan is False else set(keep_plan)
+    if params or keep:
+        labels = tuple(params.items()) if params else ()
         cells = [
             Cell(
                 hash=c.hash,
@@ -278,6 +284,7 @@ def scenario_cells(
                 oracle=c.oracle,
                 vary_users=c.vary_users,
                 preset=c.preset,
+                keep_plan=c.seed in keep,
             )
             for c in cells
         ]

@@ -77,6 +77,7 @@ def _base_fields(pa: Any) -> tuple[list[Any], list[Any]]:
         pa.field("error", pa.string()),
         pa.field("error_type", pa.string()),
         pa.field("error_field", pa.string()),  # ConfigError.field: the parameter to change
+        pa.field("plan_json", pa.string()),  # the whole plan, for cells that asked to keep it
         pa.field("time_condensation_s", pa.float64()),
         pa.field("time_training_s", pa.float64()),
         pa.field("time_evaluation_s", pa.float64()),

@@ -32,7 +32,11 @@ EVALUATION_FIGURES = (
 # Float figures of a row: the plan's, the oracle's (nan without oracle), the condensation's.
 FLOAT_FIGURES = (
     *EVALUATION_FIGURES,
+    "objective",  # the letter's mu_pr P_pr + mu_nr P_nr of the plan's evaluation
+    "final_return_per_slot",  # mean training return of the last 20 episodes, per slot
     *(f"oracle_{f}" for f in EVALUATION_FIGURES),
+    "oracle_objective",  # the oracle's race: the winner's objective and its standard error
+    "oracle_objective_se",
     "condensation_cost",
 )
 INT_FIGURES = ("candidate_count", "waypoint_count", "user_count", "priority_user_count")
@@ -117,6 +121,7 @@ class Task:
     seed: int
     oracle: bool
     vary_users: bool
+    keep_plan: bool = False
 
     @classmethod
     def of(cls, cell: Cell) -> Task:
@@ -127,6 +132,7 @@ class Task:
             seed=cell.seed,
             oracle=cell.oracle,
             vary_users=cell.vary_users,
+            keep_plan=cell.keep_plan,
         )
 
 
@@ -136,7 +142,7 @@ def empty_figures() -> dict[str, Any]:
     out.update(dict.fromkeys(INT_FIGURES))
     out.update(dict.fromkeys(ORACLE_FLAGS))
     out.update(dict.fromkeys(_PLAN_TIMINGS, math.nan))
-    out.update(error=None, error_type=None, error_field=None)
+    out.update(error=None, error_type=None, error_field=None, plan_json=None)
     return out
 
 
@@ -165,9 +171,17 @@ def run_task(task: Task) -> dict[str, Any]:
             out[f] = float(getattr(p.evaluation, f))
             if p.oracle is not None:
                 out[f"oracle_{f}"] = float(getattr(p.oracle.evaluation, f))
+        out["objective"] = float(p.evaluation.objective(sc.radio.mu_pr, sc.radio.mu_nr))
+        returns = p.training_returns[-20:]
+        if len(returns):
+            out["final_return_per_slot"] = float(returns.mean()) / sc.learning.slots_per_episode
         if p.oracle is not None:
             out["oracle_tuples_scored"] = int(p.oracle.tuples_scored)
             out["oracle_exhaustive"] = bool(p.oracle.exhaustive)
+            out["oracle_objective"] = float(getattr(p.oracle, "objective", math.nan))
+            out["oracle_objective_se"] = float(getattr(p.oracle, "objective_se", math.nan))
+        if task.keep_plan:
+            out["plan_json"] = p.to_json()
         out["condensation_cost"] = float(p.condensation_cost)
         out["candidate_count"] = int(p.candidate_count)
         out["waypoint_count"] = len(p.waypoints_m)

@@ -239,3 +239,23 @@ def test_one_driver_at_a_time_per_results_directory(tmp_path):
     assert err.value.field == "results" and f"pid {os.getpid()}" in str(err.value)
     first.close()
     ResultsStore(res, results_schema({})).close()  # free again
+
+
+def test_rows_hold_the_objectives_and_on_request_the_whole_plan(small_scenario):
+    from gcqap_mission.planner import Plan, plan, plans_equal
+
+    cells = scenario_cells(small_scenario, schemes=["qap"], seeds=[0, 1], keep_plan=[1])
+    out = run_cells(cells)
+    kept = out.rows.set_index("seed")
+    assert pd.isna(kept.loc[0, "plan_json"])
+    stored = Plan.from_json(kept.loc[1, "plan_json"])
+    direct = plan(cells[1].scenario(), scheme="qap", seed=1)
+    assert plans_equal(stored, direct)
+    r = small_scenario.radio
+    assert kept.loc[1, "objective"] == direct.evaluation.objective(r.mu_pr, r.mu_nr)
+    assert kept.loc[1, "oracle_objective"] == direct.oracle.objective
+    last = direct.training_returns[-20:]
+    assert (
+        kept.loc[1, "final_return_per_slot"]
+        == last.mean() / small_scenario.learning.slots_per_episode
+    )
