@@ -36,7 +36,7 @@ from gcqap_mission.learning.evaluate import (
     start_waypoints,
     static_oracle,
 )
-from gcqap_mission.learning.trainer import Progress, train
+from gcqap_mission.learning.trainer import Engine, Progress, train
 from gcqap_mission.model.scenario import Scenario, config_error_from
 from gcqap_mission.rng import generator, spawn_generators, streams
 
@@ -138,7 +138,7 @@ class Plan:
         if data.get("version") != PLAN_FORMAT_VERSION:
             raise FormatError(f"unsupported plan version {data.get('version')!r}")
         try:
-            scenario = Scenario.model_validate(data["scenario"])
+            scenario = Scenario.model_validate(_current_scenario(data.get("scenario")))
         except ValidationError as exc:
             raise FormatError(f"plan scenario is invalid: {config_error_from(exc)}") from None
         try:
@@ -211,6 +211,15 @@ class Plan:
         return cls.from_json(text)
 
 
+def _current_scenario(data: object) -> object:
+    """A stored plan's scenario in today's schema: files written before the engine became a
+    keyword (``plan(engine=...)``) carry ``learning.engine``, which says how, not what."""
+    if isinstance(data, dict) and isinstance(data.get("learning"), dict):
+        learning = {k: v for k, v in data["learning"].items() if k != "engine"}
+        return {**data, "learning": learning}
+    return data
+
+
 def _eval_to_dict(e: Evaluation) -> dict[str, Any]:
     return {f: getattr(e, f) for f in Evaluation.__dataclass_fields__}
 
@@ -272,6 +281,7 @@ def plan(
     seed: int = 0,
     oracle: bool = True,
     progress: Progress | None = None,
+    engine: Engine = "fast",
 ) -> Plan:
     """Plan trajectories for the scenario's fleet with one condensation scheme.
 
@@ -281,6 +291,8 @@ def plan(
         seed: Root of every random draw.
         oracle: Also compute the best static placement on the same graph.
         progress: Called with (episode, episodes) during training.
+        engine: "fast" (numba kernels) or "reference" (the numpy specification) for training,
+            evaluation and the oracle; how the plan is computed, never what it is.
 
     Raises:
         ConfigError: naming the parameter to change (budget, corridor, disconnected graph...).
@@ -296,11 +308,16 @@ def plan(
     env, exploration = training_env(scenario, prep, seed=seed)
     start = start_waypoints(prep.graph, scenario.launch_points())
     if lp.reward_samples is None:  # the letter's learner
-        training = train(env, lp, exploration=exploration, progress=progress)
+        training = train(env, lp, exploration=exploration, progress=progress, engine=engine)
         timings["training"] = training.wall_time_s
         t_eval = time.perf_counter()
         paths = greedy_rollout(training.q_tables, prep.graph, start, lp.slots_per_episode)
     else:  # the expected-reward learner; its rollouts are part of its run selection
+        if engine != "fast":
+            raise ConfigError(
+                "the expected-reward learner (learning.reward_samples) runs on the fast engine",
+                field="engine",
+            )
         from gcqap_mission.learning.expected import train_expected
 
         expected = train_expected(
@@ -334,6 +351,7 @@ def plan(
             slots=lp.slots_per_episode,
             rollouts=lp.eval_rollouts,
             rng=generator(rs["oracle"]),
+            engine=engine,
         )
         timings["oracle"] = oracle_result.wall_time_s
     trajectories = tuple(

@@ -147,7 +147,7 @@ def run_benchmarks(
                        fast_cpu_rate >= 300_000))  # fmt: skip
     say("training (reference engine)")
     ref_episodes = 3 if quick else 25
-    ref_lp = lp.model_copy(update={"episodes": ref_episodes, "engine": "reference"})
+    ref_lp = lp.model_copy(update={"episodes": ref_episodes})
     env, gens = _env_for(letter)
     c0 = time.process_time()
     ref = train_reference(env, ref_lp, exploration=gens)

@@ -6,11 +6,13 @@ import math
 import time
 from dataclasses import dataclass
 from itertools import combinations
+from typing import Protocol
 
 import numpy as np
 
 from gcqap_mission._typing import BoolArray, FloatArray, IntArray
 from gcqap_mission.condensation.graph import WaypointGraph
+from gcqap_mission.learning.training import Engine
 from gcqap_mission.model.params import RadioParams
 from gcqap_mission.model.radio import SlotBatch, conditional_outage_probability, evaluate_slots
 from gcqap_mission.model.scenario import OracleParams
@@ -100,7 +102,7 @@ def evaluate_paths(
     *,
     rollouts: int,
     rng: np.random.Generator,
-    engine: str = "fast",
+    engine: Engine = "fast",
 ) -> Evaluation:
     """Evaluate slots 1..T of ``paths`` (N, T+1) over ``rollouts`` fresh fading draws.
 
@@ -180,7 +182,7 @@ class OracleResult:
     candidates_raced: int = 0
 
 
-def _score_tuples(
+def indicator_objective_scores(
     tuples: IntArray,
     table: FloatArray,
     fading: FloatArray,
@@ -237,6 +239,28 @@ def conditional_objective_samples(
     return out
 
 
+class _Scorer(Protocol):
+    def samples(
+        self, tuples: IntArray, fading: FloatArray, keys: FloatArray | None = None
+    ) -> FloatArray: ...
+
+
+@dataclass(frozen=True, slots=True)
+class _NumpyScorer:
+    """The oracle's scoring on the numpy specification (``engine="reference"``)."""
+
+    table: FloatArray
+    is_priority: BoolArray
+    radio: RadioParams
+
+    def samples(
+        self, tuples: IntArray, fading: FloatArray, keys: FloatArray | None = None
+    ) -> FloatArray:
+        return conditional_objective_samples(
+            tuples, self.table, fading, keys, self.is_priority, self.radio
+        )
+
+
 def static_oracle(
     graph: WaypointGraph,
     path_loss_table_db: FloatArray,
@@ -248,6 +272,7 @@ def static_oracle(
     slots: int,
     rollouts: int,
     rng: np.random.Generator,
+    engine: Engine = "fast",
 ) -> OracleResult:
     """Best static placement by the letter's objective, picked by a race on fresh draws.
 
@@ -264,14 +289,19 @@ def static_oracle(
 
     Stream: ``rng.standard_exponential((S, M, K))``, ``rng.random((S, K))`` under "rb", the local
     search's random starts, then per chunk of at most 128 race draws ``standard_exponential`` and
-    ``random`` likewise, then the final evaluation's draws.
+    ``random`` likewise, then the final evaluation's draws. ``engine="reference"`` scores with
+    :func:`conditional_objective_samples` (numpy; the kernel's floats up to rounding).
     """
-    from gcqap_mission.learning.fast import OracleScorer  # numba loads when needed
-
     m, k = path_loss_table_db.shape
     rb = radio.interference == "rb"
-    # the numba kernel (the same floats as conditional_objective_samples); loaded before the clock
-    scorer = OracleScorer.build(path_loss_table_db, is_priority, radio, num_uavs)
+    scorer: _Scorer
+    if engine == "fast":
+        from gcqap_mission.learning.fast import OracleScorer  # numba loads when needed
+
+        # the kernel, loaded before the clock starts
+        scorer = OracleScorer.build(path_loss_table_db, is_priority, radio, num_uavs)
+    else:
+        scorer = _NumpyScorer(path_loss_table_db, is_priority, radio)
     start = time.perf_counter()
     fading = rng.standard_exponential((params.fading_samples, m, k))
     keys = rng.random((params.fading_samples, k)) if rb else None
@@ -351,6 +381,7 @@ __all__ = [
     "Evaluation",
     "OracleResult",
     "conditional_objective_samples",
+    "indicator_objective_scores",
     "evaluate_paths",
     "greedy_rollout",
     "start_waypoints",

@@ -19,7 +19,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from gcqap_mission.learning.env import WaypointEnv
-from gcqap_mission.learning.training import Progress, TrainingResult, epsilon_at
+from gcqap_mission.learning.training import Engine, Progress, TrainingResult, epsilon_at
 from gcqap_mission.model.scenario import LearningParams
 
 
@@ -76,16 +76,17 @@ def train(
     *,
     exploration: Sequence[np.random.Generator],
     progress: Progress | None = None,
+    engine: Engine = "fast",
 ) -> TrainingResult:
-    """Train with the engine ``params.engine`` names: "fast" (numba kernels) or "reference".
+    """Train on ``engine``: "fast" (numba kernels) or "reference" (:func:`train_reference`).
 
     Both engines consume the same random streams and return the same result, bit for bit.
     """
-    if params.engine == "reference":
+    if engine == "reference":
         return train_reference(env, params, exploration=exploration, progress=progress)
     from gcqap_mission.learning.fast import train_fast  # numba loads only when asked for
 
     return train_fast(env, params, exploration=exploration, progress=progress)
 
 
-__all__ = ["Progress", "TrainingResult", "epsilon_at", "train", "train_reference"]
+__all__ = ["Engine", "Progress", "TrainingResult", "epsilon_at", "train", "train_reference"]

@@ -9,11 +9,18 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Literal
 
 from gcqap_mission._typing import FloatArray
 from gcqap_mission.model.scenario import LearningParams
 
 Progress = Callable[[int, int], None]
+
+# How a computation runs (never what it computes): "fast", the numba kernels, or "reference", the
+# plain numpy specification they reproduce (same random streams; the same floats wherever the
+# kernels' docs say so). A keyword of train, evaluate_paths, static_oracle and plan.
+Engine = Literal["fast", "reference"]
+ENGINES: tuple[Engine, ...] = ("fast", "reference")
 
 
 @dataclass(frozen=True, slots=True)
@@ -28,4 +35,4 @@ def epsilon_at(episode: int, params: LearningParams) -> float:
     return max(params.epsilon_min, params.epsilon_decay**episode)
 
 
-__all__ = ["Progress", "TrainingResult", "epsilon_at"]
+__all__ = ["ENGINES", "Engine", "Progress", "TrainingResult", "epsilon_at"]

@@ -115,11 +115,6 @@ class LearningParams(Frozen):
     eval_rollouts: int = Field(
         20, ge=1, description="greedy rollouts with fresh fading to evaluate"
     )
-    engine: Literal["fast", "reference"] = Field(
-        "fast",
-        description='"fast": numba kernels; "reference": the plain numpy per-step path '
-        "(same result, bit for bit)",
-    )
 
     @model_validator(mode="after")
     def _check(self) -> Self:

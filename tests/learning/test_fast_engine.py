@@ -87,40 +87,37 @@ def test_fast_engine_large_user_count_uses_pairwise_halving():
 def test_dispatch_follows_engine_and_progress_is_reported():
     calls = []
     env = _env(0, radio=RadioParams(), reward="independent")
-    params = LearningParams(episodes=4, slots_per_episode=25, engine="fast")
+    params = LearningParams(episodes=4, slots_per_episode=25)
     res = train(
         env,
         params,
         exploration=spawn_generators(streams(0)["exploration"], 3),
         progress=lambda i, n: calls.append((i, n)),
+        engine="fast",
     )
     assert calls == [(1, 4), (2, 4), (3, 4), (4, 4)]
     assert res.q_tables.shape == (3, 12, 12) and res.steps == 100
-    assert LearningParams().engine == "fast"
+    ref = train(
+        _env(0, radio=RadioParams(), reward="independent"),
+        params,
+        exploration=spawn_generators(streams(0)["exploration"], 3),
+        engine="reference",
+    )
+    assert np.array_equal(ref.q_tables, res.q_tables)
 
 
 @pytest.mark.parametrize("seed", [0, 5])
 def test_whole_plan_identical_across_engines(small_scenario, seed):
-    fast = plan(small_scenario, scheme="qap", seed=seed)
-    sc_ref = small_scenario.with_updates(
-        learning=small_scenario.learning.model_copy(update={"engine": "reference"})
-    )
-    ref = plan(sc_ref, scheme="qap", seed=seed)
+    fast = plan(small_scenario, scheme="qap", seed=seed, oracle=False)
+    ref = plan(small_scenario, scheme="qap", seed=seed, oracle=False, engine="reference")
     assert np.array_equal(fast.q_tables, ref.q_tables)
     assert np.array_equal(fast.training_returns, ref.training_returns)
     assert [t.waypoint_indices for t in fast.trajectories] == [
         t.waypoint_indices for t in ref.trajectories
     ]
     assert fast.evaluation == ref.evaluation  # outage, rate, reward: same floats
-    # everything but the scenario's engine field is the same
-    da, db = fast.to_dict(), ref.to_dict()
-    da["scenario"]["learning"].pop("engine")
-    db["scenario"]["learning"].pop("engine")
-    for d in (da, db):
-        d.pop("timings_s")
-        d["oracle"].pop("wall_time_s")
-    assert da == db
-    assert plans_equal(fast, plan(small_scenario, scheme="qap", seed=seed))
+    assert plans_equal(fast, ref)  # everything but the timings is the same
+    assert plans_equal(fast, plan(small_scenario, scheme="qap", seed=seed, oracle=False))
 
 
 def test_team_reward_plan_identical_across_engines():
@@ -132,8 +129,7 @@ def test_team_reward_plan_identical_across_engines():
         learning=LearningParams(episodes=15, slots_per_episode=10, eval_rollouts=2, reward="team"),
     )
     a = plan(sc, scheme="snrp", seed=2, oracle=False)
-    ref_l = sc.learning.model_copy(update={"engine": "reference"})
-    b = plan(sc.with_updates(learning=ref_l), scheme="snrp", seed=2, oracle=False)
+    b = plan(sc, scheme="snrp", seed=2, oracle=False, engine="reference")
     assert np.array_equal(a.q_tables, b.q_tables)
     assert a.evaluation == b.evaluation
 

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from gcqap_mission import RadioParams
-from gcqap_mission.learning.evaluate import _score_tuples
+from gcqap_mission.learning.evaluate import indicator_objective_scores
 from gcqap_mission.learning.fast import oracle_scores_fast
 from gcqap_mission.model.radio import path_loss_db
 
@@ -27,7 +27,7 @@ def test_fast_oracle_scores_equal_numpy_scores(seed, n, k, prio):
     is_pr = rng.random(k) < prio
     fading = rng.standard_exponential((s, m, k))
     tuples = np.array(list(combinations(range(m), n)), dtype=np.int64)
-    ref = _score_tuples(tuples, table, fading, None, is_pr, radio)
+    ref = indicator_objective_scores(tuples, table, fading, None, is_pr, radio)
     fast = oracle_scores_fast(tuples, table, fading, is_pr, radio)
     assert np.array_equal(ref, fast)
     assert int(np.argmin(ref)) == int(np.argmin(fast))
@@ -48,7 +48,7 @@ def test_fast_oracle_scores_equal_numpy_scores_under_rb(seed, n, k, rb_count):
     fading = rng.standard_exponential((s, m, k))
     keys = rng.random((s, k))
     tuples = np.array(list(combinations(range(m), n)), dtype=np.int64)
-    ref = _score_tuples(tuples, table, fading, keys, is_pr, radio)
+    ref = indicator_objective_scores(tuples, table, fading, keys, is_pr, radio)
     fast = oracle_scores_fast(tuples, table, fading, is_pr, radio, keys)
     assert np.array_equal(ref, fast)
 
@@ -71,7 +71,9 @@ def test_static_oracle_under_rb_matches_the_numpy_scoring():
     fading = rng.standard_exponential((sc.oracle.fading_samples, m, k))
     keys = rng.random((sc.oracle.fading_samples, k))
     tuples = np.array(list(combinations(range(m), sc.num_uavs)), dtype=np.int64)
-    ref = _score_tuples(tuples, env.path_loss_table_db, fading, keys, env.is_priority, sc.radio)
+    ref = indicator_objective_scores(
+        tuples, env.path_loss_table_db, fading, keys, env.is_priority, sc.radio
+    )
     assert res.exhaustive
     assert res.waypoints == tuple(int(v) for v in tuples[int(np.argmin(ref))])
 

@@ -97,3 +97,25 @@ def test_operational_learner_comes_within_the_target_of_the_oracle(seeds: tuple[
     lr, orc = np.array(learned), np.array(oracle)
     assert (lr.mean(axis=0) <= 1.05 * orc.mean(axis=0)).all(), (lr, orc)
     assert (lr <= 1.15 * orc).all(), (lr, orc)
+
+
+def test_reference_oracle_picks_the_same_placement_as_the_kernel(small_scenario) -> None:
+    sc = preset_scenario("operational", small_scenario.model_dump(exclude={"preset", "radio"}))
+    prep = condense(sc, scheme="kmeans", seed=1)
+    env, _ = training_env(sc, prep, seed=1)
+    args = (prep.graph, env.path_loss_table_db, env.is_priority, sc.radio)
+    kw = {"num_uavs": 3, "params": sc.oracle, "slots": 5, "rollouts": 2}
+    fast = static_oracle(*args, **kw, rng=np.random.default_rng(3), engine="fast")
+    ref = static_oracle(*args, **kw, rng=np.random.default_rng(3), engine="reference")
+    assert fast.waypoints == ref.waypoints
+    assert fast.objective == pytest.approx(ref.objective, rel=1e-12)
+    assert fast.evaluation == ref.evaluation
+
+
+def test_old_plan_files_with_an_engine_field_still_load(small_scenario) -> None:
+    from gcqap_mission.planner import Plan
+
+    p = plan(small_scenario, scheme="kmeans", seed=0, oracle=False)
+    data = p.to_dict()
+    data["scenario"]["learning"]["engine"] = "reference"
+    assert Plan.from_dict(data).scenario == p.scenario
