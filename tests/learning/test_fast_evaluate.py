@@ -36,7 +36,13 @@ def test_fast_evaluation_equals_reference(seed, n, k, prio, rollouts, slots):
     assert repr(fast) == repr(ref)  # nan-aware, bit for bit
 
 
-def test_rb_evaluation_uses_the_reference_path():
+def test_rb_evaluation_uses_the_reference_path(monkeypatch):
+    import gcqap_mission.learning.fast as fast
+
+    def no_kernel(*args, **kwargs):
+        raise AssertionError("the full-reuse kernel ran under rb")
+
+    monkeypatch.setattr(fast, "eval_slots_fast", no_kernel)
     rng = np.random.default_rng(0)
     radio = RadioParams(interference="rb")
     table = path_loss_db(

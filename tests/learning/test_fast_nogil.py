@@ -1,62 +1,35 @@
 """The long-running kernels release the GIL: other threads (the REST service's event loop, other
-plans) keep running while a plan computes."""
+plans) keep running while a plan computes. Checked from the kernels' compile flags, which is what
+decides it, rather than by timing threads on a shared machine."""
 
 from __future__ import annotations
 
-import threading
-import time
-from itertools import combinations
+import pytest
 
-import numpy as np
+from gcqap_mission.condensation import _fast_facility as facility
+from gcqap_mission.learning import _fast_kernels as kernels
 
-from gcqap_mission import RadioParams
-from gcqap_mission.learning.fast import oracle_scores_fast
-from gcqap_mission.model.radio import path_loss_db
+LONG_RUNNING = [
+    (kernels, "train_episode"),  # a training episode (the letter's learner)
+    (kernels, "train_expected"),  # episodes of the expected-reward learner
+    (kernels, "oracle_scores"),  # the oracle's indicator scoring
+    (kernels, "conditional_scores"),  # the oracle's screening and race
+    (kernels, "eval_slots"),  # a plan's evaluation
+    (facility, "anneal_loop"),  # GC-QAP's annealing
+]
 
 
-def test_oracle_scoring_lets_other_threads_run():
-    rng = np.random.default_rng(0)
-    m, k, s = 30, 100, 64
-    radio = RadioParams()
-    table = path_loss_db(
-        rng.uniform(0, 1000, (m, 2)), rng.uniform(0, 1000, (k, 2)), altitude_m=100.0, params=radio
-    )
-    is_pr = rng.random(k) < 0.2
-    fading = rng.standard_exponential((s, m, k))
-    tuples = np.array(list(combinations(range(m), 3)), dtype=np.int64)  # 4,060 tuples
-    oracle_scores_fast(tuples[:2], table, fading, is_pr, radio)  # load the kernel
+@pytest.mark.parametrize(("module", "name"), LONG_RUNNING)
+def test_long_running_kernel_is_compiled_without_the_gil(module, name) -> None:
+    dispatcher = getattr(module, name)
+    assert dispatcher.targetoptions.get("nogil") is True
+    assert dispatcher.targetoptions.get("nopython") is True  # no object-mode fallback holding it
 
-    def spin(until: float) -> int:  # pure-Python work: it needs the GIL to advance
-        n = 0
-        while time.perf_counter() < until:
-            sum(range(200))
-            n += 1
-        return n
 
-    calib_s = 0.2
-    alone_per_s = spin(time.perf_counter() + calib_s) / calib_s
-
-    started, done = threading.Event(), threading.Event()
-    elapsed: list[float] = []
-
-    def score() -> None:
-        started.set()
-        t0 = time.perf_counter()
-        oracle_scores_fast(tuples, table, fading, is_pr, radio)
-        elapsed.append(time.perf_counter() - t0)
-        done.set()
-
-    worker = threading.Thread(target=score)
-    worker.start()
-    started.wait()
-    t0 = time.perf_counter()
-    ticks = 0
-    while not done.is_set():
-        ticks += spin(time.perf_counter() + 0.01)
-    spun_s = time.perf_counter() - t0
-    worker.join()
-    assert elapsed and elapsed[0] > 0.05, elapsed  # the kernel ran long enough to tell
-    # Holding the GIL for its whole call, the kernel would leave this thread ~nothing; released,
-    # this thread keeps most of its own pace (a second core, or half of a shared one).
-    share = ticks / (alone_per_s * spun_s)
-    assert share > 0.3, (share, ticks, alone_per_s, spun_s)
+def test_every_kernel_that_loops_over_a_whole_run_is_listed() -> None:
+    # a kernel that takes whole batches (tuples, episodes, rollouts) must be in LONG_RUNNING
+    listed = {name for _, name in LONG_RUNNING}
+    for module in (kernels, facility):
+        for name, obj in vars(module).items():
+            if hasattr(obj, "targetoptions") and obj.targetoptions.get("nogil"):
+                assert name in listed, f"{name} releases the GIL but is not checked here"
