@@ -248,3 +248,22 @@ def test_ctrl_c_keeps_the_finished_rows(tmp_path, capsys):
     assert run(["sweep", str(path), "--results", str(res)]) == 0
     assert f"160 cells: {160 - len(kept)} run now" in capsys.readouterr().err
     assert len(pd.read_parquet(res)) == 160
+
+
+def test_local_backend_needs_no_dask(tmp_path):
+    """The base install (no dask extra) runs sweeps locally; --backend dask says what to install."""
+    spec = _write(tmp_path, {**SPEC, "grid": {"num_uavs": [2]}, "seeds": 1, "oracle": False})
+    code = (
+        "import sys; sys.modules['dask'] = None; sys.modules['distributed'] = None\n"
+        "from gcqap_mission.cli.app import run\n"
+        "sys.exit(run(sys.argv[1:]))"
+    )
+    base = [sys.executable, "-c", code, "sweep", str(spec)]
+    local = subprocess.run([*base, "--results", str(tmp_path / "a"), "--jobs", "2"],
+                           capture_output=True, text=True, timeout=300)  # fmt: skip
+    assert local.returncode == 0, local.stderr
+    assert len(pd.read_parquet(tmp_path / "a")) == 2
+    dask = subprocess.run([*base, "--results", str(tmp_path / "b"), "--backend", "dask"],
+                          capture_output=True, text=True, timeout=300)  # fmt: skip
+    assert dask.returncode == 2
+    assert "--backend: dask.distributed is not installed" in dask.stderr
