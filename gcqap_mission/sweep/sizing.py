@@ -213,6 +213,7 @@ def plot_sizing(result: SizingResult, path: str | Path) -> None:
     """Outage per class (mean, 95 % interval over seeds) against the number of UAVs, one line
     per altitude, with the targets; saved as a PNG."""
     from matplotlib.figure import Figure
+    from matplotlib.ticker import MaxNLocator
 
     fig = Figure(figsize=(13, 4.2), layout="constrained")
     axes = fig.subplots(1, 3, sharey=True)
@@ -241,6 +242,8 @@ def plot_sizing(result: SizingResult, path: str | Path) -> None:
             ax.axvline(result.answer.num_uavs, ls=":", c="0.4", lw=1)
         ax.set_title(f"outage, {titles[c]}")
         ax.set_xlabel("number of UAVs")
+        ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+        ax.set_ylim(-0.02, 1.02)  # an outage fraction; a t interval can reach past [0, 1]
         ax.grid(alpha=0.3)
     axes[0].set_ylabel("outage fraction (mean, 95 % CI over seeds)")
     axes[0].legend(fontsize=8)
