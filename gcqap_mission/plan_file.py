@@ -1,0 +1,217 @@
+"""A plan: everything a planning run produced, and its file format (``gcqap-plan`` JSON, version 1).
+
+:func:`gcqap_mission.planner.plan` makes one; :meth:`Plan.save` / :meth:`Plan.load` write and read
+it; the REST service stores and serves the same JSON.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from gcqap_mission._typing import BoolArray, FloatArray
+from gcqap_mission.condensation.graph import WaypointGraph
+from gcqap_mission.errors import FormatError
+from gcqap_mission.learning.evaluate import Evaluation, OracleResult
+from gcqap_mission.model.scenario import Scenario, config_error_from
+
+PLAN_FORMAT_VERSION = 1
+
+
+@dataclass(frozen=True, slots=True)
+class Trajectory:
+    """One UAV's planned path: T + 1 waypoint indices (slot t held at ``positions_m[t]``)."""
+
+    uav: int
+    waypoint_indices: tuple[int, ...]
+    positions_m: FloatArray  # (T + 1, 2)
+
+
+@dataclass(frozen=True)
+class Plan:
+    """Everything a plan run produced; saves to and loads from JSON."""
+
+    scenario: Scenario
+    scheme: str
+    seed: int
+    candidate_count: int
+    waypoints_m: FloatArray  # (M, 2)
+    waypoint_grid_indices: tuple[int, ...] | None
+    condensation_cost: float
+    condensation_cost_name: str
+    adjacency: BoolArray  # (M, M)
+    trajectories: tuple[Trajectory, ...]
+    q_tables: FloatArray  # (N, M, M)
+    training_returns: FloatArray  # (E,)
+    evaluation: Evaluation
+    oracle: OracleResult | None
+    timings_s: dict[str, float] = field(default_factory=dict)
+    user_xy_m: FloatArray = field(default_factory=lambda: np.zeros((0, 2)))
+    is_priority: BoolArray = field(default_factory=lambda: np.zeros(0, dtype=bool))
+
+    @property
+    def graph(self) -> WaypointGraph:
+        return WaypointGraph(self.waypoints_m, self.adjacency, self.scenario.step_limit_m)
+
+    # ------------------------------------------------------------------ JSON
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "format": "gcqap-plan",
+            "version": PLAN_FORMAT_VERSION,
+            "scheme": self.scheme,
+            "seed": self.seed,
+            "scenario": self.scenario.model_dump(mode="json"),
+            "candidate_count": self.candidate_count,
+            "waypoints_m": self.waypoints_m.tolist(),
+            "waypoint_grid_indices": None
+            if self.waypoint_grid_indices is None
+            else list(self.waypoint_grid_indices),
+            "condensation_cost": self.condensation_cost,
+            "condensation_cost_name": self.condensation_cost_name,
+            "edges": self.graph.edges(),
+            "trajectories": [
+                {
+                    "uav": t.uav,
+                    "waypoint_indices": list(t.waypoint_indices),
+                    "positions_m": t.positions_m.tolist(),
+                }
+                for t in self.trajectories
+            ],
+            "q_tables": self.q_tables.tolist(),
+            "training_returns": self.training_returns.tolist(),
+            "evaluation": _eval_to_dict(self.evaluation),
+            "oracle": None
+            if self.oracle is None
+            else {
+                "waypoints": list(self.oracle.waypoints),
+                "evaluation": _eval_to_dict(self.oracle.evaluation),
+                "tuples_scored": self.oracle.tuples_scored,
+                "exhaustive": self.oracle.exhaustive,
+                "wall_time_s": self.oracle.wall_time_s,
+                "objective": self.oracle.objective,
+                "objective_se": self.oracle.objective_se,
+                "runner_up_gap": self.oracle.runner_up_gap,
+                "runner_up_gap_se": self.oracle.runner_up_gap_se,
+                "candidates_raced": self.oracle.candidates_raced,
+            },
+            "timings_s": dict(self.timings_s),
+            "users": {"xy_m": self.user_xy_m.tolist(), "priority": self.is_priority.tolist()},
+        }
+
+    def to_json(self, *, indent: int | None = None) -> str:
+        return json.dumps(self.to_dict(), indent=indent, allow_nan=True)
+
+    def save(self, path: str | Path) -> None:
+        Path(path).write_text(self.to_json())
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> Plan:
+        from pydantic import ValidationError
+
+        if data.get("format") != "gcqap-plan":
+            raise FormatError("not a gcqap plan file (missing format: gcqap-plan)")
+        if data.get("version") != PLAN_FORMAT_VERSION:
+            raise FormatError(f"unsupported plan version {data.get('version')!r}")
+        try:
+            scenario = Scenario.model_validate(_current_scenario(data.get("scenario")))
+        except ValidationError as exc:
+            raise FormatError(f"plan scenario is invalid: {config_error_from(exc)}") from None
+        try:
+            wps = np.array(data["waypoints_m"], dtype=np.float64).reshape(-1, 2)
+            m = wps.shape[0]
+            adj = np.eye(m, dtype=bool)
+            for a, b in data["edges"]:
+                adj[a, b] = adj[b, a] = True
+            trajs = tuple(
+                Trajectory(
+                    uav=int(t["uav"]),
+                    waypoint_indices=tuple(int(i) for i in t["waypoint_indices"]),
+                    positions_m=np.array(t["positions_m"], dtype=np.float64).reshape(-1, 2),
+                )
+                for t in data["trajectories"]
+            )
+            oracle = data.get("oracle")
+            gi = data.get("waypoint_grid_indices")
+            return cls(
+                scenario=scenario,
+                scheme=str(data["scheme"]),
+                seed=int(data["seed"]),
+                candidate_count=int(data["candidate_count"]),
+                waypoints_m=wps,
+                waypoint_grid_indices=None if gi is None else tuple(int(i) for i in gi),
+                condensation_cost=float(data["condensation_cost"]),
+                condensation_cost_name=str(data["condensation_cost_name"]),
+                adjacency=adj,
+                trajectories=trajs,
+                q_tables=np.array(data["q_tables"], dtype=np.float64).reshape(len(trajs), m, m),
+                training_returns=np.array(data["training_returns"], dtype=np.float64),
+                evaluation=Evaluation(**data["evaluation"]),
+                oracle=None
+                if oracle is None
+                else OracleResult(
+                    waypoints=tuple(int(i) for i in oracle["waypoints"]),
+                    evaluation=Evaluation(**oracle["evaluation"]),
+                    tuples_scored=int(oracle["tuples_scored"]),
+                    exhaustive=bool(oracle["exhaustive"]),
+                    wall_time_s=float(oracle["wall_time_s"]),
+                    objective=float(oracle.get("objective", math.nan)),
+                    objective_se=float(oracle.get("objective_se", math.nan)),
+                    runner_up_gap=float(oracle.get("runner_up_gap", math.nan)),
+                    runner_up_gap_se=float(oracle.get("runner_up_gap_se", math.nan)),
+                    candidates_raced=int(oracle.get("candidates_raced", 0)),
+                ),
+                timings_s={str(k): float(v) for k, v in data.get("timings_s", {}).items()},
+                user_xy_m=np.array(data["users"]["xy_m"], dtype=np.float64).reshape(-1, 2),
+                is_priority=np.array(data["users"]["priority"], dtype=bool),
+            )
+        except (KeyError, TypeError, ValueError, IndexError) as exc:
+            raise FormatError(f"plan file is malformed: {exc!r}") from None
+
+    @classmethod
+    def from_json(cls, text: str | bytes) -> Plan:
+        try:
+            data = json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise FormatError(f"plan file is not JSON: {exc}") from None
+        if not isinstance(data, dict):
+            raise FormatError("plan file does not hold a JSON object")
+        return cls.from_dict(data)
+
+    @classmethod
+    def load(cls, path: str | Path) -> Plan:
+        try:
+            text = Path(path).read_text()
+        except OSError as exc:
+            raise FormatError(f"cannot read {path}: {exc.strerror}") from None
+        return cls.from_json(text)
+
+
+def _current_scenario(data: object) -> object:
+    """A stored plan's scenario in today's schema: files written before the engine became a
+    keyword (``plan(engine=...)``) carry ``learning.engine``, which says how, not what."""
+    if isinstance(data, dict) and isinstance(data.get("learning"), dict):
+        learning = {k: v for k, v in data["learning"].items() if k != "engine"}
+        return {**data, "learning": learning}
+    return data
+
+
+def _eval_to_dict(e: Evaluation) -> dict[str, Any]:
+    return {f: getattr(e, f) for f in Evaluation.__dataclass_fields__}
+
+
+def plans_equal(a: Plan, b: Plan) -> bool:
+    """Same plan, ignoring wall-clock timings."""
+    da, db = a.to_dict(), b.to_dict()
+    for d in (da, db):
+        d.pop("timings_s")
+        if d["oracle"]:
+            d["oracle"].pop("wall_time_s")
+    return json.dumps(da) == json.dumps(db)
+
+
+__all__ = ["PLAN_FORMAT_VERSION", "Plan", "Trajectory", "plans_equal"]
