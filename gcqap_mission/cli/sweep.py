@@ -43,13 +43,27 @@ SchedulerOpt = Annotated[
 ]
 
 
-def make_backend(backend: BackendOpt, jobs: int | None, scheduler: str | None) -> Backend:
+BatchOpt = Annotated[
+    int,
+    typer.Option(
+        min=1,
+        help="cells per dask task: fewer, longer tasks when the scheduler is the limit "
+        "(docs/SCALING.md)",
+    ),
+]
+
+
+def make_backend(
+    backend: BackendOpt, jobs: int | None, scheduler: str | None, batch: int = 1
+) -> Backend:
     """The backend the options name (not yet entered); ConfigError naming the option."""
     from gcqap_mission.sweep.backends import DaskBackend, LocalBackend
 
     if backend is BackendOpt.local:
         if scheduler is not None:
             raise ConfigError("needs --backend dask", field="--scheduler")
+        if batch != 1:
+            raise ConfigError("needs --backend dask", field="--batch")
         return LocalBackend(jobs=jobs or 1)
     if scheduler is not None and jobs is not None:
         raise ConfigError(
@@ -57,7 +71,7 @@ def make_backend(backend: BackendOpt, jobs: int | None, scheduler: str | None) -
             field="--jobs",
         )
     try:
-        return DaskBackend(scheduler=scheduler, workers=jobs or 2)
+        return DaskBackend(scheduler=scheduler, workers=jobs or 2, batch=batch)
     except ConfigError as exc:
         option = {"scheduler": "--scheduler", "jobs": "--jobs"}.get(exc.field or "", exc.field)
         raise ConfigError(str(exc).split(": ", 1)[-1], field=option) from None
@@ -181,6 +195,7 @@ def register(app: typer.Typer) -> None:
         backend: BackendOption = BackendOpt.local,
         jobs: JobsOpt = None,
         scheduler: SchedulerOpt = None,
+        batch: BatchOpt = 1,
         yes: Annotated[
             bool, typer.Option("--yes", help="run a sweep of more than 100,000 cells")
         ] = False,
@@ -202,7 +217,7 @@ def register(app: typer.Typer) -> None:
         spec = load_spec(spec_path)
         cells = expand(spec, confirmed=yes)
         results = _results_option(results)
-        runner = make_backend(backend, jobs, scheduler)
+        runner = make_backend(backend, jobs, scheduler, batch)
         err = typer.echo
         with entered(runner), plans_progress(len(cells), "plans") as advance:
             try:

@@ -13,6 +13,7 @@ base install.
 
 from __future__ import annotations
 
+import itertools
 import logging
 import re
 import threading
@@ -31,6 +32,7 @@ from gcqap_mission.sweep.worker import (
     local_worker_init,
     one_thread,
     run_task,
+    run_tasks,
 )
 
 _log = logging.getLogger(__name__)
@@ -271,9 +273,13 @@ class DaskBackend:
         window: int | None = None,
         connect_timeout_s: float = 10.0,
         memory_limit: str | float = "auto",
+        batch: int = 1,
     ) -> None:
         if workers < 1:
             raise ConfigError("needs at least 1", field="jobs")
+        if batch < 1:
+            raise ConfigError("needs at least 1", field="batch")
+        self.batch = batch
         self.scheduler = None if scheduler is None else _check_scheduler(scheduler)
         self.workers = workers
         self._window_arg = window
@@ -343,23 +349,26 @@ class DaskBackend:
     def run(
         self, tasks: Iterator[Task], *, cancel: threading.Event | None = None
     ) -> Iterator[dict[str, Any]]:
+        """Yield each cell's figures as its task completes; ``batch`` cells travel per task."""
         from distributed import as_completed
 
         self.leftover = []
         client = self._client
         window = self._window_arg or max(16, 4 * self.workers)
-        by_key: dict[str, Task] = {}
+        by_key: dict[str, tuple[Task, ...]] = {}
 
-        def submit(task: Task) -> Any:
-            fut = client.submit(run_task, task, key=f"gcqap-cell-{task.hash}", pure=False)
-            by_key[fut.key] = task
+        def batches() -> Iterator[tuple[Task, ...]]:
+            while chunk := tuple(itertools.islice(tasks, self.batch)):
+                yield chunk
+
+        def submit(chunk: tuple[Task, ...]) -> Any:
+            key = f"gcqap-cells-{chunk[0].hash}-{len(chunk)}"
+            fut = client.submit(run_tasks, chunk, key=key, pure=False)
+            by_key[fut.key] = chunk
             return fut
 
-        first = []
-        for task in tasks:
-            first.append(submit(task))
-            if len(first) >= window:
-                break
+        pending = batches()
+        first = [submit(chunk) for chunk in itertools.islice(pending, window)]
         if not first:
             return
         # with_results: the client fetches results as tasks finish, not one round trip each
@@ -368,18 +377,18 @@ class DaskBackend:
         try:
             for fut, value in queue:
                 outstanding.discard(fut)
-                task = by_key.pop(fut.key)
-                if fut.status == "error":  # KilledWorker: the cell took down its workers
-                    result = _infrastructure_failure(task, value[1])
+                chunk = by_key.pop(fut.key)
+                if fut.status == "error":  # KilledWorker: the cells took down their workers
+                    results = [_infrastructure_failure(t, value[1]) for t in chunk]
                 elif isinstance(value, BaseException):  # cancelled by someone else
-                    result = _infrastructure_failure(task, value)
+                    results = [_infrastructure_failure(t, value) for t in chunk]
                 else:
-                    result = value
+                    results = value
                 fut.release()
-                yield result
+                yield from results
                 if cancel is not None and cancel.is_set():
                     return
-                nxt = next(tasks, None)
+                nxt = next(pending, None)
                 if nxt is not None:
                     f = submit(nxt)
                     outstanding.add(f)
@@ -388,7 +397,7 @@ class DaskBackend:
             if outstanding:
                 for fut in outstanding:
                     if fut.done() and fut.status == "finished":
-                        self.leftover.append(fut.result())
+                        self.leftover.extend(fut.result())
                 client.cancel(list(outstanding))
 
 

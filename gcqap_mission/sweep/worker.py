@@ -195,6 +195,11 @@ def run_task(task: Task) -> dict[str, Any]:
     return out
 
 
+def run_tasks(tasks: tuple[Task, ...]) -> list[dict[str, Any]]:
+    """Plan several cells in one task (fewer, longer tasks when the scheduler is the limit)."""
+    return [run_task(t) for t in tasks]
+
+
 __all__ = [
     "EVALUATION_FIGURES",
     "FLOAT_FIGURES",
@@ -208,4 +213,5 @@ __all__ = [
     "local_worker_init",
     "one_thread",
     "run_task",
+    "run_tasks",
 ]

@@ -83,6 +83,8 @@ def test_ten_million_cells_say_yes(tmp_path, capsys):
         (["--backend", "dask", "--scheduler", "nowhere"], "--scheduler"),
         (["--backend", "gpu"], "--backend"),
         (["--jobs", "0"], "--jobs"),
+        (["--batch", "4"], "--batch"),
+        (["--backend", "dask", "--batch", "0"], "--batch"),
         (["--backend", "dask", "--scheduler", "tcp://127.0.0.1:1", "--jobs", "2"], "--jobs"),
     ],
 )

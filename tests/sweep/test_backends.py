@@ -58,8 +58,9 @@ def test_local_pool_gives_the_same_rows(reference, tmp_path):
     assert out.rows["worker"].nunique() == 2  # both workers planned
 
 
-def test_dask_local_cluster_gives_the_same_rows(reference, tmp_path):
-    with DaskBackend(workers=2) as backend:
+@pytest.mark.parametrize("batch", [1, 3])
+def test_dask_local_cluster_gives_the_same_rows(reference, tmp_path, batch):
+    with DaskBackend(workers=2, batch=batch) as backend:
         client = backend.client
         info = client.scheduler_info()
         assert info["address"].startswith("tcp://127.0.0.1:")
