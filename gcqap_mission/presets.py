@@ -1,7 +1,7 @@
 """Named presets: complete, documented scenarios selectable everywhere (CLI, REST, library).
 
 - ``letter``: the letter exactly as this project resolves it (docs/MODEL.md): full frequency reuse,
-  each UAV's own reward (eq. R2), 400 episodes at a constant step size, speed changes at once.
+  each UAV's own reward (eq. (M9)), 400 episodes at a constant step size, speed changes at once.
   ``preset_scenario("letter")`` plans exactly what ``Scenario()`` plans.
 - ``operational``: the regime where placement matters and a plan worth flying: per-cell resource
   blocks, the expected-reward learner (:mod:`gcqap_mission.learning.expected`), which reaches the
@@ -48,7 +48,7 @@ _OVERRIDES: dict[str, dict[str, Any]] = {
 PRESET_NOTES: dict[str, tuple[tuple[str, str, str], ...]] = {
     "letter": (
         ("interference", "full reuse", "the letter's model: every user interferes at every other cell"),
-        ("reward", "independent (eq. R2)", "each UAV learns from its own reward, as in the letter"),
+        ("reward", "each UAV its own, eq. (M9)", "each UAV learns from its own reward, as in the letter"),
         ("learner", "400 episodes, step 0.1", "the letter's budget and constant step size"),
         ("timing", "20 s slots, speed changes at once", "the letter is silent; 300 m edges"),
     ),

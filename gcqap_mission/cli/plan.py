@@ -109,6 +109,17 @@ def summary_table(p: Plan) -> Table:
     return t
 
 
+def preset_table(name: str) -> Table:
+    """The preset's choices and the reason for each."""
+    t = _PlainTable(title=f"preset {name}")
+    t.add_column("setting")
+    t.add_column("value")
+    t.add_column("why")
+    for setting, value, why in PRESET_NOTES.get(name, ()):
+        t.add_row(setting, value, why)
+    return t
+
+
 def register(app: typer.Typer) -> None:
     @app.command("plan")
     def plan_cmd(
@@ -156,6 +167,8 @@ def register(app: typer.Typer) -> None:
             p = plan(sc, scheme=scheme.value, seed=seed, oracle=oracle, progress=advance)
         out = console()
         out.print(summary_table(p))
+        if p.scenario.preset is not None:
+            out.print(preset_table(p.scenario.preset))
         if output is not None:
             p.save(output)
             out.print(f"plan written to {output}")
