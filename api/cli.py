@@ -7,6 +7,7 @@ from __future__ import annotations
 import ipaddress
 from typing import Annotated
 
+import httpx
 import typer
 
 from gcqap_mission.errors import ConfigError
@@ -135,12 +136,25 @@ def register(app: typer.Typer) -> None:
     def demo_cmd(
         seed: Annotated[int, typer.Option(min=0, help="plan seed")] = 0,
         vehicles: Annotated[int, typer.Option(min=1, max=16, help="simulated vehicles")] = 3,
-        speedup: Annotated[float, typer.Option(min=1.0, help="simulation speed-up")] = 20.0,
-        flight: Annotated[float, typer.Option(min=0.0, help="seconds of flight to show")] = 5.0,
+        speedup: Annotated[
+            float, typer.Option(min=1.0, max=200.0, help="simulation speed-up")
+        ] = 100.0,
+        flight: Annotated[
+            float | None,
+            typer.Option(
+                min=0.0, help="seconds of mission before RTL (default: the whole mission)"
+            ),
+        ] = None,
     ) -> None:
-        """The main job end to end: API, simulated vehicles, plan, missions, upload, flight."""
+        """The operator's job end to end through the REST API: service, simulated vehicles,
+        plan, upload, in_sync, flight, RTL, flown against planned."""
         from api.demo import run_demo
+        from api.demo.processes import DemoError
 
-        code = run_demo(seed=seed, vehicles=vehicles, speedup=speedup, flight_s=flight)
+        try:
+            code = run_demo(seed=seed, vehicles=vehicles, speedup=speedup, flight_s=flight)
+        except (DemoError, httpx.HTTPError) as exc:
+            typer.echo(f"error: demo failed: {exc}", err=True)
+            raise typer.Exit(1) from None
         if code:
             raise typer.Exit(code)

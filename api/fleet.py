@@ -72,6 +72,7 @@ class Fleet:
         self._missions: dict[str, tuple[UavMission, ...]] = {}
         self._tasks: set[asyncio.Task[None]] = set()
         self._busy: set[str] = set()  # vehicles in an upload or a flight start
+        self._held_at: dict[str, float] = {}  # monotonic time the held plan was set
 
     # --- lifecycle -----------------------------------------------------------------------------
     async def start(self) -> None:
@@ -175,7 +176,9 @@ class Fleet:
         if link is None or link.state.link != "up":
             return {"in_sync": None, "method": None, "reason": "the link is not up"}
         ids = link.state.reported_ids
-        if ids is not None:
+        reported_at = link.state.reported_at_s
+        fresh = reported_at is not None and reported_at > self._held_at.get(v.id, -1.0)
+        if ids is not None and fresh:
             for name in ("mission", "fence", "rally"):
                 want = held["ids"].get(name)
                 if want and ids.get(name) != want:
@@ -183,7 +186,7 @@ class Fleet:
                             "reason": f"the vehicle reports {name} plan id {ids.get(name)}, "
                                       f"the service uploaded {want}"}  # fmt: skip
             return {"in_sync": True, "method": "mission_ids", "reason": None}
-        # The vehicle reports no plan ids: download and compare.
+        # The vehicle reports no plan ids (or none since the upload): download and compare.
         missions = {m.uav: m for m in await self.missions(held["plan_id"])}
         m = missions[held["uav"]]
         expected: list[tuple[int, tuple[Any, ...]]] = [(MissionType.MISSION, m.mission)]
@@ -292,6 +295,7 @@ class Fleet:
                         "fence": bool(doc["fence"] and m.fence),
                         "rally": bool(doc["rally"] and m.rally), "ids": ids}  # fmt: skip
                 await run_in_threadpool(self.store.set_held, vid, held)
+                self._held_at[vid] = time.monotonic()
             retries = sum(int(r["retries"]) for r in entry["results"])
             self.bus.publish("upload.vehicle_done",
                              {"vehicle_id": vid, "accepted": accepted, "retries": retries},

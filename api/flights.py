@@ -52,6 +52,7 @@ class _Vehicle:
     track: list[TrackPoint] = field(default_factory=list)
     was_armed: bool = False
     stop: Any = None
+    left_mission_s: float | None = None  # vehicle clock when it went to RTL or landing
 
 
 @dataclass(slots=True)
@@ -261,6 +262,8 @@ class Flights:
                     )
                 elif v.was_armed and s.armed is False:
                     new = "landed"
+                if new in ("rtl", "landing") and v.left_mission_s is None:
+                    v.left_mission_s = s.vehicle_time_s()
                 if new != v.state:
                     if new == "lost" or v.state == "lost":
                         kind = "flight.vehicle_lost" if new == "lost" else "flight.vehicle_regained"
@@ -326,7 +329,7 @@ class Flights:
             t0, _lag = schedule_lag(
                 f.plan, v.uav, v.mission.mission, [(q, b) for q, _t, b in reached]
             )
-            per_slot = slot_samples(f.plan, t0, v.track)
+            per_slot = slot_samples(f.plan, t0, v.track, end_s=v.left_mission_s)
             samples[v.uav] = per_slot
             tracks[v.vehicle_id] = [None if p is None else
                                     [round(p.lat_deg, 7), round(p.lon_deg, 7), round(p.relative_alt_m, 2)]

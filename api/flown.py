@@ -7,7 +7,8 @@
 - **Outage.** At the middle of each slot ``t`` every vehicle's flown position is sampled from its
   track; the radio model (:func:`gcqap_mission.model.radio.evaluate_slots`) is evaluated at those
   positions and altitudes and, on the same fading draws, at the planned positions (row ``t`` of
-  each trajectory, the plan's altitude), over the slots every vehicle has flown.
+  each trajectory, the plan's altitude), over the slots every vehicle has flown on its mission
+  (samples after a vehicle left it for RTL or a landing do not count).
 """
 
 from __future__ import annotations
@@ -107,14 +108,19 @@ def sample_track(track: Sequence[TrackPoint], t_s: float) -> TrackPoint | None:
 
 
 def slot_samples(
-    plan: Plan, t0: float | None, track: Sequence[TrackPoint]
+    plan: Plan, t0: float | None, track: Sequence[TrackPoint], *, end_s: float | None = None
 ) -> list[TrackPoint | None]:
-    """The flown position at the middle of every slot of the plan (None: not flown yet)."""
+    """The flown position at the middle of every slot of the plan (None: not flown yet, or
+    after ``end_s``, when the vehicle left its mission for RTL or a landing)."""
     slots = len(plan.trajectories[0].positions_m)
     if t0 is None:
         return [None] * slots
     dt = plan.scenario.slot_s
-    return [sample_track(track, t0 + (t + 0.5) * dt) for t in range(slots)]
+    out = []
+    for t in range(slots):
+        at = t0 + (t + 0.5) * dt
+        out.append(None if end_s is not None and at > end_s else sample_track(track, at))
+    return out
 
 
 def _outage(
@@ -170,7 +176,9 @@ def flown_vs_planned(
     planned = _outage(plan, planned_xy, np.full_like(flown_alt, sc.altitude_m))
     off = np.hypot(*(flown_xy - planned_xy).transpose(2, 0, 1))
     return {"slots": len(slots), "uavs": uavs, "flown": flown, "planned": planned,
-            "position_error_m": {"mean": round(float(off.mean()), 3), "max": round(float(off.max()), 3)},
+            "position_error_m": {"mean": round(float(off.mean()), 3), "max": round(float(off.max()), 3),
+                                 "mean_per_uav": {str(u): round(float(off[:, j].mean()), 3)
+                                                  for j, u in enumerate(uavs)}},
             "fading_draws": FADING_DRAWS}  # fmt: skip
 
 

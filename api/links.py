@@ -67,6 +67,7 @@ class VehicleState:
     mission_total: int | None = None
     mission_state: int | None = None
     reported_ids: dict[str, int] | None = None  # mission / fence / rally plan ids, if reported
+    reported_at_s: float | None = None  # monotonic time of the last MISSION_CURRENT
     reached: list[tuple[int, dt.datetime, float | None]] = field(default_factory=list)
     statustext: deque[tuple[dt.datetime, int, str]] = field(
         default_factory=lambda: deque(maxlen=20)
@@ -236,6 +237,7 @@ class VehicleLink:
             if seq != s.mission_seq:
                 self._emit("mission_current", {"seq": seq, "total": total})
             s.mission_seq, s.mission_total, s.mission_state = seq, total, state
+            s.reported_at_s = time.monotonic()
             if mission_id or fence_id or rally_id:
                 s.reported_ids = {"mission": mission_id, "fence": fence_id, "rally": rally_id}
             else:

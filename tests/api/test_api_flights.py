@@ -3,7 +3,6 @@ sent, the synchronised start, commands, flown against planned, a vehicle killed 
 
 from __future__ import annotations
 
-import io
 import signal
 import subprocess
 from collections.abc import Iterator
@@ -11,11 +10,10 @@ from typing import Any
 
 import pytest
 from conftest import ApiClient, small_body
-from rich.console import Console
 from test_api_vehicles import register, until
 
 from api import telemetry as tm
-from api.demo import free_udp_base_port, sim_command, sim_vehicles
+from api.demo.processes import free_udp_base_port, sim_command, sim_vehicles
 from gcqap_mission.mavlink.client import MissionClient
 from gcqap_mission.mission.items import MissionType
 
@@ -27,7 +25,7 @@ SPEEDUP = 50.0
 @pytest.fixture(scope="module")
 def fleet_urls() -> Iterator[list[str]]:
     base = free_udp_base_port(3)
-    with sim_vehicles(3, base_port=base, speedup=SPEEDUP, out=Console(file=io.StringIO())) as urls:
+    with sim_vehicles(3, base_port=base, speedup=SPEEDUP) as (urls, _sim):
         yield urls
 
 

@@ -4,17 +4,15 @@ state, the URL allow-list, uploads as jobs, in_sync by reported plan ids and by 
 from __future__ import annotations
 
 import asyncio
-import io
 from collections.abc import Iterator
 from typing import Any
 
 import httpx
 import pytest
 from conftest import ApiClient, ClientFactory, small_body
-from rich.console import Console
 
 from api import links
-from api.demo import free_udp_base_port, sim_vehicles
+from api.demo.processes import free_udp_base_port, sim_vehicles
 from gcqap_mission.mavlink.client import MissionClient
 from gcqap_mission.mission.items import MissionType
 
@@ -24,7 +22,7 @@ pytestmark = pytest.mark.integration
 @pytest.fixture(scope="module")
 def vehicle_urls() -> Iterator[list[str]]:
     base = free_udp_base_port(3)
-    with sim_vehicles(3, base_port=base, speedup=20.0, out=Console(file=io.StringIO())) as urls:
+    with sim_vehicles(3, base_port=base, speedup=20.0) as (urls, _sim):
         yield urls
 
 
@@ -86,7 +84,12 @@ async def test_register_link_state_upload_and_in_sync(
         assert [r["items"] for r in v["results"]] == [len(m["mission"]), len(m["fence"]),
                                                       len(m["rally"])]  # fmt: skip
         assert all(r["accepted"] and r["plan_id"] != 0 for r in v["results"])
-    listed = await until(client, "/vehicles", lambda b: all(x["in_sync"] for x in b))
+    # right after the upload the vehicle may not have reported the new ids yet: then the service
+    # compares by download; once it has, by the ids
+    listed = await until(
+        client, "/vehicles", lambda b: all(x["in_sync"] and x["in_sync_method"] == "mission_ids"
+                                           for x in b)
+    )  # fmt: skip
     for x, v in zip(listed, upload["vehicles"], strict=True):
         assert x["in_sync_method"] == "mission_ids"
         assert (

@@ -10,36 +10,14 @@ import numpy as np
 import pytest
 
 import sim_vehicle
+from api.demo.processes import free_udp_base_port
 from gcqap_mission.errors import ConfigError, LinkError
 from sim_vehicle import RawGcs, SimFleet, VehicleConfig
 from sim_vehicle.faults import FaultInjector, injectors
 
 
-def _free_base(n: int) -> int:
-    """A base port with n free UDP ports after it (probed by binding them)."""
-    for _ in range(50):
-        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
-            probe.bind(("127.0.0.1", 0))
-            base = probe.getsockname()[1]
-        if base + n > 65535:
-            continue
-        socks = []
-        try:
-            for i in range(n):
-                s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-                socks.append(s)
-                s.bind(("127.0.0.1", base + i))
-            return base
-        except OSError:
-            continue
-        finally:
-            for s in socks:
-                s.close()
-    pytest.fail("no free port range")
-
-
 async def test_async_fleet_on_base_port_has_consecutive_ports_and_sysids() -> None:
-    base = _free_base(3)
+    base = free_udp_base_port(3)
     async with SimFleet(3, base_port=base) as fleet:
         assert fleet.ports == [base, base + 1, base + 2]
         assert [v.sysid for v in fleet.vehicles] == [1, 2, 3]

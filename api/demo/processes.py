@@ -1,0 +1,183 @@
+"""The processes of the demo, started through their command lines only: the REST service
+(``gcqap-mission keys create`` and ``gcqap-mission serve``) and the simulated vehicles
+(``python -m sim_vehicle``), on free loopback ports, stopped at the end."""
+
+from __future__ import annotations
+
+import contextlib
+import importlib.util
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import httpx
+
+SERVICE_START_TIMEOUT_S = 30.0
+
+
+class DemoError(RuntimeError):
+    """A process of the demo did not start or answer."""
+
+
+def free_udp_base_port(count: int, *, host: str = "127.0.0.1", tries: int = 50) -> int:
+    """A port P such that P .. P + count - 1 are free for UDP on ``host`` right now."""
+    for _ in range(tries):
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+            probe.bind((host, 0))
+            base = probe.getsockname()[1]
+        if base + count > 65535:
+            continue
+        socks: list[socket.socket] = []
+        try:
+            for i in range(count):
+                s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+                socks.append(s)
+                s.bind((host, base + i))
+            return base
+        except OSError:
+            continue
+        finally:
+            for s in socks:
+                s.close()
+    raise DemoError(f"no {count} consecutive free UDP ports on {host}")
+
+
+def free_tcp_port(host: str = "127.0.0.1") -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind((host, 0))
+        return int(s.getsockname()[1])
+
+
+def _cli() -> list[str]:
+    exe = Path(sys.executable).with_name("gcqap-mission")
+    if exe.exists():
+        return [str(exe)]
+    found = shutil.which("gcqap-mission")
+    return [found] if found else [sys.executable, "-m", "gcqap_mission.cli"]
+
+
+def sim_command(
+    count: int, *, base_port: int, speedup: float, max_speed_m_s: float = 15.0
+) -> list[str]:
+    """``python -m sim_vehicle --vehicles N --base-port P --speedup X --max-speed V``; the package
+    is located, not imported (``api`` never imports ``sim_vehicle``)."""
+    if importlib.util.find_spec("sim_vehicle") is None:
+        raise DemoError("the sim_vehicle package is not installed")
+    return [
+        sys.executable, "-m", "sim_vehicle", "--vehicles", str(count), "--base-port",
+        str(base_port), "--speedup", str(speedup), "--max-speed", str(max_speed_m_s),
+    ]  # fmt: skip
+
+
+@dataclass
+class Started:
+    """A started process with its output collected by a thread."""
+
+    proc: subprocess.Popen[str]
+    lines: list[str] = field(default_factory=list)
+    reader: threading.Thread | None = None
+
+    @classmethod
+    def start(cls, cmd: list[str], env: dict[str, str] | None = None) -> Started:
+        proc = subprocess.Popen(
+            cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+            env={**os.environ, "PYTHONUNBUFFERED": "1", **(env or {})},
+        )  # fmt: skip
+        started = cls(proc)
+
+        def pump() -> None:
+            assert proc.stdout is not None
+            for line in proc.stdout:
+                started.lines.append(line.rstrip())
+
+        started.reader = threading.Thread(target=pump, daemon=True)
+        started.reader.start()
+        return started
+
+    def stop(self, sig: int, timeout_s: float = 15.0) -> int:
+        if self.proc.poll() is None:
+            self.proc.send_signal(sig)
+            try:
+                self.proc.wait(timeout=timeout_s)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
+        if self.reader is not None:
+            self.reader.join(timeout=5.0)
+        if self.proc.stdout is not None:
+            self.proc.stdout.close()
+        return int(self.proc.returncode)
+
+
+@dataclass
+class Service:
+    base_url: str  # .../v1
+    key: str
+    database_url: str
+    process: Started
+    exit_code: int | None = None
+
+
+def _clean_env() -> dict[str, str]:
+    return {k: v for k, v in os.environ.items() if not k.startswith("GCQAP_")}
+
+
+@contextlib.contextmanager
+def service(workdir: Path, *, role: str = "operator") -> Iterator[Service]:
+    """``gcqap-mission keys create`` then ``gcqap-mission serve`` on a free port with a SQLite
+    store in ``workdir``; SIGTERM at the end."""
+    db = f"sqlite:///{workdir / 'gcqap.db'}"
+    made = subprocess.run([*_cli(), "keys", "create", "--role", role, "--name", "demo",
+                           "--database", db], capture_output=True, text=True, env=_clean_env(),
+                          timeout=60)  # fmt: skip
+    if made.returncode != 0:
+        raise DemoError(f"keys create failed: {made.stderr.strip()}")
+    key = made.stdout.strip()
+    port = free_tcp_port()
+    started = Started.start(
+        [*_cli(), "serve", "--port", str(port), "--database", db, "--log-level", "warning"],
+        env={"GCQAP_PLAN_WORKERS": "1"},
+    )
+    base = f"http://127.0.0.1:{port}/v1"
+    deadline = time.monotonic() + SERVICE_START_TIMEOUT_S
+    while True:
+        try:
+            if httpx.get(f"{base}/health", timeout=1.0).status_code == 200:
+                break
+        except httpx.TransportError:
+            pass
+        if started.proc.poll() is not None or time.monotonic() > deadline:
+            started.stop(signal.SIGKILL)
+            raise DemoError("the service did not start: " + " | ".join(started.lines[-5:]))
+        time.sleep(0.05)
+    svc = Service(base, key, db, started)
+    try:
+        yield svc
+    finally:
+        svc.exit_code = started.stop(signal.SIGTERM)
+
+
+@contextlib.contextmanager
+def sim_vehicles(
+    count: int, *, base_port: int, speedup: float
+) -> Iterator[tuple[list[str], Started]]:
+    """``python -m sim_vehicle`` as a subprocess; yields the vehicles' URLs; SIGINT at the end."""
+    started = Started.start(sim_command(count, base_port=base_port, speedup=speedup))
+    try:
+        if started.proc.poll() is not None:
+            raise DemoError(f"the simulator exited with code {started.proc.returncode}")
+        yield [f"udpout:127.0.0.1:{base_port + i}" for i in range(count)], started
+    finally:
+        started.stop(signal.SIGINT)
+
+
+__all__ = ["DemoError", "Service", "Started", "free_tcp_port", "free_udp_base_port", "service",
+           "sim_command", "sim_vehicles"]  # fmt: skip
