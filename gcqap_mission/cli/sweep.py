@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import enum
 import sys
+import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -94,8 +95,9 @@ def entered(backend: Backend) -> Iterator[Backend]:
 
 
 @contextmanager
-def plans_progress(total: int, description: str) -> Iterator[Any]:
-    """A rich progress bar on stderr with rate and time left (shown only on a terminal)."""
+def plans_progress(total: int, description: str, *, log_every_s: float = 30.0) -> Iterator[Any]:
+    """A rich progress bar on stderr with rate and time left on a terminal; elsewhere (a log
+    file, a batch job) one line with the same figures at most every ``log_every_s``."""
     from rich.console import Console
     from rich.progress import (
         BarColumn,
@@ -126,11 +128,28 @@ def plans_progress(total: int, description: str) -> Iterator[Any]:
         transient=True,
         disable=not err.is_terminal,
     )
+    start = time.monotonic()
+    last = [start]
+
+    def log_line(done: int, of: int) -> None:
+        now = time.monotonic()
+        if now - last[0] < log_every_s or done == 0:
+            return
+        last[0] = now
+        rate = done / (now - start)
+        left = (of - done) / rate if rate > 0 and of else float("nan")
+        err.print(
+            f"{description}: {done}/{of}, {rate:.2f} plans/s, ~{left:.0f} s left",
+            highlight=False,
+        )
+
     with bar:
         task = bar.add_task(description, total=total)
 
         def advance(done: int, _total: int | None = None) -> None:
             bar.update(task, completed=done, total=_total or None)
+            if bar.disable:
+                log_line(done, _total or total)
 
         yield advance
 

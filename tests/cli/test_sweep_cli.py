@@ -269,3 +269,14 @@ def test_local_backend_needs_no_dask(tmp_path):
                           capture_output=True, text=True, timeout=300)  # fmt: skip
     assert dask.returncode == 2
     assert "--backend: dask.distributed is not installed" in dask.stderr
+
+
+def test_progress_off_a_terminal_logs_rate_and_time_left(capsys):
+    from gcqap_mission.cli.sweep import plans_progress
+
+    with plans_progress(10, "plans", log_every_s=0.0) as advance:
+        for done in range(1, 11):
+            advance(done, 10)
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 10
+    assert re.fullmatch(r"plans: 5/10, [\d.]+ plans/s, ~\d+ s left", err[4]), err[4]
