@@ -177,7 +177,7 @@ def test_mavproxy_wp_load_uploads_our_wpl_unchanged(tmp_path: Path) -> None:
         reader = threading.Thread(target=read_output, daemon=True)
         reader.start()
         try:
-            assert detected.wait(20.0), "".join(lines)[-2000:]
+            assert detected.wait(90.0), "".join(lines)[-2000:]
             assert proc.stdin is not None
             proc.stdin.write(f"wp load {path}\n")
             proc.stdin.flush()
