@@ -5,7 +5,7 @@ and ``demo`` (the main job end to end)."""
 from __future__ import annotations
 
 import ipaddress
-from typing import Annotated
+from typing import Annotated, Any
 
 import httpx
 import typer
@@ -68,13 +68,25 @@ def register(app: typer.Typer) -> None:
                     "with 'gcqap-mission keys create --role admin'",
                     field="--host",
                 )
-        uvicorn.run(
-            create_app(settings),
+        app = create_app(settings)
+
+        class Server(uvicorn.Server):
+            async def shutdown(self, sockets: list[Any] | None = None) -> None:
+                # Before uvicorn waits for open connections: end the event streams and stop
+                # the running jobs, so requests waiting on them answer and nothing is cancelled.
+                hook = getattr(app.state, "begin_shutdown", None)
+                if hook is not None:
+                    hook()
+                await super().shutdown(sockets=sockets)
+
+        config = uvicorn.Config(
+            app,
             host=host,
             port=port,
             log_level=log_level,
             timeout_graceful_shutdown=GRACEFUL_SHUTDOWN_S,
         )
+        Server(config).run()
 
     keys = typer.Typer(help="API keys of the REST service: create, list, revoke.")
     app.add_typer(keys, name="keys")

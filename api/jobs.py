@@ -158,14 +158,20 @@ class PlanJobs:
             self.store.mark_stopped(plan_id, "cancelled", "cancelled")
         return self.store.get_plan(plan_id)
 
-    def shutdown(self, *, timeout_s: float = 5.0) -> None:
-        """Stop taking jobs, interrupt every unfinished one, wait for the workers."""
+    def begin_shutdown(self) -> None:
+        """Stop taking jobs and ask every unfinished one to stop (does not wait)."""
         with self._lock:
             self._closed = True
             jobs = list(self._jobs.values())
         for job in jobs:
             job.stop_status = "interrupted"
             job.stop.set()
+
+    def shutdown(self, *, timeout_s: float = 5.0) -> None:
+        """Stop taking jobs, interrupt every unfinished one, wait for the workers."""
+        self.begin_shutdown()
+        with self._lock:
+            jobs = list(self._jobs.values())
         self._executor.shutdown(wait=False, cancel_futures=True)
         deadline = time.monotonic() + timeout_s
         for job in jobs:

@@ -73,6 +73,12 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         flights = Flights(fleet, bus=bus)
         app.state.store, app.state.jobs, app.state.bus = store, jobs, bus
         app.state.fleet, app.state.flights = fleet, flights
+
+        def begin_shutdown() -> None:
+            bus.close()  # event streams end
+            jobs.begin_shutdown()  # running jobs stop within an episode; their waiters answer
+
+        app.state.begin_shutdown = begin_shutdown
         try:
             await fleet.start()
             yield

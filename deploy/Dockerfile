@@ -16,7 +16,7 @@ COPY pyproject.toml README.md ./
 COPY gcqap_mission ./gcqap_mission
 COPY sim_vehicle ./sim_vehicle
 COPY api ./api
-RUN pip install . \
+RUN pip install ".[postgres]" \
     && useradd --create-home --uid 1000 gcqap \
     && mkdir -p /data \
     && chown gcqap /data

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import httpx
 import pytest
 from conftest import ClientFactory, small_body
@@ -140,3 +142,24 @@ async def test_host_header_allow_list(make_client: ClientFactory) -> None:
         r = await client.get("/health", headers={"Host": "gcqap.example"})
         assert r.status_code == 200
         assert (await client.get("/health")).status_code == 400  # 127.0.0.1 is not listed
+
+
+def test_openapi_declares_the_error_statuses_and_examples() -> None:
+    doc = create_app(Settings(database_url="sqlite://")).openapi()
+    for path, ops in doc["paths"].items():
+        for method, op in ops.items():
+            codes = set(op["responses"])
+            if path == "/v1/health":
+                continue
+            assert {"401", "403", "422"} <= codes, (method, path, codes)
+            assert op.get("security"), (method, path)  # the Bearer scheme is named
+    plans = doc["paths"]["/v1/plans"]["post"]["responses"]
+    assert {"200", "202", "429"} <= set(plans) and "Retry-After" in plans["429"]["headers"]
+    assert "409" in doc["paths"]["/v1/flights"]["post"]["responses"]
+    assert "text/event-stream" in doc["paths"]["/v1/events"]["get"]["responses"]["200"]["content"]
+    schemas = doc["components"]["schemas"]
+    assert schemas["PlanIn"]["examples"] and schemas["VehicleIn"]["examples"]
+    for name in ("PlanOut", "VehicleOut", "UploadOut", "FlightOut", "AuditOut"):
+        props = schemas[name]["properties"]
+        stamps = [k for k, v in props.items() if "date-time" in json.dumps(v)]
+        assert stamps, name  # timestamps are declared as date-time (sent with their zone)

@@ -4,6 +4,7 @@ job, restart recovery."""
 
 from __future__ import annotations
 
+import contextlib
 import signal
 import time
 from pathlib import Path
@@ -114,3 +115,71 @@ def test_serve_stops_on_sigterm_with_a_running_job_then_recovers(tmp_path: Path)
         code, seconds, err = served.stop(signal.SIGINT)
     assert code in (0, 130, -signal.SIGINT) and seconds < 5.0, (code, seconds, err)
     assert "Traceback" not in err
+
+
+def test_systemd_unit_runs_an_existing_command_on_loopback() -> None:
+    unit = (DEPLOY / "gcqap-mission.service").read_text()
+    (exec_start,) = [line for line in unit.splitlines() if line.startswith("ExecStart=")]
+    argv = exec_start.removeprefix("ExecStart=").split()
+    assert argv[0].endswith("/gcqap-mission") and argv[1] == "serve"
+    help_text = cli("serve", "--help").stdout
+    for opt in (a for a in argv[2:] if a.startswith("--")):
+        assert opt in help_text, opt
+    assert argv[argv.index("--host") + 1] == "127.0.0.1"
+    assert "KillSignal=SIGTERM" in unit and "NoNewPrivileges=yes" in unit
+    env_keys = {line.split("=", 1)[1].split("=", 1)[0] for line in unit.splitlines()
+                if line.startswith("Environment=")}  # fmt: skip
+    assert env_keys <= {f"GCQAP_{n.upper()}" for n in Settings.model_fields}
+
+
+def test_compose_has_the_service_the_fleet_and_a_postgres_profile() -> None:
+    yaml = pytest.importorskip("yaml", reason="PyYAML reads the compose file")
+    doc = yaml.safe_load((DEPLOY / "compose.yaml").read_text())
+    services = doc["services"]
+    assert set(services) == {"api", "sim", "postgres"}
+    assert services["postgres"]["profiles"] == ["postgres"]
+    assert services["sim"]["network_mode"] == "service:api"
+    assert services["api"]["ports"] == ["127.0.0.1:8000:8000"]
+    assert services["api"]["stop_signal"] == "SIGTERM"
+    assert "/v1/health" in (DEPLOY / "Dockerfile").read_text()
+
+
+@pytest.mark.integration
+def test_sigterm_with_an_event_stream_open_and_a_job_waited_on(tmp_path: Path) -> None:
+    import threading
+
+    db_url = f"sqlite:///{tmp_path / 'sse.db'}"
+    key = cli("keys", "create", "--role", "planner", "--database", db_url).stdout.strip()
+    headers = {"Authorization": f"Bearer {key}"}
+    with Served(db_url) as served:
+        opened = threading.Event()
+        lines: list[str] = []
+
+        def follow() -> None:
+            try:
+                with httpx.stream("GET", f"{served.url}/events", headers=headers,
+                                  timeout=None) as r:  # fmt: skip
+                    opened.set()
+                    for line in r.iter_lines():
+                        lines.append(line)
+            except httpx.HTTPError:
+                pass
+
+        def wait_plan() -> None:
+            with contextlib.suppress(httpx.HTTPError):
+                httpx.post(f"{served.url}/plans", json=long_body(), headers=headers,
+                           params={"wait": "true"}, timeout=None)  # fmt: skip
+
+        threads = [threading.Thread(target=follow), threading.Thread(target=wait_plan)]
+        for t in threads:
+            t.start()
+        assert opened.wait(10)
+        deadline = time.monotonic() + 30
+        while not any("plan.progress" in line for line in lines):
+            assert time.monotonic() < deadline, lines
+            time.sleep(0.05)
+        code, seconds, err = served.stop(signal.SIGTERM)
+        for t in threads:
+            t.join(timeout=10)
+    assert seconds < 5.0, f"{seconds:.1f} s"
+    assert code in (0, -signal.SIGTERM) and "Traceback" not in err, err

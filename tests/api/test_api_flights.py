@@ -9,7 +9,7 @@ from collections.abc import Iterator
 from typing import Any
 
 import pytest
-from conftest import ApiClient, small_body
+from conftest import ApiClient, ClientFactory, small_body
 from test_api_vehicles import register, until
 
 from api import telemetry as tm
@@ -174,3 +174,34 @@ async def test_a_vehicle_killed_mid_flight(client: ApiClient) -> None:
         if proc.poll() is None:
             proc.kill()
             proc.wait()
+
+
+async def test_restart_relinks_vehicles_and_keeps_uploads_and_flights(
+    make_client: ClientFactory,
+) -> None:
+    base = free_udp_base_port(2)
+    with sim_vehicles(2, base_port=base, speedup=SPEEDUP) as (urls, _sim):
+        async with make_client() as client:
+            vehicles = await register(client, urls)
+            plan_id = await plan_upload(client, vehicles)
+            upload_id = (await client.get(f"/plans/{plan_id}/uploads")).json()[0]["id"]
+            flight = (await client.post("/flights", json=flight_body(plan_id, vehicles))).json()
+            await until(client, f"/flights/{flight['id']}",
+                        lambda b: all(v["slot"] is not None for v in b["vehicles"]))  # fmt: skip
+        # the service stopped mid-flight; a new one on the same database:
+        async with make_client() as client:
+            stopped = (await client.get(f"/flights/{flight['id']}")).json()
+            assert stopped["status"] == "interrupted" and stopped["finished"] is not None
+            assert stopped["start"]["start_spread_s"] == flight["start"]["start_spread_s"]
+            relinked = await until(client, "/vehicles",
+                                   lambda b: all(v["link"] == "up" and v["position"] for v in b))  # fmt: skip
+            assert [v["id"] for v in relinked] == [v["id"] for v in vehicles]
+            assert all(v["holds"]["plan_id"] == plan_id for v in relinked)
+            assert all(v["in_sync"] for v in relinked)
+            assert all(v["armed"] for v in relinked)  # still flying: nothing is started twice
+            r = await client.post("/flights", json=flight_body(plan_id, vehicles))
+            assert r.status_code == 409 and all("armed" in e["reasons"] for e in r.json()["errors"])
+            assert (await client.get(f"/uploads/{upload_id}")).json()["accepted"] is True
+            for v in vehicles:  # bring them down for the simulator's clean stop
+                link = client.app.state.fleet.links[v["id"]]
+                assert (await link.command(tm.MAV_CMD_NAV_LAND)).accepted
