@@ -3,11 +3,7 @@
 from __future__ import annotations
 
 import json
-import math
-import multiprocessing
-import os
 from collections.abc import Callable
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 from typing import Annotated
 
@@ -25,38 +21,9 @@ from gcqap_mission.cli.common import (
 )
 from gcqap_mission.cli.plan import InterferenceOpt, MaxAccelOpt, RewardOpt, _PlainTable
 from gcqap_mission.model.scenario import Scenario
-from gcqap_mission.planner import SCHEME_LABELS, SCHEMES, plan
+from gcqap_mission.planner import SCHEME_LABELS, SCHEMES
 
 CLASSES = ("outage_priority", "outage_non_priority", "outage_network")
-
-
-def _seed_scenario(base: Scenario, seed: int) -> Scenario:
-    if isinstance(base.users, tuple):
-        return base
-    return base.with_updates(users={**base.users.model_dump(), "seed": seed})
-
-
-def _one_plan(base: Scenario, seed: int, scheme: str) -> dict[str, float]:
-    """One (seed, scheme) cell of the comparison: its figures (runs in a worker process too)."""
-    sc = _seed_scenario(base, seed)
-    p = plan(sc, scheme=scheme, seed=seed, oracle=True)
-    row = {c: float(getattr(p.evaluation, c)) for c in CLASSES}
-    for c in CLASSES:
-        row[f"oracle_{c}"] = float(getattr(p.oracle.evaluation, c)) if p.oracle else math.nan
-    row["condensation_s"] = p.timings_s["condensation"]
-    row["training_s"] = p.timings_s["training"]
-    return row
-
-
-_WORKER_LIMITS: list[object] = []
-
-
-def _single_threaded_worker() -> None:
-    """Worker start: one thread per plan, or N workers x the libraries' threads oversubscribe."""
-    os.environ["OMP_NUM_THREADS"] = "1"  # scikit-learn's OpenMP runtime loads later, with a plan
-    from threadpoolctl import threadpool_limits
-
-    _WORKER_LIMITS.append(threadpool_limits(limits=1))  # BLAS, already loaded with numpy
 
 
 def run_compare(
@@ -69,39 +36,29 @@ def run_compare(
 ) -> dict[str, dict[str, list[float]]]:
     """Per scheme, per figure, the value of each seed. Seed s sets both the users and the plan.
 
-    ``jobs`` > 1 plans in that many worker processes (each plan is single-threaded); every plan
-    depends only on its own seed, so the figures are the same for any ``jobs`` (but the timings).
+    Runs on the sweep engine (:mod:`gcqap_mission.sweep`): one cell per (scheme, seed), ``jobs``
+    worker processes of one thread each; every plan depends only on its own cell, so the figures
+    are the same for any ``jobs`` (but the timings).
     """
-    cells = [(seed, scheme) for seed in range(first_seed, first_seed + seeds) for scheme in SCHEMES]
-    rows: dict[tuple[int, str], dict[str, float]] = {}
-    if jobs <= 1:
-        for done, (seed, scheme) in enumerate(cells, start=1):
-            rows[(seed, scheme)] = _one_plan(base, seed, scheme)
-            if progress is not None:
-                progress(done, len(cells))
-    else:
-        # spawn: a fresh interpreter per worker (no fork of a process holding threads); the
-        # kernels load from the on-disk cache in each.
-        ctx = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(
-            max_workers=jobs, mp_context=ctx, initializer=_single_threaded_worker
-        ) as pool:
-            futures = {pool.submit(_one_plan, base, *cell): cell for cell in cells}
-            for done, fut in enumerate(as_completed(futures), start=1):
-                rows[futures[fut]] = fut.result()
-                if progress is not None:
-                    progress(done, len(cells))
-    results: dict[str, dict[str, list[float]]] = {
-        s: {
-            k: []
-            for k in (*CLASSES, *(f"oracle_{c}" for c in CLASSES), "condensation_s", "training_s")
-        }
+    from gcqap_mission.sweep import LocalBackend, run_cells, scenario_cells
+
+    cells = scenario_cells(
+        base, schemes=SCHEMES, seeds=range(first_seed, first_seed + seeds), oracle=True
+    )
+    with LocalBackend(jobs=jobs) as backend:
+        outcome = run_cells(cells, backend=backend, progress=progress)
+    outcome.raise_for_errors()  # a table needs every plan: the first error, naming its field
+    columns = {
+        **{c: c for c in CLASSES},
+        **{f"oracle_{c}": f"oracle_{c}" for c in CLASSES},
+        "condensation_s": "time_condensation_s",
+        "training_s": "time_training_s",
+    }
+    rows = outcome.rows.sort_values(["scheme", "seed"], kind="stable")
+    return {
+        s: {k: [float(v) for v in rows.loc[rows["scheme"] == s, col]] for k, col in columns.items()}
         for s in SCHEMES
     }
-    for seed, scheme in cells:  # seed order, whatever order the workers finished in
-        for key, value in rows[(seed, scheme)].items():
-            results[scheme][key].append(value)
-    return results
 
 
 def _ms(values: list[float]) -> str:

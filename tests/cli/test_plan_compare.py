@@ -184,10 +184,10 @@ def test_compare_workers_run_one_thread_each():
 
     from threadpoolctl import threadpool_info
 
-    from gcqap_mission.cli.compare import _single_threaded_worker
+    from gcqap_mission.sweep.worker import local_worker_init  # compare runs on the sweep engine
 
     ctx = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(1, mp_context=ctx, initializer=_single_threaded_worker) as pool:
+    with ProcessPoolExecutor(1, mp_context=ctx, initializer=local_worker_init) as pool:
         info = pool.submit(threadpool_info).result()
     assert info, "numpy's BLAS should be loaded in the worker"
     assert all(lib["num_threads"] == 1 for lib in info), info
