@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed-$(shell cat pyproject.toml | cksum | cut -d' ' -f1)
 PYTEST_ARGS ?=
 
-.PHONY: demo test test-slow test-postgres lint bench bench-mavlink install clean
+.PHONY: demo test test-slow test-postgres lint bench bench-mavlink bench-api install clean
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -47,6 +47,9 @@ bench: $(STAMP)
 bench-mavlink: $(STAMP)
 	$(PY) -m sim_vehicle.bench vehicles
 	$(PY) -m sim_vehicle.bench uploads
+
+bench-api: $(STAMP)
+	$(PY) -m api.bench_health
 
 clean:
 	rm -rf $(VENV) build *.egg-info .pytest_cache .mypy_cache .ruff_cache

@@ -111,10 +111,10 @@ class PlanJobs:
                 oracle=request.oracle,
                 preset=request.preset,
                 overrides=dict(request.overrides),
-                episodes_total=scenario.learning.episodes,
+                episodes_total=scenario.learning.episodes * scenario.learning.restarts,
                 submitted_by=submitted_by,
             )
-            job = _Job(record.id, request, scenario, total=scenario.learning.episodes)
+            job = _Job(record.id, request, scenario, total=record.episodes_total)
             self._jobs[record.id] = job
             job.future = self._executor.submit(self._run, job)
         job.future.add_done_callback(lambda _f: self._forget(record.id))

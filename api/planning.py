@@ -57,7 +57,9 @@ class Limits:
 def work_terms(scenario: Scenario, *, oracle: bool) -> dict[str, float]:
     """Estimated work of a plan, in user-link evaluations, per field that drives it.
 
-    Training and evaluation evaluate every (UAV, user) link each slot; condensation scores
+    Training and evaluation evaluate every (UAV, user) link each slot (training once per restart;
+    the expected-reward learner also once per fading sample for each joint placement it meets,
+    at most C(M, N)); condensation scores
     candidate sites against users at every annealing proposal; the oracle scores every tuple it
     searches against every user over its fading draws.
     """
@@ -65,8 +67,9 @@ def work_terms(scenario: Scenario, *, oracle: bool) -> dict[str, float]:
     lp = scenario.learning
     nx, ny = scenario.grid_shape()
     ann = scenario.annealing
+    runs = float(lp.episodes) * lp.slots_per_episode * lp.restarts
     terms = {
-        "scenario.learning.episodes": float(lp.episodes) * lp.slots_per_episode * n * k,
+        "scenario.learning.episodes": runs * n * k,
         "scenario.learning.eval_rollouts": float(lp.eval_rollouts) * lp.slots_per_episode * n * k,
         "scenario.grid_spacing_m": float(nx) * ny * k,
         "scenario.annealing.max_levels": float(ann.max_levels)
@@ -74,6 +77,10 @@ def work_terms(scenario: Scenario, *, oracle: bool) -> dict[str, float]:
         * scenario.num_waypoints
         * k,
     }
+    if lp.reward_samples is not None:  # expected rewards, cached per joint placement
+        m = scenario.num_waypoints
+        placements = min(float(math.comb(m, n)) if m >= n else 1.0, runs)
+        terms["scenario.learning.reward_samples"] = placements * lp.reward_samples * n * k
     if oracle:
         m = scenario.num_waypoints
         tuples = math.comb(m, n) if m >= n else 1

@@ -131,7 +131,9 @@ def _clean_env() -> dict[str, str]:
 
 
 @contextlib.contextmanager
-def service(workdir: Path, *, role: str = "operator") -> Iterator[Service]:
+def service(
+    workdir: Path, *, role: str = "operator", env: dict[str, str] | None = None
+) -> Iterator[Service]:
     """``gcqap-mission keys create`` then ``gcqap-mission serve`` on a free port with a SQLite
     store in ``workdir``; SIGTERM at the end."""
     db = f"sqlite:///{workdir / 'gcqap.db'}"
@@ -144,7 +146,7 @@ def service(workdir: Path, *, role: str = "operator") -> Iterator[Service]:
     port = free_tcp_port()
     started = Started.start(
         [*_cli(), "serve", "--port", str(port), "--database", db, "--log-level", "warning"],
-        env={"GCQAP_PLAN_WORKERS": "1"},
+        env={"GCQAP_PLAN_WORKERS": "1", **(env or {})},
     )
     base = f"http://127.0.0.1:{port}/v1"
     deadline = time.monotonic() + SERVICE_START_TIMEOUT_S
