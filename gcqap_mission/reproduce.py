@@ -1,8 +1,9 @@
 """The letter's experiments, run as written and in the operational regime, with every claim checked.
 
 :func:`run_reproduction` plans every (configuration, scheme, seed) cell with the oracle and the
-mu_pr sweep of GC-QAP, in worker processes when asked (each plan single-threaded and a function of
-its cell alone, so the numbers do not depend on the worker count). :func:`write_outputs` writes
+mu_pr sweep of GC-QAP on the sweep engine (:mod:`gcqap_mission.sweep`), in worker processes when
+asked (each plan single-threaded and a function of its cell alone, so the numbers do not depend on
+the worker count). :func:`write_outputs` writes
 the CSV of every number, the figures (Fig. 2a-d and Fig. 3 of the letter) and the report, which
 puts each of the letter's claims beside the measured values with a verdict computed from them.
 
@@ -14,18 +15,17 @@ Seed s generates the users and seeds the plan of every cell of row s.
 from __future__ import annotations
 
 import csv
+import json
 import math
-import multiprocessing
 import os
 from collections.abc import Callable, Mapping, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from gcqap_mission.planner import SCHEME_LABELS, SCHEMES, plan
+from gcqap_mission.planner import SCHEME_LABELS, SCHEMES
 from gcqap_mission.presets import preset_scenario
 
 # (name, preset, overrides): the configurations of the main table
@@ -78,59 +78,6 @@ def _deep(base: Mapping[str, Any], over: Mapping[str, Any]) -> dict[str, Any]:
     return out
 
 
-def run_cell(cell: CellSpec) -> dict[str, Any]:
-    """Plan one cell; its numbers (and, for the drawn example, what the figures need)."""
-    over = _deep(cell.overrides, {"users": {"seed": cell.seed}})
-    if cell.mu_pr is not None:
-        over = _deep(over, {"radio": {"mu_pr": cell.mu_pr}})
-    sc = preset_scenario(cell.preset, over)
-    p = plan(sc, scheme=cell.scheme, seed=cell.seed, oracle=cell.oracle)
-    e = p.evaluation
-    row: dict[str, Any] = {
-        "config": cell.config,
-        "preset": cell.preset,
-        "scheme": cell.scheme,
-        "seed": cell.seed,
-        "mu_pr": sc.radio.mu_pr,
-        "interference": sc.radio.interference,
-        "reward": sc.learning.reward,
-        "episodes": sc.learning.episodes,
-        "users": sc.num_users,
-        "eval_rollouts": sc.learning.eval_rollouts,
-        "slots": sc.learning.slots_per_episode,
-        "outage_priority": e.outage_priority,
-        "outage_non_priority": e.outage_non_priority,
-        "outage_network": e.outage_network,
-        "objective": e.objective(sc.radio.mu_pr, sc.radio.mu_nr),
-        "mean_rate_bps": e.mean_rate_bps,
-        "mean_system_reward": e.mean_system_reward,
-        "final_return_per_slot": float(np.mean(p.training_returns[-20:]))
-        / sc.learning.slots_per_episode,
-        "condensation_s": p.timings_s.get("condensation", math.nan),
-        "training_s": p.timings_s.get("training", math.nan),
-    }
-    o = p.oracle
-    for c in CLASSES:
-        row[f"oracle_outage_{c}"] = getattr(o.evaluation, f"outage_{c}") if o else math.nan
-    row["oracle_objective"] = o.objective if o else math.nan
-    row["oracle_objective_se"] = o.objective_se if o else math.nan
-    row["oracle_waypoints"] = " ".join(map(str, o.waypoints)) if o else ""
-    row["_returns"] = p.training_returns.tolist()
-    if cell.keep_paths:
-        row["_plan"] = p.to_dict()
-    return row
-
-
-def _one_thread_worker() -> None:
-    os.environ["OMP_NUM_THREADS"] = "1"
-    from threadpoolctl import threadpool_limits
-
-    _LIMITS.append(threadpool_limits(limits=1))
-
-
-_LIMITS: list[object] = []
-
-
 def reproduction_cells(
     seeds: Sequence[int], *, quick: bool = False, schemes: Sequence[str] = SCHEMES
 ) -> list[CellSpec]:
@@ -158,23 +105,71 @@ def run_reproduction(
     quick: bool = False,
     progress: Callable[[int, int], None] | None = None,
 ) -> list[dict[str, Any]]:
-    """Rows of every cell, in cell order whatever order the workers finished in."""
-    cells = reproduction_cells(seeds, quick=quick)
-    rows: list[dict[str, Any] | None] = [None] * len(cells)
-    if jobs <= 1:
-        for i, c in enumerate(cells):
-            rows[i] = run_cell(c)
-            if progress is not None:
-                progress(i + 1, len(cells))
-    else:
-        ctx = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(jobs, mp_context=ctx, initializer=_one_thread_worker) as pool:
-            futures = {pool.submit(run_cell, c): i for i, c in enumerate(cells)}
-            for done, fut in enumerate(as_completed(futures), start=1):
-                rows[futures[fut]] = fut.result()
-                if progress is not None:
-                    progress(done, len(cells))
-    return [r for r in rows if r is not None]
+    """Rows of every cell, in cell order, run on the sweep engine (:mod:`gcqap_mission.sweep`):
+    ``jobs`` worker processes of one thread each, the same numbers for any ``jobs``."""
+    from gcqap_mission.sweep import LocalBackend, run_cells, scenario_cells
+
+    specs = reproduction_cells(seeds, quick=quick)
+    groups: dict[tuple[str, str, float | None, bool], CellSpec] = {}
+    for c in specs:  # one scenario per (configuration, mu_pr): its schemes x seeds are cells
+        groups.setdefault((c.config, c.preset, c.mu_pr, c.oracle), c)
+    cells, by_hash = [], {}
+    for (config, preset, mu, oracle), c in groups.items():
+        over = dict(c.overrides) if mu is None else _deep(c.overrides, {"radio": {"mu_pr": mu}})
+        sc = preset_scenario(preset, over)
+        schemes = sorted({x.scheme for x in specs if (x.config, x.mu_pr) == (config, mu)})
+        group = scenario_cells(
+            sc, schemes=[s for s in SCHEMES if s in schemes], seeds=seeds, oracle=oracle,
+            params={"config": config, "mu_pr_set": -1.0 if mu is None else mu},
+            keep_plan=True,
+        )  # fmt: skip
+        for cell in group:
+            by_hash[cell.hash] = sc
+        cells += group
+    with LocalBackend(jobs=jobs) as backend:
+        outcome = run_cells(cells, backend=backend, progress=progress)
+    outcome.raise_for_errors()
+    rows = []
+    first = seeds[0]
+    for rec in outcome.rows.to_dict("records"):
+        sc = by_hash[rec["hash"]]
+        plan_d = json.loads(rec["plan_json"])
+        row: dict[str, Any] = {
+            "config": rec["config"],
+            "preset": sc.preset,
+            "scheme": rec["scheme"],
+            "seed": int(rec["seed"]),
+            "mu_pr": sc.radio.mu_pr,
+            "interference": sc.radio.interference,
+            "reward": sc.learning.reward,
+            "episodes": sc.learning.episodes,
+            "users": sc.num_users,
+            "eval_rollouts": sc.learning.eval_rollouts,
+            "slots": sc.learning.slots_per_episode,
+            **{f: float(rec[f]) for f in _ROW_FIGURES},
+            "condensation_s": float(rec["time_condensation_s"]),
+            "training_s": float(rec["time_training_s"]),
+            "oracle_waypoints": " ".join(map(str, (plan_d["oracle"] or {}).get("waypoints", []))),
+            "_returns": plan_d["training_returns"],
+        }
+        if row["seed"] == first and not row["config"].startswith("mu_pr/"):
+            row["_plan"] = plan_d
+        rows.append(row)
+    order = {(c.config, c.scheme, c.seed, c.mu_pr): i for i, c in enumerate(specs)}
+
+    def position(r: dict[str, Any]) -> int:
+        mu = r["mu_pr"] if r["config"].startswith("mu_pr/") else None
+        return order[(r["config"], r["scheme"], r["seed"], mu)]
+
+    return sorted(rows, key=position)
+
+
+_ROW_FIGURES = (
+    "outage_priority", "outage_non_priority", "outage_network", "objective", "mean_rate_bps",
+    "mean_system_reward", "final_return_per_slot", "oracle_outage_priority",
+    "oracle_outage_non_priority", "oracle_outage_network", "oracle_objective",
+    "oracle_objective_se",
+)  # fmt: skip
 
 
 # ------------------------------------------------------------------------ statistics
@@ -464,7 +459,6 @@ __all__ = [
     "mean_ci95",
     "report_markdown",
     "reproduction_cells",
-    "run_cell",
     "run_reproduction",
     "summarise",
     "write_outputs",
