@@ -134,21 +134,31 @@ class LocalBackend:
         pending: dict[Future[dict[str, Any]], Task] = {}
         retry: list[Task] = []  # in flight when a worker died: run again on the new pool
 
-        def fill() -> None:
+        def fill() -> bool:
+            """Top up the window; False when the pool turned out broken."""
             assert self._pool is not None
             while len(pending) < self._window:
                 task = retry.pop() if retry else next(tasks, None)
                 if task is None:
-                    return
-                pending[self._pool.submit(run_task, task)] = task
+                    return True
+                try:
+                    fut = self._pool.submit(run_task, task)
+                except BrokenProcessPool:
+                    retry.append(task)
+                    return False
+                pending[fut] = task
+            return True
 
         try:
-            fill()
-            while pending:
+            broken = not fill()
+            while pending or broken:
                 if cancel is not None and cancel.is_set():
                     return
+                if broken:
+                    yield from self._restart(pending, retry)
+                    broken = not fill()
+                    continue
                 done, _ = wait(pending, timeout=0.5, return_when=FIRST_COMPLETED)
-                broken = False
                 for fut in done:
                     task = pending.pop(fut)
                     try:
@@ -160,9 +170,8 @@ class LocalBackend:
                     except Exception as exc:  # pickling, a worker failing to start
                         result = _infrastructure_failure(task, exc)
                     yield result
-                if broken:
-                    yield from self._restart(pending, retry)
-                fill()
+                if not broken:
+                    broken = not fill()
         finally:
             self._harvest(pending)
 

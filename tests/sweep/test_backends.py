@@ -206,8 +206,9 @@ def test_cancel_keeps_finished_rows_and_stops_early(tmp_path):
     assert len(stored) == out.ran and stored["hash"].is_unique
 
 
-def _kill_a_worker_once(results: Path, killed: list[int]):
-    """A progress callback: after the 3rd row, SIGKILL the worker process that planned it."""
+def _kill_a_worker_once(results: Path, killed: list[int], until=None):
+    """A progress callback: after the 3rd row, SIGKILL the worker process that planned it (and
+    wait until ``until()`` holds, if given)."""
 
     def progress(done, total):
         if done == 3 and not killed:
@@ -215,18 +216,33 @@ def _kill_a_worker_once(results: Path, killed: list[int]):
             pid = int(last["worker"].rsplit(":", 1)[1])
             os.kill(pid, signal.SIGKILL)
             killed.append(pid)
+            if until is not None:
+                deadline = threading.Event()
+                for _ in range(600):
+                    if until():
+                        return
+                    deadline.wait(0.05)
+                raise AssertionError("the pool never noticed its dead worker")
 
     return progress
 
 
-def test_local_pool_survives_a_killed_worker(reference, tmp_path):
-    """A lost worker: the plans it held run again on a new pool; no row lost or doubled."""
+@pytest.mark.parametrize("noticed", ["whichever comes first", "before the next submit"])
+def test_local_pool_survives_a_killed_worker(reference, tmp_path, noticed):
+    """A lost worker: the plans it held run again on a new pool; no row lost or doubled. The
+    executor reports a dead worker through the futures it held or, when it noticed first,
+    by refusing the next submit; both restart the pool."""
     res = tmp_path / "r.parquet"
     killed: list[int] = []
     with LocalBackend(jobs=2) as backend:
+
+        def broken():
+            return bool(backend._pool._broken)  # the executor's own flag
+
+        until = broken if noticed == "before the next submit" else None
         out = run_sweep(
             spec_from_dict(SPEC), results=res, backend=backend,
-            progress=_kill_a_worker_once(res, killed),
+            progress=_kill_a_worker_once(res, killed, until),
         )  # fmt: skip
         assert backend.pool_restarts == 1
     assert killed and not out.cancelled
