@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from pathlib import Path
 
 from gcqap_mission.errors import ConfigError
 
@@ -49,6 +50,8 @@ class VehicleConfig:
         mission_final_ack_repeats: Repeats of an upload's final ACK until the GCS is heard again
             (MAVSDK fails an upload whose final ACK is lost; it never resends the last item).
         first_plan_id: Plan id of the first accepted plan (None: random, so restarts differ).
+        state_path: JSON file holding the stored plans and the signing streams' last timestamps
+            across restarts (see :mod:`sim_vehicle.store`); None keeps them in memory only.
     """
 
     sysid: int = 1
@@ -81,6 +84,7 @@ class VehicleConfig:
     mission_max_retries: int = 5
     mission_final_ack_repeats: int = 3
     first_plan_id: int | None = None
+    state_path: Path | None = None
 
     def __post_init__(self) -> None:
         if not 1 <= self.sysid <= 255:

@@ -47,6 +47,7 @@ class SimFleet:
         config: Template settings when ``vehicles`` is a count.
         base_port: First UDP port; vehicle i binds ``base_port + i``. None: free ports.
         clock: Monotonic clock (seconds) for the vehicles.
+        wall_clock: Unix time (seconds) for the vehicles' signing timestamps.
     """
 
     def __init__(
@@ -56,6 +57,7 @@ class SimFleet:
         config: VehicleConfig | None = None,
         base_port: int | None = None,
         clock: Callable[[], float] = time.monotonic,
+        wall_clock: Callable[[], float] = time.time,
     ) -> None:
         if isinstance(vehicles, int):
             if not 1 <= vehicles <= 255:
@@ -68,11 +70,15 @@ class SimFleet:
                 raise ConfigError("no vehicles", field="vehicles")
         if len({c.sysid for c in configs}) != len(configs):
             raise ConfigError("system ids must differ", field="sysid")
+        paths = [c.state_path for c in configs if c.state_path is not None]
+        if len(set(paths)) != len(paths):
+            raise ConfigError("vehicles cannot share one state file", field="state_path")
         if base_port is not None and not 1 <= base_port <= 65535 - len(configs) + 1:
             raise ConfigError(f"base port {base_port} out of range", field="base_port")
         self.configs: tuple[VehicleConfig, ...] = tuple(configs)
         self.base_port = base_port
         self._clock = clock
+        self._wall_clock = wall_clock
         self.vehicles: list[VehicleLink] = []
         self._ticker: asyncio.Task[None] | None = None
 
@@ -85,7 +91,13 @@ class SimFleet:
             for i, cfg in enumerate(self.configs):
                 first_id = cfg.first_plan_id or secrets.randbelow(0x7FFFFFFF) + 1
                 port = 0 if self.base_port is None else self.base_port + i
-                link = VehicleLink(cfg, port=port, first_plan_id=first_id, clock=self._clock)
+                link = VehicleLink(
+                    cfg,
+                    port=port,
+                    first_plan_id=first_id,
+                    clock=self._clock,
+                    wall_clock=self._wall_clock,
+                )
                 await link.open()
                 links.append(link)
         except LinkError:

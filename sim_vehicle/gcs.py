@@ -22,7 +22,7 @@ from pymavlink.dialects.v20 import common as mav2
 
 from gcqap_mission.errors import MissionTimeout
 from sim_vehicle.link import HOST
-from sim_vehicle.signing import signing_timestamp
+from sim_vehicle.signing import refresh_outgoing, signing_timestamp
 from sim_vehicle.wire import encode
 
 
@@ -73,6 +73,8 @@ class RawGcs:
 
     def send(self, msg: mav2.MAVLink_message) -> bytes:
         """Encode and send one message; returns the frame (for replay tests)."""
+        if self.mav.signing.sign_outgoing:
+            refresh_outgoing(self.mav.signing, time.time())
         frame = encode(self.mav, msg)
         self.sock.sendto(frame, self.address)
         return frame

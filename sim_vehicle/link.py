@@ -10,7 +10,15 @@ every vehicle). Each message goes out in its own datagram, encoded with the link
 
 Incoming frames are checked by :class:`~sim_vehicle.signing.SignatureGuard` when signing is on,
 then decoded by a second, key-less ``mav2.MAVLink`` (so pymavlink's own signature check, which can
-be blocked by forgeries, never runs). Faults (loss, duplication, reordering, delay) are applied to
+be blocked by forgeries, never runs). The outgoing signing timestamp follows the wall clock (it is
+raised to it before every frame, never lowered).
+
+With ``config.state_path`` set, the vehicle restores its plans and the signing streams' last
+timestamps at start and writes them back (atomically): on every plan change (before its ACK is
+sent), *before* acting on
+a signed frame that can change state (anything but heartbeats and the read-only or in-upload
+mission messages, so a captured command is a replay after any restart, even a kill), at most once
+a second for the rest, and on close. Faults (loss, duplication, reordering, delay) are applied to
 datagrams in both directions by :class:`~sim_vehicle.faults.FaultInjector`.
 
 The link does not run a timer of its own: the fleet calls :meth:`VehicleLink.tick` for all its
@@ -34,7 +42,8 @@ from sim_vehicle.autopilot import COMPONENT_ID, SimAutopilot
 from sim_vehicle.config import VehicleConfig
 from sim_vehicle.faults import Fate, FaultInjector, injectors
 from sim_vehicle.mission_server import Peer
-from sim_vehicle.signing import SignatureGuard, signing_timestamp
+from sim_vehicle.signing import SignatureGuard, refresh_outgoing, signing_timestamp
+from sim_vehicle.store import VehicleState, load_state, save_state
 from sim_vehicle.vehicle import FlightMode, LogEntry, MissionState, Position
 from sim_vehicle.wire import encode, split_frames
 
@@ -46,6 +55,21 @@ REORDER_MAX_HOLD_S = 0.05  # a held datagram goes anyway after this long
 
 Address = tuple[str, int]
 
+#: Signed messages whose replay after a restart cannot change anything: their streams' timestamps
+#: are persisted at most once a second; any other accepted signed message is persisted first.
+_REPLAY_HARMLESS = frozenset(
+    {
+        mav2.MAVLINK_MSG_ID_HEARTBEAT,
+        mav2.MAVLINK_MSG_ID_MISSION_REQUEST_LIST,
+        mav2.MAVLINK_MSG_ID_MISSION_REQUEST_INT,
+        mav2.MAVLINK_MSG_ID_MISSION_REQUEST,
+        mav2.MAVLINK_MSG_ID_MISSION_ITEM_INT,
+        mav2.MAVLINK_MSG_ID_MISSION_ITEM,
+        mav2.MAVLINK_MSG_ID_MISSION_ACK,
+    }
+)
+STATE_SAVE_PERIOD_S = 1.0
+
 
 def _msg_ids(names: frozenset[str]) -> frozenset[int]:
     ids = set()
@@ -55,6 +79,12 @@ def _msg_ids(names: frozenset[str]) -> frozenset[int]:
             raise ValueError(f"unknown MAVLink message {name!r}")
         ids.add(int(msgid))
     return frozenset(ids)
+
+
+def _frame_msgid(frame: bytes) -> int:
+    if frame[0] == mav2.PROTOCOL_MARKER_V2:
+        return frame[7] | frame[8] << 8 | frame[9] << 16
+    return frame[5]
 
 
 class _Direction:
@@ -102,6 +132,7 @@ class VehicleLink(asyncio.DatagramProtocol):
         port: UDP port to bind (0: any free port; see :attr:`port` after :meth:`open`).
         first_plan_id: Plan id of the first accepted plan.
         clock: Monotonic clock in seconds (injected for tests).
+        wall_clock: Unix time in seconds, for signing timestamps (injected for tests).
     """
 
     def __init__(
@@ -111,10 +142,12 @@ class VehicleLink(asyncio.DatagramProtocol):
         port: int = 0,
         first_plan_id: int = 1,
         clock: Callable[[], float] = time.monotonic,
+        wall_clock: Callable[[], float] = time.time,
     ) -> None:
         self.config = config
         self._requested_port = port
         self._clock = clock
+        self._wall_clock = wall_clock
         self.autopilot = SimAutopilot(config, now_s=clock(), first_plan_id=first_plan_id)
         self._transport: asyncio.DatagramTransport | None = None
         self._peers: dict[Peer, Address] = {}
@@ -127,10 +160,23 @@ class VehicleLink(asyncio.DatagramProtocol):
             self._tx.signing.secret_key = config.signing_key
             self._tx.signing.sign_outgoing = True
             self._tx.signing.link_id = config.signing_link_id
-            self._tx.signing.timestamp = signing_timestamp(time.time())
+            self._tx.signing.timestamp = signing_timestamp(wall_clock())
             self._guard = SignatureGuard(
-                config.signing_key, allow_ids=_msg_ids(config.allow_unsigned)
+                config.signing_key, allow_ids=_msg_ids(config.allow_unsigned), wall_clock=wall_clock
             )
+        self._saved_version = 0
+        self._saved_at = -float("inf")
+        if config.state_path is not None:
+            self._restore(load_state(config.state_path))
+            # Persist every accepted plan change before its ACK goes out (as autopilots do).
+            on_changed = self.autopilot.mission.on_plan_changed
+
+            def changed_then_save(mission_type: int) -> None:
+                if on_changed is not None:
+                    on_changed(mission_type)
+                self.save_state()
+
+            self.autopilot.mission.on_plan_changed = changed_then_save
         rx_faults, tx_faults = injectors(
             seed=config.fault_seed,
             loss_in=config.loss_in,
@@ -161,6 +207,41 @@ class VehicleLink(asyncio.DatagramProtocol):
         if self._transport is not None:
             self._transport.close()
             self._transport = None
+        self.save_state()
+
+    # ---- persistence -----------------------------------------------------------------------------
+
+    def _restore(self, state: VehicleState) -> None:
+        for kind, (plan_id, items) in state.plans.items():
+            self.autopilot.mission.restore(kind, items, plan_id)
+        if state.next_plan_id:
+            self.autopilot.mission.next_plan_id = state.next_plan_id
+        if self._guard is not None and state.signing_streams:
+            self._guard.restore_streams(state.signing_streams)
+            self._saved_version = self._guard.version
+            if self._tx.signing.timestamp <= max(state.signing_streams.values()):
+                # Our own stream too must never go back, even if the clock did.
+                self._tx.signing.timestamp = max(state.signing_streams.values()) + 1
+
+    def save_state(self) -> None:
+        """Write plans and signing streams to ``config.state_path`` (no-op without one)."""
+        path = self.config.state_path
+        if path is None:
+            return
+        mission = self.autopilot.mission
+        plans = {
+            kind: (mission.plan_id(kind), mission.plan(kind))
+            for kind in (0, 1, 2)
+            if mission.plan(kind)
+        }
+        streams = self._guard.export_streams() if self._guard is not None else {}
+        save_state(
+            path,
+            VehicleState(plans=plans, next_plan_id=mission.next_plan_id, signing_streams=streams),
+        )
+        self._saved_version = self._guard.version if self._guard is not None else 0
+        self._saved_at = self._clock()
+        self.stats["state_saves"] += 1
 
     def connection_made(self, transport: asyncio.BaseTransport) -> None:
         self._transport = cast(asyncio.DatagramTransport, transport)
@@ -241,13 +322,27 @@ class VehicleLink(asyncio.DatagramProtocol):
         out = self.autopilot.tick(now)
         if out:
             self._send_all(out)
+        if (
+            self.config.state_path is not None
+            and self._guard is not None
+            and self._guard.version != self._saved_version
+            and now - self._saved_at >= STATE_SAVE_PERIOD_S
+        ):
+            self.save_state()
 
     def _handle_datagram(self, data: bytes, addr: Address) -> None:
         now = self._clock()
         for frame in split_frames(data):
-            if self._guard is not None and not self._guard.check(frame).accepted:
-                self.stats["rx_rejected"] += 1
-                continue
+            if self._guard is not None:
+                if not self._guard.check(frame).accepted:
+                    self.stats["rx_rejected"] += 1
+                    continue
+                if (
+                    self.config.state_path is not None
+                    and self._guard.version != self._saved_version
+                    and _frame_msgid(frame) not in _REPLAY_HARMLESS
+                ):
+                    self.save_state()  # write-ahead: a replay after any restart stays a replay
             try:
                 msg = self._rx.decode(bytearray(frame))
             except mav2.MAVError:
@@ -267,7 +362,7 @@ class VehicleLink(asyncio.DatagramProtocol):
         self._last_addr = addr
         if is_new:
             # Greet a new ground station at once instead of at the next 1 Hz heartbeat.
-            data = encode(self._tx, self.autopilot.heartbeat())
+            data = self._encode(self.autopilot.heartbeat())
             self._out.push(data, addr)
         target = getattr(msg, "target_system", 0)
         if target not in (0, self.sysid):
@@ -287,13 +382,18 @@ class VehicleLink(asyncio.DatagramProtocol):
             if now - seen > PEER_TIMEOUT_S and addr != self._last_addr:
                 del self._addresses[addr]
         for msg in msgs:
-            data = encode(self._tx, msg)
+            data = self._encode(msg)
             target = getattr(msg, "target_system", 0)
             if target:
                 self._out.push(data, self._address_of(target, getattr(msg, "target_component", 0)))
             else:
                 for addr in self._addresses:
                     self._out.push(data, addr)
+
+    def _encode(self, msg: mav2.MAVLink_message) -> bytes:
+        if self._guard is not None:
+            refresh_outgoing(self._tx.signing, self._wall_clock())
+        return encode(self._tx, msg)
 
     def _address_of(self, system: int, component: int) -> Address:
         """Where (system, component) last wrote from; else that system; else the last peer."""

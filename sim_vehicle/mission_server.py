@@ -194,6 +194,21 @@ class MissionServer:
         """Store a plan directly (tests, start-up plans); returns its new plan id."""
         return self._commit(int(mission_type), tuple(items))
 
+    def restore(self, mission_type: int, items: Sequence[MissionItem], plan_id: int) -> None:
+        """Put back a plan held before a restart, with its plan id (no new id is drawn)."""
+        self._plans[int(mission_type)] = StoredPlan(tuple(items), plan_id if items else 0)
+        if self.on_plan_changed is not None:
+            self.on_plan_changed(int(mission_type))
+
+    @property
+    def next_plan_id(self) -> int:
+        """The plan id the next accepted non-empty plan gets."""
+        return self._next_plan_id
+
+    @next_plan_id.setter
+    def next_plan_id(self, value: int) -> None:
+        self._next_plan_id = value & 0xFFFFFFFF or 1
+
     # ---- protocol --------------------------------------------------------------------------------
 
     def receive(

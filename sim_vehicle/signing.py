@@ -12,6 +12,23 @@ Rules (MAVLink signing spec): a signed frame is accepted when its 48-bit signatu
 ``(link_id, sysid, compid)``; a new stream may start at most one minute behind the newest timestamp
 seen. Unsigned or wrongly signed frames are accepted only for message ids in the allow-list
 (pymavlink's ``allow_unsigned_callback`` semantics).
+
+Far-future timestamps: the spec bounds how far a new stream may lag, not how far a timestamp may
+lead. A timestamp once accepted is a floor for its stream (and, persisted, across restarts), so one
+correctly signed frame from a peer with a wrong clock could lock that stream out for as long as its
+clock was ahead, and would push the "newest seen" mark so far that every new stream looks stale. We
+therefore reject signed frames more than :data:`FUTURE_SLACK` (one minute, the same window as the
+new-stream rule) ahead of our own clock (verdict FUTURE) and record nothing for them. Frames with a
+wrong signature never change any state, whatever their timestamp.
+
+Outgoing timestamps (:func:`refresh_outgoing`): pymavlink only adds 1 per signed frame, so a
+timestamp set once at start falls behind the clock by the sender's uptime, and a peer that checks
+new streams against its own clock (pymavlink does) rejects the stream after a minute. Before each
+frame the timestamp is raised to the clock (never lowered: it stays strictly increasing).
+
+Persistence: :meth:`SignatureGuard.export_streams` / :meth:`SignatureGuard.restore_streams` carry
+the per-stream timestamps across a restart (the spec asks for it), so a frame captured before a
+restart is still a replay afterwards.
 """
 
 from __future__ import annotations
@@ -28,6 +45,7 @@ from pymavlink.dialects.v20 import common as mav2
 SIGNING_EPOCH_UNIX_S = 1_420_070_400  # 2015-01-01T00:00:00Z
 TICKS_PER_S = 100_000  # signing timestamps count 10 microseconds
 NEW_STREAM_SLACK = 60 * TICKS_PER_S
+FUTURE_SLACK = 60 * TICKS_PER_S
 _SIG_LEN = 6
 _BLOCK_LEN = mav2.MAVLINK_SIGNATURE_BLOCK_LEN  # link id (1) + timestamp (6) + signature (6)
 
@@ -37,6 +55,16 @@ def signing_timestamp(unix_s: float) -> int:
     return max(1, int((unix_s - SIGNING_EPOCH_UNIX_S) * TICKS_PER_S))
 
 
+def refresh_outgoing(signing: object, unix_s: float) -> int:
+    """Raise a pymavlink ``MAVLinkSigning``'s outgoing timestamp to ``unix_s`` (never lower it)."""
+    now = signing_timestamp(unix_s)
+    current = int(getattr(signing, "timestamp", 0))
+    if now > current:
+        signing.timestamp = now  # type: ignore[attr-defined]
+        return now
+    return current
+
+
 class Verdict(enum.Enum):
     SIGNED = "signed"  # good signature, fresh timestamp
     ALLOWED = "allowed"  # unsigned or badly signed, but on the allow-list
@@ -44,6 +72,7 @@ class Verdict(enum.Enum):
     BAD_SIGNATURE = "bad_signature"  # rejected: signature does not match
     REPLAY = "replay"  # rejected: timestamp not newer than the stream's last
     STALE = "stale"  # rejected: a new stream more than a minute in the past
+    FUTURE = "future"  # rejected: more than a minute ahead of our clock
     MAVLINK1 = "mavlink1"  # rejected: MAVLink 1 frames cannot be signed
 
     @property
@@ -73,6 +102,7 @@ class SignatureGuard:
         self._streams: dict[tuple[int, int, int], int] = {}
         self._newest = signing_timestamp(wall_clock())
         self.counts: Counter[Verdict] = Counter()
+        self.version = 0  # bumped whenever a stream timestamp moves (for persistence)
 
     def check(self, frame: bytes) -> Verdict:
         """Judge one whole frame; only an accepted signed frame changes the guard's state."""
@@ -97,13 +127,38 @@ class SignatureGuard:
         last = self._streams.get(stream)
         if last is not None and timestamp <= last:
             return Verdict.REPLAY
+        now = signing_timestamp(self._wall_clock())
+        if timestamp > now + FUTURE_SLACK:
+            return Verdict.FUTURE
         if last is None:
-            self._newest = max(self._newest, signing_timestamp(self._wall_clock()))
+            self._newest = max(self._newest, now)
             if timestamp + NEW_STREAM_SLACK < self._newest:
                 return Verdict.STALE
         self._streams[stream] = timestamp
         self._newest = max(self._newest, timestamp)
+        self.version += 1
         return Verdict.SIGNED
 
+    def export_streams(self) -> dict[str, int]:
+        """The last accepted timestamp of each stream, keyed ``"link_id/sysid/compid"``."""
+        return {f"{k[0]}/{k[1]}/{k[2]}": t for k, t in sorted(self._streams.items())}
 
-__all__ = ["SIGNING_EPOCH_UNIX_S", "SignatureGuard", "Verdict", "signing_timestamp"]
+    def restore_streams(self, streams: dict[str, int]) -> None:
+        """Take back :meth:`export_streams` output (after a restart); keeps the larger values."""
+        for key, value in streams.items():
+            parts = tuple(int(p) for p in key.split("/"))
+            if len(parts) != 3 or not all(0 <= p <= 255 for p in parts):
+                raise ValueError(f"bad signing stream key {key!r}")
+            stream = (parts[0], parts[1], parts[2])
+            self._streams[stream] = max(int(value), self._streams.get(stream, 0))
+            self._newest = max(self._newest, int(value))
+
+
+__all__ = [
+    "FUTURE_SLACK",
+    "SIGNING_EPOCH_UNIX_S",
+    "SignatureGuard",
+    "Verdict",
+    "refresh_outgoing",
+    "signing_timestamp",
+]

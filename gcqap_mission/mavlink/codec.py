@@ -9,10 +9,15 @@ payload in XML order and are not covered by CRC_EXTRA, so we append it when pack
 from the raw frame; peers that do not know the field truncate it away.
 
 Signing (MAVLink 2, 32-byte key): outgoing frames are signed with the key, our link id and a
-timestamp in 10 us units since 2015-01-01 that only increases. Incoming frames must carry a valid
-signature unless their message name is in ``allow_unsigned``. The signature is checked here
-*before* pymavlink sees the frame: pymavlink records a stream's timestamp before it compares the
-signature, so one forged frame with a far-future timestamp would otherwise block that stream.
+timestamp in 10 us units since 2015-01-01 that follows the wall clock (raised to it before every
+frame, never lowered, so it stays strictly increasing; a timestamp that only counted frames would
+fall behind by the link's uptime and peers would drop the stream as stale after a minute).
+Incoming frames must carry a valid signature unless their message name is in ``allow_unsigned``.
+The signature is checked here *before* pymavlink sees the frame: pymavlink records a stream's
+timestamp before it compares the signature, so one forged frame with a far-future timestamp would
+otherwise block that stream. A correctly signed frame more than :data:`FUTURE_SLACK_TICKS` (one
+minute) ahead of our clock is dropped too: pymavlink would make it the stream's floor and move our
+own outgoing timestamp there.
 """
 
 from __future__ import annotations
@@ -22,6 +27,7 @@ import hmac
 import logging
 import struct
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from pymavlink.dialects.v20 import common as mav2
@@ -45,6 +51,8 @@ _HEADER_V2 = 10
 _SIGNATURE_LEN = 13
 _U32 = struct.Struct("<I")
 _EPOCH_2015_S = 1_420_070_400  # MAVLink signing timestamps count from 2015-01-01 00:00 UTC
+_TICKS_PER_S = 100_000
+FUTURE_SLACK_TICKS = 60 * _TICKS_PER_S  # signed frames further ahead of our clock are dropped
 
 GCS_SYSTEM_ID = 255  # conventional ground-station system id
 GCS_COMPONENT_ID = mav2.MAV_COMP_ID_MISSIONPLANNER  # 190, what MAVSDK/QGC use
@@ -86,7 +94,9 @@ class Signing:
     Attributes:
         key: The 32-byte secret key.
         link_id: Our link id in outgoing signatures (0..255).
-        initial_timestamp: First outgoing timestamp (10 us units since 2015); None = now.
+        initial_timestamp: Floor of the outgoing timestamps (10 us units since 2015), e.g. the
+            last one used before a restart; None = the clock alone. Each frame carries
+            ``max(clock, previous + 1)``.
         allow_unsigned: Message names accepted unsigned (e.g. ``{"HEARTBEAT"}``); none by default.
     """
 
@@ -113,9 +123,14 @@ class Signing:
         return cls(key=key, **kwargs)  # type: ignore[arg-type]
 
 
+def signing_timestamp_at(unix_s: float) -> int:
+    """The MAVLink signing timestamp (10 us units since 2015-01-01 UTC) of a Unix time."""
+    return max(1, int((unix_s - _EPOCH_2015_S) * _TICKS_PER_S))
+
+
 def signing_timestamp_now() -> int:
     """The current MAVLink signing timestamp (10 us units since 2015-01-01 UTC)."""
-    return int((time.time() - _EPOCH_2015_S) * 100_000)
+    return signing_timestamp_at(time.time())
 
 
 class _CountMsg(mav2.MAVLink_mission_count_message):
@@ -224,6 +239,7 @@ class Codec:
         system_id: Our system id (255 for a GCS by convention).
         component_id: Our component id (190, MAV_COMP_ID_MISSIONPLANNER).
         signing: Sign outgoing and require signed incoming frames; None = no signing.
+        wall_clock: Unix time in seconds, for signing timestamps (injected for tests).
     """
 
     def __init__(
@@ -232,6 +248,7 @@ class Codec:
         system_id: int = GCS_SYSTEM_ID,
         component_id: int = GCS_COMPONENT_ID,
         signing: Signing | None = None,
+        wall_clock: Callable[[], float] = time.time,
     ) -> None:
         if not 1 <= system_id <= 255:
             raise ConfigError(f"system id {system_id} not in 1..255", field="system_id")
@@ -242,6 +259,7 @@ class Codec:
         self._mav = mav2.MAVLink(None, srcSystem=system_id, srcComponent=component_id)
         self._mav.robust_parsing = True
         self._signing = signing
+        self._wall_clock = wall_clock
         self.rejected = 0  # frames dropped: bad or missing signature, MAVLink 1, undecodable
         if signing is not None:
             s = self._mav.signing
@@ -250,7 +268,7 @@ class Codec:
             s.timestamp = (
                 signing.initial_timestamp
                 if signing.initial_timestamp is not None
-                else signing_timestamp_now()
+                else signing_timestamp_at(wall_clock())
             )
             s.sign_outgoing = True
             allowed = {getattr(mav2, f"MAVLINK_MSG_ID_{name}") for name in signing.allow_unsigned}
@@ -258,7 +276,16 @@ class Codec:
 
     # --- encoding -------------------------------------------------------------------------
 
+    @property
+    def outgoing_timestamp(self) -> int:
+        """The signing timestamp the next outgoing frame carries (0 without signing)."""
+        return int(self._mav.signing.timestamp) if self._signing is not None else 0
+
     def _pack(self, msg: mav2.MAVLink_message) -> bytes:
+        if self._signing is not None:
+            now = signing_timestamp_at(self._wall_clock())
+            if now > self._mav.signing.timestamp:
+                self._mav.signing.timestamp = now
         frame = bytes(msg.pack(self._mav))
         self._mav.seq = (self._mav.seq + 1) % 256
         return frame
@@ -298,6 +325,10 @@ class Codec:
         digest = hashlib.sha256(self._signing.key + frame[:-6]).digest()[:6]
         return hmac.compare_digest(digest, frame[-6:])
 
+    def _too_far_ahead(self, frame: bytes) -> bool:
+        timestamp = int.from_bytes(frame[-12:-6], "little")
+        return timestamp > signing_timestamp_at(self._wall_clock()) + FUTURE_SLACK_TICKS
+
     def decode(self, datagram: bytes) -> list[Received]:
         """The messages in ``datagram``: mission events, heartbeats, and :class:`Other` for the rest.
 
@@ -312,6 +343,9 @@ class Codec:
             signed = bool(frame[2] & mav2.MAVLINK_IFLAG_SIGNED)
             if self._signing is not None and signed and not self._signature_ok(frame):
                 self.rejected += 1  # never let a forged frame move a stream's timestamp
+                continue
+            if self._signing is not None and signed and self._too_far_ahead(frame):
+                self.rejected += 1  # nor a right-keyed one from a clock far ahead of ours
                 continue
             try:
                 msgs = self._mav.parse_buffer(frame) or []
@@ -365,9 +399,11 @@ __all__ = [
     "Heartbeat",
     "Other",
     "Received",
+    "FUTURE_SLACK_TICKS",
     "Signing",
     "item_from_message",
     "item_to_message",
+    "signing_timestamp_at",
     "signing_timestamp_now",
     "split_frames",
 ]

@@ -163,7 +163,8 @@ def test_signed_outgoing_accepted_by_pymavlink_peer_with_key_rejected_with_wrong
     gcs = Codec(signing=Signing(key=KEY, link_id=7, initial_timestamp=start))
     frame = gcs.encode(Count(count=3), target_system=1, target_component=1)
     assert frame[2] & mav2.MAVLINK_IFLAG_SIGNED and frame[-13] == 7
-    assert int.from_bytes(frame[-12:-6], "little") == start
+    # The clock moved on since ``start``: the timestamp follows it, never below the floor.
+    assert start <= int.from_bytes(frame[-12:-6], "little") <= signing_timestamp_now()
     right = pymavlink_peer(KEY)
     msgs = right.parse_buffer(frame)
     assert msgs and msgs[0].get_type() == "MISSION_COUNT" and msgs[0].count == 3
@@ -219,3 +220,32 @@ def test_other_messages_are_reported_by_name_only() -> None:
     peer = mav2.MAVLink(None, srcSystem=1, srcComponent=1)
     frame = bytes(mav2.MAVLink_system_time_message(1, 2).pack(peer))
     assert one(Codec(), frame).event == Other(name="SYSTEM_TIME")
+
+
+def test_signed_outgoing_timestamp_follows_the_clock_and_stays_monotonic() -> None:
+    from gcqap_mission.mavlink.codec import Heartbeat, Signing, signing_timestamp_at
+
+    now = [1_800_000_000.0]
+    key = bytes(range(32))
+    codec = Codec(signing=Signing(key=key), wall_clock=lambda: now[0])
+
+    def stamp(frame: bytes) -> int:
+        return int.from_bytes(frame[-12:-6], "little")
+
+    first = stamp(codec.heartbeat())
+    assert first == signing_timestamp_at(now[0])
+    now[0] += 7200.0  # two hours of uptime: the stamp follows, it does not count frames
+    later = stamp(codec.heartbeat())
+    assert later == signing_timestamp_at(now[0])
+    now[0] -= 3600.0  # the clock steps back: still strictly increasing
+    assert stamp(codec.heartbeat()) == later + 1
+    # A peer whose clock agrees accepts the stream; a frame an hour ahead of its clock is dropped.
+    peer = Codec(system_id=1, component_id=1, signing=Signing(key=key), wall_clock=lambda: now[0])
+    assert isinstance(
+        peer.decode(Codec(signing=Signing(key=key), wall_clock=lambda: now[0]).heartbeat())[
+            0
+        ].event,
+        Heartbeat,
+    )
+    ahead = Codec(signing=Signing(key=key), wall_clock=lambda: now[0] + 3600.0).heartbeat()
+    assert peer.decode(ahead) == [] and peer.rejected == 1
