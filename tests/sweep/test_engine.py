@@ -259,3 +259,16 @@ def test_rows_hold_the_objectives_and_on_request_the_whole_plan(small_scenario):
         kept.loc[1, "final_return_per_slot"]
         == last.mean() / small_scenario.learning.slots_per_episode
     )
+
+
+def test_outcome_reports_time_per_plan_and_backend_overhead(tmp_path):
+    res = tmp_path / "r.parquet"
+    first = run_sweep(_spec(grid={"num_uavs": [2]}), results=res)
+    mine = first.rows[first.rows["run_id"] == first.run_id]
+    assert len(mine) == first.ran == 4
+    assert first.mean_cell_s == pytest.approx(mine["time_cell_s"].mean())
+    assert first.overhead_per_plan_s(1) == pytest.approx(first.wall_s / 4 - first.mean_cell_s)
+    assert 0 < first.mean_cell_s <= first.wall_s
+    grown = run_sweep(_spec(grid={"num_uavs": [2, 3]}), results=res)
+    assert grown.run_id != first.run_id
+    assert (grown.rows["run_id"] == grown.run_id).sum() == grown.ran == 4
