@@ -220,7 +220,7 @@ def run_cells(
                 runner.__exit__(None, None, None)
     finally:
         wall_s = time.perf_counter() - start
-        if not cancelled and ran == len(todo):
+        if not cancelled and ran == len(todo) and (ran or store.part_count() > 1):
             store.compact(sort_by=[*names, "scheme", "seed"])
         store.close()
         if cancelled:

@@ -211,6 +211,10 @@ class ResultsStore:
         # a success wins over a failure of the same cell (retried)
         self._stored[h] = self._stored.get(h, True) and failed
 
+    def part_count(self) -> int:
+        """Parquet part files in the directory (a finished, compacted sweep has one)."""
+        return 0 if self.path is None else len(self._part_files())
+
     def _part_files(self) -> list[Path]:
         assert self.path is not None
         return sorted(self.path.glob(f"{_PART_PREFIX}*.parquet"))
@@ -302,6 +306,8 @@ class ResultsStore:
         if len(parts) <= 1 and not sort_by:
             return
         df = read_rows(self.path)
+        if df.empty:
+            return
         if sort_by:
             df = df.sort_values(list(sort_by), kind="stable", na_position="first")
         import pyarrow as pa

@@ -272,3 +272,14 @@ def test_outcome_reports_time_per_plan_and_backend_overhead(tmp_path):
     grown = run_sweep(_spec(grid={"num_uavs": [2, 3]}), results=res)
     assert grown.run_id != first.run_id
     assert (grown.rows["run_id"] == grown.run_id).sum() == grown.ran == 4
+
+
+def test_an_empty_sweep_and_a_rerun_with_nothing_to_do(tmp_path, small_scenario):
+    res = tmp_path / "r.parquet"
+    empty = run_cells(scenario_cells(small_scenario, schemes=["qap"], seeds=[]), results=res)
+    assert (empty.total, empty.ran) == (0, 0) and empty.rows.empty
+    other = tmp_path / "other.parquet"
+    run_sweep(_spec(seeds=1), results=other)
+    parts = sorted(other.glob("part-*.parquet"))
+    again = run_sweep(_spec(seeds=1), results=other)
+    assert again.ran == 0 and sorted(other.glob("part-*.parquet")) == parts  # untouched
