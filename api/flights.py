@@ -356,9 +356,10 @@ class Flights:
         self, flight_id: str, command: str, vehicles: Sequence[str] | None
     ) -> list[dict[str, Any]]:
         f = self.active.get(flight_id)
-        if f is None:
+        if f is None or f.status != "flying":
             job = await run_in_threadpool(self.fleet.store.flight, flight_id)  # 404 if unknown
-            raise Conflict(f"flight {flight_id} is {job.status}: no commands")
+            status = job.status if f is None else f.status
+            raise Conflict(f"flight {flight_id} is {status}: no commands")
         targets = list(f.vehicles) if vehicles is None else list(vehicles)
         for i, vid in enumerate(targets):
             if vid not in f.vehicles:

@@ -231,3 +231,36 @@ async def test_a_vehicle_that_stops_answering_is_lost_and_its_upload_fails(
         (v,) = done["vehicles"]
         assert v["status"] == "failed" and v["error"]["error"] in ("MissionTimeout", "LinkError")
         assert "Traceback" not in str(done)
+
+
+async def test_signed_link(make_client: ClientFactory) -> None:
+    """A vehicle that accepts signed frames only: telemetry, upload and commands work signed."""
+    import subprocess
+
+    from api.demo.processes import sim_command
+
+    key = "ab" * 32
+    base = free_udp_base_port(1)
+    proc = subprocess.Popen([*sim_command(1, base_port=base, speedup=20.0), "--signing-key", key],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
+    try:
+        async with make_client(signing_key=key) as client:
+            url = f"udpout:127.0.0.1:{base}"
+            r = await client.post("/vehicles", json={"name": "signed", "url": url, "signing": True})
+            assert r.status_code == 201, r.text
+            v = await until(client, f"/vehicles/{r.json()['id']}",
+                            lambda b: b["link"] == "up" and b["position"] is not None)  # fmt: skip
+            assert v["signing"] is True and v["armed"] is False
+            upload = await plan_and_upload(client, [v])
+            assert upload["accepted"], upload
+            link = client.app.state.fleet.links[v["id"]]
+            assert (await link.set_mode("hold")).accepted  # a signed COMMAND_LONG, acknowledged
+        # Restarted with the wrong key: the re-opened link never comes up, commands go unanswered.
+        async with make_client(signing_key="cd" * 32) as client:
+            link = client.app.state.fleet.links[v["id"]]
+            assert (await link.command(20, timeout_s=0.3, attempts=1)).result == "timeout"
+            again = (await client.get(f"/vehicles/{v['id']}")).json()
+            assert again["link"] == "connecting" and again["in_sync"] is None
+    finally:
+        proc.kill()
+        proc.wait()
