@@ -4,7 +4,7 @@
 closes them: running jobs are interrupted and marked so), the event bus and the fleet (one
 MAVLink link per registered vehicle, re-opened at start). Everything is under ``/v1``; every
 route but ``GET /v1/health`` needs an API key (:mod:`api.auth`). The middleware, outermost
-first: Host allow-list, body size limit, audit log (:mod:`api.middleware`).
+first: Host allow-list, audit log, body size limit (:mod:`api.middleware`), HTTP metrics.
 
 Run it with ``gcqap-mission serve`` or ``uvicorn --factory api.main:create_app``.
 """
@@ -102,11 +102,12 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     for module in (health, plans, missions, vehicles, flight_routes, events, admin):
         app.include_router(module.router, prefix=API_PREFIX)
     app.include_router(events.metrics_router)
+    # Outermost last: Host allow-list, audit log (so a 413 is recorded too), body limit, metrics.
+    app.add_middleware(HttpMetrics, metrics_of=lambda: metrics, prefix=API_PREFIX)
+    app.add_middleware(BodyLimit, max_bytes=s.max_body_bytes)
     app.add_middleware(
         AuditLog, store_of=lambda: getattr(app.state, "store", None), prefix=API_PREFIX
     )
-    app.add_middleware(HttpMetrics, metrics_of=lambda: metrics, prefix=API_PREFIX)
-    app.add_middleware(BodyLimit, max_bytes=s.max_body_bytes)
     app.add_middleware(HostAllowList, hosts=s.allowed_hosts)
     return app
 

@@ -123,6 +123,17 @@ async def test_readiness_fails_for_each_reason_and_sends_nothing(
     assert r.status_code == 409
     (ghost,) = r.json()["errors"]
     assert {"link connecting", "position unknown", "armed state unknown"} <= set(ghost["reasons"])
+    # another plan than the one vehicle 0 holds, or another UAV of it
+    other_plan = (await client.post("/plans", params={"wait": "true"},
+                                    json=small_body(seed=7))).json()["id"]  # fmt: skip
+    for pid, uav in ((other_plan, 0), (plan_id, 1)):
+        r = await client.post("/flights", json={"plan_id": pid, "assignments": [
+            {"uav": uav, "vehicle_id": vehicles[0]["id"]}]})  # fmt: skip
+        assert r.status_code == 409
+        assert (
+            f"holds plan {plan_id} UAV 0, not plan {pid} UAV {uav}"
+            in r.json()["errors"][0]["reasons"]
+        )
     # armed: arm vehicle 0 (as another operator would), then ask again
     link = client.app.state.fleet.links[vehicles[0]["id"]]
     assert (await link.command(tm.MAV_CMD_COMPONENT_ARM_DISARM, (1.0,))).accepted

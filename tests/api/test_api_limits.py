@@ -52,6 +52,10 @@ async def test_body_over_the_limit_is_413_before_it_is_read(make_client: ClientF
         big = small_body(scenario={**SMALL_SCENARIO, "users": [{"x_m": 1.0, "y_m": 2.0}] * 500})
         r = await client.post("/plans", json=big)
         assert r.status_code == 413 and r.json()["error"] == "BodyTooLarge"
+        (entry,) = (await client.get("/audit")).json()  # the refused request is audited
+        assert (
+            entry["status"] == 413 and entry["outcome"] == "error" and entry["path"] == "/v1/plans"
+        )
 
         async def chunks():  # no Content-Length: chunked
             payload = json.dumps(big).encode()
