@@ -264,3 +264,31 @@ async def test_signed_link(make_client: ClientFactory) -> None:
     finally:
         proc.kill()
         proc.wait()
+
+
+async def test_link_lost_and_regained(make_client: ClientFactory) -> None:
+    """The simulator stopped (SIGSTOP) then continued (SIGCONT): link lost, then regained, as
+    vehicle state and as events."""
+    import signal
+    import subprocess
+
+    from api.demo.processes import sim_command
+
+    base = free_udp_base_port(1)
+    proc = subprocess.Popen(sim_command(1, base_port=base, speedup=20.0),
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
+    try:
+        async with make_client(link_timeout_s=1.0) as client:
+            (v,) = await register(client, [f"udpout:127.0.0.1:{base}"])
+            proc.send_signal(signal.SIGSTOP)
+            lost = await until(client, f"/vehicles/{v['id']}", lambda b: b["link"] == "lost")
+            assert lost["heartbeat_age_s"] > 1.0 and lost["armed"] is False
+            proc.send_signal(signal.SIGCONT)
+            await until(client, f"/vehicles/{v['id']}", lambda b: b["link"] == "up")
+            kinds = [e.kind for e in client.app.state.bus.since(0) if e.vehicle_id == v["id"]]
+            assert kinds.index("vehicle.link_up") < kinds.index("vehicle.link_lost") \
+                < kinds.index("vehicle.link_regained")  # fmt: skip
+    finally:
+        proc.send_signal(signal.SIGCONT)
+        proc.kill()
+        proc.wait()
