@@ -142,3 +142,29 @@ def test_served_on_postgresql(pg_url: str) -> None:
         assert "postgresql" not in httpx.get(f"{served.url}/health").text
         code, seconds, err = served.stop()
     assert seconds < 5.0 and "Traceback" not in err, (code, err)
+
+
+@pytest.mark.integration
+async def test_vehicles_uploads_and_flights_on_postgresql(
+    make_client: ClientFactory, pg_url: str
+) -> None:
+    from test_api_flights import flight_body, plan_upload
+    from test_api_vehicles import register, until
+
+    from api.demo.processes import free_udp_base_port, sim_vehicles
+
+    base = free_udp_base_port(2)
+    with sim_vehicles(2, base_port=base, speedup=50.0) as (urls, _sim):
+        async with make_client(database_url=pg_url) as client:
+            vehicles = await register(client, urls)
+            plan_id = await plan_upload(client, vehicles)
+            r = await client.post("/flights", json=flight_body(plan_id, vehicles))
+            assert r.status_code == 201, r.text
+            done = await until(client, f"/flights/{r.json()['id']}",
+                               lambda b: b["status"] == "done", timeout_s=60)  # fmt: skip
+            assert done["result"]["slots"] > 0
+        async with make_client(database_url=pg_url) as client:
+            again = (await client.get(f"/flights/{done['id']}")).json()
+            assert again["status"] == "done" and again["result"] == done["result"]
+            relinked = await until(client, "/vehicles", lambda b: all(v["link"] == "up" for v in b))
+            assert all(v["holds"]["plan_id"] == plan_id and v["in_sync"] for v in relinked)
