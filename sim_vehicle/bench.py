@@ -45,8 +45,8 @@ from gcqap_mission.bench.figures import Figure, format_table
 from gcqap_mission.bench.mavlink import BenchVehicle, run_upload_bench
 from gcqap_mission.cli.app import run_app
 from gcqap_mission.errors import ConfigError
-from gcqap_mission.mavlink.client import ClientOptions
-from gcqap_mission.mission.items import MavCmd, MavFrame, MissionType
+from gcqap_mission.mavlink.client import ClientOptions, MissionClient
+from gcqap_mission.mission.items import MavCmd, MavFrame, MissionItem, MissionType
 from sim_vehicle.config import VehicleConfig
 from sim_vehicle.fleet import SimFleet
 from sim_vehicle.link import HOST
@@ -342,6 +342,84 @@ def uploads_cmd(
                 mavsdk=not no_mavsdk,
                 log=progress,
             )
+    typer.echo(format_table(figures))
+
+
+def _lossy_mission(n_items: int) -> tuple[MissionItem, ...]:
+    return tuple(
+        MissionItem(
+            seq=i,
+            command=MavCmd.NAV_WAYPOINT,
+            frame=MavFrame.GLOBAL_RELATIVE_ALT_INT,
+            x=473977420 + 50 * i,
+            y=85455940 + 30 * (i % 7),
+            z=20.0 + i % 5,
+        )
+        for i in range(n_items)
+    )
+
+
+async def _lossy_runs(
+    cfg: VehicleConfig, options: ClientOptions, *, items: int, runs: int
+) -> list[tuple[bool, float, int]]:
+    """(accepted, seconds, resends) of ``runs`` verified uploads, alternating two plans."""
+    plans = (_lossy_mission(items), _lossy_mission(items)[::-1])
+    plans = (plans[0], tuple(dataclasses.replace(it, seq=i) for i, it in enumerate(plans[1])))
+    out: list[tuple[bool, float, int]] = []
+    async with SimFleet([cfg]) as fleet:
+        v = fleet.vehicles[0]
+        client = await MissionClient.connect(v.pymavlink_url, options=options)
+        async with client:
+            for run in range(runs):
+                plan = plans[run % 2]
+                start = time.monotonic()
+                result = await client.upload(plan)
+                took = time.monotonic() - start
+                ok = result.accepted and v.plan(MissionType.MISSION) == plan
+                out.append((ok, took, result.retries))
+                typer.echo(f"... upload {run + 1}/{runs}: {took:.1f} s, ok={ok}", err=True)
+    return out
+
+
+@app.command("lossy")
+def lossy_cmd(
+    items: Annotated[int, typer.Option(min=1, help="mission items")] = 104,
+    loss: Annotated[float, typer.Option(min=0.0, max=1.0, help="loss each way")] = 0.3,
+    duplicate: Annotated[float, typer.Option(min=0.0, max=1.0)] = 0.1,
+    reorder: Annotated[float, typer.Option(min=0.0, max=1.0)] = 0.1,
+    runs: Annotated[int, typer.Option(min=1, help="verified uploads")] = 9,
+    seed: Annotated[int, typer.Option(help="fault seed")] = 11,
+    fixed_timeout: Annotated[
+        bool,
+        typer.Option(
+            "--fixed-timeout",
+            help="resend only on the spec's 250 ms item timeout (no per-exchange timeout)",
+        ),
+    ] = False,
+) -> None:
+    """Verified uploads of our client at the protocol's default timers under loss (a table)."""
+    cfg = VehicleConfig(
+        loss_in=loss, loss_out=loss, duplicate=duplicate, reorder=reorder, fault_seed=seed,
+        position_rate_hz=1.0,
+    )  # fmt: skip
+    options = ClientOptions(adaptive_timeout=not fixed_timeout)
+    results = asyncio.run(_lossy_runs(cfg, options, items=items, runs=runs))
+    times = sorted(t for ok, t, _ in results if ok)
+    ok_n = len(times)
+    label = (
+        f"{items} items, {loss:.0%} loss each way, {duplicate:.0%} dup, {reorder:.0%} reorder, "
+        f"vehicle re-request {cfg.mission_item_timeout_s * 1000:.0f} ms"
+        f"{', fixed 250 ms client timeout' if fixed_timeout else ''}"
+    )
+    figures = [
+        Figure(f"upload, {label}: median", statistics.median(times) if times else None, "s",
+               "<= 20 s", ok=(statistics.median(times) <= 20.0) if times else False,
+               note=f"{ok_n}/{runs} verified"),
+        Figure("  min", times[0] if times else None, "s"),
+        Figure("  max", times[-1] if times else None, "s"),
+        Figure("  resends per upload (median)",
+               statistics.median(r for _, _, r in results), "x"),
+    ]  # fmt: skip
     typer.echo(format_table(figures))
 
 

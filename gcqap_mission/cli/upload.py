@@ -3,6 +3,9 @@
 Every upload is verified by reading the plan back; the report says what the vehicle holds.
 Exit 0 when everything was accepted, 1 when the vehicle did not answer or refused (one-line
 reason), 2 for bad arguments (e.g. ``--url``, ``--signing-key``).
+
+``--timeout`` bounds the whole command (every plan, its read-back); without it the bound is
+15 s + 1 s per item of each plan. The command exits within the bound plus :data:`EXIT_MARGIN_S`.
 """
 
 from __future__ import annotations
@@ -13,14 +16,17 @@ from typing import Annotated
 
 import typer
 
-from gcqap_mission.errors import ConfigError, MavlinkError
+from gcqap_mission.errors import ConfigError, MavlinkError, MissionTimeout
 from gcqap_mission.mavlink.client import ClientOptions, UploadResult
 from gcqap_mission.mavlink.codec import Signing
-from gcqap_mission.mavlink.fleet import VehicleTarget, upload_vehicle
+from gcqap_mission.mavlink.fleet import VehicleReport, VehicleTarget, upload_vehicle
 from gcqap_mission.mavlink.transport import UdpUrl
 from gcqap_mission.mission.convert import fence_items, mission_for_uav, rally_items
 from gcqap_mission.mission.items import MissionType
 from gcqap_mission.planner import Plan
+
+#: Time allowed past the deadline for closing the link and printing the report.
+EXIT_MARGIN_S = 1.0
 
 
 def _line(result: UploadResult) -> str:
@@ -40,6 +46,21 @@ def _line(result: UploadResult) -> str:
     return f"{kind}: NOT accepted ({result.error}); the vehicle holds {held}"
 
 
+async def _bounded(
+    target: VehicleTarget, options: ClientOptions, deadline_s: float
+) -> VehicleReport:
+    """The vehicle's report, or MissionTimeout once the deadline (plus margin) has passed."""
+    try:
+        return await asyncio.wait_for(
+            upload_vehicle(target, options=options, deadline_s=deadline_s),
+            deadline_s + EXIT_MARGIN_S / 2,
+        )
+    except TimeoutError:
+        raise MissionTimeout(
+            f"upload to system {target.system_id} did not finish within {deadline_s:.1f} s"
+        ) from None
+
+
 def register(app: typer.Typer) -> None:
     @app.command("upload")
     def upload_cmd(
@@ -56,7 +77,12 @@ def register(app: typer.Typer) -> None:
         ] = None,
         timeout: Annotated[
             float | None,
-            typer.Option("--timeout", min=0.1, help="overall deadline per plan upload [s]"),
+            typer.Option(
+                "--timeout",
+                min=0.1,
+                help="deadline of the whole command, every plan and its read-back [s] "
+                "(default: 15 s + 1 s per item of each plan)",
+            ),
         ] = None,
     ) -> None:
         """Upload a UAV's mission to a vehicle and verify it by reading it back."""
@@ -77,8 +103,10 @@ def register(app: typer.Typer) -> None:
             fence=fence_plan,
             rally=rally_plan,
         )
-        options = ClientOptions(signing=signing, deadline_s=timeout)
-        report = asyncio.run(upload_vehicle(target, options=options))
+        plans = [p for p in (missions.mission, fence_plan, rally_plan) if p is not None]
+        deadline_s = timeout if timeout is not None else sum(15.0 + len(p) for p in plans)
+        options = ClientOptions(signing=signing, deadline_s=deadline_s)
+        report = asyncio.run(_bounded(target, options, deadline_s))
         typer.echo(f"UAV {uav} -> system {system_id} at {url}")
         for result in report.results:
             typer.echo("  " + _line(result))
@@ -88,6 +116,10 @@ def register(app: typer.Typer) -> None:
         error = report.error or (failed.error if failed is not None else None)
         if error is None:  # pragma: no cover - a not-accepted report always carries an error
             error = MavlinkError("upload not accepted")
+        if isinstance(error, MissionTimeout) and len(plans) > 1:
+            raise MissionTimeout(
+                f"{error} (its share of the command's {deadline_s:.1f} s deadline)"
+            ) from None
         raise error
 
 

@@ -66,6 +66,12 @@ RETRYABLE_RESULTS = frozenset(
 )
 
 
+#: Share of an upload's deadline kept for reading the plan back (the transfer gets the rest).
+VERIFY_SHARE = 0.25
+#: A read-back is not started with less than this left before the deadline.
+MIN_TRANSFER_S = 0.2
+
+
 @dataclass(frozen=True, slots=True, kw_only=True)
 class DownloadResult:
     """A downloaded plan: its items and the vehicle's plan id (0 = the vehicle reports none)."""
@@ -142,11 +148,16 @@ class ClientOptions:
         item_timeout_s: Spec timeout while items flow.
         silence_s: A transfer attempt ends when the vehicle sent nothing for it this long; a
             new attempt starts if the vehicle is alive (HEARTBEAT) and the deadline allows.
-        deadline_s: Overall budget of one upload (all attempts) or download; None = by size.
+        deadline_s: Overall budget of one upload (all attempts and the read-back) or download;
+            None = by size.
         heartbeat_period_s: GCS HEARTBEAT period (1 Hz); 0 disables.
         vehicle_timeout_s: A vehicle not heard from (any message) for this long is gone: a
             silent transfer is then not started again.
         lookahead: See :class:`MissionUpload`.
+        adaptive_timeout: Uploads and downloads resend when an answer is late by the link's
+            measured round trip rather than the spec's fixed 250 ms (see
+            :mod:`gcqap_mission.mavlink.protocol`, "Per-exchange timeout").
+        min_item_timeout_s: Floor of that per-exchange timeout.
     """
 
     system_id: int = GCS_SYSTEM_ID
@@ -159,9 +170,17 @@ class ClientOptions:
     heartbeat_period_s: float = 1.0
     vehicle_timeout_s: float = 5.0
     lookahead: bool = True
+    adaptive_timeout: bool = True
+    min_item_timeout_s: float = 0.02
 
     def __post_init__(self) -> None:
-        for name in ("timeout_s", "item_timeout_s", "silence_s", "vehicle_timeout_s"):
+        for name in (
+            "timeout_s",
+            "item_timeout_s",
+            "silence_s",
+            "vehicle_timeout_s",
+            "min_item_timeout_s",
+        ):
             if not getattr(self, name) > 0:
                 raise ConfigError(f"{name} must be > 0", field=name)
         if self.deadline_s is not None and not self.deadline_s > 0:
@@ -221,6 +240,8 @@ class MissionClient:
         self._heard_s = -math.inf  # when anything last came from the vehicle
         self._ever_heard = False
         self.link_error: BaseException | None = None
+        #: The vehicle signs its messages while we have no key (it will ignore ours).
+        self.vehicle_signs = False
 
     @classmethod
     async def connect(
@@ -302,6 +323,8 @@ class MissionClient:
                     continue  # addressed to another GCS
                 self._ever_heard = True
                 self._heard_s = self._clock()
+                if received.signed and self.options.signing is None:
+                    self.vehicle_signs = True
                 if isinstance(received.event, Heartbeat):
                     self._heartbeat_seen.set()
                 elif isinstance(received.event, Other):
@@ -369,7 +392,11 @@ class MissionClient:
             await asyncio.sleep(self._backoff_s(sm.error))
 
     async def download(
-        self, mission_type: int = MissionType.MISSION, *, expect_plan_id: int = 0
+        self,
+        mission_type: int = MissionType.MISSION,
+        *,
+        expect_plan_id: int = 0,
+        deadline_s: float | None = None,
     ) -> DownloadResult:
         """Read the vehicle's plan of ``mission_type``; raises MissionTimeout / MissionRejected.
 
@@ -377,8 +404,12 @@ class MissionClient:
             mission_type: MISSION, FENCE or RALLY.
             expect_plan_id: The plan id we expect (e.g. from an upload's ACK); early COUNTs with
                 another non-zero id are taken for stale duplicates (see MissionDownload).
+            deadline_s: Budget of the whole download (all attempts); None = the options'
+                ``deadline_s`` or 60 s.
         """
         start_s = self._clock()
+        if deadline_s is None:
+            deadline_s = self.options.deadline_s if self.options.deadline_s is not None else 60.0
         sm = await self._retrying(
             lambda remaining_s: MissionDownload(
                 mission_type=mission_type,
@@ -387,8 +418,10 @@ class MissionClient:
                 timeout_s=self.options.timeout_s,
                 item_timeout_s=self.options.item_timeout_s,
                 silence_s=self.options.silence_s,
+                adaptive_timeout=self.options.adaptive_timeout,
+                min_item_timeout_s=self.options.min_item_timeout_s,
             ),
-            self.options.deadline_s if self.options.deadline_s is not None else 60.0,
+            deadline_s,
         )
         assert isinstance(sm, MissionDownload)
         outcome = sm.outcome()  # raises the last attempt's error
@@ -429,6 +462,13 @@ class MissionClient:
             plan_id = held.plan_id
         return plan_id
 
+    def _left(self, final_s: float) -> float:
+        """Seconds left until ``final_s``; MissionTimeout when too little is left to try."""
+        left = final_s - self._clock()
+        if left < MIN_TRANSFER_S:
+            raise MissionTimeout("no time left to read the plan back within the deadline")
+        return left
+
     def _may_retry(self, sm: Transfer, end_s: float) -> bool:
         error = sm.error
         if self._clock() + self.options.timeout_s >= end_s:
@@ -447,20 +487,33 @@ class MissionClient:
         return self.options.item_timeout_s
 
     async def upload(
-        self, items: Sequence[MissionItem], mission_type: int = MissionType.MISSION
+        self,
+        items: Sequence[MissionItem],
+        mission_type: int = MissionType.MISSION,
+        *,
+        deadline_s: float | None = None,
     ) -> UploadResult:
         """Upload ``items`` as the plan of ``mission_type``, then verify by reading it back.
 
         ``accepted`` only if the read-back equals ``items`` (and the plan ids agree). Never raises
         for a failed transfer (see :attr:`UploadResult.error` and ``vehicle_items``); raises
         ConfigError for items that do not form a plan of ``mission_type`` (seq 0..n-1).
+
+        Args:
+            items: The plan.
+            mission_type: MISSION, FENCE or RALLY.
+            deadline_s: Budget of the whole call, transfer *and* read-back (None: the options'
+                ``deadline_s``, else 15 s + 1 s per item). The transfer may use all but
+                :data:`VERIFY_SHARE` of it; the read-back gets what is left.
         """
         plan = tuple(items)
         MissionUpload(items=plan, mission_type=mission_type)  # validate before any traffic
         start_s = self._clock()
-        deadline_s = self.options.deadline_s
+        if deadline_s is None:
+            deadline_s = self.options.deadline_s
         budget_s = deadline_s if deadline_s is not None else 15.0 + 1.0 * len(plan)
-        end_s = start_s + budget_s
+        final_s = start_s + budget_s  # nothing of this call runs past it
+        end_s = start_s + budget_s * (1.0 - VERIFY_SHARE)  # the transfers' share
         retries = attempts = 0
         ack_plan_id = 0
         ack_lost = False
@@ -472,6 +525,8 @@ class MissionClient:
                 mission_type=mission_type,
                 deadline_s=max(0.0, end_s - self._clock()),
                 lookahead=self.options.lookahead,
+                adaptive_timeout=self.options.adaptive_timeout,
+                min_item_timeout_s=self.options.min_item_timeout_s,
                 timeout_s=self.options.timeout_s,
                 item_timeout_s=self.options.item_timeout_s,
                 silence_s=self.options.silence_s,
@@ -491,16 +546,30 @@ class MissionClient:
             await asyncio.sleep(self._backoff_s(error))
 
         transfer_s = self._clock() - start_s
+        if isinstance(error, MissionTimeout) and not ack_lost:
+            hint = (
+                "; the vehicle signs its messages and we have no signing key"
+                if self.vehicle_signs
+                else ""
+            )
+            error = MissionTimeout(
+                f"upload of {MissionType(mission_type).name} did not finish within "
+                f"{transfer_s:.1f} s ({attempts} attempt(s), {retries} resends){hint}"
+            )
         # Verify: only a read-back equal to the plan makes it "accepted" -- whatever the ACKs said.
         held: DownloadResult | None = None
         try:
             if not self._ever_heard:
                 raise MissionTimeout(f"nothing heard from system {self.target_system}")
-            held = await self.download(mission_type, expect_plan_id=ack_plan_id)
+            held = await self.download(
+                mission_type, expect_plan_id=ack_plan_id, deadline_s=self._left(final_s)
+            )
             if error is None and _mismatch(plan, held, ack_plan_id) is not None:
                 # A stale duplicate (an item of an earlier download) can spoil one read; a
                 # second, independent read tells a real difference from link noise.
-                held = await self.download(mission_type, expect_plan_id=ack_plan_id)
+                held = await self.download(
+                    mission_type, expect_plan_id=ack_plan_id, deadline_s=self._left(final_s)
+                )
         except MavlinkError as exc:
             if error is None or ack_lost:
                 error = exc
@@ -532,7 +601,9 @@ class MissionClient:
 
 
 __all__ = [
+    "MIN_TRANSFER_S",
     "RETRYABLE_RESULTS",
+    "VERIFY_SHARE",
     "ClientOptions",
     "DownloadResult",
     "MissionClient",

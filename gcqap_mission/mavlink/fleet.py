@@ -13,8 +13,13 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
-from gcqap_mission.errors import MavlinkError
-from gcqap_mission.mavlink.client import ClientOptions, MissionClient, UploadResult
+from gcqap_mission.errors import MavlinkError, MissionTimeout
+from gcqap_mission.mavlink.client import (
+    MIN_TRANSFER_S,
+    ClientOptions,
+    MissionClient,
+    UploadResult,
+)
 from gcqap_mission.mission.items import MissionItem, MissionType
 
 
@@ -59,10 +64,21 @@ class FleetReport:
 
 
 async def upload_vehicle(
-    target: VehicleTarget, *, options: ClientOptions | None = None
+    target: VehicleTarget,
+    *,
+    options: ClientOptions | None = None,
+    deadline_s: float | None = None,
 ) -> VehicleReport:
-    """Upload a target's mission (then fence, then rally) over its own link and client."""
+    """Upload a target's mission (then fence, then rally) over its own link and client.
+
+    Args:
+        target: Where and what.
+        options: Client settings.
+        deadline_s: Budget of everything (every plan, its read-back); None = each upload has its
+            own (``options.deadline_s`` or by size). Plans not started in time are not uploaded.
+    """
     start_s = time.monotonic()
+    end_s = None if deadline_s is None else start_s + deadline_s
     results: list[UploadResult] = []
     try:
         client = await MissionClient.connect(
@@ -74,8 +90,19 @@ async def upload_vehicle(
                 plans.append((MissionType.FENCE, target.fence))
             if target.rally is not None:
                 plans.append((MissionType.RALLY, target.rally))
-            for kind, items in plans:
-                result = await client.upload(items, kind)
+            for index, (kind, items) in enumerate(plans):
+                budget = None
+                if end_s is not None:
+                    # Share what is left between the plans still to go, by size.
+                    sizes = [max(1, len(p)) for _, p in plans[index:]]
+                    left = end_s - time.monotonic()
+                    budget = left * sizes[0] / sum(sizes)
+                    if budget < MIN_TRANSFER_S:
+                        raise MissionTimeout(
+                            f"no time left for the {MissionType(kind).name} plan "
+                            f"within the {deadline_s:.1f} s deadline"
+                        )
+                result = await client.upload(items, kind, deadline_s=budget)
                 results.append(result)
                 if not result.accepted:
                     break  # do not fly a new fence with an old mission, or the reverse
@@ -98,16 +125,22 @@ async def upload_vehicle(
 
 
 async def upload_fleet(
-    targets: Sequence[VehicleTarget], *, options: ClientOptions | None = None
+    targets: Sequence[VehicleTarget],
+    *,
+    options: ClientOptions | None = None,
+    deadline_s: float | None = None,
 ) -> FleetReport:
     """Upload to every vehicle in parallel; each vehicle's result is reported separately.
 
     Args:
         targets: One entry per UAV.
         options: Client settings (signing, timeouts, ...), the same for all.
+        deadline_s: Budget of each vehicle's whole upload (see :func:`upload_vehicle`).
     """
     start_s = time.monotonic()
-    reports = await asyncio.gather(*(upload_vehicle(t, options=options) for t in targets))
+    reports = await asyncio.gather(
+        *(upload_vehicle(t, options=options, deadline_s=deadline_s) for t in targets)
+    )
     return FleetReport(vehicles=tuple(reports), duration_s=time.monotonic() - start_s)
 
 

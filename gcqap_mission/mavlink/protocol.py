@@ -18,6 +18,19 @@ which loses most uploads on a 40 %-loss link); a transfer fails when its overall
 passes, or when the vehicle has sent nothing for this transfer for ``silence_s`` (it is gone, or it
 dropped the transfer and its cancel was lost: a driver may then start a new transfer). A failing transfer
 sends ``MISSION_ACK(OPERATION_CANCELLED)`` so that the vehicle goes idle too.
+
+Per-exchange timeout (``adaptive_timeout``, off by default here, on in the client): while items
+flow, an unanswered message is resent when its answer is later than the link's measured round trip
+allows, instead of always after ``item_timeout_s``: ``min_item_timeout_s`` plus twice the median
+of the last :data:`RTT_WINDOW` round trips, at most ``item_timeout_s``. Samples come only from
+messages sent once (Karn's rule); a median, unlike RFC 6298's mean and deviation, is not dragged up
+by the answers that only came on the vehicle's own re-request timer (those would otherwise keep the
+timeout near the vehicle's 250 ms), nor by the odd held or delayed datagram. Only *when* we resend changes, never what or in which order: an upload still
+answers requests and resends the last item (plus the lookahead), a download re-requests the item
+it waits for. The first message (COUNT / REQUEST_LIST) and the wait for the final ACK keep the
+spec's timeouts. On a 30 %-loss link most exchanges need a resend, so the timeout sets the speed:
+the round trip on a loopback or a good radio is far below 250 ms. (MAVSDK's mission transfer
+resends on a fixed timeout per item; see its ``MavlinkMissionTransfer``.)
 """
 
 from __future__ import annotations
@@ -35,6 +48,7 @@ _log = logging.getLogger(__name__)
 
 DEFAULT_TIMEOUT_S = 1.5  # mission protocol spec: default timeout
 ITEM_TIMEOUT_S = 0.25  # mission protocol spec: while plan items are being requested
+RTT_WINDOW = 16  # round-trip samples the per-exchange timeout is taken from
 
 
 # --- events: what crosses the (sans-IO) boundary -------------------------------------------------
@@ -129,6 +143,8 @@ class _Transfer:
     item_timeout_s: float = ITEM_TIMEOUT_S
     deadline_s: float | None = None  # overall budget from start(); None = _default_deadline_s()
     silence_s: float = 5.0  # no message of this transfer this long: the vehicle dropped it
+    adaptive_timeout: bool = False  # see the module docstring, "Per-exchange timeout"
+    min_item_timeout_s: float = 0.02  # floor of the per-exchange timeout
 
     phase: Phase = field(default=Phase.IDLE, init=False)
     retries: int = field(default=0, init=False)  # messages resent on timeout
@@ -140,6 +156,10 @@ class _Transfer:
     _end_s: float = field(default=math.inf, init=False)
     _resend_s: float = field(default=math.inf, init=False)
     _last: list[MissionEvent] = field(default_factory=list, init=False)  # resent on timeout
+    # seq -> time of its only send so far (None once sent again: no RTT sample from it); -1 = the
+    # first message (COUNT / REQUEST_LIST)
+    _first_sent: dict[int, float | None] = field(default_factory=dict, init=False)
+    _rtts: list[float] = field(default_factory=list, init=False)  # the last RTT_WINDOW samples
 
     _what = "transfer"
 
@@ -190,7 +210,32 @@ class _Transfer:
         self.wakeup_s = math.inf
 
     def _wait_s(self) -> float:
-        return self.timeout_s if self.phase is Phase.WAIT_FIRST else self.item_timeout_s
+        if self.phase is Phase.WAIT_FIRST:
+            return self.timeout_s
+        if self.phase is Phase.ITEMS:
+            return self.exchange_timeout_s
+        return self.item_timeout_s
+
+    @property
+    def exchange_timeout_s(self) -> float:
+        """The current wait for an answer while items flow (see "Per-exchange timeout")."""
+        if not self.adaptive_timeout or not self._rtts:
+            return self.item_timeout_s
+        ordered = sorted(self._rtts)
+        median = ordered[len(ordered) // 2]
+        return min(self.item_timeout_s, self.min_item_timeout_s + 2.0 * median)
+
+    def _note_sent(self, seq: int, now_s: float) -> None:
+        self._first_sent[seq] = now_s if seq not in self._first_sent else None
+
+    def _sample(self, answered_seq: int, now_s: float) -> None:
+        """An answer to message ``answered_seq`` came: one RTT sample if it was sent only once."""
+        sent = self._first_sent.get(answered_seq)
+        if sent is None:
+            return
+        self._first_sent[answered_seq] = None  # one sample per send
+        self._rtts.append(max(0.0, now_s - sent))
+        del self._rtts[:-RTT_WINDOW]
 
     def _mine(self, event: MissionEvent, now_s: float) -> bool:
         """Whether ``event`` belongs to this transfer (by mission type); notes that we heard it."""
@@ -313,6 +358,7 @@ class MissionUpload(_Transfer):
 
     def start(self, now_s: float) -> list[MissionEvent]:
         self.all_items_sent = not self.items  # COUNT(0) is the whole plan (a clear)
+        self._note_sent(-1, now_s)
         return self._begin(
             now_s, [Count(count=len(self.items), mission_type=self.mission_type)], self.timeout_s
         )
@@ -343,10 +389,13 @@ class MissionUpload(_Transfer):
                 return self._fail(error, cancel=True)
             if event.seq == len(self.items) - 1:
                 self.all_items_sent = True
+            self._sample(event.seq - 1, now_s)  # the request for seq answers our seq - 1
             self.phase = Phase.WAIT_ACK if self.all_items_sent else Phase.ITEMS
             self._ack_waits = 0
             self._last_seq = event.seq
-            return self._send([ItemInt(item=self.items[event.seq])], now_s, self.item_timeout_s)
+            self._note_sent(event.seq, now_s)
+            wait_s = self.item_timeout_s if self.phase is Phase.WAIT_ACK else self._wait_s()
+            return self._send([ItemInt(item=self.items[event.seq])], now_s, wait_s)
         return []  # COUNT / ITEM / REQUEST_LIST from a vehicle: not part of an upload
 
     def poll(self, now_s: float) -> list[MissionEvent]:
@@ -366,8 +415,10 @@ class MissionUpload(_Transfer):
 
     def _resend(self) -> list[MissionEvent]:
         nxt = self._last_seq + 1
+        self._first_sent[self._last_seq] = None  # Karn: no sample from a resent message
         if self.lookahead and self.phase is Phase.ITEMS and 0 < nxt < len(self.items):
             self.all_items_sent = self.all_items_sent or nxt == len(self.items) - 1
+            self._first_sent[nxt] = None
             return [ItemInt(item=self.items[self._last_seq]), ItemInt(item=self.items[nxt])]
         return super()._resend()
 
@@ -417,6 +468,7 @@ class MissionDownload(_Transfer):
         return 60.0
 
     def start(self, now_s: float) -> list[MissionEvent]:
+        self._note_sent(-1, now_s)
         return self._begin(now_s, [RequestList(mission_type=self.mission_type)], self.timeout_s)
 
     def _complete(self, now_s: float) -> list[MissionEvent]:
@@ -436,8 +488,14 @@ class MissionDownload(_Transfer):
         ]
 
     def _request_next(self, now_s: float) -> list[MissionEvent]:
-        out: list[MissionEvent] = [RequestInt(seq=len(self._items), mission_type=self.mission_type)]
-        return self._send(out, now_s, self.item_timeout_s)
+        seq = len(self._items)
+        out: list[MissionEvent] = [RequestInt(seq=seq, mission_type=self.mission_type)]
+        self._note_sent(seq, now_s)
+        return self._send(out, now_s, self._wait_s())
+
+    def _resend(self) -> list[MissionEvent]:
+        self._first_sent[len(self._items) if self._count is not None else -1] = None  # Karn
+        return super()._resend()
 
     def receive(self, event: MissionEvent, now_s: float) -> list[MissionEvent]:
         if not self._mine(event, now_s):
@@ -456,6 +514,7 @@ class MissionDownload(_Transfer):
                 _log.info("ignoring a COUNT of plan %d (stale?)", event.opaque_id)
                 return []
             self._count, self._plan_id = event.count, event.opaque_id
+            self._sample(-1, now_s)
             self.phase = Phase.ITEMS
             if event.count == 0:
                 return self._complete(now_s)
@@ -463,6 +522,7 @@ class MissionDownload(_Transfer):
         if isinstance(event, ItemInt) and self._count is not None:
             if event.item.seq != len(self._items):
                 return []  # duplicate or out of order: ignored; the timeout re-requests
+            self._sample(event.item.seq, now_s)
             self._items.append(event.item)
             if len(self._items) == self._count:
                 return self._complete(now_s)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import asyncio
 import socket
+import time
 from pathlib import Path
 
 import pytest
@@ -98,6 +99,27 @@ async def test_upload_wrong_key_fails_with_one_line(
         assert v.plan(0) == ()
         lines = captured.err.strip().splitlines()
         assert len(lines) == 1 and lines[0].startswith("error: MissionTimeout")
+
+
+@pytest.mark.parametrize("extra", [[], ["--fence", "--rally"]], ids=["mission", "all_plans"])
+async def test_upload_without_a_key_to_a_signed_vehicle_ends_within_its_deadline(
+    plan_file: Path, capsys: pytest.CaptureFixture[str], extra: list[str]
+) -> None:
+    from gcqap_mission.cli.upload import EXIT_MARGIN_S
+
+    config = VehicleConfig(signing_key=bytes.fromhex(KEY_HEX))
+    async with SimFleet(1, config=config) as fleet:
+        v = fleet.vehicles[0]
+        argv = ["upload", "--plan", str(plan_file), "--uav", "0", "--url", v.pymavlink_url]
+        start = time.monotonic()
+        code = await asyncio.to_thread(run, [*argv, "--timeout", "3.5", *extra])
+        elapsed = time.monotonic() - start
+        err = capsys.readouterr().err.strip().splitlines()
+        assert code == 1
+        assert elapsed <= 3.5 + EXIT_MARGIN_S, elapsed
+        assert len(err) == 1 and err[0].startswith("error: MissionTimeout"), err
+        assert "no signing key" in err[0]
+        assert v.plan(0) == ()
 
 
 def test_upload_to_a_vehicle_that_does_not_answer(

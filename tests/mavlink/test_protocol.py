@@ -500,3 +500,79 @@ def test_download_ignores_early_count_of_another_plan_id() -> None:
     late = MissionDownload(expect_plan_id=7)
     late.start(0.0)
     assert late.receive(Count(count=1, opaque_id=3), 2.0) == [RequestInt(seq=0)]  # plan changed
+
+
+# --- per-exchange timeout ------------------------------------------------------------------------
+
+
+def _resend_times(adaptive: bool, latency_s: float) -> tuple[list[float], MissionUpload]:
+    """Times (after its first send) at which item 6 went up again when its first copy was lost."""
+    first: dict[str, float] = {}
+    times: list[float] = []
+    link: FakeLink
+
+    def drop(direction: str, event: object, index: int) -> bool:
+        if direction == "up" and isinstance(event, ItemInt) and event.item.seq == 6:
+            if "t" not in first:
+                first["t"] = link.now_s
+                return True
+            times.append(link.now_s - first["t"])
+        return False
+
+    link = FakeLink(vehicle=vehicle(), drop=drop, latency_s=latency_s)
+    up = link.run(MissionUpload(items=plan(12), adaptive_timeout=adaptive))
+    up.outcome()
+    assert link.vehicle.plans[0] == plan(12)
+    return times, up
+
+
+def test_adaptive_timeout_resends_after_a_few_round_trips_not_250_ms() -> None:
+    fixed, _ = _resend_times(False, 0.002)
+    adaptive, up = _resend_times(True, 0.002)
+    assert fixed[0] == pytest.approx(ITEM_TIMEOUT_S)
+    # 2 ms each way: the median round trip is 4 ms, so the item goes again after 20 + 8 ms.
+    assert adaptive[0] == pytest.approx(up.min_item_timeout_s + 2 * 0.004, abs=1e-6)
+
+
+def test_adaptive_timeout_never_exceeds_the_spec_timeout_on_a_slow_link() -> None:
+    adaptive, up = _resend_times(True, 0.2)  # 400 ms round trips
+    assert adaptive[0] == pytest.approx(ITEM_TIMEOUT_S)
+    assert up.exchange_timeout_s == ITEM_TIMEOUT_S
+
+
+def test_adaptive_timeout_keeps_the_protocol_order_under_loss() -> None:
+    """Only the timing changes: every item sent answers a request or resends the last one
+    (plus the lookahead), and no plan is ever half-stored."""
+    rng = random.Random(3)
+    for trial in range(20):
+        v = vehicle()
+        items = plan(30, base=trial)
+        link = FakeLink(vehicle=v, drop=lambda d, e, i: rng.random() < 0.3)
+        up = link.run(MissionUpload(items=items, adaptive_timeout=True))
+        assert v.plans[0] in (OLD, items)
+        if up.error is None:
+            assert v.plans[0] == items
+        requested = {e.seq for e in link.sent_down if isinstance(e, RequestInt)}
+        sent = {e.item.seq for e in link.sent_up if isinstance(e, ItemInt)}
+        # No item beyond the highest request plus the one lookahead is ever sent.
+        assert max(sent, default=-1) <= max(requested, default=-1) + 1
+
+
+def test_download_adaptive_timeout_re_requests_sooner() -> None:
+    def run(adaptive: bool) -> float:
+        lost: dict[str, float] = {}
+        link: FakeLink
+
+        def drop(direction: str, event: object, index: int) -> bool:
+            hit = direction == "down" and isinstance(event, ItemInt) and event.item.seq == 3
+            if hit and "t" not in lost:
+                lost["t"] = link.now_s
+                return True
+            return False
+
+        link = FakeLink(vehicle=vehicle(), drop=drop)
+        down = link.run(MissionDownload(adaptive_timeout=adaptive))
+        assert down.outcome().items == OLD
+        return down.outcome().duration_s
+
+    assert run(True) < run(False) - 0.15
