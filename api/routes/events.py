@@ -99,7 +99,7 @@ async def events(
 
 
 @metrics_router.get("/metrics", response_class=Response,
-                    responses={200: {"content": {CONTENT_TYPE: {}}}})  # fmt: skip
+                    responses={200: {"content": {"text/plain": {}}, "description": "version 0.0.4"}})  # fmt: skip
 async def metrics(request: Request, _key: ViewerKey) -> Response:
     """Prometheus text format (scrape with ``authorization: {credentials: KEY}``)."""
     return Response(request.app.state.metrics.render(), media_type=CONTENT_TYPE)

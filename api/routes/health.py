@@ -6,10 +6,11 @@ from importlib.metadata import PackageNotFoundError, version
 
 from fastapi import APIRouter, Request
 
+from api.routes import AUTH_RESPONSES
 from api.schemas import HealthOut
 from api.store import PlanStore
 
-router = APIRouter(tags=["health"])
+router = APIRouter(tags=["health"], responses={400: AUTH_RESPONSES[400]})
 
 
 def _version() -> str:
