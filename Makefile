@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed-$(shell cat pyproject.toml | cksum | cut -d' ' -f1)
 PYTEST_ARGS ?=
 
-.PHONY: demo test test-slow test-postgres lint bench bench-mavlink bench-api install clean
+.PHONY: demo test test-slow test-postgres lint bench bench-mavlink bench-api soak install clean
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -50,6 +50,11 @@ bench-mavlink: $(STAMP)
 
 bench-api: $(STAMP)
 	$(PY) -m api.bench_health
+
+# The reliability and security campaign: loopback only, stops by itself (about 15 min here).
+SOAK_ARGS ?=
+soak: $(STAMP)
+	$(PY) -m soak $(SOAK_ARGS)
 
 clean:
 	rm -rf $(VENV) build *.egg-info .pytest_cache .mypy_cache .ruff_cache

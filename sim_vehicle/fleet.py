@@ -108,6 +108,33 @@ class SimFleet:
         self._ticker = asyncio.create_task(self._tick_forever(), name="sim-fleet-ticker")
         logger.info("fleet of %d vehicles on ports %s", len(links), self.ports)
 
+    async def restart(self, index: int, *, kill: bool = True) -> VehicleLink:
+        """Restart vehicle ``index`` on its port: killed (nothing saved) or closed cleanly.
+
+        With a ``state_path`` it comes back with its stored plans and signing streams.
+        """
+        old = self.vehicles[index]
+        port = old.port
+        if kill:
+            old.abort()
+        else:
+            old.close()
+        cfg = old.config
+        first_id = cfg.first_plan_id or secrets.randbelow(0x7FFFFFFF) + 1
+        link = VehicleLink(
+            cfg, port=port, first_plan_id=first_id, clock=self._clock, wall_clock=self._wall_clock
+        )
+        for attempt in range(100):  # the old socket closes on a later loop iteration
+            try:
+                await link.open()
+                break
+            except LinkError:
+                if attempt == 99:
+                    raise
+                await asyncio.sleep(0.01)
+        self.vehicles[index] = link
+        return link
+
     async def stop(self) -> None:
         """Stop ticking and close every socket."""
         if self._ticker is not None:

@@ -95,9 +95,10 @@ class _Direction:
         self._deliver = deliver
         self._held: list[tuple[bytes, Address]] = []
         self._loop: asyncio.AbstractEventLoop | None = None
+        self.enabled = True
 
     def push(self, data: bytes, addr: Address) -> None:
-        if not self.injector.active:
+        if not (self.enabled and self.injector.active):
             self._deliver(data, addr)
             return
         fate: Fate = self.injector.decide()
@@ -208,6 +209,16 @@ class VehicleLink(asyncio.DatagramProtocol):
             self._transport.close()
             self._transport = None
         self.save_state()
+
+    def abort(self) -> None:
+        """Die like a killed process: close the socket and write nothing more."""
+        if self._transport is not None:
+            self._transport.abort()
+            self._transport = None
+
+    def set_faults(self, enabled: bool) -> None:
+        """Switch the configured link faults on or off (e.g. to read a plan back cleanly)."""
+        self._in.enabled = self._out.enabled = enabled
 
     # ---- persistence -----------------------------------------------------------------------------
 

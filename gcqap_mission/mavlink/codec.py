@@ -259,6 +259,7 @@ class Codec:
         self._mav = mav2.MAVLink(None, srcSystem=system_id, srcComponent=component_id)
         self._mav.robust_parsing = True
         self._signing = signing
+        self._allowed_unsigned: frozenset[int] = frozenset()
         self._wall_clock = wall_clock
         self.rejected = 0  # frames dropped: bad or missing signature, MAVLink 1, undecodable
         if signing is not None:
@@ -273,6 +274,7 @@ class Codec:
             s.sign_outgoing = True
             allowed = {getattr(mav2, f"MAVLINK_MSG_ID_{name}") for name in signing.allow_unsigned}
             s.allow_unsigned_callback = lambda _mav, msg_id: msg_id in allowed
+            self._allowed_unsigned = frozenset(allowed)
 
     # --- encoding -------------------------------------------------------------------------
 
@@ -341,6 +343,15 @@ class Codec:
                 self.rejected += 1
                 continue
             signed = bool(frame[2] & mav2.MAVLINK_IFLAG_SIGNED)
+            if (
+                self._signing is not None
+                and not signed
+                and frame[7] | frame[8] << 8 | frame[9] << 16 not in self._allowed_unsigned
+            ):
+                # pymavlink passes unsigned frames of unknown message ids through even with a
+                # key ("UNKNOWN_n"): a stranger could make a silent vehicle look alive.
+                self.rejected += 1
+                continue
             if self._signing is not None and signed and not self._signature_ok(frame):
                 self.rejected += 1  # never let a forged frame move a stream's timestamp
                 continue

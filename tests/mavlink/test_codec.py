@@ -249,3 +249,18 @@ def test_signed_outgoing_timestamp_follows_the_clock_and_stays_monotonic() -> No
     )
     ahead = Codec(signing=Signing(key=key), wall_clock=lambda: now[0] + 3600.0).heartbeat()
     assert peer.decode(ahead) == [] and peer.rejected == 1
+
+
+def test_signing_codec_drops_unsigned_frames_of_unknown_message_ids() -> None:
+    """pymavlink lets "UNKNOWN_n" unsigned frames through even with a key; we must not."""
+    from gcqap_mission.mavlink.codec import Signing
+
+    payload = bytes(8)
+    header = bytes([0xFD, len(payload), 0, 0, 0, 1, 1, 0x49, 0x00, 0x02])  # msg id 131145
+    frame = header + payload + b"\x00\x00"  # no dialect knows the id, so no CRC check applies
+    assert Codec().decode(frame)  # without signing it is an (ignored) unknown message
+    signing = Codec(signing=Signing(key=KEY))
+    assert signing.decode(frame) == [] and signing.rejected == 1
+    allowed = Codec(signing=Signing(key=KEY, allow_unsigned=frozenset({"HEARTBEAT"})))
+    hb = Codec(system_id=1, component_id=1).heartbeat()
+    assert len(allowed.decode(hb)) == 1

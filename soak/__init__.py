@@ -1,0 +1,16 @@
+"""The reliability and security campaign (``make soak``, ``python -m soak``): loopback only, bounded.
+
+Parts: MAVLink fuzz (:mod:`soak.fuzz`), signing (:mod:`soak.signing`), uploads under faults
+(:mod:`soak.uploads`), safety properties (:mod:`soak.safety`); each prints rows of one table
+(:mod:`soak.report`). ``--quick`` runs every part in seconds (``make test`` does, in
+``tests/soak``).
+
+It is a top-level package beside ``sim_vehicle`` and ``api``, not under ``tests/``: it is a tool
+with a command line that starts vehicles (and, for the service parts, the service) and sits above
+every package it exercises, which none of them may import; it is not shipped in the wheel.
+
+Parts that need the REST service (API fuzz with schemathesis, resource abuse, crash consistency of
+plan jobs and uploads) plug in through :data:`soak.hooks.EXTRA_PARTS`: a module
+``api.soak`` exposing ``PARTS`` (name -> ``async (quick: bool, seed: int) -> list[Row]``) is run
+when it exists.
+"""
