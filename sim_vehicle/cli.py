@@ -14,6 +14,7 @@ import dataclasses
 import logging
 import math
 import signal
+from pathlib import Path
 from typing import Annotated
 
 import typer
@@ -167,6 +168,13 @@ def sim(
         str, typer.Option(help="Messages accepted unsigned when signing (comma separated).")
     ] = ",".join(sorted(DEFAULT_ALLOW_UNSIGNED)),
     max_items: Annotated[int, typer.Option(help="Largest plan accepted per mission type.")] = 1000,
+    state_dir: Annotated[
+        Path | None,
+        typer.Option(
+            help="Keep each vehicle's plans and signing timestamps across restarts in "
+            "DIR/vehicle-SYSID.json (created if missing)."
+        ),
+    ] = None,
     log_level: Annotated[str, typer.Option(help="Python logging level.")] = "WARNING",
 ) -> None:
     """Run simulated MAVLink vehicles (MAVSDK / MAVProxy / QGC compatible) until Ctrl-C."""
@@ -181,8 +189,20 @@ def sim(
         duplicate=duplicate, reorder=reorder, delay=delay, delay_s=delay_s, seed=seed,
         signing_key=signing_key, allow_unsigned=allow_unsigned, max_items=max_items,
     )  # fmt: skip
+    fleet_spec: int | list[VehicleConfig] = vehicles
+    if state_dir is not None:
+        try:
+            state_dir.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise ConfigError(f"cannot create {state_dir}: {exc}", field="--state-dir") from None
+        fleet_spec = [
+            dataclasses.replace(config, sysid=i + 1, state_path=state_dir / f"vehicle-{i + 1}.json")
+            for i in range(max(1, min(vehicles, 255)))
+        ]
+        if not 1 <= vehicles <= 255:
+            fleet_spec = vehicles  # let SimFleet name the bad count
     try:
-        fleet = SimFleet(vehicles, config=config, base_port=base_port or None)
+        fleet = SimFleet(fleet_spec, config=config, base_port=base_port or None)
     except ConfigError as exc:
         flag = {"vehicles": "--vehicles", "base_port": "--base-port"}.get(exc.field or "")
         raise ConfigError(str(exc).split(": ", 1)[-1], field=flag or exc.field) from None

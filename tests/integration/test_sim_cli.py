@@ -138,3 +138,38 @@ def test_build_config_maps_flags() -> None:
     assert (cfg.home_lat_deg, cfg.home_lon_deg, cfg.home_alt_m) == (1.5, 2.5, 30.0)
     assert cfg.loss_in == cfg.loss_out == 0.1 and cfg.cruise_speed_m_s == 9.0
     assert cfg.signing_key == bytes(32) and cfg.allow_unsigned == {"HEARTBEAT", "RADIO_STATUS"}
+
+
+def test_state_dir_keeps_each_vehicle_state(tmp_path: Path) -> None:
+    state = tmp_path / "state"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "sim_vehicle", "--vehicles", "2", "--base-port", "0", "--state-dir", str(state)],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    try:
+        assert proc.stdout is not None
+        seen = 0
+        deadline = time.monotonic() + 20.0
+        while seen < 2 and time.monotonic() < deadline:
+            line = proc.stdout.readline()
+            if not line:
+                break
+            seen += bool(LISTEN.search(line))
+        assert seen == 2
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=10.0)
+        assert proc.returncode == 0, err
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+    assert sorted(p.name for p in state.iterdir()) == ["vehicle-1.json", "vehicle-2.json"]
+
+
+def test_state_dir_that_is_a_file_exits_2(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    code = cli_run(["sim", "--state-dir", str(blocker / "sub")])
+    assert code == 2 and "--state-dir" in capsys.readouterr().err
