@@ -19,7 +19,8 @@ Stable API (other packages' tests rely on these names):
 
 - :class:`SimFleet` ``(vehicles: int | Sequence[VehicleConfig], *, config=None, base_port=None)``:
   ``start()`` / ``stop()``, ``async with``, ``running()`` (sync context manager, loop in a thread),
-  ``ports`` (list of int), ``vehicles`` (list of :class:`VehicleLink`), ``configs``.
+  ``restart(i, kill=True)`` (vehicle i killed or closed, then back on its port), ``ports`` (list of
+  int), ``vehicles`` (list of :class:`VehicleLink`), ``configs``.
 - :class:`VehicleLink` (``fleet.vehicles[i]``): ``port``, ``sysid``, ``url`` (MAVSDK),
   ``pymavlink_url``, ``plan(mission_type)`` -> tuple of
   :class:`gcqap_mission.mission.items.MissionItem` (seq, frame, command, current, autocontinue,
@@ -31,7 +32,8 @@ Stable API (other packages' tests rely on these names):
   not mission item 0), speedup, max_speed_m_s, cruise_speed_m_s, climb/descent/acceleration
   bounds, loss_in / loss_out / duplicate / reorder / delay (probabilities), delay_s, fault_seed,
   signing_key (32 bytes), allow_unsigned (message names), max_items, mission_item_timeout_s,
-  mission_max_retries, first_plan_id.
+  mission_max_retries, first_plan_id, state_path (plans and signing timestamps kept across
+  restarts, :mod:`sim_vehicle.store`).
 - :func:`wait_until` (predicate, timeout_s) for polling vehicle state from sync tests;
   :class:`RawGcs`, a message-by-message pymavlink ground station for protocol tests.
 """
