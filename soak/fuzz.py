@@ -163,12 +163,12 @@ class FrameMaker:
         if kind == "mission_unsigned":
             return kind, self._mission_frame()
         if kind == "bad_crc":
-            frame = bytearray(r.choice((self._valid_random, self._mission_frame))())
-            frame[-1] ^= r.randrange(1, 256)
-            return kind, bytes(frame)
+            spoiled = bytearray(r.choice((self._valid_random, self._mission_frame))())
+            spoiled[-1] ^= r.randrange(1, 256)
+            return kind, bytes(spoiled)
         if kind == "truncated":
-            frame = r.choice((self._valid_random, self._mission_frame))()
-            return kind, frame[: r.randrange(1, len(frame))]
+            whole = r.choice((self._valid_random, self._mission_frame))()
+            return kind, whole[: r.randrange(1, len(whole))]
         if kind == "bitflip":
             frame = bytearray(self._mission_frame())
             for _ in range(r.randint(1, 3)):

@@ -136,12 +136,13 @@ async def run_signing(*, packets: int, seed: int) -> list[Row]:
             # No lock-out: the legitimate stream (link 7) and a new one still work.
             sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
             hb = mav2.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3)
-            before = v.signing_counts.get("signed", 0)
+            signed_before = v.signing_counts.get("signed", 0)
+            judged_before = sum(v.signing_counts.values())
             legit.signing.timestamp = max(legit.signing.timestamp, _ts())
             sock.sendto(bytes(hb.pack(legit)), (HOST, v.port))
             sock.close()
-            await _judged(v, sum(v.signing_counts.values()) + 1)
-            stream_ok = v.signing_counts.get("signed", 0) > before
+            await _judged(v, judged_before + 1)
+            stream_ok = v.signing_counts.get("signed", 0) > signed_before
             async with await MissionClient.connect(v.pymavlink_url, options=opts) as client:
                 new = waypoints(15, base=99)
                 upload_ok = (await client.upload(new)).accepted
@@ -154,14 +155,14 @@ async def run_signing(*, packets: int, seed: int) -> list[Row]:
 
     # Our client's codec: the same attacks on the messages a vehicle sends.
     vehicle_tx = _signer(KEY, link_id=0, sysid=1, compid=1)
-    client = Codec(signing=Signing(key=KEY))
+    codec = Codec(signing=Signing(key=KEY))
     vmsgs = [
         mav2.MAVLink_mission_ack_message(255, 190, 0, 0),
         mav2.MAVLink_mission_count_message(255, 190, 3, 0),
         mav2.MAVLink_mission_request_int_message(255, 190, 0, 0),
     ]
     good = [bytes(m.pack(vehicle_tx)) for m in vmsgs]
-    accepted_good = sum(len(client.decode(f)) for f in good)
+    accepted_good = sum(len(codec.decode(f)) for f in good)
     plain = mav2.MAVLink(None, srcSystem=1, srcComponent=1)
     kinds: dict[str, list[bytes]] = {
         "unsigned": [],
@@ -178,11 +179,11 @@ async def run_signing(*, packets: int, seed: int) -> list[Row]:
         f.signing.timestamp = _ts(rng.uniform(120, 3e8))
         kinds["forged_ts"].append(bytes(m.pack(f)))
     for kind, frames in kinds.items():
-        accepted = sum(len(client.decode(f)) for f in frames)
+        taken = sum(len(codec.decode(f)) for f in frames)
         rows.append(Row(part="signing", check=f"client: {kind} packets accepted",
-                        cases=len(frames), failures=accepted))  # fmt: skip
+                        cases=len(frames), failures=taken))  # fmt: skip
     vehicle_tx.signing.timestamp = max(vehicle_tx.signing.timestamp, _ts())
-    after = len(client.decode(bytes(vmsgs[0].pack(vehicle_tx))))
+    after = len(codec.decode(bytes(vmsgs[0].pack(vehicle_tx))))
     rows.append(Row(
         part="signing", check="client: legitimate vehicle not locked out afterwards",
         cases=1 + len(good), failures=(after != 1) + (accepted_good != len(good)),
