@@ -94,6 +94,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         summary="GC-QAP UAV mission planner: plans, MAVLink missions, uploads to vehicles",
         version="1",
         lifespan=lifespan,
+        # The document is served at /v1/openapi.json to keys only (api/routes/health.py);
+        # no unauthenticated docs pages.
+        openapi_url=None,
+        docs_url=None,
+        redoc_url=None,
     )
     app.dependency_overrides[get_settings] = lambda: s
     metrics = ServiceMetrics(lambda: app.state)

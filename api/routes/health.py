@@ -1,11 +1,14 @@
-"""``GET /v1/health``: the one route that needs no key; it names no file, path or address."""
+"""``GET /v1/health``: the one route that needs no key; it names no file, path or address.
+``GET /v1/openapi.json``: the OpenAPI document, to any key."""
 
 from __future__ import annotations
 
 from importlib.metadata import PackageNotFoundError, version
 
 from fastapi import APIRouter, Request
+from fastapi.responses import JSONResponse
 
+from api.auth import ViewerKey
 from api.routes import AUTH_RESPONSES
 from api.schemas import HealthOut
 from api.store import PlanStore
@@ -21,6 +24,12 @@ def _version() -> str:
 
 
 VERSION = _version()
+
+
+@router.get("/openapi.json", include_in_schema=False)
+def openapi_document(request: Request, _key: ViewerKey) -> JSONResponse:
+    """The OpenAPI document (any key)."""
+    return JSONResponse(request.app.openapi())
 
 
 @router.get("/health")

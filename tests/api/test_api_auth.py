@@ -163,3 +163,14 @@ def test_openapi_declares_the_error_statuses_and_examples() -> None:
         props = schemas[name]["properties"]
         stamps = [k for k, v in props.items() if "date-time" in json.dumps(v)]
         assert stamps, name  # timestamps are declared as date-time (sent with their zone)
+
+
+async def test_openapi_document_needs_a_key_and_there_are_no_open_docs(
+    make_client: ClientFactory,
+) -> None:
+    async with make_client(role=None) as client:
+        assert (await client.get("/openapi.json")).status_code == 401
+        r = await client.get("/openapi.json", headers=client.auth("viewer"))
+        assert r.status_code == 200 and "/v1/plans" in r.json()["paths"]
+        for path in ("../openapi.json", "../docs", "../redoc"):
+            assert (await client.get(path)).status_code == 404, path
