@@ -12,6 +12,7 @@ import asyncio
 import datetime as dt
 import itertools
 import threading
+import time
 from collections import deque
 from collections.abc import AsyncIterator, Callable
 from dataclasses import dataclass
@@ -43,7 +44,10 @@ class Event:
 class EventBus:
     def __init__(self, *, retention: int = 2000) -> None:
         self._events: deque[Event] = deque(maxlen=retention)
-        self._ids = itertools.count(1)
+        # Ids keep growing across restarts (they start from the wall clock in microseconds), so a
+        # client's Last-Event-ID from before a restart is older than every new event: it gets a
+        # gap event and then everything new, never a silent skip.
+        self._ids = itertools.count(int(time.time() * 1_000_000))
         self._lock = threading.Lock()
         self._loop: asyncio.AbstractEventLoop | None = None
         self._waiters: set[asyncio.Event] = set()

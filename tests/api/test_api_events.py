@@ -121,3 +121,29 @@ def test_metrics(served: tuple[str, dict[str, str]]) -> None:
         assert (
             'gcqap_http_request_seconds_bucket{le="0.05",method="POST",route="/v1/plans"}' in text
         )
+
+
+def test_last_event_id_from_before_a_restart_gets_a_gap_then_the_new_events(tmp_path: Path) -> None:
+    db = f"sqlite:///{tmp_path / 'restart.db'}"
+    store = PlanStore(db)
+    key = store.create_key(role="planner", name="events")[1]
+    store.close()
+    auth = {"Authorization": f"Bearer {key}"}
+    with (
+        serve_in_thread(create_app(Settings(database_url=db))) as url,
+        httpx.Client(base_url=f"{url}/v1", headers=auth) as client,
+    ):
+        client.post("/plans", json=small_body(), params={"wait": "true"})
+        last = read_events(client, "/events", stop=lambda e: e["event"] == "plan.done")[-1]["id"]
+    with (
+        serve_in_thread(create_app(Settings(database_url=db))) as url,
+        httpx.Client(base_url=f"{url}/v1", headers=auth) as client,
+    ):
+        job = client.post("/plans", json=small_body(seed=4)).json()
+        with client.stream("GET", "/events", headers={"Last-Event-ID": last},
+                           params={"max_events": 1}) as r:  # fmt: skip
+            lines = [line for line in r.iter_lines() if line]
+        assert lines[0] == "event: gap"
+        ids = [int(line[4:]) for line in lines if line.startswith("id: ")]
+        assert ids and ids[0] > int(last)
+        assert job["id"] in "".join(lines)
