@@ -51,7 +51,7 @@ bench-mavlink: $(STAMP)
 bench-api: $(STAMP)
 	$(PY) -m api.bench_health
 
-# The reliability and security campaign: loopback only, stops by itself (about 15 min here).
+# The reliability and security campaign: loopback only, stops by itself (about 22 min here).
 SOAK_ARGS ?=
 soak: $(STAMP)
 	$(PY) -m soak $(SOAK_ARGS)
