@@ -104,10 +104,21 @@ def one_thread() -> Any:
 
 
 def local_worker_init() -> None:
-    """Initializer of a local pool worker: one thread, and Ctrl-C handled by the driver only."""
+    """Initializer of a local pool worker: one thread, Ctrl-C handled by the driver only, and an
+    exit when the driver dies (kill -9): the pool's queues never report it to a waiting worker."""
     import signal
+    import threading
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    parent = os.getppid()
+
+    def watch() -> None:
+        while True:
+            time.sleep(1.0)
+            if os.getppid() != parent:
+                os._exit(1)
+
+    threading.Thread(target=watch, name="gcqap-driver-watch", daemon=True).start()
     limit_threads()
 
 
