@@ -31,7 +31,7 @@ from api.planning import PlanRequest
 from api.store import PlanRecord, PlanStore, Status
 from gcqap_mission.errors import GcqapError
 from gcqap_mission.model.scenario import Scenario
-from gcqap_mission.planner import Plan, plan
+from gcqap_mission.planner import Plan, plan, scheme_spec
 
 _log = logging.getLogger(__name__)
 
@@ -252,7 +252,7 @@ def run_plan(
     )
     return plan(
         scenario,
-        scheme=request.scheme,
+        scheme=scheme_spec(request.scheme).id,
         seed=request.seed,
         oracle=request.oracle,
         progress=progress,

@@ -94,7 +94,7 @@ def training_env(
 def plan(
     scenario: Scenario,
     *,
-    scheme: str = "qap",
+    scheme: Scheme = "qap",
     seed: int = 0,
     oracle: bool = True,
     progress: Progress | None = None,
@@ -215,5 +215,6 @@ __all__ = [
     "make_condenser",
     "plan",
     "plans_equal",
+    "scheme_spec",
     "training_env",
 ]

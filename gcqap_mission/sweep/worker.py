@@ -164,14 +164,14 @@ def _peak_rss_mb() -> float:
 
 def run_task(task: Task) -> dict[str, Any]:
     """Plan one cell and return its figures (``error`` set, figures nan, when the plan fails)."""
-    from gcqap_mission.planner import plan
+    from gcqap_mission.planner import plan, scheme_spec
 
     start = time.perf_counter()
     out = empty_figures()
     out["hash"] = task.hash
     try:
         sc = cell_scenario(task.scenario_json, seed=task.seed, vary_users=task.vary_users)
-        p = plan(sc, scheme=task.scheme, seed=task.seed, oracle=task.oracle)
+        p = plan(sc, scheme=scheme_spec(task.scheme).id, seed=task.seed, oracle=task.oracle)
     except Exception as exc:  # a failing cell is data: recorded, and the sweep goes on
         out["error"] = f"{exc}".replace("\n", " ") or type(exc).__name__
         out["error_type"] = type(exc).__name__
