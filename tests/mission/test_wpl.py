@@ -171,7 +171,7 @@ def test_mavproxy_wp_load_uploads_our_wpl_unchanged(tmp_path: Path) -> None:
             assert proc.stdout is not None
             for line in proc.stdout:
                 lines.append(line)
-                if line.startswith("Detected vehicle"):  # MAVProxy heard its heartbeat
+                if "Detected vehicle" in line:  # MAVProxy heard its heartbeat (after a prompt too)
                     detected.set()
 
         reader = threading.Thread(target=read_output, daemon=True)
