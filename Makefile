@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed-$(shell cat pyproject.toml | cksum | cut -d' ' -f1)
 PYTEST_ARGS ?=
 
-.PHONY: demo test test-slow test-postgres lint bench bench-mavlink bench-api soak install clean
+.PHONY: demo test test-slow test-postgres lint bench bench-mavlink bench-api soak install system-deps clean
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -20,7 +20,23 @@ install: $(STAMP)
 demo: $(STAMP)
 	$(VENV)/bin/gcqap-mission demo
 
-test: $(STAMP)
+# Debian packages the tests use for real: PostgreSQL's server (the store's tests start their own)
+# and Chromium (the console's browser tests). Installed with apt where missing; where apt is not
+# available the tests that need them skip and say why.
+system-deps:
+	@missing=""; \
+	ls /usr/lib/postgresql/*/bin/initdb >/dev/null 2>&1 || missing="$$missing postgresql"; \
+	command -v chromium >/dev/null 2>&1 || missing="$$missing chromium"; \
+	if [ -n "$$missing" ]; then \
+		if command -v apt-get >/dev/null 2>&1 && [ "$$(id -u)" = 0 ]; then \
+			echo "installing with apt:$$missing"; \
+			apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $$missing >/dev/null; \
+		else \
+			echo "not installed (no apt-get as root):$$missing; the tests that need them skip"; \
+		fi; \
+	fi
+
+test: $(STAMP) system-deps
 	$(PY) -m pytest $(PYTEST_ARGS)
 
 test-slow: $(STAMP)
