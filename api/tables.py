@@ -171,12 +171,33 @@ class FlightRow(Base):
     doc: Mapped[dict[str, Any]] = mapped_column(JSON)
 
 
+class SweepRow(Base):
+    """A sweep submitted through the service: its SPEC, its progress in cells and its outcome;
+    the rows themselves are in the sweep's Parquet journal under the data directory."""
+
+    __tablename__ = "sweeps"
+
+    id: Mapped[str] = mapped_column(String(32), primary_key=True)
+    created: Mapped[dt.datetime] = mapped_column(UtcDateTime())
+    status: Mapped[str] = mapped_column(String(16), index=True)
+    submitted_by: Mapped[str | None] = mapped_column(String(64), nullable=True)
+    spec: Mapped[dict[str, Any]] = mapped_column(JSON)
+    backend: Mapped[str | None] = mapped_column(String(200), nullable=True)
+    cells_total: Mapped[int] = mapped_column(Integer, default=0, server_default="0")
+    cells_done: Mapped[int] = mapped_column(Integer, default=0, server_default="0")
+    cells_failed: Mapped[int] = mapped_column(Integer, default=0, server_default="0")
+    error: Mapped[str | None] = mapped_column(Text, nullable=True)
+    started: Mapped[dt.datetime | None] = mapped_column(UtcDateTime(), nullable=True)
+    finished: Mapped[dt.datetime | None] = mapped_column(UtcDateTime(), nullable=True)
+
+
 __all__ = [
     "AuditRow",
     "Base",
     "FlightRow",
     "KeyRow",
     "PlanRow",
+    "SweepRow",
     "UploadJobRow",
     "UploadRow",
     "UtcDateTime",

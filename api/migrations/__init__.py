@@ -5,7 +5,8 @@ Revisions, oldest first:
 - ``0001``: plans and uploads (the schema of the first release, made by ``create_all``);
 - ``0002``: the v1 service: plan preset, overrides, progress, who submitted it, start time;
   API keys; the audit log;
-- ``0003``: registered vehicles, upload jobs, flights.
+- ``0003``: registered vehicles, upload jobs, flights;
+- ``0004``: sweeps submitted through the service.
 
 A database made by the first release (tables but no ``alembic_version``) is stamped ``0001``
 and upgraded from there; an empty one is built from ``0001`` up.

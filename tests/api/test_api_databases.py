@@ -38,7 +38,7 @@ def test_migrations_build_the_schema_the_tables_declare(any_db_url: str) -> None
     engine = create_engine(any_db_url)
     try:
         migrations.upgrade(engine)
-        assert migrations.current(engine) == migrations.head() == "0003"
+        assert migrations.current(engine) == migrations.head() == "0004"
         with engine.connect() as conn:
             diff = compare_metadata(
                 MigrationContext.configure(conn, opts={"compare_type": True}), Base.metadata
@@ -55,6 +55,7 @@ def test_migrations_build_the_schema_the_tables_declare(any_db_url: str) -> None
             "vehicles",
             "upload_jobs",
             "flights",
+            "sweeps",
         } <= _tables(any_db_url)
     finally:
         engine.dispose()
