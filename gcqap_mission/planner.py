@@ -29,12 +29,15 @@ from gcqap_mission.condensation.registry import (
 from gcqap_mission.errors import ConfigError
 from gcqap_mission.learning.env import WaypointEnv
 from gcqap_mission.learning.evaluate import (
+    SlotReplay,
     evaluate_paths,
     greedy_rollout,
+    replay_paths,
     start_waypoints,
     static_oracle,
 )
 from gcqap_mission.learning.trainer import Engine, Progress, train
+from gcqap_mission.model.radio import path_loss_db
 from gcqap_mission.model.scenario import Scenario
 from gcqap_mission.plan_file import PLAN_FORMAT_VERSION, Plan, Trajectory, plans_equal
 from gcqap_mission.rng import generator, spawn_generators, streams
@@ -203,12 +206,26 @@ def plan(
     )
 
 
+def slot_replay(p: Plan) -> SlotReplay:
+    """A plan's trajectories slot by slot: each user's serving UAV and outage, and the outage per
+    class, on the very draws of the plan's own evaluation (its seed's "evaluation" stream), so the
+    slots average to ``p.evaluation``."""
+    sc = p.scenario
+    table = path_loss_db(p.waypoints_m, p.user_xy_m, altitude_m=sc.altitude_m, params=sc.radio)
+    paths = np.array([t.waypoint_indices for t in p.trajectories], dtype=np.int64)
+    return replay_paths(
+        paths, table, p.is_priority, sc.radio, rollouts=sc.learning.eval_rollouts,
+        rng=generator(streams(p.seed)["evaluation"]),
+    )  # fmt: skip
+
+
 __all__ = [
     "PLAN_FORMAT_VERSION",
     "SCHEMES",
     "SCHEME_LABELS",
     "Scheme",
     "Plan",
+    "SlotReplay",
     "CondensedScenario",
     "Trajectory",
     "condense",
@@ -216,5 +233,6 @@ __all__ = [
     "plan",
     "plans_equal",
     "scheme_spec",
+    "slot_replay",
     "training_env",
 ]

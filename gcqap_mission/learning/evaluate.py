@@ -94,6 +94,16 @@ def _evaluate_chunks(
     return out
 
 
+def _rollout_draws(
+    rng: np.random.Generator, slots: int, n: int, k: int, radio: RadioParams
+) -> tuple[FloatArray, FloatArray | None]:
+    """The evaluation's draws of ``slots`` slots: fading (slots, N, K), then block keys (slots, K)
+    under ``interference="rb"``."""
+    fading = rng.standard_exponential((slots, n, k))
+    keys = rng.random((slots, k)) if radio.interference == "rb" else None
+    return fading, keys
+
+
 def evaluate_paths(
     paths: IntArray,
     path_loss_table_db: FloatArray,
@@ -114,8 +124,7 @@ def evaluate_paths(
     n, t1 = paths.shape
     slots = t1 - 1
     k = path_loss_table_db.shape[1]
-    fading = rng.standard_exponential((rollouts * slots, n, k))
-    keys = rng.random((rollouts * slots, k)) if radio.interference == "rb" else None
+    fading, keys = _rollout_draws(rng, rollouts * slots, n, k, radio)
     if engine == "fast" and radio.interference == "full":
         from gcqap_mission.learning.fast import eval_slots_fast  # numba loads when needed
 
@@ -162,6 +171,62 @@ def evaluate_paths(
         mean_system_reward=float(cat["reward"].sum(axis=1).mean()),
         rollouts=rollouts,
         slots=slots,
+    )
+
+
+@dataclass(frozen=True, slots=True)
+class SlotReplay:
+    """Slot by slot, what the evaluation of a set of paths saw (slots 1..T; shapes T slots, K users).
+
+    Each user's serving UAV (the largest received power, eq. (M4) of docs/MODEL.md) changes with the
+    fading draw, so the association is the UAV that served the user in most rollouts.
+    """
+
+    serving: IntArray  # (T, K) UAV serving the user in most rollouts (ties -> lowest index)
+    serving_share: FloatArray  # (T, K) fraction of the rollouts in which that UAV served it
+    outage: FloatArray  # (T, K) fraction of the rollouts in which the user was in outage
+    outage_priority: FloatArray  # (T,) mean over rollouts (nan: no priority user)
+    outage_non_priority: FloatArray  # (T,) mean over rollouts (nan: no non-priority user)
+    outage_network: FloatArray  # (T,) mean over rollouts
+    rollouts: int
+
+
+def replay_paths(
+    paths: IntArray,
+    path_loss_table_db: FloatArray,
+    is_priority: BoolArray,
+    radio: RadioParams,
+    *,
+    rollouts: int,
+    rng: np.random.Generator,
+) -> SlotReplay:
+    """Per-slot association and outage of ``paths`` (N, T+1) over ``rollouts`` fading draws.
+
+    The draws are :func:`evaluate_paths`'s (same stream, same order), so with a generator in the
+    same state the per-slot outages average, over the slots, to its :class:`Evaluation`.
+    """
+    n, t1 = paths.shape
+    slots = t1 - 1
+    k = path_loss_table_db.shape[1]
+    fading, keys = _rollout_draws(rng, rollouts * slots, n, k, radio)
+    pl = np.tile(path_loss_table_db[paths[:, 1:].T], (rollouts, 1, 1))  # (R*T, N, K)
+    batches = _evaluate_chunks(pl, fading, is_priority, radio, keys)
+    serving = np.concatenate([b.serving for b in batches]).reshape(rollouts, slots, k)
+    outage = np.concatenate([b.outage for b in batches]).reshape(rollouts, slots, k)
+    counts = np.stack([(serving == i).sum(axis=0) for i in range(n)], axis=-1)  # (T, K, N)
+
+    def per_slot(field: str) -> FloatArray:
+        x = np.concatenate([getattr(b, field) for b in batches]).reshape(rollouts, slots)
+        return x.mean(axis=0)  # type: ignore[no-any-return]
+
+    return SlotReplay(
+        serving=counts.argmax(axis=-1),
+        serving_share=counts.max(axis=-1) / rollouts,
+        outage=outage.mean(axis=0),
+        outage_priority=per_slot("outage_priority"),
+        outage_non_priority=per_slot("outage_non_priority"),
+        outage_network=per_slot("outage_network"),
+        rollouts=rollouts,
     )
 
 
@@ -380,10 +445,12 @@ def static_oracle(
 __all__ = [
     "Evaluation",
     "OracleResult",
+    "SlotReplay",
     "conditional_objective_samples",
     "indicator_objective_scores",
     "evaluate_paths",
     "greedy_rollout",
+    "replay_paths",
     "start_waypoints",
     "static_oracle",
 ]
