@@ -23,7 +23,16 @@ from sqlalchemy.orm import sessionmaker
 
 from api import migrations
 from api.exceptions import Conflict, PlanNotReady, UnknownPlan, UnknownResource
-from api.tables import AuditRow, FlightRow, KeyRow, PlanRow, UploadJobRow, UploadRow, VehicleRow
+from api.tables import (
+    AuditRow,
+    FlightRow,
+    KeyRow,
+    PlanRow,
+    SweepRow,
+    UploadJobRow,
+    UploadRow,
+    VehicleRow,
+)
 from gcqap_mission.errors import ConfigError
 
 Status = Literal["queued", "running", "done", "failed", "cancelled", "interrupted"]
@@ -591,6 +600,102 @@ class FleetStore:
         return n
 
 
+SweepStatus = Literal["queued", "running", "done", "failed", "cancelled", "interrupted"]
+SWEEP_STATUSES: tuple[SweepStatus, ...] = get_args(SweepStatus)
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class SweepRecord:
+    """A stored sweep: its validated SPEC (JSON), where it runs, and its cells so far."""
+
+    id: str
+    created: dt.datetime
+    status: SweepStatus
+    submitted_by: str | None
+    spec: dict[str, Any]
+    backend: str | None
+    cells_total: int
+    cells_done: int
+    cells_failed: int
+    error: str | None
+    started: dt.datetime | None
+    finished: dt.datetime | None
+
+
+def _sweep(row: SweepRow) -> SweepRecord:
+    return SweepRecord(
+        id=row.id, created=row.created, status=row.status,  # type: ignore[arg-type]
+        submitted_by=row.submitted_by, spec=row.spec, backend=row.backend,
+        cells_total=row.cells_total, cells_done=row.cells_done, cells_failed=row.cells_failed,
+        error=row.error, started=row.started, finished=row.finished,
+    )  # fmt: skip
+
+
+class SweepStore:
+    """Sweeps (the same database as :class:`PlanStore`); their rows live in Parquet files."""
+
+    def __init__(self, plans: PlanStore) -> None:
+        self.plans = plans
+        self._sessions = plans._sessions
+
+    def create(
+        self, *, spec: dict[str, Any], cells_total: int, backend: str, submitted_by: str | None
+    ) -> SweepRecord:
+        row = SweepRow(
+            id=uuid.uuid4().hex, created=_now(), status="queued", submitted_by=submitted_by,
+            spec=spec, backend=backend, cells_total=cells_total, cells_done=0, cells_failed=0,
+        )  # fmt: skip
+        with self._sessions.begin() as s:
+            s.add(row)
+        return _sweep(row)
+
+    def get(self, sweep_id: str) -> SweepRecord:
+        with self._sessions() as s:
+            row = s.get(SweepRow, sweep_id)
+            if row is None:
+                raise UnknownResource("sweep", sweep_id)
+            return _sweep(row)
+
+    def list(
+        self, *, limit: int = 100, offset: int = 0, status: str | None = None
+    ) -> list[SweepRecord]:
+        with self._sessions() as s:
+            q = select(SweepRow)
+            if status is not None:
+                q = q.where(SweepRow.status == status)
+            q = q.order_by(SweepRow.created.desc(), SweepRow.id).limit(limit).offset(offset)
+            return [_sweep(r) for r in s.scalars(q)]
+
+    def count(self, *statuses: str) -> int:
+        with self._sessions() as s:
+            q = select(func.count()).select_from(SweepRow)
+            if statuses:
+                q = q.where(SweepRow.status.in_(statuses))
+            return int(s.scalar(q) or 0)
+
+    def update(self, sweep_id: str, *, only_if: Sequence[str] | None = None, **values: Any) -> bool:
+        """Set ``values`` (``finished=True``: now); False if the status is not in ``only_if``."""
+        with self._sessions.begin() as s:
+            row = s.get(SweepRow, sweep_id)
+            if row is None:
+                raise UnknownResource("sweep", sweep_id)
+            if only_if is not None and row.status not in only_if:
+                return False
+            for name, value in values.items():
+                if name in ("started", "finished") and value is True:
+                    value = _now()
+                setattr(row, name, value)
+            return True
+
+    def interrupt_unfinished(self, reason: str) -> int:
+        """Sweeps left queued or running (by this or an earlier process): interrupted."""
+        with self._sessions.begin() as s:
+            rows = list(s.scalars(select(SweepRow).where(SweepRow.status.in_(UNFINISHED))))
+            for row in rows:
+                row.status, row.error, row.finished = "interrupted", reason, _now()
+            return len(rows)
+
+
 def _sqlite_pragmas(dbapi_connection: Any, _record: Any) -> None:
     cursor = dbapi_connection.cursor()
     cursor.execute("PRAGMA foreign_keys=ON")
@@ -605,6 +710,10 @@ __all__ = [
     "JobDoc",
     "VehicleRecord",
     "STATUSES",
+    "SWEEP_STATUSES",
+    "SweepRecord",
+    "SweepStatus",
+    "SweepStore",
     "AuditRecord",
     "KeyRecord",
     "PlanNotReady",
