@@ -174,7 +174,9 @@ class SimAutopilot:
             ]
             return self._command(int(msg.command), params, peer)
         if kind == "MISSION_SET_CURRENT":
-            self.vehicle.set_current(int(msg.seq))
+            if not self.vehicle.set_current(int(msg.seq)):  # the spec: say so in a STATUSTEXT
+                text = f"no mission item {int(msg.seq)}".encode()
+                return [mav2.MAVLink_statustext_message(mav2.MAV_SEVERITY_WARNING, text)]
             return [self._mission_current()]
         if kind == "SET_MODE":
             self._apply_custom_mode(int(msg.base_mode), int(msg.custom_mode))

@@ -18,6 +18,9 @@ Mission items flown (PX4 semantics, home not in the mission):
 - ``NAV_RETURN_TO_LAUNCH`` (20): RTL (climb to ``rtl_alt_m``, return, land, disarm).
 - Any other accepted command is skipped. After the last item the vehicle holds (loiter) there.
 
+A mission accepted in flight replaces the one flown at once and whole; the vehicle goes on at the
+item the upload flags ``current`` (PX4's rule; see :meth:`SimVehicle.set_mission`).
+
 Fence: inclusion polygons (5001) and circles (5003) of the FENCE plan; outside every inclusion
 region (or inside an exclusion region, 5002 / 5004) while airborne -> RTL and a STATUSTEXT.
 """
@@ -189,11 +192,27 @@ class SimVehicle:
     # ---- inputs ----------------------------------------------------------------------------------
 
     def set_mission(self, items: tuple[MissionItem, ...]) -> None:
-        """A new mission was accepted: restart from item 0 (flying on if in MISSION mode)."""
+        """A new mission was accepted (whole: the mission server swaps plans only once the last
+        item is in). Its current item follows PX4's rule: the item flagged ``current`` in the
+        upload; with none flagged, a mission under way keeps its index (clamped to the new
+        mission) and any other starts at item 0. In MISSION mode the vehicle flies on from that
+        item of the new mission at once (nothing more of the old one); paused, it resumes there.
+
+        A ground station that swaps plans in flight therefore flags the item to continue at;
+        an upload flagging item 0 (QGroundControl's convention, and the converter's) sends a
+        vehicle under way back to its first item, as it would a PX4.
+        """
+        under_way = self.started and not self.complete
+        flagged = next((i for i, it in enumerate(items) if it.current), None)
         self.mission = items
-        self.current_seq = 0
+        if flagged is not None:
+            self.current_seq = flagged
+        elif under_way and items:
+            self.current_seq = min(self.current_seq, len(items) - 1)
+        else:
+            self.current_seq = 0
         self.complete = False
-        self.started = self.mode is FlightMode.MISSION and bool(items)
+        self.started = bool(items) and (self.mode is FlightMode.MISSION or under_way)
         if self.mode is FlightMode.MISSION:
             if items:
                 self._begin_item()
@@ -279,8 +298,13 @@ class SimVehicle:
         return True
 
     def set_current(self, seq: int) -> bool:
+        """MISSION_SET_CURRENT / DO_SET_MISSION_CURRENT: fly on to item ``seq`` (on the shortest
+        path). The item already current of a mission under way is left alone, its hold going on
+        (as PX4 ignores a set to the current index)."""
         if not 0 <= seq < len(self.mission):
             return False
+        if seq == self.current_seq and self.started and not self.complete:
+            return True
         self.current_seq = seq
         self.complete = False
         if self.mode is FlightMode.MISSION:
