@@ -7,11 +7,13 @@ pass their own :class:`Settings` to :func:`api.main.create_app` or override the 
 from __future__ import annotations
 
 from functools import lru_cache
+from pathlib import Path
 
 from pydantic import Field, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 from api.planning import Limits
+from gcqap_mission.errors import ConfigError
 
 LOOPBACK_NAMES = ["127.0.0.1", "::1", "localhost"]
 
@@ -31,7 +33,12 @@ class Settings(BaseSettings):
         signing_key: MAVLink 2 signing key as 64 hex digits; None = unsigned links.
         upload_timeout_s: Overall budget of one plan upload to one vehicle (all attempts).
         plan_workers: Worker threads that run planning jobs (CPU bound, off the event loop).
-        max_queued_jobs: Plan jobs waiting for a worker at most (then 429 with Retry-After).
+        max_queued_jobs: Plan jobs waiting for a worker at most (then 429 with Retry-After);
+            sweeps waiting to run at most, likewise.
+        data_dir: The service's files: each sweep's results, ``DATA_DIR/sweeps/ID.parquet``.
+        sweep_workers: Worker processes of the service's own pool that run sweeps' plans.
+        sweep_scheduler: ``tcp://HOST:PORT`` of a dask.distributed scheduler: sweeps run on that
+            cluster instead of the service's pool (needs ``gcqap-mission[dask]``).
         max_body_bytes: Largest request body (then 413).
         max_users .. max_work: Size limits of one plan job (then 422 naming the field).
     """
@@ -47,6 +54,9 @@ class Settings(BaseSettings):
     event_retention: int = Field(5000, ge=10)
     plan_workers: int = Field(1, ge=1, le=16)
     max_queued_jobs: int = Field(8, ge=0, le=10_000)
+    data_dir: Path = Path("gcqap-data")
+    sweep_workers: int = Field(1, ge=1, le=256)
+    sweep_scheduler: str | None = None
     max_body_bytes: int = Field(1_048_576, ge=1024)
     max_users: int = Field(2_000, ge=1)
     max_uavs: int = Field(16, ge=1)
@@ -66,6 +76,19 @@ class Settings(BaseSettings):
             raise ValueError("signing_key must be 64 hex digits") from None
         if len(key) != 32:
             raise ValueError("signing_key must be 64 hex digits (32 bytes)")
+        return value
+
+    @field_validator("sweep_scheduler")
+    @classmethod
+    def _scheduler(cls, value: str | None) -> str | None:
+        if value is None or value == "":
+            return None
+        from gcqap_mission.sweep.backends import DaskBackend
+
+        try:
+            DaskBackend(scheduler=value)  # checks the address, connects to nothing
+        except ConfigError as exc:
+            raise ValueError(str(exc).split(": ", 1)[-1]) from None
         return value
 
     @field_validator("allowed_hosts", "vehicle_hosts")
