@@ -11,6 +11,7 @@ from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from starlette.exceptions import HTTPException as StarletteHTTPException
+from starlette.routing import compile_path
 
 from api.exceptions import NotAuthenticated, QueueFull, ServiceError
 from api.problems import ErrorOut, error_out, status_for
@@ -64,10 +65,30 @@ async def _domain_handler(_request: Request, exc: Exception) -> JSONResponse:
     return _respond(status, error_out(exc), headers)
 
 
-async def _http_handler(_request: Request, exc: Exception) -> JSONResponse:
+def _allowed_methods(request: Request) -> str | None:
+    """Every method the OpenAPI document gives this path (Starlette's 405 names only the first
+    matching route's, so ``OPTIONS /v1/plans`` said ``Allow: POST`` though ``GET`` works too);
+    None for a path the document does not describe."""
+    state = request.app.state
+    table = getattr(state, "allow_table", None)
+    if table is None:
+        paths = request.app.openapi().get("paths", {})
+        table = state.allow_table = [
+            (compile_path(p)[0], {m.upper() for m in ops}) for p, ops in paths.items()
+        ]
+    path = request.scope.get("path", "")
+    methods = set().union(*(ms for regex, ms in table if regex.match(path)))
+    return ", ".join(sorted(methods)) if methods else None
+
+
+async def _http_handler(request: Request, exc: Exception) -> JSONResponse:
     assert isinstance(exc, StarletteHTTPException)
+    headers = dict(exc.headers or {})
+    allow = _allowed_methods(request) if exc.status_code == 405 else None
+    if allow is not None:
+        headers["Allow"] = allow
     return _respond(
-        exc.status_code, ErrorOut(error="HTTPException", message=str(exc.detail)), exc.headers
+        exc.status_code, ErrorOut(error="HTTPException", message=str(exc.detail)), headers
     )
 
 

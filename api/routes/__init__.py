@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Annotated, Any
+
+from fastapi import Query
 
 from api.problems import ErrorOut
 
@@ -17,3 +19,7 @@ AUTH_RESPONSES: dict[int | str, dict[str, Any]] = {
 }
 NOT_FOUND: dict[int | str, dict[str, Any]] = {404: {**_ERR, "description": "no such resource"}}
 CONFLICT: dict[int | str, dict[str, Any]] = {409: {**_ERR, "description": "not in a state for it"}}
+
+#: Largest page offset: the databases' OFFSET is a signed 64-bit integer (a larger one was a 500).
+MAX_OFFSET = 10**9
+Offset = Annotated[int, Query(ge=0, le=MAX_OFFSET, description="rows to skip")]

@@ -8,7 +8,7 @@ from fastapi import APIRouter, Query, Request, status
 
 from api.auth import AdminKey, audit_context
 from api.deps import StoreDep
-from api.routes import AUTH_RESPONSES, NOT_FOUND
+from api.routes import AUTH_RESPONSES, NOT_FOUND, Offset
 from api.schemas import AuditOut, KeyCreatedOut, KeyIn, KeyOut
 
 router = APIRouter(tags=["admin"], responses=AUTH_RESPONSES)
@@ -39,7 +39,7 @@ def audit(
     _key: AdminKey,
     store: StoreDep,
     limit: Annotated[int, Query(ge=1, le=1000)] = 100,
-    offset: Annotated[int, Query(ge=0)] = 0,
+    offset: Offset = 0,
 ) -> list[AuditOut]:
     """State-changing requests, newest first: who (key), what, target, outcome, when."""
     return [AuditOut.from_domain(a) for a in store.audit(limit=limit, offset=offset)]

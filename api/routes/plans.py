@@ -12,7 +12,7 @@ from api.deps import JobsDep, SettingsDep, StoreDep
 from api.exceptions import Conflict, PlanNotReady
 from api.planning import PlanRequest, check_limits
 from api.problems import ErrorOut
-from api.routes import AUTH_RESPONSES, CONFLICT, NOT_FOUND
+from api.routes import AUTH_RESPONSES, CONFLICT, NOT_FOUND, Offset
 from api.schemas import PlanIn, PlanOut
 from api.store import STATUSES, PlanRecord, Status
 from gcqap_mission.errors import GcqapError
@@ -93,7 +93,7 @@ def list_plans(
     jobs: JobsDep,
     store: StoreDep,
     limit: Annotated[int, Query(ge=1, le=1000)] = 100,
-    offset: Annotated[int, Query(ge=0)] = 0,
+    offset: Offset = 0,
     status: Annotated[Status | None, Query(description=f"one of {', '.join(STATUSES)}")] = None,
 ) -> list[PlanOut]:
     """Stored plan jobs, newest first."""
