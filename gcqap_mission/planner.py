@@ -32,6 +32,7 @@ from gcqap_mission.learning.evaluate import (
     SlotReplay,
     evaluate_paths,
     greedy_rollout,
+    moving_user_tables,
     replay_paths,
     start_waypoints,
     static_oracle,
@@ -147,9 +148,11 @@ def plan(
         training, paths = expected.training, expected.paths
         timings["training"] = training.wall_time_s
         t_eval = time.perf_counter()
+    # moving users (scenario.mobility): each slot evaluated where the users are then (MODEL.md (M18))
+    moving = moving_user_tables(scenario, prep.graph.points_m, lp.slots_per_episode)
     evaluation = evaluate_paths(
         paths,
-        env.path_loss_table_db,
+        env.path_loss_table_db if moving is None else moving,
         prep.is_priority,
         scenario.radio,
         rollouts=lp.eval_rollouts,
@@ -172,6 +175,7 @@ def plan(
             rollouts=lp.eval_rollouts,
             rng=generator(rs["oracle"]),
             engine=engine,
+            evaluation_table_db=moving,
         )
         timings["oracle"] = oracle_result.wall_time_s
     trajectories = tuple(

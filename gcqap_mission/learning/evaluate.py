@@ -14,8 +14,13 @@ from gcqap_mission._typing import BoolArray, FloatArray, IntArray
 from gcqap_mission.condensation.graph import WaypointGraph
 from gcqap_mission.learning.training import Engine
 from gcqap_mission.model.params import RadioParams
-from gcqap_mission.model.radio import SlotBatch, conditional_outage_probability, evaluate_slots
-from gcqap_mission.model.scenario import OracleParams
+from gcqap_mission.model.radio import (
+    SlotBatch,
+    conditional_outage_probability,
+    evaluate_slots,
+    path_loss_db,
+)
+from gcqap_mission.model.scenario import OracleParams, Scenario
 
 # Slots evaluated per vectorised call (bounds memory at about CHUNK * N * K * 8 bytes per array).
 _CHUNK_SLOTS = 4096
@@ -104,6 +109,34 @@ def _rollout_draws(
     return fading, keys
 
 
+def slot_path_loss_tables(
+    points_m: FloatArray,
+    user_xy_m: FloatArray,
+    *,
+    altitude_m: float,
+    radio: RadioParams,
+) -> FloatArray:
+    """Large-scale loss from a UAV above every waypoint to every user at every slot: (T + 1, M, K)
+    dB for the users' positions ``user_xy_m`` (T + 1, K, 2) at slots 0..T (docs/MODEL.md (M18))."""
+    xy = np.asarray(user_xy_m, dtype=np.float64)
+    return np.stack(
+        [path_loss_db(points_m, xy[t], altitude_m=altitude_m, params=radio) for t in range(len(xy))]
+    )
+
+
+def moving_user_tables(scenario: Scenario, points_m: FloatArray, slots: int) -> FloatArray | None:
+    """:func:`slot_path_loss_tables` of the scenario's users at slots 0..``slots`` when they move
+    (``scenario.mobility``), None for static users (the (M, K) table then serves every slot)."""
+    if scenario.mobility is None:
+        return None
+    return slot_path_loss_tables(
+        points_m,
+        scenario.user_positions(slots),
+        altitude_m=scenario.altitude_m,
+        radio=scenario.radio,
+    )
+
+
 def evaluate_paths(
     paths: IntArray,
     path_loss_table_db: FloatArray,
@@ -116,16 +149,22 @@ def evaluate_paths(
 ) -> Evaluation:
     """Evaluate slots 1..T of ``paths`` (N, T+1) over ``rollouts`` fresh fading draws.
 
-    Stream: ``rng.standard_exponential((R * T, N, K))``, then ``rng.random((R * T, K))`` under
+    ``path_loss_table_db`` is (M, K) for static users, or (T' + 1, M, K) with T' >= T, the loss at
+    each slot for moving users (:func:`slot_path_loss_tables`): slot t of the paths is then
+    evaluated with the users where they are at slot t (docs/MODEL.md (M18)). Stream:
+    ``rng.standard_exponential((R * T, N, K))``, then ``rng.random((R * T, K))`` under
     ``interference="rb"``. ``engine="fast"`` evaluates the slots in a numba kernel under
-    ``interference="full"`` (the same per-slot floats; the reductions below are shared), else
-    with :func:`evaluate_slots`.
+    ``interference="full"`` for static users (the same per-slot floats; the reductions below are
+    shared), else with :func:`evaluate_slots`.
     """
     n, t1 = paths.shape
     slots = t1 - 1
-    k = path_loss_table_db.shape[1]
+    k = path_loss_table_db.shape[-1]
+    moving = path_loss_table_db.ndim == 3
+    if moving and path_loss_table_db.shape[0] < t1:
+        raise ValueError(f"{path_loss_table_db.shape[0]} slot tables for {t1} slots")
     fading, keys = _rollout_draws(rng, rollouts * slots, n, k, radio)
-    if engine == "fast" and radio.interference == "full":
+    if engine == "fast" and radio.interference == "full" and not moving:
         from gcqap_mission.learning.fast import eval_slots_fast  # numba loads when needed
 
         sinr, reward, counts = eval_slots_fast(
@@ -143,7 +182,10 @@ def evaluate_paths(
             "reward": reward,
         }
     else:
-        pl = path_loss_table_db[paths[:, 1:].T]  # (T, N, K)
+        if moving:  # slot t's loss from each UAV's waypoint to the users where they are then
+            pl = path_loss_table_db[np.arange(1, t1)[:, None], paths[:, 1:].T]  # (T, N, K)
+        else:
+            pl = path_loss_table_db[paths[:, 1:].T]  # (T, N, K)
         pl_all = np.tile(pl, (rollouts, 1, 1))  # (R*T, N, K)
         batches = _evaluate_chunks(pl_all, fading, is_priority, radio, keys)
         cat = {
@@ -338,6 +380,7 @@ def static_oracle(
     rollouts: int,
     rng: np.random.Generator,
     engine: Engine = "fast",
+    evaluation_table_db: FloatArray | None = None,
 ) -> OracleResult:
     """Best static placement by the letter's objective, picked by a race on fresh draws.
 
@@ -350,7 +393,9 @@ def static_oracle(
        fresh common draws; the lowest mean wins. The screening's winner-of-many bias does not
        reach the race (its draws are independent of the screening), and the result states the
        winner's standard error and its paired margin over the runner-up.
-    3. The winner is evaluated on fresh fading like a plan's trajectories (outage indicators).
+    3. The winner is evaluated on fresh fading like a plan's trajectories (outage indicators), on
+       ``evaluation_table_db`` if given (the per-slot tables of moving users, as the plan is),
+       else on ``path_loss_table_db``.
 
     Stream: ``rng.standard_exponential((S, M, K))``, ``rng.random((S, K))`` under "rb", the local
     search's random starts, then per chunk of at most 128 race draws ``standard_exponential`` and
@@ -424,10 +469,10 @@ def static_oracle(
         gap, gap_se = math.nan, math.nan
     paths = np.repeat(np.array(best, dtype=np.int64)[:, None], slots + 1, axis=1)
     # The winner's evaluation is small (R x T slots): numpy, like the plan's own evaluation.
+    table = path_loss_table_db if evaluation_table_db is None else evaluation_table_db
     evaluation = evaluate_paths(
-        paths, path_loss_table_db, is_priority, radio, rollouts=rollouts, rng=rng,
-        engine="reference",
-    )  # fmt: skip
+        paths, table, is_priority, radio, rollouts=rollouts, rng=rng, engine="reference"
+    )
     return OracleResult(
         waypoints=best,
         evaluation=evaluation,
@@ -449,6 +494,8 @@ __all__ = [
     "conditional_objective_samples",
     "indicator_objective_scores",
     "evaluate_paths",
+    "moving_user_tables",
+    "slot_path_loss_tables",
     "greedy_rollout",
     "replay_paths",
     "start_waypoints",

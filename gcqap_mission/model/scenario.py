@@ -17,6 +17,7 @@ from pydantic import Field, ValidationError, model_validator
 
 from gcqap_mission._typing import BoolArray, FloatArray
 from gcqap_mission.errors import ConfigError
+from gcqap_mission.model.mobility import MobilityParams, user_knots
 from gcqap_mission.model.params import Frozen, RadioParams
 
 
@@ -189,6 +190,13 @@ class Scenario(Frozen):
     snrp: SnrpParams = SnrpParams()
     oracle: OracleParams = OracleParams()
     mission: MissionParams = MissionParams()
+    mobility: MobilityParams | None = Field(
+        None,
+        # left out of the JSON when None, so that every scenario of static users keeps its bytes
+        exclude_if=lambda v: v is None,
+        description="how the ground users move (docs/MODEL.md section 7); None = static users, "
+        "the letter's model",
+    )
 
     @model_validator(mode="after")
     def _check(self) -> Self:
@@ -208,6 +216,16 @@ class Scenario(Frozen):
             for i, u in enumerate(self.users):
                 if not (0 <= u.x_m <= self.width_m and 0 <= u.y_m <= self.height_m):
                     raise ValueError(f"user {i} ({u.x_m}, {u.y_m}) lies outside the area")
+        if self.mobility is not None and self.mobility.model == "tracks":
+            paths = self.mobility.given_paths()
+            if len(paths) != self.num_users:
+                raise ValueError(
+                    f"mobility: {len(paths)} tracks for {self.num_users} users (one per user)"
+                )
+            for i, path in enumerate(paths):
+                for x, y in path:
+                    if not (0 <= x <= self.width_m and 0 <= y <= self.height_m):
+                        raise ValueError(f"mobility: track {i} ({x}, {y}) leaves the area")
         return self
 
     # ----------------------------------------------------------------- derived quantities
@@ -231,7 +249,18 @@ class Scenario(Frozen):
         return self.users.count if isinstance(self.users, GeneratedUsers) else len(self.users)
 
     def user_layout(self) -> tuple[FloatArray, BoolArray]:
-        """User positions (K, 2) [m] and priority flags (K,), generated from ``users.seed`` if asked."""
+        """User positions (K, 2) [m] at the scenario's slot 0 and priority flags (K,).
+
+        Static users (``mobility`` None): the listed users, or those generated from ``users.seed``.
+        Moving users: their positions at slot 0 (:meth:`user_positions`), what a plan is made for.
+        """
+        xy, priority = self._initial_layout()
+        if self.mobility is None:
+            return xy, priority
+        return self.user_positions(0)[0], priority
+
+    def _initial_layout(self) -> tuple[FloatArray, BoolArray]:
+        """The listed or generated users, where the motion starts (its time 0)."""
         if isinstance(self.users, tuple):
             xy = np.array([[u.x_m, u.y_m] for u in self.users], dtype=np.float64)
             return xy, np.array([u.priority for u in self.users], dtype=bool)
@@ -242,6 +271,47 @@ class Scenario(Frozen):
         priority = np.zeros(k, dtype=bool)
         priority[rng.choice(k, size=n_priority, replace=False)] = True
         return xy, priority
+
+    @property
+    def motion_seed(self) -> int:
+        """Seed of the random-waypoint motion: ``mobility.seed``, else ``users.seed`` (0 for
+        listed users)."""
+        if self.mobility is not None and self.mobility.seed is not None:
+            return self.mobility.seed
+        return self.users.seed if isinstance(self.users, GeneratedUsers) else 0
+
+    def user_positions(self, last_slot: int, *, first_slot: int = 0) -> FloatArray:
+        """Every user's position at slots ``first_slot .. last_slot`` of the scenario,
+        (last_slot - first_slot + 1, K, 2) [m] (docs/MODEL.md section 7).
+
+        Slot s is the motion's time ``(mobility.start_slot + s) * slot_s``. Static users sit at
+        their layout at every slot. Deterministic: the random-waypoint motion is seeded by
+        :attr:`motion_seed`, each user from its own stream.
+        """
+        if not 0 <= first_slot <= last_slot:
+            raise ConfigError(
+                f"slots {first_slot}..{last_slot}: need 0 <= first <= last", field="slot"
+            )
+        xy, _ = self._initial_layout()
+        count = last_slot - first_slot + 1
+        if self.mobility is None:
+            return np.broadcast_to(xy, (count, *xy.shape)).copy()
+        offset = self.mobility.start_slot
+        times_s = (np.arange(first_slot, last_slot + 1, dtype=np.float64) + offset) * self.slot_s
+        knots = user_knots(
+            self.mobility,
+            xy,
+            seed=self.motion_seed,
+            width_m=self.width_m,
+            height_m=self.height_m,
+            slot_s=self.slot_s,
+            until_s=float(times_s[-1]),
+        )
+        return knots.at(times_s)
+
+    def user_positions_at(self, slot: int) -> FloatArray:
+        """Every user's position at slot ``slot``, (K, 2) [m]."""
+        return self.user_positions(slot, first_slot=slot)[0]
 
     def launch_points(self) -> FloatArray:
         """Launch point of each UAV, (N, 2) [m]."""
@@ -321,6 +391,7 @@ __all__ = [
     "GeoOrigin",
     "LearningParams",
     "MissionParams",
+    "MobilityParams",
     "OracleParams",
     "Scenario",
     "SnrpParams",
