@@ -1,4 +1,4 @@
-"""The service's event stream: every plan, upload, vehicle and flight event, numbered.
+"""The service's event stream: every plan, upload, vehicle, flight and sweep event, numbered.
 
 :class:`EventBus` keeps the last ``retention`` events in memory with increasing ids; publishers
 on any thread call :meth:`EventBus.publish`; ``GET /v1/events`` (server-sent events) replays the
@@ -29,11 +29,12 @@ class Event:
     flight_id: str | None
     upload_id: str | None
     data: dict[str, Any]
+    sweep_id: str | None = None
 
     def json(self) -> dict[str, Any]:
         out: dict[str, Any] = {"id": self.id, "time": self.time.isoformat().replace("+00:00", "Z"),
                                "kind": self.kind}  # fmt: skip
-        for name in ("plan_id", "vehicle_id", "flight_id", "upload_id"):
+        for name in ("plan_id", "vehicle_id", "flight_id", "upload_id", "sweep_id"):
             value = getattr(self, name)
             if value is not None:
                 out[name] = value
@@ -65,10 +66,11 @@ class EventBus:
     def publish(
         self, kind: str, data: dict[str, Any] | None = None, *, plan_id: str | None = None,
         vehicle_id: str | None = None, flight_id: str | None = None, upload_id: str | None = None,
+        sweep_id: str | None = None,
     ) -> Event:  # fmt: skip
         with self._lock:
             event = Event(next(self._ids), dt.datetime.now(dt.UTC), kind, plan_id, vehicle_id,
-                          flight_id, upload_id, dict(data or {}))  # fmt: skip
+                          flight_id, upload_id, dict(data or {}), sweep_id)  # fmt: skip
             self._events.append(event)
         for tap in self._taps:
             tap(event)

@@ -22,8 +22,10 @@ metrics_router = APIRouter(tags=["metrics"], responses=AUTH_RESPONSES)
 
 
 def _matches(e: Event, plan_id: str | None, vehicle_id: str | None, flight_id: str | None,
-             kinds: list[str] | None) -> bool:  # fmt: skip
+             kinds: list[str] | None, sweep_id: str | None = None) -> bool:  # fmt: skip
     if plan_id is not None and e.plan_id != plan_id:
+        return False
+    if sweep_id is not None and e.sweep_id != sweep_id:
         return False
     if vehicle_id is not None and e.vehicle_id != vehicle_id:
         return False
@@ -49,10 +51,12 @@ async def events(
     plan_id: str | None = None,
     vehicle_id: str | None = None,
     flight_id: str | None = None,
+    sweep_id: str | None = None,
     kind: Annotated[
         list[str] | None,
         Query(
-            description="plan, upload, vehicle, flight, or a full kind such as vehicle.link_lost"
+            description="plan, upload, vehicle, flight, sweep, or a full kind such as "
+            "vehicle.link_lost"
         ),
     ] = None,  # fmt: skip
     last_event_id: Annotated[str | None, Header(alias="Last-Event-ID")] = None,
@@ -65,9 +69,9 @@ async def events(
     ] = None,
 ) -> StreamingResponse:
     """Plan progress/done/failed, upload progress/done, vehicle state and link lost/regained,
-    items reached, flight state and commands, as server-sent events. A client that reconnects
-    with ``Last-Event-ID`` gets every retained event after it first (an ``event: gap`` comes
-    first if some were no longer retained)."""
+    items reached, flight state and commands, sweep progress and end, as server-sent events. A
+    client that reconnects with ``Last-Event-ID`` gets every retained event after it first (an
+    ``event: gap`` comes first if some were no longer retained)."""
     start = after if after is not None else 0
     if last_event_id is not None and last_event_id.strip().isdigit():
         start = int(last_event_id.strip())
@@ -87,7 +91,7 @@ async def events(
             if e is None:
                 yield b": keep-alive\n\n"
                 continue
-            if not _matches(e, plan_id, vehicle_id, flight_id, kind):
+            if not _matches(e, plan_id, vehicle_id, flight_id, kind, sweep_id):
                 continue
             yield f"id: {e.id}\nevent: {e.kind}\ndata: {json.dumps(e.json())}\n\n".encode()
             sent += 1
