@@ -20,7 +20,7 @@ from soak.signing import run_signing
 from soak.uploads import run_uploads
 
 PARTS = ("fuzz", "signing", "uploads", "safety")
-FULL = {"frames": 200_000, "packets": 2_000, "uploads": 300, "max_items": 500, "scenarios": 10_000}
+FULL = {"frames": 200_000, "packets": 2_000, "uploads": 1_000, "max_items": 500, "scenarios": 10_000}
 QUICK = {"frames": 3_000, "packets": 50, "uploads": 6, "max_items": 20, "scenarios": 100}
 
 

@@ -10,7 +10,8 @@ plan, and what our report says the vehicle holds (``vehicle_items``), when it sa
 what the raw reader finds. Killed vehicles keep their plans in a state file (written atomically,
 before the ACK), so a kill may leave either plan but never a mix.
 
-The vehicles re-request after 50 ms (loopback timers; the spec's 250 ms is the radio figure) and
+Several vehicle/client pairs per loss level (:data:`PAIRS`) run at once, each vehicle on its own
+port with its own state file; one level's pairs share its tally. The vehicles re-request after 50 ms (loopback timers; the spec's 250 ms is the radio figure) and
 the client uses its defaults (per-exchange timeout measured on the link).
 """
 
@@ -33,6 +34,9 @@ from soak.raw import read_plan
 from soak.report import Row
 
 LOSSES = (0.0, 0.2, 0.4)
+#: Vehicle/client pairs per loss level, run side by side (each on its own port): the waits are
+#: timers, so the lossier levels get more pairs and all three finish at about the same time.
+PAIRS = (2, 3, 5)
 KILL_SHARE = 0.15  # cases in which the vehicle is killed and restarted mid-transfer
 
 
@@ -141,29 +145,35 @@ async def _worker(
         held[kind] = got
 
 
-async def run_uploads(*, uploads: int, seed: int, max_items: int = 500) -> list[Row]:
-    """``uploads`` verified uploads, split evenly over the loss levels (run side by side)."""
+async def run_uploads(
+    *, uploads: int, seed: int, max_items: int = 500, pairs: tuple[int, ...] = PAIRS
+) -> list[Row]:
+    """``uploads`` verified uploads, split evenly over the loss levels; each level's share is
+    split over its ``pairs`` vehicle/client pairs, every pair running at once."""
     rows: list[Row] = []
+    shares = [uploads // len(LOSSES) + (i < uploads % len(LOSSES)) for i in range(len(LOSSES))]
+    workers = [(level, cases) for level, (n, share) in enumerate(zip(pairs, shares, strict=True))
+               for cases in (share // n + (j < share % n) for j in range(n)) if cases]  # fmt: skip
     with tempfile.TemporaryDirectory(prefix="gcqap-soak-") as tmp:
         configs = [
             VehicleConfig(
-                sysid=i + 1, loss_in=p, loss_out=p, duplicate=0.1, reorder=0.1, delay=0.05,
-                delay_s=0.1, fault_seed=seed + i, mission_item_timeout_s=0.05,
-                mission_max_retries=40, position_rate_hz=1.0,
+                sysid=i + 1, loss_in=LOSSES[level], loss_out=LOSSES[level], duplicate=0.1,
+                reorder=0.1, delay=0.05, delay_s=0.1, fault_seed=seed + i,
+                mission_item_timeout_s=0.05, mission_max_retries=40, position_rate_hz=1.0,
                 state_path=Path(tmp) / f"vehicle-{i + 1}.json",
             )
-            for i, p in enumerate(LOSSES)
+            for i, (level, _cases) in enumerate(workers)
         ]  # fmt: skip
         tallies = [_Tally() for _ in LOSSES]
-        per_level = max(1, uploads // len(LOSSES))
         async with SimFleet(configs) as fleet:
             await asyncio.gather(
                 *(
-                    _worker(fleet, i, per_level, seed * 31 + i, t, max_items)
-                    for i, t in enumerate(tallies)
+                    _worker(fleet, i, cases, seed * 31 + i, tallies[level], max_items)
+                    for i, (level, cases) in enumerate(workers)
                 )
             )
-    for loss, t in zip(LOSSES, tallies, strict=True):
+    used = [sum(1 for level, _ in workers if level == i) for i in range(len(LOSSES))]
+    for loss, t, n in zip(LOSSES, tallies, used, strict=True):
         rate = t.accepted / t.cases if t.cases else 0.0
         rows.append(Row(
             part="uploads", check=f"{loss:.0%} loss: exactly new or previous plan",
@@ -172,9 +182,9 @@ async def run_uploads(*, uploads: int, seed: int, max_items: int = 500) -> list[
             times_s=tuple(t.times),
             note=f"success {rate:.1%}; new {t.new}, previous {t.previous}, partial {t.partial}; "
             f"killed {t.killed}; false accepts {t.false_accept}, wrong reports {t.wrong_report}; "
-            f"{t.items / max(1, t.cases):.0f} items/case",
+            f"{t.items / max(1, t.cases):.0f} items/case; {n} pairs at once",
         ))  # fmt: skip
     return rows
 
 
-__all__ = ["LOSSES", "run_uploads"]
+__all__ = ["LOSSES", "PAIRS", "run_uploads"]
