@@ -212,11 +212,13 @@ def plan(
 
 def slot_replay(p: Plan) -> SlotReplay:
     """A plan's trajectories slot by slot: each user's serving UAV and outage, and the outage per
-    class, on the very draws of the plan's own evaluation (its seed's "evaluation" stream), so the
-    slots average to ``p.evaluation``."""
+    class, on the very draws of the plan's own evaluation (its seed's "evaluation" stream), with
+    moving users where they are at each slot, so the slots average to ``p.evaluation``."""
     sc = p.scenario
-    table = path_loss_db(p.waypoints_m, p.user_xy_m, altitude_m=sc.altitude_m, params=sc.radio)
     paths = np.array([t.waypoint_indices for t in p.trajectories], dtype=np.int64)
+    table = moving_user_tables(sc, p.waypoints_m, paths.shape[1] - 1)  # moving users, per slot
+    if table is None:
+        table = path_loss_db(p.waypoints_m, p.user_xy_m, altitude_m=sc.altitude_m, params=sc.radio)
     return replay_paths(
         paths, table, p.is_priority, sc.radio, rollouts=sc.learning.eval_rollouts,
         rng=generator(streams(p.seed)["evaluation"]),

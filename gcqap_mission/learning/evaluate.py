@@ -137,6 +137,17 @@ def moving_user_tables(scenario: Scenario, points_m: FloatArray, slots: int) -> 
     )
 
 
+def _slot_losses(path_loss_table_db: FloatArray, paths: IntArray) -> FloatArray:
+    """(T, N, K): the loss at slots 1..T of ``paths`` (N, T+1) from each UAV's waypoint to every
+    user, from an (M, K) table (static users) or (T' + 1, M, K) tables (moving users, T' >= T)."""
+    t1 = paths.shape[1]
+    if path_loss_table_db.ndim == 3:  # slot t: the users where they are then
+        if path_loss_table_db.shape[0] < t1:
+            raise ValueError(f"{path_loss_table_db.shape[0]} slot tables for {t1} slots")
+        return path_loss_table_db[np.arange(1, t1)[:, None], paths[:, 1:].T]  # type: ignore[no-any-return]
+    return path_loss_table_db[paths[:, 1:].T]  # type: ignore[no-any-return]
+
+
 def evaluate_paths(
     paths: IntArray,
     path_loss_table_db: FloatArray,
@@ -182,11 +193,7 @@ def evaluate_paths(
             "reward": reward,
         }
     else:
-        if moving:  # slot t's loss from each UAV's waypoint to the users where they are then
-            pl = path_loss_table_db[np.arange(1, t1)[:, None], paths[:, 1:].T]  # (T, N, K)
-        else:
-            pl = path_loss_table_db[paths[:, 1:].T]  # (T, N, K)
-        pl_all = np.tile(pl, (rollouts, 1, 1))  # (R*T, N, K)
+        pl_all = np.tile(_slot_losses(path_loss_table_db, paths), (rollouts, 1, 1))  # (R*T, N, K)
         batches = _evaluate_chunks(pl_all, fading, is_priority, radio, keys)
         cat = {
             f: np.concatenate([getattr(b, f) for b in batches])
@@ -244,14 +251,16 @@ def replay_paths(
 ) -> SlotReplay:
     """Per-slot association and outage of ``paths`` (N, T+1) over ``rollouts`` fading draws.
 
-    The draws are :func:`evaluate_paths`'s (same stream, same order), so with a generator in the
-    same state the per-slot outages average, over the slots, to its :class:`Evaluation`.
+    ``path_loss_table_db`` as :func:`evaluate_paths` takes it ((M, K), or per-slot tables of
+    moving users). The draws are :func:`evaluate_paths`'s (same stream, same order), so with a
+    generator in the same state the per-slot outages average, over the slots, to its
+    :class:`Evaluation`.
     """
     n, t1 = paths.shape
     slots = t1 - 1
-    k = path_loss_table_db.shape[1]
+    k = path_loss_table_db.shape[-1]
     fading, keys = _rollout_draws(rng, rollouts * slots, n, k, radio)
-    pl = np.tile(path_loss_table_db[paths[:, 1:].T], (rollouts, 1, 1))  # (R*T, N, K)
+    pl = np.tile(_slot_losses(path_loss_table_db, paths), (rollouts, 1, 1))  # (R*T, N, K)
     batches = _evaluate_chunks(pl, fading, is_priority, radio, keys)
     serving = np.concatenate([b.serving for b in batches]).reshape(rollouts, slots, k)
     outage = np.concatenate([b.outage for b in batches]).reshape(rollouts, slots, k)
@@ -368,51 +377,29 @@ class _NumpyScorer:
         )
 
 
-def static_oracle(
-    graph: WaypointGraph,
-    path_loss_table_db: FloatArray,
-    is_priority: BoolArray,
-    radio: RadioParams,
+@dataclass(frozen=True, slots=True)
+class _Race:
+    best: tuple[int, ...]
+    scored: int
+    exhaustive: bool
+    objective: float
+    objective_se: float
+    gap: float
+    gap_se: float
+    raced: int
+
+
+def _best_placement(
+    scorer: _Scorer,
+    m: int,
+    k: int,
     *,
     num_uavs: int,
     params: OracleParams,
-    slots: int,
-    rollouts: int,
     rng: np.random.Generator,
-    engine: Engine = "fast",
-    evaluation_table_db: FloatArray | None = None,
-) -> OracleResult:
-    """Best static placement by the letter's objective, picked by a race on fresh draws.
-
-    1. Screening: every tuple of distinct waypoints is scored on the same ``fading_samples`` draws
-       (common random numbers) with conditional outage probabilities (eq. (M12), far less noise
-       than counting outages), exhaustively when C(M, N) <= ``exhaustive_limit``; otherwise by
-       coordinate-descent local search (move one UAV to the waypoint that lowers the score most,
-       until none does) from ``restarts`` random tuples.
-    2. Race: the ``race_candidates`` best-screened tuples are scored again on ``race_samples``
-       fresh common draws; the lowest mean wins. The screening's winner-of-many bias does not
-       reach the race (its draws are independent of the screening), and the result states the
-       winner's standard error and its paired margin over the runner-up.
-    3. The winner is evaluated on fresh fading like a plan's trajectories (outage indicators), on
-       ``evaluation_table_db`` if given (the per-slot tables of moving users, as the plan is),
-       else on ``path_loss_table_db``.
-
-    Stream: ``rng.standard_exponential((S, M, K))``, ``rng.random((S, K))`` under "rb", the local
-    search's random starts, then per chunk of at most 128 race draws ``standard_exponential`` and
-    ``random`` likewise, then the final evaluation's draws. ``engine="reference"`` scores with
-    :func:`conditional_objective_samples` (numpy; the kernel's floats up to rounding).
-    """
-    m, k = path_loss_table_db.shape
-    rb = radio.interference == "rb"
-    scorer: _Scorer
-    if engine == "fast":
-        from gcqap_mission.learning.fast import OracleScorer  # numba loads when needed
-
-        # the kernel, loaded before the clock starts
-        scorer = OracleScorer.build(path_loss_table_db, is_priority, radio, num_uavs)
-    else:
-        scorer = _NumpyScorer(path_loss_table_db, is_priority, radio)
-    start = time.perf_counter()
+    rb: bool,
+) -> _Race:
+    """Steps 1 and 2 of :func:`static_oracle` (screening, then the race) on ``scorer``."""
     fading = rng.standard_exponential((params.fading_samples, m, k))
     keys = rng.random((params.fading_samples, k)) if rb else None
     n_tuples = math.comb(m, num_uavs)
@@ -467,6 +454,58 @@ def static_oracle(
         gap, gap_se = float(diff.mean()), float(diff.std(ddof=1) / math.sqrt(s2))
     else:
         gap, gap_se = math.nan, math.nan
+    return _Race(
+        best, scored, exhaustive, float(means[win]), objective_se, gap, gap_se, int(cand.shape[0])
+    )
+
+
+def static_oracle(
+    graph: WaypointGraph,
+    path_loss_table_db: FloatArray,
+    is_priority: BoolArray,
+    radio: RadioParams,
+    *,
+    num_uavs: int,
+    params: OracleParams,
+    slots: int,
+    rollouts: int,
+    rng: np.random.Generator,
+    engine: Engine = "fast",
+    evaluation_table_db: FloatArray | None = None,
+) -> OracleResult:
+    """Best static placement by the letter's objective, picked by a race on fresh draws.
+
+    1. Screening: every tuple of distinct waypoints is scored on the same ``fading_samples`` draws
+       (common random numbers) with conditional outage probabilities (eq. (M12), far less noise
+       than counting outages), exhaustively when C(M, N) <= ``exhaustive_limit``; otherwise by
+       coordinate-descent local search (move one UAV to the waypoint that lowers the score most,
+       until none does) from ``restarts`` random tuples.
+    2. Race: the ``race_candidates`` best-screened tuples are scored again on ``race_samples``
+       fresh common draws; the lowest mean wins. The screening's winner-of-many bias does not
+       reach the race (its draws are independent of the screening), and the result states the
+       winner's standard error and its paired margin over the runner-up.
+    3. The winner is evaluated on fresh fading like a plan's trajectories (outage indicators), on
+       ``evaluation_table_db`` if given (the per-slot tables of moving users, as the plan is),
+       else on ``path_loss_table_db``.
+
+    Stream: ``rng.standard_exponential((S, M, K))``, ``rng.random((S, K))`` under "rb", the local
+    search's random starts, then per chunk of at most 128 race draws ``standard_exponential`` and
+    ``random`` likewise, then the final evaluation's draws. ``engine="reference"`` scores with
+    :func:`conditional_objective_samples` (numpy; the kernel's floats up to rounding).
+    """
+    m, k = path_loss_table_db.shape
+    rb = radio.interference == "rb"
+    scorer: _Scorer
+    if engine == "fast":
+        from gcqap_mission.learning.fast import OracleScorer  # numba loads when needed
+
+        # the kernel, loaded before the clock starts
+        scorer = OracleScorer.build(path_loss_table_db, is_priority, radio, num_uavs)
+    else:
+        scorer = _NumpyScorer(path_loss_table_db, is_priority, radio)
+    start = time.perf_counter()
+    race = _best_placement(scorer, m, k, num_uavs=num_uavs, params=params, rng=rng, rb=rb)
+    best = race.best
     paths = np.repeat(np.array(best, dtype=np.int64)[:, None], slots + 1, axis=1)
     # The winner's evaluation is small (R x T slots): numpy, like the plan's own evaluation.
     table = path_loss_table_db if evaluation_table_db is None else evaluation_table_db
@@ -476,14 +515,14 @@ def static_oracle(
     return OracleResult(
         waypoints=best,
         evaluation=evaluation,
-        tuples_scored=scored,
-        exhaustive=exhaustive,
+        tuples_scored=race.scored,
+        exhaustive=race.exhaustive,
         wall_time_s=time.perf_counter() - start,
-        objective=float(means[win]),
-        objective_se=objective_se,
-        runner_up_gap=gap,
-        runner_up_gap_se=gap_se,
-        candidates_raced=int(cand.shape[0]),
+        objective=race.objective,
+        objective_se=race.objective_se,
+        runner_up_gap=race.gap,
+        runner_up_gap_se=race.gap_se,
+        candidates_raced=race.raced,
     )
 
 

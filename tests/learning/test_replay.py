@@ -12,11 +12,15 @@ from gcqap_mission.model.radio import evaluate_slots
 from gcqap_mission.planner import plan, slot_replay
 
 
-@pytest.mark.parametrize("interference", ["full", "rb"])
+@pytest.mark.parametrize(
+    ("interference", "mobility"),
+    [("full", None), ("rb", None), ("rb", {"speed_m_s": 8.0})],
+    ids=["full", "rb", "rb-moving-users"],
+)
 def test_replay_averages_to_the_plans_evaluation(
-    small_scenario: Scenario, interference: str
+    small_scenario: Scenario, interference: str, mobility: dict[str, float] | None
 ) -> None:
-    sc = small_scenario.with_updates(radio={"interference": interference})
+    sc = small_scenario.with_updates(radio={"interference": interference}, mobility=mobility)
     p = plan(sc, scheme="qap", seed=4, oracle=False)
     r = slot_replay(p)
     slots = sc.learning.slots_per_episode
