@@ -1,10 +1,11 @@
 """The FastAPI application factory.
 
 ``create_app(settings)`` builds an app whose lifespan opens the store and the job runner (and
-closes them: running jobs are interrupted and marked so), the event bus and the fleet (one
-MAVLink link per registered vehicle, re-opened at start). Everything is under ``/v1``; every
-route but ``GET /v1/health`` needs an API key (:mod:`api.auth`). The middleware, outermost
-first: Host allow-list, audit log, body size limit (:mod:`api.middleware`), HTTP metrics.
+closes them: running jobs are interrupted and marked so), the event bus, the fleet (one
+MAVLink link per registered vehicle, re-opened at start) and the sweep runner. Everything is
+under ``/v1``; every route but ``GET /v1/health`` needs an API key (:mod:`api.auth`). The
+middleware, outermost first: Host allow-list, audit log, body size limit (:mod:`api.middleware`),
+HTTP metrics.
 
 Run it with ``gcqap-mission serve`` or ``uvicorn --factory api.main:create_app``.
 """
@@ -30,8 +31,10 @@ from api.metrics import HttpMetrics, ServiceMetrics
 from api.middleware import AuditLog, BodyLimit, HostAllowList
 from api.routes import admin, events, health, missions, plans, vehicles
 from api.routes import flights as flight_routes
+from api.routes import sweeps as sweep_routes
 from api.schemas import summarize
-from api.store import PlanStore
+from api.store import PlanStore, SweepStore
+from api.sweeps import SweepRunner
 
 _log = logging.getLogger(__name__)
 
@@ -71,12 +74,24 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             upload_timeout_s=s.upload_timeout_s,
         )
         flights = Flights(fleet, bus=bus)
+
+        def on_sweep(sweep_id: str, event: str, data: dict[str, Any]) -> None:
+            bus.publish(f"sweep.{event}", data, sweep_id=sweep_id)
+
+        sweeps = await run_in_threadpool(
+            lambda: SweepRunner(
+                SweepStore(store), results_dir=s.data_dir / "sweeps", workers=s.sweep_workers,
+                scheduler=s.sweep_scheduler, max_queued=s.max_queued_jobs, listener=on_sweep,
+            )
+        )  # fmt: skip
         app.state.store, app.state.jobs, app.state.bus = store, jobs, bus
         app.state.fleet, app.state.flights = fleet, flights
+        app.state.sweeps = sweeps
 
         def begin_shutdown() -> None:
             bus.close()  # event streams end
             jobs.begin_shutdown()  # running jobs stop within an episode; their waiters answer
+            sweeps.begin_shutdown()  # the running sweep stops after the plans in flight
 
         app.state.begin_shutdown = begin_shutdown
         try:
@@ -87,6 +102,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             await flights.close()
             await fleet.close()
             await run_in_threadpool(jobs.shutdown)
+            await run_in_threadpool(sweeps.shutdown)
             store.close()
 
     app = FastAPI(
@@ -106,6 +122,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     install_error_handlers(app)
     for module in (health, plans, missions, vehicles, flight_routes, events, admin):
         app.include_router(module.router, prefix=API_PREFIX)
+    app.include_router(sweep_routes.router, prefix=API_PREFIX)
     app.include_router(events.metrics_router)
     # Outermost last: Host allow-list, audit log (so a 413 is recorded too), body limit, metrics.
     app.add_middleware(HttpMetrics, metrics_of=lambda: metrics, prefix=API_PREFIX)

@@ -5,6 +5,8 @@
 - ``gcqap_vehicle_uploads_total{outcome}``, ``gcqap_upload_retries_total``: per-vehicle uploads
   (accepted / failed) and the messages they resent;
 - ``gcqap_vehicles{link}``: registered vehicles by link state (``gcqap_vehicles_linked``: up);
+- ``gcqap_sweeps{status}``: sweeps in the store by status (read at scrape time);
+  ``gcqap_sweep_cells_total{outcome}``: cells run by sweeps (ok / failed), counted as a run ends;
 - ``gcqap_http_requests_total{method,route,status}``, ``gcqap_http_request_seconds{method,route}``.
 """
 
@@ -20,7 +22,7 @@ from prometheus_client.registry import Collector
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from api.events import Event
-from api.store import STATUSES
+from api.store import STATUSES, SWEEP_STATUSES
 
 CONTENT_TYPE = "text/plain; version=0.0.4; charset=utf-8"
 
@@ -50,6 +52,12 @@ class _StateCollector(Collector):
         linked.add_metric([], counts["up"])
         yield links
         yield linked
+        sweeps = GaugeMetricFamily("gcqap_sweeps", "sweeps by status", labels=["status"])
+        runner = getattr(st, "sweeps", None)
+        if runner is not None:
+            for status in SWEEP_STATUSES:
+                sweeps.add_metric([status], runner.store.count(status))
+        yield sweeps
 
 
 class ServiceMetrics:
@@ -70,6 +78,8 @@ class ServiceMetrics:
             buckets=(0.001, 0.0025, 0.005, 0.01, 0.025, 0.05, 0.1, 0.25, 0.5, 1, 2.5, 10),
             registry=self.registry,
         )  # fmt: skip
+        self.sweep_cells = Counter("gcqap_sweep_cells", "cells run by sweeps, by outcome",
+                                   ["outcome"], registry=self.registry)  # fmt: skip
         self.registry.register(_StateCollector(state))
 
     def on_event(self, event: Event) -> None:
@@ -78,6 +88,10 @@ class ServiceMetrics:
         elif event.kind == "upload.vehicle_done":
             self.uploads.labels("accepted" if event.data.get("accepted") else "failed").inc()
             self.retries.inc(int(event.data.get("retries", 0)))
+        elif event.kind == "sweep.finished":
+            failed = int(event.data.get("ran_failed", 0))
+            self.sweep_cells.labels("ok").inc(max(0, int(event.data.get("ran", 0)) - failed))
+            self.sweep_cells.labels("failed").inc(failed)
 
     def render(self) -> bytes:
         return generate_latest(self.registry)

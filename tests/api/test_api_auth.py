@@ -35,6 +35,14 @@ ROUTE_ROLES: dict[tuple[str, str], str | None] = {
     ("GET", "/v1/flights/{flight_id}"): "viewer",
     ("POST", "/v1/flights/{flight_id}/commands"): "operator",
     ("GET", "/v1/events"): "viewer",
+    ("POST", "/v1/sweeps"): "planner",
+    ("GET", "/v1/sweeps"): "viewer",
+    ("GET", "/v1/sweeps/{sweep_id}"): "viewer",
+    ("POST", "/v1/sweeps/{sweep_id}/cancel"): "planner",
+    ("POST", "/v1/sweeps/{sweep_id}/resume"): "planner",
+    ("GET", "/v1/sweeps/{sweep_id}/rows"): "viewer",
+    ("GET", "/v1/sweeps/{sweep_id}/summary"): "viewer",
+    ("GET", "/v1/sweeps/{sweep_id}/results.parquet"): "viewer",
     ("GET", "/metrics"): "viewer",
     ("POST", "/v1/keys"): "admin",
     ("GET", "/v1/keys"): "admin",
@@ -60,7 +68,7 @@ async def test_route_auth(make_client: ClientFactory, method: str, path: str) ->
     needed = ROUTE_ROLES[(method, path)]
     async with make_client(role=None) as client:
         url = path.removeprefix("/v1") if path.startswith("/v1") else f"../{path.lstrip('/')}"
-        for name in ("plan_id", "key_id", "upload_id", "vehicle_id", "flight_id"):
+        for name in ("plan_id", "key_id", "upload_id", "vehicle_id", "flight_id", "sweep_id"):
             url = url.replace("{" + name + "}", "nope")
 
         params = {"timeout_s": 0.05} if path == "/v1/events" else None
