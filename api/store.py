@@ -19,6 +19,7 @@ from typing import Any, Literal, get_args
 
 from sqlalchemy import create_engine, event, func, select
 from sqlalchemy.engine import Engine
+from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import sessionmaker
 
 from api import migrations
@@ -81,6 +82,11 @@ class PlanRecord:
     error_field: str | None
     started: dt.datetime | None
     finished: dt.datetime | None
+    parent_id: str | None = None  # the plan this one re-plans (None: the first of its lineage)
+    root_id: str = ""  # the lineage: its first plan's id
+    version: int = 1  # 1 for the first plan of a lineage, then 2, 3, ...
+    start_slot: int = 0  # the first plan's slot this plan's slot 0 falls on
+    replan: dict[str, Any] | None = None  # a re-plan's request ("request") and result ("result")
 
 
 def _record(row: PlanRow) -> PlanRecord:
@@ -102,6 +108,11 @@ def _record(row: PlanRow) -> PlanRecord:
         error_field=row.error_field,
         started=row.started,
         finished=row.finished,
+        parent_id=row.parent_id,
+        root_id=row.root_id,
+        version=row.version,
+        start_slot=row.start_slot,
+        replan=row.replan,
     )
 
 
@@ -193,24 +204,48 @@ class PlanStore:
         overrides: dict[str, Any] | None = None,
         episodes_total: int = 0,
         submitted_by: str | None = None,
+        parent_id: str | None = None,
+        start_slot: int = 0,
+        replan: dict[str, Any] | None = None,
     ) -> PlanRecord:
-        row = PlanRow(
-            id=uuid.uuid4().hex,
-            created=_now(),
-            status="queued",
-            preset=preset,
-            scheme=scheme,
-            seed=seed,
-            oracle=oracle,
-            scenario_json=json.dumps(scenario, sort_keys=True),
-            overrides_json=None if overrides is None else json.dumps(overrides, sort_keys=True),
-            episodes_done=0,
-            episodes_total=episodes_total,
-            submitted_by=submitted_by,
-        )
-        with self._sessions.begin() as s:
-            s.add(row)
-        return _record(row)
+        """A queued plan job; with ``parent_id``, the next version of the parent's lineage."""
+        plan_id = uuid.uuid4().hex
+        for attempt in range(3):  # two re-plans of one lineage at once may draw one number
+            row = PlanRow(
+                id=plan_id,
+                created=_now(),
+                status="queued",
+                preset=preset,
+                scheme=scheme,
+                seed=seed,
+                oracle=oracle,
+                scenario_json=json.dumps(scenario, sort_keys=True),
+                overrides_json=None if overrides is None else json.dumps(overrides, sort_keys=True),
+                episodes_done=0,
+                episodes_total=episodes_total,
+                submitted_by=submitted_by,
+                parent_id=parent_id,
+                root_id=plan_id,
+                version=1,
+                start_slot=start_slot,
+                replan=replan,
+            )
+            try:
+                with self._sessions.begin() as s:
+                    if parent_id is not None:
+                        parent = s.get(PlanRow, parent_id)
+                        if parent is None:
+                            raise UnknownPlan(parent_id)
+                        row.root_id = parent.root_id
+                        q = select(func.max(PlanRow.version)).where(PlanRow.root_id == row.root_id)
+                        row.version = int(s.scalar(q) or 0) + 1
+                    s.add(row)
+            except IntegrityError:
+                if parent_id is None or attempt == 2:
+                    raise
+                continue
+            return _record(row)
+        raise AssertionError("unreachable")
 
     def get_plan(self, plan_id: str) -> PlanRecord:
         with self._sessions() as s:
@@ -230,6 +265,19 @@ class PlanStore:
                 q.order_by(PlanRow.created.desc(), PlanRow.id).limit(limit).offset(offset)
             )
             return [_record(r) for r in rows]
+
+    def versions(self, plan_id: str) -> list[PlanRecord]:
+        """Every plan of ``plan_id``'s lineage, version 1 first."""
+        with self._sessions() as s:
+            row = s.get(PlanRow, plan_id)
+            if row is None:
+                raise UnknownPlan(plan_id)
+            q = select(PlanRow).where(PlanRow.root_id == row.root_id).order_by(PlanRow.version)
+            return [_record(r) for r in s.scalars(q)]
+
+    def set_replan(self, plan_id: str, replan: dict[str, Any]) -> None:
+        """Store a re-plan's request and result document."""
+        self._update(plan_id, replan=replan)
 
     def count_plans(self, *statuses: str) -> int:
         with self._sessions() as s:

@@ -20,6 +20,7 @@ from sqlalchemy import (
     String,
     Text,
     TypeDecorator,
+    UniqueConstraint,
 )
 from sqlalchemy.engine import Dialect
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column
@@ -80,6 +81,15 @@ class PlanRow(Base):
     error_field: Mapped[str | None] = mapped_column(String(200), nullable=True)
     started: Mapped[dt.datetime | None] = mapped_column(UtcDateTime(), nullable=True)
     finished: Mapped[dt.datetime | None] = mapped_column(UtcDateTime(), nullable=True)
+    # Versions (migration 0005): a re-plan is a new plan of its parent's lineage (root_id, the
+    # first plan's id), numbered from 1 there; its slot 0 is slot start_slot of the first plan.
+    parent_id: Mapped[str | None] = mapped_column(ForeignKey("plans.id"), nullable=True, index=True)
+    root_id: Mapped[str] = mapped_column(String(32), index=True)
+    version: Mapped[int] = mapped_column(Integer, default=1, server_default="1")
+    start_slot: Mapped[int] = mapped_column(Integer, default=0, server_default="0")
+    replan: Mapped[dict[str, Any] | None] = mapped_column(JSON, nullable=True)
+
+    __table_args__ = (UniqueConstraint("root_id", "version", name="uq_plans_root_id_version"),)
 
 
 class UploadRow(Base):

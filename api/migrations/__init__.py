@@ -7,6 +7,7 @@ Revisions, oldest first:
   API keys; the audit log;
 - ``0003``: registered vehicles, upload jobs, flights;
 - ``0004``: sweeps submitted through the service.
+- ``0005``: plan versions (parent, lineage, version number, start slot, re-plan).
 
 A database made by the first release (tables but no ``alembic_version``) is stamped ``0001``
 and upgraded from there; an empty one is built from ``0001`` up.

@@ -38,7 +38,7 @@ def test_migrations_build_the_schema_the_tables_declare(any_db_url: str) -> None
     engine = create_engine(any_db_url)
     try:
         migrations.upgrade(engine)
-        assert migrations.current(engine) == migrations.head() == "0004"
+        assert migrations.current(engine) == migrations.head() == "0005"
         with engine.connect() as conn:
             diff = compare_metadata(
                 MigrationContext.configure(conn, opts={"compare_type": True}), Base.metadata
@@ -81,6 +81,7 @@ def test_a_first_release_database_is_upgraded_in_place(any_db_url: str) -> None:
         assert migrations.current(store.engine) == migrations.head()
         old = store.get_plan("old")
         assert old.status == "done" and old.episodes_done == 0 and old.preset is None
+        assert (old.root_id, old.version, old.parent_id, old.start_slot) == ("old", 1, None, 0)
         assert old.created.tzinfo is not None
     finally:
         store.close()
