@@ -1,11 +1,15 @@
-"""A plan: everything a planning run produced, and its file format (``gcqap-plan`` JSON, version 1).
+"""A plan: everything a planning run produced, and its file format (``gcqap-plan`` JSON, version 2).
 
-:func:`gcqap_mission.planner.plan` makes one; :meth:`Plan.save` / :meth:`Plan.load` write and read
-it; the REST service stores and serves the same JSON.
+:func:`gcqap_mission.planner.plan` makes one, :func:`gcqap_mission.replan.replan` a new version of
+one; :meth:`Plan.save` / :meth:`Plan.load` write and read it; the REST service stores and serves the
+same JSON. Version 2 adds ``lineage`` (:class:`Lineage`: parent plan id, version number, the slot
+it starts at); a version 1 file loads as an original plan (version 1, no parent). The Q-tables a
+warm start needs are in every version (``q_tables``), written as exact decimal floats.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 from dataclasses import dataclass, field
@@ -20,7 +24,49 @@ from gcqap_mission.errors import FormatError
 from gcqap_mission.learning.evaluate import Evaluation, OracleResult
 from gcqap_mission.model.scenario import Scenario, config_error_from
 
-PLAN_FORMAT_VERSION = 1
+PLAN_FORMAT_VERSION = 2
+_READABLE_VERSIONS = (1, 2)
+
+
+@dataclass(frozen=True, slots=True)
+class Lineage:
+    """Where a plan comes from: an original plan (``plan()``) or a re-plan of a parent.
+
+    Attributes:
+        parent_id: :attr:`Plan.plan_id` of the plan this one re-plans; None for an original plan.
+        root_id: :attr:`Plan.plan_id` of the original plan of the lineage; None for that plan.
+        version: 1 for an original plan, the parent's version + 1 for a re-plan.
+        start_slot: the slot of the original plan's timeline at which this plan's slot 0 is flown
+            (0 for an original plan; the parent's start_slot + the re-plan's from_slot).
+        parent_slot: the parent's slot this plan replaces it from (None for an original plan).
+    """
+
+    parent_id: str | None = None
+    root_id: str | None = None
+    version: int = 1
+    start_slot: int = 0
+    parent_slot: int | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "parent_id": self.parent_id,
+            "root_id": self.root_id,
+            "version": self.version,
+            "start_slot": self.start_slot,
+            "parent_slot": self.parent_slot,
+        }
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> Lineage:
+        parent_slot = data.get("parent_slot")
+        parent_id, root_id = data.get("parent_id"), data.get("root_id")
+        return cls(
+            parent_id=None if parent_id is None else str(parent_id),
+            root_id=None if root_id is None else str(root_id),
+            version=int(data["version"]),
+            start_slot=int(data["start_slot"]),
+            parent_slot=None if parent_slot is None else int(parent_slot),
+        )
 
 
 @dataclass(frozen=True, slots=True)
@@ -53,6 +99,17 @@ class Plan:
     timings_s: dict[str, float] = field(default_factory=dict)
     user_xy_m: FloatArray = field(default_factory=lambda: np.zeros((0, 2)))
     is_priority: BoolArray = field(default_factory=lambda: np.zeros(0, dtype=bool))
+    lineage: Lineage = field(default_factory=Lineage)
+
+    @property
+    def plan_id(self) -> str:
+        """The plan's content id: SHA-256 (hex) of its JSON without wall-clock timings.
+
+        Equal for equal plans (:func:`plans_equal`), whichever machine or run made them; the
+        lineage is part of the content, so a re-plan never has its parent's id.
+        """
+        text = json.dumps(_timeless(self.to_dict()), allow_nan=True)
+        return hashlib.sha256(text.encode()).hexdigest()
 
     @property
     def graph(self) -> WaypointGraph:
@@ -101,6 +158,7 @@ class Plan:
             },
             "timings_s": dict(self.timings_s),
             "users": {"xy_m": self.user_xy_m.tolist(), "priority": self.is_priority.tolist()},
+            "lineage": self.lineage.to_dict(),
         }
 
     def to_json(self, *, indent: int | None = None) -> str:
@@ -115,7 +173,7 @@ class Plan:
 
         if data.get("format") != "gcqap-plan":
             raise FormatError("not a gcqap plan file (missing format: gcqap-plan)")
-        if data.get("version") != PLAN_FORMAT_VERSION:
+        if data.get("version") not in _READABLE_VERSIONS:
             raise FormatError(f"unsupported plan version {data.get('version')!r}")
         try:
             scenario = Scenario.model_validate(_current_scenario(data.get("scenario")))
@@ -168,6 +226,8 @@ class Plan:
                 timings_s={str(k): float(v) for k, v in data.get("timings_s", {}).items()},
                 user_xy_m=np.array(data["users"]["xy_m"], dtype=np.float64).reshape(-1, 2),
                 is_priority=np.array(data["users"]["priority"], dtype=bool),
+                # version 1 files have no lineage: original plans
+                lineage=Lineage.from_dict(data["lineage"]) if "lineage" in data else Lineage(),
             )
         except (KeyError, TypeError, ValueError, IndexError) as exc:
             raise FormatError(f"plan file is malformed: {exc!r}") from None
@@ -204,14 +264,17 @@ def _eval_to_dict(e: Evaluation) -> dict[str, Any]:
     return {f: getattr(e, f) for f in Evaluation.__dataclass_fields__}
 
 
+def _timeless(d: dict[str, Any]) -> dict[str, Any]:
+    """A plan's dict without its wall-clock timings (in place)."""
+    d.pop("timings_s")
+    if d["oracle"]:
+        d["oracle"].pop("wall_time_s")
+    return d
+
+
 def plans_equal(a: Plan, b: Plan) -> bool:
     """Same plan, ignoring wall-clock timings."""
-    da, db = a.to_dict(), b.to_dict()
-    for d in (da, db):
-        d.pop("timings_s")
-        if d["oracle"]:
-            d["oracle"].pop("wall_time_s")
-    return json.dumps(da) == json.dumps(db)
+    return json.dumps(_timeless(a.to_dict())) == json.dumps(_timeless(b.to_dict()))
 
 
-__all__ = ["PLAN_FORMAT_VERSION", "Plan", "Trajectory", "plans_equal"]
+__all__ = ["PLAN_FORMAT_VERSION", "Lineage", "Plan", "Trajectory", "plans_equal"]

@@ -40,7 +40,7 @@ from gcqap_mission.learning import _fast_kernels as kern
 from gcqap_mission.learning.env import WaypointEnv
 from gcqap_mission.learning.evaluate import greedy_rollout
 from gcqap_mission.learning.fast import SlotTables, block_orders, feasible_csr
-from gcqap_mission.learning.training import Progress, TrainingResult, epsilon_at
+from gcqap_mission.learning.training import Progress, TrainingResult, epsilon_at, initial_tables
 from gcqap_mission.model.scenario import LearningParams
 
 _EPISODES_PER_CALL = 100  # progress granularity
@@ -150,8 +150,13 @@ def train_expected(
     exploration: Sequence[np.random.Generator],
     start: IntArray,
     progress: Progress | None = None,
+    initial_q: FloatArray | None = None,
+    epsilon_start: float = 1.0,
 ) -> ExpectedTraining:
-    """Train ``params.restarts`` runs on the expected team objective; keep the best (see module)."""
+    """Train ``params.restarts`` runs on the expected team objective; keep the best (see module).
+
+    A warm start begins every run from ``initial_q`` (N, M, M; default zeros) with exploration
+    ``epsilon_start * decay^episode`` (default 1, the cold schedule of (M14))."""
     if params.reward_samples is None:
         raise ConfigError("the expected-reward learner needs reward_samples", field="learning")
     n, m, t_max = env.num_uavs, env.graph.size, env.slots_per_episode
@@ -163,7 +168,7 @@ def train_expected(
         env, fading, keys, capacity=params.restarts * (episodes + 1) * t_max + t_max + 1
     )
     ptr, idx = feasible_csr(env)
-    eps = np.array([epsilon_at(e, params) for e in range(episodes)])
+    eps = np.array([epsilon_at(e, params, epsilon_start) for e in range(episodes)])
     alpha, gamma = float(params.step_size), float(params.discount)
     vargs = values.kernel_args()
     # nothing to do, the real call's types: loads (or compiles) the kernel before the clock starts
@@ -178,7 +183,7 @@ def train_expected(
     best: tuple[float, FloatArray, FloatArray, IntArray] | None = None
     run_rewards = []
     for run in range(params.restarts):
-        q = np.zeros((n, m, m))
+        q = initial_tables(initial_q, (n, m, m))
         starts = np.argsort(rng.random((episodes, m)), axis=1, kind="stable")[:, :n]
         starts = np.ascontiguousarray(starts, dtype=np.int64)
         u_explore = np.stack([g.random((episodes, t_max)) for g in exploration])

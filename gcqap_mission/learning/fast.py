@@ -22,7 +22,7 @@ import numpy as np
 from gcqap_mission._typing import BoolArray, FloatArray, IntArray
 from gcqap_mission.learning import _fast_kernels as kern
 from gcqap_mission.learning.env import WaypointEnv
-from gcqap_mission.learning.training import Progress, TrainingResult, epsilon_at
+from gcqap_mission.learning.training import Progress, TrainingResult, epsilon_at, initial_tables
 from gcqap_mission.model.params import RadioParams
 from gcqap_mission.model.scenario import LearningParams
 from gcqap_mission.units import db_to_lin, dbm_to_w
@@ -113,13 +113,15 @@ def train_fast(
     *,
     exploration: Sequence[np.random.Generator],
     progress: Progress | None = None,
+    initial_q: FloatArray | None = None,
+    epsilon_start: float = 1.0,
 ) -> TrainingResult:
     """Independent Q-learning, identical in result to ``train_reference`` (see the module doc)."""
     n, m, t_max = env.num_uavs, env.graph.size, env.slots_per_episode
     k = env.user_xy_m.shape[0]
     tables = SlotTables.build(env.path_loss_table_db, env.is_priority, env.radio, n)
     ptr, idx = feasible_csr(env)
-    q = np.zeros((n, m, m))
+    q = initial_tables(initial_q, (n, m, m))
     returns = np.zeros(params.episodes)
     no_keys = np.empty((0, k))
     rb = env.radio.interference == "rb"
@@ -143,7 +145,7 @@ def train_fast(
     )  # fmt: skip
     start = time.perf_counter()
     for episode in range(params.episodes):
-        eps = epsilon_at(episode, params)
+        eps = epsilon_at(episode, params, epsilon_start)
         start_nodes = _reset_starts(env, fading, keys_buf)
         for i, g in enumerate(exploration):
             g.random(out=u_explore[i])

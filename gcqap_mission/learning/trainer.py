@@ -18,8 +18,15 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from gcqap_mission._typing import FloatArray
 from gcqap_mission.learning.env import WaypointEnv
-from gcqap_mission.learning.training import Engine, Progress, TrainingResult, epsilon_at
+from gcqap_mission.learning.training import (
+    Engine,
+    Progress,
+    TrainingResult,
+    epsilon_at,
+    initial_tables,
+)
 from gcqap_mission.model.scenario import LearningParams
 
 
@@ -29,16 +36,20 @@ def train_reference(
     *,
     exploration: Sequence[np.random.Generator],
     progress: Progress | None = None,
+    initial_q: FloatArray | None = None,
+    epsilon_start: float = 1.0,
 ) -> TrainingResult:
-    """The plain per-step numpy path: the env evaluates each slot, Python updates the tables."""
+    """The plain per-step numpy path: the env evaluates each slot, Python updates the tables.
+
+    ``initial_q`` (N, M, M) and ``epsilon_start`` make a warm start (:func:`train`)."""
     n, m, t_max = env.num_uavs, env.graph.size, env.slots_per_episode
-    q = np.zeros((n, m, m))
+    q = initial_tables(initial_q, (n, m, m))
     returns = np.zeros(params.episodes)
     alpha, gamma = params.step_size, params.discount
     agents = env.possible_agents
     start = time.perf_counter()
     for episode in range(params.episodes):
-        eps = epsilon_at(episode, params)
+        eps = epsilon_at(episode, params, epsilon_start)
         obs, _ = env.reset()
         u_explore = [g.random(t_max) for g in exploration]
         u_action = [g.random(t_max) for g in exploration]
@@ -77,16 +88,24 @@ def train(
     exploration: Sequence[np.random.Generator],
     progress: Progress | None = None,
     engine: Engine = "fast",
+    initial_q: FloatArray | None = None,
+    epsilon_start: float = 1.0,
 ) -> TrainingResult:
     """Train on ``engine``: "fast" (numba kernels) or "reference" (:func:`train_reference`).
 
     Both engines consume the same random streams and return the same result, bit for bit.
+    A warm start begins from ``initial_q`` (N, M, M; default zeros) with exploration
+    ``epsilon_start * decay^episode`` (default 1, the cold schedule of (M14)).
     """
-    if engine == "reference":
-        return train_reference(env, params, exploration=exploration, progress=progress)
-    from gcqap_mission.learning.fast import train_fast  # numba loads only when asked for
+    run = train_reference
+    if engine != "reference":
+        from gcqap_mission.learning.fast import train_fast  # numba loads only when asked for
 
-    return train_fast(env, params, exploration=exploration, progress=progress)
+        run = train_fast
+    return run(
+        env, params, exploration=exploration, progress=progress, initial_q=initial_q,
+        epsilon_start=epsilon_start,
+    )  # fmt: skip
 
 
 __all__ = ["Engine", "Progress", "TrainingResult", "epsilon_at", "train", "train_reference"]

@@ -1,0 +1,198 @@
+"""Re-planning (gcqap_mission.replan): lineage, warm == cold == the parent when nothing changed,
+start positions, the trajectory diff, plan files of both versions, the periodic mode."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from gcqap_mission import ConfigError, GeneratedUsers, LearningParams, Plan, Scenario, User
+from gcqap_mission.model.mobility import MobilityParams
+from gcqap_mission.plan_file import Lineage
+from gcqap_mission.planner import plan, plans_equal
+from gcqap_mission.replan import replan
+
+
+def _paths(p: Plan) -> list[tuple[int, ...]]:
+    return [t.waypoint_indices for t in p.trajectories]
+
+
+@pytest.fixture(scope="module")
+def scenario() -> Scenario:
+    """The test suite's small scenario, with the expected-reward learner (operational's)."""
+    return Scenario(
+        users=GeneratedUsers(count=40, priority_fraction=0.2, seed=3),
+        num_waypoints=16,
+        v_max_m_s=20.0,
+        grid_spacing_m=50.0,
+        radio={"interference": "rb"},
+        learning=LearningParams(
+            episodes=60, slots_per_episode=20, eval_rollouts=4, reward="objective",
+            reward_samples=8, restarts=2, settle=True, epsilon_decay=0.95,
+        ),
+    )  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def parent(scenario: Scenario) -> Plan:
+    return plan(scenario, seed=5, oracle=False)
+
+
+@pytest.mark.parametrize("seed", [5, 6, 7])
+def test_nothing_changed_warm_and_cold_give_the_cold_plan(scenario: Scenario, seed: int) -> None:
+    """ "The same plan": the same waypoint per UAV and slot and the same evaluation (both follow
+    from the trajectories, the users and the seed's streams), checked against a cold plan() of
+    the same seed, for the expected-reward learner (the operational preset's)."""
+    parent = plan(scenario, seed=seed, oracle=False)
+    fresh = plan(scenario, seed=seed, oracle=False)  # a cold plan with the same seed
+    for warm in (True, False):
+        r = replan(parent, warm_start=warm)
+        assert _paths(r.plan) == _paths(fresh)
+        assert r.plan.evaluation == fresh.evaluation
+        assert not r.changed and all(c.first_changed_slot is None for c in r.changes)
+        assert r.warm_start is warm
+    cold = replan(parent, warm_start=False)
+    assert np.array_equal(cold.plan.q_tables, fresh.q_tables)  # cold is plan()'s run, bit for bit
+    assert cold.episodes == scenario.learning.episodes and not cold.kept_parent
+
+
+def test_letter_learner_too(scenario: Scenario) -> None:
+    letter = Scenario(
+        users=scenario.users, num_waypoints=16, v_max_m_s=20.0, grid_spacing_m=50.0,
+        learning=LearningParams(episodes=40, slots_per_episode=20, eval_rollouts=4),
+    )  # fmt: skip
+    parent = plan(letter, seed=5, oracle=False)
+    loaded = Plan.from_json(parent.to_json())  # what the service keeps
+    for warm in (True, False):
+        r = replan(loaded, warm_start=warm)
+        assert _paths(r.plan) == _paths(parent) and r.plan.evaluation == parent.evaluation
+
+
+@pytest.mark.parametrize("threshold", [0.0, 2.0, 1e6])
+def test_warm_start_switches_only_for_a_clear_gain(parent: Plan, threshold: float) -> None:
+    """From slot 3 on, with the users as they are: the warm run is trained, and the parent's
+    continuation stays unless the trained trajectories gain more than threshold x SE."""
+    warm = replan(parent, from_slot=3, switch_threshold_se=threshold)
+    continued = [c.previous for c in warm.changes]
+    gain = warm.objective_previous - warm.objective_trained
+    assert warm.kept_parent is not (gain > threshold * warm.objective_gain_se)
+    assert (_paths(warm.plan) == continued) is (warm.kept_parent or not warm.changed)
+    assert warm.episodes == 15
+
+
+def test_warm_start_trains_from_the_parent_tables_with_a_smaller_budget(parent: Plan) -> None:
+    unchanged = replan(parent)
+    assert unchanged.kept_parent and unchanged.episodes == 0  # nothing to re-plan
+    assert np.array_equal(unchanged.plan.q_tables, parent.q_tables)
+    warm = replan(parent, from_slot=1)
+    assert warm.episodes == 15 and warm.restarts == 1  # a quarter, rounded up
+    # the Q-tables the warm run ended with are not a cold run's of the same budget
+    cold_small = replan(parent, from_slot=1, warm_start=False, episodes=15, restarts=1)
+    assert not np.array_equal(warm.plan.q_tables, cold_small.plan.q_tables)
+    assert not np.array_equal(warm.plan.q_tables, parent.q_tables)
+
+
+def test_lineage_and_plan_ids(parent: Plan) -> None:
+    assert parent.lineage == Lineage()
+    first = replan(parent, from_slot=4)
+    second = replan(first.plan, from_slot=3)
+    assert first.plan.lineage == Lineage(
+        parent_id=parent.plan_id, root_id=parent.plan_id, version=2, start_slot=4, parent_slot=4
+    )
+    assert second.plan.lineage.version == 3 and second.plan.lineage.start_slot == 7
+    assert second.plan.lineage.root_id == parent.plan_id
+    assert second.plan.lineage.parent_id == first.plan.plan_id == first.plan.plan_id
+    assert len({parent.plan_id, first.plan.plan_id, second.plan.plan_id}) == 3
+    assert replan(parent, from_slot=4).plan.plan_id == first.plan.plan_id  # deterministic
+    assert second.parent_id == first.plan.plan_id
+
+
+def test_plan_files_round_trip_and_version_1_still_loads(parent: Plan) -> None:
+    r = replan(parent, from_slot=2)
+    back = Plan.from_json(r.plan.to_json())
+    assert plans_equal(back, r.plan) and back.lineage == r.plan.lineage
+    assert back.plan_id == r.plan.plan_id
+    # the warm start from a loaded file is the warm start from memory (exact Q-tables in JSON)
+    again = replan(back, from_slot=3)
+    assert plans_equal(again.plan, replan(r.plan, from_slot=3).plan)
+    old = json.loads(parent.to_json())
+    old["version"] = 1
+    del old["lineage"]
+    loaded = Plan.from_dict(old)
+    assert loaded.lineage == Lineage() and _paths(loaded) == _paths(parent)
+    assert np.array_equal(loaded.q_tables, parent.q_tables)
+
+
+def test_start_positions_are_respected(parent: Plan) -> None:
+    graph = parent.graph
+    far = [int(np.argmax(np.hypot(*(graph.points_m - graph.points_m[t.waypoint_indices[0]]).T)))
+           for t in parent.trajectories]  # fmt: skip
+    by_index = replan(parent, start_positions=far)
+    assert [t.waypoint_indices[0] for t in by_index.plan.trajectories] == far
+    xy = [tuple(graph.points_m[w] + 3.0) for w in far]  # 3 m off: the nearest waypoint
+    by_xy = replan(parent, start_positions=xy)
+    assert [t.waypoint_indices[0] for t in by_xy.plan.trajectories] == far
+    assert [c.start_waypoint for c in by_xy.changes] == far
+    for c in by_index.changes:  # the continuation starts there too: the parent's policy from there
+        assert c.previous[0] == c.new[0] == far[c.uav]
+    for t in by_index.plan.trajectories:
+        for a, b in zip(t.waypoint_indices[:-1], t.waypoint_indices[1:], strict=True):
+            assert parent.adjacency[a, b]
+
+
+def test_moved_users_change_the_plan_and_the_diff_says_where(parent: Plan) -> None:
+    xy = parent.user_xy_m.copy()
+    xy[:, 0] = 1000.0 - xy[:, 0]  # every user mirrored east-west
+    r = replan(parent, users=xy, from_slot=6, switch_threshold_se=0.0)
+    assert r.plan.scenario.mobility is None
+    assert np.array_equal(r.plan.user_xy_m, xy)
+    assert np.array_equal(r.plan.is_priority, parent.is_priority)
+    assert not r.kept_parent and r.changed
+    assert r.objective_trained < r.objective_previous
+    for c in r.changes:
+        previous = np.array(c.previous)
+        new = np.array(c.new)
+        differ = np.flatnonzero(previous != new)
+        assert c.first_changed_slot == (int(differ[0]) if differ.size else None)
+        assert c.changed_slots == differ.size
+        # the continuation is the parent's trajectory from slot 6, held at its end
+        w = parent.trajectories[c.uav].waypoint_indices
+        assert c.previous == tuple(w[min(6 + j, len(w) - 1)] for j in range(len(c.previous)))
+    listed = replan(parent, users=[User(x_m=500, y_m=500, priority=True)])
+    assert listed.plan.is_priority.tolist() == [True]
+
+
+def test_moving_users_are_followed_from_the_replan_slot() -> None:
+    sc = Scenario(
+        users=GeneratedUsers(count=30, seed=1), num_waypoints=12, v_max_m_s=20.0,
+        grid_spacing_m=50.0, mobility=MobilityParams(speed_m_s=1.5),
+        learning=LearningParams(episodes=20, slots_per_episode=10, eval_rollouts=2),
+    )  # fmt: skip
+    p = plan(sc, seed=0, oracle=False)
+    r = replan(p, from_slot=7)
+    assert r.plan.scenario.mobility is not None and r.plan.scenario.mobility.start_slot == 7
+    assert np.array_equal(r.plan.user_xy_m, sc.user_positions_at(7))
+    assert np.array_equal(r.plan.scenario.user_positions(5), sc.user_positions(12, first_slot=7))
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "field"),
+    [
+        ({"from_slot": -1}, "from_slot"),
+        ({"seed": -2}, "seed"),
+        ({"users": np.zeros((3, 2))}, "users"),
+        ({"users": [User(x_m=5000, y_m=5)]}, "users"),
+        ({"start_positions": [0]}, "start_positions"),
+        ({"start_positions": [0, 1, 99]}, "start_positions"),
+        ({"start_positions": [0, 1, (np.nan, 3.0)]}, "start_positions"),
+        ({"episodes": 0}, "episodes"),
+        ({"epsilon_start": 1.5}, "epsilon_start"),
+        ({"switch_threshold_se": -1.0}, "switch_threshold_se"),
+    ],
+)
+def test_bad_arguments_name_the_field(parent: Plan, kwargs: dict, field: str) -> None:
+    with pytest.raises(ConfigError) as info:
+        replan(parent, **kwargs)
+    assert info.value.field == field
