@@ -41,6 +41,10 @@ class Settings(BaseSettings):
             cluster instead of the service's pool (needs ``gcqap-mission[dask]``).
         max_body_bytes: Largest request body (then 413).
         max_users .. max_work: Size limits of one plan job (then 422 naming the field).
+        console_tile_url: Basemap tiles of the console's map, an ``http(s)://`` template with
+            ``{z}``, ``{x}`` and ``{y}`` (slippy-map tiles); None (the default): no basemap, the
+            console fetches nothing from elsewhere.
+        console_tile_attribution: The tiles' attribution, shown under the map.
     """
 
     model_config = SettingsConfigDict(env_prefix="GCQAP_", env_file=".env", extra="ignore")
@@ -64,6 +68,8 @@ class Settings(BaseSettings):
     max_episodes: int = Field(20_000, ge=1)
     max_candidates: int = Field(40_000, ge=1)
     max_work: float = Field(1e10, gt=0)
+    console_tile_url: str | None = None
+    console_tile_attribution: str | None = Field(None, max_length=200)
 
     @field_validator("signing_key")
     @classmethod
@@ -77,6 +83,22 @@ class Settings(BaseSettings):
         if len(key) != 32:
             raise ValueError("signing_key must be 64 hex digits (32 bytes)")
         return value
+
+    @field_validator("console_tile_url")
+    @classmethod
+    def _tile_url(cls, value: str | None) -> str | None:
+        if value is None or value == "":
+            return None
+        if not value.startswith(("http://", "https://")) or any(
+            f"{{{p}}}" not in value for p in "zxy"
+        ):
+            raise ValueError("console_tile_url must be an http(s) URL with {z}, {x} and {y}")
+        return value
+
+    @field_validator("console_tile_attribution")
+    @classmethod
+    def _attribution(cls, value: str | None) -> str | None:
+        return value.strip() or None if value is not None else None
 
     @field_validator("sweep_scheduler")
     @classmethod

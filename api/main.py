@@ -29,7 +29,7 @@ from api.flights import Flights
 from api.jobs import PlanJobs
 from api.metrics import HttpMetrics, ServiceMetrics
 from api.middleware import AuditLog, BodyLimit, HostAllowList
-from api.routes import admin, events, health, missions, plans, vehicles
+from api.routes import admin, console, events, health, missions, plans, vehicles
 from api.routes import flights as flight_routes
 from api.routes import sweeps as sweep_routes
 from api.schemas import summarize
@@ -124,6 +124,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         app.include_router(module.router, prefix=API_PREFIX)
     app.include_router(sweep_routes.router, prefix=API_PREFIX)
     app.include_router(events.metrics_router)
+    app.include_router(console.router, prefix=API_PREFIX)
+    console.mount(app, s)  # the operator's console at / (api/console), no key for the page
     # Outermost last: Host allow-list, audit log (so a 413 is recorded too), body limit, metrics.
     app.add_middleware(HttpMetrics, metrics_of=lambda: metrics, prefix=API_PREFIX)
     app.add_middleware(BodyLimit, max_bytes=s.max_body_bytes)

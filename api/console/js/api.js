@@ -1,0 +1,186 @@
+// The REST API of the service (under /v1) with the signed-in key, and its event stream.
+// The key travels in the Authorization header only, never in a URL.
+
+export const ROLES = ["viewer", "planner", "operator", "admin"];
+
+/** True when `role` has at least the rights of `needed`. */
+export function roleAtLeast(role, needed) {
+  return ROLES.indexOf(role) >= ROLES.indexOf(needed);
+}
+
+export class ApiError extends Error {
+  constructor(status, body) {
+    const b = body || {};
+    super(b.message || `HTTP ${status}`);
+    this.status = status;
+    this.body = b;
+    this.field = b.field || null;
+  }
+}
+
+/** One line for a failed call: status, error class, message and the field to change. */
+export function describeError(e) {
+  if (!(e instanceof ApiError)) return `${e.message || e}`;
+  const b = e.body;
+  let text = `${e.status} ${b.error || "error"}: ${b.message || ""}`.trim();
+  if (b.field) text += ` (field: ${b.field})`;
+  if (b.reason) text += ` — ${b.reason}`;
+  return text;
+}
+
+/** Throws the service's error body (ErrorOut) as an ApiError when `r` is not a success. */
+async function failed(r) {
+  if (r.ok) return;
+  let detail = null;
+  try {
+    detail = await r.json();
+  } catch {
+    detail = { message: r.statusText };
+  }
+  throw new ApiError(r.status, detail);
+}
+
+export class Api {
+  constructor(key) {
+    this.key = key;
+  }
+
+  url(path, query) {
+    const u = new URL(`/v1${path}`, window.location.origin);
+    for (const [k, v] of Object.entries(query || {})) {
+      if (v === undefined || v === null) continue;
+      if (Array.isArray(v)) v.forEach((x) => u.searchParams.append(k, x));
+      else u.searchParams.set(k, v);
+    }
+    return u;
+  }
+
+  headers(extra) {
+    return { Authorization: `Bearer ${this.key}`, ...(extra || {}) };
+  }
+
+  async request(method, path, { body, query, signal } = {}) {
+    const init = { method, headers: this.headers(), cache: "no-store", signal };
+    if (body !== undefined) {
+      init.headers["Content-Type"] = "application/json";
+      init.body = JSON.stringify(body);
+    }
+    const r = await fetch(this.url(path, query), init);
+    await failed(r);
+    if (r.status === 204) return null;
+    const type = r.headers.get("content-type") || "";
+    return type.includes("json") ? r.json() : r.text();
+  }
+
+  get(path, query, opts) {
+    return this.request("GET", path, { query, ...(opts || {}) });
+  }
+
+  post(path, body, query) {
+    return this.request("POST", path, { body, query });
+  }
+
+  /** A file answer (exports): its bytes and the name the service gives it. */
+  async download(path, query) {
+    const r = await fetch(this.url(path, query), { headers: this.headers(), cache: "no-store" });
+    await failed(r);
+    const disposition = r.headers.get("content-disposition") || "";
+    const m = /filename="([^"]+)"/.exec(disposition);
+    return { blob: await r.blob(), filename: m ? m[1] : "export" };
+  }
+}
+
+/**
+ * Server-sent events from GET /v1/events, read with fetch() so that the key goes in the
+ * Authorization header (EventSource cannot send headers). Reconnects with Last-Event-ID, so
+ * nothing retained by the service is missed across a dropped connection.
+ */
+export class EventStream {
+  constructor(api, { onEvent, onState, query } = {}) {
+    this.api = api;
+    this.onEvent = onEvent || (() => {});
+    this.onState = onState || (() => {});
+    this.query = query || {};
+    this.lastId = null;
+    this.retryMs = 1000;
+    this.stopped = true;
+    this.controller = null;
+  }
+
+  start() {
+    this.stopped = false;
+    this.run();
+  }
+
+  stop() {
+    this.stopped = true;
+    if (this.controller) this.controller.abort();
+  }
+
+  async run() {
+    while (!this.stopped) {
+      this.controller = new AbortController();
+      try {
+        const headers = this.api.headers({ Accept: "text/event-stream" });
+        if (this.lastId !== null) headers["Last-Event-ID"] = this.lastId;
+        const r = await fetch(this.api.url("/events", this.query), {
+          headers, cache: "no-store", signal: this.controller.signal,
+        });
+        if (r.status === 401 || r.status === 403) {
+          this.onState("refused");
+          return;
+        }
+        if (!r.ok || !r.body) throw new Error(`HTTP ${r.status}`);
+        this.onState("live");
+        await this.read(r.body.getReader());
+      } catch (e) {
+        if (this.stopped) return;
+      }
+      if (this.stopped) return;
+      this.onState("reconnecting");
+      await new Promise((done) => setTimeout(done, this.retryMs));
+    }
+  }
+
+  async read(reader) {
+    const decoder = new TextDecoder();
+    let buffer = "";
+    let event = { id: null, kind: "message", data: [] };
+    for (;;) {
+      const { value, done } = await reader.read();
+      if (done) return;
+      buffer += decoder.decode(value, { stream: true });
+      let nl;
+      while ((nl = buffer.indexOf("\n")) >= 0) {
+        let line = buffer.slice(0, nl);
+        buffer = buffer.slice(nl + 1);
+        if (line.endsWith("\r")) line = line.slice(0, -1);
+        if (line === "") {
+          if (event.data.length) this.dispatch(event);
+          event = { id: null, kind: "message", data: [] };
+          continue;
+        }
+        if (line.startsWith(":")) continue; // keep-alive comment
+        const colon = line.indexOf(":");
+        const field = colon < 0 ? line : line.slice(0, colon);
+        let val = colon < 0 ? "" : line.slice(colon + 1);
+        if (val.startsWith(" ")) val = val.slice(1);
+        if (field === "data") event.data.push(val);
+        else if (field === "event") event.kind = val;
+        else if (field === "id") event.id = val;
+        else if (field === "retry" && /^\d+$/.test(val)) this.retryMs = Number(val);
+      }
+    }
+  }
+
+  dispatch(event) {
+    if (event.id !== null) this.lastId = event.id;
+    let data;
+    try {
+      data = JSON.parse(event.data.join("\n"));
+    } catch {
+      return;
+    }
+    this.onEvent(event.kind, data);
+  }
+}

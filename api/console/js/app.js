@@ -1,0 +1,147 @@
+// The console's entry point: sign in with an API key (kept in sessionStorage, for this tab's
+// session only), learn the key's role, offer only what the role may do, follow the event stream.
+
+import { Api, ApiError, EventStream, describeError, roleAtLeast } from "./api.js";
+import { FleetPanel } from "./fleet.js";
+import { PlanMap } from "./map.js";
+import { PlanView, PlansPanel } from "./plans.js";
+
+const KEY_SLOT = "gcqap.console.key";
+
+async function openapi(api) {
+  if (!openapi.doc) openapi.doc = api.get("/openapi.json");
+  return openapi.doc;
+}
+
+/** Presets and schemes as the service's OpenAPI document lists them (they cannot drift). */
+async function planOptions(api) {
+  const doc = await openapi(api);
+  const props = ((doc.components || {}).schemas || {}).PlanIn?.properties || {};
+  const values = (p) => (p && (p.enum || (p.anyOf || []).flatMap((x) => x.enum || []))) || [];
+  return { presets: values(props.preset), schemes: values(props.scheme) };
+}
+
+function setupTabs() {
+  const tabs = [...document.querySelectorAll('#views [role="tab"]')];
+  const choose = (tab) => {
+    for (const t of tabs) {
+      const on = t === tab;
+      t.setAttribute("aria-selected", String(on));
+      t.tabIndex = on ? 0 : -1;
+      document.getElementById(t.getAttribute("aria-controls")).hidden = !on;
+    }
+    tab.dispatchEvent(new CustomEvent("tab-shown"));
+  };
+  for (const t of tabs) {
+    t.addEventListener("click", () => choose(t));
+    t.addEventListener("keydown", (e) => {
+      if (e.key !== "ArrowRight" && e.key !== "ArrowLeft") return;
+      const shown = tabs.filter((x) => !x.hidden);
+      const i = shown.indexOf(t);
+      const next = shown[(i + (e.key === "ArrowRight" ? 1 : shown.length - 1)) % shown.length];
+      next.focus();
+      choose(next);
+    });
+  }
+}
+
+async function start(key) {
+  const api = new Api(key);
+  const me = await api.get("/whoami");
+  const settings = await api.get("/console/settings");
+  sessionStorage.setItem(KEY_SLOT, key);
+  document.getElementById("sign-in").hidden = true;
+  // what the role may not do is not offered at all
+  for (const el of document.querySelectorAll("[data-min-role]")) {
+    if (!roleAtLeast(me.role, el.dataset.minRole)) el.remove();
+  }
+  document.getElementById("who-text").textContent = `${me.name} (${me.role})`;
+  document.body.dataset.role = me.role;
+  document.getElementById("who").hidden = false;
+  document.getElementById("views").hidden = false;
+  document.getElementById("view-ops").hidden = false;
+  setupTabs();
+
+  const map = new PlanMap(document.getElementById("map"), document.getElementById("map-legend"),
+    document.getElementById("map-desc"));
+  map.setTiles(settings.tile_url, settings.tile_attribution);
+  const ctx = { api, role: me.role, map, planOptions: () => planOptions(api) };
+  const view = new PlanView(ctx);
+  const fleet = new FleetPanel(ctx);
+  ctx.onSelect = (id) => view.show(id).catch((e) => {
+    document.getElementById("plan-status").textContent = describeError(e);
+  });
+  ctx.onJob = (job) => view.update(job).catch(() => {});
+  ctx.onPlan = (plan, job) => {
+    fleet.setPlan(plan, job);
+    if (plan) fleet.loadVehicles().catch(() => {});
+  };
+  const plans = new PlansPanel(ctx);
+  ctx.plans = plans;
+  await plans.load();
+  const first = plans.order.find((id) => plans.jobs.get(id).status === "done");
+  if (first) plans.select(first);
+  fleet.start();
+
+  const badge = document.getElementById("stream-state");
+  const stream = new EventStream(api, {
+    onEvent: (kind, e) => {
+      plans.onEvent(kind, e);
+      fleet.onEvent(kind, e);
+    },
+    onState: (state) => {
+      badge.textContent = state === "live" ? "live" : state;
+      badge.dataset.state = state;
+    },
+  });
+  stream.start();
+  window.gcqapConsole = { stream, plans, view, fleet, map }; // for debugging in the browser
+
+  // the Sweeps tab only where the service has the sweeps routes
+  const doc = await openapi(api);
+  if (doc.paths && doc.paths["/v1/sweeps"]) {
+    const mod = await import("./sweeps.js");
+    const tab = document.getElementById("tab-sweeps");
+    tab.hidden = false;
+    const sweeps = new mod.SweepsView(ctx, document.getElementById("view-sweeps"));
+    tab.addEventListener("tab-shown", () => sweeps.show());
+    const forward = stream.onEvent;
+    stream.onEvent = (kind, e) => {
+      forward(kind, e);
+      sweeps.onEvent(kind, e);
+    };
+  }
+}
+
+function signOut() {
+  sessionStorage.removeItem(KEY_SLOT);
+  window.location.reload();
+}
+
+function init() {
+  document.getElementById("sign-out").addEventListener("click", signOut);
+  const form = document.getElementById("sign-in-form");
+  const error = document.getElementById("sign-in-error");
+  const attempt = async (key) => {
+    error.textContent = "";
+    try {
+      await start(key);
+    } catch (e) {
+      sessionStorage.removeItem(KEY_SLOT);
+      error.textContent = e instanceof ApiError && e.status === 401
+        ? "Unknown or revoked API key." : describeError(e);
+      document.getElementById("api-key").focus();
+    }
+  };
+  form.addEventListener("submit", (ev) => {
+    ev.preventDefault();
+    const key = document.getElementById("api-key").value.trim();
+    document.getElementById("api-key").value = "";
+    if (key) attempt(key);
+  });
+  const saved = sessionStorage.getItem(KEY_SLOT);
+  if (saved) attempt(saved);
+  else document.getElementById("api-key").focus();
+}
+
+init();

@@ -1,0 +1,412 @@
+// Plans: the list (status and progress live from the event stream), the new-plan form, and the
+// plan view (map, slot slider replaying the plan, summary against the oracle, training curve,
+// exports).
+
+import { describeError, roleAtLeast } from "./api.js";
+import { clear, fmt, h, shortId, svg } from "./svg.js";
+
+const SCHEME_LABELS = { kmeans: "GC-k-means", snrp: "GC-SNRP", qap: "GC-QAP" };
+const FINISHED = new Set(["done", "failed", "cancelled", "interrupted"]);
+const STATUS_CLASS = { done: "ok", failed: "bad", cancelled: "warn", interrupted: "warn", running: "", queued: "" };
+
+function schemeLabel(s) {
+  return SCHEME_LABELS[s] || s;
+}
+
+function progressCell(job) {
+  const { episodes_done: done, episodes: total } = job.progress;
+  const bar = h("progress", { max: Math.max(total, 1), value: done, "aria-label": `plan ${shortId(job.id)} progress` });
+  return h("td", {}, [bar, h("span", { class: "sr-only", text: `${done} of ${total} episodes` }),
+    h("span", { class: "muted", text: ` ${done}/${total}` })]);
+}
+
+export class PlansPanel {
+  constructor(ctx) {
+    this.ctx = ctx;
+    this.jobs = new Map();
+    this.order = [];
+    this.selected = null;
+    this.tbody = document.querySelector("#plans-table tbody");
+    this.form = document.getElementById("plan-form");
+    if (this.form && roleAtLeast(ctx.role, "planner")) this.initForm();
+  }
+
+  async load() {
+    const jobs = await this.ctx.api.get("/plans", { limit: 50 });
+    this.jobs.clear();
+    this.order = jobs.map((j) => j.id);
+    for (const j of jobs) this.jobs.set(j.id, j);
+    this.render();
+  }
+
+  render() {
+    const tb = clear(this.tbody);
+    document.getElementById("plans-empty").hidden = this.order.length > 0;
+    for (const id of this.order) {
+      const j = this.jobs.get(id);
+      const open = h("button", {
+        type: "button", class: "link", text: `${shortId(j.id)} ${schemeLabel(j.scheme)} s${j.seed}`,
+        "aria-label": `Plan ${j.id}, ${schemeLabel(j.scheme)}, seed ${j.seed}, ${j.status}`,
+        onclick: () => this.select(j.id),
+      });
+      const tr = h("tr", { "data-plan": j.id, "data-status": j.status }, [
+        h("td", {}, [open, h("div", { class: "muted", text: j.preset || "" })]),
+        h("td", {}, [h("span", { class: `badge ${STATUS_CLASS[j.status] || ""}`, text: j.status })]),
+        progressCell(j),
+      ]);
+      if (j.id === this.selected) tr.setAttribute("aria-current", "true");
+      tb.append(tr);
+    }
+  }
+
+  select(id) {
+    this.selected = id;
+    this.render();
+    this.ctx.onSelect(id);
+  }
+
+  async refresh(id) {
+    const job = await this.ctx.api.get(`/plans/${id}`);
+    if (!this.jobs.has(id)) this.order.unshift(id);
+    this.jobs.set(id, job);
+    this.render();
+    return job;
+  }
+
+  onEvent(kind, e) {
+    const id = e.plan_id;
+    if (!id || !kind.startsWith("plan.")) return;
+    const job = this.jobs.get(id);
+    if (kind === "plan.progress" && job) {
+      job.progress = { episodes_done: e.data.episodes_done, episodes: e.data.episodes };
+      job.status = "running";
+      this.render();
+      this.ctx.onJob(job);
+      return;
+    }
+    this.refresh(id).then((j) => this.ctx.onJob(j)).catch(() => {});
+  }
+
+  // --- the new-plan form ---
+  async initForm() {
+    const { presets, schemes } = await this.ctx.planOptions();
+    const ps = document.getElementById("pf-preset");
+    for (const p of presets) ps.append(h("option", { value: p, text: p }));
+    const ss = document.getElementById("pf-scheme");
+    for (const s of schemes) ss.append(h("option", { value: s, text: schemeLabel(s), selected: s === "qap" }));
+    const radios = this.form.querySelectorAll('input[name="users"]');
+    const sync = () => {
+      const v = this.form.querySelector('input[name="users"]:checked').value;
+      document.getElementById("pf-gen").hidden = v !== "generated";
+      document.getElementById("pf-file-box").hidden = v !== "file";
+    };
+    radios.forEach((r) => r.addEventListener("change", sync));
+    this.form.addEventListener("submit", (ev) => {
+      ev.preventDefault();
+      this.submit();
+    });
+  }
+
+  async body() {
+    const val = (id) => document.getElementById(id).value.trim();
+    let scenario = {};
+    const extra = val("pf-overrides");
+    if (extra) {
+      try {
+        scenario = JSON.parse(extra);
+      } catch (e) {
+        throw new Error(`More scenario fields: not JSON (${e.message})`);
+      }
+      if (typeof scenario !== "object" || Array.isArray(scenario) || scenario === null) {
+        throw new Error("More scenario fields: a JSON object, e.g. {\"num_waypoints\": 20}");
+      }
+    }
+    const users = this.form.querySelector('input[name="users"]:checked').value;
+    if (users === "generated") {
+      scenario.users = {
+        count: Number(val("pf-count")), priority_fraction: Number(val("pf-prio")), seed: Number(val("pf-layout")),
+      };
+    } else if (users === "file") {
+      const file = document.getElementById("pf-file").files[0];
+      if (!file) throw new Error("Users: choose a JSON file");
+      let data;
+      try {
+        data = JSON.parse(await file.text());
+      } catch (e) {
+        throw new Error(`Users file ${file.name}: not JSON (${e.message})`);
+      }
+      const list = Array.isArray(data) ? data : data && data.users;
+      if (!list) throw new Error(`Users file ${file.name}: a list of users, or an object with "users"`);
+      scenario.users = list;
+    }
+    if (val("pf-uavs")) scenario.num_uavs = Number(val("pf-uavs"));
+    if (val("pf-episodes")) scenario.learning = { ...(scenario.learning || {}), episodes: Number(val("pf-episodes")) };
+    return {
+      preset: val("pf-preset"), scheme: val("pf-scheme"), seed: Number(val("pf-seed") || 0),
+      oracle: document.getElementById("pf-oracle").checked, scenario,
+    };
+  }
+
+  async submit() {
+    const status = document.getElementById("plan-form-status");
+    status.className = "status";
+    status.textContent = "Submitting…";
+    try {
+      const job = await this.ctx.api.post("/plans", await this.body());
+      this.jobs.set(job.id, job);
+      if (!this.order.includes(job.id)) this.order.unshift(job.id);
+      status.textContent = `Plan ${shortId(job.id)} ${job.status}.`;
+      this.select(job.id);
+    } catch (e) {
+      status.className = "status error";
+      status.textContent = describeError(e);
+    }
+  }
+}
+
+/** The training curve: every episode's return (light) and its moving average. */
+function drawCurve(el, returns) {
+  clear(el);
+  const desc = svg("desc", { id: "curve-desc" });
+  el.append(desc);
+  const w = Math.max(el.clientWidth || 600, 200);
+  const hgt = 160;
+  el.setAttribute("viewBox", `0 0 ${w} ${hgt}`);
+  if (!returns.length) {
+    desc.textContent = "No training returns.";
+    return;
+  }
+  const left = 56;
+  const bottom = hgt - 22;
+  const lo = Math.min(...returns);
+  const hi = Math.max(...returns);
+  const span = hi - lo || 1;
+  const X = (i) => left + ((w - left - 8) * i) / Math.max(returns.length - 1, 1);
+  const Y = (v) => 8 + ((bottom - 8) * (hi - v)) / span;
+  const win = Math.max(1, Math.round(returns.length / 20));
+  const avg = returns.map((_, i) => {
+    const a = returns.slice(Math.max(0, i - win + 1), i + 1);
+    return a.reduce((s, x) => s + x, 0) / a.length;
+  });
+  const pts = (arr) => arr.map((v, i) => `${X(i).toFixed(1)},${Y(v).toFixed(1)}`).join(" ");
+  el.append(svg("line", { class: "axis", x1: left, y1: bottom, x2: w - 8, y2: bottom }));
+  el.append(svg("line", { class: "axis", x1: left, y1: 8, x2: left, y2: bottom }));
+  el.append(svg("polyline", { class: "raw", points: pts(returns) }));
+  el.append(svg("polyline", { class: "line", points: pts(avg) }));
+  el.append(svg("text", { x: left - 4, y: 14, "text-anchor": "end" }, [hi.toPrecision(3)]));
+  el.append(svg("text", { x: left - 4, y: bottom, "text-anchor": "end" }, [lo.toPrecision(3)]));
+  el.append(svg("text", { x: left, y: hgt - 6 }, ["episode 1"]));
+  el.append(svg("text", { x: w - 8, y: hgt - 6, "text-anchor": "end" }, [`${returns.length}`]));
+  desc.textContent = `Return per training episode over ${returns.length} episodes, from ${lo.toPrecision(3)} ` +
+    `to ${hi.toPrecision(3)}; last ${win}-episode mean ${avg[avg.length - 1].toPrecision(3)}.`;
+}
+
+function summaryTable(s) {
+  const rows = [["priority", "priority"], ["non-priority", "non_priority"], ["network", "network"]];
+  const o = s.oracle ? s.oracle.outage : null;
+  const table = h("table", { class: "summary" }, [
+    h("caption", { class: "sr-only", text: "Outage per user class, learned against the oracle" }),
+    h("thead", {}, [h("tr", {}, [h("th", { scope: "col", text: "outage" }), h("th", { scope: "col", text: "learned" }),
+      h("th", { scope: "col", text: "± std" }), h("th", { scope: "col", text: "oracle" }), h("th", { scope: "col", text: "vs oracle" })])]),
+    h("tbody", {}, rows.map(([label, key]) => {
+      const mine = s.outage[key];
+      const best = o ? o[key] : null;
+      const gap = mine !== null && best ? `${((100 * (mine - best)) / best).toFixed(1)} %` : "–";
+      return h("tr", {}, [h("th", { scope: "row", text: label }), h("td", { text: fmt(mine, 4) }),
+        h("td", { text: fmt(s.outage[`${key}_std`], 4) }), h("td", { text: o ? fmt(best, 4) : "–" }), h("td", { text: o ? gap : "–" })]);
+    })),
+  ]);
+  const t = s.timings_s || {};
+  const facts = h("p", { class: "muted" }, [
+    `${s.scheme_label}, seed ${s.seed}: ${s.num_uavs} UAVs, ${s.num_users} users (${s.num_priority_users} priority), ` +
+    `${s.waypoints} waypoints of ${s.candidate_count} candidates, ${s.graph_edges} edges; ` +
+    `${s.condensation_cost_name} ${fmt(s.condensation_cost, 1)}; ` +
+    `mean rate ${s.mean_rate_bps === null ? "–" : (s.mean_rate_bps / 1e6).toFixed(2)} Mbit/s; ` +
+    `planned in ${fmt(t.total, 2)} s` + (s.oracle ? `; oracle ${s.oracle.exhaustive ? "exhaustive" : "local search"}, ` +
+      `${s.oracle.tuples_scored} placements scored` : "; no oracle"),
+  ]);
+  return [table, facts];
+}
+
+export class PlanView {
+  constructor(ctx) {
+    this.ctx = ctx;
+    this.id = null;
+    this.job = null;
+    this.plan = null;
+    this.replay = null;
+    this.timer = null;
+    this.slider = document.getElementById("slot");
+    this.slider.addEventListener("input", () => this.setSlot(Number(this.slider.value)));
+    document.getElementById("slot-prev").addEventListener("click", () => this.step(-1));
+    document.getElementById("slot-next").addEventListener("click", () => this.step(1));
+    document.getElementById("slot-play").addEventListener("click", () => this.togglePlay());
+    for (const b of document.querySelectorAll("[data-export]")) {
+      b.addEventListener("click", () => this.export(b.dataset.export));
+    }
+  }
+
+  async show(id) {
+    this.stopPlay();
+    this.id = id;
+    this.job = await this.ctx.api.get(`/plans/${id}`);
+    await this.render();
+  }
+
+  /** A job changed (event stream): redraw when its status changed. */
+  async update(job) {
+    if (job.id !== this.id) return;
+    const was = this.job ? this.job.status : null;
+    this.job = job;
+    if (was !== job.status) await this.render();
+    else this.status();
+  }
+
+  status() {
+    const j = this.job;
+    const el = document.getElementById("plan-status");
+    el.className = j.status === "failed" ? "error" : "muted";
+    let text = `${j.status}`;
+    if (j.status === "running" || j.status === "queued") {
+      text += ` — ${j.progress.episodes_done} of ${j.progress.episodes} episodes`;
+    }
+    if (j.error) text += ` — ${j.error.message}${j.error.field ? ` (field: ${j.error.field})` : ""}`;
+    if (j.status === "done" && this.plan) text += ` — ${this.plan.scenario.preset || "custom"} preset, created ${new Date(j.created).toLocaleString()}`;
+    el.textContent = text;
+  }
+
+  async render() {
+    const j = this.job;
+    document.getElementById("plan-title").textContent = `Plan ${shortId(j.id)} · ${schemeLabel(j.scheme)} · seed ${j.seed}`;
+    this.actions();
+    if (j.status !== "done") {
+      this.plan = null;
+      this.replay = null;
+      this.ctx.map.clearPlan();
+      document.getElementById("replay").hidden = true;
+      document.getElementById("plan-details").hidden = true;
+      this.status();
+      this.ctx.onPlan(null, j);
+      return;
+    }
+    const [plan, replay] = await Promise.all([
+      this.ctx.api.get(`/plans/${j.id}/plan`), this.ctx.api.get(`/plans/${j.id}/replay`),
+    ]);
+    if (this.id !== j.id) return; // another plan was chosen meanwhile
+    this.plan = plan;
+    this.replay = replay;
+    this.ctx.map.showPlan(plan, replay);
+    const slots = this.ctx.map.slots;
+    this.slider.max = String(slots);
+    this.slider.value = "0";
+    document.getElementById("replay").hidden = false;
+    this.setSlot(0);
+    document.getElementById("plan-details").hidden = false;
+    const sum = clear(document.getElementById("summary"));
+    for (const node of summaryTable(j.summary)) sum.append(node);
+    drawCurve(document.getElementById("curve"), plan.training_returns);
+    const sel = clear(document.getElementById("export-uav"));
+    for (const t of plan.trajectories) sel.append(h("option", { value: t.uav, text: `UAV ${t.uav}` }));
+    document.getElementById("export-status").textContent = "";
+    this.status();
+    this.ctx.onPlan(plan, j);
+  }
+
+  actions() {
+    const box = clear(document.getElementById("plan-actions"));
+    if (!roleAtLeast(this.ctx.role, "planner")) return;
+    const j = this.job;
+    if (!FINISHED.has(j.status)) {
+      box.append(h("button", { type: "button", class: "secondary", text: "Cancel plan", onclick: () => this.cancel() }));
+    } else {
+      box.append(h("button", { type: "button", class: "secondary", text: "Re-run plan", onclick: () => this.rerun() }));
+    }
+  }
+
+  async cancel() {
+    try {
+      this.job = await this.ctx.api.post(`/plans/${this.id}/cancel`);
+      await this.render();
+    } catch (e) {
+      document.getElementById("plan-status").textContent = describeError(e);
+    }
+  }
+
+  async rerun() {
+    try {
+      const job = await this.ctx.api.post(`/plans/${this.id}/rerun`);
+      await this.ctx.plans.refresh(job.id);
+      this.ctx.plans.select(job.id);
+    } catch (e) {
+      document.getElementById("plan-status").textContent = describeError(e);
+    }
+  }
+
+  setSlot(t) {
+    this.ctx.map.setSlot(t);
+    const out = document.getElementById("slot-out");
+    const slots = this.ctx.map.slots;
+    let text = `Slot ${t} of ${slots}`;
+    const r = this.replay;
+    if (t === 0) text += " — the start (not evaluated)";
+    else if (r) {
+      const i = t - r.first_slot;
+      const counts = new Map();
+      r.serving[i].forEach((u) => counts.set(u, (counts.get(u) || 0) + 1));
+      const served = [...counts.entries()].sort((a, b) => a[0] - b[0]).map(([u, n]) => `UAV ${u}: ${n}`).join(", ");
+      text += ` — outage network ${fmt(r.outage_network[i], 3)}, priority ${fmt(r.outage_priority[i], 3)}, ` +
+        `non-priority ${fmt(r.outage_non_priority[i], 3)} (${r.rollouts} draws); users served by ${served}`;
+    }
+    out.textContent = text;
+    this.slider.setAttribute("aria-valuetext", text);
+  }
+
+  step(d) {
+    const t = Math.max(0, Math.min(Number(this.slider.max), Number(this.slider.value) + d));
+    this.slider.value = String(t);
+    this.setSlot(t);
+  }
+
+  togglePlay() {
+    if (this.timer) this.stopPlay();
+    else {
+      if (Number(this.slider.value) >= Number(this.slider.max)) this.slider.value = "0";
+      const b = document.getElementById("slot-play");
+      b.setAttribute("aria-pressed", "true");
+      b.textContent = "Pause";
+      this.timer = setInterval(() => {
+        if (Number(this.slider.value) >= Number(this.slider.max)) this.stopPlay();
+        else this.step(1);
+      }, 500);
+    }
+  }
+
+  stopPlay() {
+    if (this.timer) clearInterval(this.timer);
+    this.timer = null;
+    const b = document.getElementById("slot-play");
+    b.setAttribute("aria-pressed", "false");
+    b.textContent = "Play";
+  }
+
+  async export(format) {
+    const status = document.getElementById("export-status");
+    const uav = document.getElementById("export-uav").value;
+    const query = { format };
+    if (format !== "geojson") query.uav = uav;
+    try {
+      const { blob, filename } = await this.ctx.api.download(`/plans/${this.id}/export`, query);
+      const url = URL.createObjectURL(blob);
+      const a = h("a", { href: url, download: filename });
+      document.body.append(a);
+      a.click();
+      a.remove();
+      setTimeout(() => URL.revokeObjectURL(url), 10000);
+      status.className = "status";
+      status.textContent = `Saved ${filename} (${blob.size} bytes).`;
+    } catch (e) {
+      status.className = "status error";
+      status.textContent = describeError(e);
+    }
+  }
+}

@@ -1,0 +1,133 @@
+"""What the console's browser tests and its screenshots need: ``gcqap-mission serve`` as a real
+uvicorn process with keys of every role, simulated vehicles (``python -m sim_vehicle``), and
+Debian's Chromium driven by Playwright (never a downloaded browser)."""
+
+from __future__ import annotations
+
+import contextlib
+import shutil
+import tempfile
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import httpx
+from served import Served
+
+from api.demo.processes import free_udp_base_port, sim_vehicles
+from api.store import PlanStore
+
+CHROMIUM = Path("/usr/bin/chromium")
+CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+                 "--disable-background-networking", "--disable-component-update",
+                 "--disable-sync"]  # fmt: skip
+ROLES = ("viewer", "planner", "operator", "admin")
+
+# A plan of seconds: the letter's model, 30 users, 16 waypoints, 5 episodes of 10 slots.
+FAST_SCENARIO: dict[str, Any] = {
+    "users": {"count": 30, "priority_fraction": 0.2, "seed": 1},
+    "num_waypoints": 16,
+    "v_max_m_s": 20,
+    "grid_spacing_m": 50,
+    "learning": {"episodes": 5, "slots_per_episode": 10, "eval_rollouts": 4},
+}
+
+
+def why_no_browser() -> str | None:
+    """None when the browser tests can run, else why not."""
+    if not CHROMIUM.exists():
+        return f"{CHROMIUM} is not installed (Debian's chromium package; make test installs it)"
+    try:
+        import playwright.sync_api  # noqa: F401
+    except ImportError:
+        return "playwright is not installed (the test extra)"
+    return None
+
+
+@dataclass
+class Service:
+    """The running service: its base URL (no /v1), a key per role, an httpx client per role."""
+
+    base: str
+    keys: dict[str, str]
+    served: Served
+
+    def client(self, role: str) -> httpx.Client:
+        return httpx.Client(base_url=f"{self.base}/v1", timeout=60.0,
+                            headers={"Authorization": f"Bearer {self.keys[role]}"})  # fmt: skip
+
+
+@contextlib.contextmanager
+def service(**env: str) -> Iterator[Service]:
+    """``gcqap-mission serve`` on a free port with a fresh SQLite store and a key of each role."""
+    tmp = Path(tempfile.mkdtemp(prefix="gcqap-console-"))
+    db = f"sqlite:///{tmp / 'console.db'}"
+    store = PlanStore(db)
+    try:
+        keys = {role: store.create_key(role=role, name=f"{role}-1")[1] for role in ROLES}
+    finally:
+        store.close()
+    try:
+        with Served(db, GCQAP_PLAN_WORKERS="1", **env) as served:
+            yield Service(served.url.removesuffix("/v1"), keys, served)
+            served.stop()
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+@contextlib.contextmanager
+def vehicles(count: int, *, speedup: float) -> Iterator[list[str]]:
+    """``count`` simulated vehicles on free loopback ports; their URLs."""
+    base = free_udp_base_port(count)
+    with sim_vehicles(count, base_port=base, speedup=speedup) as (urls, _sim):
+        yield urls
+
+
+@contextlib.contextmanager
+def browser() -> Iterator[Any]:
+    """Headless Chromium from Debian's package, driven by Playwright."""
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as pw:
+        b = pw.chromium.launch(executable_path=str(CHROMIUM), args=CHROMIUM_ARGS)
+        try:
+            yield b
+        finally:
+            b.close()
+
+
+def sign_in(b: Any, svc: Service, role: str, *, width: int = 1280, height: int = 800) -> Any:
+    """A new page (its own session storage) signed in with the key of ``role``."""
+    from playwright.sync_api import expect
+
+    page = b.new_context(viewport={"width": width, "height": height}).new_page()
+    errors: list[str] = []
+    page.on("pageerror", lambda e: errors.append(str(e)))
+    page.errors = errors  # type: ignore[attr-defined]
+    page.goto(f"{svc.base}/")
+    page.get_by_label("API key").fill(svc.keys[role])
+    page.get_by_role("button", name="Sign in").click()
+    expect(page.locator("#who-text")).to_have_text(f"{role}-1 ({role})")
+    return page
+
+
+def register(svc: Service, urls: list[str]) -> list[dict[str, Any]]:
+    """Register the vehicles through the API (operator key)."""
+    with svc.client("operator") as c:
+        out = []
+        for i, url in enumerate(urls):
+            r = c.post("/vehicles", json={"name": f"uav-{i}", "url": url, "system_id": i + 1})
+            r.raise_for_status()
+            out.append(r.json())
+        return out
+
+
+def plan_now(svc: Service, **changes: Any) -> dict[str, Any]:
+    """A done plan of :data:`FAST_SCENARIO` through the API (planner key)."""
+    body: dict[str, Any] = {"preset": "letter", "scenario": FAST_SCENARIO, "scheme": "qap",
+                            "seed": 3, "oracle": True, **changes}  # fmt: skip
+    with svc.client("planner") as c:
+        r = c.post("/plans", params={"wait": "true"}, json=body)
+        r.raise_for_status()
+        return r.json()  # type: ignore[no-any-return]

@@ -1,0 +1,276 @@
+"""The operator's console: its page and routes in-process, then end to end in a real browser
+(Debian's Chromium driven by Playwright) against ``gcqap-mission serve`` and simulated vehicles:
+sign in, a plan drawn, the slot slider replaying it, a flight's vehicle moving on the map, an
+operator's RTL reaching the vehicle, and what each role is (not) offered."""
+
+from __future__ import annotations
+
+import json
+import re
+from collections.abc import Iterator
+from typing import Any
+
+import pytest
+from conftest import ClientFactory, long_body, small_body, wait_status
+from console_harness import (
+    FAST_SCENARIO,
+    Service,
+    browser,
+    plan_now,
+    register,
+    service,
+    sign_in,
+    vehicles,
+    why_no_browser,
+)
+
+from api.routes.console import CONSOLE_DIR
+
+SPEEDUP = 20.0  # a 10-slot mission of 20 s slots flies in about 12 s
+ROOT = "http://127.0.0.1/"  # the in-process clients' base is /v1
+
+
+# --- the page and the routes, in-process ------------------------------------------------------
+async def test_page_needs_no_key_and_the_host_check_applies(make_client: ClientFactory) -> None:
+    async with make_client(role=None) as client:
+        r = await client.get(ROOT)
+        assert r.status_code == 200 and r.headers["content-type"].startswith("text/html")
+        assert r.text == (CONSOLE_DIR / "index.html").read_text()
+        csp = r.headers["content-security-policy"]
+        assert "connect-src 'self'" in csp and "img-src 'self' data:;" in csp
+        assert "frame-ancestors 'none'" in csp and r.headers["x-content-type-options"] == "nosniff"
+        js = await client.get(f"{ROOT}console/js/app.js")
+        assert js.status_code == 200 and "javascript" in js.headers["content-type"]
+        assert js.headers["content-security-policy"] == csp
+        assert (await client.get(f"{ROOT}console/nope.js")).status_code == 404
+        assert (await client.get(ROOT, headers={"Host": "evil.example"})).status_code == 400
+        assert (await client.get(f"{ROOT}console/js/app.js",
+                                 headers={"Host": "evil.example"})).status_code == 400  # fmt: skip
+        assert (await client.get("/whoami")).status_code == 401
+        assert (await client.get("/console/settings")).status_code == 401
+
+
+async def test_whoami_settings_and_the_tile_server_in_the_policy(
+    make_client: ClientFactory,
+) -> None:
+    async with make_client(role="viewer") as client:
+        me = (await client.get("/whoami")).json()
+        assert me["role"] == "viewer" and me["name"] == "test" and set(me) == {"id", "name", "role"}
+        op = (await client.get("/whoami", headers=client.auth("operator"))).json()
+        assert op["role"] == "operator"
+        got = (await client.get("/console/settings")).json()
+        assert got == {"tile_url": None, "tile_attribution": None}
+        doc = client.app.openapi()
+        assert set(doc["paths"]["/v1/whoami"]["get"]["responses"]) >= {"200", "401", "403"}
+        assert "404" in doc["paths"]["/v1/plans/{plan_id}/replay"]["get"]["responses"]
+    tiles = "https://tiles.example.org/{z}/{x}/{y}.png"
+    async with make_client(role="viewer", console_tile_url=tiles,
+                           console_tile_attribution="(c) tiles") as client:  # fmt: skip
+        got = (await client.get("/console/settings")).json()
+        assert got == {"tile_url": tiles, "tile_attribution": "(c) tiles"}
+        csp = (await client.get(ROOT)).headers["content-security-policy"]
+        assert "img-src 'self' data: https://tiles.example.org;" in csp
+    with pytest.raises(ValueError, match="console_tile_url"):
+        async with make_client(console_tile_url="ftp://tiles.example.org/{z}/{x}.png"):
+            pass
+
+
+async def test_replay_slot_by_slot(make_client: ClientFactory) -> None:
+    async with make_client() as client:
+        done = (await client.post("/plans", params={"wait": "true"}, json=small_body())).json()
+        plan = (await client.get(f"/plans/{done['id']}/plan")).json()
+        r = await client.get(f"/plans/{done['id']}/replay")
+        assert r.status_code == 200, r.text
+        rep = r.json()
+        slots = len(plan["trajectories"][0]["positions_m"]) - 1
+        users = len(plan["users"]["priority"])
+        assert rep["first_slot"] == 1 and rep["slots"] == slots
+        assert len(rep["serving"]) == len(rep["outage"]) == slots
+        assert all(len(row) == users for row in rep["serving"] + rep["outage"])
+        assert {u for row in rep["serving"] for u in row} <= set(range(len(plan["trajectories"])))
+        # the slots average to the plan's own evaluation (the same draws)
+        mean = sum(rep["outage_network"]) / slots
+        assert mean == pytest.approx(plan["evaluation"]["outage_network"], abs=1e-5)
+        running = (await client.post("/plans", json=long_body())).json()
+        await wait_status(client, running["id"], lambda j: j["status"] == "running")
+        assert (await client.get(f"/plans/{running['id']}/replay")).status_code == 409
+        await client.post(f"/plans/{running['id']}/cancel")
+        assert (await client.get("/plans/nope/replay")).status_code == 404
+
+
+# --- in a real browser ----------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def svc() -> Iterator[Service]:
+    reason = why_no_browser()
+    if reason is not None:
+        pytest.skip(reason)
+    with service() as s:
+        yield s
+
+
+@pytest.fixture(scope="module")
+def chromium(svc: Service) -> Iterator[Any]:
+    with browser() as b:
+        yield b
+
+
+FOCUSED = "(() => { const e = document.activeElement; return e.id || e.textContent.trim(); })()"
+
+
+def _uav_xy(page: Any, uav: int) -> tuple[float, float]:
+    marker = page.locator(f'#map .uav-marker[data-uav="{uav}"]')
+    return float(marker.get_attribute("data-x")), float(marker.get_attribute("data-y"))
+
+
+@pytest.mark.integration
+def test_operator_plans_replays_flies_and_sends_rtl(svc: Service, chromium: Any) -> None:
+    from playwright.sync_api import expect
+
+    page = sign_in(chromium, svc, "operator")
+    expect(page.locator("#stream-state")).to_have_text("live")
+    # a new plan through the form: its progress and end come over the event stream
+    page.get_by_text("New plan").click()
+    page.get_by_label("Preset", exact=True).select_option("letter")
+    page.get_by_label("Scheme").select_option("qap")
+    page.get_by_label("Seed", exact=True).fill("5")
+    page.get_by_label("More scenario fields").fill(json.dumps(FAST_SCENARIO))
+    page.get_by_role("button", name="Plan", exact=True).click()
+    expect(page.locator("#plan-form-status")).to_contain_text("queued")
+    row = page.locator("#plans-table tbody tr").first
+    expect(row).to_have_attribute("data-status", "done", timeout=60_000)
+    plan_id = row.get_attribute("data-plan")
+    with svc.client("viewer") as c:
+        plan = c.get(f"/plans/{plan_id}/plan").json()
+    # drawn: every user (priority ones as diamonds), waypoint, edge, one path per UAV
+    users, trajs = plan["users"], plan["trajectories"]
+    expect(page.locator("#map .user")).to_have_count(len(users["priority"]))
+    expect(page.locator("#map .user.priority")).to_have_count(sum(users["priority"]))
+    expect(page.locator("#map .waypoint")).to_have_count(len(plan["waypoints_m"]))
+    expect(page.locator("#map .edge")).to_have_count(len(plan["edges"]))
+    expect(page.locator("#map polyline.track")).to_have_count(len(trajs))
+    for t in trajs:
+        pts = page.locator(f'#map polyline.track[data-uav="{t["uav"]}"]').get_attribute("points")
+        first = [float(v) for v in pts.split()[0].split(",")]
+        x0, y0 = t["positions_m"][0]
+        assert first == pytest.approx([x0, plan["scenario"]["height_m"] - y0])
+    expect(page.locator("#summary")).to_contain_text("oracle")
+    expect(page.locator("#curve polyline.line")).to_have_count(1)
+    # the slot slider moves the UAVs to their planned positions and recolours the users
+    mover = next(t for t in trajs if len({tuple(p) for p in t["positions_m"]}) > 1)
+    slot = next(s for s, p in enumerate(mover["positions_m"]) if p != mover["positions_m"][0])
+    u = mover["uav"]
+    assert _uav_xy(page, u) == pytest.approx(tuple(mover["positions_m"][0]), abs=0.1)
+    assert page.locator("#map .user").first.get_attribute("data-outage") == ""
+    slider = page.get_by_label("Slot", exact=True)
+    slider.focus()
+    for _ in range(slot):
+        page.keyboard.press("ArrowRight")
+    expect(page.locator("#slot-out")).to_contain_text(
+        f"Slot {slot} of {len(mover['positions_m']) - 1}"
+    )
+    assert _uav_xy(page, u) == pytest.approx(tuple(mover["positions_m"][slot]), abs=0.1)
+    assert page.locator("#map .user").first.get_attribute("data-outage") != ""
+    expect(page.locator("#map .link")).to_have_count(len(users["priority"]))
+    # exports
+    with page.expect_download() as dl:
+        page.get_by_role("button", name="WPL").click()
+    assert dl.value.suggested_filename == f"{plan_id}_uav0.waypoints"
+    # a flight: the vehicles registered, the plan uploaded and started from the console
+    with vehicles(len(trajs), speedup=SPEEDUP) as urls:
+        fleet = register(svc, urls)
+        for v in fleet:
+            expect(page.locator(f'#vehicles-table tr[data-vehicle="{v["id"]}"]')).to_contain_text(
+                "up", timeout=20_000)  # fmt: skip
+        page.get_by_role("button", name="Upload…").click()
+        dialog = page.get_by_role("dialog")
+        expect(dialog).to_contain_text(f"Upload plan {plan_id[:8]}?")
+        dialog.get_by_role("button", name="Upload").click()
+        result = page.locator("#assign-result")
+        expect(result).to_contain_text("done, accepted", timeout=30_000)
+        for v in fleet:
+            expect(result.locator(f'li[data-ack="{v["name"]}"]')).to_contain_text(
+                "mission accepted"
+            )
+            expect(page.locator(f'#vehicles-table tr[data-vehicle="{v["id"]}"] td').nth(3)).to_have_text(
+                "yes", timeout=20_000)  # fmt: skip
+        page.get_by_role("button", name="Start flight…").click()
+        page.get_by_role("dialog").get_by_role("button", name="Arm and start").click()
+        expect(result).to_contain_text("flying", timeout=20_000)
+        expect(result.locator("li").first).to_contain_text("arm accepted, mission start accepted")
+        # the vehicle's marker moves over the planned tracks
+        marker = page.locator(f'#map .vehicle-marker[data-vehicle="{fleet[u]["id"]}"]')
+        expect(marker).to_have_count(1, timeout=20_000)
+        x0, y0 = float(marker.get_attribute("data-x")), float(marker.get_attribute("data-y"))
+        page.wait_for_function(
+            """([id, x0, y0]) => {
+                const m = document.querySelector(`#map .vehicle-marker[data-vehicle="${id}"]`);
+                return m && Math.hypot(m.dataset.x - x0, m.dataset.y - y0) > 20;
+            }""",
+            arg=[fleet[u]["id"], x0, y0],
+            timeout=30_000,
+        )
+        # RTL to one vehicle, after a confirmation; its acknowledgement shown; its mode changes
+        target = fleet[0]
+        for other in fleet[1:]:
+            page.get_by_label(other["name"], exact=True).uncheck()
+        page.get_by_role("button", name="RTL…").click()
+        dialog = page.get_by_role("dialog")
+        expect(dialog).to_contain_text(target["name"])
+        dialog.get_by_role("button", name="RTL", exact=True).click()
+        acks = page.locator("#flight-acks")
+        expect(acks.locator(f'li[data-ack="{target["name"]}"]')).to_have_text(
+            f"{target['name']}: accepted")  # fmt: skip
+        expect(acks.locator("li")).to_have_count(1)
+        row_v = page.locator(f'#vehicles-table tr[data-vehicle="{target["id"]}"]')
+        expect(row_v).to_have_attribute("data-mode", "rtl", timeout=20_000)
+        with svc.client("viewer") as c:
+            assert c.get(f"/vehicles/{target['id']}").json()["mode"] == "rtl"
+            flight = c.get("/flights", params={"plan_id": plan_id}).json()[0]
+            assert flight["commands"][0]["results"] == [
+                {"vehicle_id": target["id"], "command": "rtl", "accepted": True,
+                 "result": "accepted"}]  # fmt: skip
+        # a viewer sees the same plan and flight, and no operator buttons
+        viewer = sign_in(chromium, svc, "viewer")
+        viewer.locator(f'#plans-table tr[data-plan="{plan_id}"] button').click()
+        expect(viewer.locator("#map polyline.track")).to_have_count(len(trajs))
+        expect(viewer.locator("#flight-body")).to_contain_text(f"Flight {flight['id'][:8]}")
+        expect(
+            viewer.locator(f'#map .vehicle-marker[data-vehicle="{target["id"]}"]')
+        ).to_have_count(1)
+        buttons = viewer.get_by_role(
+            "button", name=re.compile(r"Upload|Start|RTL|Land|Pause|Resume|Register|Plan$")
+        )
+        expect(buttons).to_have_count(0)
+        expect(viewer.locator("#plan-form, #assign, #flight-commands, #register")).to_have_count(0)
+        assert page.errors == [] and viewer.errors == []  # type: ignore[attr-defined]
+
+
+@pytest.mark.integration
+def test_each_role_is_offered_what_it_may_do(svc: Service, chromium: Any) -> None:
+    from playwright.sync_api import expect
+
+    done = plan_now(svc)
+    for role, form, rerun, vehicle_ops in (("viewer", 0, 0, 0), ("planner", 1, 1, 0),
+                                           ("operator", 1, 1, 1)):  # fmt: skip
+        page = sign_in(chromium, svc, role, width=820, height=1180)  # a tablet, upright
+        page.locator(f'#plans-table tr[data-plan="{done["id"]}"] button').click()
+        expect(page.locator("#map polyline.track")).to_have_count(done["summary"]["num_uavs"])
+        expect(page.locator("#plan-form")).to_have_count(form)
+        expect(page.get_by_role("button", name="Re-run plan")).to_have_count(rerun)
+        expect(page.get_by_role("button", name="Upload…")).to_have_count(vehicle_ops)
+        expect(page.get_by_role("button", name="Start flight…")).to_have_count(vehicle_ops)
+        expect(page.locator("#register")).to_have_count(vehicle_ops)
+        # the controls are reached with the keyboard, Tab after Tab from the top of the page
+        page.locator(".skip").focus()
+        reached = set()
+        for _ in range(90):
+            page.keyboard.press("Tab")
+            reached.add(page.evaluate(FOCUSED))
+        assert {"slot", "slot-prev", "slot-play", "export-uav", "sign-out"} <= reached, reached
+        assert ("New plan" in reached) == bool(form) and ("upload-btn" in reached) == bool(
+            vehicle_ops
+        )
+        # readable on a tablet: nothing wider than the screen
+        assert page.evaluate("document.documentElement.scrollWidth") <= 820
+        assert page.errors == []  # type: ignore[attr-defined]
+        page.context.close()
