@@ -69,7 +69,8 @@ def service(**env: str) -> Iterator[Service]:
     finally:
         store.close()
     try:
-        with Served(db, GCQAP_PLAN_WORKERS="1", **env) as served:
+        env = {"GCQAP_PLAN_WORKERS": "1", "GCQAP_DATA_DIR": str(tmp / "data"), **env}
+        with Served(db, **env) as served:
             yield Service(served.url.removesuffix("/v1"), keys, served)
             served.stop()
     finally:
@@ -98,12 +99,14 @@ def browser() -> Iterator[Any]:
 
 
 def sign_in(b: Any, svc: Service, role: str, *, width: int = 1280, height: int = 800) -> Any:
-    """A new page (its own session storage) signed in with the key of ``role``."""
+    """A new page (its own session storage) signed in with the key of ``role``; ``page.errors``
+    collects its uncaught exceptions and console errors (a failed request among them)."""
     from playwright.sync_api import expect
 
     page = b.new_context(viewport={"width": width, "height": height}).new_page()
     errors: list[str] = []
     page.on("pageerror", lambda e: errors.append(str(e)))
+    page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
     page.errors = errors  # type: ignore[attr-defined]
     page.goto(f"{svc.base}/")
     page.get_by_label("API key").fill(svc.keys[role])

@@ -114,7 +114,10 @@ def chromium(svc: Service) -> Iterator[Any]:
         yield b
 
 
-FOCUSED = "(() => { const e = document.activeElement; return e.id || e.textContent.trim(); })()"
+RECORD_FOCUS = """() => {
+    window.focused = [];
+    document.addEventListener("focusin", (e) => window.focused.push(e.target.id || e.target.textContent.trim()));
+}"""
 
 
 def _uav_xy(page: Any, uav: int) -> tuple[float, float]:
@@ -225,7 +228,8 @@ def test_operator_plans_replays_flies_and_sends_rtl(svc: Service, chromium: Any)
         expect(row_v).to_have_attribute("data-mode", "rtl", timeout=20_000)
         with svc.client("viewer") as c:
             assert c.get(f"/vehicles/{target['id']}").json()["mode"] == "rtl"
-            flight = c.get("/flights", params={"plan_id": plan_id}).json()[0]
+            (listed,) = c.get("/flights", params={"plan_id": plan_id}).json()
+            flight = c.get(f"/flights/{listed['id']}").json()  # live, with the commands sent
             assert flight["commands"][0]["results"] == [
                 {"vehicle_id": target["id"], "command": "rtl", "accepted": True,
                  "result": "accepted"}]  # fmt: skip
@@ -245,8 +249,25 @@ def test_operator_plans_replays_flies_and_sends_rtl(svc: Service, chromium: Any)
         assert page.errors == [] and viewer.errors == []  # type: ignore[attr-defined]
 
 
+@pytest.fixture(scope="module")
+def sweep(svc: Service) -> dict[str, Any]:
+    """A sweep of two cells, submitted through the API (where the service has sweeps)."""
+    with svc.client("planner") as c:
+        if "/v1/sweeps" not in c.get("/openapi.json").json()["paths"]:
+            pytest.skip("this service has no /v1/sweeps")
+        spec = {"preset": "letter", "scenario": FAST_SCENARIO, "grid": {"num_uavs": [2, 3]},
+                "schemes": ["qap"], "seeds": 1, "oracle": False}  # fmt: skip
+        r = c.post("/sweeps", json=spec)
+        assert r.status_code == 202, r.text
+        return r.json()  # type: ignore[no-any-return]
+
+
 @pytest.mark.integration
-def test_each_role_is_offered_what_it_may_do(svc: Service, chromium: Any) -> None:
+def test_each_role_is_offered_what_it_may_do(
+    svc: Service,
+    chromium: Any,
+    sweep: dict[str, Any],  # the sweep runs meanwhile
+) -> None:
     from playwright.sync_api import expect
 
     done = plan_now(svc)
@@ -261,11 +282,11 @@ def test_each_role_is_offered_what_it_may_do(svc: Service, chromium: Any) -> Non
         expect(page.get_by_role("button", name="Start flight…")).to_have_count(vehicle_ops)
         expect(page.locator("#register")).to_have_count(vehicle_ops)
         # the controls are reached with the keyboard, Tab after Tab from the top of the page
+        page.evaluate(RECORD_FOCUS)
         page.locator(".skip").focus()
-        reached = set()
-        for _ in range(90):
+        for _ in range(80):
             page.keyboard.press("Tab")
-            reached.add(page.evaluate(FOCUSED))
+        reached = set(page.evaluate("window.focused"))
         assert {"slot", "slot-prev", "slot-play", "export-uav", "sign-out"} <= reached, reached
         assert ("New plan" in reached) == bool(form) and ("upload-btn" in reached) == bool(
             vehicle_ops
@@ -274,3 +295,29 @@ def test_each_role_is_offered_what_it_may_do(svc: Service, chromium: Any) -> Non
         assert page.evaluate("document.documentElement.scrollWidth") <= 820
         assert page.errors == []  # type: ignore[attr-defined]
         page.context.close()
+
+
+@pytest.mark.integration
+def test_sweeps_tab_shows_progress_and_results(
+    svc: Service, chromium: Any, sweep: dict[str, Any]
+) -> None:
+    from playwright.sync_api import expect
+
+    page = sign_in(chromium, svc, "viewer")
+    page.get_by_role("tab", name="Sweeps").click()
+    row = page.locator(f'#sweeps-table tr[data-sweep="{sweep["id"]}"]')
+    expect(row).to_have_attribute("data-status", "done", timeout=90_000)
+    expect(row).to_contain_text("2/2")
+    detail = page.locator("#sweep-detail")
+    expect(detail).to_contain_text(f"Sweep {sweep['id'][:8]}: done")
+    with svc.client("viewer") as c:
+        rows = c.get(f"/sweeps/{sweep['id']}/rows").json()["rows"]
+    tables = detail.locator("table")
+    expect(tables).to_have_count(2)
+    expect(tables.nth(0).locator("tbody tr")).to_have_count(2)  # one cell per fleet size
+    expect(tables.nth(1).locator("tbody tr")).to_have_count(len(rows))
+    for r in rows:  # one seed: each cell's mean is its row's value, ± nothing
+        expect(tables.nth(0)).to_contain_text(f"{r['outage_network']:.4f}")
+        expect(tables.nth(1)).to_contain_text(f"{r['outage_network']:.4f}")
+    expect(page.get_by_role("button", name="Run sweep")).to_have_count(0)  # a viewer's
+    assert page.errors == []  # type: ignore[attr-defined]

@@ -97,20 +97,27 @@ async function start(key) {
   stream.start();
   window.gcqapConsole = { stream, plans, view, fleet, map }; // for debugging in the browser
 
-  // the Sweeps tab only where the service has the sweeps routes
-  const doc = await openapi(api);
-  if (doc.paths && doc.paths["/v1/sweeps"]) {
-    const mod = await import("./sweeps.js");
-    const tab = document.getElementById("tab-sweeps");
-    tab.hidden = false;
-    const sweeps = new mod.SweepsView(ctx, document.getElementById("view-sweeps"));
-    tab.addEventListener("tab-shown", () => sweeps.show());
-    const forward = stream.onEvent;
-    stream.onEvent = (kind, e) => {
-      forward(kind, e);
-      sweeps.onEvent(kind, e);
-    };
-  }
+  addSweeps(ctx, stream).catch((e) => {
+    badge.textContent = `sweeps unavailable: ${describeError(e)}`;
+  });
+}
+
+/** The Sweeps tab, only where the service has the sweeps routes. */
+async function addSweeps(ctx, stream) {
+  const doc = await openapi(ctx.api);
+  if (!doc.paths || !doc.paths["/v1/sweeps"]) return;
+  const mod = await import("./sweeps.js");
+  const tab = document.getElementById("tab-sweeps");
+  tab.hidden = false;
+  const sweeps = new mod.SweepsView(ctx, document.getElementById("view-sweeps"));
+  tab.addEventListener("tab-shown", () => sweeps.show().catch((e) => {
+    document.getElementById("view-sweeps").prepend(document.createTextNode(describeError(e)));
+  }));
+  const forward = stream.onEvent;
+  stream.onEvent = (kind, e) => {
+    forward(kind, e);
+    sweeps.onEvent(kind, e);
+  };
 }
 
 function signOut() {

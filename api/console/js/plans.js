@@ -3,7 +3,7 @@
 // exports).
 
 import { describeError, roleAtLeast } from "./api.js";
-import { clear, fmt, h, shortId, svg } from "./svg.js";
+import { clear, fmt, h, saveFile, shortId, svg } from "./svg.js";
 
 const SCHEME_LABELS = { kmeans: "GC-k-means", snrp: "GC-SNRP", qap: "GC-QAP" };
 const FINISHED = new Set(["done", "failed", "cancelled", "interrupted"]);
@@ -396,12 +396,7 @@ export class PlanView {
     if (format !== "geojson") query.uav = uav;
     try {
       const { blob, filename } = await this.ctx.api.download(`/plans/${this.id}/export`, query);
-      const url = URL.createObjectURL(blob);
-      const a = h("a", { href: url, download: filename });
-      document.body.append(a);
-      a.click();
-      a.remove();
-      setTimeout(() => URL.revokeObjectURL(url), 10000);
+      saveFile(blob, filename);
       status.className = "status";
       status.textContent = `Saved ${filename} (${blob.size} bytes).`;
     } catch (e) {

@@ -61,3 +61,13 @@ export function fmt(v, digits = 3) {
 export function shortId(id) {
   return id ? String(id).slice(0, 8) : "–";
 }
+
+/** Hand a downloaded file to the browser (a temporary object URL and a download link). */
+export function saveFile(blob, filename) {
+  const url = URL.createObjectURL(blob);
+  const a = h("a", { href: url, download: filename });
+  document.body.append(a);
+  a.click();
+  a.remove();
+  setTimeout(() => URL.revokeObjectURL(url), 10000);
+}
