@@ -19,6 +19,10 @@ from gcqap_mission.errors import GcqapError
 
 _log = logging.getLogger(__name__)
 
+#: FastAPI's 400 for a body its JSON parser raised on other than with a syntax error (a
+#: RecursionError at about 1,000 levels of nesting): answered as a 422 naming the body.
+BODY_PARSE_ERROR = "There was an error parsing the body"
+
 
 def _respond(status: int, body: ErrorOut, headers: Mapping[str, str] | None = None) -> JSONResponse:
     return JSONResponse(
@@ -83,6 +87,11 @@ def _allowed_methods(request: Request) -> str | None:
 
 async def _http_handler(request: Request, exc: Exception) -> JSONResponse:
     assert isinstance(exc, StarletteHTTPException)
+    if exc.status_code == 400 and exc.detail == BODY_PARSE_ERROR:  # e.g. JSON nested too deep
+        return _respond(422, ErrorOut(
+            error="RequestValidationError", field="body",
+            message="body: not a JSON document this service can read (nested too deeply?)",
+        ))  # fmt: skip
     headers = dict(exc.headers or {})
     allow = _allowed_methods(request) if exc.status_code == 405 else None
     if allow is not None:

@@ -10,6 +10,7 @@ scenario gets a 422 naming the field to change instead of taking the only worker
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
@@ -18,6 +19,9 @@ from api.exceptions import OverLimit
 from gcqap_mission.errors import ConfigError
 from gcqap_mission.model.scenario import Scenario
 from gcqap_mission.presets import DEFAULT_PRESET, preset_scenario
+
+#: A segment of a pydantic error location that names a model or type of a union, not a field.
+_MODEL_TAG = re.compile(r"^([A-Z][A-Za-z0-9]*|\w+\[.*\])$")
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -35,6 +39,8 @@ class PlanRequest:
         try:
             return preset_scenario(self.preset, self.overrides)
         except ConfigError as exc:
+            if exc.field:  # pydantic names a union's member models: users.GeneratedUsers.count
+                exc.field = ".".join(p for p in exc.field.split(".") if not _MODEL_TAG.match(p))
             if exc.field and exc.field != "preset" and not exc.field.startswith("scenario"):
                 exc.field = f"scenario.{exc.field}"
             elif exc.field is None:

@@ -65,7 +65,8 @@ async def events(
         int | None, Query(ge=1, description="end the stream after this many")
     ] = None,
     timeout_s: Annotated[
-        float | None, Query(gt=0, description="end the stream after this long")
+        float | None,
+        Query(gt=0, allow_inf_nan=False, description="end the stream after this long"),
     ] = None,
 ) -> StreamingResponse:
     """Plan progress/done/failed, upload progress/done, vehicle state and link lost/regained,

@@ -1,4 +1,5 @@
-"""Failures the API fuzz (``python -m soak --parts api-fuzz``, schemathesis) found, one test each."""
+"""Failures the campaign's API fuzz (``python -m soak --parts api-fuzz``, schemathesis) and resource
+abuse found, one test each."""
 
 from __future__ import annotations
 
@@ -31,3 +32,31 @@ async def test_405_allow_names_every_method_of_the_path(
     r = await client.request(method, path)
     assert r.status_code == 405 and r.headers["allow"] == allow, (r.status_code, r.headers)
     assert r.json()["error"] == "HTTPException"
+
+
+# --- found by the resource-abuse part (``python -m soak --parts resource-abuse``) ------------------
+@pytest.mark.parametrize("depth", [1_000, 100_000])
+async def test_json_nested_too_deep_is_422_naming_the_body(client: ApiClient, depth: int) -> None:
+    for text in (
+        "[" * depth + "]" * depth,
+        '{"scenario": ' + '{"a": ' * depth + "1" + "}" * depth + "}",
+    ):
+        r = await client.post("/plans", content=text, headers={"content-type": "application/json"})
+        assert r.status_code == 422 and r.json()["field"] == "body", r.text
+    assert (await client.get("/plans")).json() == []
+
+
+async def test_a_union_field_is_named_as_the_body_spells_it(client: ApiClient) -> None:
+    for count in ("10" * 10, "Infinity"):
+        text = '{"scenario": {"users": {"count": ' + count + "}}}"
+        r = await client.post("/plans", content=text,
+                              headers={"content-type": "application/json"})  # fmt: skip
+        assert r.status_code == 422 and r.json()["field"] == "scenario.users.count", r.text
+
+
+@pytest.mark.parametrize("value", ["inf", "-inf", "nan", "1e999"])
+async def test_a_non_finite_events_timeout_is_422_not_an_endless_stream(
+    client: ApiClient, value: str
+) -> None:
+    r = await client.get("/events", params={"timeout_s": value, "max_events": 1})
+    assert r.status_code == 422 and r.json()["field"] == "timeout_s", r.text
