@@ -44,15 +44,18 @@ from gcqap_mission.condensation.graph import WaypointGraph
 from gcqap_mission.errors import ConfigError
 from gcqap_mission.learning.env import WaypointEnv
 from gcqap_mission.learning.evaluate import (
+    Evaluation,
     conditional_objective_samples,
     evaluate_paths,
     greedy_rollout,
     moving_user_tables,
+    slot_oracle_paths,
+    slot_path_loss_tables,
     static_oracle,
 )
 from gcqap_mission.learning.trainer import Engine, Progress, train
 from gcqap_mission.learning.training import TrainingResult
-from gcqap_mission.model.scenario import LearningParams, Scenario, User
+from gcqap_mission.model.scenario import LearningParams, OracleParams, Scenario, User
 from gcqap_mission.plan_file import Lineage, Plan, Trajectory
 from gcqap_mission.planner import CondensedScenario, condense
 from gcqap_mission.rng import generator, spawn_generators, streams
@@ -65,6 +68,9 @@ StartPosition = int | tuple[float, float]
 _SWITCH_SAMPLES = 64
 _WARM_FRACTION = 4  # a warm start trains 1/4 of the scenario's episodes and restarts
 WARM_EPSILON_START = 0.3
+# The per-slot oracle's search: exhaustive screening on 16 common draws, the 8 best raced on 128
+# fresh draws (the plan's oracle: 64, 32 and 1,024).
+SLOT_ORACLE = OracleParams(fading_samples=16, race_candidates=8, race_samples=128)
 
 
 @dataclass(frozen=True, slots=True)
@@ -570,10 +576,154 @@ def _changes(
     return tuple(out)
 
 
+# ---------------------------------------------------------------------------- the periodic mode
+@dataclass(frozen=True, slots=True)
+class Flight:
+    """Trajectories flown over a horizon against the scenario's moving users, and their outage.
+
+    Attributes:
+        paths: (N, H + 1) waypoint indices of the parent's graph, slots 0..H.
+        evaluation: The outage of slots 1..H with each slot's users where they are then (docs/
+            MODEL.md (M18)), on the seed's "evaluation" draws: every flight of the same plan,
+            horizon and seed is scored on the same fading (paired comparisons).
+        replans: The re-plans made along the way (slot of each: ``Replan.plan.lineage``).
+        planning_time_s: Their planning time, summed.
+    """
+
+    paths: IntArray
+    evaluation: Evaluation
+    replans: tuple[Replan, ...] = ()
+    planning_time_s: float = 0.0
+
+    def trajectories(self, graph: WaypointGraph) -> tuple[Trajectory, ...]:
+        return _trajectories(self.paths, graph)
+
+
+def rolling_replan(
+    parent: Plan,
+    *,
+    every_slots: int | None,
+    horizon_slots: int | None = None,
+    seed: int | None = None,
+    warm_start: bool = True,
+    switch_threshold_se: float = 2.0,
+    engine: Engine = "fast",
+) -> Flight:
+    """Fly ``parent`` for ``horizon_slots`` slots, re-planning every ``every_slots`` slots.
+
+    At slots N, 2N, ... below the horizon the plan being flown is re-planned (:func:`replan`) for
+    the users where the scenario's mobility model has them then, from each UAV's waypoint then;
+    the new plan is flown from there on. ``every_slots=None`` flies the parent alone (holding its
+    last waypoint past its end). The flight is evaluated against the users moving slot by slot.
+
+    Args:
+        parent: The first plan (its scenario's ``mobility`` moves the users; static users do not).
+        every_slots: Slots between re-plans (>= 1), or None for no re-planning.
+        horizon_slots: Slots flown (default: the parent's T).
+        seed: Seed of every re-plan and of the evaluation (default: the parent's).
+        warm_start, switch_threshold_se, engine: as :func:`replan`'s.
+
+    Raises:
+        ConfigError: naming ``every_slots`` or ``horizon_slots``.
+    """
+    horizon = _horizon(parent, horizon_slots)
+    if every_slots is not None and every_slots < 1:
+        raise ConfigError("every_slots must be >= 1 (or None: no re-planning)", field="every_slots")
+    seed = parent.seed if seed is None else seed
+    n = len(parent.trajectories)
+    flown = np.empty((n, horizon + 1), dtype=np.int64)
+    current, begun = parent, 0  # the plan flown and the slot its slot 0 is flown at
+    replans: list[Replan] = []
+    marks = [] if every_slots is None else list(range(every_slots, horizon, every_slots))
+    for s in [*marks, horizon]:
+        flown[:, begun : s + 1] = _continuation(
+            current, 0, _parent_waypoints(current, 0), s - begun
+        )
+        if s == horizon:
+            break
+        r = replan(
+            current, from_slot=s - begun, seed=seed, warm_start=warm_start,
+            switch_threshold_se=switch_threshold_se, engine=engine,
+        )  # fmt: skip
+        replans.append(r)
+        current, begun = r.plan, s
+    return Flight(
+        paths=flown,
+        evaluation=flight_evaluation(parent, flown, seed=seed),
+        replans=tuple(replans),
+        planning_time_s=sum(r.planning_time_s for r in replans),
+    )
+
+
+def flight_evaluation(parent: Plan, paths: IntArray, *, seed: int) -> Evaluation:
+    """Outage of ``paths`` (N, H + 1) on the parent's graph against its scenario's users moving
+    slot by slot (static users: the parent's), over the scenario's ``eval_rollouts``."""
+    sc = parent.scenario
+    table = _slot_tables(parent, paths.shape[1] - 1)
+    return evaluate_paths(
+        paths, table, parent.is_priority, sc.radio, rollouts=sc.learning.eval_rollouts,
+        rng=generator(streams(seed)["evaluation"]), engine="reference",
+    )  # fmt: skip
+
+
+def slot_oracle(
+    parent: Plan,
+    *,
+    horizon_slots: int | None = None,
+    params: OracleParams | None = None,
+    seed: int | None = None,
+    engine: Engine = "fast",
+) -> Flight:
+    """The yardstick for moving users: at every slot the best placement on the parent's graph for
+    that slot's users (:func:`~gcqap_mission.learning.evaluate.slot_oracle_paths`), as if the UAVs
+    could be anywhere at once; evaluated like :func:`rolling_replan`'s flights (the same draws).
+
+    ``params`` default: :data:`SLOT_ORACLE`, the oracle's search with fewer draws per slot (its
+    full race on every slot costs ~2 s a slot at the letter's scale).
+    """
+    horizon = _horizon(parent, horizon_slots)
+    seed = parent.seed if seed is None else seed
+    sc = parent.scenario
+    table = _slot_tables(parent, horizon)
+    clock = time.perf_counter()
+    paths = slot_oracle_paths(
+        table, parent.is_priority, sc.radio, num_uavs=sc.num_uavs,
+        params=SLOT_ORACLE if params is None else params, rng=generator(streams(seed)["oracle"]),
+        engine=engine,
+    )  # fmt: skip
+    return Flight(
+        paths=paths,
+        evaluation=flight_evaluation(parent, paths, seed=seed),
+        planning_time_s=time.perf_counter() - clock,
+    )
+
+
+def _slot_tables(parent: Plan, horizon: int) -> FloatArray:
+    """(H + 1, M, K) loss tables of slots 0..H for the parent's scenario's users (moving or not)."""
+    sc = parent.scenario
+    table = moving_user_tables(sc, parent.waypoints_m, horizon)
+    if table is not None:
+        return table
+    xy = np.broadcast_to(parent.user_xy_m, (horizon + 1, *parent.user_xy_m.shape))
+    return slot_path_loss_tables(parent.waypoints_m, xy, altitude_m=sc.altitude_m, radio=sc.radio)
+
+
+def _horizon(parent: Plan, horizon_slots: int | None) -> int:
+    horizon = parent.scenario.learning.slots_per_episode if horizon_slots is None else horizon_slots
+    if horizon < 1:
+        raise ConfigError("horizon_slots must be >= 1", field="horizon_slots")
+    return horizon
+
+
 __all__ = [
+    "SLOT_ORACLE",
     "WARM_EPSILON_START",
+    "Flight",
     "Replan",
     "StartPosition",
     "UavChange",
+    "flight_evaluation",
     "replan",
+    "rolling_replan",
+    "slot_oracle",
 ]

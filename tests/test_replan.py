@@ -9,10 +9,11 @@ import numpy as np
 import pytest
 
 from gcqap_mission import ConfigError, GeneratedUsers, LearningParams, Plan, Scenario, User
+from gcqap_mission.learning.evaluate import conditional_objective_samples, slot_path_loss_tables
 from gcqap_mission.model.mobility import MobilityParams
 from gcqap_mission.plan_file import Lineage
 from gcqap_mission.planner import plan, plans_equal
-from gcqap_mission.replan import replan
+from gcqap_mission.replan import replan, rolling_replan, slot_oracle
 
 
 def _paths(p: Plan) -> list[tuple[int, ...]]:
@@ -196,3 +197,69 @@ def test_bad_arguments_name_the_field(parent: Plan, kwargs: dict, field: str) ->
     with pytest.raises(ConfigError) as info:
         replan(parent, **kwargs)
     assert info.value.field == field
+
+
+@pytest.fixture(scope="module")
+def moving_parent(scenario: Scenario) -> Plan:
+    moving = scenario.with_updates(mobility={"speed_m_s": 3.0})
+    return plan(moving, seed=2, oracle=False)
+
+
+def test_rolling_replan_flies_segments_against_moving_users(moving_parent: Plan) -> None:
+    p = moving_parent
+    none = rolling_replan(p, every_slots=None)
+    assert none.evaluation == p.evaluation  # the plan's own evaluation follows the users too
+    assert [list(r) for r in none.paths] == [list(t.waypoint_indices) for t in p.trajectories]
+    every = rolling_replan(p, every_slots=6, horizon_slots=26)
+    assert every.paths.shape == (3, 27) and len(every.replans) == 4
+    assert [r.plan.lineage.start_slot for r in every.replans] == [6, 12, 18, 24]
+    assert [r.plan.lineage.version for r in every.replans] == [2, 3, 4, 5]
+    for r, s in zip(every.replans, [6, 12, 18, 24], strict=True):
+        # each re-plan starts where the flight is, for the users where they are then
+        assert [t.waypoint_indices[0] for t in r.plan.trajectories] == list(every.paths[:, s])
+        assert np.array_equal(r.plan.user_xy_m, p.scenario.user_positions_at(s))
+        end = min(s + 6, 26)
+        assert np.array_equal(every.paths[:, s : end + 1], _array(r.plan)[:, : end - s + 1])
+    for row in every.paths:
+        assert all(p.adjacency[a, b] for a, b in zip(row[:-1], row[1:], strict=True))
+    again = rolling_replan(p, every_slots=6, horizon_slots=26)
+    assert np.array_equal(again.paths, every.paths) and again.evaluation == every.evaluation
+    long = rolling_replan(p, every_slots=None, horizon_slots=26)
+    assert np.all(long.paths[:, 20:] == long.paths[:, 20:21])  # held past the parent's end
+
+
+def test_slot_oracle_places_each_slot_for_its_users(moving_parent: Plan) -> None:
+    p = moving_parent
+    oracle = slot_oracle(p, horizon_slots=8)
+    assert oracle.paths.shape == (3, 9)
+    none = rolling_replan(p, every_slots=None, horizon_slots=8)
+    assert oracle.evaluation.objective(40, 1) < none.evaluation.objective(40, 1)
+    # slot by slot, the oracle's placement beats the plan's own for that slot's users
+    sc = p.scenario
+    tables = slot_path_loss_tables(
+        p.waypoints_m, sc.user_positions(8), altitude_m=sc.altitude_m, radio=sc.radio
+    )
+    rng = np.random.default_rng(0)
+    wins = 0
+    for t in range(1, 9):
+        fading = rng.standard_exponential((256, *tables[t].shape))
+        keys = rng.random((256, tables.shape[2]))
+        both = np.stack([oracle.paths[:, t], none.paths[:, t]])
+        score = conditional_objective_samples(
+            both, tables[t], fading, keys, p.is_priority, sc.radio
+        ).mean(axis=1)
+        wins += score[0] <= score[1] + 1e-12
+    assert wins >= 7
+
+
+def _array(p: Plan) -> np.ndarray:
+    return np.array([t.waypoint_indices for t in p.trajectories])
+
+
+def test_rolling_replan_rejects_bad_intervals(moving_parent: Plan) -> None:
+    with pytest.raises(ConfigError) as info:
+        rolling_replan(moving_parent, every_slots=0)
+    assert info.value.field == "every_slots"
+    with pytest.raises(ConfigError) as info:
+        rolling_replan(moving_parent, every_slots=3, horizon_slots=0)
+    assert info.value.field == "horizon_slots"

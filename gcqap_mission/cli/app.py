@@ -31,6 +31,7 @@ _log = logging.getLogger(__name__)
 COMMAND_MODULES = (
     "plan",
     "compare",
+    "replan_study",
     "reproduce",
     "sweep",
     "size",

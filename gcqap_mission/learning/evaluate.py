@@ -459,6 +459,39 @@ def _best_placement(
     )
 
 
+def slot_oracle_paths(
+    slot_tables_db: FloatArray,
+    is_priority: BoolArray,
+    radio: RadioParams,
+    *,
+    num_uavs: int,
+    params: OracleParams,
+    rng: np.random.Generator,
+    engine: Engine = "fast",
+) -> IntArray:
+    """(N, T + 1) the best placement of each slot for its users: :func:`static_oracle`'s
+    screening and race on slot t's table ``slot_tables_db[t]`` (T + 1, M, K), slot by slot (slot 0
+    too). Unconstrained by flight between slots: a bound for moving users (docs/REPLANNING.md).
+
+    Stream: per slot, :func:`static_oracle`'s draws of steps 1 and 2 in its order.
+    """
+    t1, m, k = slot_tables_db.shape
+    rb = radio.interference == "rb"
+    out = np.empty((num_uavs, t1), dtype=np.int64)
+    for t in range(t1):
+        table = np.ascontiguousarray(slot_tables_db[t])
+        scorer: _Scorer
+        if engine == "fast":
+            from gcqap_mission.learning.fast import OracleScorer  # numba loads when needed
+
+            scorer = OracleScorer.build(table, is_priority, radio, num_uavs)
+        else:
+            scorer = _NumpyScorer(table, is_priority, radio)
+        race = _best_placement(scorer, m, k, num_uavs=num_uavs, params=params, rng=rng, rb=rb)
+        out[:, t] = race.best
+    return out
+
+
 def static_oracle(
     graph: WaypointGraph,
     path_loss_table_db: FloatArray,
@@ -534,6 +567,7 @@ __all__ = [
     "indicator_objective_scores",
     "evaluate_paths",
     "moving_user_tables",
+    "slot_oracle_paths",
     "slot_path_loss_tables",
     "greedy_rollout",
     "replay_paths",
