@@ -263,3 +263,22 @@ def test_rolling_replan_rejects_bad_intervals(moving_parent: Plan) -> None:
     with pytest.raises(ConfigError) as info:
         rolling_replan(moving_parent, every_slots=3, horizon_slots=0)
     assert info.value.field == "horizon_slots"
+
+
+def test_recondense_plans_cold_on_a_new_graph(parent: Plan) -> None:
+    xy = parent.user_xy_m.copy()
+    xy[:, 1] = 1000.0 - xy[:, 1]
+    r = replan(parent, users=xy, from_slot=2, recondense=True)
+    assert r.recondensed and not r.warm_start and not r.kept_parent
+    assert not np.array_equal(r.plan.waypoints_m, parent.waypoints_m)
+    assert r.episodes == parent.scenario.learning.episodes
+    g = r.plan.graph
+    for c in r.changes:  # the diff compares positions across the two graphs
+        before = parent.graph.points_m[list(c.previous)]
+        after = g.points_m[list(c.new)]
+        moved = np.flatnonzero(np.any(before != after, axis=1))
+        assert c.changed_slots == moved.size
+        # each UAV starts at the new waypoint nearest to where it is
+        here = parent.graph.points_m[parent.trajectories[c.uav].waypoint_indices[2]]
+        assert c.start_waypoint == g.nearest(here)
+    assert Plan.from_json(r.plan.to_json()).plan_id == r.plan.plan_id

@@ -177,3 +177,22 @@ def test_moving_users_change_the_evaluation_slot_by_slot() -> None:
     assert moving != static
     with pytest.raises(ValueError, match="slot tables"):
         evaluate_paths(paths, tables[:5], pr, sc.radio, rng=np.random.default_rng(1), **kwargs)
+
+
+def test_plan_with_moving_users_is_made_for_slot_0_and_evaluated_slot_by_slot(
+    small_scenario: Scenario,
+) -> None:
+    from gcqap_mission.planner import plan
+
+    static = plan(small_scenario, seed=1)
+    moving = plan(small_scenario.with_updates(mobility={"speed_m_s": 3.0}), seed=1)
+    # the same users at slot 0: the same training, trajectories and oracle placement ...
+    assert np.array_equal(static.q_tables, moving.q_tables)
+    assert [t.waypoint_indices for t in static.trajectories] == [
+        t.waypoint_indices for t in moving.trajectories
+    ]
+    assert static.oracle is not None and moving.oracle is not None
+    assert static.oracle.waypoints == moving.oracle.waypoints
+    # ... measured where the users are at each slot
+    assert moving.evaluation != static.evaluation
+    assert moving.oracle.evaluation != static.oracle.evaluation
