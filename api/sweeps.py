@@ -30,7 +30,6 @@ from collections import deque
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from types import TracebackType
 from typing import TYPE_CHECKING, Any
 
 from api.exceptions import Conflict, OverLimit, QueueFull
@@ -99,13 +98,8 @@ class _Counting:
     def __enter__(self) -> _Counting:
         return self
 
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        return None
+    def __exit__(self, *exc_info: object) -> None:
+        return None  # the runner leaves the backend it wraps entered
 
 
 @dataclass(slots=True)
