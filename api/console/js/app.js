@@ -72,6 +72,7 @@ async function start(key) {
     document.getElementById("plan-status").textContent = describeError(e);
   });
   ctx.onJob = (job) => view.update(job).catch(() => {});
+  ctx.followSlot = (t) => view.goTo(t);
   ctx.onPlan = (plan, job) => {
     fleet.setPlan(plan, job);
     if (plan) fleet.loadVehicles().catch(() => {});

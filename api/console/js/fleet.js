@@ -4,7 +4,7 @@
 
 import { describeError, roleAtLeast } from "./api.js";
 import { confirmAction } from "./dialog.js";
-import { clear, h, shortId } from "./svg.js";
+import { clear, fmt, h, shortId } from "./svg.js";
 
 const POLL_MS = 1000;
 const LINK_CLASS = { up: "ok", lost: "bad", connecting: "warn" };
@@ -82,7 +82,7 @@ export class FleetPanel {
           h("span", { class: "muted", text: ` ${m.current ?? "–"}/${m.total}` })]
         : [h("span", { class: "muted", text: "–" })];
       const sync = v.in_sync === null ? "–" : v.in_sync ? "yes" : "no";
-      const held = v.holds ? `holds ${shortId(v.holds.plan_id)} UAV ${v.holds.uav}` : "holds no plan";
+      const held = v.holds ? `plan ${shortId(v.holds.plan_id)} · UAV ${v.holds.uav}` : "no plan";
       tb.append(h("tr", { "data-vehicle": v.id, "data-mode": v.mode || "" }, [
         h("td", {}, [h("strong", { text: v.name }), h("div", { class: "muted", text: held })]),
         h("td", {}, [h("span", { class: `badge ${LINK_CLASS[v.link] || ""}`, text: v.link })]),
@@ -152,6 +152,7 @@ export class FleetPanel {
     const samePlan = rows.dataset.plan === this.planId;
     clear(rows);
     rows.dataset.plan = this.planId;
+    if (!this.vehicles.length) rows.append(h("p", { class: "muted", text: "Register a vehicle to upload to." }));
     this.plan.trajectories.forEach((t, i) => {
       const id = `assign-uav-${t.uav}`;
       const sel = h("select", { id, "data-uav": t.uav }, [h("option", { value: "", text: "— none —" })]);
@@ -318,9 +319,14 @@ export class FleetPanel {
       ]))),
     ]);
     body.append(h("div", { class: "table-wrap" }, [table]));
+    const slots = f.vehicles.map((v) => v.slot).filter((x) => x !== null);
+    if (f.status === "flying" && slots.length && f.plan_id === this.planId && document.getElementById("follow-flight").checked) {
+      this.ctx.followSlot(Math.min(...slots));
+    }
     const r = f.result;
     if (r && r.flown) {
-      body.append(h("p", { class: "muted", text: `Outage over ${r.slots} flown slots: network flown ${r.flown.network ?? "–"} vs planned ${r.planned.network ?? "–"}` }));
+      body.append(h("p", { class: "muted", text: `Outage over ${r.slots} flown slots, at the flown positions against the planned ones: ` +
+        `network ${fmt(r.flown.network)} / ${fmt(r.planned.network)}, priority ${fmt(r.flown.priority)} / ${fmt(r.planned.priority)}` }));
     }
     const cmds = document.getElementById("flight-commands");
     if (!this.operator || !cmds) return;

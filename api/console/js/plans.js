@@ -247,10 +247,20 @@ export class PlanView {
   }
 
   async show(id) {
+    if (id === this.id && this.showing) return this.showing; // chosen again while it loads or shows
     this.stopPlay();
     this.id = id;
-    this.job = await this.ctx.api.get(`/plans/${id}`);
-    await this.render();
+    this.showing = (async () => {
+      this.job = await this.ctx.api.get(`/plans/${id}`);
+      await this.render();
+    })();
+    try {
+      await this.showing;
+    } catch (e) {
+      this.showing = null;
+      throw e;
+    }
+    return this.showing;
   }
 
   /** A job changed (event stream): redraw when its status changed. */
@@ -359,6 +369,15 @@ export class PlanView {
     }
     out.textContent = text;
     this.slider.setAttribute("aria-valuetext", text);
+  }
+
+  /** Show slot `t` of the plan (clamped), as the slider would. */
+  goTo(t) {
+    if (!this.plan) return;
+    const slot = Math.max(0, Math.min(Number(this.slider.max), t));
+    if (String(slot) === this.slider.value) return;
+    this.slider.value = String(slot);
+    this.setSlot(slot);
   }
 
   step(d) {
