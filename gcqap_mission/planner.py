@@ -31,13 +31,12 @@ from gcqap_mission.learning.env import WaypointEnv
 from gcqap_mission.learning.evaluate import (
     SlotReplay,
     evaluate_paths,
-    greedy_rollout,
     moving_user_tables,
     replay_paths,
     start_waypoints,
     static_oracle,
 )
-from gcqap_mission.learning.trainer import Engine, Progress, train
+from gcqap_mission.learning.trainer import Engine, Progress
 from gcqap_mission.model.radio import path_loss_db
 from gcqap_mission.model.scenario import Scenario
 from gcqap_mission.plan_file import PLAN_FORMAT_VERSION, Plan, Trajectory, plans_equal
@@ -128,26 +127,14 @@ def plan(
     lp = scenario.learning
     env, exploration = training_env(scenario, prep, seed=seed)
     start = start_waypoints(prep.graph, scenario.launch_points())
-    if lp.reward_samples is None:  # the letter's learner
-        training = train(env, lp, exploration=exploration, progress=progress, engine=engine)
-        timings["training"] = training.wall_time_s
-        t_eval = time.perf_counter()
-        paths = greedy_rollout(training.q_tables, prep.graph, start, lp.slots_per_episode)
-    else:  # the expected-reward learner; its rollouts are part of its run selection
-        if engine != "fast":
-            raise ConfigError(
-                "the expected-reward learner (learning.reward_samples) runs on the fast engine",
-                field="engine",
-            )
-        from gcqap_mission.learning.expected import train_expected
+    from gcqap_mission.learning.expected import learn_paths  # numba loads only when planning
 
-        expected = train_expected(
-            env, lp, rng=generator(rs["training"]), exploration=exploration, start=start,
-            progress=progress,
-        )  # fmt: skip
-        training, paths = expected.training, expected.paths
-        timings["training"] = training.wall_time_s
-        t_eval = time.perf_counter()
+    training, paths = learn_paths(
+        env, lp, rng=generator(rs["training"]), exploration=exploration, start=start,
+        progress=progress, engine=engine,
+    )  # fmt: skip
+    timings["training"] = training.wall_time_s
+    t_eval = time.perf_counter()
     # moving users (scenario.mobility): each slot evaluated where the users are then (MODEL.md (M18))
     moving = moving_user_tables(scenario, prep.graph.points_m, lp.slots_per_episode)
     evaluation = evaluate_paths(

@@ -53,7 +53,7 @@ from gcqap_mission.learning.evaluate import (
     slot_path_loss_tables,
     static_oracle,
 )
-from gcqap_mission.learning.trainer import Engine, Progress, train
+from gcqap_mission.learning.trainer import Engine, Progress
 from gcqap_mission.learning.training import TrainingResult
 from gcqap_mission.model.scenario import LearningParams, OracleParams, Scenario, User
 from gcqap_mission.plan_file import Lineage, Plan, Trajectory
@@ -450,26 +450,14 @@ def _learn(
 ) -> tuple[TrainingResult, IntArray]:
     """Train on ``budget`` from ``initial_q`` and roll the greedy policy out from ``start``:
     plan()'s learning step with a warm start (same streams of ``seed``)."""
-    rs = streams(seed)
-    exploration = spawn_generators(rs["exploration"], env.num_uavs)
-    if budget.reward_samples is None:  # the letter's learner
-        training = train(
-            env, budget, exploration=exploration, progress=progress, engine=engine,
-            initial_q=initial_q, epsilon_start=epsilon_start,
-        )  # fmt: skip
-        return training, greedy_rollout(training.q_tables, env.graph, start, env.slots_per_episode)
-    if engine != "fast":
-        raise ConfigError(
-            "the expected-reward learner (learning.reward_samples) runs on the fast engine",
-            field="engine",
-        )
-    from gcqap_mission.learning.expected import train_expected
+    from gcqap_mission.learning.expected import learn_paths  # numba loads only when planning
 
-    expected = train_expected(
-        env, budget, rng=generator(rs["training"]), exploration=exploration, start=start,
-        progress=progress, initial_q=initial_q, epsilon_start=epsilon_start,
+    rs = streams(seed)
+    return learn_paths(
+        env, budget, rng=generator(rs["training"]),
+        exploration=spawn_generators(rs["exploration"], env.num_uavs), start=start,
+        progress=progress, engine=engine, initial_q=initial_q, epsilon_start=epsilon_start,
     )  # fmt: skip
-    return expected.training, expected.paths
 
 
 def _continuation(parent: Plan, from_slot: int, start: IntArray, slots: int) -> IntArray:

@@ -40,7 +40,14 @@ from gcqap_mission.learning import _fast_kernels as kern
 from gcqap_mission.learning.env import WaypointEnv
 from gcqap_mission.learning.evaluate import greedy_rollout
 from gcqap_mission.learning.fast import SlotTables, block_orders, feasible_csr
-from gcqap_mission.learning.training import Progress, TrainingResult, epsilon_at, initial_tables
+from gcqap_mission.learning.trainer import train
+from gcqap_mission.learning.training import (
+    Engine,
+    Progress,
+    TrainingResult,
+    epsilon_at,
+    initial_tables,
+)
 from gcqap_mission.model.scenario import LearningParams
 
 _EPISODES_PER_CALL = 100  # progress granularity
@@ -220,4 +227,44 @@ def train_expected(
     )
 
 
-__all__ = ["ExpectedTraining", "PlacementValues", "settle", "train_expected"]
+def learn_paths(
+    env: WaypointEnv,
+    params: LearningParams,
+    *,
+    rng: np.random.Generator,
+    exploration: Sequence[np.random.Generator],
+    start: IntArray,
+    progress: Progress | None = None,
+    engine: Engine = "fast",
+    initial_q: FloatArray | None = None,
+    epsilon_start: float = 1.0,
+) -> tuple[TrainingResult, IntArray]:
+    """The learning step of a plan: train the scenario's learner and return its trajectories.
+
+    The letter's learner (``reward_samples`` None): :func:`~gcqap_mission.learning.trainer.train`
+    and the greedy rollout from ``start``; the expected-reward learner: :func:`train_expected`
+    (its rollouts are part of its run selection), with ``rng`` its "training" stream. A warm start
+    passes ``initial_q`` and ``epsilon_start`` (re-planning, :mod:`gcqap_mission.replan`).
+
+    Returns:
+        (training result, (N, T + 1) waypoint indices from ``start``).
+    """
+    if params.reward_samples is None:
+        training = train(
+            env, params, exploration=exploration, progress=progress, engine=engine,
+            initial_q=initial_q, epsilon_start=epsilon_start,
+        )  # fmt: skip
+        return training, greedy_rollout(training.q_tables, env.graph, start, env.slots_per_episode)
+    if engine != "fast":
+        raise ConfigError(
+            "the expected-reward learner (learning.reward_samples) runs on the fast engine",
+            field="engine",
+        )
+    expected = train_expected(
+        env, params, rng=rng, exploration=exploration, start=start, progress=progress,
+        initial_q=initial_q, epsilon_start=epsilon_start,
+    )  # fmt: skip
+    return expected.training, expected.paths
+
+
+__all__ = ["ExpectedTraining", "PlacementValues", "learn_paths", "settle", "train_expected"]
