@@ -18,8 +18,12 @@ Decisions (docs/REPLANNING.md gives the reasons):
   and the parent's continuation (the UAVs flying on as planned) stays the plan unless the newly
   trained trajectories are better by the expected objective (M10) on common draws by more than
   ``switch_threshold_se`` paired standard errors: a re-plan that changes nothing it need not,
-  so a mission swap happens only where it pays. With the same users, start and seed as the parent
-  the warm start returns the parent's trajectories exactly (``tests/test_replan.py``).
+  so a mission swap happens only where it pays.
+- **Nothing to re-plan.** With the parent's own inputs (``from_slot=0``, the same users, start,
+  scenario and seed) the cold plan is the parent (``plan()`` is deterministic): a warm start
+  returns the parent's trajectories and Q-tables without training, and a cold start reproduces
+  them (and ``plan()``'s Q-tables) bit for bit; both are checked against a fresh cold plan in
+  ``tests/test_replan.py``.
 - **Cold start** (``warm_start=False``): the plan a fresh :func:`~gcqap_mission.planner.plan` makes
   on the same graph from the given start, with the scenario's full budget; with nothing changed,
   exactly the parent's trajectories too.
