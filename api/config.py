@@ -40,6 +40,8 @@ class Settings(BaseSettings):
         sweep_scheduler: ``tcp://HOST:PORT`` of a dask.distributed scheduler: sweeps run on that
             cluster instead of the service's pool (needs ``gcqap-mission[dask]``).
         max_body_bytes: Largest request body (then 413).
+        max_in_flight: Requests answered at once at most (event streams and health not
+            counted); one more gets 429 with Retry-After before any work is done for it.
         max_users .. max_work: Size limits of one plan job (then 422 naming the field).
         console_tile_url: Basemap tiles of the console's map, an ``http(s)://`` template with
             ``{z}``, ``{x}`` and ``{y}`` (slippy-map tiles); None (the default): no basemap, the
@@ -62,6 +64,7 @@ class Settings(BaseSettings):
     sweep_workers: int = Field(1, ge=1, le=256)
     sweep_scheduler: str | None = None
     max_body_bytes: int = Field(1_048_576, ge=1024)
+    max_in_flight: int = Field(32, ge=1, le=10_000)
     max_users: int = Field(2_000, ge=1)
     max_uavs: int = Field(16, ge=1)
     max_waypoints: int = Field(200, ge=1)

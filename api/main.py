@@ -28,7 +28,7 @@ from api.fleet import Fleet
 from api.flights import Flights
 from api.jobs import PlanJobs
 from api.metrics import HttpMetrics, ServiceMetrics
-from api.middleware import AuditLog, BodyLimit, HostAllowList
+from api.middleware import AuditLog, BodyLimit, HostAllowList, LoadShed
 from api.routes import admin, console, events, health, missions, plans, vehicles
 from api.routes import flights as flight_routes
 from api.routes import sweeps as sweep_routes
@@ -126,11 +126,17 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(events.metrics_router)
     app.include_router(console.router, prefix=API_PREFIX)
     console.mount(app, s)  # the operator's console at / (api/console), no key for the page
-    # Outermost last: Host allow-list, audit log (so a 413 is recorded too), body limit, metrics.
+    # Outermost last: Host allow-list, load shedding (a 429 before any work), audit log (so a 413
+    # is recorded too), body limit, metrics.
     app.add_middleware(HttpMetrics, metrics_of=lambda: metrics, prefix=API_PREFIX)
     app.add_middleware(BodyLimit, max_bytes=s.max_body_bytes)
     app.add_middleware(
         AuditLog, store_of=lambda: getattr(app.state, "store", None), prefix=API_PREFIX
+    )
+    app.add_middleware(
+        LoadShed,
+        max_in_flight=s.max_in_flight,
+        exempt=frozenset({f"{API_PREFIX}/health", f"{API_PREFIX}/events"}),
     )
     app.add_middleware(HostAllowList, hosts=s.allowed_hosts)
     return app

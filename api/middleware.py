@@ -4,6 +4,10 @@
   rebinding page in a browser cannot reach the service through a name it does not know).
 - :class:`BodyLimit`: a body over ``max_bytes`` gets 413 before the application reads it:
   at once from ``Content-Length``, or after ``max_bytes`` of a chunked body (never read whole).
+- :class:`LoadShed`: more than ``max_in_flight`` requests being answered at once gets 429 with
+  ``Retry-After`` before any work is done for it (no key check, no database, no thread), so a
+  flood is refused at the cost of parsing its requests; ``/v1/health`` and event streams are not
+  counted or refused.
 - :class:`AuditLog`: every state-changing request (POST, PUT, PATCH, DELETE) is stored once
   answered: which key, which route, which target, the status, the time.
 """
@@ -127,6 +131,35 @@ class BodyLimit:
         await self.app(scope, replay, send)
 
 
+class LoadShed:
+    def __init__(self, app: ASGIApp, *, max_in_flight: int, exempt: frozenset[str]) -> None:
+        self.app = app
+        self.max_in_flight = max_in_flight
+        self.exempt = exempt  # paths neither counted nor refused
+        self.in_flight = 0
+        self.shed = 0
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] != "http" or scope.get("path") in self.exempt:
+            await self.app(scope, receive, send)
+            return
+        if self.in_flight >= self.max_in_flight:
+            self.shed += 1
+            body = ErrorOut(
+                error="Busy",
+                message=f"the service is answering {self.in_flight} requests already; "
+                "retry after the Retry-After seconds",
+                reason=f"limit {self.max_in_flight} requests at once",
+            )
+            await send_error(send, 429, body, {"retry-after": "1"})
+            return
+        self.in_flight += 1
+        try:
+            await self.app(scope, receive, send)
+        finally:
+            self.in_flight -= 1
+
+
 class AuditLog:
     def __init__(self, app: ASGIApp, *, store_of: Any, prefix: str = "") -> None:
         self.app = app
@@ -174,4 +207,4 @@ class AuditLog:
                     _log.exception("could not write the audit record")
 
 
-__all__ = ["AuditLog", "BodyLimit", "HostAllowList", "host_name", "send_error"]
+__all__ = ["AuditLog", "BodyLimit", "HostAllowList", "LoadShed", "host_name", "send_error"]

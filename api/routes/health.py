@@ -5,6 +5,8 @@ from __future__ import annotations
 
 from importlib.metadata import PackageNotFoundError, version
 
+import anyio
+import anyio.to_thread
 from fastapi import APIRouter, Request
 from fastapi.responses import JSONResponse
 
@@ -33,10 +35,14 @@ def openapi_document(request: Request, _key: ViewerKey) -> JSONResponse:
 
 
 @router.get("/health")
-def health(request: Request) -> HealthOut:
+async def health(request: Request) -> HealthOut:
     """The service is up and its database answers."""
     store: PlanStore = request.app.state.store
-    ok = store.ping()
+    # Its own threads: a flood that fills the shared thread pool must not queue the health check.
+    limiter = getattr(request.app.state, "health_limiter", None)
+    if limiter is None:
+        limiter = request.app.state.health_limiter = anyio.CapacityLimiter(4)
+    ok = await anyio.to_thread.run_sync(store.ping, limiter=limiter)
     return HealthOut(
         status="ok" if ok else "degraded", version=VERSION, database="ok" if ok else "unavailable"
     )

@@ -3,8 +3,10 @@ abuse found, one test each."""
 
 from __future__ import annotations
 
+import asyncio
+
 import pytest
-from conftest import ApiClient
+from conftest import ApiClient, ClientFactory, long_body
 
 
 @pytest.mark.parametrize("path", ["/plans", "/audit"])
@@ -60,3 +62,27 @@ async def test_a_non_finite_events_timeout_is_422_not_an_endless_stream(
 ) -> None:
     r = await client.get("/events", params={"timeout_s": value, "max_events": 1})
     assert r.status_code == 422 and r.json()["field"] == "timeout_s", r.text
+
+
+async def test_requests_past_max_in_flight_are_429_at_once_health_still_answers(
+    make_client: ClientFactory,
+) -> None:
+    async with make_client(max_in_flight=1) as client:
+        waiting = asyncio.create_task(
+            client.post("/plans", json=long_body(), params={"wait": "true"})
+        )
+        loop = asyncio.get_running_loop()
+        deadline = loop.time() + 30
+        while not client.store.list_plans(status="running"):  # the wait holds the only place
+            assert loop.time() < deadline
+            await asyncio.sleep(0.02)
+        r = await client.get("/plans")
+        assert r.status_code == 429 and r.json()["error"] == "Busy", r.text
+        assert int(r.headers["retry-after"]) >= 1 and "limit 1" in r.json()["reason"]
+        assert (await client.get("/health")).json()["status"] == "ok"  # not counted, not refused
+        (job,) = client.store.list_plans(status="running")
+        client.app.state.jobs.cancel(job.id)
+        assert (await waiting).status_code == 200
+        assert (await client.get("/plans")).status_code == 200  # the place is free again
+    doc = client.app.openapi()
+    assert "429" in doc["paths"]["/v1/plans"]["get"]["responses"]
