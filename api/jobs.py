@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import functools
 import logging
 import threading
 import time
@@ -26,12 +27,13 @@ from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any
 
-from api.exceptions import Conflict, JobStopped, QueueFull
-from api.planning import PlanRequest
+from api.exceptions import Conflict, JobStopped, PlanNotReady, QueueFull
+from api.planning import PlanRequest, ReplanRequest, replan_result
 from api.store import PlanRecord, PlanStore, Status
 from gcqap_mission.errors import GcqapError
 from gcqap_mission.model.scenario import Scenario
 from gcqap_mission.planner import Plan, plan, scheme_spec
+from gcqap_mission.replan import Replan, replan
 
 _log = logging.getLogger(__name__)
 
@@ -43,7 +45,7 @@ Listener = Callable[[str, str, dict[str, Any]], None]
 @dataclass(slots=True)
 class _Job:
     id: str
-    request: PlanRequest
+    request: PlanRequest | ReplanRequest
     scenario: Scenario
     stop: threading.Event = field(default_factory=threading.Event)
     stop_status: Status = "cancelled"
@@ -94,6 +96,47 @@ class PlanJobs:
         Raises:
             QueueFull: ``max_queued`` jobs already wait for a worker.
         """
+        return self._submit(
+            request, scenario,
+            lambda: self.store.create_plan(
+                scenario=scenario.model_dump(mode="json"), scheme=request.scheme,
+                seed=request.seed, oracle=request.oracle, preset=request.preset,
+                overrides=dict(request.overrides),
+                episodes_total=scenario.learning.episodes * scenario.learning.restarts,
+                submitted_by=submitted_by,
+            ),
+        )  # fmt: skip
+
+    def submit_replan(
+        self, request: ReplanRequest, scenario: Scenario, *, submitted_by: str | None = None
+    ) -> PlanRecord:
+        """Store a re-plan job (queued; the next version of the parent's lineage) and start it.
+
+        Raises:
+            UnknownPlan: No parent. PlanNotReady: The parent is not done.
+            QueueFull: ``max_queued`` jobs already wait for a worker.
+        """
+        parent = self.store.get_plan(request.parent_id)
+        if parent.status != "done":
+            raise PlanNotReady(parent.id, parent.status)
+        return self._submit(
+            request, scenario,
+            lambda: self.store.create_plan(
+                scenario=scenario.model_dump(mode="json"), scheme=parent.scheme,
+                seed=parent.seed if request.seed is None else request.seed,
+                oracle=request.oracle, preset=parent.preset, overrides=None,
+                submitted_by=submitted_by, parent_id=parent.id,
+                start_slot=parent.start_slot + request.from_slot,
+                replan={"request": request.doc(), "result": None},
+            ),
+        )  # fmt: skip
+
+    def _submit(
+        self,
+        request: PlanRequest | ReplanRequest,
+        scenario: Scenario,
+        create: Callable[[], PlanRecord],
+    ) -> PlanRecord:
         with self._lock:
             if self._closed:
                 raise Conflict("the service is stopping")
@@ -104,16 +147,7 @@ class PlanJobs:
                     f"{waiting} plan jobs are waiting for a worker; try again later",
                     retry_after_s=self._retry_after_s(),
                 )
-            record = self.store.create_plan(
-                scenario=scenario.model_dump(mode="json"),
-                scheme=request.scheme,
-                seed=request.seed,
-                oracle=request.oracle,
-                preset=request.preset,
-                overrides=dict(request.overrides),
-                episodes_total=scenario.learning.episodes * scenario.learning.restarts,
-                submitted_by=submitted_by,
-            )
+            record = create()
             job = _Job(record.id, request, scenario, total=record.episodes_total)
             self._jobs[record.id] = job
             job.future = self._executor.submit(self._run, job)
@@ -213,8 +247,12 @@ class PlanJobs:
                 self._emit(job.id, "progress", {"episodes_done": done, "episodes": total})
 
         t0 = time.perf_counter()
+        replanned: dict[str, Any] | None = None
         try:
-            result = run_plan(job.scenario, job.request, progress=progress)
+            if isinstance(job.request, ReplanRequest):
+                result, replanned = self._run_replan(job.request, progress=progress)
+            else:
+                result = run_plan(job.scenario, job.request, progress=progress)
             if job.stop.is_set():  # asked to stop after training (evaluation, oracle)
                 raise JobStopped(job.stop_status)
         except JobStopped:
@@ -233,10 +271,30 @@ class PlanJobs:
             self._emit(job.id, "failed", {"status": "failed", "error": "InternalError"})
             raise
         self.store.set_progress(job.id, job.total, job.total)
+        if replanned is not None:
+            self.store.set_replan(job.id, replanned)
         self.store.mark_done(job.id, plan_json=result.to_json(), summary=self._summarize(result))
-        self._emit(
-            job.id, "done", {"status": "done", "duration_s": round(time.perf_counter() - t0, 6)}
-        )
+        done: dict[str, Any] = {"status": "done",
+                                "duration_s": round(time.perf_counter() - t0, 6)}  # fmt: skip
+        if replanned is not None:
+            res = replanned["result"]
+            done.update(parent_id=job.request.parent_id, changed=res["changed"],  # type: ignore[union-attr]
+                        time_saved_s=res["time_saved_s"])  # fmt: skip
+        self._emit(job.id, "done", done)
+
+    def _run_replan(
+        self, request: ReplanRequest, *, progress: Callable[[int, int], None]
+    ) -> tuple[Plan, dict[str, Any]]:
+        text = self.store.plan_json(request.parent_id)
+        if text is None:  # the parent is done (checked at submission) and plans are immutable
+            raise PlanNotReady(request.parent_id, self.store.get_plan(request.parent_id).status)
+        parent = Plan.from_json(text)
+        warm, cold = run_replan(parent, request, progress=progress)
+        record = self.store.get_plan(request.parent_id)
+        return warm.plan, {
+            "request": request.doc(),
+            "result": {**replan_result(warm, cold), "parent_version": record.version},
+        }
 
 
 def run_plan(
@@ -259,4 +317,29 @@ def run_plan(
     )
 
 
-__all__ = ["Listener", "PlanJobs", "Summarize", "run_plan"]
+def run_replan(
+    parent: Plan, request: ReplanRequest, *, progress: Callable[[int, int], None]
+) -> tuple[Replan, Replan | None]:
+    """The library's re-plan of a job, then (``compare_cold``) the cold plan of the same problem;
+    progress counts the episodes of both runs."""
+    _log.info("re-planning %s from slot %d (warm %s)", request.parent_id, request.from_slot,
+              request.warm_start)  # fmt: skip
+    offset = 0
+
+    def counted(done: int, total: int) -> None:
+        progress(offset + done, offset + total)
+
+    same_problem = functools.partial(
+        replan, parent, from_slot=request.from_slot,
+        users=None if request.users is None else list(request.users),
+        start_positions=None if request.start_positions is None else list(request.start_positions),
+        seed=request.seed, progress=counted,
+    )  # fmt: skip
+    made = same_problem(warm_start=request.warm_start, oracle=request.oracle)
+    if not (request.compare_cold and request.warm_start):
+        return made, None
+    offset = made.episodes * made.restarts
+    return made, same_problem(warm_start=False)
+
+
+__all__ = ["Listener", "PlanJobs", "Summarize", "run_plan", "run_replan"]

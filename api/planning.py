@@ -2,6 +2,8 @@
 service's limits, and its summary.
 
 :class:`PlanRequest` is what :mod:`api.jobs` runs; the REST layer builds it from its body model.
+:class:`ReplanRequest` is a re-plan job (a new version of a done plan, warm-started from its
+Q-tables by :func:`gcqap_mission.replan.replan`), and :func:`replan_result` its stored result.
 :func:`check_limits` rejects a job whose size (users, UAVs, waypoints, episodes, candidate grid)
 or estimated work is over the configured limit, before it is queued: a well-formed but extreme
 scenario gets a 422 naming the field to change instead of taking the only worker for hours.
@@ -17,8 +19,9 @@ from typing import Any
 
 from api.exceptions import OverLimit
 from gcqap_mission.errors import ConfigError
-from gcqap_mission.model.scenario import Scenario
+from gcqap_mission.model.scenario import Scenario, User
 from gcqap_mission.presets import DEFAULT_PRESET, preset_scenario
+from gcqap_mission.replan import Replan, StartPosition
 
 #: A segment of a pydantic error location that names a model or type of a union, not a field.
 _MODEL_TAG = re.compile(r"^([A-Z][A-Za-z0-9]*|\w+\[.*\])$")
@@ -46,6 +49,132 @@ class PlanRequest:
             elif exc.field is None:
                 exc.field = "scenario"
             raise
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class ReplanRequest:
+    """A re-plan job: a new version of ``parent_id`` from its slot ``from_slot`` on.
+
+    Attributes:
+        parent_id: The done plan re-planned (the service's id).
+        from_slot: The parent's slot the new version takes over at (its slot 0).
+        users: Where the users are, static from now on (their own priority flags); None = the
+            parent scenario's users at ``from_slot`` (its mobility model continued, static users
+            staying where they are).
+        start_positions: Per UAV its (x_m, y_m) (its live position, for a plan being flown) or
+            a waypoint index of the parent's graph; None = where the parent has it at
+            ``from_slot``.
+        seed: Root of the new version's random draws (None: the parent's seed).
+        warm_start: Start from the parent's Q-tables (False: a cold plan on the same graph).
+        compare_cold: Also plan cold from the same start for the same users, to report the
+            planning time saved (and whether the plans agree).
+        oracle: Also compute the best static placement for the new users.
+        asked: The request as the client put it (for the record).
+    """
+
+    parent_id: str
+    from_slot: int
+    users: tuple[User, ...] | None = None
+    start_positions: tuple[StartPosition, ...] | None = None
+    seed: int | None = None
+    warm_start: bool = True
+    compare_cold: bool = True
+    oracle: bool = False
+    asked: Mapping[str, Any] = field(default_factory=dict)
+
+    def scenario(self, parent: Scenario) -> Scenario:
+        """The parent's scenario with the new users (what the limits are checked on); a
+        ConfigError names the body field (``users``)."""
+        if self.users is None:
+            return parent
+        try:
+            return parent.with_updates(users=[u.model_dump() for u in self.users], mobility=None)
+        except ConfigError as exc:
+            raise ConfigError(str(exc), field="users") from None
+
+    def doc(self) -> dict[str, Any]:
+        """The stored request: what was asked, and how it was resolved."""
+        return {
+            "asked": dict(self.asked),
+            "from_slot": self.from_slot,
+            "users": None if self.users is None else len(self.users),
+            "start_positions": None
+            if self.start_positions is None
+            else [
+                p if isinstance(p, int) else [round(p[0], 3), round(p[1], 3)]
+                for p in self.start_positions
+            ],  # fmt: skip
+            "seed": self.seed,
+            "warm_start": self.warm_start,
+            "compare_cold": self.compare_cold,
+            "oracle": self.oracle,
+        }
+
+
+def mobility_users(scenario: Scenario, *, at_slot: int, from_slot: int) -> tuple[User, ...] | None:
+    """The users where the scenario's mobility model has them at slot ``at_slot``, static from
+    then on; None when that is the re-plan slot itself (the re-plan then continues the motion)."""
+    if scenario.mobility is None:
+        raise ConfigError(
+            "the plan's scenario has no mobility model (scenario.mobility)",
+            field="users.from_mobility_at_slot",
+        )
+    if at_slot == from_slot:
+        return None
+    xy = scenario.user_positions(at_slot, first_slot=at_slot)[0]
+    _xy0, priority = scenario.user_layout()
+    return tuple(
+        User(x_m=float(x), y_m=float(y), priority=bool(p))
+        for (x, y), p in zip(xy, priority, strict=True)
+    )
+
+
+def replan_result(warm: Replan, cold: Replan | None) -> dict[str, Any]:
+    """A re-plan job's stored result: per UAV what changed against the parent's continuation,
+    and the planning time saved against the cold plan of the same problem (when made)."""
+    result: dict[str, Any] = {
+        "from_slot": warm.from_slot,
+        "warm_start": warm.warm_start,
+        "kept_parent": warm.kept_parent,
+        "changed": warm.changed,
+        "episodes": warm.episodes,
+        "restarts": warm.restarts,
+        "objective": {
+            "previous": _finite(warm.objective_previous),
+            "trained": _finite(warm.objective_trained),
+            "gain_se": _finite(warm.objective_gain_se),
+        },  # fmt: skip
+        "uavs": [
+            {
+                "uav": c.uav,
+                "changed": c.changed,
+                "first_changed_slot": c.first_changed_slot,
+                "changed_slots": c.changed_slots,
+                "start_waypoint": c.start_waypoint,
+                "previous": list(c.previous),
+                "new": list(c.new),
+            }  # fmt: skip
+            for c in warm.changes
+        ],
+        "planning_time_s": round(warm.planning_time_s, 6),
+        "cold": None,
+        "time_saved_s": None,
+    }
+    if cold is not None:
+        same = all(
+            a.waypoint_indices == b.waypoint_indices
+            for a, b in zip(warm.plan.trajectories, cold.plan.trajectories, strict=True)
+        )
+        result["cold"] = {"planning_time_s": round(cold.planning_time_s, 6),
+                          "episodes": cold.episodes, "restarts": cold.restarts,
+                          "same_trajectories": same,
+                          "objective": _finite(cold.objective_trained)}  # fmt: skip
+        result["time_saved_s"] = round(cold.planning_time_s - warm.planning_time_s, 6)
+    return result
+
+
+def _finite(x: float) -> float | None:
+    return None if not math.isfinite(x) else round(float(x), 9)
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -131,4 +260,12 @@ def check_limits(scenario: Scenario, *, oracle: bool, limits: Limits) -> float:
     return total
 
 
-__all__ = ["Limits", "PlanRequest", "check_limits", "work_terms"]
+__all__ = [
+    "Limits",
+    "PlanRequest",
+    "ReplanRequest",
+    "check_limits",
+    "mobility_users",
+    "replan_result",
+    "work_terms",
+]
