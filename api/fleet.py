@@ -15,6 +15,7 @@ once every plan was accepted, so a half plan is never taken for the plan.
 from __future__ import annotations
 
 import asyncio
+import dataclasses
 import logging
 import time
 from collections.abc import Sequence
@@ -189,7 +190,11 @@ class Fleet:
         # The vehicle reports no plan ids (or none since the upload): download and compare.
         missions = {m.uav: m for m in await self.missions(held["plan_id"])}
         m = missions[held["uav"]]
-        expected: list[tuple[int, tuple[Any, ...]]] = [(MissionType.MISSION, m.mission)]
+        mission = m.mission
+        if held.get("current_item") is not None:  # switched in flight: entered at that item
+            mission = tuple(dataclasses.replace(it, current=int(it.seq == held["current_item"]))
+                            for it in mission)  # fmt: skip
+        expected: list[tuple[int, tuple[Any, ...]]] = [(MissionType.MISSION, mission)]
         if held.get("fence") and m.fence:
             expected.append((MissionType.FENCE, m.fence))
         if held.get("rally") and m.rally:

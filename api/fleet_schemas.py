@@ -71,6 +71,11 @@ class HeldOut(BaseModel):
     fence: bool
     rally: bool
     ids: dict[str, int]
+    current_item: int | None = Field(
+        None,
+        description="switched in flight (POST /v1/flights/{id}/swap): the item its mission was "
+        "entered at, flagged current (upload_id is then the switch's id)",
+    )
 
 
 class VehicleOut(BaseModel):
@@ -228,6 +233,72 @@ class FlightIn(_In):
 
     plan_id: str = Field(min_length=1, max_length=32)
     assignments: list[AssignmentIn] = Field(min_length=1, max_length=64)
+    replan_every_slots: int | None = Field(
+        None,
+        ge=1,
+        le=10_000,
+        description="re-plan every N slots of the flight (from the users last posted to POST "
+        "/v1/plans/{id}/users, else the scenario's mobility model) and switch to each new version",
+    )
+
+
+class SwapIn(_In):
+    """``POST /v1/flights/{id}/swap``: a done version of the flight's plan to take over now."""
+
+    model_config = ConfigDict(
+        extra="forbid", frozen=True, json_schema_extra={"examples": [{"plan_id": "PLAN_ID"}]}
+    )
+
+    plan_id: str = Field(min_length=1, max_length=32)
+
+
+class SetCurrentOut(BaseModel):
+    item: int = Field(description="the item set current (DO_SET_MISSION_CURRENT) after the upload")
+    slot: int | None
+    accepted: bool
+    result: str = Field(description="MAV_RESULT name (accepted, denied, ...) or timeout")
+
+
+class SwapVehicleOut(BaseModel):
+    vehicle_id: str
+    uav: int
+    status: Literal["done", "failed", "skipped"]
+    accepted: bool = Field(description="the vehicle holds and flies the new version")
+    slot: int | None = Field(description="the flight's slot the vehicle was in")
+    item: int | None = Field(description="the new mission's item it took over at (flagged current)")
+    upload: dict[str, Any] | None
+    set_current: SetCurrentOut | None
+    time: dt.datetime | None
+    reason: str | None
+    error: dict[str, Any] | None
+
+
+class SwapOut(BaseModel):
+    """One switch of plan version in flight."""
+
+    id: str
+    plan_id: str
+    version: int
+    start_slot: int
+    by: str | None
+    requested: dt.datetime
+    finished: dt.datetime | None
+    status: Literal["running", "done", "partial", "failed"]
+    vehicles: list[SwapVehicleOut]
+
+
+class ReplanEntryOut(BaseModel):
+    """One periodic re-plan of a flight."""
+
+    slot: int = Field(description="the flight's slot it re-planned from")
+    parent_id: str
+    plan_id: str | None = Field(description="the new version (null until submitted)")
+    status: str
+    users: str = Field(description='"plan" (the scenario\'s users) or when they were posted')
+    requested: dt.datetime
+    finished: dt.datetime | None = None
+    swap_id: str | None
+    error: dict[str, Any] | str | None
 
 
 class CommandIn(_In):
@@ -246,6 +317,8 @@ class CommandResultOut(BaseModel):
 
 class LagOut(BaseModel):
     seq: int
+    plan_id: str | None = Field(None, description="the version whose waypoint it is")
+    version: int | None = None
     planned_s: float = Field(description="planned reach time after the first waypoint [s]")
     reached_s: float | None
     lag_s: float | None
@@ -265,6 +338,13 @@ class FlightVehicleOut(BaseModel):
     mean_lag_s: float | None
     track_points: int
     t0_s: float | None = Field(description="vehicle clock when it reached its first waypoint")
+    plan_id: str | None = Field(None, description="the version it flies")
+    version: int | None = None
+    segments: list[dict[str, Any]] = Field(
+        default_factory=list,
+        description="the versions it flew, in order: plan_id, version, start_slot, the item it "
+        "took over at and the vehicle clock then (null for the first)",
+    )
 
 
 class FlightOut(BaseModel):
@@ -283,6 +363,11 @@ class FlightOut(BaseModel):
     vehicles: list[FlightVehicleOut]
     commands: list[dict[str, Any]]
     result: dict[str, Any] | None
+    current_plan_id: str = Field(description="the version last switched to (plan_id at first)")
+    current_version: int | None
+    replan_every_slots: int | None
+    swaps: list[SwapOut]
+    replans: list[ReplanEntryOut]
 
     @classmethod
     def from_domain(cls, j: JobDoc) -> FlightOut:
@@ -293,6 +378,11 @@ class FlightOut(BaseModel):
             assignments=d["assignments"], start=d["start"],
             vehicles=[FlightVehicleOut.model_validate(v) for v in d["vehicles"]],
             commands=d["commands"], result=d.get("result"),
+            current_plan_id=d.get("current_plan_id", j.plan_id),
+            current_version=d.get("current_version"),
+            replan_every_slots=d.get("replan_every_slots"),
+            swaps=[SwapOut.model_validate(w) for w in d.get("swaps", [])],
+            replans=[ReplanEntryOut.model_validate(r) for r in d.get("replans", [])],
         )  # fmt: skip
 
 
@@ -303,6 +393,9 @@ __all__ = [
     "FlightIn",
     "FlightOut",
     "HeldOut",
+    "ReplanEntryOut",
+    "SwapIn",
+    "SwapOut",
     "UploadIn",
     "UploadOut",
     "VehicleIn",

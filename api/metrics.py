@@ -4,6 +4,8 @@
 - ``gcqap_planning_seconds``: histogram of finished plan jobs' wall time;
 - ``gcqap_vehicle_uploads_total{outcome}``, ``gcqap_upload_retries_total``: per-vehicle uploads
   (accepted / failed) and the messages they resent;
+- ``gcqap_mission_swaps_total{outcome}`` (done / failed / skipped), ``gcqap_replans_total{changed}``:
+  in-flight plan switches per vehicle, re-plan jobs done;
 - ``gcqap_vehicles{link}``: registered vehicles by link state (``gcqap_vehicles_linked``: up);
 - ``gcqap_sweeps{status}``: sweeps in the store by status (read at scrape time);
   ``gcqap_sweep_cells_total{outcome}``: cells run by sweeps (ok / failed), counted as a run ends;
@@ -71,6 +73,10 @@ class ServiceMetrics:
                                ["outcome"], registry=self.registry)  # fmt: skip
         self.retries = Counter("gcqap_upload_retries", "messages resent by uploads",
                                registry=self.registry)  # fmt: skip
+        self.swaps = Counter("gcqap_mission_swaps", "in-flight plan switches per vehicle by outcome",
+                             ["outcome"], registry=self.registry)  # fmt: skip
+        self.replans = Counter("gcqap_replans", "re-plan jobs done, by whether a UAV's plan changed",
+                               ["changed"], registry=self.registry)  # fmt: skip
         self.requests = Counter("gcqap_http_requests", "HTTP requests",
                                 ["method", "route", "status"], registry=self.registry)  # fmt: skip
         self.latency = Histogram(
@@ -85,6 +91,10 @@ class ServiceMetrics:
     def on_event(self, event: Event) -> None:
         if event.kind == "plan.done":
             self.planning.observe(float(event.data.get("duration_s", 0.0)))
+            if "parent_id" in event.data:
+                self.replans.labels(str(bool(event.data.get("changed"))).lower()).inc()
+        elif event.kind == "flight.swap_vehicle":
+            self.swaps.labels(str(event.data.get("status", "failed"))).inc()
         elif event.kind == "upload.vehicle_done":
             self.uploads.labels("accepted" if event.data.get("accepted") else "failed").inc()
             self.retries.inc(int(event.data.get("retries", 0)))

@@ -10,9 +10,9 @@ from __future__ import annotations
 
 import datetime as dt
 import math
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
 from api.planning import PlanRequest
 from api.problems import ErrorOut
@@ -69,6 +69,149 @@ class PlanIn(_In):
             seed=self.seed,
             oracle=self.oracle,
         )
+
+
+class UserIn(_In):
+    """A ground user where it is now (the scenario's local frame: metres east and north of the
+    area's south-west corner)."""
+
+    x_m: float = Field(allow_inf_nan=False)
+    y_m: float = Field(allow_inf_nan=False)
+    priority: bool = False
+
+
+class MobilityAtIn(_In):
+    """The users where the plan's own mobility model (``scenario.mobility``) has them at a slot
+    of the plan."""
+
+    from_mobility_at_slot: int = Field(ge=0, le=1_000_000)
+
+
+class ReplanIn(_In):
+    """``POST /v1/plans/{id}/replan``: a new version of a done plan, warm-started from its
+    Q-tables, for users who moved, from a slot on."""
+
+    model_config = ConfigDict(
+        extra="forbid",
+        frozen=True,
+        populate_by_name=True,
+        json_schema_extra={
+            "examples": [
+                {"users": [{"x_m": 120.0, "y_m": 340.0, "priority": True}], "from": 4, "seed": 0},
+                {"users": {"from_mobility_at_slot": 6}, "from": "now"},
+            ]
+        },
+    )
+
+    users: list[UserIn] | MobilityAtIn | None = Field(
+        None,
+        description="the users now, each with its priority (static from then on), or "
+        "{from_mobility_at_slot: t}; left out: the plan's users at the re-plan slot",
+    )
+    from_: Literal["now"] | Annotated[int, Field(ge=0)] = Field(
+        0,
+        alias="from",
+        description='the plan\'s slot the new version takes over at, or "now" for a plan being '
+        "flown: its flight's current slot, each UAV starting from its live position",
+    )
+    seed: int | None = Field(None, ge=0, le=2**63 - 1, description="default: the plan's seed")
+    warm_start: bool = Field(True, description="start from the plan's Q-tables (false: cold)")
+    compare_cold: bool = Field(
+        True, description="also plan cold, to report the planning time saved (warm start only)"
+    )
+    oracle: bool = Field(False, description="also compute the best static placement")
+
+    # One message naming the body field, instead of one per member of the unions.
+    @field_validator("from_", mode="before")
+    @classmethod
+    def _from(cls, value: Any) -> Any:
+        if value == "now" or (type(value) is int and value >= 0):
+            return value
+        raise ValueError('"now" or a slot index >= 0')
+
+    @field_validator("users", mode="before")
+    @classmethod
+    def _users(cls, value: Any) -> Any:
+        if value is None:
+            return None
+        if isinstance(value, dict):
+            try:
+                return MobilityAtIn.model_validate(value)
+            except ValidationError as exc:
+                raise ValueError(_first_error(exc)) from None
+        if not isinstance(value, list):
+            raise ValueError("a list of users or {from_mobility_at_slot: t}")
+        out = []
+        for i, u in enumerate(value):
+            try:
+                out.append(UserIn.model_validate(u))
+            except ValidationError as exc:
+                raise ValueError(f"{i}.{_first_error(exc)}") from None
+        return out
+
+
+def _first_error(exc: ValidationError) -> str:
+    first = exc.errors()[0]
+    return f"{'.'.join(str(p) for p in first['loc'])}: {first['msg']}"
+
+
+class UsersIn(_In):
+    """``POST /v1/plans/{id}/users``: where the users of the plan's lineage are now."""
+
+    users: list[UserIn] = Field(min_length=1, max_length=100_000)
+
+
+class UsersOut(BaseModel):
+    root_id: str = Field(description="the lineage (its first plan's id) the users are kept for")
+    users: int
+    posted: dt.datetime
+    flights: list[str] = Field(description="flights of the lineage that will re-plan for them")
+
+
+class UavChangeOut(BaseModel):
+    """What a re-plan changed for one UAV, against the parent flown on (waypoint indices of the
+    plan's graph, slot j of the new version being the parent's slot ``from_slot + j``)."""
+
+    uav: int
+    changed: bool
+    first_changed_slot: int | None
+    changed_slots: int
+    start_waypoint: int
+    previous: list[int]
+    new: list[int]
+
+
+class ColdOut(BaseModel):
+    planning_time_s: float
+    episodes: int
+    restarts: int
+    same_trajectories: bool = Field(description="the cold plan's trajectories equal the warm one's")
+    objective: float | None
+
+
+class ReplanResultOut(BaseModel):
+    from_slot: int
+    parent_version: int
+    warm_start: bool
+    kept_parent: bool = Field(description="the parent's continuation was kept (not beaten)")
+    changed: bool
+    episodes: int
+    restarts: int
+    objective: dict[str, float | None] = Field(
+        description="expected objective (M10) of the parent's continuation (previous) and of the "
+        "trained trajectories, and the paired standard error of their difference"
+    )
+    uavs: list[UavChangeOut]
+    planning_time_s: float
+    cold: ColdOut | None
+    time_saved_s: float | None = Field(
+        description="the cold plan's planning time less the warm one's (null: no cold plan made)"
+    )
+
+
+class ReplanOut(BaseModel):
+    request: dict[str, Any] = Field(description="what was asked, and how it was resolved")
+    result: ReplanResultOut | None = Field(description="null until the job is done")
 
 
 class OutageOut(BaseModel):
@@ -168,6 +311,15 @@ class PlanOut(BaseModel):
     submitted_by: str | None = Field(None, description="name of the key that submitted it")
     summary: PlanSummaryOut | None = None
     error: ErrorOut | None = None
+    parent_id: str | None = Field(None, description="the plan this version re-plans")
+    root_id: str = Field("", description="the lineage: the id of its first plan")
+    version: int = Field(
+        1,
+        description="its number in the lineage: 1 for the first plan, then 2, 3, ... in the "
+        "order the versions were made (the plan file's lineage.version counts generations)",
+    )
+    start_slot: int = Field(0, description="the first plan's slot this version's slot 0 is")
+    replan: ReplanOut | None = None
 
     @classmethod
     def from_domain(cls, r: PlanRecord, live: tuple[int, int] | None = None) -> PlanOut:
@@ -192,6 +344,11 @@ class PlanOut(BaseModel):
             submitted_by=r.submitted_by,
             summary=None if r.summary is None else PlanSummaryOut.model_validate(r.summary),
             error=error,
+            parent_id=r.parent_id,
+            root_id=r.root_id,
+            version=r.version,
+            start_slot=r.start_slot,
+            replan=None if r.replan is None else ReplanOut.model_validate(r.replan),
         )
 
 
@@ -348,5 +505,10 @@ __all__ = [
     "PlanIn",
     "PlanOut",
     "PlanSummaryOut",
+    "ReplanIn",
+    "ReplanOut",
     "UavMissionOut",
+    "UserIn",
+    "UsersIn",
+    "UsersOut",
 ]

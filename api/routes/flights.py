@@ -1,4 +1,5 @@
-"""Flights: readiness check and synchronised start, commands, state and flown-vs-planned."""
+"""Flights: readiness check and synchronised start, commands, state and flown-vs-planned;
+switching plan versions in flight."""
 
 from __future__ import annotations
 
@@ -10,7 +11,7 @@ from fastapi.concurrency import run_in_threadpool
 from api.auth import OperatorKey, ViewerKey, audit_context
 from api.deps import FlightsDep
 from api.fleet import Assignment
-from api.fleet_schemas import CommandIn, CommandResultOut, FlightIn, FlightOut
+from api.fleet_schemas import CommandIn, CommandResultOut, FlightIn, FlightOut, SwapIn, SwapOut
 from api.problems import ErrorOut
 from api.routes import AUTH_RESPONSES, CONFLICT, NOT_FOUND
 
@@ -31,11 +32,14 @@ async def start_flight(
 ) -> FlightOut:
     """Check every vehicle (link up, holds this plan's UAV in sync, disarmed, position known);
     all ready: arm them all, then start every mission back to back (``start.start_spread_s``:
-    the spread of the acknowledged starts). Any not ready: 409, nothing sent."""
+    the spread of the acknowledged starts). Any not ready: 409, nothing sent. With
+    ``replan_every_slots`` N the flight re-plans every N slots and switches to each new version
+    (``replans`` and ``swaps`` in the flight record)."""
     job = await flights.start(
         body.plan_id,
         [Assignment(a.uav, a.vehicle_id) for a in body.assignments],
         submitted_by=key.name,
+        replan_every_slots=body.replan_every_slots,
     )
     audit_context(http)["target"] = job.id
     response.headers["Location"] = f"/v1/flights/{job.id}"
@@ -69,3 +73,19 @@ async def command_flight(
     flight or the listed vehicles; each acknowledged or reported failed per vehicle."""
     results = await flights.command(flight_id, body.command, body.vehicles)
     return [CommandResultOut.model_validate(r) for r in results]
+
+
+@router.post("/{flight_id}/swap", responses={**NOT_FOUND, **CONFLICT})
+async def swap_flight(
+    flight_id: str, body: SwapIn, key: OperatorKey, flights: FlightsDep, http: Request
+) -> SwapOut:
+    """Switch the flight to another done version of its plan (``GET /v1/plans/{id}/versions``)
+    now. Per vehicle, the new mission is uploaded whole (verified) with the item for the slot the
+    vehicle is in flagged current, so that it flies its old mission until the new one is accepted
+    and then goes on there (never from item 0), then DO_SET_MISSION_CURRENT sets the item of the
+    slot it is in by then; each vehicle's outcome and acknowledgement is in the answer and in the
+    flight record (``swaps``). A vehicle whose upload fails flies on its old mission. 404 unknown
+    flight or plan; 409 flight not flying, plan not done, plan of another lineage, or a switch
+    under way."""
+    audit_context(http)["target"] = flight_id
+    return SwapOut.model_validate(await flights.swap(flight_id, body.plan_id, by=key.name))

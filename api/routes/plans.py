@@ -1,4 +1,5 @@
-"""Plan jobs: submit, list, status + progress + summary, cancel, re-run, the full plan JSON."""
+"""Plan jobs: submit, list, status + progress + summary, cancel, re-run, the full plan JSON;
+re-plans (new versions of a plan) and the versions of a lineage."""
 
 from __future__ import annotations
 
@@ -8,14 +9,16 @@ from fastapi import APIRouter, Query, Request, Response, status
 from fastapi.concurrency import run_in_threadpool
 
 from api.auth import PlannerKey, ViewerKey, audit_context
-from api.deps import JobsDep, SettingsDep, StoreDep
+from api.deps import FlightsDep, JobsDep, SettingsDep, StoreDep
 from api.exceptions import Conflict, PlanNotReady
-from api.planning import PlanRequest, check_limits
+from api.planning import PlanRequest, ReplanRequest, check_limits, mobility_users
 from api.problems import ErrorOut
 from api.routes import AUTH_RESPONSES, CONFLICT, NOT_FOUND, Offset
-from api.schemas import PlanIn, PlanOut
+from api.schemas import MobilityAtIn, PlanIn, PlanOut, ReplanIn, UsersIn, UsersOut
 from api.store import STATUSES, PlanRecord, Status
-from gcqap_mission.errors import GcqapError
+from gcqap_mission.errors import ConfigError, GcqapError
+from gcqap_mission.model.scenario import Scenario, User
+from gcqap_mission.replan import StartPosition
 
 router = APIRouter(prefix="/plans", tags=["plans"], responses=AUTH_RESPONSES)
 
@@ -144,6 +147,81 @@ async def rerun_plan(
     )
     record = await _submit(request, jobs, settings, key.name)
     return await _answer(record, jobs, http, response, wait)
+
+
+@router.post(
+    "/{plan_id}/replan",
+    status_code=status.HTTP_202_ACCEPTED,
+    response_model=PlanOut,
+    responses={**NOT_FOUND, **CONFLICT, **SUBMIT_RESPONSES},
+)
+async def replan_plan(
+    plan_id: str,
+    body: ReplanIn,
+    key: PlannerKey,
+    jobs: JobsDep,
+    settings: SettingsDep,
+    flights: FlightsDep,
+    http: Request,
+    response: Response,
+    wait: WAIT = False,
+) -> PlanOut:
+    """A new version of a done plan (the next of its lineage, ``parent_id`` this plan), planned as
+    a job like ``POST /v1/plans``: on the plan's waypoint graph, warm-started from its Q-tables,
+    for the users where they are now, from slot ``from`` on (``"now"``: the current slot of the
+    flight flying the plan, each UAV starting from its live position). Its ``replan.result``
+    says per UAV what changed against the plan flown on, and the planning time saved against a
+    cold plan of the same problem. 404 unknown plan; 409 plan not done (or, for ``"now"``, not
+    being flown); 422 naming the body field."""
+    parent = await run_in_threadpool(jobs.store.get_plan, plan_id)
+    if parent.status != "done":
+        raise PlanNotReady(parent.id, parent.status)
+    scenario = Scenario.model_validate(parent.scenario)
+    starts: tuple[StartPosition, ...] | None = None
+    if body.from_ == "now":
+        from_slot, starts = await flights.live_start(plan_id)
+    else:
+        from_slot = body.from_
+        slots = scenario.learning.slots_per_episode
+        if from_slot > slots:
+            raise ConfigError(f"the plan has slots 0..{slots}", field="from")
+    users: tuple[User, ...] | None = None
+    if isinstance(body.users, MobilityAtIn):
+        users = mobility_users(
+            scenario, at_slot=body.users.from_mobility_at_slot, from_slot=from_slot
+        )
+    elif body.users is not None:
+        users = tuple(User(x_m=u.x_m, y_m=u.y_m, priority=u.priority) for u in body.users)
+    request = ReplanRequest(
+        parent_id=plan_id, from_slot=from_slot, users=users, start_positions=starts,
+        seed=body.seed, warm_start=body.warm_start, compare_cold=body.compare_cold,
+        oracle=body.oracle, asked=body.model_dump(mode="json", by_alias=True, exclude_none=True),
+    )  # fmt: skip
+
+    def build() -> PlanRecord:
+        new = request.scenario(scenario)
+        check_limits(new, oracle=request.oracle, limits=settings.limits())
+        return jobs.submit_replan(request, new, submitted_by=key.name)
+
+    record = await run_in_threadpool(build)
+    return await _answer(record, jobs, http, response, wait)
+
+
+@router.post("/{plan_id}/users", responses=NOT_FOUND)
+async def post_users(
+    plan_id: str, body: UsersIn, _key: PlannerKey, flights: FlightsDep
+) -> UsersOut:
+    """Where the users of the plan's lineage are now (each with its priority): the next periodic
+    re-plan of a flight of the lineage (``replan_every_slots``) plans for them. 422 naming the
+    field for a user outside the plan's area."""
+    users = [User(x_m=u.x_m, y_m=u.y_m, priority=u.priority) for u in body.users]
+    return UsersOut.model_validate(await flights.post_users(plan_id, users))
+
+
+@router.get("/{plan_id}/versions", responses=NOT_FOUND)
+def list_versions(plan_id: str, _key: ViewerKey, jobs: JobsDep, store: StoreDep) -> list[PlanOut]:
+    """Every version of the plan's lineage (its first plan and every re-plan), version 1 first."""
+    return [_out(jobs, r) for r in store.versions(plan_id)]
 
 
 @router.get(
