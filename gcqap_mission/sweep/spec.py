@@ -110,7 +110,8 @@ class SweepSpec(BaseModel):
         if isinstance(value, list | tuple):
             if not value:
                 raise ValueError(f"name at least one scheme of {', '.join(SCHEMES)}")
-            if len(set(value)) != len(value):
+            names = [v for v in value if isinstance(v, str)]  # others fail the Literal
+            if len(set(names)) != len(names):
                 raise ValueError("a scheme appears twice")
         return value
 

@@ -47,6 +47,8 @@ def _field(data: object) -> str | None:
         ({"grid": {"num_uavs": [2]}, "seeds": True}, "seeds"),
         ({"grid": {"num_uavs": [2]}, "schemes": ["qaap"]}, "schemes.0"),
         ({"grid": {"num_uavs": [2]}, "schemes": []}, "schemes"),
+        ({"grid": {"num_uavs": [2]}, "schemes": ["qap", "qap"]}, "schemes"),
+        ({"grid": {"num_uavs": [2]}, "schemes": ["qap", {}]}, "schemes.1"),
         ({"grid": {"num_uavs": [2]}, "oracle": "yes"}, "oracle"),
         ({"grid": {"num_uavs": [2]}, "preset": "paper"}, "preset"),
         (
