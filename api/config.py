@@ -42,6 +42,8 @@ class Settings(BaseSettings):
         max_body_bytes: Largest request body (then 413).
         max_in_flight: Requests answered at once at most (event streams and health not
             counted); one more gets 429 with Retry-After before any work is done for it.
+        rate_per_key: Requests a second one ``Authorization`` value may make, on average (a
+            burst of as many is allowed); past it, 429 with Retry-After before any work.
         max_users .. max_work: Size limits of one plan job (then 422 naming the field).
         console_tile_url: Basemap tiles of the console's map, an ``http(s)://`` template with
             ``{z}``, ``{x}`` and ``{y}`` (slippy-map tiles); None (the default): no basemap, the
@@ -65,6 +67,7 @@ class Settings(BaseSettings):
     sweep_scheduler: str | None = None
     max_body_bytes: int = Field(1_048_576, ge=1024)
     max_in_flight: int = Field(32, ge=1, le=10_000)
+    rate_per_key: float = Field(100.0, gt=0, allow_inf_nan=False)
     max_users: int = Field(2_000, ge=1)
     max_uavs: int = Field(16, ge=1)
     max_waypoints: int = Field(200, ge=1)

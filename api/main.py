@@ -73,7 +73,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             link_timeout_s=s.link_timeout_s,
             upload_timeout_s=s.upload_timeout_s,
         )
-        flights = Flights(fleet, bus=bus, jobs=jobs, limits=s.limits())
+        flights = Flights(fleet, bus=bus)
 
         def on_sweep(sweep_id: str, event: str, data: dict[str, Any]) -> None:
             bus.publish(f"sweep.{event}", data, sweep_id=sweep_id)
@@ -136,6 +136,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.add_middleware(
         LoadShed,
         max_in_flight=s.max_in_flight,
+        rate_per_key=s.rate_per_key,
         exempt=frozenset({f"{API_PREFIX}/health", f"{API_PREFIX}/events"}),
     )
     app.add_middleware(HostAllowList, hosts=s.allowed_hosts)

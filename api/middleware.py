@@ -4,18 +4,21 @@
   rebinding page in a browser cannot reach the service through a name it does not know).
 - :class:`BodyLimit`: a body over ``max_bytes`` gets 413 before the application reads it:
   at once from ``Content-Length``, or after ``max_bytes`` of a chunked body (never read whole).
-- :class:`LoadShed`: more than ``max_in_flight`` requests being answered at once gets 429 with
-  ``Retry-After`` before any work is done for it (no key check, no database, no thread), so a
-  flood is refused at the cost of parsing its requests; ``/v1/health`` and event streams are not
-  counted or refused.
+- :class:`LoadShed`: more than ``max_in_flight`` requests being answered at once, or more than
+  ``rate_per_key`` a second on average from one ``Authorization`` value (a token bucket, a burst
+  of as many), gets 429 with ``Retry-After`` before any work is done for it (no key check, no
+  database, no thread), so a flood is refused at the cost of parsing its requests;
+  ``/v1/health`` and event streams are not counted or refused.
 - :class:`AuditLog`: every state-changing request (POST, PUT, PATCH, DELETE) is stored once
   answered: which key, which route, which target, the status, the time.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import logging
+import time
 from typing import Any
 
 import anyio.to_thread
@@ -132,26 +135,57 @@ class BodyLimit:
 
 
 class LoadShed:
-    def __init__(self, app: ASGIApp, *, max_in_flight: int, exempt: frozenset[str]) -> None:
+    #: Token buckets kept at most (one per Authorization value seen); the idlest go first.
+    MAX_BUCKETS = 10_000
+
+    def __init__(
+        self, app: ASGIApp, *, max_in_flight: int, rate_per_key: float, exempt: frozenset[str]
+    ) -> None:
         self.app = app
         self.max_in_flight = max_in_flight
+        self.rate = rate_per_key
         self.exempt = exempt  # paths neither counted nor refused
         self.in_flight = 0
         self.shed = 0
+        self._buckets: dict[bytes, tuple[float, float]] = {}  # digest -> (tokens, at)
+
+    def _take(self, authorization: str) -> bool:
+        """One token from the bucket of this Authorization value; False if it is empty."""
+        digest = hashlib.blake2b(authorization.encode("latin-1"), digest_size=16).digest()
+        now = time.monotonic()
+        tokens, at = self._buckets.get(digest, (self.rate, now))
+        tokens = min(self.rate, tokens + (now - at) * self.rate)
+        if len(self._buckets) >= self.MAX_BUCKETS and digest not in self._buckets:
+            idle = sorted(self._buckets.items(), key=lambda kv: kv[1][1])
+            for key, _ in idle[: self.MAX_BUCKETS // 10]:
+                del self._buckets[key]
+        self._buckets[digest] = (tokens - 1.0 if tokens >= 1.0 else tokens, now)
+        return tokens >= 1.0
+
+    async def _refuse(self, send: Send, message: str, reason: str) -> None:
+        self.shed += 1
+        body = ErrorOut(error="Busy", message=message, reason=reason)
+        await send_error(send, 429, body, {"retry-after": "1"})
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
         if scope["type"] != "http" or scope.get("path") in self.exempt:
             await self.app(scope, receive, send)
             return
         if self.in_flight >= self.max_in_flight:
-            self.shed += 1
-            body = ErrorOut(
-                error="Busy",
-                message=f"the service is answering {self.in_flight} requests already; "
-                "retry after the Retry-After seconds",
-                reason=f"limit {self.max_in_flight} requests at once",
+            await self._refuse(
+                send,
+                f"the service is answering {self.in_flight} requests already; retry after the "
+                "Retry-After seconds",
+                f"limit {self.max_in_flight} requests at once",
             )
-            await send_error(send, 429, body, {"retry-after": "1"})
+            return
+        authorization = _header(scope, b"authorization")
+        if authorization is not None and not self._take(authorization):
+            await self._refuse(
+                send,
+                "this key is over its request rate; retry after the Retry-After seconds",
+                f"limit {self.rate:g} requests a second per key",
+            )
             return
         self.in_flight += 1
         try:

@@ -86,3 +86,22 @@ async def test_requests_past_max_in_flight_are_429_at_once_health_still_answers(
         assert (await client.get("/plans")).status_code == 200  # the place is free again
     doc = client.app.openapi()
     assert "429" in doc["paths"]["/v1/plans"]["get"]["responses"]
+
+
+async def test_a_key_over_its_rate_is_429_other_keys_and_health_are_not(
+    make_client: ClientFactory,
+) -> None:
+    async with make_client(rate_per_key=2) as client:
+        loop = asyncio.get_running_loop()
+        t0 = loop.time()
+        answers = await asyncio.gather(*(client.get("/plans") for _ in range(20)))
+        took = loop.time() - t0
+        served = sum(r.status_code == 200 for r in answers)
+        refused = [r for r in answers if r.status_code == 429]
+        assert 2 <= served <= 2 + 2 * took + 1 and len(refused) == 20 - served, (served, took)
+        assert "per key" in refused[0].json()["reason"] and refused[0].json()["error"] == "Busy"
+        assert int(refused[0].headers["retry-after"]) >= 1
+        other = await client.get("/plans", headers=client.auth("viewer"))
+        assert other.status_code == 200  # its own bucket
+        for _ in range(10):
+            assert (await client.get("/health")).status_code == 200
