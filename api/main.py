@@ -73,7 +73,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             link_timeout_s=s.link_timeout_s,
             upload_timeout_s=s.upload_timeout_s,
         )
-        flights = Flights(fleet, bus=bus)
+        flights = Flights(fleet, bus=bus, jobs=jobs, limits=s.limits())
 
         def on_sweep(sweep_id: str, event: str, data: dict[str, Any]) -> None:
             bus.publish(f"sweep.{event}", data, sweep_id=sweep_id)
