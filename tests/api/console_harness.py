@@ -98,16 +98,30 @@ def browser() -> Iterator[Any]:
             b.close()
 
 
-def sign_in(b: Any, svc: Service, role: str, *, width: int = 1280, height: int = 800) -> Any:
+def sign_in(
+    b: Any,
+    svc: Service,
+    role: str,
+    *,
+    width: int = 1280,
+    height: int = 800,
+    before: Any = None,
+) -> Any:
     """A new page (its own session storage) signed in with the key of ``role``; ``page.errors``
-    collects its uncaught exceptions and console errors (a failed request among them)."""
+    collects its uncaught exceptions and console errors (a failed request among them),
+    ``page.requests`` the URL of every request it made; ``before(page)`` runs before it loads."""
     from playwright.sync_api import expect
 
     page = b.new_context(viewport={"width": width, "height": height}).new_page()
     errors: list[str] = []
     page.on("pageerror", lambda e: errors.append(str(e)))
     page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
+    requests: list[str] = []
+    page.on("request", lambda r: requests.append(r.url))
+    page.requests = requests  # type: ignore[attr-defined]
     page.errors = errors  # type: ignore[attr-defined]
+    if before is not None:
+        before(page)
     page.goto(f"{svc.base}/")
     page.get_by_label("API key").fill(svc.keys[role])
     page.get_by_role("button", name="Sign in").click()

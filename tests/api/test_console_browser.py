@@ -5,7 +5,9 @@ operator's RTL reaching the vehicle, and what each role is (not) offered."""
 
 from __future__ import annotations
 
+import base64
 import json
+import math
 import re
 from collections.abc import Iterator
 from typing import Any
@@ -247,6 +249,9 @@ def test_operator_plans_replays_flies_and_sends_rtl(svc: Service, chromium: Any)
         expect(buttons).to_have_count(0)
         expect(viewer.locator("#plan-form, #assign, #flight-commands, #register")).to_have_count(0)
         assert page.errors == [] and viewer.errors == []  # type: ignore[attr-defined]
+        # no basemap configured: the console asked nothing of anyone but this service
+        elsewhere = [u for u in page.requests if not u.startswith((f"{svc.base}/", "blob:"))]
+        assert page.requests and elsewhere == []
 
 
 @pytest.fixture(scope="module")
@@ -284,7 +289,7 @@ def test_each_role_is_offered_what_it_may_do(
         # the controls are reached with the keyboard, Tab after Tab from the top of the page
         page.evaluate(RECORD_FOCUS)
         page.locator(".skip").focus()
-        for _ in range(80):
+        for _ in range(50):
             page.keyboard.press("Tab")
         reached = set(page.evaluate("window.focused"))
         assert {"slot", "slot-prev", "slot-play", "export-uav", "sign-out"} <= reached, reached
@@ -320,4 +325,60 @@ def test_sweeps_tab_shows_progress_and_results(
         expect(tables.nth(0)).to_contain_text(f"{r['outage_network']:.4f}")
         expect(tables.nth(1)).to_contain_text(f"{r['outage_network']:.4f}")
     expect(page.get_by_role("button", name="Run sweep")).to_have_count(0)  # a viewer's
+    assert page.errors == []  # type: ignore[attr-defined]
+
+
+TILE_PNG = base64.b64decode(
+    "iVBORw0KGgoAAAANSUhEUgAAAAEAAAABCAYAAAAfFcSJAAAADUlEQVR42mP8z8DwHwAFBQIAX8jx0gAAAABJRU5ErkJggg=="
+)  # 1x1
+
+
+@pytest.mark.integration
+def test_basemap_tiles_under_the_map_when_a_tile_server_is_set(svc: Service, chromium: Any) -> None:
+    """The page's tile layer, given what GCQAP_CONSOLE_TILE_URL makes the service answer (its
+    settings route and its policy, checked in-process above); the tile server is the browser's
+    own route, so nothing leaves the machine."""
+    from playwright.sync_api import expect
+
+    done = plan_now(svc, seed=4)
+    with svc.client("viewer") as c:
+        origin = c.get(f"/plans/{done['id']}/plan").json()["scenario"]["origin"]
+    tiles = "https://tiles.example.org"
+    settings = {"tile_url": f"{tiles}/{{z}}/{{x}}/{{y}}.png", "tile_attribution": "test tiles"}
+    served: list[str] = []  # asked of the tile server
+    loaded: list[str] = []  # answered to the page
+
+    def tile(route: Any) -> None:
+        served.append(route.request.url)
+        route.fulfill(body=TILE_PNG, content_type="image/png")
+
+    def configured(page: Any) -> None:
+        def policy(route: Any) -> None:  # the page's policy, as the service sends it then
+            r = route.fetch()
+            csp = r.headers["content-security-policy"].replace("data:;", f"data: {tiles};")
+            route.fulfill(response=r, headers={**r.headers, "content-security-policy": csp})
+
+        page.route(f"{svc.base}/", policy)
+        page.route(f"{svc.base}/v1/console/settings", lambda r: r.fulfill(json=settings))
+        page.route(f"{tiles}/**", tile)
+        page.on("requestfinished", lambda r: loaded.append(r.url) if r.url.startswith(tiles)
+                and r.response().status == 200 else None)  # fmt: skip
+
+    page = sign_in(chromium, svc, "viewer", before=configured)
+    page.locator(f'#plans-table tr[data-plan="{done["id"]}"] button').click()
+    expect(page.locator("#map polyline.track")).to_have_count(done["summary"]["num_uavs"])
+    images = page.locator("#map image.tile")
+    expect(images.first).to_be_attached()
+    hrefs = images.evaluate_all("els => els.map((e) => e.getAttribute('href'))")
+    z = int(hrefs[0].split("/")[3])
+    # the tile under the scenario's origin (the area's south-west corner) is among them
+    lat, lon = math.radians(origin["lat_deg"]), origin["lon_deg"]
+    x = int((lon + 180) / 360 * 2**z)
+    y = int((1 - math.log(math.tan(lat) + 1 / math.cos(lat)) / math.pi) / 2 * 2**z)
+    assert f"{tiles}/{z}/{x}/{y}.png" in hrefs, hrefs
+    assert 1 <= len(hrefs) <= 64 and 1 <= z <= 19
+    expect(page.locator("#map-legend")).to_contain_text("test tiles")
+    while len(loaded) < len(hrefs):  # each tile fetched once, answered 200
+        page.wait_for_event("requestfinished")
+    assert sorted(served) == sorted(hrefs) == sorted(loaded), (served, loaded)
     assert page.errors == []  # type: ignore[attr-defined]
