@@ -90,6 +90,8 @@ class SweepSpec(BaseModel):
         if isinstance(value, int):
             if value < 1:
                 raise ValueError(f"a count of seeds must be >= 1, not {value}")
+            if value > MAX_CELLS:  # every seed is a cell at least
+                raise ValueError(f"{value:,} seeds exceed the limit of {MAX_CELLS:,} cells")
             return tuple(range(value))
         if not isinstance(value, list | tuple):
             raise ValueError("a count of seeds (an integer >= 1) or a list of seeds")

@@ -45,6 +45,7 @@ def _field(data: object) -> str | None:
         ({"grid": {"num_uavs": [2]}, "seeds": [1, 1]}, "seeds"),
         ({"grid": {"num_uavs": [2]}, "seeds": [-1]}, "seeds"),
         ({"grid": {"num_uavs": [2]}, "seeds": True}, "seeds"),
+        ({"grid": {"num_uavs": [2]}, "seeds": 10**16}, "seeds"),  # refused before any list
         ({"grid": {"num_uavs": [2]}, "schemes": ["qaap"]}, "schemes.0"),
         ({"grid": {"num_uavs": [2]}, "schemes": []}, "schemes"),
         ({"grid": {"num_uavs": [2]}, "schemes": ["qap", "qap"]}, "schemes"),
