@@ -19,6 +19,7 @@ from api.problems import ErrorOut
 from api.routes import AUTH_RESPONSES, CONFLICT, NOT_FOUND
 from api.store import SWEEP_STATUSES, SweepRecord, SweepStatus
 from api.sweeps import SweepRunner, param_names, spec_of, validate_sweep
+from gcqap_mission.presets import PRESET_NAMES
 from gcqap_mission.sweep import SweepSpec
 from gcqap_mission.sweep.aggregate import CONFIDENCE, SUMMARY_FIGURES, aggregate, to_markdown
 from gcqap_mission.sweep.spec import MAX_CELLS, MAX_CELLS_WITHOUT_CONFIRMATION
@@ -123,14 +124,27 @@ def _spec_schema() -> dict[str, Any]:
     schema = SweepSpec.model_json_schema()
     schema["properties"]["seeds"] = {
         "anyOf": [
-            {"type": "integer", "minimum": 1, "description": "seeds 0 .. N-1"},
-            {"type": "array", "items": {"type": "integer", "minimum": 0}, "minItems": 1},
+            {"type": "integer", "minimum": 1, "maximum": MAX_CELLS, "description": "0 .. N-1"},
+            {
+                "type": "array",
+                "items": {"type": "integer", "minimum": 0},
+                "minItems": 1,
+                "uniqueItems": True,
+            },
         ],
         "default": 1,
     }
-    schema["properties"]["schemes"]["anyOf"] = [
-        {"type": "string", "enum": ["kmeans", "snrp", "qap"]}
-    ]
+    schemes = schema["properties"]["schemes"]
+    schema["properties"]["schemes"] = {
+        "anyOf": [
+            {"type": "array", "items": schemes["items"], "minItems": 1, "uniqueItems": True},
+            schemes["items"],
+        ],
+        "default": schemes["default"],
+    }
+    schema["properties"]["grid"]["minProperties"] = 1
+    schema["properties"]["grid"]["additionalProperties"]["minItems"] = 1
+    schema["properties"]["preset"]["enum"] = list(PRESET_NAMES)
     schema["required"] = ["grid"]
     schema["description"] = (
         "The SPEC of `gcqap-mission sweep` as JSON: a preset, an optional partial scenario "
@@ -138,9 +152,8 @@ def _spec_schema() -> dict[str, Any]:
         "x schemes x seeds), schemes, seeds (a count or a list), oracle, vary_users."
     )
     schema["examples"] = [
-        {"preset": "letter", "scenario": {"learning": {"episodes": 200}},
-         "grid": {"radio.mu_pr": [15, 40, 60], "num_uavs": [2, 3]},
-         "schemes": ["qap", "kmeans"], "seeds": 5, "oracle": True}
+        {"preset": "letter", "scenario": {"learning": {"episodes": 50}},
+         "grid": {"num_uavs": [2, 3]}, "schemes": ["qap", "kmeans"], "seeds": 3, "oracle": False}
     ]  # fmt: skip
     return schema
 
