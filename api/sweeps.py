@@ -26,7 +26,7 @@ import contextlib
 import logging
 import threading
 import time
-from collections import deque
+from collections import OrderedDict, deque
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -55,6 +55,19 @@ Listener = Callable[[str, str, dict[str, Any]], None]
 UNFINISHED: tuple[SweepStatus, ...] = ("queued", "running")
 RESUMABLE: tuple[SweepStatus, ...] = ("interrupted", "cancelled", "failed")
 STOPPED_REASON = "the service stopped before the sweep finished"
+ROWS_CACHED = 2  # sweeps whose rows stay in memory for paging
+
+
+def _files_state(path: Path) -> tuple[tuple[str, int, int], ...]:
+    """Names, sizes and change times of a results directory's parts and journal."""
+    if not path.is_dir():
+        return ()
+    out = []
+    for p in path.iterdir():
+        if p.name.startswith("part-") or p.name == "_journal.jsonl":
+            st = p.stat()
+            out.append((p.name, st.st_size, st.st_mtime_ns))
+    return tuple(sorted(out))
 
 
 class _ServicePool(LocalBackend):
@@ -239,6 +252,7 @@ class SweepRunner:
         self._flush_s = flush_s
         self._backend: Backend | None = None
         self._queue: deque[tuple[str, list[Cell] | None]] = deque()
+        self._rows_cache: OrderedDict[str, tuple[object, pd.DataFrame]] = OrderedDict()
         self._current: _Run | None = None
         self._cv = threading.Condition()
         self._closed = False
@@ -253,16 +267,28 @@ class SweepRunner:
         return self.results_dir / f"{sweep_id}.parquet"
 
     def rows(self, record: SweepRecord) -> pd.DataFrame:
-        """Every stored row of a sweep, in results order (a running sweep's so far)."""
+        """Every stored row of a sweep, in results order (a running sweep's so far). The last
+        few sweeps' rows are kept while their files are unchanged (paging a finished sweep of
+        10^5 rows reads it once, not once a page)."""
         path = self.results_path(record.id)
         for attempt in range(3):
             try:
-                rows = read_rows(path)
+                state = _files_state(path)
+                with self._cv:
+                    cached = self._rows_cache.get(record.id)
+                if cached is not None and cached[0] == state:
+                    return cached[1]
+                rows = sorted_rows(read_rows(path), spec_of(record))
                 break
             except FileNotFoundError:  # a part replaced while it was read (compaction)
                 if attempt == 2:
                     raise
-        return sorted_rows(rows, spec_of(record))
+        with self._cv:
+            self._rows_cache[record.id] = (state, rows)
+            self._rows_cache.move_to_end(record.id)
+            while len(self._rows_cache) > ROWS_CACHED:
+                self._rows_cache.popitem(last=False)
+        return rows
 
     # --- submitting ----------------------------------------------------------------------------
     def _check_room(self) -> None:
