@@ -20,7 +20,13 @@ from soak.signing import run_signing
 from soak.uploads import run_uploads
 
 PARTS = ("fuzz", "signing", "uploads", "safety")
-FULL = {"frames": 200_000, "packets": 2_000, "uploads": 1_000, "max_items": 500, "scenarios": 10_000}
+FULL = {
+    "frames": 200_000,
+    "packets": 2_000,
+    "uploads": 1_000,
+    "max_items": 500,
+    "scenarios": 10_000,
+}
 QUICK = {"frames": 3_000, "packets": 50, "uploads": 6, "max_items": 20, "scenarios": 100}
 
 
@@ -34,7 +40,8 @@ def _positive(text: str) -> int:
 def parse(argv: Sequence[str] | None) -> argparse.Namespace:
     p = argparse.ArgumentParser(prog="python -m soak", description=__doc__)
     p.add_argument("--quick", action="store_true", help="every part in seconds (make test)")
-    p.add_argument("--parts", default=",".join(PARTS), help=f"comma-separated of {PARTS}")
+    every = (*PARTS, *service_parts())
+    p.add_argument("--parts", default=",".join(every), help=f"comma-separated of {every}")
     p.add_argument("--seed", type=int, default=1)
     for name in FULL:
         p.add_argument(f"--{name}", type=_positive, default=None, help=f"default {FULL[name]:,}")
