@@ -145,6 +145,7 @@ def _declared(doc: dict[str, Any], responses: list[httpx.Response]) -> None:
             assert media in content, (r.request.method, path, r.status_code, media)
 
 
+@pytest.mark.integration
 def test_a_sweep_runs_on_the_services_workers_and_gives_the_engines_rows(
     serve: Callable[..., Any], reference: pd.DataFrame
 ) -> None:
@@ -285,6 +286,33 @@ async def test_bad_specs_are_refused_naming_the_field(
     assert not (tmp_path / "data").exists()
 
 
+async def test_a_sweep_left_running_by_a_killed_service_is_interrupted(
+    make_client: ClientFactory, db_url: str, tmp_path: Path
+) -> None:
+    """A service killed outright leaves its sweep ``running``; the next start marks it."""
+    from api.store import PlanStore, SweepStore
+
+    plans = PlanStore(db_url)
+    try:
+        sweeps = SweepStore(plans)
+        made = sweeps.create(spec=spec_from_dict(SPEC).model_dump(mode="json"), cells_total=4,
+                             backend="local pool of 1", submitted_by="gone")  # fmt: skip
+        assert sweeps.update(made.id, status="running", started=True, cells_done=1)
+    finally:
+        plans.close()
+    async with make_client(role="planner", data_dir=tmp_path / "data") as client:
+        got = (await client.get(f"/sweeps/{made.id}")).json()
+        assert got["status"] == "interrupted" and "stopped" in got["error"]
+        assert got["cells"] == {"total": 4, "done": 1, "failed": 0}
+        assert (await client.post(f"/sweeps/{made.id}/cancel")).status_code == 409
+        assert (await client.get(f"/sweeps/{made.id}/rows")).json()["total"] == 0
+        r = await client.get(f"/sweeps/{made.id}/results.parquet")
+        assert r.status_code == 409 and "no stored row" in r.json()["message"]
+        doc = client.app.openapi()
+        assert "409" in doc["paths"]["/v1/sweeps/{sweep_id}/results.parquet"]["get"]["responses"]
+
+
+@pytest.mark.integration
 def test_cancel_restart_and_resume_run_every_cell_once(serve: Callable[..., Any]) -> None:
     """Cancelled mid-sweep, resumed, the service stopped mid-sweep, started again, resumed:
     every cell is stored once, each run ran only cells not stored before."""
@@ -327,6 +355,7 @@ def test_cancel_restart_and_resume_run_every_cell_once(serve: Callable[..., Any]
                                                                  "failed": 0}  # fmt: skip
 
 
+@pytest.mark.integration
 def test_a_sweep_runs_on_a_dask_cluster(serve: Callable[..., Any], reference: pd.DataFrame) -> None:
     distributed = pytest.importorskip("distributed")
     with distributed.LocalCluster(
