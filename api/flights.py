@@ -699,6 +699,7 @@ class Flights:
                          len(reached))  # fmt: skip
             v.segments.append(_Segment(version, first, v.link.state.vehicle_time_s(acked_s), item))
             now_item, now_slot = self._target(f, v, version)
+            now_item = max(now_item, item)  # never back (the vehicle clock is an estimate)
             r = await v.link.command(MAV_CMD_DO_SET_MISSION_CURRENT, (float(now_item), 0.0))
             entry["set_current"] = {"item": now_item, "slot": now_slot, "accepted": r.accepted,
                                     "result": r.result}  # fmt: skip

@@ -138,7 +138,19 @@ async def test_mobility_users_and_the_periodic_users(client: ApiClient) -> None:
 
 
 # --- in flight -------------------------------------------------------------------------------------
-SPEEDUP = 60.0
+SPEEDUP = 100.0
+
+
+@pytest.fixture(scope="module")
+def fleet_urls() -> Iterator[list[str]]:
+    """Two simulated vehicles for the module (each test lands them before it ends)."""
+    base = free_udp_base_port(2)
+    with sim_vehicles(2, base_port=base, speedup=SPEEDUP) as (urls, _sim):
+        yield urls
+
+
+def _port(url: str) -> int:
+    return int(url.rsplit(":", 1)[1])
 
 
 async def _event(
@@ -205,14 +217,11 @@ async def _fly(client: ApiClient, urls: list[str], plan_id: str, **extra: Any) -
 
 @pytest.mark.integration
 async def test_a_version_swapped_in_flight_is_flown_whole_and_never_from_item_0(
-    client: ApiClient,
+    client: ApiClient, fleet_urls: list[str]
 ) -> None:
-    base = free_udp_base_port(2)
+    urls = fleet_urls
     first = await _plan(client, scenario={**small_body()["scenario"], "num_uavs": 2})
-    with (
-        sim_vehicles(2, base_port=base, speedup=SPEEDUP) as (urls, _sim),
-        _listening([base, base + 1]) as seen,
-    ):
+    with _listening([_port(u) for u in urls]) as seen:
         flight = await _fly(client, urls, first["id"])
         bus: EventBus = client.app.state.bus
         # both vehicles in the flight's slot 2
@@ -258,7 +267,7 @@ async def test_a_version_swapped_in_flight_is_flown_whole_and_never_from_item_0(
             await _event(bus, after, lambda ev, vid=e["vehicle_id"], k=e["item"]:
                          ev.kind == "vehicle.item_reached" and ev.vehicle_id == vid
                          and ev.data["seq"] >= k + 1)  # fmt: skip
-        await client.post(f"/flights/{flight['id']}/commands", json={"command": "rtl"})
+        await client.post(f"/flights/{flight['id']}/commands", json={"command": "land"})
         await _event(bus, after, lambda ev: ev.kind == "flight.done" and ev.flight_id == flight["id"],
                      timeout_s=60)  # fmt: skip
     old_plan = Plan.from_json((await client.get(f"/plans/{first['id']}/plan")).text)
@@ -273,14 +282,16 @@ async def test_a_version_swapped_in_flight_is_flown_whole_and_never_from_item_0(
         old = [seq for mid, seq in currents if mid == old_id]
         later = [seq for mid, seq in currents if mid == new_id]
         assert old == sorted(old) and later == sorted(later)  # never back within a mission
-        assert later[0] == e["item"] and min(later) >= 2  # from the swap's item: never item 0
-        # never back in the flight's slots: the runs of the items flown end later and later
-        slots = {**{("o", k): s for k, s in _run_slots(old_plan, e["uav"], 0).items()},
-                 **{("n", k): s for k, s in _run_slots(new_plan, e["uav"], new["start_slot"]).items()}}  # fmt: skip
-        ends = [slots[("o" if mid == old_id else "n", seq)][1] for mid, seq in currents
-                if ("o" if mid == old_id else "n", seq) in slots]  # fmt: skip
-        assert ends == sorted(ends)
-        assert slots[("n", e["item"])][0] <= e["slot"] <= slots[("n", e["item"])][1]
+        # from the swap's item on (a vehicle may reach it and leave it within one report)
+        assert later[0] >= e["item"] >= 2
+        # never back in the flight's slots: each item flown is for slots that start later than
+        # the item before it, and across the switch it is not for slots that all came before
+        runs = {old_id: _run_slots(old_plan, e["uav"], 0),
+                new_id: _run_slots(new_plan, e["uav"], new["start_slot"])}  # fmt: skip
+        flown = [(mid, runs[mid][seq]) for mid, seq in dict.fromkeys(currents) if seq in runs[mid]]
+        for (m1, (lo1, _hi1)), (m2, (lo2, hi2)) in zip(flown, flown[1:], strict=False):
+            assert lo2 > lo1 if m1 == m2 else hi2 >= lo1, flown
+        assert runs[new_id][e["item"]][0] <= e["slot"] <= runs[new_id][e["item"]][1]
         # and every item reached after the switch is the new mission's, from its item on
         pos = [
             j for j, (kind, mid, _) in enumerate(seen[i]) if kind == "current" and mid == new_id
@@ -290,30 +301,30 @@ async def test_a_version_swapped_in_flight_is_flown_whole_and_never_from_item_0(
 
 
 @pytest.mark.integration
-async def test_periodic_replans_make_versions_during_a_flight(client: ApiClient) -> None:
-    base = free_udp_base_port(2)
+async def test_periodic_replans_make_versions_during_a_flight(
+    client: ApiClient, fleet_urls: list[str]
+) -> None:
     moving = {**small_body()["scenario"], "num_uavs": 2,
               "mobility": {"model": "random_waypoint", "speed_m_s": 8.0}}  # fmt: skip
     first = await _plan(client, scenario=moving)
-    with sim_vehicles(2, base_port=base, speedup=SPEEDUP) as (urls, _sim):
-        bus: EventBus = client.app.state.bus
-        mark = bus.since(0)[-1].id
-        flight = await _fly(client, urls, first["id"], replan_every_slots=2)
-        assert flight["replan_every_slots"] == 2 and flight["replans"] == []
-        posted = [{"x_m": 500.0, "y_m": 100.0 + 25 * i, "priority": i < 5} for i in range(30)]
-        r = await client.post(f"/plans/{first['id']}/users", json={"users": posted})
-        assert r.json()["flights"] == [flight["id"]]
-        swaps = []
-        for _ in range(2):
-            e = await _event(bus, mark, lambda ev: ev.kind == "flight.swap"
-                             and ev.flight_id == flight["id"], timeout_s=60)  # fmt: skip
-            swaps.append(e)
-            mark = e.id
-        assert [s.data["status"] for s in swaps] == ["done", "done"]
-        record = (await client.get(f"/flights/{flight['id']}")).json()
-        await client.post(f"/flights/{flight['id']}/commands", json={"command": "rtl"})
-        await _event(bus, mark, lambda ev: ev.kind == "flight.done" and ev.flight_id == flight["id"],
-                     timeout_s=60)  # fmt: skip
+    bus: EventBus = client.app.state.bus
+    mark = bus.since(0)[-1].id
+    flight = await _fly(client, fleet_urls, first["id"], replan_every_slots=2)
+    assert flight["replan_every_slots"] == 2 and flight["replans"] == []
+    posted = [{"x_m": 500.0, "y_m": 100.0 + 25 * i, "priority": i < 5} for i in range(30)]
+    r = await client.post(f"/plans/{first['id']}/users", json={"users": posted})
+    assert r.json()["flights"] == [flight["id"]]
+    swaps = []
+    for _ in range(2):
+        e = await _event(bus, mark, lambda ev: ev.kind == "flight.swap"
+                         and ev.flight_id == flight["id"], timeout_s=60)  # fmt: skip
+        swaps.append(e)
+        mark = e.id
+    assert [s.data["status"] for s in swaps] == ["done", "done"]
+    record = (await client.get(f"/flights/{flight['id']}")).json()
+    await client.post(f"/flights/{flight['id']}/commands", json={"command": "land"})
+    await _event(bus, mark, lambda ev: ev.kind == "flight.done" and ev.flight_id == flight["id"],
+                 timeout_s=60)  # fmt: skip
     replans = record["replans"]
     assert len(replans) >= 2 and [r["slot"] for r in replans] == sorted(r["slot"] for r in replans)
     assert replans[0]["users"].startswith("posted") and replans[1]["users"] == "plan"
