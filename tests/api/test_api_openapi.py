@@ -53,6 +53,17 @@ async def test_every_answer_is_declared(make_client: ClientFactory) -> None:
                        {"format": "geojson"}, {"format": "wpl"}):  # fmt: skip
             await client.get(f"/plans/{pid}/export", params=params)
         await client.get("/plans", params={"status": "done"})
+        await client.post(f"/plans/{pid}/replan", json={}, params={"wait": "true"})  # 200
+        await client.post(f"/plans/{pid}/replan", json={"from": -1})  # 422
+        await client.post(f"/plans/{pid}/replan", json={"from": "now"})  # 409: not flown
+        await client.post(f"/plans/{running['id']}/replan", json={})  # 409: not done
+        await client.post("/plans/nope/replan", json={})  # 404
+        await client.get(f"/plans/{pid}/versions")
+        await client.get("/plans/nope/versions")  # 404
+        await client.post(f"/plans/{pid}/users", json={"users": [{"x_m": 1, "y_m": 1}]})
+        await client.post(f"/plans/{pid}/users", json={"users": [{"x_m": -1, "y_m": 1}]})  # 422
+        await client.post("/flights/nope/swap", json={"plan_id": pid})  # 404
+        await client.post("/flights/nope/swap", json={})  # 422
         made = (await client.post("/keys", json={"role": "viewer"})).json()
         await client.get("/keys")
         await client.post(f"/keys/{made['id']}/revoke")
