@@ -8,7 +8,7 @@ flown
 - re-planning every N slots for each N of ``--every`` (warm start, :func:`gcqap_mission.replan.
   rolling_replan`), and with ``--cold`` also every min(N) slots with cold plans,
 - by the per-slot oracle (:func:`gcqap_mission.replan.slot_oracle`: each slot's best placement for
-  that slot's users, the UAVs anywhere at once),
+  that slot's users, the UAVs anywhere at once; its "planning" time is its search per slot),
 
 every one evaluated on the same fading draws with each slot's users where they are then. The table
 gives mean and 95 % Student-t interval over seeds of the outage per class, the paired difference
@@ -40,7 +40,13 @@ CLASSES = ("outage_priority", "outage_non_priority", "outage_network")
 
 
 def study_seed(
-    base: Scenario, seed: int, *, every: Sequence[int], horizon: int, cold: bool
+    base: Scenario,
+    seed: int,
+    *,
+    every: Sequence[int],
+    horizon: int,
+    cold: bool,
+    oracle: bool = True,
 ) -> dict[str, dict[str, float]]:
     """Every strategy's figures for seed ``seed``: {strategy: {figure: value}}."""
     from gcqap_mission.planner import plan
@@ -73,19 +79,25 @@ def study_seed(
         n = min(every)
         flight = rolling_replan(parent, every_slots=n, horizon_slots=horizon, warm_start=False)
         out[f"every {n} slots, cold"] = row(flight)
-    oracle = slot_oracle(parent, horizon_slots=horizon)
-    out["per-slot oracle"] = {**row(oracle), "planning_s": oracle.planning_time_s}
+    if oracle:
+        best = slot_oracle(parent, horizon_slots=horizon)
+        # its "planning": the search per slot
+        out["per-slot oracle"] = {**row(best), "planning_s": best.planning_time_s / (horizon + 1)}
     for r in out.values():
         r["plan_s"] = plan_s
     return out
 
 
-def _seed_job(args: tuple[str, int, tuple[int, ...], int, bool]) -> dict[str, dict[str, float]]:
+def _seed_job(
+    args: tuple[str, int, tuple[int, ...], int, bool, bool],
+) -> dict[str, dict[str, float]]:
     from threadpoolctl import threadpool_limits
 
-    text, seed, every, horizon, cold = args
+    text, seed, every, horizon, cold, oracle = args
     with threadpool_limits(1):
-        return study_seed(Scenario.from_json(text), seed, every=every, horizon=horizon, cold=cold)
+        return study_seed(
+            Scenario.from_json(text), seed, every=every, horizon=horizon, cold=cold, oracle=oracle
+        )
 
 
 def run_study(
@@ -95,12 +107,13 @@ def run_study(
     every: Sequence[int],
     horizon: int,
     cold: bool = False,
+    oracle: bool = True,
     jobs: int = 1,
     progress: Callable[[int], None] | None = None,
 ) -> dict[str, dict[str, list[float]]]:
     """{strategy: {figure: per-seed values}} over ``seeds`` (``jobs`` worker processes; each seed
     depends only on itself, so the figures are the same for any ``jobs``, timings aside)."""
-    args = [(base.to_json(), s, tuple(every), horizon, cold) for s in seeds]
+    args = [(base.to_json(), s, tuple(every), horizon, cold, oracle) for s in seeds]
     results: list[dict[str, dict[str, float]]] = []
     if jobs == 1:
         for i, a in enumerate(args):
@@ -171,6 +184,9 @@ def register(app: typer.Typer) -> None:
         cold: Annotated[
             bool, typer.Option("--cold", help="also re-plan cold every min(--every) slots")
         ] = False,
+        oracle: Annotated[
+            bool, typer.Option("--oracle/--no-oracle", help="the per-slot oracle (~1.5 s a slot)")
+        ] = True,
         jobs: Annotated[int, typer.Option(min=1, help="seeds run at once in processes")] = 1,
         json_out: Annotated[
             Path | None, typer.Option("--json", help="write the per-seed figures")
@@ -194,7 +210,7 @@ def register(app: typer.Typer) -> None:
         with progress_bar(seeds, "seeds") as advance:
             results = run_study(
                 base, seeds=range(first_seed, first_seed + seeds), every=intervals,
-                horizon=slots, cold=cold, jobs=jobs, progress=advance,
+                horizon=slots, cold=cold, oracle=oracle, jobs=jobs, progress=advance,
             )  # fmt: skip
         title = (
             f"preset {base.preset}, users walking {speed:g} m/s (random waypoint, pause "

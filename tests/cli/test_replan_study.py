@@ -37,6 +37,8 @@ def test_replan_study_prints_every_strategy_and_writes_seeds(tmp_path, scenario_
     assert len(data["every 4 slots"]["outage_network"]) == 1
     assert data["every 4 slots"]["replans"] == [2.0]
     assert data["every 6 slots"]["replans"] == [1.0]
+    assert run([*argv[:-2], "--no-oracle"]) == 0
+    assert "per-slot oracle" not in capsys.readouterr().out
 
 
 @pytest.mark.parametrize(
