@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import contextlib
 import logging
+import queue
 import threading
 import time
 from collections import OrderedDict, deque
@@ -80,8 +81,21 @@ class _ServicePool(LocalBackend):
 
     def kill_workers(self) -> None:
         """End the worker processes now (a shutdown that cannot wait for the plans in flight:
-        their cells are not stored and run again on resume)."""
+        their cells are not stored and run again on resume).
+
+        The work items not yet handed to a worker (the run's cancel has cancelled their
+        futures) are taken off the executor's queue first: on Python 3.11 a pool broken while
+        it holds a cancelled future crashes its manager thread (``InvalidStateError`` in
+        ``terminate_broken``, fixed in 3.12) and the futures in flight are never failed."""
         pool = self._pool
+        ids = getattr(pool, "_work_ids", None)
+        items = getattr(pool, "_pending_work_items", None)
+        if isinstance(ids, queue.Queue) and isinstance(items, dict):
+            while True:
+                try:
+                    items.pop(ids.get_nowait(), None)  # ids the manager thread will not see
+                except queue.Empty:
+                    break
         processes = getattr(pool, "_processes", None) or {}
         for proc in list(processes.values()):
             with contextlib.suppress(Exception):
@@ -373,16 +387,17 @@ class SweepRunner:
                 run.stop.set()
             self._cv.notify_all()
 
-    def shutdown(self, *, timeout_s: float = 5.0) -> None:
-        """Stop: the running sweep keeps what its workers finish within ``timeout_s``, then the
-        workers are ended; every unfinished sweep is marked interrupted."""
+    def shutdown(self, *, grace_s: float = 2.0, timeout_s: float = 5.0) -> None:
+        """Stop: the running sweep keeps what its workers finish within ``grace_s``, then the
+        pool's workers are ended (their cells run again on resume); every unfinished sweep is
+        marked interrupted."""
         self.begin_shutdown()
-        self._thread.join(timeout_s)
+        self._thread.join(grace_s)
         backend = self._backend
         if self._thread.is_alive() and isinstance(backend, _ServicePool):
             _log.warning("ending the sweep workers: their plans run again on resume")
             backend.kill_workers()
-            self._thread.join(timeout_s)
+        self._thread.join(timeout_s)
         self._close_backend()
         n = self.store.interrupt_unfinished(STOPPED_REASON)
         if n:

@@ -7,6 +7,7 @@ from __future__ import annotations
 import io
 import json
 import re
+import signal
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
@@ -17,11 +18,13 @@ import httpx
 import pandas as pd
 import pytest
 from conftest import SMALL_SCENARIO, ClientFactory
+from served import Served, cli
 
 from api.config import Settings
 from api.main import create_app
 from api.server import serve_in_thread
-from gcqap_mission.sweep import TIMING_COLUMNS, aggregate, run_sweep, spec_from_dict
+from api.store import PlanStore, SweepStore
+from gcqap_mission.sweep import TIMING_COLUMNS, aggregate, read_rows, run_sweep, spec_from_dict
 
 TINY = SMALL_SCENARIO  # a plan in a fraction of a second
 # 2 cells x 2 seeds
@@ -290,8 +293,6 @@ async def test_a_sweep_left_running_by_a_killed_service_is_interrupted(
     make_client: ClientFactory, db_url: str, tmp_path: Path
 ) -> None:
     """A service killed outright leaves its sweep ``running``; the next start marks it."""
-    from api.store import PlanStore, SweepStore
-
     plans = PlanStore(db_url)
     try:
         sweeps = SweepStore(plans)
@@ -333,7 +334,9 @@ def test_cancel_restart_and_resume_run_every_cell_once(serve: Callable[..., Any]
 
         assert planner.post(f"/sweeps/{sid}/resume").status_code == 202
         events_until(planner, sid, lambda e: e["kind"] == "sweep.progress", after=events[-1]["id"])
-    # the service stopped while the resumed sweep ran: its finished rows are stored
+        # the service stops while the resumed sweep runs, with no grace for the plans in
+        # flight (as after SIGTERM's): the pool's workers are ended, the finished rows kept
+        service.app.state.sweeps.shutdown(grace_s=0)
     with serve() as service:
         planner = service.client("planner")
         got = planner.get(f"/sweeps/{sid}").json()
@@ -353,6 +356,38 @@ def test_cancel_restart_and_resume_run_every_cell_once(serve: Callable[..., Any]
         assert kept.tolist() == before["run_id"].tolist()  # stored rows were not run again
         assert planner.get(f"/sweeps/{sid}").json()["cells"] == {"total": 12, "done": 12,
                                                                  "failed": 0}  # fmt: skip
+
+
+@pytest.mark.integration
+@pytest.mark.slow
+def test_serve_stops_on_sigterm_mid_sweep_and_ends_its_workers(tmp_path: Path) -> None:
+    """``gcqap-mission serve`` with a sweep running: SIGTERM stops it within seconds, the plans
+    still in flight are given up with the pool's worker processes, the finished rows stay."""
+    psutil = pytest.importorskip("psutil")
+    db_url = f"sqlite:///{tmp_path / 'served.db'}"
+    key = cli("keys", "create", "--role", "planner", "--database", db_url).stdout.strip()
+    headers = {"Authorization": f"Bearer {key}"}
+    slow = {**LONGER, "preset": "letter", "scenario": {}, "oracle": True}  # ~1 s a plan
+    with Served(db_url, GCQAP_DATA_DIR=str(tmp_path / "data")) as served:
+        with httpx.Client(base_url=served.url, headers=headers, timeout=60) as client:
+            sid = client.post("/sweeps", json=slow).json()["id"]
+            events_until(client, sid, lambda e: e["kind"] == "sweep.progress")
+        workers = psutil.Process(served.proc.pid).children(recursive=True)
+        assert workers
+        code, seconds, err = served.stop(signal.SIGTERM)
+    assert code in (0, -signal.SIGTERM), err
+    assert seconds < 8.0, f"serve took {seconds:.1f} s to stop"
+    assert "Traceback" not in err
+    _gone, alive = psutil.wait_procs(workers, timeout=10)  # the pool's resource tracker too
+    assert not alive
+    plans = PlanStore(db_url)
+    try:
+        got = SweepStore(plans).get(sid)
+    finally:
+        plans.close()
+    assert got.status == "interrupted" and 1 <= got.cells_done < 12
+    stored = read_rows(tmp_path / "data" / "sweeps" / f"{sid}.parquet")
+    assert len(stored) == got.cells_done and stored["hash"].is_unique
 
 
 @pytest.mark.integration
