@@ -282,3 +282,13 @@ def test_recondense_plans_cold_on_a_new_graph(parent: Plan) -> None:
         here = parent.graph.points_m[parent.trajectories[c.uav].waypoint_indices[2]]
         assert c.start_waypoint == g.nearest(here)
     assert Plan.from_json(r.plan.to_json()).plan_id == r.plan.plan_id
+
+
+def test_compare_cold_reports_the_cold_plan_of_the_same_problem(parent: Plan) -> None:
+    r = replan(parent, from_slot=2, compare_cold=True)
+    cold = replan(parent, from_slot=2, warm_start=False)
+    assert r.cold is not None and r.cold_planning_time_s is not None
+    assert r.cold_planning_time_s > 0 and r.planning_time_s > 0
+    assert _paths(r.cold) == _paths(cold.plan) and r.cold.evaluation == cold.plan.evaluation
+    assert r.cold.lineage == r.plan.lineage  # both re-plan the same parent from the same slot
+    assert replan(parent, from_slot=2).cold is None
