@@ -3,7 +3,8 @@
 One vehicle per client; uploading to a fleet is :mod:`gcqap_mission.mavlink.fleet`.
 
 :class:`MissionClient` uploads, downloads and clears MISSION, FENCE and RALLY plans of one vehicle
-and sends a ground-station HEARTBEAT at 1 Hz while open. Every upload is *verified*: afterwards the
+and sends a ground-station HEARTBEAT at 1 Hz while open; :meth:`MissionClient.set_current` moves
+the vehicle to an item of the mission it holds. Every upload is *verified*: afterwards the
 plan is downloaded and compared item by item (and by plan id), so ``UploadResult.accepted`` means
 the vehicle holds exactly what was planned; a failed upload reports what the vehicle still holds.
 
@@ -43,10 +44,16 @@ from gcqap_mission.mavlink.codec import (
 from gcqap_mission.mavlink.protocol import (
     DEFAULT_TIMEOUT_S,
     ITEM_TIMEOUT_S,
+    CommandAck,
+    Current,
+    CurrentEvent,
+    CurrentOutcome,
     MissionClear,
     MissionDownload,
     MissionEvent,
+    MissionSetCurrent,
     MissionUpload,
+    SetCurrent,
     Transfer,
 )
 from gcqap_mission.mavlink.transport import Transport, UdpTransport
@@ -235,6 +242,8 @@ class MissionClient:
         self._clock = clock
         self._lock = asyncio.Lock()
         self._inbox: asyncio.Queue[MissionEvent] | None = None
+        self._current_lock = asyncio.Lock()
+        self._current_inbox: asyncio.Queue[CurrentEvent] | None = None
         self._tasks: list[asyncio.Task[None]] = []
         self._heartbeat_seen = asyncio.Event()
         self._heard_s = -math.inf  # when anything last came from the vehicle
@@ -329,6 +338,9 @@ class MissionClient:
                     self._heartbeat_seen.set()
                 elif isinstance(received.event, Other):
                     continue
+                elif isinstance(received.event, CommandAck | Current):
+                    if self._current_inbox is not None:
+                        self._current_inbox.put_nowait(received.event)
                 elif self._inbox is not None:
                     self._inbox.put_nowait(received.event)
 
@@ -339,7 +351,7 @@ class MissionClient:
             self.link_error = exc
             _log.warning("send failed: %s", exc)
 
-    def _send(self, events: list[MissionEvent]) -> None:
+    def _send(self, events: Sequence[MissionEvent | SetCurrent]) -> None:
         for event in events:
             self._send_raw(
                 self._codec.encode(
@@ -485,6 +497,39 @@ class MissionClient:
         if isinstance(error, MissionRejected) and error.result == MissionResult.DENIED:
             return self.options.timeout_s  # busy with another transfer: give it time to end
         return self.options.item_timeout_s
+
+    async def set_current(
+        self, seq: int, *, timeout_s: float = 1.0, attempts: int = 3
+    ) -> CurrentOutcome:
+        """Make item ``seq`` of the vehicle's mission its current one (DO_SET_MISSION_CURRENT):
+        acknowledged, then reported in MISSION_CURRENT (at ``seq`` or after it: the vehicle may
+        have flown on). The way to move a vehicle within a mission it flies, e.g. after a mission
+        uploaded in flight with the item to continue at flagged ``current``.
+
+        Raises:
+            MissionRejected: The vehicle refused (``result`` the MAV_RESULT, e.g. 2 DENIED for an
+                item it does not have). MissionTimeout: no acknowledgement after ``attempts``
+                sends ``timeout_s`` apart, or no MISSION_CURRENT for the item ``timeout_s`` after it.
+        """
+        sm = MissionSetCurrent(seq=seq, timeout_s=timeout_s, attempts=attempts)
+        self.start()
+        async with self._current_lock:
+            inbox: asyncio.Queue[CurrentEvent] = asyncio.Queue()
+            self._current_inbox = inbox
+            try:
+                self._send(sm.start(self._clock()))
+                while not sm.done:
+                    try:
+                        event = await asyncio.wait_for(
+                            inbox.get(), max(0.0, sm.wakeup_s - self._clock())
+                        )
+                        self._send(sm.receive(event, self._clock()))
+                    except TimeoutError:
+                        pass
+                    self._send(sm.poll(self._clock()))
+            finally:
+                self._current_inbox = None
+        return sm.outcome()
 
     async def upload(
         self,

@@ -1,5 +1,8 @@
 """The only pymavlink importer: protocol events and :class:`MissionItem` <-> MAVLink 2 bytes.
 
+Besides the mission protocol: DO_SET_MISSION_CURRENT out (COMMAND_LONG), COMMAND_ACK and
+MISSION_CURRENT (with its ``mission_id`` extension) in, for setting the current item.
+
 One :class:`Codec` per link owns one ``mav2.MAVLink`` (its sequence number and signing state);
 nothing here touches ``mavutil`` globals or environment variables.
 
@@ -34,13 +37,18 @@ from pymavlink.dialects.v20 import common as mav2
 
 from gcqap_mission.errors import ConfigError
 from gcqap_mission.mavlink.protocol import (
+    MAV_CMD_DO_SET_MISSION_CURRENT,
     Ack,
     ClearAll,
+    CommandAck,
     Count,
+    Current,
+    CurrentEvent,
     ItemInt,
     MissionEvent,
     RequestInt,
     RequestList,
+    SetCurrent,
 )
 from gcqap_mission.mission.items import MissionItem
 
@@ -83,7 +91,7 @@ class Received:
     src_component: int
     target_system: int | None
     target_component: int | None
-    event: MissionEvent | Heartbeat | Other
+    event: MissionEvent | CurrentEvent | Heartbeat | Other
     signed: bool
 
 
@@ -292,11 +300,18 @@ class Codec:
         self._mav.seq = (self._mav.seq + 1) % 256
         return frame
 
-    def encode(self, event: MissionEvent, *, target_system: int, target_component: int) -> bytes:
+    def encode(
+        self, event: MissionEvent | SetCurrent, *, target_system: int, target_component: int
+    ) -> bytes:
         """One MAVLink 2 frame carrying ``event`` to ``target_system``/``target_component``."""
         ts, tc = target_system, target_component
         msg: mav2.MAVLink_message
-        if isinstance(event, Count):
+        if isinstance(event, SetCurrent):
+            msg = mav2.MAVLink_command_long_message(
+                ts, tc, MAV_CMD_DO_SET_MISSION_CURRENT, event.confirmation, float(event.seq),
+                0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
+            )  # fmt: skip
+        elif isinstance(event, Count):
             msg = _CountMsg(ts, tc, event.count, event.mission_type, event.opaque_id)
         elif isinstance(event, Ack):
             msg = _AckMsg(ts, tc, event.result, event.mission_type, event.opaque_id)
@@ -371,7 +386,7 @@ class Codec:
 
     def _received(self, msg: mav2.MAVLink_message, frame: bytes, signed: bool) -> Received:
         kind = msg.get_type()
-        event: MissionEvent | Heartbeat | Other
+        event: MissionEvent | CurrentEvent | Heartbeat | Other
         if kind == "MISSION_COUNT":
             opaque = _extension_u32(frame, msg.unpacker.size)
             event = Count(count=msg.count, mission_type=msg.mission_type, opaque_id=opaque)
@@ -386,6 +401,11 @@ class Codec:
             event = RequestList(mission_type=msg.mission_type)
         elif kind == "MISSION_CLEAR_ALL":
             event = ClearAll(mission_type=msg.mission_type)
+        elif kind == "COMMAND_ACK":
+            event = CommandAck(command=msg.command, result=msg.result)
+        elif kind == "MISSION_CURRENT":  # its mission_id extension follows what pymavlink knows
+            mission_id = _extension_u32(frame, msg.unpacker.size)
+            event = Current(seq=msg.seq, total=msg.total, mission_id=mission_id)
         elif kind == "HEARTBEAT":
             event = Heartbeat(
                 type=msg.type, autopilot=msg.autopilot, system_status=msg.system_status

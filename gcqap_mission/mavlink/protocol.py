@@ -1,6 +1,7 @@
 """Sans-IO state machines for the ground side of the MAVLink mission protocol.
 
-Each transfer (:class:`MissionUpload`, :class:`MissionDownload`, :class:`MissionClear`) is handed
+Each transfer (:class:`MissionUpload`, :class:`MissionDownload`, :class:`MissionClear`), and
+setting the current item (:class:`MissionSetCurrent`), is handed
 decoded events and the time; it returns the events to send. Nothing here reads a clock or touches a
 socket, so every failure case of the protocol is testable on a fake clock.
 
@@ -572,21 +573,166 @@ class MissionClear(_Transfer):
 
 Transfer = MissionUpload | MissionDownload | MissionClear
 
+
+# --- the current item --------------------------------------------------------------------------
+MAV_CMD_DO_SET_MISSION_CURRENT = 224
+MAV_RESULT_ACCEPTED = 0
+MAV_RESULT_IN_PROGRESS = 5
+MAV_RESULT_NAMES = {0: "ACCEPTED", 1: "TEMPORARILY_REJECTED", 2: "DENIED", 3: "UNSUPPORTED",
+                    4: "FAILED", 5: "IN_PROGRESS", 6: "CANCELLED"}  # fmt: skip
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class SetCurrent:
+    """COMMAND_LONG MAV_CMD_DO_SET_MISSION_CURRENT: param1 the item (param2 0: no reset)."""
+
+    seq: int
+    confirmation: int = 0
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class CommandAck:
+    """COMMAND_ACK of a command (``result`` a MAV_RESULT)."""
+
+    command: int
+    result: int
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class Current:
+    """MISSION_CURRENT: the item the vehicle flies to and the plan id of its mission (0: none)."""
+
+    seq: int
+    total: int = 0
+    mission_id: int = 0
+
+
+CurrentEvent = CommandAck | Current
+
+
+@dataclass(kw_only=True)
+class CurrentOutcome:
+    """A current item set: the item the vehicle reports (``seq`` or one after it: it may have
+    flown on), its mission's plan id, the resends and the time it took."""
+
+    seq: int
+    mission_id: int
+    retries: int
+    duration_s: float
+
+
+@dataclass(kw_only=True)
+class MissionSetCurrent:
+    """Set the vehicle's current mission item (mavlink.io "Set Current Mission Item"): send
+    DO_SET_MISSION_CURRENT until COMMAND_ACK (resent with confirmation + 1 every ``timeout_s``,
+    ``attempts`` sends at most), then wait ``timeout_s`` for the MISSION_CURRENT the vehicle
+    broadcasts on success with an item at or after ``seq``.
+
+    A rejecting ACK ends it with :class:`MissionRejected` (``result`` the MAV_RESULT); no ACK or
+    no MISSION_CURRENT in time, with :class:`MissionTimeout`.
+    """
+
+    seq: int
+    timeout_s: float = 1.0
+    attempts: int = 3
+
+    done: bool = field(default=False, init=False)
+    wakeup_s: float = field(default=math.inf, init=False)
+    retries: int = field(default=0, init=False)
+    _sent: int = field(default=0, init=False)
+    _acked: bool = field(default=False, init=False)
+    _started_s: float = field(default=0.0, init=False)
+    _error: MavlinkError | None = field(default=None, init=False)
+    _outcome: CurrentOutcome | None = field(default=None, init=False)
+
+    def __post_init__(self) -> None:
+        if not 0 <= self.seq <= 0xFFFF:
+            raise ConfigError(f"item {self.seq} is not in 0..65535", field="seq")
+        if self.attempts < 1 or not self.timeout_s > 0:
+            raise ConfigError("attempts must be >= 1 and timeout_s > 0", field="attempts")
+
+    def start(self, now_s: float) -> list[SetCurrent]:
+        self._started_s = now_s
+        return self._send(now_s)
+
+    def _send(self, now_s: float) -> list[SetCurrent]:
+        out = [SetCurrent(seq=self.seq, confirmation=self._sent)]
+        self._sent += 1
+        self.wakeup_s = now_s + self.timeout_s
+        return out
+
+    def _finish(self, error: MavlinkError | None, outcome: CurrentOutcome | None) -> None:
+        self.done, self.wakeup_s = True, math.inf
+        self._error, self._outcome = error, outcome
+
+    def receive(self, event: CurrentEvent, now_s: float) -> list[SetCurrent]:
+        if self.done:
+            return []
+        if isinstance(event, CommandAck):
+            if event.command != MAV_CMD_DO_SET_MISSION_CURRENT:
+                return []
+            if event.result == MAV_RESULT_IN_PROGRESS:
+                return []
+            if event.result != MAV_RESULT_ACCEPTED:
+                name = f"MAV_RESULT_{MAV_RESULT_NAMES.get(event.result, event.result)}"
+                self._finish(MissionRejected(f"setting item {self.seq} current ended with "
+                                             f"{name} ({event.result})", result=event.result,
+                                             result_name=name), None)  # fmt: skip
+                return []
+            if not self._acked:
+                self._acked = True
+                self.wakeup_s = now_s + self.timeout_s
+        elif self._acked and event.seq >= self.seq:
+            self._finish(None, CurrentOutcome(seq=event.seq, mission_id=event.mission_id,
+                                              retries=self.retries,
+                                              duration_s=now_s - self._started_s))  # fmt: skip
+        return []
+
+    def poll(self, now_s: float) -> list[SetCurrent]:
+        if self.done or now_s < self.wakeup_s:
+            return []
+        if self._acked:
+            self._finish(MissionTimeout(f"item {self.seq} acknowledged but no MISSION_CURRENT "
+                                        f"reported it within {self.timeout_s:.1f} s"), None)  # fmt: skip
+            return []
+        if self._sent >= self.attempts:
+            self._finish(MissionTimeout(f"no COMMAND_ACK to setting item {self.seq} current "
+                                        f"after {self._sent} sends"), None)  # fmt: skip
+            return []
+        self.retries += 1
+        return self._send(now_s)
+
+    def outcome(self) -> CurrentOutcome:
+        """The item set; raises its error (or RuntimeError if not done)."""
+        if self._error is not None:
+            raise self._error
+        if self._outcome is None:
+            raise RuntimeError("set current not finished")
+        return self._outcome
+
+
 __all__ = [
     "DEFAULT_TIMEOUT_S",
     "ITEM_TIMEOUT_S",
+    "MAV_CMD_DO_SET_MISSION_CURRENT",
     "Ack",
     "ClearAll",
+    "CommandAck",
     "Count",
+    "Current",
+    "CurrentEvent",
+    "CurrentOutcome",
     "DownloadOutcome",
     "ItemInt",
     "MissionClear",
     "MissionDownload",
     "MissionEvent",
+    "MissionSetCurrent",
     "MissionUpload",
     "Phase",
     "RequestInt",
     "RequestList",
+    "SetCurrent",
     "Transfer",
     "UploadOutcome",
     "rejected",
