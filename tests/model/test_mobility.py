@@ -184,8 +184,9 @@ def test_plan_with_moving_users_is_made_for_slot_0_and_evaluated_slot_by_slot(
 ) -> None:
     from gcqap_mission.planner import plan
 
-    static = plan(small_scenario, seed=1)
-    moving = plan(small_scenario.with_updates(mobility={"speed_m_s": 3.0}), seed=1)
+    small = small_scenario.with_updates(oracle={"race_candidates": 4, "race_samples": 64})
+    static = plan(small, seed=1)
+    moving = plan(small.with_updates(mobility={"speed_m_s": 3.0}), seed=1)
     # the same users at slot 0: the same training, trajectories and oracle placement ...
     assert np.array_equal(static.q_tables, moving.q_tables)
     assert [t.waypoint_indices for t in static.trajectories] == [
