@@ -9,7 +9,8 @@ ENV PYTHONDONTWRITEBYTECODE=1 \
     PYTHONUNBUFFERED=1 \
     PIP_NO_CACHE_DIR=1 \
     NUMBA_CACHE_DIR=/tmp/numba-cache \
-    GCQAP_DATABASE_URL=sqlite:////data/gcqap.db
+    GCQAP_DATABASE_URL=sqlite:////data/gcqap.db \
+    GCQAP_DATA_DIR=/data
 
 WORKDIR /app
 COPY pyproject.toml README.md ./
