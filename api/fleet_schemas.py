@@ -257,6 +257,9 @@ class SetCurrentOut(BaseModel):
     slot: int | None
     accepted: bool
     result: str = Field(description="MAV_RESULT name (accepted, denied, ...) or timeout")
+    reported: int | None = Field(
+        None, description="the item the vehicle then reported current (MISSION_CURRENT)"
+    )
 
 
 class SwapVehicleOut(BaseModel):

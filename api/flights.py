@@ -55,7 +55,7 @@ from api.links import Position, VehicleLink
 from api.planning import Limits, ReplanRequest, check_limits
 from api.problems import error_out
 from api.store import JobDoc, PlanRecord
-from gcqap_mission.errors import ConfigError, GcqapError
+from gcqap_mission.errors import ConfigError, GcqapError, MissionRejected, MissionTimeout
 from gcqap_mission.mission.convert import UavMission, slot_runs
 from gcqap_mission.mission.geo import geodetic_to_local
 from gcqap_mission.mission.items import MissionType
@@ -69,8 +69,6 @@ POSITION_MAX_AGE_S = 5.0
 #: GLOBAL_POSITION_INT interval asked of flying vehicles (SET_MESSAGE_INTERVAL), for the track.
 TRACK_INTERVAL_US = 20_000
 COMMANDS = {"pause", "resume", "rtl", "land"}
-#: MAV_CMD_DO_SET_MISSION_CURRENT (param1 the item, param2 1 to reset the mission: not used).
-MAV_CMD_DO_SET_MISSION_CURRENT = 224
 SWAPPABLE = ("flying", "paused")
 
 
@@ -700,9 +698,7 @@ class Flights:
             v.segments.append(_Segment(version, first, v.link.state.vehicle_time_s(acked_s), item))
             now_item, now_slot = self._target(f, v, version)
             now_item = max(now_item, item)  # never back (the vehicle clock is an estimate)
-            r = await v.link.command(MAV_CMD_DO_SET_MISSION_CURRENT, (float(now_item), 0.0))
-            entry["set_current"] = {"item": now_item, "slot": now_slot, "accepted": r.accepted,
-                                    "result": r.result}  # fmt: skip
+            entry["set_current"] = await self._set_current(v.link, now_item, now_slot)
             entry.update(status="done", accepted=True, time=_utc())
             await self._held(v, version, swap_id, result.plan_id, item)
         except (GcqapError, OSError) as exc:
@@ -714,6 +710,23 @@ class Flights:
                              "accepted", "item", "slot", "set_current") if k in entry},
                              flight_id=f.id, vehicle_id=v.vehicle_id, plan_id=version.id)  # fmt: skip
         return entry
+
+    @staticmethod
+    async def _set_current(link: VehicleLink, item: int, slot: int | None) -> dict[str, Any]:
+        """DO_SET_MISSION_CURRENT through the mission client: acknowledged, then confirmed by the
+        vehicle's MISSION_CURRENT (``reported``: the item it reports, at ``item`` or past it)."""
+        out: dict[str, Any] = {"item": item, "slot": slot, "accepted": False, "result": "",
+                               "reported": None}  # fmt: skip
+        assert link.client is not None
+        try:
+            got = await link.client.set_current(item)
+        except MissionRejected as exc:
+            out["result"] = (exc.result_name or str(exc.result)).removeprefix("MAV_RESULT_").lower()
+        except MissionTimeout:
+            out["result"] = "timeout"
+        else:
+            out.update(accepted=True, result="accepted", reported=got.seq)
+        return out
 
     async def _held(
         self, v: _Vehicle, version: _Version, swap_id: str, mission_id: int, item: int

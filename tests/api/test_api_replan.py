@@ -239,11 +239,9 @@ async def test_a_version_swapped_in_flight_is_flown_whole_and_never_from_item_0(
         fleet = client.app.state.fleet
         missions = {m.uav: m.mission for m in await fleet.missions(new["id"])}
         for e in swap["vehicles"]:
-            assert e["accepted"] and e["item"] >= 2 and e["set_current"]["accepted"], (
-                e["reason"],
-                e["error"],
-            )
-
+            assert e["accepted"] and e["item"] >= 2, (e["reason"], e["error"])
+            now = e["set_current"]  # acknowledged, then reported by the vehicle
+            assert now["accepted"] and now["reported"] >= now["item"] >= e["item"], now
             assert e["slot"] >= new["start_slot"]
             assert missions[e["uav"]][e["item"]].command == MavCmd.NAV_WAYPOINT
         # each vehicle holds exactly the new version's mission, entered at the swap's item
