@@ -286,6 +286,9 @@ async def test_bad_specs_are_refused_naming_the_field(
         r = await client.post("/sweeps", json=[SPEC])
         assert r.status_code == 422 and r.json()["field"] == "body"
         assert (await client.get("/sweeps")).json() == []  # nothing was stored
+        many = await client.post("/sweeps", json={**SPEC, "seeds": 200_000})
+        assert many.status_code == 422
+        _declared(client.app.openapi(), [r, many])
     assert not (tmp_path / "data").exists()
 
 
@@ -309,8 +312,7 @@ async def test_a_sweep_left_running_by_a_killed_service_is_interrupted(
         assert (await client.get(f"/sweeps/{made.id}/rows")).json()["total"] == 0
         r = await client.get(f"/sweeps/{made.id}/results.parquet")
         assert r.status_code == 409 and "no stored row" in r.json()["message"]
-        doc = client.app.openapi()
-        assert "409" in doc["paths"]["/v1/sweeps/{sweep_id}/results.parquet"]["get"]["responses"]
+        _declared(client.app.openapi(), [r])
 
 
 @pytest.mark.integration
