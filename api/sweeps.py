@@ -516,10 +516,17 @@ class SweepRunner:
                 progress=progress,
                 flush_s=self._flush_s,
             )
-        except GcqapError as exc:  # BackendError (workers died), ConfigError (results dir)
+        except BackendError as exc:  # workers died, the scheduler went away
             self._close_backend()
             self._recount(run, cells)
             return "failed", f"{type(exc).__name__}: {exc}"
+        except GcqapError as exc:  # ConfigError: the results directory (in use, other columns)
+            self._recount(run, cells)
+            return "failed", f"{type(exc).__name__}: {exc}"
+        except OSError as exc:  # the data directory (a file, no room, no permission)
+            self._close_backend()
+            self._recount(run, cells)
+            return "failed", f"the results cannot be written: {exc.strerror or exc}"
         except BaseException:
             self._close_backend()
             self._recount(run, cells)

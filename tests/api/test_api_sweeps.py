@@ -316,6 +316,24 @@ async def test_a_sweep_left_running_by_a_killed_service_is_interrupted(
 
 
 @pytest.mark.integration
+def test_a_sweep_whose_results_cannot_be_written_fails_with_the_reason(
+    serve: Callable[..., Any], tmp_path: Path
+) -> None:
+    (tmp_path / "taken").write_text("a file where the data directory should be")
+    with serve(data_dir=tmp_path / "taken") as service:
+        planner = service.client("planner")
+        sid = planner.post("/sweeps", json=SPEC).json()["id"]
+        end = events_until(planner, sid, finished)[-1]["data"]
+        assert end["status"] == "failed" and "cannot be written" in end["error"]
+        got = planner.get(f"/sweeps/{sid}").json()
+        assert got["status"] == "failed" and "Not a directory" in got["error"]
+        assert str(tmp_path) not in got["error"]  # no path of the service's disk
+        assert got["cells"] == {"total": 4, "done": 0, "failed": 0}
+        r = planner.post(f"/sweeps/{sid}/resume")  # a failed sweep can be resumed
+        assert r.status_code == 202 and r.json()["error"] is None
+
+
+@pytest.mark.integration
 def test_cancel_restart_and_resume_run_every_cell_once(serve: Callable[..., Any]) -> None:
     """Cancelled mid-sweep, resumed, the service stopped mid-sweep, started again, resumed:
     every cell is stored once, each run ran only cells not stored before."""
