@@ -34,6 +34,9 @@ Stable API (other packages' tests rely on these names):
   signing_key (32 bytes), allow_unsigned (message names), max_items, mission_item_timeout_s,
   mission_max_retries, first_plan_id, state_path (plans and signing timestamps kept across
   restarts, :mod:`sim_vehicle.store`).
+- In-flight uploads (PX4's rule): the old mission is flown until the new one is accepted whole,
+  which then goes on at the item flagged ``current`` (none flagged: the same index); a
+  MISSION_SET_CURRENT / DO_SET_MISSION_CURRENT to the item already current leaves it alone.
 - :func:`wait_until` (predicate, timeout_s) for polling vehicle state from sync tests;
   :class:`RawGcs`, a message-by-message pymavlink ground station for protocol tests.
 """
