@@ -12,7 +12,9 @@ from api.store import JobDoc, VehicleRecord
 
 
 class _In(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    # strict: the body is exactly of the documented types (no 0 for false, "3" or 3.0 for 3);
+    # the subclasses' own model_config is merged onto this one
+    model_config = ConfigDict(extra="forbid", frozen=True, strict=True)
 
 
 class VehicleIn(_In):

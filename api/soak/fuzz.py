@@ -81,8 +81,8 @@ def read_report(path: Path, tally: Tally) -> None:
                 tally.by_check.update(failed)
                 req = interaction["request"]
                 status = None if response is None else response["status_code"]
-                body = (req.get("body") or {}).get("$base64")
-                sent = base64.b64decode(body)[:300].decode("utf-8", "replace") if body else ""
+                encoded = (req.get("body") or {}).get("$base64")
+                sent = base64.b64decode(encoded)[:300].decode("utf-8", "replace") if encoded else ""
                 tally.examples.append(
                     f"{req['method']} {req['uri']} {sent} -> {status}: {failed}".replace("|", "/")
                 )
@@ -112,7 +112,7 @@ async def _schemathesis(
 
 async def run_api_fuzz(quick: bool, seed: int) -> list[Row]:
     examples = QUICK_EXAMPLES if quick else FULL_EXAMPLES
-    roles = ("viewer", "admin") if quick else ROLES
+    roles = ("admin",) if quick else ROLES
     tallies = {role: Tally() for role in roles}
     with tempfile.TemporaryDirectory(prefix="gcqap-soak-fuzz-") as tmp, Vehicles(2) as sims:
         db = f"sqlite:///{Path(tmp) / 'fuzz.db'}"

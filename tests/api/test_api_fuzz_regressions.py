@@ -105,3 +105,23 @@ async def test_a_key_over_its_rate_is_429_other_keys_and_health_are_not(
         assert other.status_code == 200  # its own bucket
         for _ in range(10):
             assert (await client.get("/health")).status_code == 200
+
+
+@pytest.mark.parametrize(
+    ("body", "field"),
+    [
+        ({"oracle": 0}, "oracle"),
+        ({"oracle": "true"}, "oracle"),
+        ({"seed": 1.0}, "seed"),
+        ({"seed": True}, "seed"),
+        ({"seed": "3"}, "seed"),
+    ],
+)
+async def test_a_body_of_other_types_than_documented_is_422(
+    client: ApiClient, body: dict, field: str
+) -> None:
+    r = await client.post("/plans", json=body)
+    assert r.status_code == 422 and r.json()["field"] == field, r.text
+    r = await client.post("/vehicles", json={"name": "v", "url": "udpout:127.0.0.1:9",
+                                             "system_id": "1"})  # fmt: skip
+    assert r.status_code == 422 and r.json()["field"] == "system_id", r.text
