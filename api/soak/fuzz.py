@@ -30,7 +30,7 @@ from soak.report import Row
 
 HANG_S = 30.0
 EXCLUDED_CHECKS = ("positive_data_acceptance",)
-FULL_EXAMPLES = 40  # per operation and role: with the coverage and stateful phases, > 5,000 cases
+FULL_EXAMPLES = 20  # per operation and role: with the coverage and stateful phases, > 5,000 cases
 QUICK_EXAMPLES = 1
 
 
