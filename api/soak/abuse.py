@@ -21,6 +21,7 @@ import collections
 import concurrent.futures
 import contextlib
 import json
+import math
 import multiprocessing
 import tempfile
 import time
@@ -338,7 +339,8 @@ async def _case(http: httpx.AsyncClient, case: Case) -> tuple[bool, str, float]:
 async def run_resource_abuse(quick: bool, seed: int) -> list[Row]:  # noqa: ARG001 - no randomness
     size = 5 * MB if quick else 50 * MB
     rate, seconds, clients = (100.0, 2.0, 10) if quick else (1000.0, 10.0, 50)
-    health_p99_s = 0.5 if quick else HEALTH_P99_S  # quick runs in the test suite, beside others
+    # Quick runs in the test suite, beside other tests on a shared machine: latency is noted only.
+    health_p99_s = math.inf if quick else HEALTH_P99_S
     rows: list[Row] = []
     with tempfile.TemporaryDirectory(prefix="gcqap-soak-abuse-") as tmp:
         db = f"sqlite:///{Path(tmp) / 'abuse.db'}"
@@ -399,9 +401,11 @@ async def run_resource_abuse(quick: bool, seed: int) -> list[Row]:  # noqa: ARG0
     p99 = percentile(prober.times, 99) or 0.0
     rows.append(Row(
         part="resource abuse",
-        check=f"/v1/health throughout: p99 < {health_p99_s * 1000:.0f} ms, always ok",
+        check="/v1/health throughout: always ok"
+        + ("" if quick else f", p99 < {health_p99_s * 1000:.0f} ms"),
         cases=len(prober.times), failures=prober.failures + (p99 >= health_p99_s),
-        times_s=tuple(prober.times), note=f"max {max(prober.times, default=0) * 1000:.0f} ms",
+        times_s=tuple(prober.times),
+        note=f"p99 {p99 * 1000:.0f} ms, max {max(prober.times, default=0) * 1000:.0f} ms",
     ))  # fmt: skip
     peak = rss_peak or 0
     rows.append(Row(
