@@ -9,7 +9,8 @@ from fastapi import APIRouter, Query, Request, Response, status
 from fastapi.concurrency import run_in_threadpool
 
 from api.auth import OperatorKey, ViewerKey, audit_context
-from api.deps import FleetDep
+from api.deps import FleetDep, FlightsDep
+from api.exceptions import Conflict
 from api.fleet import Assignment
 from api.fleet_schemas import UploadIn, UploadOut, VehicleIn, VehicleOut
 from api.routes import AUTH_RESPONSES, CONFLICT, NOT_FOUND
@@ -70,13 +71,23 @@ async def remove_vehicle(vehicle_id: str, _key: OperatorKey, fleet: FleetDep) ->
     responses={**NOT_FOUND, **CONFLICT},
 )
 async def upload_plan(
-    plan_id: str, body: UploadIn, key: OperatorKey, fleet: FleetDep, http: Request,
-    response: Response,
+    plan_id: str, body: UploadIn, key: OperatorKey, fleet: FleetDep, flights: FlightsDep,
+    http: Request, response: Response,
 ) -> UploadOut:  # fmt: skip
     """Upload UAVs of a done plan to registered vehicles, as a job (202; follow it with
     ``GET /v1/uploads/{id}`` or the events). Each vehicle gets its mission, then fence, then
     rally points (``fence``/``rally`` false leave them); each plan counts only if read back
-    equal, and a vehicle stops at its first plan not accepted."""
+    equal, and a vehicle stops at its first plan not accepted. A vehicle in a flight is
+    refused (409): a plain upload would send it back to its first item; a new version reaches
+    it through ``POST /v1/flights/{id}/swap``."""
+    for i, a in enumerate(body.assignments):
+        flight_id = flights.flying(a.vehicle_id)
+        if flight_id is not None:
+            raise Conflict(
+                f"vehicle {a.vehicle_id} is in flight {flight_id}: switch plans in flight with "
+                f"POST /v1/flights/{flight_id}/swap",
+                field=f"assignments.{i}.vehicle_id",
+            )
     job = await fleet.start_upload(
         plan_id,
         [Assignment(a.uav, a.vehicle_id) for a in body.assignments],

@@ -232,6 +232,12 @@ async def test_a_version_swapped_in_flight_is_flown_whole_and_never_from_item_0(
         new = await _replan(client, first["id"], users=moved, compare_cold=False, **{"from": "now"})
         assert new["parent_id"] == first["id"] and new["start_slot"] >= 2
         assert new["replan"]["request"]["start_positions"] is not None
+        # a plain upload to a flying vehicle is refused: it would restart the mission
+        vid = flight["vehicles"][0]["vehicle_id"]
+        r = await client.post(f"/plans/{new['id']}/uploads",
+                              json={"assignments": [{"uav": 0, "vehicle_id": vid}]})  # fmt: skip
+        assert r.status_code == 409 and "/swap" in r.json()["message"], r.text
+        assert r.json()["field"] == "assignments.0.vehicle_id", r.text
         r = await client.post(f"/flights/{flight['id']}/swap", json={"plan_id": new["id"]})
         assert r.status_code == 200, r.text
         swap = r.json()
