@@ -54,10 +54,13 @@ class Targets:
     flights: int
     plans_per_cycle: int = 10
     max_cycles: int = 40
+    kill_after_s: tuple[float, float] = (0.3, 10.0)  # the kill's random moment, from the start
 
 
 FULL = Targets(plans=100, uploads=100, flights=20)
-QUICK = Targets(plans=3, uploads=2, flights=1, plans_per_cycle=3, max_cycles=1)
+QUICK = Targets(
+    plans=3, uploads=2, flights=1, plans_per_cycle=3, max_cycles=1, kill_after_s=(1.5, 3.0)
+)  # while the flight flies
 
 
 @dataclass
@@ -252,7 +255,7 @@ async def _campaign(database_url: str, db_file: Path | None, targets: Targets, s
                         http, flight_plan, ids[2:], t,
                         min(targets.flights, t.flights + 3))),
                 ]  # fmt: skip
-                await asyncio.sleep(rng.uniform(0.3, 10.0))  # the random point of the kill
+                await asyncio.sleep(rng.uniform(*targets.kill_after_s))  # the kill's moment
                 before = await snapshot(http, upload_plan, flight_plan)
                 svc.kill()
                 t.kills += 1
