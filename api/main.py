@@ -128,7 +128,12 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     console.mount(app, s)  # the operator's console at / (api/console), no key for the page
     # Outermost last: Host allow-list, load shedding (a 429 before any work), audit log (so a 413
     # is recorded too), body limit, metrics.
-    app.add_middleware(HttpMetrics, metrics_of=lambda: metrics, prefix=API_PREFIX)
+    app.add_middleware(
+        HttpMetrics,
+        metrics_of=lambda: metrics,
+        prefix=API_PREFIX,
+        unprefixed=("/metrics", "/", console.ASSETS_PATH),
+    )
     app.add_middleware(BodyLimit, max_bytes=s.max_body_bytes)
     app.add_middleware(
         AuditLog, store_of=lambda: getattr(app.state, "store", None), prefix=API_PREFIX

@@ -111,11 +111,18 @@ class HttpMetrics:
     """ASGI middleware: count and time every request by method, route template and status."""
 
     def __init__(
-        self, app: ASGIApp, *, metrics_of: Callable[[], ServiceMetrics], prefix: str
+        self,
+        app: ASGIApp,
+        *,
+        metrics_of: Callable[[], ServiceMetrics],
+        prefix: str,
+        unprefixed: tuple[str, ...] = ("/metrics",),
     ) -> None:
         self.app = app
         self.metrics_of = metrics_of
         self.prefix = prefix
+        #: route templates served outside the prefix (the metrics, the console's page and files)
+        self.unprefixed = unprefixed
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
         if scope["type"] != "http":
@@ -136,7 +143,7 @@ class HttpMetrics:
             route = getattr(scope.get("route"), "path", None)
             if route is None:
                 route = "unmatched"
-            elif not route.startswith(self.prefix) and route != "/metrics":
+            elif not route.startswith(self.prefix) and route not in self.unprefixed:
                 route = self.prefix + route
             m = self.metrics_of()
             m.requests.labels(scope["method"], route, str(status)).inc()

@@ -105,6 +105,7 @@ def test_metrics(served: tuple[str, dict[str, str]]) -> None:
         )
         client.post("/v1/plans", json={"seed": -1})
         client.post("/v1/vehicles", json={"name": "m", "url": "udpout:127.0.0.1:9"})
+        assert client.get("/", headers={"Authorization": ""}).status_code == 200  # the console
         r = client.get("/metrics")
         assert r.status_code == 200 and r.headers["content-type"].startswith("text/plain")
         text = r.text
@@ -116,6 +117,7 @@ def test_metrics(served: tuple[str, dict[str, str]]) -> None:
             'gcqap_http_requests_total{method="POST",route="/v1/plans",status="422"} 1.0',
             'gcqap_vehicles{link="connecting"} 1.0',
             "gcqap_vehicles_linked 0.0",
+            'gcqap_http_requests_total{method="GET",route="/",status="200"} 1.0',
         ):
             assert line in text, line
         assert (
