@@ -10,7 +10,7 @@ with a command line that starts vehicles (and, for the service parts, the servic
 every package it exercises, which none of them may import; it is not shipped in the wheel.
 
 Parts that need the REST service (API fuzz with schemathesis, resource abuse, crash consistency of
-plan jobs and uploads) plug in through :data:`soak.hooks.EXTRA_PARTS`: a module
-``api.soak`` exposing ``PARTS`` (name -> ``async (quick: bool, seed: int) -> list[Row]``) is run
-when it exists.
+plan jobs, uploads and flights) live with the service: :mod:`soak.hooks` picks up ``api.soak``'s
+``PARTS`` (name -> ``async (quick: bool, seed: int) -> list[Row]``), and the campaign runs them
+after its own parts by default.
 """
