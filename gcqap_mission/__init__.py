@@ -16,6 +16,7 @@ from gcqap_mission.errors import (
     MissionRejected,
     MissionTimeout,
 )
+from gcqap_mission.model.mobility import MobilityParams
 from gcqap_mission.model.params import RadioParams
 from gcqap_mission.model.radio import UplinkReport, evaluate_uplink
 from gcqap_mission.model.scenario import (
@@ -30,6 +31,7 @@ from gcqap_mission.model.scenario import (
     User,
 )
 from gcqap_mission.planner import SCHEMES, Plan, Trajectory, plan
+from gcqap_mission.replan import Replan, replan, rolling_replan
 
 __all__ = [
     "AnnealingParams",
@@ -43,11 +45,13 @@ __all__ = [
     "MavlinkError",
     "MissionMismatch",
     "MissionParams",
+    "MobilityParams",
     "MissionRejected",
     "MissionTimeout",
     "OracleParams",
     "Plan",
     "RadioParams",
+    "Replan",
     "SCHEMES",
     "Scenario",
     "SnrpParams",
@@ -56,4 +60,6 @@ __all__ = [
     "User",
     "evaluate_uplink",
     "plan",
+    "replan",
+    "rolling_replan",
 ]
