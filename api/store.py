@@ -20,7 +20,7 @@ from typing import Any, Literal, get_args
 from sqlalchemy import create_engine, event, func, select
 from sqlalchemy.engine import Engine
 from sqlalchemy.exc import IntegrityError
-from sqlalchemy.orm import sessionmaker
+from sqlalchemy.orm import defer, sessionmaker
 
 from api import migrations
 from api.exceptions import Conflict, PlanNotReady, UnknownPlan, UnknownResource
@@ -249,7 +249,7 @@ class PlanStore:
 
     def get_plan(self, plan_id: str) -> PlanRecord:
         with self._sessions() as s:
-            row = s.get(PlanRow, plan_id)
+            row = s.get(PlanRow, plan_id, options=[defer(PlanRow.plan_json)])
             if row is None:
                 raise UnknownPlan(plan_id)
             return _record(row)
@@ -258,7 +258,7 @@ class PlanStore:
         self, *, limit: int = 100, offset: int = 0, status: str | None = None
     ) -> list[PlanRecord]:
         with self._sessions() as s:
-            q = select(PlanRow)
+            q = select(PlanRow).options(defer(PlanRow.plan_json))  # the record has no plan
             if status is not None:
                 q = q.where(PlanRow.status == status)
             rows = s.scalars(

@@ -3,6 +3,8 @@
 
 from __future__ import annotations
 
+import math
+import time
 from importlib.metadata import PackageNotFoundError, version
 
 import anyio
@@ -26,6 +28,9 @@ def _version() -> str:
 
 
 VERSION = _version()
+#: A database ping answers every health check for this long (under a flood of health checks,
+#: one query per interval instead of one per request).
+PING_REUSE_S = 0.5
 
 
 @router.get("/openapi.json", include_in_schema=False)
@@ -36,13 +41,17 @@ def openapi_document(request: Request, _key: ViewerKey) -> JSONResponse:
 
 @router.get("/health")
 async def health(request: Request) -> HealthOut:
-    """The service is up and its database answers."""
-    store: PlanStore = request.app.state.store
-    # Its own threads: a flood that fills the shared thread pool must not queue the health check.
-    limiter = getattr(request.app.state, "health_limiter", None)
-    if limiter is None:
-        limiter = request.app.state.health_limiter = anyio.CapacityLimiter(4)
-    ok = await anyio.to_thread.run_sync(store.ping, limiter=limiter)
+    """The service is up and its database answers (a ping at most 0.5 s old)."""
+    state = request.app.state
+    store: PlanStore = state.store
+    at, ok = getattr(state, "health_ping", (-math.inf, False))
+    if time.monotonic() - at > PING_REUSE_S:
+        # Its own threads: a flood that fills the shared thread pool must not queue the check.
+        limiter = getattr(state, "health_limiter", None)
+        if limiter is None:
+            limiter = state.health_limiter = anyio.CapacityLimiter(4)
+        ok = await anyio.to_thread.run_sync(store.ping, limiter=limiter)
+        state.health_ping = (time.monotonic(), ok)
     return HealthOut(
         status="ok" if ok else "degraded", version=VERSION, database="ok" if ok else "unavailable"
     )
