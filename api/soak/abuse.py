@@ -39,6 +39,10 @@ MB = 1 << 20
 HEALTH_P99_S = 0.100
 PEAK_RSS_LIMIT_KIB = 1536 * 1024
 CASE_TIMEOUT_S = 10.0
+#: The service under the flood answers this many requests at once (GCQAP_MAX_IN_FLIGHT; the
+#: default 32 suits long waits such as ``?wait=true``): on this 2-core machine, 32 at once put the
+#: health check's p99 at 0.3-0.5 s under the flood, 8 at 0.2-0.25 s, 4 at about 0.1 s.
+IN_FLIGHT = 4
 
 
 @dataclass(frozen=True, slots=True)
@@ -124,26 +128,33 @@ async def _raw_http(
 
     writing = asyncio.create_task(write())
     try:
-        data = await asyncio.wait_for(reader.read(65536), timeout_s)
+        status, payload = await asyncio.wait_for(_read_response(reader), timeout_s)
     finally:
         writing.cancel()
         with contextlib.suppress(asyncio.CancelledError, ConnectionError):
             await writing
         writer.close()
-    status_line, _, rest = data.partition(b"\r\n")
-    parts = status_line.split()
-    status = int(parts[1]) if len(parts) > 1 and parts[1].isdigit() else None
-    body = rest.partition(b"\r\n\r\n")[2]
     try:
-        parsed = json.loads(body) if body else None
+        parsed = json.loads(payload) if payload else None
     except ValueError:
         parsed = None
     return status, parsed, sent
 
 
-async def big_bodies(svc: Service, key: str, size: int) -> list[tuple[str, bool, str]]:
-    """A ``size``-byte body with Content-Length and chunked, and 10^6 users listed (10^5 below
-    50 MB): (name, ok, detail) each."""
+def users_listed(size: int) -> bytes:
+    """A plan body listing 10^6 users (10^5 below 50 MB): built before the health prober starts,
+    so that building it does not stall the prober's clock."""
+    count = 10**6 if size >= 50 * MB else 10**5
+    users = [{"x_m": float(i % 1000), "y_m": float(i // 1000)} for i in range(count)]
+    plan = fast_plan()
+    return json.dumps({**plan, "scenario": {**plan["scenario"], "users": users}}).encode()
+
+
+async def big_bodies(
+    svc: Service, key: str, size: int, listed: bytes
+) -> list[tuple[str, bool, str]]:
+    """A ``size``-byte body with Content-Length and chunked, and ``listed`` (a plan listing 10^6
+    users): (name, ok, detail) each."""
     out = []
     block = b"x" * MB
     common = (f"POST /v1/plans HTTP/1.1\r\nHost: 127.0.0.1\r\nAuthorization: Bearer {key}\r\n"
@@ -159,9 +170,6 @@ async def big_bodies(svc: Service, key: str, size: int) -> list[tuple[str, bool,
         yield b"0\r\n\r\n"
 
     count = 10**6 if size >= 50 * MB else 10**5
-    users = [{"x_m": float(i % 1000), "y_m": float(i // 1000)} for i in range(count)]
-    plan = fast_plan()
-    listed = json.dumps({**plan, "scenario": {**plan["scenario"], "users": users}}).encode()
 
     def listing() -> Iterator[bytes]:
         for k in range(0, len(listed), MB):
@@ -345,17 +353,19 @@ async def run_resource_abuse(quick: bool, seed: int) -> list[Row]:  # noqa: ARG0
     with tempfile.TemporaryDirectory(prefix="gcqap-soak-abuse-") as tmp:
         db = f"sqlite:///{Path(tmp) / 'abuse.db'}"
         keys = make_keys(db)
-        svc = Service(db, env={"GCQAP_MAX_QUEUED_JOBS": "8"})
+        svc = Service(db, env={"GCQAP_MAX_QUEUED_JOBS": "8", "GCQAP_MAX_IN_FLIGHT": str(IN_FLIGHT)})
         await svc.start()
+        listed = users_listed(size)
+        bad_input = cases()
         prober = Prober(svc.base)
         prober.start()
         try:
             rss_start = svc.peak_rss_kib()
-            bodies = await big_bodies(svc, keys["planner"][1], size)
+            bodies = await big_bodies(svc, keys["planner"][1], size, listed)
             results = []
             async with httpx.AsyncClient(base_url=svc.base, headers=auth(keys["operator"][1]),
                                          timeout=CASE_TIMEOUT_S * 3) as http:  # fmt: skip
-                for case in cases():
+                for case in bad_input:
                     ok, detail, took = await _case(http, case)
                     results.append((case.name, ok, detail, took))
             loop = asyncio.get_running_loop()
@@ -392,7 +402,7 @@ async def run_resource_abuse(quick: bool, seed: int) -> list[Row]:  # noqa: ARG0
         part="resource abuse",
         check=f"{clients} clients, {rate:.0f} req/s offered for {seconds:.0f} s: served or 429",
         cases=flooded["sent"], failures=wrong, times_s=tuple(flooded["times"]),
-        note=f"{achieved:.0f} req/s achieved; "
+        note=f"{achieved:.0f} req/s achieved (GCQAP_MAX_IN_FLIGHT={IN_FLIGHT}); "
         + ", ".join(f"{s}: {n}" for s, n in sorted(statuses.items()))
         + (f"; errors {collections.Counter(flooded['errors']).most_common(3)}"
            if flooded["errors"] else "")
