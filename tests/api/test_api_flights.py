@@ -3,6 +3,7 @@ sent, the synchronised start, commands, flown against planned, a vehicle killed 
 
 from __future__ import annotations
 
+import asyncio
 import signal
 import subprocess
 from collections.abc import Iterator
@@ -170,15 +171,22 @@ async def test_a_vehicle_killed_mid_flight(client: ApiClient) -> None:
                     lambda b: all(v["slot"] is not None for v in b["vehicles"]))  # fmt: skip
         proc.send_signal(signal.SIGKILL)
         proc.wait()
-        lost = await until(client, f"/flights/{flight['id']}",
-                           lambda b: any(v["state"] == "lost" for v in b["vehicles"]), timeout_s=15)  # fmt: skip
-        assert {v["state"] for v in lost["vehicles"]} == {"lost"} or lost["status"] == "flying"
-        kinds = [(e.kind, e.vehicle_id) for e in bus.since(last)]
-        assert ("vehicle.link_lost", vehicles[0]["id"]) in kinds
-        assert ("flight.vehicle_lost", vehicles[0]["id"]) in kinds
         done = await until(client, f"/flights/{flight['id']}", lambda b: b["status"] == "done",
-                           timeout_s=15)  # fmt: skip
+                           timeout_s=30)  # fmt: skip
         assert [v["state"] for v in done["vehicles"]] == ["lost", "lost"]
+        # each vehicle's loss is told twice: by its link and by the flight
+        want = {(kind, v["id"]) for v in vehicles
+                for kind in ("vehicle.link_lost", "flight.vehicle_lost")}  # fmt: skip
+
+        async def told() -> None:
+            seen: set[tuple[str, str | None]] = set()
+            async for e in bus.follow(last, keepalive_s=1.0):
+                if e is not None:
+                    seen.add((e.kind, e.vehicle_id))
+                if want <= seen:
+                    return
+
+        await asyncio.wait_for(told(), 15)
         v = (await client.get(f"/vehicles/{vehicles[0]['id']}")).json()
         assert v["link"] == "lost" and v["in_sync"] is None
     finally:
