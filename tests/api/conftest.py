@@ -18,16 +18,12 @@ from pg import PostgresServer, why_unavailable
 
 from api.config import Settings
 from api.main import create_app
+from api.soak.harness import FAST_SCENARIO
 from api.store import PlanStore
 
-# Small enough to plan in well under a second (oracle off), big enough to be a real plan.
-SMALL_SCENARIO: dict[str, Any] = {
-    "users": {"count": 30, "seed": 1},
-    "num_waypoints": 16,
-    "v_max_m_s": 20,
-    "grid_spacing_m": 50,
-    "learning": {"episodes": 5, "slots_per_episode": 10, "eval_rollouts": 2},
-}
+# Small enough to plan in well under a second (oracle off), big enough to be a real plan: the
+# campaign's own fast scenario, one definition for both.
+SMALL_SCENARIO: dict[str, Any] = FAST_SCENARIO
 
 # A job that trains for many seconds (tens of thousands of episodes): for progress and cancel.
 LONG_SCENARIO: dict[str, Any] = {
