@@ -5,7 +5,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed-$(shell cat pyproject.toml | cksum | cut -d' ' -f1)
 PYTEST_ARGS ?=
 
-.PHONY: demo test test-slow test-postgres lint bench bench-mavlink bench-api soak install system-deps clean
+.PHONY: demo test test-slow test-explore test-postgres lint bench bench-mavlink bench-api soak install system-deps clean
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
@@ -38,6 +38,10 @@ system-deps:
 
 test: $(STAMP) system-deps
 	$(PY) -m pytest $(PYTEST_ARGS)
+
+# The property tests with fresh random examples on every run (make test repeats the same ones).
+test-explore: $(STAMP)
+	GCQAP_HYPOTHESIS_PROFILE=explore $(PY) -m pytest $(PYTEST_ARGS) $$(grep -rl "from hypothesis" tests --include="test_*.py")
 
 test-slow: $(STAMP)
 	$(PY) -m pytest -m slow $(PYTEST_ARGS)

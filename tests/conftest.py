@@ -2,9 +2,19 @@
 
 from __future__ import annotations
 
+import os
+
 import pytest
+from hypothesis import settings
 
 from gcqap_mission import GeneratedUsers, LearningParams, Scenario
+
+# Property tests: `make test` draws the same examples on every run, so a run is repeatable and a
+# red run is reproducible; `make test-explore` (profile "explore") draws fresh examples each run
+# to search for new counterexamples.
+settings.register_profile("repeatable", derandomize=True, print_blob=True)
+settings.register_profile("explore", derandomize=False, print_blob=True)
+settings.load_profile(os.environ.get("GCQAP_HYPOTHESIS_PROFILE", "repeatable"))
 
 
 @pytest.fixture

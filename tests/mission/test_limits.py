@@ -120,7 +120,10 @@ def test_a_commanded_speed_too_slow_for_a_leg_is_caught(case: Case, data: st.Dat
     items = list(m.mission)
     items[1] = items[1].replace(param2=slow)
     slow = items[1].param2  # float32
-    too_long = legs > slow * case.scenario.slot_s + limits.position_tolerance_m
+    # the validator's rule: d / v > slot + time tolerance + position tolerance / v
+    limit_m = slow * (case.scenario.slot_s + limits.time_tolerance_s) + limits.position_tolerance_m
+    assume(np.all(np.abs(legs - limit_m) > 1e-6))  # not on the boundary itself
+    too_long = legs > limit_m
     expected = {seqs[j + 1] for j in np.flatnonzero(too_long)}
     assert expected
     # a new speed also moves every arrival, so the holds no longer fit the slots ("schedule"
