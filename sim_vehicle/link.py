@@ -94,10 +94,22 @@ class _Direction:
         self.injector = injector
         self._deliver = deliver
         self._held: list[tuple[bytes, Address]] = []
+        self._timers: set[asyncio.TimerHandle] = set()
         self._loop: asyncio.AbstractEventLoop | None = None
         self.enabled = True
+        self.closed = False
+
+    def close(self) -> None:
+        """Drop every datagram still held or delayed: they die with the link."""
+        self.closed = True
+        self._held.clear()
+        for timer in self._timers:
+            timer.cancel()
+        self._timers.clear()
 
     def push(self, data: bytes, addr: Address) -> None:
+        if self.closed:
+            return
         if not (self.enabled and self.injector.active):
             self._deliver(data, addr)
             return
@@ -109,19 +121,35 @@ class _Direction:
         for _ in range(fate.copies):
             if fate.hold:
                 self._held.append((data, addr))
-                loop.call_later(REORDER_MAX_HOLD_S, self._flush)
+                self._later(loop, REORDER_MAX_HOLD_S, self._flush)
             elif fate.delay_s > 0:
-                loop.call_later(fate.delay_s, self._deliver_then_flush, data, addr)
+                self._later(loop, fate.delay_s, self._deliver_then_flush, data, addr)
             else:
                 self._deliver_then_flush(data, addr)
 
+    def _later(
+        self, loop: asyncio.AbstractEventLoop, delay_s: float, fn: Callable[..., None], *args: Any
+    ) -> None:
+        timer: asyncio.TimerHandle | None = None
+
+        def fire() -> None:
+            self._timers.discard(timer)  # type: ignore[arg-type]
+            fn(*args)
+
+        timer = loop.call_later(delay_s, fire)
+        self._timers.add(timer)
+
     def _deliver_then_flush(self, data: bytes, addr: Address) -> None:
+        if self.closed:
+            return
         self._deliver(data, addr)
         self._flush()
 
     def _flush(self) -> None:
         held, self._held = self._held, []
         for data, addr in held:
+            if self.closed:
+                return
             self._deliver(data, addr)
 
 
@@ -167,6 +195,7 @@ class VehicleLink(asyncio.DatagramProtocol):
             )
         self._saved_version = 0
         self._saved_at = -float("inf")
+        self._dead = False  # closed or killed: handles and writes nothing more
         if config.state_path is not None:
             self._restore(load_state(config.state_path))
             # Persist every accepted plan change before its ACK goes out (as autopilots do).
@@ -205,13 +234,21 @@ class VehicleLink(asyncio.DatagramProtocol):
         self._transport = cast(asyncio.DatagramTransport, transport)
 
     def close(self) -> None:
+        """Stop cleanly: drop what the fault queues still hold, close the socket, save the state."""
+        self._in.close()
+        self._out.close()
         if self._transport is not None:
             self._transport.close()
             self._transport = None
         self.save_state()
+        self._dead = True
 
     def abort(self) -> None:
-        """Die like a killed process: close the socket and write nothing more."""
+        """Die like a killed process: close the socket, handle nothing more, write nothing more
+        (datagrams still held back by the delay or reorder faults die with the vehicle)."""
+        self._dead = True
+        self._in.close()
+        self._out.close()
         if self._transport is not None:
             self._transport.abort()
             self._transport = None
@@ -237,7 +274,7 @@ class VehicleLink(asyncio.DatagramProtocol):
     def save_state(self) -> None:
         """Write plans and signing streams to ``config.state_path`` (no-op without one)."""
         path = self.config.state_path
-        if path is None:
+        if path is None or self._dead:
             return
         mission = self.autopilot.mission
         plans = {
@@ -342,6 +379,8 @@ class VehicleLink(asyncio.DatagramProtocol):
             self.save_state()
 
     def _handle_datagram(self, data: bytes, addr: Address) -> None:
+        if self._dead:
+            return
         now = self._clock()
         for frame in split_frames(data):
             if self._guard is not None:

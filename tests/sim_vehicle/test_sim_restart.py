@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import asyncio
 from pathlib import Path
 
 import pytest
+from pymavlink.dialects.v20 import common as mav2
 
 from gcqap_mission.errors import ConfigError
 from gcqap_mission.mission.items import MissionItem, MissionType
+from sim_vehicle import RawGcs
 from sim_vehicle.config import VehicleConfig
 from sim_vehicle.fleet import SimFleet
 from sim_vehicle.store import VehicleState, load_state, save_state
@@ -46,3 +49,44 @@ def test_state_file_round_trip_and_errors(tmp_path: Path) -> None:
         load_state(path)
     with pytest.raises(ConfigError, match="state_path"):
         SimFleet(2, config=VehicleConfig(state_path=path))
+
+
+async def test_a_killed_vehicle_handles_no_datagram_still_in_its_fault_queues(
+    tmp_path: Path,
+) -> None:
+    """A datagram held back by the delay fault when the vehicle is killed dies with it: the dead
+    vehicle must not finish an upload with it and write that plan into the state file the
+    restarted vehicle has already loaded (the next restart would come back with a plan neither
+    the vehicle nor its operator ever saw accepted)."""
+    delay_s = 0.3
+    cfg = VehicleConfig(
+        state_path=tmp_path / "v.json", delay=1.0, delay_s=delay_s, mission_item_timeout_s=5.0
+    )
+    item = mav2.MAVLink_mission_item_int_message(
+        1, 1, 0, 6, 16, 0, 1, 0, 0, 0, 0, 473977420, 85455940, 20.0, MissionType.MISSION
+    )
+    loop = asyncio.get_running_loop()
+    async with SimFleet([cfg]) as fleet:
+        old = fleet.vehicles[0]
+        with RawGcs(old.port) as gcs:
+            gcs.send(mav2.MAVLink_mission_count_message(1, 1, 1, MissionType.MISSION))
+            await loop.run_in_executor(
+                None,
+                lambda: gcs.expect(
+                    "MISSION_REQUEST_INT", timeout_s=5.0, where=lambda m: m.seq == 0
+                ),
+            )
+            gcs.send(item)  # held back delay_s by the vehicle's incoming faults...
+            async with asyncio.timeout(5.0):
+                while old.stats["rx_datagrams"] < 2:  # the item is in the vehicle's queue
+                    await asyncio.sleep(0.001)
+            new = await fleet.restart(0, kill=True)  # ...and the vehicle dies meanwhile
+            # wait on the loop's own timer until past the moment the held datagram was due
+            due = loop.create_future()
+            loop.call_later(2 * delay_s, due.set_result, None)
+            await due
+        assert old.plan(MissionType.MISSION) == ()
+        assert load_state(cfg.state_path).plans == {}
+        assert new.plan(MissionType.MISSION) == ()
+        again = await fleet.restart(0, kill=True)
+        assert again.plan(MissionType.MISSION) == ()
