@@ -1,14 +1,17 @@
-"""Plan jobs: persisted in the :class:`~api.store.PlanStore`, run on worker threads.
+"""Plan jobs: persisted in the :class:`~api.store.PlanStore`, computed in worker processes.
 
-Planning is CPU bound (seconds to minutes), so it never runs on the event loop: a
-:class:`PlanJobs` owns a small thread pool; ``submit`` stores the job as *queued* and returns at
-once, the worker marks it *running*, then *done* (plan JSON + summary), *failed* (the error and
-the field to change), *cancelled* (``cancel``) or *interrupted* (the service stopped).
+Planning is CPU bound (seconds to minutes), so it never runs in the service's process: a
+:class:`PlanJobs` owns a small pool of supervising threads, each with its planning worker
+process (:class:`~api.plan_process.PlanProcess`, started at its first job and kept); ``submit``
+stores the job as *queued* and returns at once, the thread marks it *running*, has its worker
+compute the plan, then marks it *done* (plan JSON + summary), *failed* (the error and the field to
+change; a worker that dies fails its job and is replaced), *cancelled* (``cancel``) or
+*interrupted* (the service stopped).
 
-Stopping a running job: the planner calls ``progress(episode, episodes)`` after every training
-episode; the job's callback raises :class:`~api.exceptions.JobStopped` once the job is asked to
-stop, which unwinds the planner within one episode. Progress is kept in memory at every episode
-and written to the store at most every ``progress_interval_s``.
+Stopping a running job: the planner reports ``progress(episode, episodes)`` after every training
+episode; once the job is asked to stop, the worker's next report raises
+:class:`~api.exceptions.JobStopped`, which unwinds the planner within one episode. Progress is
+kept in memory at every episode and written to the store at most every ``progress_interval_s``.
 
 This module knows nothing of HTTP: it takes a :class:`~api.planning.PlanRequest` and a
 ``summarize`` function (plan -> JSON-able summary) from whoever builds it.
@@ -18,8 +21,8 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
-import functools
 import logging
+import queue
 import threading
 import time
 from collections.abc import Callable
@@ -28,12 +31,12 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from api.exceptions import Conflict, JobStopped, PlanNotReady, QueueFull
-from api.planning import PlanRequest, ReplanRequest, replan_result
+from api.plan_process import PlanProcess, WorkerDied, start_server
+from api.planning import PlanRequest, ReplanRequest
 from api.store import PlanRecord, PlanStore, Status
 from gcqap_mission.errors import GcqapError
 from gcqap_mission.model.scenario import Scenario
-from gcqap_mission.planner import Plan, plan, scheme_spec
-from gcqap_mission.replan import Replan, replan
+from gcqap_mission.planner import Plan
 
 _log = logging.getLogger(__name__)
 
@@ -53,15 +56,23 @@ class _Job:
     total: int = 0
     written_at: float = 0.0
     future: Future[None] | None = None
+    worker: PlanProcess | None = None  # while its worker computes it
+
+    def ask_stop(self, status: Status) -> None:
+        self.stop_status = status
+        self.stop.set()
+        worker = self.worker
+        if worker is not None:
+            worker.stop.set()
 
 
 class PlanJobs:
-    """Runs plan jobs of one store on ``workers`` threads.
+    """Runs plan jobs of one store on ``workers`` planning processes (one thread supervising each).
 
     Args:
         store: Where jobs are persisted.
         summarize: A done plan -> its stored summary.
-        workers: Worker threads.
+        workers: Jobs computed at once (each in its own worker process).
         max_queued: Jobs waiting for a worker at most (``submit`` raises QueueFull beyond).
         listener: Told of every job event (the service's event stream and metrics).
     """
@@ -86,6 +97,11 @@ class PlanJobs:
         self._jobs: dict[str, _Job] = {}
         self._lock = threading.Lock()
         self._closed = False
+        self._idle: queue.SimpleQueue[PlanProcess] = queue.SimpleQueue()
+        self._processes: list[PlanProcess] = []
+        # The fork server (a few seconds: it loads the planner) starts now, in the background,
+        # so that the first plan does not wait for it; workers fork from it in milliseconds.
+        threading.Thread(target=start_server, name="gcqap-plan-server", daemon=True).start()
 
     # --- submitting ----------------------------------------------------------------------------
     def submit(
@@ -184,8 +200,7 @@ class PlanJobs:
             )
         job = self._jobs.get(plan_id)
         if job is not None:
-            job.stop_status = "cancelled"
-            job.stop.set()
+            job.ask_stop("cancelled")
             if job.future is not None and job.future.cancel():  # never started
                 self._stopped(job, "cancelled before it started")
         else:  # left unfinished by another process
@@ -198,8 +213,7 @@ class PlanJobs:
             self._closed = True
             jobs = list(self._jobs.values())
         for job in jobs:
-            job.stop_status = "interrupted"
-            job.stop.set()
+            job.ask_stop("interrupted")
 
     def shutdown(self, *, timeout_s: float = 5.0) -> None:
         """Stop taking jobs, interrupt every unfinished one, wait for the workers."""
@@ -212,6 +226,10 @@ class PlanJobs:
             if job.future is not None and not job.future.cancelled():
                 with contextlib.suppress(Exception):  # its outcome is stored already
                     job.future.result(timeout=max(0.0, deadline - time.monotonic()))
+        with self._lock:
+            processes, self._processes = self._processes, []
+        for proc in processes:
+            proc.close(timeout_s=max(0.5, deadline - time.monotonic()))
         n = self.store.interrupt_unfinished("the service stopped before the job finished")
         if n:
             _log.warning("%d plan job(s) interrupted at shutdown", n)
@@ -228,6 +246,27 @@ class PlanJobs:
         if self.store.mark_stopped(job.id, job.stop_status, reason):
             self._emit(job.id, job.stop_status, {"status": job.stop_status, "reason": reason})
 
+    def _worker(self) -> PlanProcess:
+        """An idle planning process, or a new one (at most one per supervising thread)."""
+        while True:
+            try:
+                proc = self._idle.get_nowait()
+            except queue.Empty:
+                break
+            if proc.alive:
+                return proc
+            self._discard(proc)
+        proc = PlanProcess()
+        with self._lock:
+            self._processes.append(proc)
+        return proc
+
+    def _discard(self, proc: PlanProcess) -> None:
+        with self._lock:
+            if proc in self._processes:
+                self._processes.remove(proc)
+        proc.close(timeout_s=0.5)
+
     def _run(self, job: _Job) -> None:
         if job.stop.is_set():
             self._stopped(job, f"{job.stop_status} before it started")
@@ -238,8 +277,6 @@ class PlanJobs:
 
         def progress(done: int, total: int) -> None:
             job.done, job.total = done, total
-            if job.stop.is_set():
-                raise JobStopped(job.stop_status)
             now = time.monotonic()
             if now - job.written_at >= self._interval_s or done == total:
                 job.written_at = now
@@ -248,11 +285,22 @@ class PlanJobs:
 
         t0 = time.perf_counter()
         replanned: dict[str, Any] | None = None
+        proc: PlanProcess | None = None
         try:
+            task = self._task(job)
+            proc = self._worker()
+            proc.stop.clear()
+            job.worker = proc
+            if job.stop.is_set():  # asked between the two lines above
+                proc.stop.set()
+            answer = proc.run(task, on_progress=progress)
             if isinstance(job.request, ReplanRequest):
-                result, replanned = self._run_replan(job.request, progress=progress)
+                result, res = answer
+                record = self.store.get_plan(job.request.parent_id)
+                replanned = {"request": job.request.doc(),
+                             "result": {**res, "parent_version": record.version}}  # fmt: skip
             else:
-                result = run_plan(job.scenario, job.request, progress=progress)
+                result = answer
             if job.stop.is_set():  # asked to stop after training (evaluation, oracle)
                 raise JobStopped(job.stop_status)
         except JobStopped:
@@ -265,11 +313,30 @@ class PlanJobs:
             )
             self._emit(job.id, "failed", {"status": "failed", "error": type(exc).__name__})
             raise
+        except WorkerDied as exc:
+            if proc is not None:
+                self._discard(proc)
+                proc = None
+            if self._closed:  # the service is stopping: its workers go with it
+                job.stop_status = "interrupted"
+                self._stopped(job, f"interrupted after {job.done} of {job.total} episodes")
+                return
+            _log.error("plan job %s: %s", job.id, exc)
+            self.store.mark_failed(job.id, error=f"WorkerDied: {exc}", field=None)
+            self._emit(job.id, "failed", {"status": "failed", "error": "WorkerDied"})
+            raise
         except Exception:
             _log.exception("plan job %s crashed", job.id)
             self.store.mark_failed(job.id, error="InternalError: see the service log", field=None)
             self._emit(job.id, "failed", {"status": "failed", "error": "InternalError"})
             raise
+        finally:
+            job.worker = None
+            if proc is not None:
+                if self._closed:  # the service is stopping: no job will take it again
+                    self._discard(proc)
+                else:
+                    self._idle.put(proc)
         self.store.set_progress(job.id, job.total, job.total)
         if replanned is not None:
             self.store.set_replan(job.id, replanned)
@@ -282,64 +349,20 @@ class PlanJobs:
                         time_saved_s=res["time_saved_s"])  # fmt: skip
         self._emit(job.id, "done", done)
 
-    def _run_replan(
-        self, request: ReplanRequest, *, progress: Callable[[int, int], None]
-    ) -> tuple[Plan, dict[str, Any]]:
-        text = self.store.plan_json(request.parent_id)
-        if text is None:  # the parent is done (checked at submission) and plans are immutable
-            raise PlanNotReady(request.parent_id, self.store.get_plan(request.parent_id).status)
-        parent = Plan.from_json(text)
-        warm, cold = run_replan(parent, request, progress=progress)
-        record = self.store.get_plan(request.parent_id)
-        return warm.plan, {
-            "request": request.doc(),
-            "result": {**replan_result(warm, cold), "parent_version": record.version},
-        }
+    def _task(self, job: _Job) -> tuple[Any, ...]:
+        """What the worker computes: the plan, or the re-plan from the parent's stored plan."""
+        request = job.request
+        if isinstance(request, ReplanRequest):
+            _log.info("re-planning %s from slot %d (warm %s)", request.parent_id,
+                      request.from_slot, request.warm_start)  # fmt: skip
+            text = self.store.plan_json(request.parent_id)
+            if text is None:  # the parent is done (checked at submission); plans are immutable
+                raise PlanNotReady(request.parent_id, self.store.get_plan(request.parent_id).status)
+            return ("replan", text, request)
+        sc = job.scenario
+        _log.info("planning %s seed %d (%d UAVs, %d users)", request.scheme, request.seed,
+                  sc.num_uavs, sc.num_users)  # fmt: skip
+        return ("plan", sc, request)
 
 
-def run_plan(
-    scenario: Scenario, request: PlanRequest, *, progress: Callable[[int, int], None]
-) -> Plan:
-    """The planner call of a job (a seam for logging, nothing else)."""
-    _log.info(
-        "planning %s seed %d (%d UAVs, %d users)",
-        request.scheme,
-        request.seed,
-        scenario.num_uavs,
-        scenario.num_users,
-    )
-    return plan(
-        scenario,
-        scheme=scheme_spec(request.scheme).id,
-        seed=request.seed,
-        oracle=request.oracle,
-        progress=progress,
-    )
-
-
-def run_replan(
-    parent: Plan, request: ReplanRequest, *, progress: Callable[[int, int], None]
-) -> tuple[Replan, Replan | None]:
-    """The library's re-plan of a job, then (``compare_cold``) the cold plan of the same problem;
-    progress counts the episodes of both runs."""
-    _log.info("re-planning %s from slot %d (warm %s)", request.parent_id, request.from_slot,
-              request.warm_start)  # fmt: skip
-    offset = 0
-
-    def counted(done: int, total: int) -> None:
-        progress(offset + done, offset + total)
-
-    same_problem = functools.partial(
-        replan, parent, from_slot=request.from_slot,
-        users=None if request.users is None else list(request.users),
-        start_positions=None if request.start_positions is None else list(request.start_positions),
-        seed=request.seed, progress=counted,
-    )  # fmt: skip
-    made = same_problem(warm_start=request.warm_start, oracle=request.oracle)
-    if not (request.compare_cold and request.warm_start):
-        return made, None
-    offset = made.episodes * made.restarts
-    return made, same_problem(warm_start=False)
-
-
-__all__ = ["Listener", "PlanJobs", "Summarize", "run_plan", "run_replan"]
+__all__ = ["Listener", "PlanJobs", "Summarize"]

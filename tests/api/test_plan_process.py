@@ -1,0 +1,78 @@
+"""Plan jobs are computed in worker processes: not in the service's, a dead worker fails only its
+job (named) and is replaced, a cancel reaches the worker, and none outlives the service."""
+
+from __future__ import annotations
+
+import os
+import signal
+
+import pytest
+from conftest import ClientFactory, long_body, small_body, wait_status
+
+from api.plan_process import PlanProcess, WorkerDied
+
+pytestmark = pytest.mark.timeout(120)
+
+
+def _workers(client) -> list[PlanProcess]:  # noqa: ANN001 - the test client
+    return list(client.app.state.jobs._processes)
+
+
+async def test_a_plan_is_computed_in_a_worker_process_not_the_services(
+    make_client: ClientFactory,
+) -> None:
+    async with make_client() as client:
+        r = await client.post("/plans", json=small_body(), params={"wait": "true"})
+        assert r.status_code == 200 and r.json()["status"] == "done", r.text
+        (worker,) = _workers(client)
+        assert worker.alive and worker.pid not in (None, os.getpid())
+        again = await client.post("/plans", json=small_body(seed=1), params={"wait": "true"})
+        assert again.json()["status"] == "done"
+        assert _workers(client) == [worker]  # kept: one process per worker, reused
+    assert not worker.alive  # stopped with the service
+
+
+async def test_a_killed_worker_fails_its_job_by_name_and_the_next_job_gets_a_new_one(
+    make_client: ClientFactory,
+) -> None:
+    async with make_client() as client:
+        job = (await client.post("/plans", json=long_body())).json()
+        await wait_status(client, job["id"], lambda j: j["status"] == "running"
+                          and j["progress"]["episodes_done"] > 0)  # fmt: skip
+        (worker,) = _workers(client)
+        assert worker.pid is not None
+        os.kill(worker.pid, signal.SIGKILL)
+        failed = await wait_status(client, job["id"], lambda j: j["status"] == "failed")
+        assert failed["error"]["error"] == "WorkerDied"
+        assert "the planning process exited with code -9" in failed["error"]["message"]
+        r = await client.post("/plans", json=small_body(), params={"wait": "true"})
+        assert r.json()["status"] == "done", r.text
+        (fresh,) = _workers(client)
+        assert fresh is not worker and fresh.alive
+
+
+async def test_cancel_reaches_the_worker_within_an_episode_and_the_worker_stays(
+    make_client: ClientFactory,
+) -> None:
+    async with make_client() as client:
+        job = (await client.post("/plans", json=long_body())).json()
+        await wait_status(client, job["id"], lambda j: j["status"] == "running")
+        r = await client.post(f"/plans/{job['id']}/cancel")
+        assert r.status_code == 200, r.text
+        done = await wait_status(client, job["id"], lambda j: j["status"] == "cancelled")
+        assert done["progress"]["episodes_done"] < done["progress"]["episodes"]
+        (worker,) = _workers(client)
+        assert worker.alive  # the same worker takes the next job
+        r = await client.post("/plans", json=small_body(), params={"wait": "true"})
+        assert r.json()["status"] == "done" and _workers(client) == [worker]
+
+
+def test_a_worker_that_exits_is_reported_not_waited_for() -> None:
+    proc = PlanProcess()
+    try:
+        assert proc.pid is not None
+        os.kill(proc.pid, signal.SIGKILL)
+        with pytest.raises(WorkerDied, match="exited with code -9"):
+            proc.run(("plan", None, None), on_progress=lambda _d, _t: None)
+    finally:
+        proc.close()
