@@ -32,7 +32,7 @@ class Settings(BaseSettings):
         event_retention: Events kept for ``GET /v1/events`` replays (Last-Event-ID).
         signing_key: MAVLink 2 signing key as 64 hex digits; None = unsigned links.
         upload_timeout_s: Overall budget of one plan upload to one vehicle (all attempts).
-        plan_workers: Worker threads that run planning jobs (CPU bound, off the event loop).
+        plan_workers: Plan jobs computed at once, each in its own worker process (CPU bound).
         max_queued_jobs: Plan jobs waiting for a worker at most (then 429 with Retry-After);
             sweeps waiting to run at most, likewise.
         data_dir: The service's files: each sweep's results, ``DATA_DIR/sweeps/ID.parquet``.
@@ -40,8 +40,15 @@ class Settings(BaseSettings):
         sweep_scheduler: ``tcp://HOST:PORT`` of a dask.distributed scheduler: sweeps run on that
             cluster instead of the service's pool (needs ``gcqap-mission[dask]``).
         max_body_bytes: Largest request body (then 413).
-        max_in_flight: Requests answered at once at most (event streams and health not
-            counted); one more gets 429 with Retry-After before any work is done for it.
+        max_in_flight: Requests worked on at once at most (event streams and health not
+            counted; a plan request waiting with ``?wait=true`` gives its place back while it
+            waits). One more waits in a queue; see ``max_waiting``. Small on purpose: the
+            service answers from one event loop, and each request worked on beside it delays
+            every other answer (measured under a flood on 2 cores: 4 at once keep
+            ``/v1/health`` p99 under 100 ms, 8 do not always, 32 give 0.2-0.4 s).
+        max_waiting: Requests waiting for a place at most; one more gets 429 with Retry-After
+            before any work is done for it.
+        queue_timeout_s: A request that waited this long for a place gets 429 with Retry-After.
         rate_per_key: Requests a second one ``Authorization`` value may make, on average (a
             burst of as many is allowed); past it, 429 with Retry-After before any work.
         max_users .. max_work: Size limits of one plan job (then 422 naming the field).
@@ -66,7 +73,9 @@ class Settings(BaseSettings):
     sweep_workers: int = Field(1, ge=1, le=256)
     sweep_scheduler: str | None = None
     max_body_bytes: int = Field(1_048_576, ge=1024)
-    max_in_flight: int = Field(32, ge=1, le=10_000)
+    max_in_flight: int = Field(4, ge=1, le=10_000)
+    max_waiting: int = Field(64, ge=0, le=100_000)
+    queue_timeout_s: float = Field(2.0, gt=0, le=600, allow_inf_nan=False)
     rate_per_key: float = Field(100.0, gt=0, allow_inf_nan=False)
     max_users: int = Field(2_000, ge=1)
     max_uavs: int = Field(16, ge=1)

@@ -14,23 +14,23 @@ from api.jobs import PlanJobs
 from api.store import PlanStore
 
 
-def _store(request: Request) -> PlanStore:
+async def _store(request: Request) -> PlanStore:
     return request.app.state.store  # type: ignore[no-any-return]
 
 
-def _jobs(request: Request) -> PlanJobs:
+async def _jobs(request: Request) -> PlanJobs:
     return request.app.state.jobs  # type: ignore[no-any-return]
 
 
-def _fleet(request: Request) -> Fleet:
+async def _fleet(request: Request) -> Fleet:
     return request.app.state.fleet  # type: ignore[no-any-return]
 
 
-def _flights(request: Request) -> Flights:
+async def _flights(request: Request) -> Flights:
     return request.app.state.flights  # type: ignore[no-any-return]
 
 
-def _bus(request: Request) -> EventBus:
+async def _bus(request: Request) -> EventBus:
     return request.app.state.bus  # type: ignore[no-any-return]
 
 

@@ -116,7 +116,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         docs_url=None,
         redoc_url=None,
     )
-    app.dependency_overrides[get_settings] = lambda: s
+
+    async def app_settings() -> Settings:  # async: answered on the loop, no thread hop
+        return s
+
+    app.dependency_overrides[get_settings] = app_settings
     metrics = ServiceMetrics(lambda: app.state)
     app.state.metrics = metrics
     install_error_handlers(app)
@@ -141,6 +145,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.add_middleware(
         LoadShed,
         max_in_flight=s.max_in_flight,
+        max_waiting=s.max_waiting,
+        queue_timeout_s=s.queue_timeout_s,
         rate_per_key=s.rate_per_key,
         exempt=frozenset({f"{API_PREFIX}/health", f"{API_PREFIX}/events"}),
     )

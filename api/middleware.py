@@ -4,21 +4,28 @@
   rebinding page in a browser cannot reach the service through a name it does not know).
 - :class:`BodyLimit`: a body over ``max_bytes`` gets 413 before the application reads it:
   at once from ``Content-Length``, or after ``max_bytes`` of a chunked body (never read whole).
-- :class:`LoadShed`: more than ``max_in_flight`` requests being answered at once, or more than
-  ``rate_per_key`` a second on average from one ``Authorization`` value (a token bucket, a burst
-  of as many), gets 429 with ``Retry-After`` before any work is done for it (no key check, no
-  database, no thread), so a flood is refused at the cost of parsing its requests;
-  ``/v1/health`` and event streams are not counted or refused.
+- :class:`LoadShed`: at most ``max_in_flight`` requests are worked on at once; one more waits
+  in a queue (first come, first served) of at most ``max_waiting`` for up to
+  ``queue_timeout_s``. A request beyond the queue or past its wait, or one over ``rate_per_key``
+  a second on average from one ``Authorization`` value (a token bucket, a burst of as many), gets
+  429 with ``Retry-After`` before any work is done for it (no key check, no database, no thread),
+  so a flood is refused at the cost of parsing its requests. A route that waits on something
+  other than work (a plan job with ``?wait=true``) gives its slot back while it waits
+  (:func:`released_slot`). ``/v1/health`` and event streams are not counted, queued or refused.
 - :class:`AuditLog`: every state-changing request (POST, PUT, PATCH, DELETE) is stored once
   answered: which key, which route, which target, the status, the time.
 """
 
 from __future__ import annotations
 
+import asyncio
+import collections
+import contextlib
 import hashlib
 import json
 import logging
 import time
+from collections.abc import AsyncIterator
 from typing import Any
 
 import anyio.to_thread
@@ -134,20 +141,72 @@ class BodyLimit:
         await self.app(scope, replay, send)
 
 
+#: Scope key of the request's :class:`Slot` (``released_slot`` gives it back during long waits).
+SLOT_SCOPE_KEY = "gcqap.slot"
+
+
+class Slot:
+    """A request's place among the ``max_in_flight`` being answered; held from admission to the
+    end of the answer, except while the route waits on something that is not work
+    (``async with slot.released():`` around a job's or a vehicle's answer)."""
+
+    def __init__(self, shed: LoadShed) -> None:
+        self._shed = shed
+        self.held = True
+
+    @contextlib.asynccontextmanager
+    async def released(self) -> AsyncIterator[None]:
+        if not self.held:
+            yield
+            return
+        self._shed._release()
+        self.held = False
+        try:
+            yield
+        finally:
+            self._shed._reclaim()
+            self.held = True
+
+
+@contextlib.asynccontextmanager
+async def released_slot(scope: Scope) -> AsyncIterator[None]:
+    """Give the request's work slot back while the body waits (a no-op without one)."""
+    slot = scope.get(SLOT_SCOPE_KEY)
+    if slot is None:
+        yield
+        return
+    async with slot.released():
+        yield
+
+
 class LoadShed:
     #: Token buckets kept at most (one per Authorization value seen); the idlest go first.
     MAX_BUCKETS = 10_000
 
     def __init__(
-        self, app: ASGIApp, *, max_in_flight: int, rate_per_key: float, exempt: frozenset[str]
+        self,
+        app: ASGIApp,
+        *,
+        max_in_flight: int,
+        rate_per_key: float,
+        exempt: frozenset[str],
+        max_waiting: int = 64,
+        queue_timeout_s: float = 2.0,
     ) -> None:
         self.app = app
         self.max_in_flight = max_in_flight
+        self.max_waiting = max_waiting
+        self.queue_timeout_s = queue_timeout_s
         self.rate = rate_per_key
         self.exempt = exempt  # paths neither counted nor refused
         self.in_flight = 0
         self.shed = 0
+        self._waiting: collections.deque[asyncio.Future[None]] = collections.deque()
         self._buckets: dict[bytes, tuple[float, float]] = {}  # digest -> (tokens, at)
+
+    @property
+    def waiting(self) -> int:
+        return len(self._waiting)
 
     def _take(self, authorization: str) -> bool:
         """One token from the bucket of this Authorization value; False if it is empty."""
@@ -167,17 +226,48 @@ class LoadShed:
         body = ErrorOut(error="Busy", message=message, reason=reason)
         await send_error(send, 429, body, {"retry-after": "1"})
 
+    def _release(self) -> None:
+        """A slot is free: hand it to the first waiter still waiting, or count it free."""
+        while self._waiting:
+            waiter = self._waiting.popleft()
+            if not waiter.done():
+                waiter.set_result(None)  # the slot passes to it: in_flight unchanged
+                return
+        self.in_flight -= 1
+
+    def _reclaim(self) -> None:
+        """A released slot is taken again at once (the limit may be passed for a moment:
+        that request's work has already been admitted)."""
+        self.in_flight += 1
+
+    async def _admit(self) -> bool:
+        """A slot now, or after waiting in the queue; False when the queue is full or the
+        wait exceeds ``queue_timeout_s``."""
+        if self.in_flight < self.max_in_flight and not self._waiting:
+            self.in_flight += 1
+            return True
+        if len(self._waiting) >= self.max_waiting:
+            return False
+        waiter: asyncio.Future[None] = asyncio.get_running_loop().create_future()
+        self._waiting.append(waiter)
+        try:
+            await asyncio.wait_for(asyncio.shield(waiter), self.queue_timeout_s)
+            return True
+        except TimeoutError:
+            if waiter.done():  # handed a slot just as the wait ended: keep it
+                return True
+            waiter.cancel()
+            return False
+        except asyncio.CancelledError:
+            if waiter.done() and not waiter.cancelled():
+                self._release()  # handed a slot, but the client went away
+            else:
+                waiter.cancel()
+            raise
+
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
         if scope["type"] != "http" or scope.get("path") in self.exempt:
             await self.app(scope, receive, send)
-            return
-        if self.in_flight >= self.max_in_flight:
-            await self._refuse(
-                send,
-                f"the service is answering {self.in_flight} requests already; retry after the "
-                "Retry-After seconds",
-                f"limit {self.max_in_flight} requests at once",
-            )
             return
         authorization = _header(scope, b"authorization")
         if authorization is not None and not self._take(authorization):
@@ -187,11 +277,22 @@ class LoadShed:
                 f"limit {self.rate:g} requests a second per key",
             )
             return
-        self.in_flight += 1
+        if not await self._admit():
+            await self._refuse(
+                send,
+                f"the service is answering {self.in_flight} requests and {len(self._waiting)} "
+                "are waiting; retry after the Retry-After seconds",
+                f"limit {self.max_in_flight} requests at once, {self.max_waiting} waiting "
+                f"at most {self.queue_timeout_s:g} s",
+            )
+            return
+        slot = Slot(self)
+        scope[SLOT_SCOPE_KEY] = slot
         try:
             await self.app(scope, receive, send)
         finally:
-            self.in_flight -= 1
+            if slot.held:  # always, once released() has reclaimed it
+                self._release()
 
 
 class AuditLog:
@@ -241,4 +342,14 @@ class AuditLog:
                     _log.exception("could not write the audit record")
 
 
-__all__ = ["AuditLog", "BodyLimit", "HostAllowList", "LoadShed", "host_name", "send_error"]
+__all__ = [
+    "SLOT_SCOPE_KEY",
+    "AuditLog",
+    "BodyLimit",
+    "HostAllowList",
+    "LoadShed",
+    "Slot",
+    "host_name",
+    "released_slot",
+    "send_error",
+]

@@ -12,6 +12,7 @@ from api.auth import OperatorKey, ViewerKey, audit_context
 from api.deps import FlightsDep
 from api.fleet import Assignment
 from api.fleet_schemas import CommandIn, CommandResultOut, FlightIn, FlightOut, SwapIn, SwapOut
+from api.middleware import released_slot
 from api.problems import ErrorOut
 from api.routes import AUTH_RESPONSES, CONFLICT, NOT_FOUND
 
@@ -35,12 +36,13 @@ async def start_flight(
     the spread of the acknowledged starts). Any not ready: 409, nothing sent. With
     ``replan_every_slots`` N the flight re-plans every N slots and switches to each new version
     (``replans`` and ``swaps`` in the flight record)."""
-    job = await flights.start(
-        body.plan_id,
-        [Assignment(a.uav, a.vehicle_id) for a in body.assignments],
-        submitted_by=key.name,
-        replan_every_slots=body.replan_every_slots,
-    )
+    async with released_slot(http.scope):  # the vehicles' answers are waits, not work
+        job = await flights.start(
+            body.plan_id,
+            [Assignment(a.uav, a.vehicle_id) for a in body.assignments],
+            submitted_by=key.name,
+            replan_every_slots=body.replan_every_slots,
+        )
     audit_context(http)["target"] = job.id
     response.headers["Location"] = f"/v1/flights/{job.id}"
     return FlightOut.from_domain(job)
@@ -67,11 +69,12 @@ async def get_flight(flight_id: str, _key: ViewerKey, flights: FlightsDep) -> Fl
 
 @router.post("/{flight_id}/commands", responses={**NOT_FOUND, **CONFLICT})
 async def command_flight(
-    flight_id: str, body: CommandIn, _key: OperatorKey, flights: FlightsDep
+    flight_id: str, body: CommandIn, _key: OperatorKey, flights: FlightsDep, http: Request
 ) -> list[CommandResultOut]:
     """pause (hold), resume (the mission from its current item), rtl or land, for the whole
     flight or the listed vehicles; each acknowledged or reported failed per vehicle."""
-    results = await flights.command(flight_id, body.command, body.vehicles)
+    async with released_slot(http.scope):
+        results = await flights.command(flight_id, body.command, body.vehicles)
     return [CommandResultOut.model_validate(r) for r in results]
 
 
@@ -88,4 +91,6 @@ async def swap_flight(
     flight or plan; 409 flight not flying, plan not done, plan of another lineage, or a switch
     under way."""
     audit_context(http)["target"] = flight_id
-    return SwapOut.model_validate(await flights.swap(flight_id, body.plan_id, by=key.name))
+    async with released_slot(http.scope):
+        swapped = await flights.swap(flight_id, body.plan_id, by=key.name)
+    return SwapOut.model_validate(swapped)

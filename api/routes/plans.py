@@ -11,6 +11,7 @@ from fastapi.concurrency import run_in_threadpool
 from api.auth import PlannerKey, ViewerKey, audit_context
 from api.deps import FlightsDep, JobsDep, SettingsDep, StoreDep
 from api.exceptions import Conflict, PlanNotReady
+from api.middleware import released_slot
 from api.planning import PlanRequest, ReplanRequest, check_limits, mobility_users
 from api.problems import ErrorOut
 from api.routes import AUTH_RESPONSES, CONFLICT, NOT_FOUND, Offset
@@ -45,7 +46,8 @@ async def _answer(
     response.headers["Location"] = f"/v1/plans/{record.id}"
     if wait:
         try:
-            await jobs.wait(record.id)
+            async with released_slot(http.scope):  # waiting is not work: others may go first
+                await jobs.wait(record.id)
         except GcqapError as exc:
             exc.plan_id = record.id  # type: ignore[attr-defined]  # named in the error body
             raise

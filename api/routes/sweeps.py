@@ -29,7 +29,7 @@ router = APIRouter(prefix="/sweeps", tags=["sweeps"], responses=AUTH_RESPONSES)
 PARQUET = "application/vnd.apache.parquet"
 
 
-def _runner(request: Request) -> SweepRunner:
+async def _runner(request: Request) -> SweepRunner:
     return request.app.state.sweeps  # type: ignore[no-any-return]
 
 

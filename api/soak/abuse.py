@@ -39,10 +39,6 @@ MB = 1 << 20
 HEALTH_P99_S = 0.100
 PEAK_RSS_LIMIT_KIB = 1536 * 1024
 CASE_TIMEOUT_S = 10.0
-#: The service under the flood answers this many requests at once (GCQAP_MAX_IN_FLIGHT; the
-#: default 32 suits long waits such as ``?wait=true``): on this 2-core machine, 32 at once put the
-#: health check's p99 at 0.3-0.5 s under the flood, 8 at 0.2-0.25 s, 4 at about 0.1 s.
-IN_FLIGHT = 4
 
 
 @dataclass(frozen=True, slots=True)
@@ -353,7 +349,7 @@ async def run_resource_abuse(quick: bool, seed: int) -> list[Row]:  # noqa: ARG0
     with tempfile.TemporaryDirectory(prefix="gcqap-soak-abuse-") as tmp:
         db = f"sqlite:///{Path(tmp) / 'abuse.db'}"
         keys = make_keys(db)
-        svc = Service(db, env={"GCQAP_MAX_QUEUED_JOBS": "8", "GCQAP_MAX_IN_FLIGHT": str(IN_FLIGHT)})
+        svc = Service(db, env={"GCQAP_MAX_QUEUED_JOBS": "8"})  # every other setting its default
         await svc.start()
         listed = users_listed(size)
         bad_input = cases()
@@ -380,6 +376,7 @@ async def run_resource_abuse(quick: bool, seed: int) -> list[Row]:  # noqa: ARG0
                 r = await http.post("/plans", params={"wait": "true"}, json=fast_plan(seed))
                 plan_ok = r.status_code == 200 and r.json().get("status") == "done"
             rss_peak = svc.peak_rss_kib()
+            workers_peak = svc.worker_peak_rss_kib()
         finally:
             await prober.stop()
             svc.stop()
@@ -402,7 +399,7 @@ async def run_resource_abuse(quick: bool, seed: int) -> list[Row]:  # noqa: ARG0
         part="resource abuse",
         check=f"{clients} clients, {rate:.0f} req/s offered for {seconds:.0f} s: served or 429",
         cases=flooded["sent"], failures=wrong, times_s=tuple(flooded["times"]),
-        note=f"{achieved:.0f} req/s achieved (GCQAP_MAX_IN_FLIGHT={IN_FLIGHT}); "
+        note=f"{achieved:.0f} req/s achieved (service defaults); "
         + ", ".join(f"{s}: {n}" for s, n in sorted(statuses.items()))
         + (f"; errors {collections.Counter(flooded['errors']).most_common(3)}"
            if flooded["errors"] else "")
@@ -421,7 +418,8 @@ async def run_resource_abuse(quick: bool, seed: int) -> list[Row]:  # noqa: ARG0
     rows.append(Row(
         part="resource abuse", check=f"server peak RSS under {PEAK_RSS_LIMIT_KIB // 1024} MiB",
         cases=1, failures=int(not 0 < peak < PEAK_RSS_LIMIT_KIB) + int(not plan_ok),
-        note=f"VmHWM {peak / 1024:.0f} MiB (after start-up {(rss_start or 0) / 1024:.0f} MiB)",
+        note=f"VmHWM {peak / 1024:.0f} MiB (after start-up {(rss_start or 0) / 1024:.0f} MiB); "
+        f"planning processes {', '.join(f'{w / 1024:.0f}' for w in workers_peak) or 'none'} MiB",
     ))  # fmt: skip
     return rows
 

@@ -113,15 +113,42 @@ class Service:
     def peak_rss_kib(self) -> int | None:
         """The process's peak resident set (VmHWM of /proc/PID/status), KiB."""
         try:
-            for line in Path(f"/proc/{self.pid}/status").read_text().splitlines():
-                if line.startswith("VmHWM:"):
-                    return int(line.split()[1])
-        except (OSError, AssertionError):
+            return _vm_hwm_kib(self.pid)
+        except AssertionError:
             return None
-        return None
+
+    def worker_peak_rss_kib(self) -> list[int]:
+        """Peak resident sets of the service's descendants (its planning fork server and
+        workers, sweep workers), KiB, largest first; [] when /proc does not list children."""
+        try:
+            todo, found = [self.pid], []
+        except AssertionError:
+            return []
+        while todo:
+            pid = todo.pop()
+            try:
+                text = Path(f"/proc/{pid}/task/{pid}/children").read_text()
+            except OSError:
+                continue
+            for child in (int(c) for c in text.split()):
+                todo.append(child)
+                peak = _vm_hwm_kib(child)
+                if peak is not None:
+                    found.append(peak)
+        return sorted(found, reverse=True)
 
     def log(self) -> list[str]:
         return [] if self.process is None else list(self.process.lines)
+
+
+def _vm_hwm_kib(pid: int) -> int | None:
+    try:
+        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1])
+    except OSError:
+        return None
+    return None
 
 
 class Vehicles:

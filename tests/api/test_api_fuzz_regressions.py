@@ -64,26 +64,26 @@ async def test_a_non_finite_events_timeout_is_422_not_an_endless_stream(
     assert r.status_code == 422 and r.json()["field"] == "timeout_s", r.text
 
 
-async def test_requests_past_max_in_flight_are_429_at_once_health_still_answers(
+async def test_a_plan_waited_for_holds_no_place_and_the_service_still_answers(
     make_client: ClientFactory,
 ) -> None:
-    async with make_client(max_in_flight=1) as client:
+    async with make_client(max_in_flight=1, max_waiting=0) as client:
         waiting = asyncio.create_task(
             client.post("/plans", json=long_body(), params={"wait": "true"})
         )
         loop = asyncio.get_running_loop()
         deadline = loop.time() + 30
-        while not client.store.list_plans(status="running"):  # the wait holds the only place
+        while not client.store.list_plans(status="running"):
             assert loop.time() < deadline
             await asyncio.sleep(0.02)
-        r = await client.get("/plans")
-        assert r.status_code == 429 and r.json()["error"] == "Busy", r.text
-        assert int(r.headers["retry-after"]) >= 1 and "limit 1" in r.json()["reason"]
-        assert (await client.get("/health")).json()["status"] == "ok"  # not counted, not refused
+        # the only place is free while the job runs: others are served, not queued or refused
+        for _ in range(3):
+            assert (await client.get("/plans")).status_code == 200
+        assert (await client.get("/health")).json()["status"] == "ok"
         (job,) = client.store.list_plans(status="running")
         client.app.state.jobs.cancel(job.id)
         assert (await waiting).status_code == 200
-        assert (await client.get("/plans")).status_code == 200  # the place is free again
+        assert (await client.get("/plans")).status_code == 200
     doc = client.app.openapi()
     assert "429" in doc["paths"]["/v1/plans"]["get"]["responses"]
 
