@@ -47,8 +47,13 @@ class Settings(BaseSettings):
             every other answer (measured under a flood on 2 cores: 4 at once keep
             ``/v1/health`` p99 under 100 ms, 8 do not always, 32 give 0.2-0.4 s).
         max_waiting: Requests waiting for a place at most; one more gets 429 with Retry-After
-            before any work is done for it.
-        queue_timeout_s: A request that waited this long for a place gets 429 with Retry-After.
+            before any work is done for it. Fewer than the connections of a flood: a queue
+            that holds every client's request keeps them all waiting on real work, the
+            clients slow down to the service's pace and nothing is refused (measured: 64
+            waiting for 2 s under 50 pipelining clients brought the service down to 125
+            answers a second, 26 s apiece; 16 for 0.25 s kept it at ~950 a second).
+        queue_timeout_s: A request that waited this long for a place gets 429 with Retry-After
+            (a place is held for milliseconds: a longer wait means the service is overloaded).
         rate_per_key: Requests a second one ``Authorization`` value may make, on average (a
             burst of as many is allowed); past it, 429 with Retry-After before any work.
         max_users .. max_work: Size limits of one plan job (then 422 naming the field).
@@ -74,8 +79,8 @@ class Settings(BaseSettings):
     sweep_scheduler: str | None = None
     max_body_bytes: int = Field(1_048_576, ge=1024)
     max_in_flight: int = Field(4, ge=1, le=10_000)
-    max_waiting: int = Field(64, ge=0, le=100_000)
-    queue_timeout_s: float = Field(2.0, gt=0, le=600, allow_inf_nan=False)
+    max_waiting: int = Field(16, ge=0, le=100_000)
+    queue_timeout_s: float = Field(0.25, gt=0, le=600, allow_inf_nan=False)
     rate_per_key: float = Field(100.0, gt=0, allow_inf_nan=False)
     max_users: int = Field(2_000, ge=1)
     max_uavs: int = Field(16, ge=1)

@@ -41,6 +41,8 @@ from gcqap_mission.planner import Plan
 _log = logging.getLogger(__name__)
 
 Summarize = Callable[[Plan], dict[str, Any]]
+#: Guards which worker a job is on, so that a late stop request never reaches the next job.
+_WORKER_LOCK = threading.Lock()
 #: Called with (plan id, event name, data) from worker threads: "running", "progress", "done"...
 Listener = Callable[[str, str, dict[str, Any]], None]
 
@@ -61,9 +63,9 @@ class _Job:
     def ask_stop(self, status: Status) -> None:
         self.stop_status = status
         self.stop.set()
-        worker = self.worker
-        if worker is not None:
-            worker.stop.set()
+        with _WORKER_LOCK:  # never the stop of the worker's next job
+            if self.worker is not None:
+                self.worker.stop.set()
 
 
 class PlanJobs:
@@ -289,10 +291,11 @@ class PlanJobs:
         try:
             task = self._task(job)
             proc = self._worker()
-            proc.stop.clear()
-            job.worker = proc
-            if job.stop.is_set():  # asked between the two lines above
-                proc.stop.set()
+            with _WORKER_LOCK:
+                proc.stop.clear()
+                job.worker = proc
+                if job.stop.is_set():  # asked before the worker was assigned
+                    proc.stop.set()
             answer = proc.run(task, on_progress=progress)
             if isinstance(job.request, ReplanRequest):
                 result, res = answer
@@ -331,7 +334,8 @@ class PlanJobs:
             self._emit(job.id, "failed", {"status": "failed", "error": "InternalError"})
             raise
         finally:
-            job.worker = None
+            with _WORKER_LOCK:
+                job.worker = None
             if proc is not None:
                 if self._closed:  # the service is stopping: no job will take it again
                     self._discard(proc)

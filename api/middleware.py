@@ -190,8 +190,8 @@ class LoadShed:
         max_in_flight: int,
         rate_per_key: float,
         exempt: frozenset[str],
-        max_waiting: int = 64,
-        queue_timeout_s: float = 2.0,
+        max_waiting: int = 16,
+        queue_timeout_s: float = 0.25,
     ) -> None:
         self.app = app
         self.max_in_flight = max_in_flight

@@ -28,7 +28,6 @@ import ctypes
 import functools
 import logging
 import multiprocessing
-import os
 import signal
 import sys
 import threading
@@ -42,6 +41,7 @@ from gcqap_mission.errors import GcqapError
 from gcqap_mission.model.scenario import Scenario
 from gcqap_mission.planner import Plan, plan, scheme_spec
 from gcqap_mission.replan import Replan, replan
+from gcqap_mission.sweep.worker import limit_threads
 
 _log = logging.getLogger(__name__)
 
@@ -49,9 +49,6 @@ _log = logging.getLogger(__name__)
 #: numba kernels warm: :mod:`api.plan_warm`). A worker re-runs the imports of the service's main
 #: script (``gcqap-mission``: the command line), so those are preloaded too.
 PRELOAD = ["gcqap_mission.cli", "api.plan_process", "api.plan_warm"]
-#: Workers run at a lower CPU priority than the service: on a busy machine the requests, event
-#: streams and vehicle links are answered first and the plans take the time left over.
-WORKER_NICE = 10
 _PR_SET_PDEATHSIG = 1
 
 _context_lock = threading.Lock()
@@ -146,8 +143,7 @@ def _serve(conn: Connection, stop: Any) -> None:
     """The worker's loop: one task at a time until None or the pipe closes."""
     _die_with_parent()
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C of the service: the service stops us
-    with contextlib.suppress(OSError, AttributeError):
-        os.nice(WORKER_NICE)
+    limit_threads()  # one BLAS/OpenMP thread per plan (a no-op when forked from the server)
 
     def progress(done: int, total: int) -> None:
         conn.send(("progress", done, total))

@@ -3,13 +3,14 @@ job (named) and is replaced, a cancel reaches the worker, and none outlives the 
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 
 import pytest
 from conftest import ClientFactory, long_body, small_body, wait_status
 
-from api.plan_process import PlanProcess, WorkerDied
+from api.plan_process import PlanProcess, WorkerDied, run_plan
 
 pytestmark = pytest.mark.timeout(120)
 
@@ -76,3 +77,28 @@ def test_a_worker_that_exits_is_reported_not_waited_for() -> None:
             proc.run(("plan", None, None), on_progress=lambda _d, _t: None)
     finally:
         proc.close()
+
+
+@pytest.mark.parametrize("scheme", ["kmeans", "snrp", "qap"])
+async def test_every_scheme_plans_in_a_worker_as_the_library_plans_it(
+    make_client: ClientFactory, scheme: str
+) -> None:
+    """A GC-k-means plan once hung in a worker: scikit-learn's OpenMP pool, started in the fork
+    server by its warm-up, does not exist in a forked child. Workers plan at one BLAS/OpenMP
+    thread, as sweeps do, and give what the library gives at one thread, bit for bit."""
+    from api.planning import PlanRequest
+    from gcqap_mission.sweep.worker import one_thread
+
+    body = small_body(scheme=scheme, oracle=True)
+    async with make_client() as client:
+        r = await client.post("/plans", json=body, params={"wait": "true"})
+        assert r.status_code == 200 and r.json()["status"] == "done", r.text
+        served = (await client.get(f"/plans/{r.json()['id']}/plan")).json()
+    request = PlanRequest(preset=body["preset"], overrides=body["scenario"], scheme=scheme,
+                          seed=body["seed"], oracle=True)  # fmt: skip
+    with one_thread():
+        mine = run_plan(request.scenario(), request, progress=lambda _d, _t: None)
+    expected = json.loads(mine.to_json())
+    for doc in (served, expected):  # times it took, and the service's own version record
+        del doc["timings_s"], doc["lineage"], doc["oracle"]["wall_time_s"]
+    assert served == expected
