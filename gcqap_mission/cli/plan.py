@@ -20,6 +20,7 @@ from gcqap_mission.cli.common import (
 )
 from gcqap_mission.planner import SCHEME_LABELS, Plan, plan
 from gcqap_mission.presets import PRESET_NOTES
+from gcqap_mission.sweep.worker import one_thread
 
 
 class SchemeOpt(StrEnum):
@@ -163,7 +164,9 @@ def register(app: typer.Typer) -> None:
             reward=None if reward is None else reward.value,
             max_accel_m_s2=max_accel,
         )
-        with progress_bar(sc.learning.episodes, "training") as advance:
+        # one BLAS/OpenMP thread, as in sweeps and the service: the same plan bit for bit
+        # (GC-k-means' inertia sums in another order on more threads)
+        with progress_bar(sc.learning.episodes, "training") as advance, one_thread():
             p = plan(sc, scheme=scheme.value, seed=seed, oracle=oracle, progress=advance)
         out = console()
         out.print(summary_table(p))
