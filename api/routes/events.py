@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import asyncio
 import json
+import re
 from collections.abc import AsyncIterator
 from typing import Annotated
 
@@ -16,6 +17,11 @@ from api.deps import BusDep
 from api.events import Event
 from api.metrics import CONTENT_TYPE
 from api.routes import AUTH_RESPONSES
+from gcqap_mission.errors import ConfigError
+
+#: The families of the service's events; a ``kind`` filter names one, or one of its kinds.
+EVENT_FAMILIES = ("plan", "upload", "vehicle", "flight", "sweep")
+_KIND = re.compile(rf"(?:{'|'.join(EVENT_FAMILIES)})(?:\.[a-z_]+)?")
 
 router = APIRouter(tags=["events"], responses=AUTH_RESPONSES)
 metrics_router = APIRouter(tags=["metrics"], responses=AUTH_RESPONSES)
@@ -73,6 +79,13 @@ async def events(
     items reached, flight state and commands, sweep progress and end, as server-sent events. A
     client that reconnects with ``Last-Event-ID`` gets every retained event after it first (an
     ``event: gap`` comes first if some were no longer retained)."""
+    for k in kind or ():
+        if not _KIND.fullmatch(k):
+            raise ConfigError(
+                f"unknown event kind {k[:64]!r}: one of {', '.join(EVENT_FAMILIES)}, or a kind "
+                "of one of them such as vehicle.link_lost",
+                field="kind",
+            )
     start = after if after is not None else 0
     if last_event_id is not None and last_event_id.strip().isdigit():
         start = int(last_event_id.strip())

@@ -148,3 +148,17 @@ async def test_health_checks_share_one_database_ping_per_half_second(
     client.app.state.health_ping = (0.0, True)  # an old ping: the next check pings again
     degraded = (await client.get("/health")).json()
     assert degraded["status"] == "degraded" and degraded["database"] == "unavailable"
+
+
+@pytest.mark.parametrize("kind", ["false", "plans", "vehicle.", "Vehicle.link_lost", "x" * 500])
+async def test_an_unknown_event_kind_is_422_naming_kind(client: ApiClient, kind: str) -> None:
+    """Found by the campaign's fuzz: an unknown kind filtered every event out, answered 200."""
+    r = await client.get("/events", params={"kind": kind, "timeout_s": 0.1})
+    assert r.status_code == 422 and r.json()["field"] == "kind", r.text
+    assert "vehicle.link_lost" in r.json()["message"]
+
+
+async def test_known_event_kinds_are_accepted(client: ApiClient) -> None:
+    params = {"kind": ["plan", "vehicle.link_lost", "sweep.progress"], "timeout_s": 0.1}
+    r = await client.get("/events", params=params)
+    assert r.status_code == 200, r.text
