@@ -90,6 +90,7 @@ class _Tally:
     read_failed: int = 0
     killed: int = 0
     items: int = 0
+    partials: list[str] = dataclasses.field(default_factory=list)
     times: list[float] = dataclasses.field(default_factory=list)
 
 
@@ -138,6 +139,13 @@ async def _worker(
             tally.previous += 1
         else:
             tally.partial += 1
+            differs = next((i for i, (a, b) in enumerate(zip(got, plan, strict=False)) if a != b),
+                           min(len(got), len(plan)))  # fmt: skip
+            tally.partials.append(
+                f"vehicle {v.sysid} type {kind}: read {len(got)} items, new {len(plan)}, "
+                f"previous {len(previous)}, first differing item {differs}, "
+                f"{'killed' if kill else 'not killed'}, accepted {result.accepted}"
+            )
         if result.accepted and got != plan:
             tally.false_accept += 1
         if result.vehicle_items is not None and result.vehicle_items != got and not kill:
@@ -182,7 +190,8 @@ async def run_uploads(
             times_s=tuple(t.times),
             note=f"success {rate:.1%}; new {t.new}, previous {t.previous}, partial {t.partial}; "
             f"killed {t.killed}; false accepts {t.false_accept}, wrong reports {t.wrong_report}; "
-            f"{t.items / max(1, t.cases):.0f} items/case; {n} pairs at once",
+            f"{t.items / max(1, t.cases):.0f} items/case; {n} pairs at once"
+            + "".join(f"; partial: {p}" for p in t.partials),
         ))  # fmt: skip
     return rows
 
