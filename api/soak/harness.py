@@ -112,18 +112,14 @@ class Service:
 
     def peak_rss_kib(self) -> int | None:
         """The process's peak resident set (VmHWM of /proc/PID/status), KiB."""
-        try:
-            return _vm_hwm_kib(self.pid)
-        except AssertionError:
-            return None
+        return None if self.process is None else _vm_hwm_kib(self.pid)
 
     def worker_peak_rss_kib(self) -> list[int]:
         """Peak resident sets of the service's descendants (its planning fork server and
         workers, sweep workers), KiB, largest first; [] when /proc does not list children."""
-        try:
-            todo, found = [self.pid], []
-        except AssertionError:
+        if self.process is None:
             return []
+        todo, found = [self.pid], []
         while todo:
             pid = todo.pop()
             try:
