@@ -333,6 +333,7 @@ def _result(r: UploadResult) -> dict[str, Any]:
         "duration_s": round(r.duration_s, 6),
         "retries": r.retries,
         "attempts": r.attempts,
+        "rounds": r.rounds,
         "error": None if r.error is None else error_out(r.error).model_dump(exclude_none=True),
     }
 

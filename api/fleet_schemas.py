@@ -184,6 +184,11 @@ class UploadResultOut(BaseModel):
     duration_s: float
     retries: int
     attempts: int
+    rounds: int = Field(
+        1,
+        description="transfer-and-read-back rounds: more than 1 when the vehicle accepted a plan "
+        "mixed with late duplicates of an earlier transfer and the plan was uploaded again",
+    )
     error: dict[str, Any] | None
 
 

@@ -89,6 +89,7 @@ class _Tally:
     wrong_report: int = 0
     read_failed: int = 0
     killed: int = 0
+    rounds: int = 0  # uploads our client sent again: the vehicle had taken a mixed plan
     items: int = 0
     partials: list[str] = dataclasses.field(default_factory=list)
     times: list[float] = dataclasses.field(default_factory=list)
@@ -131,6 +132,7 @@ async def _worker(
         if result.accepted:
             tally.accepted += 1
             tally.times.append(took)
+        tally.rounds += result.rounds > 1
         if got is None:
             continue
         if got == plan:
@@ -190,6 +192,7 @@ async def run_uploads(
             times_s=tuple(t.times),
             note=f"success {rate:.1%}; new {t.new}, previous {t.previous}, partial {t.partial}; "
             f"killed {t.killed}; false accepts {t.false_accept}, wrong reports {t.wrong_report}; "
+            f"mixed plans sent again {t.rounds}; "
             f"{t.items / max(1, t.cases):.0f} items/case; {n} pairs at once"
             + "".join(f"; partial: {p}" for p in t.partials),
         ))  # fmt: skip

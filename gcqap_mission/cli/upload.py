@@ -33,6 +33,11 @@ def _line(result: UploadResult) -> str:
     kind = MissionType(result.mission_type).name
     if result.accepted:
         note = ", final ACK lost, verified by read-back" if result.ack_lost else ""
+        if result.rounds > 1:
+            note += (
+                f", uploaded {result.rounds} times (the vehicle had taken a plan mixed with late "
+                "duplicates of an earlier transfer)"
+            )
         return (
             f"{kind}: accepted {len(result.items)} items, plan id {result.plan_id}, "
             f"{result.duration_s:.2f} s, {result.retries} resends, {result.attempts} attempt(s)"

@@ -12,12 +12,21 @@ Retries: within one transfer the state machine resends on the spec's timeouts. A
 an upload the vehicle cancelled (its own retries ran out), DENIED (it was busy) or that hit a stale
 sequence is started again from MISSION_COUNT while the overall deadline allows. A rejection that a
 retry cannot fix (NO_SPACE, UNSUPPORTED, INVALID_PARAMn, ...) ends at once.
+
+Late duplicates: the mission protocol has no transfer id, so a vehicle takes any item whose seq it
+expects from our system and component -- also a late duplicate of an earlier upload's item that a
+lossy, duplicating or multi-path link delivers during the next upload of the same plan type (PX4
+and ArduPilot alike). The vehicle then accepts a plan mixed from two. The read-back catches it;
+an upload whose vehicle accepted (ACKed, even early, or went silent after our last item) and
+whose read-back is not the plan sent is uploaded again, whole, up to :data:`MAX_UPLOAD_ROUNDS`
+rounds within the deadline, so the vehicle is not left holding a plan no one planned.
 """
 
 from __future__ import annotations
 
 import asyncio
 import contextlib
+import dataclasses
 import logging
 import math
 import time
@@ -77,6 +86,9 @@ RETRYABLE_RESULTS = frozenset(
 VERIFY_SHARE = 0.25
 #: A read-back is not started with less than this left before the deadline.
 MIN_TRANSFER_S = 0.2
+#: Transfer-and-read-back rounds of one upload: a vehicle that took a plan other than the one sent
+#: (late duplicates of an earlier transfer mixed in) gets the whole plan again, this often at most.
+MAX_UPLOAD_ROUNDS = 3
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -100,9 +112,12 @@ class UploadResult:
         items: What was uploaded.
         plan_id: The vehicle's plan id of the new plan (0 if it reports none, or not accepted).
         duration_s: Wall time of upload plus verification.
-        transfer_s: Wall time of the upload transfers alone (until the ACK or the give-up).
+        transfer_s: Wall time from the start to the end of the last transfer (its ACK or
+            give-up).
         retries: Messages resent on timeout, over all attempts.
         attempts: Transfers started (more than 1 after a vehicle cancel or DENIED).
+        rounds: Transfer-and-read-back rounds (more than 1 when the vehicle accepted a plan
+            whose read-back was not the one sent, and it was uploaded again).
         ack_lost: The final ACK never arrived; the read-back decided.
         error: Why it was not accepted (None when accepted).
         vehicle_items: What the vehicle holds afterwards (None if it could not be read back).
@@ -116,6 +131,7 @@ class UploadResult:
     duration_s: float
     retries: int
     attempts: int
+    rounds: int = 1
     transfer_s: float = 0.0
     ack_lost: bool = False
     error: MavlinkError | None = None
@@ -531,6 +547,48 @@ class MissionClient:
                 self._current_inbox = None
         return sm.outcome()
 
+    async def _verify(
+        self,
+        plan: tuple[MissionItem, ...],
+        mission_type: int,
+        ack_plan_id: int,
+        error: MavlinkError | None,
+        *,
+        ack_lost: bool,
+        final_s: float,
+    ) -> tuple[DownloadResult | None, bool, MavlinkError | None]:
+        """Read the plan back: (what the vehicle holds or None, accepted, the upload's error).
+        Only a read-back equal to the plan makes it "accepted" -- whatever the ACKs said."""
+        held: DownloadResult | None = None
+        try:
+            if not self._ever_heard:
+                raise MissionTimeout(f"nothing heard from system {self.target_system}")
+            held = await self.download(
+                mission_type, expect_plan_id=ack_plan_id, deadline_s=self._left(final_s)
+            )
+            if error is None and _mismatch(plan, held, ack_plan_id) is not None:
+                # A stale duplicate (an item of an earlier download) can spoil one read; a
+                # second, independent read tells a real difference from link noise.
+                first = held
+                held = await self.download(
+                    mission_type, expect_plan_id=ack_plan_id, deadline_s=self._left(final_s)
+                )
+                held = dataclasses.replace(held, retries=held.retries + first.retries)
+        except MavlinkError as exc:
+            if error is None or ack_lost:
+                error = exc
+            else:
+                error.add_note(f"the vehicle's plan could not be read back: {exc}")
+        if held is None:
+            return None, False, error
+        mismatch = _mismatch(plan, held, ack_plan_id)
+        if mismatch is None:
+            return held, True, None
+        if error is None:
+            return held, False, mismatch
+        error.add_note(f"read-back: {mismatch}")
+        return held, False, error
+
     async def upload(
         self,
         items: Sequence[MissionItem],
@@ -549,7 +607,8 @@ class MissionClient:
             mission_type: MISSION, FENCE or RALLY.
             deadline_s: Budget of the whole call, transfer *and* read-back (None: the options'
                 ``deadline_s``, else 15 s + 1 s per item). The transfer may use all but
-                :data:`VERIFY_SHARE` of it; the read-back gets what is left.
+                :data:`VERIFY_SHARE` of it; the read-back gets what is left. A second round
+                (see the module docstring, "Late duplicates") shares the same budget.
         """
         plan = tuple(items)
         MissionUpload(items=plan, mission_type=mission_type)  # validate before any traffic
@@ -558,85 +617,77 @@ class MissionClient:
             deadline_s = self.options.deadline_s
         budget_s = deadline_s if deadline_s is not None else 15.0 + 1.0 * len(plan)
         final_s = start_s + budget_s  # nothing of this call runs past it
-        end_s = start_s + budget_s * (1.0 - VERIFY_SHARE)  # the transfers' share
-        retries = attempts = 0
-        ack_plan_id = 0
-        ack_lost = False
-        error: MavlinkError | None = None
+        retries = attempts = rounds = 0
         while True:
-            attempts += 1
-            sm = MissionUpload(
-                items=plan,
-                mission_type=mission_type,
-                deadline_s=max(0.0, end_s - self._clock()),
-                lookahead=self.options.lookahead,
-                adaptive_timeout=self.options.adaptive_timeout,
-                min_item_timeout_s=self.options.min_item_timeout_s,
-                timeout_s=self.options.timeout_s,
-                item_timeout_s=self.options.item_timeout_s,
-                silence_s=self.options.silence_s,
-            )
-            await self._run(sm)
-            retries += sm.retries
-            if sm.error is None:
-                ack_plan_id, error = sm.outcome().plan_id, None
-                break
-            error = sm.error
-            if isinstance(error, MissionTimeout) and sm.all_items_sent:
-                ack_lost = True  # the vehicle may hold the plan: the read-back decides
-                break
-            if not self._may_retry(sm, end_s):
-                break
-            _log.info("upload attempt %d failed (%s); starting again", attempts, error)
-            await asyncio.sleep(self._backoff_s(error))
-
-        transfer_s = self._clock() - start_s
-        if isinstance(error, MissionTimeout) and not ack_lost:
-            hint = (
-                "; the vehicle signs its messages and we have no signing key"
-                if self.vehicle_signs
-                else ""
-            )
-            error = MissionTimeout(
-                f"upload of {MissionType(mission_type).name} did not finish within "
-                f"{transfer_s:.1f} s ({attempts} attempt(s), {retries} resends){hint}"
-            )
-        # Verify: only a read-back equal to the plan makes it "accepted" -- whatever the ACKs said.
-        held: DownloadResult | None = None
-        try:
-            if not self._ever_heard:
-                raise MissionTimeout(f"nothing heard from system {self.target_system}")
-            held = await self.download(
-                mission_type, expect_plan_id=ack_plan_id, deadline_s=self._left(final_s)
-            )
-            if error is None and _mismatch(plan, held, ack_plan_id) is not None:
-                # A stale duplicate (an item of an earlier download) can spoil one read; a
-                # second, independent read tells a real difference from link noise.
-                held = await self.download(
-                    mission_type, expect_plan_id=ack_plan_id, deadline_s=self._left(final_s)
+            rounds += 1
+            # The transfers' share of what is left; the read-back gets the rest.
+            end_s = self._clock() + (final_s - self._clock()) * (1.0 - VERIFY_SHARE)
+            ack_plan_id = 0
+            ack_lost = committed = False
+            error: MavlinkError | None = None
+            while True:
+                attempts += 1
+                sm = MissionUpload(
+                    items=plan,
+                    mission_type=mission_type,
+                    deadline_s=max(0.0, end_s - self._clock()),
+                    lookahead=self.options.lookahead,
+                    adaptive_timeout=self.options.adaptive_timeout,
+                    min_item_timeout_s=self.options.min_item_timeout_s,
+                    timeout_s=self.options.timeout_s,
+                    item_timeout_s=self.options.item_timeout_s,
+                    silence_s=self.options.silence_s,
                 )
-        except MavlinkError as exc:
-            if error is None or ack_lost:
-                error = exc
-            else:
-                error.add_note(f"the vehicle's plan could not be read back: {exc}")
-        accepted = False
-        if held is not None:
-            mismatch = _mismatch(plan, held, ack_plan_id)
-            if mismatch is None:
-                accepted, error = True, None
-            elif error is None:
-                error = mismatch
-            else:
-                error.add_note(f"read-back: {mismatch}")
+                await self._run(sm)
+                retries += sm.retries
+                committed = committed or sm.early_accept
+                if sm.error is None:
+                    ack_plan_id, error, committed = sm.outcome().plan_id, None, True
+                    break
+                error = sm.error
+                if isinstance(error, MissionTimeout) and sm.all_items_sent:
+                    ack_lost = committed = True  # the vehicle may hold the plan: read it back
+                    break
+                if not self._may_retry(sm, end_s):
+                    break
+                _log.info("upload attempt %d failed (%s); starting again", attempts, error)
+                await asyncio.sleep(self._backoff_s(error))
+
+            transfer_s = self._clock() - start_s
+            if isinstance(error, MissionTimeout) and not ack_lost:
+                hint = (
+                    "; the vehicle signs its messages and we have no signing key"
+                    if self.vehicle_signs
+                    else ""
+                )
+                error = MissionTimeout(
+                    f"upload of {MissionType(mission_type).name} did not finish within "
+                    f"{transfer_s:.1f} s ({attempts} attempt(s), {retries} resends){hint}"
+                )
+            held, accepted, error = await self._verify(plan, mission_type, ack_plan_id, error,
+                                                       ack_lost=ack_lost, final_s=final_s)  # fmt: skip
+            if held is not None:
+                retries += held.retries
+            if accepted or held is None or not committed or rounds >= MAX_UPLOAD_ROUNDS:
+                break
+            if final_s - self._clock() < MIN_TRANSFER_S + self.options.timeout_s:
+                break
+            # The vehicle took a plan (it ACKed) and holds something else: items of an earlier
+            # transfer by us (a late duplicate: the protocol has no transfer id) mixed into ours.
+            # Never leave that on the vehicle: upload the whole plan again.
+            _log.warning(
+                "vehicle %d accepted a %s plan that is not the one sent (%s); uploading it again",
+                self.target_system, MissionType(mission_type).name, error,
+            )  # fmt: skip
         return UploadResult(
             mission_type=mission_type,
             accepted=accepted,
             items=plan,
             plan_id=(held.plan_id if held is not None else ack_plan_id) if accepted else 0,
             duration_s=self._clock() - start_s,
-            retries=retries + (held.retries if held is not None else 0),
+            retries=retries,
             attempts=attempts,
+            rounds=rounds,
             transfer_s=transfer_s,
             ack_lost=ack_lost,
             error=error,
@@ -646,6 +697,7 @@ class MissionClient:
 
 
 __all__ = [
+    "MAX_UPLOAD_ROUNDS",
     "MIN_TRANSFER_S",
     "RETRYABLE_RESULTS",
     "VERIFY_SHARE",

@@ -335,6 +335,9 @@ class MissionUpload(_Transfer):
     lookahead: bool = True
 
     all_items_sent: bool = field(default=False, init=False)
+    #: The vehicle sent ACCEPTED before our last item: it took a plan of other items (late
+    #: duplicates of an earlier transfer, or a COUNT of one). Ignored here; the read-back tells.
+    early_accept: bool = field(default=False, init=False)
     _outcome: UploadOutcome | None = field(default=None, init=False)
     _ack_waits: int = field(default=0, init=False)
     _last_seq: int = field(default=-1, init=False)
@@ -380,6 +383,7 @@ class MissionUpload(_Transfer):
                 self._finish()
             else:
                 _log.info("ignoring an ACCEPTED before the last item was sent (stale or early)")
+                self.early_accept = True
             return []
         if isinstance(event, RequestInt):
             if not 0 <= event.seq < len(self.items):

@@ -12,11 +12,16 @@ from mission_peer import PeerVehicle, serve
 from test_protocol import OLD, plan, vehicle
 
 from gcqap_mission.errors import ConfigError, MissionMismatch, MissionRejected, MissionTimeout
-from gcqap_mission.mavlink.client import ClientOptions, MissionClient, compare_plans
+from gcqap_mission.mavlink.client import (
+    ClientOptions,
+    MissionClient,
+    UploadResult,
+    compare_plans,
+)
 from gcqap_mission.mavlink.codec import Codec, Signing
 from gcqap_mission.mavlink.protocol import Ack, Count, ItemInt, MissionEvent
 from gcqap_mission.mavlink.transport import MemoryTransport, UdpUrl, memory_pair
-from gcqap_mission.mission.items import MissionResult, MissionType
+from gcqap_mission.mission.items import MissionItem, MissionResult, MissionType
 
 FAST = ClientOptions(timeout_s=0.3, item_timeout_s=0.05, silence_s=1.0, heartbeat_period_s=0.2)
 
@@ -192,6 +197,66 @@ async def test_a_denied_ack_mid_transfer_is_acted_on() -> None:
     r.task.cancel()
     assert injected == [3]
     assert result.accepted and result.attempts == 2 and result.retries == 0
+
+
+async def _upload_with_late_duplicates(
+    at_item: int, late: Callable[[tuple[MissionItem, ...]], list[MissionEvent]], **rig_kw: object
+) -> tuple[PeerVehicle, UploadResult]:
+    """Upload a 6-item plan; when the vehicle receives its item ``at_item``, the events
+    ``late(earlier_plan)`` reach the vehicle as if sent by us: late copies of an earlier upload."""
+    v = vehicle()
+    r = Rig(v, **rig_kw)  # type: ignore[arg-type]
+    ours = Codec(system_id=255, component_id=190)
+    earlier = plan(6, base=5_000)
+
+    def send() -> None:
+        for event in late(earlier):
+            r.ground.send(ours.encode(event, target_system=1, target_component=1))
+
+    injected = _inject_at_item(v, at_item, send)
+    async with r.client:
+        result = await r.client.upload(plan(6))
+    r.task.cancel()
+    assert injected == [at_item]
+    return v, result
+
+
+async def test_a_plan_mixed_with_late_duplicates_of_an_earlier_upload_is_uploaded_again() -> None:
+    """The protocol has no transfer id: an item of our previous upload of the same plan type,
+    delivered late (a duplicating or delaying link) while the next upload runs, is taken by the
+    vehicle when its seq is the one expected, and the vehicle accepts a plan mixed from the two.
+    The read-back sees it; the plan goes up again, whole, and the vehicle ends with it exactly."""
+    v, result = await _upload_with_late_duplicates(
+        3, lambda earlier: [ItemInt(item=earlier[4])], clock=FrozenClock()
+    )
+    assert result.accepted and result.error is None and result.rounds == 2
+    assert v.plans[0] == plan(6) == result.vehicle_items
+    # Two plans were accepted: the mixed one (id 1000), then ours (1001).
+    assert result.plan_id == v.plan_ids[0] == 1001
+
+
+async def test_a_plan_cut_short_by_a_late_count_and_acked_early_is_replaced() -> None:
+    """A late COUNT of an earlier, shorter upload restarts the vehicle's transfer with that
+    count: it accepts the first 4 of our 6 items and ACKs before our last one. The transfer
+    ignores the early ACK and, the vehicle asking for nothing more, starts again (or, short of
+    time for that, the read-back finds the cut-short plan and the round is repeated): either way
+    the vehicle ends with our plan."""
+    v, result = await _upload_with_late_duplicates(
+        2, lambda earlier: [Count(count=4, mission_type=MissionType.MISSION)]
+    )
+    assert result.accepted and v.plans[0] == plan(6) == result.vehicle_items
+    assert result.attempts + result.rounds == 3  # one more transfer, in the round or in a new one
+    assert v.plan_ids[0] == 1001  # the cut-short plan (1000) was accepted, then ours
+
+
+async def test_a_vehicle_that_kept_its_previous_plan_is_not_uploaded_again() -> None:
+    """The control: a transfer the vehicle refused leaves its previous plan; that is a clean
+    failure, reported, and not a reason for another round."""
+    r = Rig(vehicle(reject_item_with=(2, MissionResult.NO_SPACE)), clock=FrozenClock())
+    async with r.client:
+        result = await r.client.upload(plan(6))
+    r.task.cancel()
+    assert not result.accepted and result.rounds == 1 and result.vehicle_items == OLD
 
 
 async def test_cancel_of_the_task_cancels_on_the_wire() -> None:

@@ -152,7 +152,7 @@ def test_upload_early_ack_is_not_success() -> None:
     up = link.run(MissionUpload(items=plan(8), silence_s=2.0))
     with pytest.raises(MissionTimeout):
         up.outcome()
-    assert not up.all_items_sent
+    assert not up.all_items_sent and up.early_accept  # the client's read-back then decides
     assert link.vehicle.plans[0] == OLD
 
 
@@ -162,6 +162,7 @@ def test_upload_ignores_stale_accepted_ack_and_finishes() -> None:
     up = link.run(MissionUpload(items=plan(8)))
     assert up.outcome().plan_id == link.vehicle.plan_ids[0] != 1
     assert link.vehicle.plans[0] == plan(8)
+    assert up.early_accept  # noted: a vehicle that really accepted early holds other items
 
 
 def test_upload_ignores_messages_of_other_mission_types() -> None:
