@@ -1,6 +1,7 @@
 """The reliability and security campaign (``make soak``, ``python -m soak``): loopback only, bounded.
 
-Parts: MAVLink fuzz (:mod:`soak.fuzz`), signing (:mod:`soak.signing`), uploads under faults
+Parts: MAVLink fuzz (:mod:`soak.fuzz`), MAVLink fuzz at a real service's vehicle links
+(:mod:`soak.links`), signing (:mod:`soak.signing`), uploads under faults
 (:mod:`soak.uploads`), safety properties (:mod:`soak.safety`); each prints rows of one table
 (:mod:`soak.report`). ``--quick`` runs every part in seconds (``make test`` does, in
 ``tests/soak``).

@@ -14,12 +14,13 @@ from collections.abc import Sequence
 
 from soak.fuzz import run_fuzz
 from soak.hooks import PENDING, service_parts
+from soak.links import run_link_fuzz
 from soak.report import Row, format_rows
 from soak.safety import run_safety
 from soak.signing import run_signing
 from soak.uploads import run_uploads
 
-PARTS = ("fuzz", "signing", "uploads", "safety")
+PARTS = ("fuzz", "link-fuzz", "signing", "uploads", "safety")
 FULL = {
     "frames": 200_000,
     "packets": 2_000,
@@ -65,6 +66,8 @@ async def campaign(args: argparse.Namespace) -> tuple[list[Row], dict[str, float
         start = time.monotonic()
         if part == "fuzz":
             rows += await run_fuzz(frames=args.frames, seed=args.seed)
+        elif part == "link-fuzz":  # a quarter as many again, at the service's links
+            rows += await run_link_fuzz(frames=args.frames // 4, seed=args.seed)
         elif part == "signing":
             rows += await run_signing(packets=args.packets, seed=args.seed)
         elif part == "uploads":

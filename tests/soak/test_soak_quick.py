@@ -21,10 +21,10 @@ KEY = hashlib.sha256(b"gcqap soak test").digest()
 @pytest.mark.integration
 @pytest.mark.timeout(180)
 def test_quick_campaign_holds_and_prints_one_table(capsys: pytest.CaptureFixture[str]) -> None:
-    code = main(["--quick", "--seed", "3", "--parts", "fuzz,signing,uploads,safety"])
+    code = main(["--quick", "--seed", "3", "--parts", "fuzz,link-fuzz,signing,uploads,safety"])
     out = capsys.readouterr().out
     assert code == 0, out
-    for part in ("mavlink fuzz", "signing", "uploads", "safety"):
+    for part in ("mavlink fuzz", "link fuzz", "signing", "uploads", "safety"):
         assert f"| {part}" in out
     assert "FAIL" not in out
     assert (
