@@ -186,8 +186,9 @@ class UploadResultOut(BaseModel):
     attempts: int
     rounds: int = Field(
         1,
-        description="transfer-and-read-back rounds: more than 1 when the vehicle accepted a plan "
-        "mixed with late duplicates of an earlier transfer and the plan was uploaded again",
+        description="transfer-and-read-back rounds: more than 1 when the vehicle accepted (or "
+        "may have) but the read-back was not the plan sent (late duplicates of an earlier "
+        "transfer mixed in, or a vehicle restarted with its old plan) and it was uploaded again",
     )
     error: dict[str, Any] | None
 

@@ -89,7 +89,8 @@ class _Tally:
     wrong_report: int = 0
     read_failed: int = 0
     killed: int = 0
-    rounds: int = 0  # uploads our client sent again: the vehicle had taken a mixed plan
+    rounds: int = 0  # uploads our client sent again after a read-back that was not the plan
+    rounds_killed: int = 0  # of them, cases with a kill (the vehicle came back with the old plan)
     items: int = 0
     partials: list[str] = dataclasses.field(default_factory=list)
     times: list[float] = dataclasses.field(default_factory=list)
@@ -133,6 +134,7 @@ async def _worker(
             tally.accepted += 1
             tally.times.append(took)
         tally.rounds += result.rounds > 1
+        tally.rounds_killed += result.rounds > 1 and kill
         if got is None:
             continue
         if got == plan:
@@ -192,7 +194,7 @@ async def run_uploads(
             times_s=tuple(t.times),
             note=f"success {rate:.1%}; new {t.new}, previous {t.previous}, partial {t.partial}; "
             f"killed {t.killed}; false accepts {t.false_accept}, wrong reports {t.wrong_report}; "
-            f"mixed plans sent again {t.rounds}; "
+            f"sent again after the read-back {t.rounds} ({t.rounds_killed} killed); "
             f"{t.items / max(1, t.cases):.0f} items/case; {n} pairs at once"
             + "".join(f"; partial: {p}" for p in t.partials),
         ))  # fmt: skip

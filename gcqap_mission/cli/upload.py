@@ -35,8 +35,8 @@ def _line(result: UploadResult) -> str:
         note = ", final ACK lost, verified by read-back" if result.ack_lost else ""
         if result.rounds > 1:
             note += (
-                f", uploaded {result.rounds} times (the vehicle had taken a plan mixed with late "
-                "duplicates of an earlier transfer)"
+                f", uploaded {result.rounds} times (the read-back after the vehicle accepted was "
+                "not the plan sent)"
             )
         return (
             f"{kind}: accepted {len(result.items)} items, plan id {result.plan_id}, "
