@@ -190,8 +190,8 @@ class LoadShed:
         max_in_flight: int,
         rate_per_key: float,
         exempt: frozenset[str],
-        max_waiting: int = 16,
-        queue_timeout_s: float = 0.25,
+        max_waiting: int,
+        queue_timeout_s: float,
     ) -> None:
         self.app = app
         self.max_in_flight = max_in_flight

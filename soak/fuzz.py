@@ -137,16 +137,21 @@ class FrameMaker:
             ((self.target, 1), (0, 0), (self.target, 0), (r.randrange(256), r.randrange(256)))
         )
 
-    def _valid_random(self) -> bytes:
+    def valid_random(self, *, sysid: int | None = None, compid: int | None = None) -> bytes:
+        """A random payload of the next message id (every id of the dialect in turn) with a
+        valid CRC, from ``sysid`` / ``compid`` (random when None)."""
         r = self.rng
-        msgid = MSG_IDS[self._next_id % len(MSG_IDS)]  # every id of the dialect in turn
+        msgid = MSG_IDS[self._next_id % len(MSG_IDS)]
         self._next_id += 1
         self.ids_seen.add(msgid)
         size = mav2.mavlink_map[msgid].unpacker.size
         payload = r.randbytes(r.randint(1, max(1, size)))
         return raw_v2(
-            msgid, payload, sysid=r.randrange(256), compid=r.randrange(256), seq=r.randrange(256)
-        )
+            msgid, payload,
+            sysid=r.randrange(256) if sysid is None else sysid,
+            compid=r.randrange(256) if compid is None else compid,
+            seq=r.randrange(256),
+        )  # fmt: skip
 
     def _mission_frame(self) -> bytes:
         self._plain.srcSystem = self.rng.randrange(1, 256)
@@ -159,15 +164,15 @@ class FrameMaker:
             kind = "mission_unsigned"
         self.counts[kind] += 1
         if kind == "random_valid_crc":
-            return kind, self._valid_random()
+            return kind, self.valid_random()
         if kind == "mission_unsigned":
             return kind, self._mission_frame()
         if kind == "bad_crc":
-            spoiled = bytearray(r.choice((self._valid_random, self._mission_frame))())
+            spoiled = bytearray(r.choice((self.valid_random, self._mission_frame))())
             spoiled[-1] ^= r.randrange(1, 256)
             return kind, bytes(spoiled)
         if kind == "truncated":
-            whole = r.choice((self._valid_random, self._mission_frame))()
+            whole = r.choice((self.valid_random, self._mission_frame))()
             return kind, whole[: r.randrange(1, len(whole))]
         if kind == "bitflip":
             frame = bytearray(self._mission_frame())

@@ -27,7 +27,6 @@ What must hold:
 from __future__ import annotations
 
 import asyncio
-import contextlib
 import random
 import tempfile
 import time
@@ -37,11 +36,12 @@ from typing import Any
 import httpx
 from pymavlink.dialects.v20 import common as mav2
 
-from api.soak.harness import Service, auth, fast_plan, links_up, make_keys
+from api.soak.abuse import Prober
+from api.soak.harness import Service, auth, fast_plan, finished, links_up, make_keys
 from gcqap_mission.mission.items import MissionType
 from sim_vehicle.config import VehicleConfig
 from sim_vehicle.fleet import SimFleet
-from soak.fuzz import KEY, MSG_IDS, FrameMaker, raw_v2
+from soak.fuzz import KEY, MSG_IDS, FrameMaker
 from soak.report import Row
 
 HOST = "127.0.0.1"
@@ -60,18 +60,12 @@ class LinkFrames:
         self.sysid = sysid
         self.vehicle_side = FrameMaker(seed + 17, target=GCS[0], key=None)
         self._mav = mav2.MAVLink(None, srcSystem=sysid, srcComponent=1)
-        self._next_id = 0
-        self.ids_seen: set[int] = set()
+        self._well_formed_ids: set[int] = set()
 
-    def _as_vehicle(self) -> bytes:
-        """A random payload of the next message id with a valid CRC, from the vehicle itself."""
-        r = self.rng
-        msgid = MSG_IDS[self._next_id % len(MSG_IDS)]
-        self._next_id += 1
-        self.ids_seen.add(msgid)
-        size = mav2.mavlink_map[msgid].unpacker.size
-        payload = r.randbytes(r.randint(1, max(1, size)))
-        return raw_v2(msgid, payload, sysid=self.sysid, compid=1, seq=r.randrange(256))
+    @property
+    def ids_seen(self) -> set[int]:
+        """The message ids of every frame made so far."""
+        return self._well_formed_ids | self.vehicle_side.ids_seen
 
     def _well_formed(self) -> bytes:
         """A well-formed mission or telemetry message from the vehicle, extreme values."""
@@ -115,13 +109,14 @@ class LinkFrames:
                     r.randrange(256), r.randrange(256), r.randrange(256), r.randrange(2**32),
                     r.randrange(256), r.randrange(256),
                 )  # fmt: skip
-        self.ids_seen.add(msg.get_msgId())
+        self._well_formed_ids.add(msg.get_msgId())
         return bytes(msg.pack(self._mav, force_mavlink1=False))
 
     def make(self) -> bytes:
         draw = self.rng.random()
         if draw < 0.4:
-            return self._as_vehicle()
+            # a random payload of the next message id with a valid CRC, from the vehicle itself
+            return self.vehicle_side.valid_random(sysid=self.sysid, compid=1)
         if draw < 0.6:
             return self._well_formed()
         return self.vehicle_side.make()[1]
@@ -193,47 +188,8 @@ class Relay:
                 side.transport.close()
 
 
-class _Probe:
-    """Times ``/v1/health`` and ``/v1/vehicles`` every :data:`PROBE_PERIOD_S` while it runs."""
-
-    def __init__(self, http: httpx.AsyncClient) -> None:
-        self.http = http
-        self.times_s: list[float] = []
-        self.bad: list[str] = []
-        self.requests = 0
-
-    async def run(self) -> None:
-        paths = ("/health", "/vehicles")
-        i = 0
-        while True:
-            path = paths[i % 2]
-            i += 1
-            t0 = time.monotonic()
-            try:
-                r = await self.http.get(path, timeout=10.0)
-                status = str(r.status_code)
-            except httpx.HTTPError as exc:
-                status = type(exc).__name__
-            took = time.monotonic() - t0
-            self.requests += 1
-            self.times_s.append(took)
-            if status != "200" or took > HANG_S:
-                self.bad.append(f"{path} {status} in {took:.2f} s")
-            await asyncio.sleep(PROBE_PERIOD_S)
-
-
 def _service_errors(lines: list[str]) -> list[str]:
     return [ln for ln in lines if "Traceback" in ln or " ERROR " in ln or ln.startswith("ERROR")]
-
-
-async def _finished(http: httpx.AsyncClient, path: str, timeout_s: float = 120.0) -> dict[str, Any]:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        doc: dict[str, Any] = (await http.get(path)).json()
-        if doc.get("status") not in ("queued", "running"):
-            return doc
-        await asyncio.sleep(0.05)
-    raise TimeoutError(f"{path} did not finish within {timeout_s:.0f} s")
 
 
 async def _upload(http: httpx.AsyncClient, plan_id: str, ids: list[str]) -> dict[str, Any]:
@@ -241,7 +197,7 @@ async def _upload(http: httpx.AsyncClient, plan_id: str, ids: list[str]) -> dict
             "fence": True, "rally": True}  # fmt: skip
     r = await http.post(f"/plans/{plan_id}/uploads", json=body)
     r.raise_for_status()
-    return await _finished(http, f"/uploads/{r.json()['id']}")
+    return await finished(http, f"/uploads/{r.json()['id']}", timeout_s=120.0)
 
 
 def _held_as_reported(doc: dict[str, Any], vehicles: list[Any]) -> bool:
@@ -303,17 +259,16 @@ async def _campaign(
         record_before = (await http.get(f"/uploads/{first['id']}")).json()
         signed_before = (await http.get(f"/vehicles/{ids[1]}")).json()
 
-        probe = _Probe(http)
-        probing = asyncio.create_task(probe.run())
+        probe = Prober(svc.base, PROBE_PERIOD_S, paths=("/health", "/vehicles"),
+                       headers=auth(key))  # fmt: skip
+        probe.start()
         makers = [LinkFrames(seed * 7 + i, sysid=i + 1) for i in range(len(relays))]
         try:
             took = [await relay.fuzz(m, per_link) for relay, m in zip(relays, makers, strict=True)]
             signed_state = (await http.get(f"/vehicles/{ids[1]}")).json()
             plain_state = (await http.get(f"/vehicles/{ids[0]}")).json()
         finally:
-            probing.cancel()
-            with contextlib.suppress(asyncio.CancelledError):
-                await probing
+            await probe.stop()
         alive = svc.process is not None and svc.process.proc.poll() is None
         errors = _service_errors(svc.log())
 
@@ -323,11 +278,9 @@ async def _campaign(
         state_wrong = [
             name for name in ("armed", "mode", "landed_state")
             if signed_state.get(name) != signed_before.get(name)
-        ] + [
-            "position" for _ in [0]
-            if abs(pos1.get("lat_deg", 0.0) - pos0.get("lat_deg", 0.0)) > 1e-4
-            or abs(pos1.get("lon_deg", 0.0) - pos0.get("lon_deg", 0.0)) > 1e-4
         ]  # fmt: skip
+        if any(abs(pos1.get(k, 0.0) - pos0.get(k, 0.0)) > 1e-4 for k in ("lat_deg", "lon_deg")):
+            state_wrong.append("position")
         plans_after = [[v.plan(t) for t in (0, 1, 2)] for v in vehicles]
         record_after = (await http.get(f"/uploads/{first['id']}")).json()
         relinked = await links_up(http, ids, timeout_s=15.0)
@@ -337,17 +290,20 @@ async def _campaign(
     # Proof the frames reached the link's code: the plain link takes unsigned telemetry as the
     # vehicle's (that is what a link without signing means), so forged MISSION_ITEM_REACHED show.
     forged_reached = len(plain_state["mission"]["reached"])
+    slow = sum(t > HANG_S for t in probe.times)
+    bad = probe.failures + slow
+    first_bad = probe.first_failure or (f"an answer slower than {HANG_S:g} s" if slow else "")
     sent = sum(relay.sent for relay in relays)
     seen = len(set().union(*(m.ids_seen for m in makers)))
     return [
         Row(part="link fuzz", check="service: no crash/hang, health and links answered",
             cases=sent,
-            failures=len(probe.bad) + len(errors) + (not alive) + (forged_reached == 0),
-            times_s=tuple(probe.times_s),
+            failures=bad + len(errors) + (not alive) + (forged_reached == 0),
+            times_s=tuple(probe.times),
             note=f"{sent:,} frames sent at {sent / sum(took):,.0f}/s to 2 links (plain, signed); "
             f"{seen}/{len(MSG_IDS)} msg ids; plain link took {forged_reached} forged "
-            f"MISSION_ITEM_REACHED (it reached the code); {probe.requests} probes, "
-            f"{len(probe.bad)} bad{': ' + probe.bad[0] if probe.bad else ''}; "
+            f"MISSION_ITEM_REACHED (it reached the code); {len(probe.times)} probes, "
+            f"{bad} bad{': ' + first_bad if bad else ''}; "
             f"service errors logged {len(errors)}{': ' + errors[0][:80] if errors else ''}"),
         Row(part="link fuzz", check="signed link: forged telemetry not taken",
             cases=per_link, failures=len(state_wrong),

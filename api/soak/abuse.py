@@ -194,25 +194,45 @@ async def big_bodies(
 
 
 class Prober:
-    """``GET /v1/health`` every ``every_s`` until stopped: latencies and failures."""
+    """``GET`` each of ``paths`` in turn (default ``/v1/health``), one every ``every_s``, until
+    stopped: latencies and failures (an answer other than 200, a health check not ok, no answer).
+    """
 
-    def __init__(self, base: str, every_s: float = 0.02) -> None:
+    def __init__(
+        self,
+        base: str,
+        every_s: float = 0.02,
+        *,
+        paths: tuple[str, ...] = ("/health",),
+        headers: dict[str, str] | None = None,
+    ) -> None:
         self.base, self.every_s = base, every_s
+        self.paths, self.headers = paths, headers
         self.times: list[float] = []
         self.failures = 0
+        self.first_failure: str | None = None
         self._stop = asyncio.Event()
         self._task: asyncio.Task[None] | None = None
 
+    def _failed(self, what: str) -> None:
+        self.failures += 1
+        self.first_failure = self.first_failure or what
+
     async def _run(self) -> None:
-        async with httpx.AsyncClient(timeout=5.0) as http:
+        async with httpx.AsyncClient(timeout=5.0, headers=self.headers) as http:
+            i = 0
             while not self._stop.is_set():
+                path = self.paths[i % len(self.paths)]
+                i += 1
                 t0 = time.perf_counter()
                 try:
-                    r = await http.get(f"{self.base}/health")
-                    if r.status_code != 200 or r.json().get("status") != "ok":
-                        self.failures += 1
-                except httpx.HTTPError:
-                    self.failures += 1
+                    r = await http.get(f"{self.base}{path}")
+                    if r.status_code != 200 or (
+                        path == "/health" and r.json().get("status") != "ok"
+                    ):
+                        self._failed(f"{path} {r.status_code}")
+                except httpx.HTTPError as exc:
+                    self._failed(f"{path} {type(exc).__name__}")
                 self.times.append(time.perf_counter() - t0)
                 with contextlib.suppress(TimeoutError):
                     await asyncio.wait_for(self._stop.wait(), self.every_s)

@@ -25,16 +25,17 @@ import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
 import httpx
 
 from api.soak.harness import (
+    UNFINISHED,
     Postgres,
     Service,
     Vehicles,
     auth,
     fast_plan,
+    finished,
     links_up,
     make_keys,
     postgres_bin,
@@ -43,7 +44,6 @@ from api.soak.harness import (
 from soak.report import Row
 
 FINISHED = {"done", "failed", "cancelled", "aborted"}
-UNFINISHED = {"queued", "running", "flying"}
 RELINK_S = 30.0
 
 
@@ -111,14 +111,6 @@ async def _plans_driver(http: httpx.AsyncClient, rng: random.Random, n: int, t: 
             t.plans += 1
 
 
-async def _finished(http: httpx.AsyncClient, path: str) -> dict[str, Any]:
-    while True:
-        job = (await http.get(path)).json()
-        if job.get("status") not in UNFINISHED:
-            return job  # type: ignore[no-any-return]
-        await asyncio.sleep(0.05)
-
-
 async def _uploads_driver(
     http: httpx.AsyncClient, plan_id: str, vehicles: list[str], t: Tally, stop_at: int
 ) -> None:
@@ -131,7 +123,7 @@ async def _uploads_driver(
             continue
         r.raise_for_status()
         t.uploads += 1
-        await _finished(http, f"/uploads/{r.json()['id']}")
+        await finished(http, f"/uploads/{r.json()['id']}")
 
 
 async def _ready(http: httpx.AsyncClient, vehicles: list[str]) -> None:
@@ -159,7 +151,7 @@ async def _flights_driver(
             continue
         r.raise_for_status()
         t.flights += 1
-        await _finished(http, f"/flights/{r.json()['id']}")
+        await finished(http, f"/flights/{r.json()['id']}")
 
 
 async def _check_after(
@@ -223,7 +215,7 @@ async def _campaign(database_url: str, db_file: Path | None, targets: Targets, s
             first = await http.post(f"/plans/{flight_plan}/uploads", json={
                 "assignments": [{"uav": i, "vehicle_id": v} for i, v in enumerate(ids[2:])]})  # fmt: skip
             first.raise_for_status()
-            await _finished(http, f"/uploads/{first.json()['id']}")
+            await finished(http, f"/uploads/{first.json()['id']}")
             before: Snapshot | None = None
 
             async def restart_and_check(before: Snapshot) -> None:

@@ -27,6 +27,8 @@ from api.demo.processes import Started, free_tcp_port, free_udp_base_port, sim_c
 from api.store import ROLES, PlanStore
 
 START_TIMEOUT_S = 60.0
+#: Job statuses that are not final yet (plan jobs, uploads, flights).
+UNFINISHED = frozenset({"queued", "running", "flying"})
 #: A plan that trains in a fraction of a second (5 episodes of 10 slots, 16 waypoints).
 FAST_SCENARIO: dict[str, Any] = {
     "users": {"count": 30, "seed": 1},
@@ -231,6 +233,20 @@ async def register_vehicles(http: httpx.AsyncClient, urls: list[str]) -> list[st
     return ids
 
 
+async def finished(
+    http: httpx.AsyncClient, path: str, timeout_s: float | None = None
+) -> dict[str, Any]:
+    """The record at ``path`` once its status is final; TimeoutError after ``timeout_s``."""
+    deadline = None if timeout_s is None else time.monotonic() + timeout_s
+    while True:
+        doc: dict[str, Any] = (await http.get(path)).json()
+        if doc.get("status") not in UNFINISHED:
+            return doc
+        if deadline is not None and time.monotonic() > deadline:
+            raise TimeoutError(f"{path} did not finish within {timeout_s:.0f} s")
+        await asyncio.sleep(0.05)
+
+
 async def links_up(http: httpx.AsyncClient, ids: list[str], timeout_s: float = 30.0) -> bool:
     """Wait until every vehicle of ``ids`` reports its link up; False on timeout."""
     deadline = time.monotonic() + timeout_s
@@ -244,5 +260,5 @@ async def links_up(http: httpx.AsyncClient, ids: list[str], timeout_s: float = 3
     return False
 
 
-__all__ = ["FAST_SCENARIO", "Postgres", "Service", "Vehicles", "auth", "fast_plan", "links_up",
-           "make_keys", "postgres_bin", "register_vehicles"]  # fmt: skip
+__all__ = ["FAST_SCENARIO", "UNFINISHED", "Postgres", "Service", "Vehicles", "auth", "fast_plan",
+           "finished", "links_up", "make_keys", "postgres_bin", "register_vehicles"]  # fmt: skip
