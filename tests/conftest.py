@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import os
-import signal
 
 import pytest
 from hypothesis import settings
@@ -16,14 +15,6 @@ from gcqap_mission import GeneratedUsers, LearningParams, Scenario
 settings.register_profile("repeatable", derandomize=True, print_blob=True)
 settings.register_profile("explore", derandomize=False, print_blob=True)
 settings.load_profile(os.environ.get("GCQAP_HYPOTHESIS_PROFILE", "repeatable"))
-
-# Tests send SIGINT to the processes they start, as Ctrl-C at a terminal would. A suite started
-# in the background of a non-interactive shell (`make test &`, some CI runners) inherits SIGINT
-# ignored, and so would every process it starts (an ignored signal survives exec), which would
-# then ignore the test's Ctrl-C: give the suite the default handler, so that its processes start
-# with the default disposition, as from a terminal.
-if signal.getsignal(signal.SIGINT) == signal.SIG_IGN:
-    signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 @pytest.fixture

@@ -221,8 +221,23 @@ def test_ctrl_c_keeps_the_finished_rows(tmp_path, capsys):
     path = _write(tmp_path, spec)
     res = tmp_path / "r.parquet"
     exe = str(Path(sys.executable).with_name("gcqap-mission"))
+    # As from a terminal: Ctrl-C at its default even when this suite runs with SIGINT ignored
+    # (a background job of a non-interactive shell), which the sweep would inherit through exec.
+    as_from_a_terminal = ("import os, signal, sys; signal.signal(signal.SIGINT, signal.SIG_DFL); "
+                          "os.execv(sys.argv[1], sys.argv[1:])")  # fmt: skip
     proc = subprocess.Popen(
-        [exe, "sweep", str(path), "--results", str(res), "--jobs", "2"],
+        [
+            sys.executable,
+            "-c",
+            as_from_a_terminal,
+            exe,
+            "sweep",
+            str(path),
+            "--results",
+            str(res),
+            "--jobs",
+            "2",
+        ],
         stdout=subprocess.DEVNULL,
         stderr=subprocess.PIPE,
         text=True,
