@@ -48,7 +48,8 @@ class EventBus:
         # Ids keep growing across restarts (they start from the wall clock in microseconds), so a
         # client's Last-Event-ID from before a restart is older than every new event: it gets a
         # gap event and then everything new, never a silent skip.
-        self._ids = itertools.count(int(time.time() * 1_000_000))
+        self._first_id = int(time.time() * 1_000_000)
+        self._ids = itertools.count(self._first_id)
         self._lock = threading.Lock()
         self._loop: asyncio.AbstractEventLoop | None = None
         self._waiters: set[asyncio.Event] = set()
@@ -107,6 +108,13 @@ class EventBus:
     def oldest_id(self) -> int:
         with self._lock:
             return self._events[0].id if self._events else 0
+
+    @property
+    def newest_id(self) -> int:
+        """The id of the newest event published (one below the first id while there is none):
+        following from it gives only the events published afterwards."""
+        with self._lock:
+            return self._events[-1].id if self._events else self._first_id - 1
 
     async def follow(
         self, last_id: int, *, keepalive_s: float = 15.0

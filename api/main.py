@@ -136,7 +136,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         HttpMetrics,
         metrics_of=lambda: metrics,
         prefix=API_PREFIX,
-        unprefixed=("/metrics", "/", console.ASSETS_PATH),
+        unprefixed=("/metrics", console.PAGE_PATH, console.ASSETS_PATH),
     )
     app.add_middleware(BodyLimit, max_bytes=s.max_body_bytes)
     app.add_middleware(
@@ -148,7 +148,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         max_waiting=s.max_waiting,
         queue_timeout_s=s.queue_timeout_s,
         rate_per_key=s.rate_per_key,
-        exempt=frozenset({f"{API_PREFIX}/health", f"{API_PREFIX}/events"}),
+        exempt=frozenset({f"{API_PREFIX}/health", f"{API_PREFIX}/events", console.PAGE_PATH}),
+        exempt_prefixes=(f"{console.ASSETS_PATH}/",),
     )
     app.add_middleware(HostAllowList, hosts=s.allowed_hosts)
     return app

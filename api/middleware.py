@@ -11,7 +11,9 @@
   429 with ``Retry-After`` before any work is done for it (no key check, no database, no thread),
   so a flood is refused at the cost of parsing its requests. A route that waits on something
   other than work (a plan job with ``?wait=true``) gives its slot back while it waits
-  (:func:`released_slot`). ``/v1/health`` and event streams are not counted, queued or refused.
+  (:func:`released_slot`). ``/v1/health``, event streams and the console's page and files
+  (static: a busy service still serves its console, whose API calls then queue like any other)
+  are not counted, queued or refused.
 - :class:`AuditLog`: every state-changing request (POST, PUT, PATCH, DELETE) is stored once
   answered: which key, which route, which target, the status, the time.
 """
@@ -192,6 +194,7 @@ class LoadShed:
         exempt: frozenset[str],
         max_waiting: int,
         queue_timeout_s: float,
+        exempt_prefixes: tuple[str, ...] = (),
     ) -> None:
         self.app = app
         self.max_in_flight = max_in_flight
@@ -199,6 +202,7 @@ class LoadShed:
         self.queue_timeout_s = queue_timeout_s
         self.rate = rate_per_key
         self.exempt = exempt  # paths neither counted nor refused
+        self.exempt_prefixes = exempt_prefixes  # and the paths under these
         self.in_flight = 0
         self.shed = 0
         self._waiting: collections.deque[asyncio.Future[None]] = collections.deque()
@@ -266,7 +270,8 @@ class LoadShed:
             raise
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
-        if scope["type"] != "http" or scope.get("path") in self.exempt:
+        path = scope.get("path", "")
+        if scope["type"] != "http" or path in self.exempt or path.startswith(self.exempt_prefixes):
             await self.app(scope, receive, send)
             return
         authorization = _header(scope, b"authorization")

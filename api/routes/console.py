@@ -32,6 +32,7 @@ from gcqap_mission.planner import Plan, slot_replay
 
 CONSOLE_DIR = Path(__file__).resolve().parents[1] / "console"
 ASSETS_PATH = "/console"
+PAGE_PATH = "/"
 
 router = APIRouter(tags=["console"], responses=AUTH_RESPONSES)
 
@@ -165,7 +166,7 @@ def mount(app: FastAPI, settings: Settings) -> None:
     headers = security_headers(settings)
     index = CONSOLE_DIR / "index.html"
 
-    @app.get("/", include_in_schema=False)
+    @app.get(PAGE_PATH, include_in_schema=False)
     def console_page(_request: Request) -> FileResponse:
         return FileResponse(index, media_type="text/html", headers=headers)
 
@@ -175,6 +176,7 @@ def mount(app: FastAPI, settings: Settings) -> None:
 __all__ = [
     "ASSETS_PATH",
     "CONSOLE_DIR",
+    "PAGE_PATH",
     "ConsoleSettingsOut",
     "ReplayOut",
     "WhoAmIOut",

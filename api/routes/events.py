@@ -67,6 +67,14 @@ async def events(
     ] = None,  # fmt: skip
     last_event_id: Annotated[str | None, Header(alias="Last-Event-ID")] = None,
     after: Annotated[int | None, Query(ge=0, description="as Last-Event-ID")] = None,
+    replay: Annotated[
+        bool,
+        Query(
+            description="false: no retained events, only those published from now on (the "
+            "stream starts with an `id:` line naming the newest event, for a Last-Event-ID "
+            "later); a Last-Event-ID or `after` still replays after it"
+        ),
+    ] = True,
     max_events: Annotated[
         int | None, Query(ge=1, description="end the stream after this many")
     ] = None,
@@ -78,7 +86,9 @@ async def events(
     """Plan progress/done/failed, upload progress/done, vehicle state and link lost/regained,
     items reached, flight state and commands, sweep progress and end, as server-sent events. A
     client that reconnects with ``Last-Event-ID`` gets every retained event after it first (an
-    ``event: gap`` comes first if some were no longer retained)."""
+    ``event: gap`` comes first if some were no longer retained). Without either, every retained
+    event comes first, unless ``replay=false``: a client that has just read the current state
+    (the console) follows from now on."""
     for k in kind or ():
         if not _KIND.fullmatch(k):
             raise ConfigError(
@@ -87,8 +97,12 @@ async def events(
                 field="kind",
             )
     start = after if after is not None else 0
+    resumed = after is not None
     if last_event_id is not None and last_event_id.strip().isdigit():
-        start = int(last_event_id.strip())
+        start, resumed = int(last_event_id.strip()), True
+    from_now = not replay and not resumed
+    if from_now:
+        start = bus.newest_id
 
     loop = asyncio.get_running_loop()
     end = None if timeout_s is None else loop.time() + timeout_s
@@ -98,6 +112,8 @@ async def events(
         if start and start + 1 < bus.oldest_id:
             yield f"event: gap\ndata: {json.dumps({'missed_before': bus.oldest_id})}\n\n".encode()
         yield b"retry: 1000\n\n"
+        if from_now:  # the place to resume from, should this stream drop before any event
+            yield f"id: {start}\n\n".encode()
         keepalive = 15.0 if end is None else min(15.0, max(0.01, end - loop.time()))
         async for e in bus.follow(start, keepalive_s=keepalive):
             if await request.is_disconnected() or (end is not None and loop.time() >= end):

@@ -122,7 +122,8 @@ def sign_in(
     page.errors = errors  # type: ignore[attr-defined]
     if before is not None:
         before(page)
-    page.goto(f"{svc.base}/")
+    answer = page.goto(f"{svc.base}/")
+    assert answer is not None and answer.status == 200, answer and (answer.status, answer.text())
     page.get_by_label("API key").fill(svc.keys[role])
     page.get_by_role("button", name="Sign in").click()
     expect(page.locator("#who-text")).to_have_text(f"{role}-1 ({role})")

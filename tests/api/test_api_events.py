@@ -82,6 +82,31 @@ def test_events_follow_a_plan_and_resume_after_last_event_id(
         assert nxt[0]["data"]["plan_id"] == job2["id"] and nxt[0]["event"] == "plan.queued"
 
 
+def test_replay_false_follows_from_now_and_names_where_to_resume(
+    served: tuple[str, dict[str, str]],
+) -> None:
+    base, auth = served
+    with httpx.Client(base_url=base, headers=auth) as client:
+        old = client.post("/plans", json=small_body(), params={"wait": "true"}).json()
+        assert read_events(client, "/events", plan_id=old["id"], max_events=1)  # retained
+        with client.stream("GET", "/events", params={"replay": "false", "max_events": 1},
+                           timeout=30) as r:  # fmt: skip
+            lines = r.iter_lines()
+            assert next(lines) == "retry: 1000"
+            assert next(lines) == ""
+            start = next(lines)  # before any event: where a Last-Event-ID resumes
+            assert start.startswith("id: ") and next(lines) == ""
+            new = client.post("/plans", json=small_body(seed=9)).json()
+            got = [line for line in lines if line]
+        # the stream's first event is the new plan's first: none of the old plan's came
+        assert got[1] == "event: plan.queued" and new["id"] in got[2], got
+        assert int(got[0][4:]) > int(start[4:])
+        # from that id, a reconnecting client gets the same event again
+        again = read_events(client, "/events", headers={"Last-Event-ID": start[4:]},
+                            replay="false", max_events=1)  # fmt: skip
+        assert again[0]["id"] == got[0][4:]
+
+
 def test_event_filters_and_gap(served: tuple[str, dict[str, str]]) -> None:
     base, auth = served
     with httpx.Client(base_url=base, headers=auth) as client:

@@ -133,6 +133,10 @@ def test_operator_plans_replays_flies_and_sends_rtl(svc: Service, chromium: Any)
 
     page = sign_in(chromium, svc, "operator")
     expect(page.locator("#stream-state")).to_have_text("live")
+    # the stream follows from now on: the console reads the state itself, the service's
+    # retained history is not replayed into it (it showed finished plans running again)
+    (stream,) = [u for u in page.requests if "/v1/events" in u]
+    assert "replay=false" in stream
     # a new plan through the form: its progress and end come over the event stream
     page.get_by_text("New plan").click()
     page.get_by_label("Preset", exact=True).select_option("letter")
@@ -280,6 +284,8 @@ def test_each_role_is_offered_what_it_may_do(
                                            ("operator", 1, 1, 1)):  # fmt: skip
         page = sign_in(chromium, svc, role, width=820, height=1180)  # a tablet, upright
         page.locator(f'#plans-table tr[data-plan="{done["id"]}"] button').click()
+        expect(page.locator("#plan-title")).to_contain_text(f"Plan {done['id'][:8]}")
+        expect(page.locator("#replay")).to_be_visible()
         expect(page.locator("#map polyline.track")).to_have_count(done["summary"]["num_uavs"])
         expect(page.locator("#plan-form")).to_have_count(form)
         expect(page.get_by_role("button", name="Re-run plan")).to_have_count(rerun)

@@ -135,5 +135,9 @@ async def test_exempt_paths_are_neither_counted_nor_queued() -> None:
     app.gates["h"] = asyncio.Event()
     app.gates["h"].set()
     assert (await call(shed, "h", "/health"))[0] == 200 and shed.in_flight == 1
+    # the paths under an exempt prefix too (the console's files), but not its neighbours
+    shed.exempt_prefixes = ("/console/",)
+    assert (await call(shed, "h", "/console/js/app.js"))[0] == 200 and shed.in_flight == 1
+    assert (await call(shed, "h", "/consoles"))[0] == 429
     app.gates["busy"].set()
     assert (await busy)[0] == 200

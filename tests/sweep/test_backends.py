@@ -69,6 +69,7 @@ def test_dask_local_cluster_gives_the_same_rows(reference, tmp_path, batch):
         with pytest.raises(urllib.error.HTTPError) as missing:
             urllib.request.urlopen(f"http://127.0.0.1:{http_port}/status", timeout=10)
         assert missing.value.code == 404
+        missing.value.close()  # its response holds the socket (an unclosed-socket warning later)
         workers = info["workers"]
         assert len(workers) == 2 and all(w["nthreads"] == 1 for w in workers.values())
         assert all(a.startswith("tcp://127.0.0.1:") for a in workers)

@@ -40,6 +40,21 @@ async function failed(r) {
   throw new ApiError(r.status, detail);
 }
 
+const BUSY_RETRIES = 3; // a read refused as busy (429) is asked again this many times at most
+const BUSY_WAIT_MAX_MS = 5000;
+
+/** fetch(), where a GET refused with 429 (the service busy, or the key over its rate) is
+ * asked again after its Retry-After: reads are safe to repeat, changes are never repeated. */
+async function fetchRetryingReads(url, init) {
+  for (let attempt = 0; ; attempt++) {
+    const r = await fetch(url, init);
+    if (r.status !== 429 || (init.method || "GET") !== "GET" || attempt >= BUSY_RETRIES) return r;
+    const after = Number(r.headers.get("retry-after"));
+    const ms = Number.isFinite(after) && after > 0 ? Math.min(after * 1000, BUSY_WAIT_MAX_MS) : 1000;
+    await new Promise((done) => setTimeout(done, ms));
+  }
+}
+
 export class Api {
   constructor(key) {
     this.key = key;
@@ -65,7 +80,7 @@ export class Api {
       init.headers["Content-Type"] = "application/json";
       init.body = JSON.stringify(body);
     }
-    const r = await fetch(this.url(path, query), init);
+    const r = await fetchRetryingReads(this.url(path, query), init);
     await failed(r);
     if (r.status === 204) return null;
     const type = r.headers.get("content-type") || "";
@@ -82,7 +97,7 @@ export class Api {
 
   /** A file answer (exports): its bytes and the name the service gives it. */
   async download(path, query) {
-    const r = await fetch(this.url(path, query), { headers: this.headers(), cache: "no-store" });
+    const r = await fetchRetryingReads(this.url(path, query), { headers: this.headers(), cache: "no-store" });
     await failed(r);
     const disposition = r.headers.get("content-disposition") || "";
     const m = /filename="([^"]+)"/.exec(disposition);
@@ -91,9 +106,40 @@ export class Api {
 }
 
 /**
+ * `load` run one call at a time: a call while one runs asks for one more run after it (the
+ * calls in between share that run). The last run always starts after the last call, and
+ * answers never land out of order, as overlapping requests' answers would.
+ */
+export function serialized(load) {
+  let running = null;
+  let again = null;
+  const run = () => {
+    running = (async () => {
+      try {
+        return await load();
+      } finally {
+        running = null;
+      }
+    })();
+    return running;
+  };
+  return () => {
+    if (again) return again;
+    if (!running) return run();
+    again = running.catch(() => {}).then(() => {
+      again = null;
+      return run();
+    });
+    return again;
+  };
+}
+
+/**
  * Server-sent events from GET /v1/events, read with fetch() so that the key goes in the
- * Authorization header (EventSource cannot send headers). Reconnects with Last-Event-ID, so
- * nothing retained by the service is missed across a dropped connection.
+ * Authorization header (EventSource cannot send headers). The first connection takes only the
+ * events from then on (replay=false: the console reads the current state itself once the
+ * stream is live); a reconnection sends Last-Event-ID, so nothing retained by the service is
+ * missed across a dropped connection.
  */
 export class EventStream {
   constructor(api, { onEvent, onState, query } = {}) {
@@ -122,8 +168,10 @@ export class EventStream {
       this.controller = new AbortController();
       try {
         const headers = this.api.headers({ Accept: "text/event-stream" });
+        const query = { ...this.query };
         if (this.lastId !== null) headers["Last-Event-ID"] = this.lastId;
-        const r = await fetch(this.api.url("/events", this.query), {
+        else query.replay = "false";
+        const r = await fetch(this.api.url("/events", query), {
           headers, cache: "no-store", signal: this.controller.signal,
         });
         if (r.status === 401 || r.status === 403) {
@@ -156,6 +204,7 @@ export class EventStream {
         buffer = buffer.slice(nl + 1);
         if (line.endsWith("\r")) line = line.slice(0, -1);
         if (line === "") {
+          if (event.id !== null) this.lastId = event.id; // also a bare id: where to resume
           if (event.data.length) this.dispatch(event);
           event = { id: null, kind: "message", data: [] };
           continue;
@@ -174,7 +223,6 @@ export class EventStream {
   }
 
   dispatch(event) {
-    if (event.id !== null) this.lastId = event.id;
     let data;
     try {
       data = JSON.parse(event.data.join("\n"));

@@ -79,23 +79,47 @@ async function start(key) {
   };
   const plans = new PlansPanel(ctx);
   ctx.plans = plans;
-  await plans.load();
-  const first = plans.order.find((id) => plans.jobs.get(id).status === "done");
-  if (first) plans.select(first);
-  fleet.start();
-
+  // The state is read once the event stream is live, and again at every reconnection and
+  // after a gap: no change falls between what was read and what the stream tells.
+  let loaded = false;
+  const loadPlans = async () => {
+    await plans.load();
+    const first = plans.order.find((id) => plans.jobs.get(id).status === "done");
+    if (first && !plans.selected) plans.select(first);
+  };
+  const resync = () => {
+    loadPlans().catch(() => {});
+    fleet.loadVehicles().catch(() => {});
+    if (ctx.sweeps) ctx.sweeps.resync();
+  };
+  let live;
+  const firstLive = new Promise((resolve) => { live = resolve; });
   const badge = document.getElementById("stream-state");
   const stream = new EventStream(api, {
     onEvent: (kind, e) => {
+      if (kind === "gap") resync();
       plans.onEvent(kind, e);
       fleet.onEvent(kind, e);
     },
     onState: (state) => {
       badge.textContent = state === "live" ? "live" : state;
       badge.dataset.state = state;
+      if (state !== "live") return;
+      if (loaded) resync();
+      live();
     },
   });
   stream.start();
+  // without a stream (a proxy holding it back), the console still shows the state
+  await Promise.race([firstLive, new Promise((done) => setTimeout(done, 3000))]);
+  loaded = true;
+  try {
+    await loadPlans();
+  } catch (e) {
+    stream.stop();
+    throw e;
+  }
+  fleet.start();
   window.gcqapConsole = { stream, plans, view, fleet, map }; // for debugging in the browser
 
   addSweeps(ctx, stream).catch((e) => {
@@ -111,6 +135,7 @@ async function addSweeps(ctx, stream) {
   const tab = document.getElementById("tab-sweeps");
   tab.hidden = false;
   const sweeps = new mod.SweepsView(ctx, document.getElementById("view-sweeps"));
+  ctx.sweeps = sweeps;
   tab.addEventListener("tab-shown", () => sweeps.show().catch((e) => {
     document.getElementById("view-sweeps").prepend(document.createTextNode(describeError(e)));
   }));

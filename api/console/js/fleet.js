@@ -2,7 +2,7 @@
 // live on the plan's map, and for operators the upload, start and flight commands, each behind
 // a confirmation dialog and answered with every vehicle's acknowledgement.
 
-import { describeError, roleAtLeast } from "./api.js";
+import { describeError, roleAtLeast, serialized } from "./api.js";
 import { confirmAction } from "./dialog.js";
 import { clear, fmt, h, shortId } from "./svg.js";
 
@@ -35,6 +35,7 @@ export class FleetPanel {
     this.flightTimer = null;
     this.refreshSoon = null;
     this.tbody = document.querySelector("#vehicles-table tbody");
+    this.loadVehicles = serialized(() => this.readVehicles()); // polls, events: one at a time
     if (this.operator) this.initOperator();
     document.getElementById("flight-pick").addEventListener("change", (e) => this.showFlight(e.target.value));
   }
@@ -56,7 +57,7 @@ export class FleetPanel {
     return v ? v.name : shortId(id);
   }
 
-  async loadVehicles() {
+  async readVehicles() {
     this.vehicles = await this.ctx.api.get("/vehicles");
     this.byId = new Map(this.vehicles.map((v) => [v.id, v]));
     this.renderVehicles();

@@ -2,7 +2,7 @@
 // plan view (map, slot slider replaying the plan, summary against the oracle, training curve,
 // exports).
 
-import { describeError, roleAtLeast } from "./api.js";
+import { describeError, roleAtLeast, serialized } from "./api.js";
 import { clear, fmt, h, saveFile, shortId, svg } from "./svg.js";
 
 const SCHEME_LABELS = { kmeans: "GC-k-means", snrp: "GC-SNRP", qap: "GC-QAP" };
@@ -26,20 +26,45 @@ export class PlansPanel {
     this.jobs = new Map();
     this.order = [];
     this.selected = null;
+    // Answers can come back in another order than their requests went out: each plan shows
+    // the answer of its latest request (a request's number is taken as it goes out).
+    this.requests = 0;
+    this.asked = new Map(); // plan id -> the number of the request its shown state came from
     this.tbody = document.querySelector("#plans-table tbody");
     this.form = document.getElementById("plan-form");
+    this.load = serialized(() => this.loadList());
     if (this.form && roleAtLeast(ctx.role, "planner")) this.initForm();
   }
 
-  async load() {
+  /** Keep `job` as read by request number `n`, unless a later request's answer is kept. */
+  take(job, n) {
+    if ((this.asked.get(job.id) ?? -1) > n) return false;
+    this.asked.set(job.id, n);
+    this.jobs.set(job.id, job);
+    return true;
+  }
+
+  async loadList() {
+    const n = ++this.requests;
     const jobs = await this.ctx.api.get("/plans", { limit: 50 });
-    this.jobs.clear();
-    this.order = jobs.map((j) => j.id);
-    for (const j of jobs) this.jobs.set(j.id, j);
+    const listed = new Set(jobs.map((j) => j.id));
+    // plans read after this list went out and missing from it are newer: they stay, first
+    const newer = this.order.filter((id) => !listed.has(id) && this.asked.get(id) > n);
+    for (const id of [...this.jobs.keys()]) {
+      if (!listed.has(id) && !newer.includes(id)) {
+        this.jobs.delete(id);
+        this.asked.delete(id);
+      }
+    }
+    for (const j of jobs) this.take(j, n);
+    this.order = [...newer, ...jobs.map((j) => j.id)];
     this.render();
   }
 
   render() {
+    // a keyboard user's focus stays on the plan's button across the redraw
+    const active = document.activeElement;
+    const focused = this.tbody.contains(active) ? active.closest("tr")?.dataset.plan : null;
     const tb = clear(this.tbody);
     document.getElementById("plans-empty").hidden = this.order.length > 0;
     for (const id of this.order) {
@@ -56,6 +81,7 @@ export class PlansPanel {
       ]);
       if (j.id === this.selected) tr.setAttribute("aria-current", "true");
       tb.append(tr);
+      if (j.id === focused) open.focus();
     }
   }
 
@@ -66,9 +92,10 @@ export class PlansPanel {
   }
 
   async refresh(id) {
+    const n = ++this.requests;
     const job = await this.ctx.api.get(`/plans/${id}`);
-    if (!this.jobs.has(id)) this.order.unshift(id);
-    this.jobs.set(id, job);
+    if (!this.take(job, n)) return this.jobs.get(id); // a later answer is shown already
+    if (!this.order.includes(id)) this.order.unshift(id);
     this.render();
     return job;
   }
@@ -78,6 +105,7 @@ export class PlansPanel {
     if (!id || !kind.startsWith("plan.")) return;
     const job = this.jobs.get(id);
     if (kind === "plan.progress" && job) {
+      if (FINISHED.has(job.status)) return; // sent before the plan's end, read after it
       job.progress = { episodes_done: e.data.episodes_done, episodes: e.data.episodes };
       job.status = "running";
       this.render();

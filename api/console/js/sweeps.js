@@ -1,7 +1,7 @@
 // Sweeps (shown where the service has /v1/sweeps): their progress live from the event stream,
 // the summary over seeds per cell and the stored rows; planners submit, cancel and resume.
 
-import { describeError, roleAtLeast } from "./api.js";
+import { describeError, roleAtLeast, serialized } from "./api.js";
 import { clear, fmt, h, saveFile, shortId } from "./svg.js";
 
 const ROW_COLUMNS = ["scheme", "seed", "outage_priority", "outage_non_priority", "outage_network",
@@ -30,6 +30,8 @@ export class SweepsView {
     this.sweeps = [];
     this.selected = null;
     this.built = false;
+    this.load = serialized(() => this.loadAll());
+    this.details = 0; // detail requests sent: only the latest one's answers are drawn
   }
 
   build() {
@@ -60,7 +62,12 @@ export class SweepsView {
     await this.load();
   }
 
-  async load() {
+  /** The stream reconnected or skipped events: read again what is shown. */
+  resync() {
+    if (this.built) this.load().catch(() => {});
+  }
+
+  async loadAll() {
     this.sweeps = await this.ctx.api.get("/sweeps", { limit: 50 });
     this.renderList();
     if (!this.selected && this.sweeps.length) this.selected = this.sweeps[0].id;
@@ -74,7 +81,10 @@ export class SweepsView {
   }
 
   renderList() {
-    const box = clear(document.getElementById("sweeps-list"));
+    const list = document.getElementById("sweeps-list");
+    const active = document.activeElement;
+    const focused = list.contains(active) ? active.closest("tr")?.dataset.sweep : null;
+    const box = clear(list);
     if (!this.sweeps.length) {
       box.append(h("p", { class: "muted", text: "No sweeps yet." }));
       return;
@@ -96,14 +106,16 @@ export class SweepsView {
         return tr;
       })),
     ])]));
+    if (focused) box.querySelector(`tr[data-sweep="${CSS.escape(focused)}"] button`)?.focus();
   }
 
   async detail(id) {
+    const asked = ++this.details;
     const [sweep, summary, rows] = await Promise.all([
       this.ctx.api.get(`/sweeps/${id}`), this.ctx.api.get(`/sweeps/${id}/summary`),
       this.ctx.api.get(`/sweeps/${id}/rows`, { limit: ROWS_SHOWN }),
     ]);
-    if (id !== this.selected) return;
+    if (id !== this.selected || asked !== this.details) return; // a later one is on its way
     const box = clear(document.getElementById("sweep-detail"));
     box.append(h("h3", { text: `Sweep ${shortId(id)}: ${sweep.status}` }));
     box.append(h("p", { class: "muted", text: `grid ${JSON.stringify(sweep.spec.grid)}; schemes ${(sweep.spec.schemes || []).join(", ")}; ` +
