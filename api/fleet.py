@@ -221,8 +221,9 @@ class Fleet:
             if a.uav not in missions:
                 raise ConfigError(f"the plan has no UAV {a.uav} (it has "
                                   f"{', '.join(map(str, missions))})", field=f"assignments.{i}.uav")  # fmt: skip
-            if a.vehicle_id not in self.links:
-                raise UnknownResource("vehicle", a.vehicle_id)
+            if a.vehicle_id not in self.links:  # the body's reference: 422, the field named
+                raise ConfigError(f"no vehicle {a.vehicle_id!r} is registered",
+                                  field=f"assignments.{i}.vehicle_id")  # fmt: skip
             if a.vehicle_id in seen:
                 raise ConfigError("a vehicle can fly one UAV only",
                                   field=f"assignments.{i}.vehicle_id")  # fmt: skip

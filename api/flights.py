@@ -197,7 +197,11 @@ class Flights:
                 raise ConfigError("a vehicle can fly one UAV only",
                                   field=f"assignments.{i}.vehicle_id")  # fmt: skip
             seen.add(a.vehicle_id)
-            record = await run_in_threadpool(self.fleet.store.vehicle, a.vehicle_id)
+            try:
+                record = await run_in_threadpool(self.fleet.store.vehicle, a.vehicle_id)
+            except UnknownResource:  # the body's reference: 422, the field named
+                raise ConfigError(f"no vehicle {a.vehicle_id!r} is registered",
+                                  field=f"assignments.{i}.vehicle_id") from None  # fmt: skip
             link = self.fleet.links.get(a.vehicle_id)
             reasons: list[str] = []
             s = None if link is None else link.state

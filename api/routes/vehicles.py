@@ -77,9 +77,10 @@ async def upload_plan(
     """Upload UAVs of a done plan to registered vehicles, as a job (202; follow it with
     ``GET /v1/uploads/{id}`` or the events). Each vehicle gets its mission, then fence, then
     rally points (``fence``/``rally`` false leave them); each plan counts only if read back
-    equal, and a vehicle stops at its first plan not accepted. A vehicle in a flight is
-    refused (409): a plain upload would send it back to its first item; a new version reaches
-    it through ``POST /v1/flights/{id}/swap``."""
+    equal, and a vehicle stops at its first plan not accepted. A vehicle not registered is a
+    422 naming its ``assignments`` field (404 is for the plan of the path). A vehicle in a
+    flight is refused (409): a plain upload would send it back to its first item; a new version
+    reaches it through ``POST /v1/flights/{id}/swap``."""
     for i, a in enumerate(body.assignments):
         flight_id = flights.flying(a.vehicle_id)
         if flight_id is not None:

@@ -153,6 +153,10 @@ async def test_readiness_fails_for_each_reason_and_sends_nothing(
     assert (await client.get("/flights")).json() == []
     r = await client.post("/flights", json={"plan_id": "nope", "assignments": body["assignments"]})
     assert r.status_code == 404
+    # a vehicle the body names that is not registered: that field, not the route, is wrong
+    r = await client.post("/flights", json={"plan_id": plan_id,
+                                            "assignments": [{"uav": 0, "vehicle_id": "nope"}]})  # fmt: skip
+    assert r.status_code == 422 and r.json()["field"] == "assignments.0.vehicle_id", r.text
 
 
 async def test_a_vehicle_killed_mid_flight(client: ApiClient) -> None:

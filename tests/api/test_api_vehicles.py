@@ -189,7 +189,7 @@ async def test_upload_errors(client: ApiClient, vehicle_urls: list[str]) -> None
     vid = vehicles[0]["id"]
     cases = [
         ({"assignments": [{"uav": 7, "vehicle_id": vid}]}, 422, "assignments.0.uav"),
-        ({"assignments": [{"uav": 0, "vehicle_id": "nope"}]}, 404, None),
+        ({"assignments": [{"uav": 0, "vehicle_id": "nope"}]}, 422, "assignments.0.vehicle_id"),
         (
             {"assignments": [{"uav": 0, "vehicle_id": vid}, {"uav": 1, "vehicle_id": vid}]},
             422,
