@@ -51,6 +51,13 @@ class Assignment:
     vehicle_id: str
 
 
+def unregistered(i: int, vehicle_id: str) -> ConfigError:
+    """Entry ``i`` of a body's ``assignments`` names a vehicle that is not registered: that
+    field is wrong (422), not the route (404 is for the ids of the path)."""
+    return ConfigError(f"no vehicle {vehicle_id!r} is registered",
+                       field=f"assignments.{i}.vehicle_id")  # fmt: skip
+
+
 class Fleet:
     def __init__(
         self,
@@ -221,9 +228,8 @@ class Fleet:
             if a.uav not in missions:
                 raise ConfigError(f"the plan has no UAV {a.uav} (it has "
                                   f"{', '.join(map(str, missions))})", field=f"assignments.{i}.uav")  # fmt: skip
-            if a.vehicle_id not in self.links:  # the body's reference: 422, the field named
-                raise ConfigError(f"no vehicle {a.vehicle_id!r} is registered",
-                                  field=f"assignments.{i}.vehicle_id")  # fmt: skip
+            if a.vehicle_id not in self.links:
+                raise unregistered(i, a.vehicle_id)
             if a.vehicle_id in seen:
                 raise ConfigError("a vehicle can fly one UAV only",
                                   field=f"assignments.{i}.vehicle_id")  # fmt: skip
@@ -339,4 +345,4 @@ def _result(r: UploadResult) -> dict[str, Any]:
     }
 
 
-__all__ = ["Assignment", "Fleet"]
+__all__ = ["Assignment", "Fleet", "unregistered"]

@@ -48,7 +48,7 @@ from fastapi.concurrency import run_in_threadpool
 from api import telemetry as tm
 from api.events import EventBus
 from api.exceptions import Conflict, NotReady, PlanNotReady, ServiceError, UnknownResource
-from api.fleet import Assignment, Fleet
+from api.fleet import Assignment, Fleet, unregistered
 from api.flown import TrackPoint, flown_vs_planned, planned_reach_s, slot_samples, waypoint_seqs
 from api.jobs import PlanJobs
 from api.links import Position, VehicleLink
@@ -199,9 +199,8 @@ class Flights:
             seen.add(a.vehicle_id)
             try:
                 record = await run_in_threadpool(self.fleet.store.vehicle, a.vehicle_id)
-            except UnknownResource:  # the body's reference: 422, the field named
-                raise ConfigError(f"no vehicle {a.vehicle_id!r} is registered",
-                                  field=f"assignments.{i}.vehicle_id") from None  # fmt: skip
+            except UnknownResource:
+                raise unregistered(i, a.vehicle_id) from None
             link = self.fleet.links.get(a.vehicle_id)
             reasons: list[str] = []
             s = None if link is None else link.state

@@ -3,7 +3,7 @@
 // exports).
 
 import { describeError, roleAtLeast, serialized } from "./api.js";
-import { clear, fmt, h, saveFile, shortId, svg } from "./svg.js";
+import { clear, fmt, h, keepingFocus, saveFile, shortId, svg } from "./svg.js";
 
 const SCHEME_LABELS = { kmeans: "GC-k-means", snrp: "GC-SNRP", qap: "GC-QAP" };
 const FINISHED = new Set(["done", "failed", "cancelled", "interrupted"]);
@@ -62,9 +62,10 @@ export class PlansPanel {
   }
 
   render() {
-    // a keyboard user's focus stays on the plan's button across the redraw
-    const active = document.activeElement;
-    const focused = this.tbody.contains(active) ? active.closest("tr")?.dataset.plan : null;
+    keepingFocus(this.tbody, "plan", () => this.draw());
+  }
+
+  draw() {
     const tb = clear(this.tbody);
     document.getElementById("plans-empty").hidden = this.order.length > 0;
     for (const id of this.order) {
@@ -81,7 +82,6 @@ export class PlansPanel {
       ]);
       if (j.id === this.selected) tr.setAttribute("aria-current", "true");
       tb.append(tr);
-      if (j.id === focused) open.focus();
     }
   }
 

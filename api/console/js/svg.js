@@ -33,6 +33,16 @@ export function clear(el) {
   return el;
 }
 
+/** Redraw `box` with `draw()`, a keyboard user's focus kept on the button of the same row
+ * (rows told apart by their `data-<key>` attribute). */
+export function keepingFocus(box, key, draw) {
+  const active = document.activeElement;
+  const row = box.contains(active) ? active.closest(`tr[data-${key}]`) : null;
+  const id = row ? row.getAttribute(`data-${key}`) : null;
+  draw();
+  if (id !== null) box.querySelector(`tr[data-${key}="${CSS.escape(id)}"] button`)?.focus();
+}
+
 // Okabe-Ito colours (distinguishable with colour-vision deficiencies), then further hues.
 const PALETTE = ["#0072B2", "#E69F00", "#009E73", "#CC79A7", "#56B4E9", "#D55E00", "#7F3C8D", "#000000"];
 

@@ -2,7 +2,7 @@
 // the summary over seeds per cell and the stored rows; planners submit, cancel and resume.
 
 import { describeError, roleAtLeast, serialized } from "./api.js";
-import { clear, fmt, h, saveFile, shortId } from "./svg.js";
+import { clear, fmt, h, keepingFocus, saveFile, shortId } from "./svg.js";
 
 const ROW_COLUMNS = ["scheme", "seed", "outage_priority", "outage_non_priority", "outage_network",
   "oracle_outage_network", "time_plan_s", "error"];
@@ -82,8 +82,10 @@ export class SweepsView {
 
   renderList() {
     const list = document.getElementById("sweeps-list");
-    const active = document.activeElement;
-    const focused = list.contains(active) ? active.closest("tr")?.dataset.sweep : null;
+    keepingFocus(list, "sweep", () => this.drawList(list));
+  }
+
+  drawList(list) {
     const box = clear(list);
     if (!this.sweeps.length) {
       box.append(h("p", { class: "muted", text: "No sweeps yet." }));
@@ -106,7 +108,6 @@ export class SweepsView {
         return tr;
       })),
     ])]));
-    if (focused) box.querySelector(`tr[data-sweep="${CSS.escape(focused)}"] button`)?.focus();
   }
 
   async detail(id) {
