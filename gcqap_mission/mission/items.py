@@ -13,6 +13,8 @@ import struct
 from dataclasses import dataclass, field
 from enum import IntEnum
 
+from gcqap_mission.errors import ConfigError
+
 
 class MissionType(IntEnum):
     """MAV_MISSION_TYPE."""
@@ -134,7 +136,15 @@ class MissionItem:
 
     def __post_init__(self) -> None:
         for name in ("param1", "param2", "param3", "param4", "z"):
-            object.__setattr__(self, name, to_float32(float(getattr(self, name))))
+            value = float(getattr(self, name))
+            try:
+                object.__setattr__(self, name, to_float32(value))
+            except OverflowError:
+                raise ConfigError(
+                    f"{name} {value:g} of mission item {self.seq} is beyond what MAVLink's float32 "
+                    "carries",
+                    field=name,
+                ) from None
         for name in (
             "seq",
             "command",

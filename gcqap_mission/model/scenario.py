@@ -149,7 +149,9 @@ class MissionParams(Frozen):
     """How trajectories become MAVLink missions."""
 
     end_action: Literal["rtl", "land"] = "rtl"
-    acceptance_radius_m: float = Field(5.0, gt=0)
+    acceptance_radius_m: float = Field(
+        5.0, gt=0, le=1000, description="waypoint acceptance radius (at most 1 km)"
+    )
     include_fence: bool = True
     include_rally: bool = True
 
@@ -169,14 +171,25 @@ class Scenario(Frozen):
     launch_points_m: tuple[tuple[float, float], ...] | None = Field(
         None, description="(x, y) per UAV; None = evenly spaced 50 m inside the south edge"
     )
-    altitude_m: float = Field(100.0, gt=0, description="flight altitude h above home")
-    min_alt_m: float = Field(50.0, ge=0, description="altitude corridor floor h_min")
-    max_alt_m: float = Field(120.0, gt=0, description="altitude corridor ceiling h_max")
-    v_max_m_s: float = Field(15.0, gt=0, description="horizontal speed limit")
-    slot_s: float = Field(20.0, gt=0, description="slot length Delta_t")
+    altitude_m: float = Field(
+        100.0, gt=0, le=10_000, description="flight altitude h above home (at most 10 km)"
+    )
+    min_alt_m: float = Field(50.0, ge=0, le=10_000, description="altitude corridor floor h_min")
+    max_alt_m: float = Field(
+        120.0,
+        gt=0,
+        le=10_000,
+        description="altitude corridor ceiling h_max (at most 10 km: above the service ceiling "
+        "of any multirotor, and far inside what a mission item's float32 altitude carries)",
+    )
+    v_max_m_s: float = Field(
+        15.0, gt=0, le=100, description="horizontal speed limit (at most 100 m/s, 360 km/h)"
+    )
+    slot_s: float = Field(20.0, gt=0, le=3600, description="slot length Delta_t (at most an hour)")
     max_accel_m_s2: float | None = Field(
         None,
         gt=0,
+        le=100,
         description="horizontal acceleration of the vehicles; None = the letter's model "
         "(speed changes at once, edges up to v_max * Delta_t); set it (PX4 default 3 m/s^2) to keep "
         "only edges a vehicle can fly from rest to rest within one slot",

@@ -137,6 +137,9 @@ async def test_same_seed_same_plan_json(client: httpx.AsyncClient) -> None:
         (small_body(preset="nope"), "preset"),
         (small_body(colour="red"), "colour"),  # unknown top-level field
         (small_body(scenario={**SMALL_SCENARIO, "v_maxx": 3}), "scenario.v_maxx"),
+        # numbers a mission item's float32 cannot carry, refused before a plan is made
+        (small_body(scenario={**SMALL_SCENARIO, "max_alt_m": 1e40}), "scenario.max_alt_m"),
+        (small_body(scenario={**SMALL_SCENARIO, "slot_s": 1e39}), "scenario.slot_s"),
         (
             small_body(scenario={**SMALL_SCENARIO, "users": {"count": 0, "seed": 1}}),
             "scenario.users",
