@@ -9,6 +9,9 @@ import numpy as np
 from gcqap_mission._typing import FloatArray
 
 SPEED_OF_LIGHT_M_S = 299_792_458.0
+BOLTZMANN_J_K = 1.380649e-23
+# kT at the reference temperature 290 K, in dBm per Hz (-173.98): thermal noise density
+THERMAL_NOISE_DBM_HZ = 10.0 * np.log10(BOLTZMANN_J_K * 290.0 * 1e3).item()
 
 
 @overload
@@ -58,7 +61,9 @@ def deg_to_rad(x_deg: FloatArray) -> FloatArray:
 
 
 __all__ = [
+    "BOLTZMANN_J_K",
     "SPEED_OF_LIGHT_M_S",
+    "THERMAL_NOISE_DBM_HZ",
     "db_to_lin",
     "dbm_to_w",
     "deg_to_rad",

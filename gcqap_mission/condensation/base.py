@@ -59,8 +59,9 @@ class CondenseInput:
 
     def snr_proxy_db(self) -> FloatArray:
         """docs/MODEL.md's SNR proxy ``Gamma[v, k] = P_max - L_eff - sigma^2`` (dB), (V, K)."""
-        radio = self.scenario.radio
-        return radio.p_max_dbm - self.path_loss_db() - radio.noise_dbm
+        sc = self.scenario
+        noise_dbm = sc.radio.noise_dbm_for(self.user_xy_m.shape[0], sc.num_uavs)
+        return sc.radio.p_max_dbm - self.path_loss_db() - noise_dbm
 
 
 @dataclass(frozen=True, slots=True)

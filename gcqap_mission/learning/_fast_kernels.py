@@ -162,6 +162,66 @@ def stable_argsort(keys, order, tmp):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True, error_model="numpy")
+def assign_blocks(  # type: ignore[no-untyped-def]
+    order,  # (K,) int64 users in ascending key, ties by index
+    keys_row,  # (K,) the users' keys ("random" only)
+    serving,  # (K,) int64
+    is_pr,  # (K,) bool
+    assign,  # block plan code: 0 lowest, 1 random, 2 coordinated; + 4 with priority first
+    blocks,
+    counts,  # (N, 4) int64 scratch
+    occupied,  # (N, R) int64 scratch ("random" only)
+    block,  # (K,) int64 out
+):
+    """``_rb_blocks`` of :mod:`gcqap_mission.model.radio` for one slot (docs/MODEL.md (M21)).
+
+    The cell's users are visited in key order (priority users in a first pass under priority
+    first), which is the reference's ``lexsort`` rank order inside every cell.
+    """
+    n_uav = counts.shape[0]
+    k_users = order.shape[0]
+    mode = assign % 4
+    pfirst = assign >= 4
+    for n in range(n_uav):
+        counts[n, 0] = 0  # rank of the cell's next user
+        counts[n, 1] = 0  # the cell's first position in the band ("coordinated")
+    if mode == 2:
+        for n in range(n_uav):
+            counts[n, 2] = 0
+        for k in range(k_users):
+            counts[serving[k], 2] += 1
+        acc = 0
+        for n in range(n_uav):
+            counts[n, 1] = acc
+            acc += counts[n, 2]
+    if mode == 1:
+        for n in range(n_uav):
+            for r in range(blocks):
+                occupied[n, r] = 0
+    for p in range(2 if pfirst else 1):
+        for j in range(k_users):
+            k = order[j]
+            if pfirst and is_pr[k] != (p == 0):
+                continue
+            s = serving[k]
+            rank = counts[s, 0]
+            if mode == 0:
+                block[k] = rank % blocks
+            elif mode == 2:
+                block[k] = (counts[s, 1] + rank) % blocks
+            else:
+                level = rank // blocks
+                b = min(int(keys_row[k] * blocks), blocks - 1)
+                while occupied[s, b] > level:
+                    b += 1
+                    if b == blocks:
+                        b = 0
+                occupied[s, b] += 1
+                block[k] = b
+            counts[s, 0] = rank + 1
+
+
+@njit(cache=True, error_model="numpy")
 def slot(  # type: ignore[no-untyped-def]
     pos,  # (N,) int64 waypoint of each UAV
     fad,  # (X, K) fading rows
@@ -175,7 +235,9 @@ def slot(  # type: ignore[no-untyped-def]
     mu_nr,
     rb,  # bool: interference "rb"
     blocks,  # R (rb only)
+    assign,  # block plan code of assign_blocks (rb only)
     order,  # (K,) int64 users in ascending block-order key, ties by index (rb only)
+    keys_row,  # (K,) the block-order keys ("random" assignment only)
     # scratch and outputs
     gain,  # (N, K)
     rx,  # (N, K)
@@ -187,6 +249,7 @@ def slot(  # type: ignore[no-untyped-def]
     per_block,  # (N, R) scratch (rb only)
     block,  # (K,) int64 scratch (rb only)
     counts,  # (N, 4) scratch: n_pr, n_nr, o_pr, o_nr
+    occupied,  # (N, R) int64 scratch ("random" assignment only)
 ):
     """One slot of ``evaluate_slots`` (B = 1); fills sinr, outage, reward; returns outage counts.
 
@@ -226,14 +289,7 @@ def slot(  # type: ignore[no-untyped-def]
         for n in range(n_uav):
             for k in range(k_users):
                 rx[n, k] = row[k] * gain[n, k]
-        # a cell's users take blocks 0..R-1 in key order (stable), cyclically
-        for n in range(n_uav):
-            counts[n, 0] = 0
-        for j in range(k_users):
-            k = order[j]
-            s = serving[k]
-            block[k] = counts[s, 0] % blocks
-            counts[s, 0] += 1
+        assign_blocks(order, keys_row, serving, is_pr, assign, blocks, counts, occupied, block)
         for n in range(n_uav):
             for r in range(blocks):
                 per_block[n, r] = 0.0
@@ -320,6 +376,7 @@ def train_episode(  # type: ignore[no-untyped-def]
     mu_nr,
     rb,
     blocks,
+    assign,  # block plan code (assign_blocks)
 ):
     """One episode of ``train_reference``; returns the episode's summed system reward.
 
@@ -349,6 +406,8 @@ def train_episode(  # type: ignore[no-untyped-def]
     per_block = np.empty((n_uav, max(blocks, 1)))
     block = np.empty(k_users, dtype=np.int64)
     counts = np.empty((n_uav, 4), dtype=np.int64)
+    occupied = np.empty((n_uav, max(blocks, 1)), dtype=np.int64)
+    no_keys = np.empty(0)
     no_order = np.empty(0, dtype=np.int64)
     order = np.empty(k_users, dtype=np.int64)
     order_tmp = np.empty(k_users, dtype=np.int64)
@@ -379,8 +438,8 @@ def train_episode(  # type: ignore[no-untyped-def]
             stable_argsort(rb_keys[t], order, order_tmp)
         slot(
             act, fading[t if rb else 0], rows, gain_tab, txw_tab, is_pr, noise_w, thr_lin, mu_pr, mu_nr,
-            rb, blocks, order if rb else no_order, gain, rx, serving, sinr, outage, reward, row, per_block, block,
-            counts,
+            rb, blocks, assign, order if rb else no_order, rb_keys[t] if rb else no_keys, gain, rx, serving,
+            sinr, outage, reward, row, per_block, block, counts, occupied,
         )  # fmt: skip
         system = pairwise_sum(reward, 0, n_uav)
         for i in range(n_uav):
@@ -409,6 +468,7 @@ def oracle_scores(  # type: ignore[no-untyped-def]
     mu_nr,
     rb,
     blocks,
+    assign,  # block plan code (assign_blocks)
 ):
     """The static oracle's letter objective of each tuple, (C,).
 
@@ -433,6 +493,8 @@ def oracle_scores(  # type: ignore[no-untyped-def]
     per_block = np.empty((n_uav, max(blocks, 1)))
     block = np.empty(k_users, dtype=np.int64)
     counts = np.empty((n_uav, 4), dtype=np.int64)
+    occupied = np.empty((n_uav, max(blocks, 1)), dtype=np.int64)
+    no_keys = np.empty(0)
     orders = np.empty((s_samples if rb else 0, k_users), dtype=np.int64)
     order_tmp = np.empty(k_users, dtype=np.int64)
     for s in range(orders.shape[0]):  # each draw's block order, once for every tuple
@@ -446,8 +508,8 @@ def oracle_scores(  # type: ignore[no-untyped-def]
         for s in range(s_samples):
             o_pr, o_nr = slot(
                 tup, fading[s], tup, gain_tab, txw_tab, is_pr, noise_w, thr_lin, mu_pr, mu_nr,
-                rb, blocks, orders[s] if rb else no_order, gain, rx, serving, sinr, outage, reward,
-                row, per_block, block, counts,
+                rb, blocks, assign, orders[s] if rb else no_order, keys[s] if rb else no_keys, gain, rx,
+                serving, sinr, outage, reward, row, per_block, block, counts, occupied,
             )  # fmt: skip
             frac_pr[s] = o_pr / n_prio if n_prio > 0 else 0.0
             frac_nr[s] = o_nr / n_non if n_non > 0 else 0.0
@@ -487,6 +549,8 @@ def eval_slots(  # type: ignore[no-untyped-def]
     per_block = np.empty((n_uav, 1))
     block = np.empty(k_users, dtype=np.int64)
     counts = np.empty((n_uav, 4), dtype=np.int64)
+    occupied = np.empty((n_uav, 1), dtype=np.int64)
+    no_keys = np.empty(0)
     no_order = np.empty(0, dtype=np.int64)
     for b in range(b_slots):
         t = b % slots
@@ -494,8 +558,8 @@ def eval_slots(  # type: ignore[no-untyped-def]
             pos[n] = paths[n, t + 1]
         o_pr, o_nr = slot(
             pos, fading[b], rows, gain_tab, txw_tab, is_pr, noise_w, thr_lin, mu_pr, mu_nr,
-            False, 1, no_order, gain, rx, serving, sinr_out[b], outage, reward_out[b], row,
-            per_block, block, counts,
+            False, 1, 0, no_order, no_keys, gain, rx, serving, sinr_out[b], outage, reward_out[b], row,
+            per_block, block, counts, occupied,
         )  # fmt: skip
         out_counts[b, 0] = o_pr
         out_counts[b, 1] = o_nr
@@ -507,6 +571,7 @@ def objective_samples(  # type: ignore[no-untyped-def]
     tup,  # (N,) int64 waypoints (a UAV's fading row is its waypoint's: common random numbers)
     fading,  # (S, M, K)
     orders,  # (S, K) int64 under "rb": each draw's users in ascending block-order key; else (0, K)
+    keys,  # (S, K) the draws' block-order keys under "rb", else (0, K)
     gain_tab,
     txw_tab,
     cond_a,  # (M, K) gamma_th / (p_tx gbar) of a user served from the waypoint
@@ -518,6 +583,7 @@ def objective_samples(  # type: ignore[no-untyped-def]
     mu_nr,
     rb,
     blocks,
+    assign,  # block plan code (assign_blocks)
     out,  # (S,) out: the letter's objective of each draw, on conditional outage probabilities
 ):
     """``mu_pr P_pr + mu_nr P_nr`` of a static placement per draw, with each user's outage
@@ -536,6 +602,8 @@ def objective_samples(  # type: ignore[no-untyped-def]
     per_block = np.empty((n_uav, max(blocks, 1)))
     block = np.empty(k_users, dtype=np.int64)
     counts = np.empty((n_uav, 4), dtype=np.int64)
+    occupied = np.empty((n_uav, max(blocks, 1)), dtype=np.int64)
+    no_keys = np.empty(0)
     no_order = np.empty(0, dtype=np.int64)
     x = np.empty(k_users)
     w_pr = np.empty(k_users)
@@ -551,8 +619,8 @@ def objective_samples(  # type: ignore[no-untyped-def]
     for s in range(fading.shape[0]):
         slot(
             tup, fading[s], tup, gain_tab, txw_tab, is_pr, noise_w, thr_lin, mu_pr, mu_nr, rb,
-            blocks, orders[s] if rb else no_order, gain, rx, serving, sinr, outage, reward, row,
-            per_block, block, counts,
+            blocks, assign, orders[s] if rb else no_order, keys[s] if rb else no_keys, gain, rx, serving,
+            sinr, outage, reward, row, per_block, block, counts, occupied,
         )  # fmt: skip
         for k in range(k_users):
             sv = serving[k]
@@ -576,6 +644,7 @@ def conditional_scores(  # type: ignore[no-untyped-def]
     tuples,
     fading,
     orders,
+    keys,
     gain_tab,
     txw_tab,
     cond_a,
@@ -587,13 +656,14 @@ def conditional_scores(  # type: ignore[no-untyped-def]
     mu_nr,
     rb,
     blocks,
+    assign,  # block plan code (assign_blocks)
     out,
 ):
     """:func:`objective_samples` of each tuple (C, N) into ``out`` (C, S)."""
     for c in range(tuples.shape[0]):
         objective_samples(
-            tuples[c], fading, orders, gain_tab, txw_tab, cond_a, cond_b, is_pr, noise_w, thr_lin, mu_pr, mu_nr,
-            rb, blocks, out[c],
+            tuples[c], fading, orders, keys, gain_tab, txw_tab, cond_a, cond_b, is_pr, noise_w, thr_lin, mu_pr, mu_nr,
+            rb, blocks, assign, out[c],
         )  # fmt: skip
 
 
@@ -610,6 +680,7 @@ def placement_reward(  # type: ignore[no-untyped-def]
     first,  # draws at a placement's first visit
     fading,  # (S, M, K): the common draws, S the most a placement is scored on
     orders,
+    keys,
     gain_tab,
     txw_tab,
     cond_a,
@@ -621,6 +692,7 @@ def placement_reward(  # type: ignore[no-untyped-def]
     mu_nr,
     rb,
     blocks,
+    assign,  # block plan code (assign_blocks)
     scratch,  # (S,)
 ):
     """Minus the expected objective of the placement ``pos`` on common draws, refined with use.
@@ -659,8 +731,8 @@ def placement_reward(  # type: ignore[no-untyped-def]
         nu = min(s_max, max(first, 2 * u))
         part = scratch[: nu - u]
         objective_samples(
-            srt, fading[u:nu], orders[u:nu] if rb else orders, gain_tab, txw_tab, cond_a, cond_b,
-            is_pr, noise_w, thr_lin, mu_pr, mu_nr, rb, blocks, part,
+            srt, fading[u:nu], orders[u:nu] if rb else orders, keys[u:nu] if rb else keys, gain_tab,
+            txw_tab, cond_a, cond_b, is_pr, noise_w, thr_lin, mu_pr, mu_nr, rb, blocks, assign, part,
         )  # fmt: skip
         add = 0.0
         for x in part:
@@ -690,6 +762,7 @@ def train_expected(  # type: ignore[no-untyped-def]
     first,
     fading,  # (S, M, K) common draws of the expected reward
     orders,  # (S, K) int64 block orders of the draws, or (0, K)
+    keys,  # (S, K) the draws' block-order keys, or (0, K)
     gain_tab,
     txw_tab,
     cond_a,
@@ -701,6 +774,7 @@ def train_expected(  # type: ignore[no-untyped-def]
     mu_nr,
     rb,
     blocks,
+    assign,  # block plan code (assign_blocks)
     returns,  # (E,) out: summed reward per episode
 ):
     """Independent Q-learning on the expected team objective (the learner of docs/MODEL.md
@@ -729,8 +803,8 @@ def train_expected(  # type: ignore[no-untyped-def]
                 else:
                     act[i] = _greedy(q[i, s], feas_idx, lo, hi)
             r = placement_reward(
-                act, srt, index, dense, sums, used, visits, counter, first, fading, orders, gain_tab, txw_tab, cond_a, cond_b, is_pr, noise_w, thr_lin, mu_pr,
-                mu_nr, rb, blocks, scratch,
+                act, srt, index, dense, sums, used, visits, counter, first, fading, orders, keys, gain_tab, txw_tab,
+                cond_a, cond_b, is_pr, noise_w, thr_lin, mu_pr, mu_nr, rb, blocks, assign, scratch,
             )  # fmt: skip
             for i in range(n_uav):
                 s = pos[i]

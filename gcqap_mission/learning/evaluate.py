@@ -348,7 +348,9 @@ def conditional_objective_samples(
     for c in range(c_tuples):
         tup = tuples[c]
         pl = np.broadcast_to(table[tup], (s, n, table.shape[1]))
-        p = conditional_outage_probability(pl, fading[:, tup, :], radio, rb_keys=keys)
+        p = conditional_outage_probability(
+            pl, fading[:, tup, :], radio, rb_keys=keys, is_priority=pr
+        )
         f_pr = p[:, pr].sum(axis=1) / n_pr if n_pr else np.zeros(s)
         f_nr = p[:, ~pr].sum(axis=1) / n_nr if n_nr else np.zeros(s)
         out[c] = radio.mu_pr * f_pr + radio.mu_nr * f_nr

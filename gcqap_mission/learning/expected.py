@@ -39,7 +39,7 @@ from gcqap_mission.errors import ConfigError
 from gcqap_mission.learning import _fast_kernels as kern
 from gcqap_mission.learning.env import WaypointEnv
 from gcqap_mission.learning.evaluate import greedy_rollout
-from gcqap_mission.learning.fast import SlotTables, block_orders, feasible_csr
+from gcqap_mission.learning.fast import SlotTables, block_keys, block_orders, feasible_csr
 from gcqap_mission.learning.trainer import train
 from gcqap_mission.learning.training import (
     Engine,
@@ -75,6 +75,7 @@ class PlacementValues:
         k = env.user_xy_m.shape[0]
         self.fading = np.ascontiguousarray(fading, dtype=np.float64)
         self.orders = block_orders(keys, k, self.tables.rb)
+        self.keys = block_keys(keys, k, self.tables.rb)
         self.index = typed.Dict.empty(key_type=types.int64, value_type=types.int64)
         # a dense store where it is small (a lookup is then a load, not a hash probe)
         self.dense = m**n <= _DENSE_LIMIT
@@ -100,9 +101,9 @@ class PlacementValues:
         t = self.tables
         return (
             self.index, self.dense, self.sums, self.used, self.visits, self.counter,
-            min(_FIRST_DRAWS, self.fading.shape[0]), self.fading, self.orders, t.gain_lin, t.tx_w,
-            t.cond_a, t.cond_b, t.is_priority, t.noise_w, t.threshold_lin, t.mu_pr, t.mu_nr, t.rb,
-            t.blocks,
+            min(_FIRST_DRAWS, self.fading.shape[0]), self.fading, self.orders, self.keys, t.gain_lin,
+            t.tx_w, t.cond_a, t.cond_b, t.is_priority, t.noise_w, t.threshold_lin, t.mu_pr, t.mu_nr,
+            t.rb, t.blocks, t.assign,
         )  # fmt: skip
 
     def reward(self, placement: IntArray) -> float:

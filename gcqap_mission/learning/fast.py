@@ -23,7 +23,7 @@ from gcqap_mission._typing import BoolArray, FloatArray, IntArray
 from gcqap_mission.learning import _fast_kernels as kern
 from gcqap_mission.learning.env import WaypointEnv
 from gcqap_mission.learning.training import Progress, TrainingResult, epsilon_at, initial_tables
-from gcqap_mission.model.params import RadioParams
+from gcqap_mission.model.params import BLOCK_ASSIGNMENTS, RadioParams
 from gcqap_mission.model.scenario import LearningParams
 from gcqap_mission.units import db_to_lin, dbm_to_w
 
@@ -41,6 +41,9 @@ class SlotTables:
     mu_nr: float
     rb: bool
     blocks: int  # R under "rb", else 1
+    assign: (
+        int  # the kernels' block plan code: 0 lowest, 1 random, 2 coordinated, + 4 priority first
+    )
     cond_a: FloatArray  # (M, K) gamma_th / (tx_w gain_lin): the conditional outage's scale
     cond_b: FloatArray  # (M, K) 1 / gain_lin
 
@@ -63,15 +66,23 @@ class SlotTables:
             gain_lin=gain,
             tx_w=tx_w,
             is_priority=np.ascontiguousarray(is_priority, dtype=np.bool_),
-            noise_w=float(dbm_to_w(radio.noise_dbm)),
+            noise_w=float(dbm_to_w(radio.noise_dbm_for(k, n))),
             threshold_lin=threshold,
             mu_pr=float(radio.mu_pr),
             mu_nr=float(radio.mu_nr),
             rb=rb,
             blocks=radio.blocks_for(k, n) if rb else 1,
+            assign=BLOCK_ASSIGNMENTS.index(radio.block_assignment) + 4 * int(radio.priority_first),
             cond_a=np.ascontiguousarray(threshold / (tx_w * gain)),
             cond_b=np.ascontiguousarray(1.0 / gain),
         )
+
+
+def block_keys(keys: FloatArray | None, num_users: int, rb: bool) -> FloatArray:
+    """(S, K) the block-order keys as the kernels take them; (0, K) when not under "rb"."""
+    if not rb or keys is None:
+        return np.empty((0, num_users))
+    return np.ascontiguousarray(keys, dtype=np.float64)
 
 
 def block_orders(keys: FloatArray | None, num_users: int, rb: bool) -> IntArray:
@@ -134,7 +145,7 @@ def train_fast(
     team = env.team_reward
     kernel_args = (
         team, ptr, idx, tables.gain_lin, tables.tx_w, tables.is_priority, tables.noise_w,
-        tables.threshold_lin, tables.mu_pr, tables.mu_nr, tables.rb, tables.blocks,
+        tables.threshold_lin, tables.mu_pr, tables.mu_nr, tables.rb, tables.blocks, tables.assign,
     )  # fmt: skip
     # A 0-slot episode with the real call's types: loads (or compiles) the kernel before the
     # clock starts, draws nothing and leaves q as it is.
@@ -203,7 +214,7 @@ class OracleScorer:
             np.ascontiguousarray(fading, dtype=np.float64),
             np.ascontiguousarray(keys, dtype=np.float64) if t.rb else np.empty((0, k)),
             t.gain_lin, t.tx_w, t.is_priority, t.noise_w, t.threshold_lin, t.mu_pr, t.mu_nr,
-            t.rb, t.blocks,
+            t.rb, t.blocks, t.assign,
         )  # fmt: skip
 
     def samples(
@@ -219,8 +230,8 @@ class OracleScorer:
         out = np.empty((tup.shape[0], fading.shape[0]))
         kern.conditional_scores(
             tup, np.ascontiguousarray(fading, dtype=np.float64), block_orders(keys, k, t.rb),
-            t.gain_lin, t.tx_w, t.cond_a, t.cond_b, t.is_priority, t.noise_w, t.threshold_lin, t.mu_pr, t.mu_nr,
-            t.rb, t.blocks, out,
+            block_keys(keys, k, t.rb), t.gain_lin, t.tx_w, t.cond_a, t.cond_b, t.is_priority, t.noise_w,
+            t.threshold_lin, t.mu_pr, t.mu_nr, t.rb, t.blocks, t.assign, out,
         )  # fmt: skip
         return out
 
@@ -272,6 +283,8 @@ def steps_per_second(result: TrainingResult) -> float:
 
 __all__ = [
     "SlotTables",
+    "block_keys",
+    "block_orders",
     "eval_slots_fast",
     "feasible_csr",
     "OracleScorer",

@@ -11,7 +11,10 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from gcqap_mission.units import SPEED_OF_LIGHT_M_S
+from gcqap_mission.units import SPEED_OF_LIGHT_M_S, THERMAL_NOISE_DBM_HZ
+
+BlockAssignment = Literal["lowest", "random", "coordinated"]
+BLOCK_ASSIGNMENTS: tuple[BlockAssignment, ...] = ("lowest", "random", "coordinated")
 
 
 class Frozen(BaseModel):
@@ -51,7 +54,43 @@ class RadioParams(Frozen):
         '"rb": distinct resource blocks inside a cell, reused across cells',
     )
     rb_count: int | None = Field(
-        None, ge=1, description='blocks per cell for interference="rb"; None = ceil(K / N)'
+        None,
+        ge=1,
+        le=10_000,
+        description='resource blocks R for interference="rb"; None = from block_bandwidth_hz, '
+        "else ceil(K / N)",
+    )
+    # The fields below are left out of a scenario's JSON at their defaults (the letter's model),
+    # so that every scenario written before them keeps its bytes and its plan id.
+    block_bandwidth_hz: float | None = Field(
+        None,
+        gt=0,
+        exclude_if=lambda v: v is None,
+        description="width of one resource block (180 kHz in LTE); with rb_count None, "
+        "R = floor(B / width) (docs/MODEL.md (M19)); None = ceil(K / N), the letter-rb model",
+    )
+    noise_figure_db: float | None = Field(
+        None,
+        ge=0,
+        le=30,
+        exclude_if=lambda v: v is None,
+        description="receiver noise figure F; set, the noise of a user is kT F over its own "
+        "bandwidth (B / R per block, B under full reuse), docs/MODEL.md (M20); None = noise_dbm "
+        "on every block (the letter)",
+    )
+    block_assignment: BlockAssignment = Field(
+        "lowest",
+        exclude_if=lambda v: v == "lowest",
+        description='which blocks a cell\'s users take (docs/MODEL.md (M21)): "lowest" 0, 1, ... '
+        '(the letter-rb model), "random" spread over all R by each user\'s key, '
+        '"coordinated" consecutive runs of the band, cell after cell, so that cells share a '
+        "block only when the users outnumber the blocks",
+    )
+    priority_first: bool = Field(
+        False,
+        exclude_if=lambda v: not v,
+        description="a cell ranks its priority users before the others (they get its blocks "
+        "first, before any block is reused inside the cell)",
     )
 
     @property
@@ -60,10 +99,29 @@ class RadioParams(Frozen):
         return 20.0 * math.log10(4.0 * math.pi * self.carrier_hz / SPEED_OF_LIGHT_M_S)
 
     def blocks_for(self, num_users: int, num_uavs: int) -> int:
-        """Resource blocks per cell R for the "rb" option (``ceil(K / N)`` unless set)."""
+        """Resource blocks R for the "rb" option: ``rb_count``, else ``floor(B / block width)``,
+        else ``ceil(K / N)`` (the letter-rb model, docs/MODEL.md (M19))."""
         if self.rb_count is not None:
             return self.rb_count
+        if self.block_bandwidth_hz is not None:
+            # the small slack keeps 18 MHz / 180 kHz at 100 blocks despite binary rounding
+            return max(1, math.floor(self.bandwidth_hz / self.block_bandwidth_hz * (1 + 1e-12)))
         return max(1, math.ceil(num_users / max(num_uavs, 1)))
 
+    def user_bandwidth_hz(self, num_users: int, num_uavs: int) -> float:
+        """The bandwidth one user transmits on: B / R under "rb", B under full reuse."""
+        if self.interference == "rb":
+            return self.bandwidth_hz / self.blocks_for(num_users, num_uavs)
+        return self.bandwidth_hz
 
-__all__ = ["Frozen", "RadioParams"]
+    def noise_dbm_for(self, num_users: int, num_uavs: int) -> float:
+        """The noise power sigma^2 one user's signal sees [dBm] (docs/MODEL.md (M20)):
+        ``noise_dbm`` without a noise figure (the letter), else ``-174 dBm/Hz + 10 log10(b) + F``
+        with b the user's bandwidth (:meth:`user_bandwidth_hz`)."""
+        if self.noise_figure_db is None:
+            return self.noise_dbm
+        b_hz = self.user_bandwidth_hz(num_users, num_uavs)
+        return THERMAL_NOISE_DBM_HZ + 10.0 * math.log10(b_hz) + self.noise_figure_db
+
+
+__all__ = ["BLOCK_ASSIGNMENTS", "BlockAssignment", "Frozen", "RadioParams"]

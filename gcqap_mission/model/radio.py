@@ -88,17 +88,63 @@ class SlotBatch:
     outage_network: FloatArray  # (B,)
 
 
-def _rb_blocks(serving: IntArray, keys: FloatArray, num_uavs: int, blocks: int) -> IntArray:
-    """Resource block of each user: a cell's users take blocks 0..R-1 in ``keys`` order, cyclically."""
+def block_start(keys: FloatArray, blocks: int) -> IntArray:
+    """The block a user's key points to under "random" assignment: ``min(floor(u R), R - 1)``."""
+    return np.minimum((np.asarray(keys, dtype=np.float64) * blocks).astype(np.int64), blocks - 1)
+
+
+def _rb_blocks(
+    serving: IntArray,
+    keys: FloatArray,
+    num_uavs: int,
+    blocks: int,
+    *,
+    assignment: str = "lowest",
+    is_priority: BoolArray | None = None,
+) -> IntArray:
+    """Resource block of each user, docs/MODEL.md (M21).
+
+    A cell ranks its users by ``keys`` (priority users first when ``is_priority`` is given, the
+    ``priority_first`` option); the user of rank j of cell s takes
+
+    - "lowest": block ``j mod R``;
+    - "coordinated": block ``(o_s + j) mod R``, ``o_s`` the number of users of the cells before s;
+    - "random": the first block, from ``min(floor(u R), R - 1)`` on cyclically, that the cell has
+      used at most ``floor(j / R)`` times (so distinct blocks until the cell has used all R).
+    """
     batch, num_users = serving.shape
-    order = np.lexsort((keys, serving), axis=-1)  # (B, K): by cell, then by key
+    if is_priority is None:
+        order = np.lexsort((keys, serving), axis=-1)  # (B, K): by cell, then key
+    else:
+        non_priority = np.broadcast_to(~np.asarray(is_priority, dtype=bool), serving.shape)
+        order = np.lexsort((keys, non_priority, serving), axis=-1)  # by cell, class, then key
     sorted_cell = np.take_along_axis(serving, order, axis=1)
     counts = np.zeros((batch, num_uavs), dtype=np.int64)
     np.add.at(counts, (np.repeat(np.arange(batch), num_users), serving.ravel()), 1)
     starts = np.cumsum(counts, axis=1) - counts  # first sorted position of each cell
     rank_sorted = np.arange(num_users)[None, :] - np.take_along_axis(starts, sorted_cell, axis=1)
+    if assignment == "lowest":
+        block_sorted = rank_sorted % blocks
+    elif assignment == "coordinated":
+        block_sorted = np.arange(num_users)[None, :] % blocks  # o_s + j is the sorted position
+    elif assignment == "random":
+        first = np.take_along_axis(block_start(keys, blocks), order, axis=1)
+        occupied = np.zeros((batch, num_uavs, blocks), dtype=np.int64)
+        rows = np.arange(batch)
+        probe = np.arange(blocks)[None, :]
+        block_sorted = np.empty_like(rank_sorted)
+        for j in range(num_users):  # in the cells' rank order, every row at once
+            cell = sorted_cell[:, j]
+            level = rank_sorted[:, j] // blocks
+            candidates = (first[:, j, None] + probe) % blocks  # (B, R) in probing order
+            free = occupied[rows[:, None], cell[:, None], candidates] <= level[:, None]
+            chosen = candidates[rows, np.argmax(free, axis=1)]
+            occupied[rows, cell, chosen] += 1
+            block_sorted[:, j] = chosen
+    else:
+        raise ConfigError(f"unknown block assignment {assignment!r}", field="block_assignment")
     block = np.empty_like(serving)
-    np.put_along_axis(block, order, rank_sorted % blocks, axis=1)
+    np.put_along_axis(block, order, block_sorted, axis=1)
     return block
 
 
@@ -122,6 +168,7 @@ def _uplink(
     fading_bnk: FloatArray | None,
     params: RadioParams,
     rb_keys: FloatArray | None,
+    is_priority: BoolArray | None = None,
 ) -> _Uplink:
     pl = np.asarray(path_loss_db_bnk, dtype=np.float64)
     batch, num_uavs, num_users = pl.shape
@@ -151,7 +198,10 @@ def _uplink(
             if rb_keys is None
             else np.asarray(rb_keys, dtype=np.float64)
         )
-        block = _rb_blocks(serving, keys, num_uavs, blocks)
+        block = _rb_blocks(
+            serving, keys, num_uavs, blocks, assignment=params.block_assignment,
+            is_priority=is_priority if params.priority_first else None,
+        )  # fmt: skip
         on_block = block[:, :, None] == np.arange(blocks)[None, None, :]  # (B, K, R)
         per_block_w = np.einsum("bnk,bkr->bnr", rx_w, on_block.astype(np.float64))
         same_w = per_block_w[np.arange(batch)[:, None], serving, block]  # (B, K) incl. own signal
@@ -184,12 +234,13 @@ def evaluate_slots(
     Returns:
         A :class:`SlotBatch`.
     """
-    u = _uplink(path_loss_db_bnk, fading_bnk, params, rb_keys)
+    u = _uplink(path_loss_db_bnk, fading_bnk, params, rb_keys, np.asarray(is_priority, dtype=bool))
     serving, tx_dbm, served = u.serving, u.tx_dbm, u.served
     num_users = serving.shape[1]
     batch = serving.shape[0]
     signal_w, interference_w, bandwidth_hz = u.signal_w, u.interference_w, u.bandwidth_hz
-    sinr = signal_w / (dbm_to_w(params.noise_dbm) + interference_w)
+    noise_w = dbm_to_w(params.noise_dbm_for(num_users, served.shape[1]))
+    sinr = signal_w / (noise_w + interference_w)
     outage = sinr < db_to_lin(params.sinr_threshold_db)
     rate = bandwidth_hz * np.log2(1.0 + sinr)
 
@@ -231,6 +282,7 @@ def conditional_outage_probability(
     params: RadioParams,
     *,
     rb_keys: FloatArray | None = None,
+    is_priority: BoolArray | None = None,
 ) -> FloatArray:
     """Each user's outage probability given every draw but its own fading to its serving UAV.
 
@@ -243,16 +295,16 @@ def conditional_outage_probability(
     the noise.
 
     Returns:
-        (B, K) probabilities, for the draws ``fading_bnk`` (B, N, K) and ``rb_keys`` (B, K).
+        (B, K) probabilities, for the draws ``fading_bnk`` (B, N, K) and ``rb_keys`` (B, K)
+        (``is_priority`` (K,) is needed under ``priority_first``).
     """
-    u = _uplink(path_loss_db_bnk, fading_bnk, params, rb_keys)
+    if params.priority_first and is_priority is None:
+        raise ConfigError("priority_first needs the users' priority labels", field="is_priority")
+    u = _uplink(path_loss_db_bnk, fading_bnk, params, rb_keys, is_priority)
+    noise_w = dbm_to_w(params.noise_dbm_for(u.serving.shape[1], u.served.shape[1]))
     gbar_s = np.take_along_axis(u.large_scale_gain, u.serving[:, None, :], axis=1)[:, 0, :]
     c = np.where(u.served, 0.0, u.gain / gbar_s[:, None, :]).max(axis=1)  # (B, K)
-    y = (
-        db_to_lin(params.sinr_threshold_db)
-        * (dbm_to_w(params.noise_dbm) + u.interference_w)
-        / (u.tx_w * gbar_s)
-    )
+    y = db_to_lin(params.sinr_threshold_db) * (noise_w + u.interference_w) / (u.tx_w * gbar_s)
     return -np.expm1(-np.maximum(y - c, 0.0))  # type: ignore[no-any-return]
 
 

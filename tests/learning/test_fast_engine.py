@@ -66,6 +66,14 @@ def test_fast_engine_equals_reference_bit_for_bit(interference, reward, seed):
         RadioParams(interference="rb", rb_count=3),  # several users per block
         RadioParams(sinr_threshold_db=-5.0, mu_pr=10.0),
         RadioParams(alpha_ol=0.8, resource_blocks=2, kappa_mixing="db"),
+        RadioParams(interference="rb", block_assignment="random", rb_count=40),
+        RadioParams(
+            interference="rb",
+            block_assignment="coordinated",
+            rb_count=25,
+            priority_first=True,
+            noise_figure_db=7.0,
+        ),
     ],
 )
 def test_fast_engine_equals_reference_other_radio_options(radio):
