@@ -234,6 +234,8 @@ class VehicleLink:
                 cb(pos)
         elif msg.msgid == tm.MISSION_CURRENT:
             seq, total, state, _mode, mission_id, fence_id, rally_id = (int(x) for x in f)  # type: ignore[call-overload]
+            if total == tm.NO_MISSION_TOTAL:
+                total = 0  # the vehicle holds no mission: none of its items, not 65535 of them
             if seq != s.mission_seq:
                 self._emit("mission_current", {"seq": seq, "total": total})
             s.mission_seq, s.mission_total, s.mission_state = seq, total, state

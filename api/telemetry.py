@@ -44,6 +44,7 @@ LAYOUTS: dict[int, tuple[int, struct.Struct]] = {
 }
 
 MAV_MODE_FLAG_SAFETY_ARMED = 0x80
+NO_MISSION_TOTAL = 0xFFFF  # MISSION_CURRENT.total (UINT16_MAX): no mission on the vehicle
 MAV_CMD_NAV_RETURN_TO_LAUNCH = 20
 MAV_CMD_NAV_LAND = 21
 MAV_CMD_DO_SET_MODE = 176
