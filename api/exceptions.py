@@ -44,6 +44,20 @@ class Conflict(ServiceError):
         self.field = field
 
 
+class LinkNotUp(Conflict):
+    """A vehicle's link is not up (``connecting`` or ``lost``): nothing is sent to it (409)."""
+
+    def __init__(self, vehicle_id: str, *, link: str, since: str, field: str | None = None) -> None:
+        heard = "never heard from" if link == "connecting" else "no HEARTBEAT"
+        super().__init__(
+            f"vehicle {vehicle_id}'s link is {link} since {since} ({heard}); nothing was sent",
+            field=field,
+        )
+        self.vehicle_id = vehicle_id
+        self.link = link
+        self.since = since
+
+
 class NotReady(ServiceError):
     """A flight's readiness check failed (409): the reasons per vehicle; nothing was sent."""
 
@@ -95,6 +109,7 @@ __all__ = [
     "Conflict",
     "Forbidden",
     "JobStopped",
+    "LinkNotUp",
     "NotAuthenticated",
     "NotReady",
     "OverLimit",

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import asyncio
 import dataclasses
+import datetime as dt
 import logging
 import time
 from collections.abc import Sequence
@@ -26,7 +27,7 @@ from fastapi.concurrency import run_in_threadpool
 
 from api.addresses import check_vehicle_url
 from api.events import EventBus
-from api.exceptions import Conflict, PlanNotReady, UnknownResource
+from api.exceptions import Conflict, LinkNotUp, PlanNotReady, UnknownResource
 from api.links import VehicleLink
 from api.problems import error_out
 from api.store import FleetStore, JobDoc, PlanStore, VehicleRecord
@@ -237,6 +238,10 @@ class Fleet:
                 raise Conflict(
                     f"vehicle {a.vehicle_id} is busy", field=f"assignments.{i}.vehicle_id"
                 )
+            state = self.links[a.vehicle_id].state
+            if state.link != "up":  # it would only time out: say why now, and send nothing
+                raise LinkNotUp(a.vehicle_id, link=state.link, since=_iso(state.link_since),
+                                field=f"assignments.{i}.vehicle_id")  # fmt: skip
             seen.add(a.vehicle_id)
             vehicles.append({"vehicle_id": a.vehicle_id, "uav": a.uav, "status": "pending",
                              "step": None, "accepted": False, "results": [], "error": None,
@@ -329,6 +334,11 @@ class Fleet:
         finally:
             for e in doc["vehicles"]:
                 self._busy.discard(e["vehicle_id"])
+
+
+def _iso(t: dt.datetime) -> str:
+    """A UTC time as the service writes it elsewhere: ISO 8601, milliseconds, ``Z``."""
+    return t.astimezone(dt.UTC).isoformat(timespec="milliseconds").replace("+00:00", "Z")
 
 
 def _result(r: UploadResult) -> dict[str, Any]:

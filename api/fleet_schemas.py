@@ -88,6 +88,9 @@ class VehicleOut(BaseModel):
     signing: bool
     created: dt.datetime
     link: Literal["connecting", "up", "lost"]
+    link_since: dt.datetime | None = Field(
+        description="when the link entered its state (for connecting: when the service opened it)"
+    )
     heartbeat_age_s: float | None
     last_heartbeat: dt.datetime | None
     armed: bool | None
@@ -117,6 +120,7 @@ class VehicleOut(BaseModel):
             signing=v.signing,
             created=v.created,
             link="connecting" if s is None else s.link,  # type: ignore[arg-type]
+            link_since=None if s is None else s.link_since,
             heartbeat_age_s=None if age is None else round(age, 3),
             last_heartbeat=None if s is None else s.last_heartbeat,
             armed=None if s is None else s.armed,

@@ -56,6 +56,7 @@ class VehicleState:
     """What the service knows of a vehicle, from its telemetry (None: not heard yet)."""
 
     link: str = "connecting"  # connecting | up | lost
+    link_since: dt.datetime = field(default_factory=lambda: _utc())  # when ``link`` last changed
     last_heartbeat: dt.datetime | None = None
     last_heartbeat_s: float | None = None  # monotonic
     armed: bool | None = None
@@ -148,6 +149,7 @@ class VehicleLink:
     # --- lifecycle -----------------------------------------------------------------------------
     async def open(self) -> None:
         inner = await UdpTransport.open(self.url)
+        self.state.link_since = _utc()  # connecting from now on
         self._transport = _TeeTransport(inner, self._on_datagram)
         self.client = MissionClient(
             self._transport,  # type: ignore[arg-type]
@@ -179,7 +181,7 @@ class VehicleLink:
             await asyncio.sleep(min(0.2, self.link_timeout_s / 4))
             age = self.state.heartbeat_age_s()
             if self.state.link == "up" and age is not None and age > self.link_timeout_s:
-                self.state.link = "lost"
+                self.state.link, self.state.link_since = "lost", _utc()
                 self._emit("link_lost", {"heartbeat_age_s": round(age, 3)})
 
     # --- telemetry -----------------------------------------------------------------------------
@@ -210,7 +212,7 @@ class VehicleLink:
             s.last_heartbeat, s.last_heartbeat_s = _utc(), time.monotonic()
             if s.link != "up":
                 previous = s.link
-                s.link = "up"
+                s.link, s.link_since = "up", _utc()
                 self._emit("link_up" if previous == "connecting" else "link_regained", {})
             if changed:
                 self._emit("state", changed)

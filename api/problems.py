@@ -9,6 +9,7 @@ ConfigError, LimitViolation, OverLimit  422    (with ``field`` / ``reason``)
 FormatError, request validation         422
 MissionRejected, MissionMismatch        409
 PlanNotReady, Conflict, NotReady        409    (NotReady: ``errors`` per vehicle)
+LinkNotUp (a Conflict)                  409    (``reason``: the link's state and since when)
 MissionTimeout                          504
 LinkError (and any other MavlinkError)  502
 anything else                           500    (logged; never a stack trace in the response)
@@ -27,6 +28,7 @@ from pydantic import BaseModel, Field
 from api.exceptions import (
     Conflict,
     Forbidden,
+    LinkNotUp,
     NotAuthenticated,
     NotReady,
     OverLimit,
@@ -101,6 +103,8 @@ def error_out(exc: BaseException) -> ErrorOut:
         field = f"seq.{exc.seq}"
     elif isinstance(exc, Forbidden):
         reason = f"needs role {exc.needed}, the key has {exc.role}"
+    elif isinstance(exc, LinkNotUp):
+        reason = f"link {exc.link} since {exc.since}"
     elif isinstance(exc, OverLimit):
         reason = f"limit {exc.limit:g}, asked {exc.value:g}"
     message = str(exc).replace("\n", " ") or type(exc).__name__

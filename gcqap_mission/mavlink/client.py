@@ -264,6 +264,8 @@ class MissionClient:
         self._heartbeat_seen = asyncio.Event()
         self._heard_s = -math.inf  # when anything last came from the vehicle
         self._ever_heard = False
+        self._datagrams = 0  # datagrams received on the link, from anyone
+        self._other_systems: set[int] = set()  # systems heard that are not the target
         self.link_error: BaseException | None = None
         #: The vehicle signs its messages while we have no key (it will ignore ours).
         self.vehicle_signs = False
@@ -328,7 +330,7 @@ class MissionClient:
             await asyncio.wait_for(self._heartbeat_seen.wait(), timeout_s)
         except TimeoutError as exc:
             raise MissionTimeout(
-                f"no HEARTBEAT from system {self.target_system} within {timeout_s:.1f} s"
+                f"no HEARTBEAT from system {self.target_system} within {timeout_s:.1f} s; {self.heard()}"
             ) from exc
 
     async def _heartbeat_loop(self) -> None:
@@ -339,8 +341,10 @@ class MissionClient:
     async def _receive_loop(self) -> None:
         while True:
             data = await self._transport.recv()
+            self._datagrams += 1
             for received in self._codec.decode(data):
                 if received.src_system != self.target_system:
+                    self._other_systems.add(received.src_system)
                     continue
                 if self.target_component and received.src_component != self.target_component:
                     continue
@@ -359,6 +363,28 @@ class MissionClient:
                         self._current_inbox.put_nowait(received.event)
                 elif self._inbox is not None:
                     self._inbox.put_nowait(received.event)
+
+    def heard(self) -> str:
+        """What the link has heard of the vehicle, in words, for an error that says why a
+        transfer got no answer: nothing at all, only other systems, only frames it had to drop,
+        or the vehicle itself (and how long ago)."""
+        t = self.target_system
+        if self._ever_heard:
+            age_s = self._clock() - self._heard_s
+            return f"system {t} was last heard {age_s:.1f} s ago"
+        if self._other_systems:
+            others = ", ".join(str(n) for n in sorted(self._other_systems))
+            return f"heard nothing from system {t}, only from system(s) {others}"
+        if self._datagrams:
+            return (
+                f"heard nothing from system {t}: {self._datagrams} datagram(s) came, none a "
+                f"frame we could accept ({self._codec.rejected} dropped: unsigned or wrongly "
+                "signed, MAVLink 1 or a bad CRC)"
+            )
+        return (
+            "heard nothing at all (no HEARTBEAT, no reply): no vehicle answers at that address, "
+            "or its answers do not reach us"
+        )
 
     def _send_raw(self, data: bytes) -> None:
         try:
@@ -658,7 +684,7 @@ class MissionClient:
                 hint = (
                     "; the vehicle signs its messages and we have no signing key"
                     if self.vehicle_signs
-                    else ""
+                    else f"; {self.heard()}"
                 )
                 error = MissionTimeout(
                     f"upload of {MissionType(mission_type).name} did not finish within "

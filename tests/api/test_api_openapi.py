@@ -76,9 +76,8 @@ async def test_every_answer_is_declared(make_client: ClientFactory) -> None:
         await client.get("/vehicles")
         await client.get(f"/vehicles/{v['id']}")
         await client.get("/vehicles/nope")
-        up = (await client.post(f"/plans/{pid}/uploads",
-                                json={"assignments": [{"uav": 0, "vehicle_id": v["id"]}]})).json()  # fmt: skip
-        await client.get(f"/uploads/{up['id']}")
+        upload = {"assignments": [{"uav": 0, "vehicle_id": v["id"]}]}
+        await client.post(f"/plans/{pid}/uploads", json=upload)  # 409: its link is not up
         await client.get("/uploads/nope")
         await client.post(
             "/flights", json={"plan_id": pid, "assignments": [{"uav": 0, "vehicle_id": v["id"]}]}
@@ -93,7 +92,7 @@ async def test_every_answer_is_declared(make_client: ClientFactory) -> None:
             await client.post("/vehicles", json={"name": "spare", "url": "udpout:127.0.0.1:11"})
         ).json()
         await client.delete(f"/vehicles/{spare['id']}")  # 204
-        await client.delete(f"/vehicles/{v['id']}")  # 409: its upload still runs
+        await client.delete(f"/vehicles/{v['id']}")
 
     ops = _operations(doc)
     statuses = set()

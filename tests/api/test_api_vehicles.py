@@ -4,6 +4,7 @@ state, the URL allow-list, uploads as jobs, in_sync by reported plan ids and by 
 from __future__ import annotations
 
 import asyncio
+import datetime as dt
 from collections.abc import Iterator
 from typing import Any
 
@@ -212,25 +213,37 @@ async def test_upload_errors(client: ApiClient, vehicle_urls: list[str]) -> None
     assert (await client.get(url)).json() == []
 
 
-async def test_a_vehicle_that_stops_answering_is_lost_and_its_upload_fails(
+def _refused_for_its_link(r: httpx.Response, vehicle: dict[str, Any], link: str) -> None:
+    """The answer to an upload to a vehicle whose link is ``link``: 409 at once, naming the link
+    state and since when (the vehicle's ``link_since``), the assignment's field."""
+    assert r.status_code == 409, r.text
+    err = r.json()
+    assert err["error"] == "LinkNotUp" and err["field"] == "assignments.0.vehicle_id", err
+    assert err["reason"].startswith(f"link {link} since "), err
+    said = dt.datetime.fromisoformat(err["reason"].rsplit(" ", 1)[1])
+    since = dt.datetime.fromisoformat(vehicle["link_since"])
+    assert said.tzinfo is not None and abs((said - since).total_seconds()) < 0.001, (said, since)
+    assert f"link is {link} since" in err["message"] and "nothing was sent" in err["message"]
+
+
+async def test_an_upload_to_a_vehicle_still_connecting_is_refused_at_once(
     make_client: ClientFactory,
 ) -> None:
     import socket
 
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:  # a port where nothing answers
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:  # bound by us, never answers
         s.bind(("127.0.0.1", 0))
         dead = f"udpout:127.0.0.1:{s.getsockname()[1]}"
-    async with make_client(upload_timeout_s=1.5) as client:
-        r = await client.post("/vehicles", json={"name": "ghost", "url": dead})
-        assert r.status_code == 201 and r.json()["link"] == "connecting"
-        job = (await client.post("/plans", params={"wait": "true"}, json=small_body())).json()
-        r = await client.post(f"/plans/{job['id']}/uploads",
-                              json={"assignments": [{"uav": 0, "vehicle_id": r.json()["id"]}]})  # fmt: skip
-        done = await until(client, f"/uploads/{r.json()['id']}", lambda b: b["status"] != "running")
-        assert done["status"] == "failed" and done["accepted"] is False
-        (v,) = done["vehicles"]
-        assert v["status"] == "failed" and v["error"]["error"] in ("MissionTimeout", "LinkError")
-        assert "Traceback" not in str(done)
+        async with make_client() as client:
+            r = await client.post("/vehicles", json={"name": "ghost", "url": dead})
+            assert r.status_code == 201 and r.json()["link"] == "connecting"
+            ghost = (await client.get(f"/vehicles/{r.json()['id']}")).json()
+            assert ghost["link"] == "connecting" and ghost["link_since"] is not None
+            job = (await client.post("/plans", params={"wait": "true"}, json=small_body())).json()
+            body = {"assignments": [{"uav": 0, "vehicle_id": ghost["id"]}]}
+            r = await client.post(f"/plans/{job['id']}/uploads", json=body)
+            _refused_for_its_link(r, ghost, "connecting")
+            assert (await client.get(f"/plans/{job['id']}/uploads")).json() == []  # no job
 
 
 async def test_signed_link(make_client: ClientFactory) -> None:
@@ -280,9 +293,14 @@ async def test_link_lost_and_regained(make_client: ClientFactory) -> None:
     try:
         async with make_client(link_timeout_s=1.0) as client:
             (v,) = await register(client, [f"udpout:127.0.0.1:{base}"])
+            job = (await client.post("/plans", params={"wait": "true"}, json=small_body())).json()
             proc.send_signal(signal.SIGSTOP)
             lost = await until(client, f"/vehicles/{v['id']}", lambda b: b["link"] == "lost")
             assert lost["heartbeat_age_s"] > 1.0 and lost["armed"] is False
+            assert lost["link_since"] > v["link_since"]
+            body = {"assignments": [{"uav": 0, "vehicle_id": v["id"]}]}
+            r = await client.post(f"/plans/{job['id']}/uploads", json=body)
+            _refused_for_its_link(r, lost, "lost")
             proc.send_signal(signal.SIGCONT)
             await until(client, f"/vehicles/{v['id']}", lambda b: b["link"] == "up")
             kinds = [e.kind for e in client.app.state.bus.since(0) if e.vehicle_id == v["id"]]

@@ -133,6 +133,7 @@ def test_upload_to_a_vehicle_that_does_not_answer(
         )
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 1 and len(err) == 1 and "MissionTimeout" in err[0]
+    assert "heard nothing at all (no HEARTBEAT, no reply)" in err[0], err  # what it heard
 
 
 @pytest.mark.parametrize(

@@ -135,6 +135,36 @@ async def test_silent_vehicle_fails_with_timeout() -> None:
             await client.download()
     assert isinstance(result.error, MissionTimeout) and not result.accepted
     assert result.vehicle_items is None and result.attempts == 1
+    assert "heard nothing at all" in str(result.error), result.error
+
+
+async def test_a_timeout_says_which_systems_were_heard_instead() -> None:
+    """Only another system's HEARTBEAT comes (a wrong system id): the timeout says so."""
+    ground, air = memory_pair()
+    other = Codec(system_id=7, component_id=1)
+    async with MissionClient(ground, options=FAST) as client:
+        air.send(other.heartbeat())
+        await _settle(ground)
+        result = await client.upload(plan(3))
+        with pytest.raises(MissionTimeout, match=r"only from system\(s\) 7"):
+            await client.wait_heartbeat(0.01)
+    assert isinstance(result.error, MissionTimeout)
+    assert "heard nothing from system 1, only from system(s) 7" in str(result.error)
+
+
+async def test_a_timeout_counts_the_frames_it_had_to_drop() -> None:
+    """The vehicle's frames all fail our signature check: heard, but nothing accepted."""
+    ground, air = memory_pair()
+    signed = ClientOptions(
+        timeout_s=0.3, item_timeout_s=0.05, silence_s=1.0, heartbeat_period_s=0.2,
+        signing=Signing(key=bytes(range(32)), link_id=0),
+    )  # fmt: skip
+    async with MissionClient(ground, options=signed) as client:
+        air.send(Codec(system_id=1, component_id=1).heartbeat())  # unsigned
+        await _settle(ground)
+        result = await client.upload(plan(3))
+    assert "heard nothing from system 1: 1 datagram(s) came" in str(result.error), result.error
+    assert "1 dropped" in str(result.error)
 
 
 async def _settle(transport: MemoryTransport) -> None:
