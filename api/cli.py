@@ -4,7 +4,11 @@ and ``demo`` (the main job end to end)."""
 
 from __future__ import annotations
 
+import datetime as dt
 import ipaddress
+import signal
+from collections.abc import Sequence
+from types import FrameType
 from typing import Annotated, Any
 
 import httpx
@@ -28,6 +32,28 @@ def is_loopback(host: str) -> bool:
         return ipaddress.ip_address(host.strip("[]")).is_loopback
     except ValueError:
         return False
+
+
+class _Terminated(Exception):
+    """SIGTERM arrived once uvicorn had shut down (see ``serve``)."""
+
+
+def _raise_terminated(_signum: int, _frame: FrameType | None) -> None:
+    raise _Terminated
+
+
+def aligned(headers: Sequence[str], rows: Sequence[Sequence[str]]) -> list[str]:
+    """``headers`` and ``rows`` as lines of left-aligned columns two spaces apart, each column
+    as wide as its widest cell (names, roles and ids differ in length)."""
+    widths = [max(len(str(c)) for c in column) for column in zip(headers, *rows, strict=True)]
+    return [
+        "  ".join(str(c).ljust(w) for c, w in zip(row, widths, strict=True)).rstrip()
+        for row in (headers, *rows)
+    ]
+
+
+def _when(at: dt.datetime | None) -> str:
+    return "-" if at is None else at.isoformat(timespec="seconds")
 
 
 def _settings(database: str | None):  # type: ignore[no-untyped-def]
@@ -86,7 +112,18 @@ def register(app: typer.Typer) -> None:
             log_level=log_level,
             timeout_graceful_shutdown=GRACEFUL_SHUTDOWN_S,
         )
-        Server(config).run()
+        # uvicorn catches SIGTERM, shuts down, then raises the signal again under the handler it
+        # found. Under the default one the process died of it without running its exit handlers,
+        # so multiprocessing never released the planning workers' semaphores and its resource
+        # tracker warned of "5 leaked semaphore objects" at every stop. This handler ends the
+        # run instead: a clean stop on SIGTERM exits 0, as a service manager expects.
+        previous = signal.signal(signal.SIGTERM, _raise_terminated)
+        try:
+            Server(config).run()
+        except _Terminated:
+            pass
+        finally:
+            signal.signal(signal.SIGTERM, previous)
 
     keys = typer.Typer(help="API keys of the REST service: create, list, revoke.")
     app.add_typer(keys, name="keys")
@@ -119,12 +156,12 @@ def register(app: typer.Typer) -> None:
             records = store.list_keys()
         finally:
             store.close()
-        typer.echo("id                                name  role  prefix  created  revoked")
-        for k in records:
-            revoked = "-" if k.revoked is None else k.revoked.isoformat()
-            typer.echo(
-                f"{k.id}  {k.name}  {k.role}  {k.prefix}...  {k.created.isoformat()}  {revoked}"
-            )
+        rows = [
+            (k.id, k.name, k.role, f"{k.prefix}...", _when(k.created), _when(k.revoked))
+            for k in records
+        ]
+        for line in aligned(("id", "name", "role", "prefix", "created", "revoked"), rows):
+            typer.echo(line)
 
     @keys.command("revoke")
     def keys_revoke(

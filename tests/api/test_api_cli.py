@@ -1,0 +1,53 @@
+"""The service's commands as an operator runs them: ``serve`` stops cleanly on SIGTERM (exit 0,
+nothing leaked), ``keys list`` prints aligned columns."""
+
+from __future__ import annotations
+
+import signal
+from pathlib import Path
+
+import httpx
+import pytest
+
+from api.cli import aligned
+from tests.api.conftest import small_body
+from tests.api.served import Served, cli
+
+
+@pytest.mark.integration
+def test_serve_stops_on_sigterm_with_exit_0_and_no_leaked_semaphores(tmp_path: Path) -> None:
+    """A plan job starts a planning worker (its stop flag is a multiprocessing Event: five
+    semaphores). uvicorn re-raised SIGTERM after its shutdown and the process died of it without
+    its exit handlers, so every stop ended in the resource tracker's "leaked semaphore objects"
+    warning; now the run ends, the exit handlers release them, and the exit code is 0."""
+    db_url = f"sqlite:///{tmp_path / 'served.db'}"
+    key = cli("keys", "create", "--role", "planner", "--database", db_url).stdout.strip()
+    with Served(db_url) as served:
+        r = httpx.post(f"{served.url}/plans", json=small_body(), params={"wait": "true"},
+                       headers={"Authorization": f"Bearer {key}"}, timeout=120)  # fmt: skip
+        assert r.status_code == 200 and r.json()["status"] == "done", r.text
+        # stderr is read to its end: the resource tracker (which shares it) has exited too
+        code, _seconds, err = served.stop(signal.SIGTERM)
+    assert code == 0, err
+    assert "leaked" not in err and "Traceback" not in err, err
+
+
+def test_keys_list_columns_line_up(tmp_path: Path) -> None:
+    db = f"sqlite:///{tmp_path / 'keys.db'}"
+    for role, name in (("admin", "ops"), ("viewer", "a-much-longer-name")):
+        assert (
+            cli("keys", "create", "--role", role, "--name", name, "--database", db).returncode == 0
+        )
+    listed = cli("keys", "list", "--database", db)
+    assert listed.returncode == 0, listed.stderr
+    lines = listed.stdout.splitlines()
+    assert len(lines) == 3 and lines[0].split() == ["id", "name", "role", "prefix", "created",
+                                                    "revoked"]  # fmt: skip
+    for head in ("name", "role", "prefix", "created", "revoked"):  # every column starts in line
+        column = lines[0].index(head)
+        for line in lines[1:]:
+            assert line[column - 2 : column] == "  " and line[column] != " ", (head, lines)
+
+
+def test_aligned_pads_every_column_to_its_widest_cell() -> None:
+    assert aligned(("a", "bb"), [("xxx", "y"), ("z", "w")]) == ["a    bb", "xxx  y", "z    w"]
