@@ -29,6 +29,7 @@ from typing import Any
 
 import httpx
 from rich.console import Console
+from rich.markup import escape
 from rich.table import Table
 
 from api.demo.processes import DemoError, free_udp_base_port, service, sim_command, sim_vehicles
@@ -51,6 +52,25 @@ def _section(out: Console, title: str) -> None:
 
 def _fmt(x: float | None, digits: int = 4) -> str:
     return "-" if x is None else f"{x:.{digits}f}"
+
+
+def _table(title: str, columns: tuple[str, ...], *, justify: str = "left") -> Table:
+    """A table whose headers are plain text: units like "[s]" are not rich markup (unescaped,
+    rich took "[s]" for a style and printed "planning time" without its unit)."""
+    t = Table(title=title)
+    for col in columns:
+        t.add_column(escape(col), justify=justify)  # type: ignore[arg-type]
+    return t
+
+
+def slot_text(slot: int | None, slots: int) -> str:
+    """A vehicle's place in its plan's ``slots`` slots (0 .. slots - 1) for the progress line:
+    before its first waypoint it is in none yet, after the last one its slots are flown."""
+    if slot is None:
+        return "to its first waypoint"
+    if slot >= slots:
+        return f"all {slots} slots flown"
+    return f"slot {slot + 1} of {slots}"
 
 
 class EventFollower(threading.Thread):
@@ -95,9 +115,8 @@ class EventFollower(threading.Thread):
 
 def _summary_table(job: dict[str, Any]) -> Table:
     s = job["summary"]
-    t = Table(title=f"plan {job['id'][:8]}: {s['scheme_label']}, preset {job['preset']}, "
-                    f"seed {s['seed']}")  # fmt: skip
-    t.add_column("quantity")
+    t = _table(f"plan {job['id'][:8]}: {s['scheme_label']}, preset {job['preset']}, "
+               f"seed {s['seed']}", ("quantity",))  # fmt: skip
     t.add_column("value", justify="right")
     t.add_row("UAVs / users (priority)", f"{s['num_uavs']} / {s['num_users']} "
                                           f"({s['num_priority_users']})")  # fmt: skip
@@ -111,7 +130,8 @@ def _summary_table(job: dict[str, Any]) -> Table:
         t.add_row("oracle (best static placement) outage",
                   f"{_fmt(oo['priority'])} / {_fmt(oo['non_priority'])} / {_fmt(oo['network'])}")  # fmt: skip
     t.add_row(
-        "planning time [s]", f"{sum(v for k, v in s['timings_s'].items() if k != 'total'):.2f}"
+        escape("planning time [s]"),
+        f"{sum(v for k, v in s['timings_s'].items() if k != 'total'):.2f}",
     )
     return t
 
@@ -208,10 +228,9 @@ def _operate(out: Console, http: httpx.Client, follower: EventFollower, urls: li
     _wait_for(follower, lambda e: e["event"] == "upload.done"
               and e["data"].get("upload_id") == up_job["id"], 60.0, "the upload")  # fmt: skip
     upload = _check(http.get(f"/uploads/{up_job['id']}"))
-    t = Table(title=f"upload {upload['id'][:8]}: accepted {upload['accepted']} in "
-                    f"{upload['duration_s']:.2f} s")  # fmt: skip
-    for col in ("vehicle", "UAV", "accepted", "plans", "retries", "time [s]"):
-        t.add_column(col)
+    t = _table(f"upload {upload['id'][:8]}: accepted {upload['accepted']} in "
+               f"{upload['duration_s']:.2f} s",
+               ("vehicle", "UAV", "accepted", "plans", "retries", "time [s]"))  # fmt: skip
     for u in upload["vehicles"]:
         t.add_row(names[u["vehicle_id"]], str(u["uav"]), "yes" if u["accepted"] else "NO",
                   ", ".join(f"{r['mission_type']} {r['items']}" for r in u["results"]),
@@ -271,8 +290,9 @@ def _operate(out: Console, http: httpx.Client, follower: EventFollower, urls: li
             last_print = now
             live = _check(http.get(f"/flights/{flight['id']}"))
             out.print("  " + "   ".join(
-                f"{names[v['vehicle_id']]}: {v['state']}, slot {v['slot']}/{v['slots'] - 1}, "
-                f"item {v['current_item']}/{v['items'] - 1}" for v in live["vehicles"]))  # fmt: skip
+                f"{names[v['vehicle_id']]}: {v['state']}, {slot_text(v['slot'], v['slots'])}, "
+                f"item {'-' if v['current_item'] is None else v['current_item']}/{v['items'] - 1}"
+                for v in live["vehicles"]))  # fmt: skip
         timed_out = flight_s is not None and now - t_fly > flight_s
         if not rtl_sent and (done_wp == set(uav_of) or timed_out):
             res = _check(http.post(f"/flights/{flight['id']}/commands", json={"command": "rtl"}))
@@ -286,12 +306,9 @@ def _operate(out: Console, http: httpx.Client, follower: EventFollower, urls: li
     final = _check(http.get(f"/flights/{flight['id']}"))
     res = final["result"]
     per_uav = res["position_error_m"]["mean_per_uav"] if res.get("position_error_m") else {}
-    t = Table(
-        title=f"flight {final['id'][:8]}: {final['status']}, start spread {spread * 1000:.2f} ms"
-    )
-    for col in ("vehicle", "UAV", "upload", "in_sync", "start", "state", "reached",
-                "max lag [s]", "mean lag [s]", "position error [m]"):  # fmt: skip
-        t.add_column(col, justify="right")
+    t = _table(f"flight {final['id'][:8]}: {final['status']}, start spread {spread * 1000:.2f} ms",
+               ("vehicle", "UAV", "upload", "in_sync", "start", "state", "reached",
+                "max lag [s]", "mean lag [s]", "position error [m]"), justify="right")  # fmt: skip
     uploads = {u["vehicle_id"]: u for u in upload["vehicles"]}
     for v in final["vehicles"]:
         u = uploads[v["vehicle_id"]]
