@@ -150,7 +150,13 @@ def register(app: typer.Typer) -> None:
         oracle: Annotated[
             bool, typer.Option(help="also compute the best static placement on the graph")
         ] = True,
-        output: Annotated[Path | None, typer.Option(help="write the plan JSON here")] = None,
+        output: Annotated[
+            Path | None,
+            typer.Option(
+                help="write the plan JSON here, for export and upload (without it the plan is "
+                "only summarised)"
+            ),
+        ] = None,
         plot: Annotated[
             Path | None, typer.Option(help="draw users, grid, waypoints, graph, trajectories (PNG)")
         ] = None,
@@ -175,6 +181,11 @@ def register(app: typer.Typer) -> None:
         if output is not None:
             p.save(output)
             out.print(f"plan written to {output}")
+        else:
+            out.print(
+                "plan not written: add --output plan.json to keep it for 'gcqap-mission export' "
+                "and 'gcqap-mission upload'"
+            )
         if plot is not None:
             from gcqap_mission.plotting import plot_plan
 

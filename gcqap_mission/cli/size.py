@@ -8,6 +8,8 @@ from typing import Annotated
 
 import typer
 
+from gcqap_mission.cli.common import PresetOption, preset_value
+from gcqap_mission.cli.plan import SchemeOpt
 from gcqap_mission.cli.sweep import (
     BackendOpt,
     BackendOption,
@@ -18,6 +20,9 @@ from gcqap_mission.cli.sweep import (
     plans_progress,
 )
 from gcqap_mission.errors import ConfigError
+
+#: The --altitudes example of the help and the errors: inside both presets' corridor (50-120 m).
+ALTITUDES_EXAMPLE = "60,100,120"
 
 _OPTIONS = {
     "target_priority_outage": "--target-priority-outage",
@@ -39,7 +44,7 @@ def _altitudes(text: str | None) -> list[float] | None:
             value = float(part)
         except ValueError:
             raise ConfigError(
-                f"{part.strip()!r} is not a number; give metres like 60,100,150",
+                f"{part.strip()!r} is not a number; give metres like {ALTITUDES_EXAMPLE}",
                 field="--altitudes",
             ) from None
         if not math.isfinite(value) or value <= 0:
@@ -68,17 +73,17 @@ def register(app: typer.Typer) -> None:
         altitudes: Annotated[
             str | None,
             typer.Option(
-                help="flight altitudes tried at each size [m], e.g. 60,100,150 "
-                "(default: the preset's)"
+                help="flight altitudes tried at each size [m], inside the scenario's corridor "
+                f"(min_alt_m..max_alt_m), e.g. {ALTITUDES_EXAMPLE} (default: the preset's)"
             ),  # fmt: skip
         ] = None,
         seeds: Annotated[int, typer.Option(help="seeds (user layouts) per point, >= 2")] = 10,
-        preset: Annotated[str | None, typer.Option(help="scenario preset")] = None,
+        preset: PresetOption = None,
         scenario: Annotated[
             Path | None,
             typer.Option(help="partial scenario JSON deep-merged onto the preset"),
         ] = None,
-        scheme: Annotated[str, typer.Option(help="kmeans, snrp or qap")] = "qap",
+        scheme: Annotated[SchemeOpt, typer.Option(help="condensation scheme")] = SchemeOpt.qap,
         backend: BackendOption = BackendOpt.local,
         jobs: JobsOpt = None,
         scheduler: SchedulerOpt = None,
@@ -100,9 +105,6 @@ def register(app: typer.Typer) -> None:
         from gcqap_mission.presets import DEFAULT_PRESET
         from gcqap_mission.sweep.sizing import CLASSES, plot_sizing, size_fleet
 
-        if scheme not in ("kmeans", "snrp", "qap"):
-            raise ConfigError(f"unknown scheme {scheme!r}; choose kmeans, snrp or qap",
-                              field="--scheme")  # fmt: skip
         alts = _altitudes(altitudes)
         overrides = None
         if scenario is not None:
@@ -115,7 +117,7 @@ def register(app: typer.Typer) -> None:
                                   field="--scenario") from None  # fmt: skip
             except json.JSONDecodeError as exc:
                 raise ConfigError(f"not JSON: {exc}", field="--scenario") from None
-        name = preset or DEFAULT_PRESET
+        name = preset_value(preset) or DEFAULT_PRESET
         runner = make_backend(backend, jobs, scheduler)
         try:
             with entered(runner), plans_progress(0, "plans") as advance:
@@ -128,7 +130,7 @@ def register(app: typer.Typer) -> None:
                     max_uavs=max_uavs,
                     altitudes_m=alts,
                     seeds=seeds,
-                    scheme=scheme,
+                    scheme=scheme.value,
                     results=results,
                     backend=runner,
                     progress=advance,
@@ -141,7 +143,7 @@ def register(app: typer.Typer) -> None:
         from rich.table import Table
 
         table = Table(
-            title=f"{name}, {scheme}: outage mean (upper 95 % bound) over {seeds} seeds",
+            title=f"{name}, {scheme.value}: outage mean (upper 95 % bound) over {seeds} seeds",
             box=None,
             pad_edge=False,
         )

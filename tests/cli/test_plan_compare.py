@@ -191,3 +191,14 @@ def test_compare_workers_run_one_thread_each():
         info = pool.submit(threadpool_info).result()
     assert info, "numpy's BLAS should be loaded in the worker"
     assert all(lib["num_threads"] == 1 for lib in info), info
+
+
+def test_plan_without_output_says_the_plan_was_not_written(tmp_path, scenario_file, capsys,
+                                                           monkeypatch):  # fmt: skip
+    monkeypatch.chdir(tmp_path)
+    before = sorted(tmp_path.iterdir())
+    args = ["plan", "--scenario", str(scenario_file), "--episodes", "2", "--no-oracle"]
+    assert run(args) == 0
+    text = " ".join(capsys.readouterr().out.split())
+    assert "plan not written: add --output plan.json" in text
+    assert sorted(tmp_path.iterdir()) == before
