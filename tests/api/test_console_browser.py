@@ -9,6 +9,7 @@ import base64
 import json
 import math
 import re
+import time
 from collections.abc import Iterator
 from typing import Any
 
@@ -122,6 +123,50 @@ RECORD_FOCUS = """() => {
 }"""
 
 
+COUNT_FLIGHT_EVENTS = """() => {
+    const stream = window.gcqapConsole.stream;
+    const forward = stream.onEvent;
+    window.flightEvents = 0;
+    stream.onEvent = (kind, e) => {
+        if (kind.startsWith("flight.")) window.flightEvents += 1;
+        forward(kind, e);
+    };
+}"""
+
+LABELS_APART = """() => {
+    const boxes = [...document.querySelectorAll("#map .uav-marker text, #map .vehicle-marker text")]
+        .map((t) => t.getBoundingClientRect());
+    const meet = (a, b) => a.left < b.right && b.left < a.right && a.top < b.bottom && b.top < a.bottom;
+    return boxes.length > 1 && boxes.every((a, i) => boxes.every((b, j) => i === j || !meet(a, b)));
+}"""
+
+
+def _check_map_frame(page: Any, plan: dict[str, Any]) -> None:
+    """Metre ticks where their labels say, a scale bar as long as it says, north, the legend."""
+    from playwright.sync_api import expect
+
+    sc = plan["scenario"]
+    for axis, extent in (("x", sc["width_m"]), ("y", sc["height_m"])):
+        ticks = page.locator(f"#map line.tick[data-tick-{axis}-m]").evaluate_all(
+            f"els => els.map((e) => [Number(e.dataset.tick{axis.upper()}M), Number(e.getAttribute('{axis}1'))])"
+        )
+        assert len(ticks) >= 3 and ticks[0][0] == 0, ticks
+        step = ticks[1][0] - ticks[0][0]
+        assert ticks[-1][0] <= extent < ticks[-1][0] + step, (ticks, extent)
+        for metres, drawn in ticks:  # the map's units are metres; y is drawn from the north edge
+            assert drawn == pytest.approx(metres if axis == "x" else extent - metres)
+    scale = page.locator("#map .scale-bar")
+    length_m = float(scale.get_attribute("data-length-m"))
+    expect(scale.locator("text")).to_have_text(f"{length_m:g} m")
+    drawn_m = scale.locator("path").evaluate("p => p.getBBox().width")
+    assert drawn_m == pytest.approx(length_m) and 0 < length_m <= sc["width_m"]
+    expect(page.locator("#map .north text")).to_have_text("N")
+    legend = page.locator("#map-legend")
+    for kind, text in (("waypoint", "waypoint"), ("edge", "graph edge"),
+                       ("track", "planned track"), ("trail", "flown track")):  # fmt: skip
+        expect(legend.locator(f'[data-legend="{kind}"]')).to_contain_text(text)
+
+
 def _uav_xy(page: Any, uav: int) -> tuple[float, float]:
     marker = page.locator(f'#map .uav-marker[data-uav="{uav}"]')
     return float(marker.get_attribute("data-x")), float(marker.get_attribute("data-y"))
@@ -137,17 +182,24 @@ def test_operator_plans_replays_flies_and_sends_rtl(svc: Service, chromium: Any)
     # retained history is not replayed into it (it showed finished plans running again)
     (stream,) = [u for u in page.requests if "/v1/events" in u]
     assert "replay=false" in stream
-    # a new plan through the form: its progress and end come over the event stream
+    # a new plan through the form: it starts from the API's and the CLI's defaults; its
+    # progress and end come over the event stream
     page.get_by_text("New plan").click()
+    with svc.client("viewer") as c:
+        fields = c.get("/openapi.json").json()["components"]["schemas"]["PlanIn"]["properties"]
+    assert fields["preset"]["default"] == "operational"
+    expect(page.get_by_label("Preset", exact=True)).to_have_value(fields["preset"]["default"])
+    expect(page.get_by_label("Scheme")).to_have_value(fields["scheme"]["default"])
     page.get_by_label("Preset", exact=True).select_option("letter")
     page.get_by_label("Scheme").select_option("qap")
     page.get_by_label("Seed", exact=True).fill("5")
     page.get_by_label("More scenario fields").fill(json.dumps(FAST_SCENARIO))
     page.get_by_role("button", name="Plan", exact=True).click()
-    expect(page.locator("#plan-form-status")).to_contain_text("queued")
     row = page.locator("#plans-table tbody tr").first
     expect(row).to_have_attribute("data-status", "done", timeout=60_000)
     plan_id = row.get_attribute("data-plan")
+    # the form's line follows the plan it submitted (it said "queued" to the end)
+    expect(page.locator("#plan-form-status")).to_have_text(f"Plan {plan_id[:8]} done.")
     with svc.client("viewer") as c:
         plan = c.get(f"/plans/{plan_id}/plan").json()
     # drawn: every user (priority ones as diamonds), waypoint, edge, one path per UAV
@@ -163,7 +215,15 @@ def test_operator_plans_replays_flies_and_sends_rtl(svc: Service, chromium: Any)
         x0, y0 = t["positions_m"][0]
         assert first == pytest.approx([x0, plan["scenario"]["height_m"] - y0])
     expect(page.locator("#summary")).to_contain_text("oracle")
-    expect(page.locator("#curve polyline.line")).to_have_count(1)
+    _check_map_frame(page, plan)
+    # the training curve in the CLI plot's unit (the return per slot) and labelled so
+    expect(page.locator("#curve-y-label")).to_have_text("system reward per slot")
+    expect(page.locator("#curve polyline.raw")).to_have_count(1)
+    slots = plan["scenario"]["learning"]["slots_per_episode"]
+    top = float(page.locator("#curve text").first.text_content())
+    assert top == pytest.approx(max(plan["training_returns"]) / slots, rel=5e-3)
+    expect(page.locator("#summary")).to_contain_text("mean rate per user")
+    expect(page.locator("#summary")).to_contain_text("kbit/s")  # as the CLI's plan table
     # the slot slider moves the UAVs to their planned positions and recolours the users
     mover = next(t for t in trajs if len({tuple(p) for p in t["positions_m"]}) > 1)
     slot = next(s for s, p in enumerate(mover["positions_m"]) if p != mover["positions_m"][0])
@@ -188,8 +248,13 @@ def test_operator_plans_replays_flies_and_sends_rtl(svc: Service, chromium: Any)
     with vehicles(len(trajs), speedup=SPEEDUP) as urls:
         fleet = register(svc, urls)
         for v in fleet:
-            expect(page.locator(f'#vehicles-table tr[data-vehicle="{v["id"]}"]')).to_contain_text(
-                "up", timeout=20_000)  # fmt: skip
+            row_v = page.locator(f'#vehicles-table tr[data-vehicle="{v["id"]}"]')
+            expect(row_v).to_contain_text("up", timeout=20_000)
+            # MAVLink's UINT16_MAX total is no mission, not 0 of 65535 items
+            expect(row_v.locator("td").nth(4)).to_have_text("no mission")
+        # all at one launch point: their labels (and the UAVs' at slot 0) stacked apart
+        expect(page.locator("#map .vehicle-marker")).to_have_count(len(fleet), timeout=20_000)
+        page.wait_for_function(LABELS_APART, timeout=10_000)
         page.get_by_role("button", name="Upload…").click()
         dialog = page.get_by_role("dialog")
         expect(dialog).to_contain_text(f"Upload plan {plan_id[:8]}?")
@@ -202,10 +267,18 @@ def test_operator_plans_replays_flies_and_sends_rtl(svc: Service, chromium: Any)
             )
             expect(page.locator(f'#vehicles-table tr[data-vehicle="{v["id"]}"] td').nth(3)).to_have_text(
                 "yes", timeout=20_000)  # fmt: skip
+        page.evaluate(COUNT_FLIGHT_EVENTS)
+        asked: list[tuple[float, str]] = []  # (when, URL) of each request from here on
+        page.on("request", lambda r: asked.append((time.monotonic(), r.url)))
         page.get_by_role("button", name="Start flight…").click()
         page.get_by_role("dialog").get_by_role("button", name="Arm and start").click()
         expect(result).to_contain_text("flying", timeout=20_000)
         expect(result.locator("li").first).to_contain_text("arm accepted, mission start accepted")
+        expect(page.locator("#flight-body [data-flight]")).to_have_attribute(
+            "data-status", "flying"
+        )
+        flight_id = page.locator("#flight-body [data-flight]").get_attribute("data-flight")
+        followed = time.monotonic()
         # the vehicle's marker moves over the planned tracks
         marker = page.locator(f'#map .vehicle-marker[data-vehicle="{fleet[u]["id"]}"]')
         expect(marker).to_have_count(1, timeout=20_000)
@@ -218,6 +291,22 @@ def test_operator_plans_replays_flies_and_sends_rtl(svc: Service, chromium: Any)
             arg=[fleet[u]["id"], x0, y0],
             timeout=30_000,
         )
+        # what the flight's events carry is drawn from them: the slots go on, while the tab
+        # reads the flight at most every few seconds (it read it again on every event: some
+        # 260 reads a minute) and the vehicles at most once a second
+        page.wait_for_function(
+            """() => [...document.querySelectorAll('#flight-body tbody tr')]
+                .some((tr) => parseInt(tr.children[2].textContent) >= 2)""",
+            timeout=30_000,
+        )
+        window_s = time.monotonic() - followed
+        during = [url.split("?")[0] for t, url in asked if t >= followed]
+        flight_reads = sum(url.endswith(f"/v1/flights/{flight_id}") for url in during)
+        vehicle_reads = sum(url.endswith("/v1/vehicles") for url in during)
+        events = page.evaluate("window.flightEvents")
+        assert flight_reads <= 2 + window_s / 4, (flight_reads, window_s, events)
+        assert vehicle_reads <= 2 + window_s, (vehicle_reads, window_s)
+        assert events > flight_reads, (events, flight_reads)
         # RTL to one vehicle, after a confirmation; its acknowledgement shown; its mode changes
         target = fleet[0]
         for other in fleet[1:]:
@@ -252,6 +341,16 @@ def test_operator_plans_replays_flies_and_sends_rtl(svc: Service, chromium: Any)
         )
         expect(buttons).to_have_count(0)
         expect(viewer.locator("#plan-form, #assign, #flight-commands, #register")).to_have_count(0)
+        # the flight ends (every vehicle lands): no label says "flying" any more
+        expect(page.locator("#flight-body [data-flight]")).to_have_attribute(
+            "data-status", "done", timeout=120_000)  # fmt: skip
+        expect(page.locator(f'#assign-result [data-flight-status="{flight_id}"]')).to_have_text(
+            "done"
+        )
+        expect(page.locator("#flight-pick option:checked")).to_contain_text("· done ·")
+        expect(page.locator("#flight-body tbody tr")).to_have_count(len(fleet))
+        for tr in page.locator("#flight-body tbody tr").all():
+            assert tr.get_attribute("data-state") in ("landed", "lost"), tr.inner_text()
         assert page.errors == [] and viewer.errors == []  # type: ignore[attr-defined]
         # no basemap configured: the console asked nothing of anyone but this service
         elsewhere = [u for u in page.requests if not u.startswith((f"{svc.base}/", "blob:"))]

@@ -108,12 +108,16 @@ export class Api {
 /**
  * `load` run one call at a time: a call while one runs asks for one more run after it (the
  * calls in between share that run). The last run always starts after the last call, and
- * answers never land out of order, as overlapping requests' answers would.
+ * answers never land out of order, as overlapping requests' answers would. With `minGapMs`,
+ * a run starts no sooner than that after the one before it started: a burst of events asks
+ * for one read, not one read each.
  */
-export function serialized(load) {
+export function serialized(load, { minGapMs = 0 } = {}) {
   let running = null;
   let again = null;
+  let started = -Infinity;
   const run = () => {
+    started = performance.now();
     running = (async () => {
       try {
         return await load();
@@ -123,13 +127,17 @@ export function serialized(load) {
     })();
     return running;
   };
+  const waitMs = () => started + minGapMs - performance.now();
   return () => {
     if (again) return again;
-    if (!running) return run();
-    again = running.catch(() => {}).then(() => {
+    if (!running && waitMs() <= 0) return run();
+    again = (async () => {
+      if (running) await running.catch(() => {});
+      const ms = waitMs();
+      if (ms > 0) await new Promise((done) => setTimeout(done, ms));
       again = null;
       return run();
-    });
+    })();
     return again;
   };
 }

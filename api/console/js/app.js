@@ -13,12 +13,16 @@ async function openapi(api) {
   return openapi.doc;
 }
 
-/** Presets and schemes as the service's OpenAPI document lists them (they cannot drift). */
+/** Presets and schemes, and the ones a plan gets when it names none, as the service's OpenAPI
+ * document lists them (they cannot drift from the API's and the CLI's). */
 async function planOptions(api) {
   const doc = await openapi(api);
   const props = ((doc.components || {}).schemas || {}).PlanIn?.properties || {};
   const values = (p) => (p && (p.enum || (p.anyOf || []).flatMap((x) => x.enum || []))) || [];
-  return { presets: values(props.preset), schemes: values(props.scheme) };
+  return {
+    presets: values(props.preset), schemes: values(props.scheme),
+    preset: props.preset?.default, scheme: props.scheme?.default,
+  };
 }
 
 function setupTabs() {

@@ -6,7 +6,8 @@ import { describeError, roleAtLeast, serialized } from "./api.js";
 import { confirmAction } from "./dialog.js";
 import { clear, fmt, h, shortId } from "./svg.js";
 
-const POLL_MS = 1000;
+const POLL_MS = 1000; // the vehicles' positions and links; also the least gap between two reads
+const FLIGHT_POLL_MS = 5000; // a flying flight's schedule lag and flown outage, between its events
 const LINK_CLASS = { up: "ok", lost: "bad", connecting: "warn" };
 const COMMANDS = [
   ["pause", "Pause", "Hold every chosen vehicle where it is."],
@@ -14,6 +15,10 @@ const COMMANDS = [
   ["rtl", "RTL", "Return to launch."],
   ["land", "Land", "Land where they are."],
 ];
+
+function flightLabel(f) {
+  return `${shortId(f.id)} · ${f.status} · ${new Date(f.created).toLocaleTimeString()}`;
+}
 
 function ackList(entries) {
   return h("ul", { class: "acks" }, entries.map(([name, text, ok]) =>
@@ -31,13 +36,15 @@ export class FleetPanel {
     this.upload = null; // the upload job being followed
     this.flight = null; // the flight shown
     this.flights = [];
+    this.flightId = null; // the flight chosen (this.flight: its last answer)
     this.pollTimer = null;
     this.flightTimer = null;
-    this.refreshSoon = null;
     this.tbody = document.querySelector("#vehicles-table tbody");
-    this.loadVehicles = serialized(() => this.readVehicles()); // polls, events: one at a time
+    // polls and events: one read at a time, at most one a second, a burst of events sharing one
+    this.loadVehicles = serialized(() => this.readVehicles(), { minGapMs: POLL_MS });
+    this.loadFlight = serialized(() => this.readFlight(), { minGapMs: POLL_MS });
     if (this.operator) this.initOperator();
-    document.getElementById("flight-pick").addEventListener("change", (e) => this.showFlight(e.target.value));
+    document.getElementById("flight-pick").addEventListener("change", (e) => this.showFlight(e.target.value).catch(() => {}));
   }
 
   start() {
@@ -62,6 +69,7 @@ export class FleetPanel {
     this.byId = new Map(this.vehicles.map((v) => [v.id, v]));
     this.renderVehicles();
     this.ctx.map.setVehicles(this.vehicles, (v) => this.uavOf(v));
+    if (this.flight) this.renderFlight(false); // the items the vehicles fly, as they report them
   }
 
   /** The UAV of the shown plan a vehicle flies (or holds), else null. */
@@ -81,7 +89,7 @@ export class FleetPanel {
       const mission = m.total
         ? [h("progress", { max: Math.max(m.total - 1, 1), value: m.current || 0, "aria-label": `${v.name} mission progress` }),
           h("span", { class: "muted", text: ` ${m.current ?? "–"}/${m.total}` })]
-        : [h("span", { class: "muted", text: "–" })];
+        : [h("span", { class: "muted", text: m.total === 0 ? "no mission" : "–" })];
       const sync = v.in_sync === null ? "–" : v.in_sync ? "yes" : "no";
       const held = v.holds ? `plan ${shortId(v.holds.plan_id)} · UAV ${v.holds.uav}` : "no plan";
       tb.append(h("tr", { "data-vehicle": v.id, "data-mode": v.mode || "" }, [
@@ -97,14 +105,27 @@ export class FleetPanel {
 
   onEvent(kind, e) {
     if (kind.startsWith("vehicle.")) {
-      clearTimeout(this.refreshSoon);
-      this.refreshSoon = setTimeout(() => this.loadVehicles().catch(() => {}), 150);
+      this.loadVehicles().catch(() => {});
     } else if (kind.startsWith("upload.") && this.upload && e.upload_id === this.upload.id) {
       this.followUpload();
     } else if (kind.startsWith("flight.")) {
-      if (e.plan_id === this.planId && kind === "flight.flying") this.loadFlights(e.flight_id);
-      else if (this.flight && e.flight_id === this.flight.id) this.showFlight(this.flight.id);
+      if (e.plan_id === this.planId && kind === "flight.flying") this.loadFlights(e.flight_id).catch(() => {});
+      else if (this.flight && e.flight_id === this.flight.id) this.flightEvent(kind, e);
     }
+  }
+
+  /** An event of the flight shown: what it carries (a vehicle's slot or state) is drawn at
+   * once; the rest (its end, commands, plan switches) is read, at most once a second. */
+  flightEvent(kind, e) {
+    const v = this.flight.vehicles.find((x) => x.vehicle_id === e.vehicle_id);
+    if (kind === "flight.slot" && v) v.slot = e.data.slot;
+    else if (kind === "flight.vehicle_state" && v) v.state = e.data.state;
+    else if (kind === "flight.vehicle_lost" || kind === "flight.vehicle_regained") return; // and a vehicle_state
+    else {
+      this.loadFlight().catch(() => {});
+      return;
+    }
+    this.renderFlight(false);
   }
 
   /** The plan view shows `plan` (null while a job is not done). */
@@ -211,8 +232,12 @@ export class FleetPanel {
   }
 
   async followUpload() {
+    clearTimeout(this.uploadTimer); // an event and the poll: one read goes on following it
     if (!this.upload) return;
-    this.upload = await this.ctx.api.get(`/uploads/${this.upload.id}`);
+    const id = this.upload.id;
+    const u = await this.ctx.api.get(`/uploads/${id}`);
+    if (!this.upload || this.upload.id !== id) return; // a flight's start took the place since
+    this.upload = u;
     this.renderUpload();
     if (this.upload.status === "running") {
       clearTimeout(this.uploadTimer);
@@ -245,6 +270,9 @@ export class FleetPanel {
       confirm: "Arm and start",
     });
     if (!ok) return;
+    // the place tells of the flight from now on: the upload shown there is no longer followed
+    clearTimeout(this.uploadTimer);
+    this.upload = null;
     clear(out);
     out.className = "result";
     out.textContent = "Starting…";
@@ -252,7 +280,9 @@ export class FleetPanel {
       const f = await this.ctx.api.post("/flights", { plan_id: this.planId, assignments: list });
       const st = f.start;
       clear(out);
-      out.append(h("p", { text: `Flight ${shortId(f.id)}: ${f.status}${st.start_spread_s !== undefined ? `, starts within ${(st.start_spread_s * 1000).toFixed(0)} ms` : ""}` }));
+      // the flight's status here follows the flight (renderFlight), it does not stay "flying"
+      out.append(h("p", {}, [`Flight ${shortId(f.id)}: `, h("span", { "data-flight-status": f.id, text: f.status }),
+        st.start_spread_s !== undefined ? `, started within ${(st.start_spread_s * 1000).toFixed(0)} ms` : ""]));
       out.append(ackList(list.map((a) => {
         const arm = (st.arm || {})[a.vehicle_id];
         const go = (st.mission_start || {})[a.vehicle_id];
@@ -286,25 +316,41 @@ export class FleetPanel {
     const sel = clear(document.getElementById("flight-pick"));
     const chosen = pick || (this.flight && flights.some((f) => f.id === this.flight.id) ? this.flight.id : flights[0] && flights[0].id);
     for (const f of flights) {
-      sel.append(h("option", { value: f.id, text: `${shortId(f.id)} · ${f.status} · ${new Date(f.created).toLocaleTimeString()}`, selected: f.id === chosen }));
+      sel.append(h("option", { value: f.id, text: flightLabel(f), selected: f.id === chosen }));
     }
     if (chosen) await this.showFlight(chosen);
-    else this.flight = null;
+    else {
+      this.flight = null;
+      this.flightId = null;
+    }
   }
 
-  async showFlight(id) {
+  /** Show flight `id` (chosen, or the one to follow): read now, or as soon as a read may go. */
+  showFlight(id) {
+    this.flightId = id;
+    return this.loadFlight();
+  }
+
+  async readFlight() {
+    const id = this.flightId;
+    if (!id) return;
     clearTimeout(this.flightTimer);
     const f = await this.ctx.api.get(`/flights/${id}`);
+    if (id !== this.flightId) return; // another flight was chosen meanwhile: its read follows
     const changed = !this.flight || this.flight.id !== f.id;
     this.flight = f;
     this.renderFlight(changed);
     if (f.status === "flying") {
-      this.flightTimer = setTimeout(() => this.showFlight(id).catch(() => {}), POLL_MS * 1.5);
+      this.flightTimer = setTimeout(() => this.loadFlight().catch(() => {}), FLIGHT_POLL_MS);
     }
   }
 
   renderFlight(changed) {
     const f = this.flight;
+    // every label of this flight says its status now (the picker, the start's answer)
+    const option = [...document.getElementById("flight-pick").options].find((o) => o.value === f.id);
+    if (option) option.textContent = flightLabel(f);
+    for (const el of document.querySelectorAll(`[data-flight-status="${CSS.escape(f.id)}"]`)) el.textContent = f.status;
     const body = clear(document.getElementById("flight-body"));
     body.append(h("p", { "data-flight": f.id, "data-status": f.status, text: `Flight ${shortId(f.id)}: ${f.status}` }));
     const prev = new Map([...document.querySelectorAll("#flight-commands input[data-target]")].map((c) => [c.dataset.target, c.checked]));
@@ -315,7 +361,7 @@ export class FleetPanel {
         h("td", { text: `${this.name(v.vehicle_id)} (UAV ${v.uav})` }),
         h("td", { text: v.state }),
         h("td", { text: v.slot === null ? "–" : `${Math.min(v.slot, v.slots - 1)}/${v.slots - 1}` }),
-        h("td", { text: `${v.current_item ?? "–"}/${v.items}` }),
+        h("td", { text: `${this.currentItem(v) ?? "–"}/${v.items}` }),
         h("td", { text: v.max_lag_s === null ? "–" : `${v.max_lag_s.toFixed(1)} s` }),
       ]))),
     ]);
@@ -348,6 +394,13 @@ export class FleetPanel {
       cmds.append(h("button", { type: "button", class: command === "rtl" || command === "land" ? "danger" : "",
         "data-command": command, text: `${label}…`, onclick: () => this.command(command, label, what) }));
     }
+  }
+
+  /** The item a vehicle of the flight flies to: while it flies, as the vehicle reports it
+   * (read each second), else as the flight recorded it. */
+  currentItem(v) {
+    const live = this.flight.status === "flying" ? this.byId.get(v.vehicle_id) : null;
+    return (live && live.mission.current) ?? v.current_item;
   }
 
   async command(command, label, what) {

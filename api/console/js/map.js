@@ -1,10 +1,23 @@
 // The plan's map in local metres (x east, y north; north up): the area, optional basemap tiles,
 // graph edges, condensed waypoints, each UAV's trajectory, the users (priority users as
 // diamonds, coloured by outage at the shown slot), which UAV serves whom, the UAVs at the shown
-// slot and the live vehicles over the planned tracks.
+// slot and the live vehicles over the planned tracks; metre ticks along the south and west
+// edges, a scale bar and the north arrow in the margin, and a legend of every kind of mark.
 
 import { tilesFor, toLocal } from "./geo.js";
 import { clear, fmt, h, outageColour, svg, uavColour } from "./svg.js";
+
+/** A round length near `m` metres (1, 2 or 5 times a power of ten): ticks and the scale bar. */
+export function niceStep(m) {
+  const p = 10 ** Math.floor(Math.log10(m));
+  const f = m / p;
+  return (f < 1.5 ? 1 : f < 3.5 ? 2 : f < 7.5 ? 5 : 10) * p;
+}
+
+/** Whether boxes [x0, y0, x1, y1] overlap. */
+function overlaps(a, b) {
+  return a[0] < b[2] && b[0] < a[2] && a[1] < b[3] && b[1] < a[3];
+}
 
 /** The trajectory's distinct consecutive positions (a UAV holding a waypoint draws one point). */
 function condensed(positions) {
@@ -56,9 +69,12 @@ export class PlanMap {
     this.width = sc.width_m;
     this.height = sc.height_m;
     this.origin = sc.origin;
-    const pad = 0.04 * Math.max(this.width, this.height);
-    this.el.setAttribute("viewBox", `${-pad} ${-pad} ${this.width + 2 * pad} ${this.height + 2 * pad}`);
     this.unit = Math.max(this.width, this.height) / 100; // symbol size
+    const u = this.unit;
+    // margins [m of the map]: tick labels and axis names west and south, scale and north above
+    const m = { west: 13 * u, south: 10 * u, north: 9 * u, east: 3 * u };
+    this.el.setAttribute("viewBox", `${-m.west} ${-m.north} ${this.width + m.west + m.east} ` +
+      `${this.height + m.north + m.south}`);
     const L = (name) => {
       const g = svg("g", { class: name, id: `layer-${name}` });
       this.el.append(g);
@@ -66,7 +82,7 @@ export class PlanMap {
       return g;
     };
     const base = L("basemap");
-    this.drawTiles(base, pad);
+    this.drawTiles(base, m);
     // the area over the tiles (outline only then), under everything else
     this.el.append(svg("rect", {
       class: this.tiles ? "area tiled" : "area", x: 0, y: 0, width: this.width, height: this.height,
@@ -120,24 +136,85 @@ export class PlanMap {
     const uavs = L("uavs");
     const n = plan.trajectories.length;
     this.uavEls = plan.trajectories.map((t, i) => {
-      // later UAVs smaller and on top: UAVs at the same waypoint stay visible as rings
+      // later UAVs smaller and on top: UAVs at the same waypoint stay visible as rings (their
+      // labels are stacked apart by layoutLabels)
       const r = this.unit * (1.1 + 0.45 * Math.min(n - 1 - i, 4));
       const g = svg("g", { class: "uav-marker", "data-uav": t.uav });
       g.append(svg("circle", { r, fill: uavColour(t.uav) }));
-      g.append(svg("text", { x: r + this.unit * 0.4, y: -r + this.unit * 0.6 * i, "font-size": this.unit * 2.6 }, [`UAV ${t.uav}`]));
+      g.append(svg("text", { class: "label", x: r + this.unit * 0.4, y: this.unit * 0.9, "data-y0": this.unit * 0.9,
+        "font-size": this.unit * 2.6 }, [`UAV ${t.uav}`]));
       g.append(svg("title", {}, [`UAV ${t.uav}`]));
       uavs.append(g);
       return g;
     });
     L("trails");
     L("vehicles");
+    this.drawFrame(L("frame"));
     this.drawLegend();
     this.setSlot(0);
   }
 
-  drawTiles(layer, pad) {
+  /** Metre ticks along the area's south and west edges, the scale bar and the north arrow. */
+  drawFrame(layer) {
+    const u = this.unit;
+    const font = 2.4 * u;
+    const step = niceStep(Math.max(this.width, this.height) / 5);
+    const label = (x, y, text, attrs = {}) => svg("text", { x, y, "font-size": font, ...attrs }, [text]);
+    for (let x = 0; x <= this.width + 1e-9; x += step) {
+      layer.append(svg("line", { class: "tick", "data-tick-x-m": x, x1: x, y1: this.height, x2: x, y2: this.height + 1.5 * u }));
+      layer.append(label(x, this.height + 1.5 * u + font, `${Number(x.toPrecision(6))}`, { "text-anchor": "middle" }));
+    }
+    for (let y = 0; y <= this.height + 1e-9; y += step) {
+      layer.append(svg("line", { class: "tick", "data-tick-y-m": y, x1: -1.5 * u, y1: this.y(y), x2: 0, y2: this.y(y) }));
+      layer.append(label(-2 * u, this.y(y) + 0.35 * font, `${Number(y.toPrecision(6))}`, { "text-anchor": "end" }));
+    }
+    layer.append(label(this.width / 2, this.height + 1.5 * u + 2.3 * font, "east [m]", { "text-anchor": "middle", class: "axis-name" }));
+    const wx = -2 * u - 2.6 * font;
+    layer.append(label(wx, this.height / 2, "north [m]", {
+      "text-anchor": "middle", class: "axis-name", transform: `rotate(-90 ${wx} ${this.height / 2})`,
+    }));
+    // the scale bar: a round length about a quarter of the area's width, above its west end
+    const bar = niceStep(this.width / 4);
+    const by = -3.5 * u;
+    const scale = svg("g", { class: "scale-bar", "data-length-m": bar });
+    scale.append(svg("path", { d: `M0,${by - u}V${by}H${bar}V${by - u}` }));
+    scale.append(label(bar + u, by, `${bar} m`));
+    layer.append(scale);
+    // north is up: the arrow above the area's east end
+    const nx = this.width - 2 * u;
+    const north = svg("g", { class: "north", "aria-label": "north" });
+    north.append(svg("path", { d: `M${nx},${-8 * u}L${nx + 1.3 * u},${-3.6 * u}L${nx},${-4.6 * u}L${nx - 1.3 * u},${-3.6 * u}Z` }));
+    north.append(label(nx - 2.2 * u, -5 * u, "N", { "text-anchor": "end", "font-weight": 700 }));
+    layer.append(north);
+  }
+
+  /** Labels of the UAVs and vehicles stacked apart where markers meet (one launch point). */
+  layoutLabels() {
+    const placed = [];
+    for (const g of [...this.layers.uavs.children, ...this.layers.vehicles.children]) {
+      const text = g.querySelector("text.label");
+      if (!text) continue;
+      const font = Number(text.getAttribute("font-size"));
+      const x0 = Number(g.dataset.x) + Number(text.getAttribute("x"));
+      const y0 = this.y(Number(g.dataset.y)) + Number(text.dataset.y0);
+      const wide = 0.62 * font * text.textContent.length;
+      const line = 1.3 * font;
+      let box = null;
+      for (let k = 0; k < 24; k++) {
+        const y = y0 + k * line; // the baseline; a line reaches a font size above, a third below
+        box = [x0, y - font, x0 + wide, y + 0.3 * font];
+        if (!placed.some((b) => overlaps(b, box))) {
+          text.setAttribute("y", String(Number(text.dataset.y0) + k * line));
+          break;
+        }
+      }
+      placed.push(box);
+    }
+  }
+
+  drawTiles(layer, m) {
     if (!this.tiles) return;
-    const box = { x0: -pad, y0: -pad, x1: this.width + pad, y1: this.height + pad };
+    const box = { x0: -m.west, y0: -m.south, x1: this.width + m.east, y1: this.height + m.north };
     for (const t of tilesFor(box, this.origin)) {
       const href = this.tiles.url.replace("{z}", t.z).replace("{x}", t.x).replace("{y}", t.y);
       layer.append(svg("image", {
@@ -149,15 +226,21 @@ export class PlanMap {
 
   drawLegend() {
     const lg = clear(this.legend);
+    const entry = (kind, text) => h("span", { "data-legend": kind }, [h("span", { class: `sw ${kind}` }), text]);
     for (const t of this.plan.trajectories) {
       const sw = h("span", { class: "sw" });
       sw.style.background = uavColour(t.uav);
-      lg.append(h("span", {}, [sw, `UAV ${t.uav}`]));
+      lg.append(h("span", { "data-legend": "uav" }, [sw, `UAV ${t.uav}`]));
     }
-    lg.append(h("span", {}, [h("span", { class: "sw prio" }), "priority user"]));
-    lg.append(h("span", {}, [h("span", { class: "sw user" }), "user"]));
-    lg.append(h("span", {}, [h("span", { class: "sw ramp" }), "outage 0 → 1"]));
-    lg.append(h("span", {}, [h("span", { class: "sw vehicle" }), "vehicle (live)"]));
+    lg.append(entry("track", "planned track (UAV's colour)"));
+    lg.append(entry("trail", "flown track (live)"));
+    lg.append(entry("waypoint", "waypoint"));
+    lg.append(entry("edge", "graph edge"));
+    lg.append(entry("link", "serves (at the shown slot)"));
+    lg.append(entry("prio", "priority user"));
+    lg.append(entry("user", "user"));
+    lg.append(entry("ramp", "outage 0 → 1"));
+    lg.append(entry("vehicle", "vehicle (live)"));
     if (this.tiles && this.tiles.attribution) lg.append(h("span", { class: "muted", text: this.tiles.attribution }));
   }
 
@@ -199,9 +282,10 @@ export class PlanMap {
       }
     });
     const p = this.plan;
-    this.desc.textContent = `${p.scenario.width_m} by ${p.scenario.height_m} m area, ` +
+    this.desc.textContent = `${p.scenario.width_m} by ${p.scenario.height_m} m area, north up, ` +
       `${xy.length} users (${prio.filter(Boolean).length} priority), ${p.waypoints_m.length} waypoints, ` +
       `${trajs.length} UAV trajectories; slot ${t} of ${this.slots}.`;
+    this.layoutLabels();
   }
 
   /** Live vehicles: a marker at each one's position (colour of the UAV it flies) and its trail. */
@@ -233,10 +317,11 @@ export class PlanMap {
         transform: `translate(${x} ${this.y(y)})`,
       });
       g.append(svg("path", { d: `M0,${-s}L${s * 0.8},${s * 0.7}L${-s * 0.8},${s * 0.7}Z`, fill: colour }));
-      g.append(svg("text", { x: s, y: s * 1.6, "font-size": this.unit * 2.6 }, [v.name]));
+      g.append(svg("text", { class: "label", x: s, y: s * 1.6, "data-y0": s * 1.6, "font-size": this.unit * 2.6 }, [v.name]));
       g.append(svg("title", {}, [`${v.name}: ${v.mode || "mode unknown"}, ${v.position.relative_alt_m.toFixed(0)} m, (${x.toFixed(0)}, ${y.toFixed(0)}) m`]));
       layer.append(g);
     }
     for (const id of [...this.trails.keys()]) if (!seen.has(id)) this.trails.delete(id);
+    this.layoutLabels();
   }
 }

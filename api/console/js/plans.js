@@ -26,6 +26,7 @@ export class PlansPanel {
     this.jobs = new Map();
     this.order = [];
     this.selected = null;
+    this.submitted = null; // the plan this tab's form submitted last: its status line follows it
     // Answers can come back in another order than their requests went out: each plan shows
     // the answer of its latest request (a request's number is taken as it goes out).
     this.requests = 0;
@@ -63,6 +64,18 @@ export class PlansPanel {
 
   render() {
     keepingFocus(this.tbody, "plan", () => this.draw());
+    this.submittedStatus();
+  }
+
+  /** The form's line about the plan it submitted, as that plan is now (never "queued" after
+   * it failed). */
+  submittedStatus() {
+    const j = this.submitted && this.jobs.get(this.submitted);
+    if (!j) return;
+    const status = document.getElementById("plan-form-status");
+    status.className = j.status === "failed" ? "status error" : "status";
+    status.textContent = `Plan ${shortId(j.id)} ${j.status}` +
+      (j.error ? `: ${j.error.message}${j.error.field ? ` (field: ${j.error.field})` : ""}` : "") + ".";
   }
 
   draw() {
@@ -117,11 +130,11 @@ export class PlansPanel {
 
   // --- the new-plan form ---
   async initForm() {
-    const { presets, schemes } = await this.ctx.planOptions();
+    const { presets, schemes, preset, scheme } = await this.ctx.planOptions();
     const ps = document.getElementById("pf-preset");
-    for (const p of presets) ps.append(h("option", { value: p, text: p }));
+    for (const p of presets) ps.append(h("option", { value: p, text: p, selected: p === preset }));
     const ss = document.getElementById("pf-scheme");
-    for (const s of schemes) ss.append(h("option", { value: s, text: schemeLabel(s), selected: s === "qap" }));
+    for (const s of schemes) ss.append(h("option", { value: s, text: schemeLabel(s), selected: s === scheme }));
     const radios = this.form.querySelectorAll('input[name="users"]');
     const sync = () => {
       const v = this.form.querySelector('input[name="users"]:checked').value;
@@ -183,50 +196,70 @@ export class PlansPanel {
       const job = await this.ctx.api.post("/plans", await this.body());
       this.jobs.set(job.id, job);
       if (!this.order.includes(job.id)) this.order.unshift(job.id);
-      status.textContent = `Plan ${shortId(job.id)} ${job.status}.`;
+      this.submitted = job.id;
       this.select(job.id);
     } catch (e) {
+      this.submitted = null;
       status.className = "status error";
       status.textContent = describeError(e);
     }
   }
 }
 
-/** The training curve: every episode's return (light) and its moving average. */
-function drawCurve(el, returns) {
+/**
+ * The training curve as the CLI's plot draws it (gcqap_mission/plotting.py): each episode's
+ * return divided by its slots, the system reward per slot (light), and from ten episodes on
+ * its moving mean over max(5, episodes / 20) episodes, drawn from the first full window.
+ */
+function drawCurve(el, returns, slotsPerEpisode) {
   clear(el);
   const desc = svg("desc", { id: "curve-desc" });
   el.append(desc);
   const w = Math.max(el.clientWidth || 600, 200);
-  const hgt = 160;
+  const hgt = 180;
   el.setAttribute("viewBox", `0 0 ${w} ${hgt}`);
   if (!returns.length) {
     desc.textContent = "No training returns.";
     return;
   }
-  const left = 56;
-  const bottom = hgt - 22;
-  const lo = Math.min(...returns);
-  const hi = Math.max(...returns);
+  const perSlot = returns.map((r) => r / slotsPerEpisode);
+  const left = 84;
+  const top = 22;
+  const bottom = hgt - 30;
+  const lo = Math.min(...perSlot);
+  const hi = Math.max(...perSlot);
   const span = hi - lo || 1;
-  const X = (i) => left + ((w - left - 8) * i) / Math.max(returns.length - 1, 1);
-  const Y = (v) => 8 + ((bottom - 8) * (hi - v)) / span;
-  const win = Math.max(1, Math.round(returns.length / 20));
-  const avg = returns.map((_, i) => {
-    const a = returns.slice(Math.max(0, i - win + 1), i + 1);
-    return a.reduce((s, x) => s + x, 0) / a.length;
-  });
-  const pts = (arr) => arr.map((v, i) => `${X(i).toFixed(1)},${Y(v).toFixed(1)}`).join(" ");
+  const X = (i) => left + ((w - left - 8) * i) / Math.max(perSlot.length - 1, 1);
+  const Y = (v) => top + ((bottom - top) * (hi - v)) / span;
+  const win = perSlot.length >= 10 ? Math.max(5, Math.floor(perSlot.length / 20)) : 0;
+  const mean = [];
+  for (let i = win - 1; win && i < perSlot.length; i++) {
+    mean.push([i, perSlot.slice(i - win + 1, i + 1).reduce((a, x) => a + x, 0) / win]);
+  }
+  const pts = (pairs) => pairs.map(([i, v]) => `${X(i).toFixed(1)},${Y(v).toFixed(1)}`).join(" ");
   el.append(svg("line", { class: "axis", x1: left, y1: bottom, x2: w - 8, y2: bottom }));
-  el.append(svg("line", { class: "axis", x1: left, y1: 8, x2: left, y2: bottom }));
-  el.append(svg("polyline", { class: "raw", points: pts(returns) }));
-  el.append(svg("polyline", { class: "line", points: pts(avg) }));
-  el.append(svg("text", { x: left - 4, y: 14, "text-anchor": "end" }, [hi.toPrecision(3)]));
+  el.append(svg("line", { class: "axis", x1: left, y1: top, x2: left, y2: bottom }));
+  el.append(svg("polyline", { class: "raw", points: pts(perSlot.map((v, i) => [i, v])) }));
+  if (mean.length) el.append(svg("polyline", { class: "line", points: pts(mean) }));
+  el.append(svg("text", { x: left - 4, y: top + 4, "text-anchor": "end" }, [hi.toPrecision(3)]));
   el.append(svg("text", { x: left - 4, y: bottom, "text-anchor": "end" }, [lo.toPrecision(3)]));
-  el.append(svg("text", { x: left, y: hgt - 6 }, ["episode 1"]));
-  el.append(svg("text", { x: w - 8, y: hgt - 6, "text-anchor": "end" }, [`${returns.length}`]));
-  desc.textContent = `Return per training episode over ${returns.length} episodes, from ${lo.toPrecision(3)} ` +
-    `to ${hi.toPrecision(3)}; last ${win}-episode mean ${avg[avg.length - 1].toPrecision(3)}.`;
+  el.append(svg("text", { x: left, y: bottom + 14 }, ["1"]));
+  el.append(svg("text", { x: w - 8, y: bottom + 14, "text-anchor": "end" }, [`${perSlot.length}`]));
+  el.append(svg("text", { class: "axis-label", x: (left + w) / 2, y: hgt - 4, "text-anchor": "middle" }, ["episode"]));
+  const mid = (top + bottom) / 2;
+  el.append(svg("text", { class: "axis-label", id: "curve-y-label", x: 12, y: mid, "text-anchor": "middle",
+    transform: `rotate(-90 12 ${mid})` }, ["system reward per slot"]));
+  const key = svg("g", { class: "key", transform: `translate(${left + 8} 12)` });
+  key.append(svg("line", { class: "raw", x1: 0, y1: -4, x2: 18, y2: -4 }));
+  key.append(svg("text", { x: 22, y: 0 }, ["per episode"]));
+  if (mean.length) {
+    key.append(svg("line", { class: "line", x1: 110, y1: -4, x2: 128, y2: -4 }));
+    key.append(svg("text", { x: 132, y: 0 }, [`moving mean (${win})`]));
+  }
+  el.append(key);
+  const last = mean.length ? `; last ${win}-episode mean ${mean[mean.length - 1][1].toPrecision(3)}` : "";
+  desc.textContent = `System reward per slot of each training episode (its return over ${slotsPerEpisode} ` +
+    `slots), ${perSlot.length} episodes, from ${lo.toPrecision(3)} to ${hi.toPrecision(3)}${last}.`;
 }
 
 function summaryTable(s) {
@@ -249,7 +282,7 @@ function summaryTable(s) {
     `${s.scheme_label}, seed ${s.seed}: ${s.num_uavs} UAVs, ${s.num_users} users (${s.num_priority_users} priority), ` +
     `${s.waypoints} waypoints of ${s.candidate_count} candidates, ${s.graph_edges} edges; ` +
     `${s.condensation_cost_name} ${fmt(s.condensation_cost, 1)}; ` +
-    `mean rate ${s.mean_rate_bps === null ? "–" : (s.mean_rate_bps / 1e6).toFixed(2)} Mbit/s; ` +
+    `mean rate per user ${s.mean_rate_bps === null ? "–" : `${(s.mean_rate_bps / 1e3).toFixed(1)} kbit/s`}; ` +
     `planned in ${fmt(t.total, 2)} s` + (s.oracle ? `; oracle ${s.oracle.exhaustive ? "exhaustive" : "local search"}, ` +
       `${s.oracle.tuples_scored} placements scored` : "; no oracle"),
   ]);
@@ -342,7 +375,7 @@ export class PlanView {
     document.getElementById("plan-details").hidden = false;
     const sum = clear(document.getElementById("summary"));
     for (const node of summaryTable(j.summary)) sum.append(node);
-    drawCurve(document.getElementById("curve"), plan.training_returns);
+    drawCurve(document.getElementById("curve"), plan.training_returns, plan.scenario.learning.slots_per_episode);
     const sel = clear(document.getElementById("export-uav"));
     for (const t of plan.trajectories) sel.append(h("option", { value: t.uav, text: `UAV ${t.uav}` }));
     document.getElementById("export-status").textContent = "";
