@@ -54,7 +54,10 @@ class StatusTextOut(BaseModel):
 
 class MissionStateOut(BaseModel):
     current: int | None = Field(description="the item the vehicle flies to (MISSION_CURRENT.seq)")
-    total: int | None
+    total: int | None = Field(
+        description="items of the mission on the vehicle (MISSION_CURRENT.total; 0: it holds no "
+        "mission, which MAVLink reports as UINT16_MAX)"
+    )
     state: int | None = Field(description="MISSION_CURRENT.mission_state")
     reached: list[int] = Field(description="items reached (MISSION_ITEM_REACHED), in order")
     reported_ids: dict[str, int] | None = Field(
