@@ -5,6 +5,8 @@ from __future__ import annotations
 import re
 
 from gcqap_mission.cli.app import run
+from gcqap_mission.cli.plan import SchemeOpt
+from gcqap_mission.presets import PRESET_NAMES
 
 
 def _help(capsys) -> str:
@@ -14,8 +16,8 @@ def _help(capsys) -> str:
 
 def test_help_shows_the_choices_of_preset_and_scheme(capsys):
     text = _help(capsys)
-    assert "--preset <letter|operational>" in text
-    assert "--scheme <kmeans|snrp|qap>" in text
+    assert f"--preset <{'|'.join(PRESET_NAMES)}>" in text
+    assert f"--scheme <{'|'.join(s.value for s in SchemeOpt)}>" in text
 
 
 def test_the_altitudes_example_of_the_help_is_accepted(capsys):
