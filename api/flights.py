@@ -1,8 +1,11 @@
 """Flights: a plan flown by registered vehicles, started together and followed.
 
 ``start`` first checks every vehicle (link up, holds this plan's UAV and is in sync, disarmed,
-position known, not flying or busy); if any fails, :class:`NotReady` lists the reasons per
-vehicle and nothing is sent to any. Otherwise it arms every vehicle at once, then sends every
+position known, not flying or busy, and able to fly it: the speed, acceleration and ceiling its
+parameters report over MAVLink against what its mission commands and the timing assumes, by
+:func:`~gcqap_mission.mavlink.params.check_needs`'s rule); if any fails, :class:`NotReady` lists
+the reasons per vehicle and nothing is sent to any. What the check could not verify is in each
+vehicle's ``warnings`` (and in the flight's ``start.readiness``, with the limits read). Otherwise it arms every vehicle at once, then sends every
 MISSION_START back to back and reports the spread of the acknowledged start times. A monitor
 follows each vehicle (positions on the vehicle's clock, reached items, link lost) until every
 vehicle has landed or is lost; :meth:`Flights.view` adds the flown-against-planned outage and the
@@ -56,9 +59,11 @@ from api.planning import Limits, ReplanRequest, check_limits
 from api.problems import error_out
 from api.store import JobDoc, PlanRecord
 from gcqap_mission.errors import ConfigError, GcqapError, MissionRejected, MissionTimeout
+from gcqap_mission.mavlink.params import FlightNeeds, VehicleLimits, check_needs
 from gcqap_mission.mission.convert import UavMission, slot_runs
 from gcqap_mission.mission.geo import geodetic_to_local
-from gcqap_mission.mission.items import MissionType
+from gcqap_mission.mission.items import MavCmd, MissionType
+from gcqap_mission.mission.limits import FlightLimits
 from gcqap_mission.model.scenario import Scenario, User
 from gcqap_mission.planner import Plan
 from gcqap_mission.replan import StartPosition
@@ -188,6 +193,8 @@ class Flights:
         self, plan_id: str, assignments: Sequence[Assignment]
     ) -> list[dict[str, Any]]:
         missions = {m.uav: m for m in await self.fleet.missions(plan_id)}
+        # the acceleration the missions' timing assumes (None: speed changes at once)
+        accel = FlightLimits.from_scenario((await self._plan(plan_id)).scenario).max_accel_m_s2
         out = []
         seen: set[str] = set()
         for i, a in enumerate(assignments):
@@ -230,8 +237,16 @@ class Flights:
                 reasons.append(f"in flight {other}")
             if a.vehicle_id in self.fleet._busy:  # noqa: SLF001 - same package
                 reasons.append("busy with an upload")
+            warnings: list[str] = []
+            limits: dict[str, Any] | None = None
+            if link is not None and link.client is not None and s is not None and s.link == "up":
+                reported = await link.client.read_limits()
+                verdict = check_needs(_needs(missions[a.uav], accel), reported)
+                reasons.extend(verdict.refusals)
+                warnings.extend(verdict.warnings)
+                limits = _limits_doc(reported)
             out.append({"vehicle_id": a.vehicle_id, "uav": a.uav, "ready": not reasons,
-                        "reasons": reasons})  # fmt: skip
+                        "reasons": reasons, "warnings": warnings, "limits": limits})  # fmt: skip
         return out
 
     async def start(
@@ -252,6 +267,8 @@ class Flights:
             )  # fmt: skip
             for a in assignments
         }
+        start_readiness = [{"vehicle_id": c["vehicle_id"], "warnings": c["warnings"],
+                            "limits": c["limits"]} for c in checks]  # fmt: skip
         for v in vehicles.values():
             v.segments[0].reached_from = len(v.link.state.reached)
             await v.link.command(511, (float(tm.GLOBAL_POSITION_INT), float(TRACK_INTERVAL_US)))
@@ -260,7 +277,8 @@ class Flights:
         arms = await asyncio.gather(*(v.link.command(tm.MAV_CMD_COMPONENT_ARM_DISARM, (1.0,))
                                       for v in vehicles.values()))  # fmt: skip
         start: dict[str, Any] = {
-            "arm": {vid: a.result for vid, a in zip(vehicles, arms, strict=True)}
+            "arm": {vid: a.result for vid, a in zip(vehicles, arms, strict=True)},
+            "readiness": start_readiness,
         }
         status = "flying"
         if not all(a.accepted for a in arms):
@@ -847,6 +865,21 @@ class Flights:
         scenario = request.scenario(parent)
         check_limits(scenario, oracle=request.oracle, limits=self.limits)
         return self.jobs.submit_replan(request, scenario, submitted_by="periodic re-plan")
+
+
+def _needs(mission: UavMission, accel_m_s2: float | None) -> FlightNeeds:
+    """What ``mission`` asks of its vehicle: its speed, the acceleration its timing assumes and
+    its highest item above home."""
+    heights = [it.z for it in mission.mission
+               if it.command in (MavCmd.NAV_TAKEOFF, MavCmd.NAV_WAYPOINT)]  # fmt: skip
+    return FlightNeeds(speed_m_s=mission.speed_m_s, accel_m_s2=accel_m_s2,
+                       altitude_m=max(heights, default=0.0))  # fmt: skip
+
+
+def _limits_doc(limits: VehicleLimits) -> dict[str, Any]:
+    return {"autopilot": limits.autopilot, "max_speed_m_s": limits.max_speed_m_s,
+            "max_accel_m_s2": limits.max_accel_m_s2, "max_alt_m": limits.max_alt_m,
+            "parameters": {name: raw for name, raw in limits.sources.values()}}  # fmt: skip
 
 
 def _predicted(plan: Plan) -> dict[str, float]:

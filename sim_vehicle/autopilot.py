@@ -19,6 +19,12 @@ param2 forces), 22 takeoff (param7 altitude above home, NaN = default), 21 land,
 param2/3 the PX4 main/sub mode), 178 DO_CHANGE_SPEED, 224 DO_SET_MISSION_CURRENT, 511
 SET_MESSAGE_INTERVAL, 512 REQUEST_MESSAGE, 520 REQUEST_AUTOPILOT_CAPABILITIES; anything else gets
 MAV_RESULT_UNSUPPORTED. Rally points are stored and served but RTL returns home.
+
+Parameters (PARAM_REQUEST_READ by name or index, PARAM_REQUEST_LIST; answered with PARAM_VALUE,
+all REAL32; a name it does not have goes unanswered, as on PX4): the speed and acceleration
+limits it flies by, under PX4's names (``config.param_names`` "px4": MPC_XY_VEL_MAX,
+MPC_XY_CRUISE, MPC_ACC_HOR [m/s, m/s^2], MPC_Z_VEL_MAX_UP/DN, GF_MAX_VER_DIST 0 = no ceiling) or
+ArduPilot's ("ardupilot": WPNAV_SPEED, WPNAV_ACCEL, WPNAV_SPEED_UP/DN in cm/s and cm/s^2).
 """
 
 from __future__ import annotations
@@ -69,6 +75,25 @@ _ID_MISSION_CURRENT = mav2.MAVLINK_MSG_ID_MISSION_CURRENT
 _ID_EXT_STATE = mav2.MAVLINK_MSG_ID_EXTENDED_SYS_STATE
 _ID_HOME = mav2.MAVLINK_MSG_ID_HOME_POSITION
 _ID_VERSION = mav2.MAVLINK_MSG_ID_AUTOPILOT_VERSION
+
+
+def parameters(config: VehicleConfig) -> dict[str, float]:
+    """The parameters the vehicle answers, in index order, under ``config.param_names``."""
+    if config.param_names == "ardupilot":  # centimetres
+        return {
+            "WPNAV_SPEED": config.max_speed_m_s * 100.0,
+            "WPNAV_ACCEL": config.max_accel_m_s2 * 100.0,
+            "WPNAV_SPEED_UP": config.max_climb_m_s * 100.0,
+            "WPNAV_SPEED_DN": config.max_descent_m_s * 100.0,
+        }
+    return {
+        "MPC_XY_VEL_MAX": config.max_speed_m_s,
+        "MPC_XY_CRUISE": config.cruise_speed_m_s,
+        "MPC_ACC_HOR": config.max_accel_m_s2,
+        "MPC_Z_VEL_MAX_UP": config.max_climb_m_s,
+        "MPC_Z_VEL_MAX_DN": config.max_descent_m_s,
+        "GF_MAX_VER_DIST": 0.0,
+    }
 
 
 def custom_mode_of(mode: FlightMode) -> int:
@@ -130,6 +155,8 @@ class SimAutopilot:
             mav2.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: lambda p: self._queue_message(_ID_VERSION),
         }
 
+        self.params = parameters(config)
+
     # ---- readers -------------------------------------------------------------------------------
 
     def plan(self, mission_type: int) -> tuple[MissionItem, ...]:
@@ -181,7 +208,20 @@ class SimAutopilot:
         if kind == "SET_MODE":
             self._apply_custom_mode(int(msg.base_mode), int(msg.custom_mode))
             return []
+        if kind == "PARAM_REQUEST_READ":
+            index = int(msg.param_index)  # -1: by name
+            name = dict(enumerate(self.params)).get(index, "") if index >= 0 else str(msg.param_id)
+            return [self._param_value(name)] if name in self.params else []
+        if kind == "PARAM_REQUEST_LIST":
+            return [self._param_value(name) for name in self.params]
         return []
+
+    def _param_value(self, name: str) -> mav2.MAVLink_message:
+        names = list(self.params)
+        return mav2.MAVLink_param_value_message(
+            name.encode("ascii"), self.params[name], mav2.MAV_PARAM_TYPE_REAL32, len(names),
+            names.index(name),
+        )  # fmt: skip
 
     def tick(self, now_s: float) -> list[mav2.MAVLink_message]:
         """Advance the simulation to ``now_s`` and return due stream messages and events."""

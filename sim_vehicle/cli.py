@@ -27,6 +27,7 @@ from sim_vehicle.fleet import SimFleet
 logger = logging.getLogger(__name__)
 
 DEFAULT_BASE_PORT = 14540  # PX4 SITL's first vehicle port
+_DEFAULT = VehicleConfig()  # the defaults of the flags, defined once there
 
 # VehicleConfig field -> the flag that sets it, so errors name what the user typed.
 _FLAG_OF = {
@@ -42,6 +43,7 @@ _FLAG_OF = {
     "delay_s": "--delay-s",
     "signing_key": "--signing-key",
     "max_items": "--max-items",
+    "param_names": "--param-names",
 }
 
 
@@ -82,6 +84,7 @@ def build_config(
     signing_key: str | None,
     allow_unsigned: str,
     max_items: int,
+    param_names: str = _DEFAULT.param_names,
 ) -> VehicleConfig:
     """The template VehicleConfig of the ``sim`` flags (errors name the flag)."""
     for flag, value in (("--loss", loss), ("--duplicate", duplicate), ("--reorder", reorder),
@@ -113,6 +116,7 @@ def build_config(
             signing_key=parse_key(signing_key) if signing_key else None,
             allow_unsigned=names,
             max_items=max_items,
+            param_names=param_names,
         )
     except ConfigError as exc:
         raise ConfigError(
@@ -153,8 +157,23 @@ def sim(
         str | None, typer.Option(help="Home as LAT,LON,ALT (deg, deg, m AMSL).")
     ] = None,
     speedup: Annotated[float, typer.Option(help="Simulated seconds per wall second.")] = 1.0,
-    max_speed: Annotated[float, typer.Option(help="Maximum horizontal speed, m/s.")] = 12.0,
-    cruise_speed: Annotated[float, typer.Option(help="Default mission speed, m/s.")] = 5.0,
+    max_speed: Annotated[
+        float,
+        typer.Option(
+            help="Maximum horizontal speed, m/s (default: what plans command; a stock PX4 flies "
+            "at most 12). Read back as MPC_XY_VEL_MAX (or WPNAV_SPEED)."
+        ),
+    ] = _DEFAULT.max_speed_m_s,
+    cruise_speed: Annotated[
+        float, typer.Option(help="Default mission speed, m/s.")
+    ] = _DEFAULT.cruise_speed_m_s,
+    param_names: Annotated[
+        str,
+        typer.Option(
+            help="Answer parameter reads with PX4's names (px4: MPC_XY_VEL_MAX, MPC_ACC_HOR in "
+            "m/s, m/s^2) or ArduPilot's (ardupilot: WPNAV_SPEED, WPNAV_ACCEL in cm/s, cm/s^2)."
+        ),
+    ] = _DEFAULT.param_names,
     loss: Annotated[float, typer.Option(help="Packet loss probability, each way.")] = 0.0,
     duplicate: Annotated[float, typer.Option(help="Duplication probability.")] = 0.0,
     reorder: Annotated[float, typer.Option(help="Reordering probability.")] = 0.0,
@@ -188,6 +207,7 @@ def sim(
         home=home, speedup=speedup, max_speed=max_speed, cruise_speed=cruise_speed, loss=loss,
         duplicate=duplicate, reorder=reorder, delay=delay, delay_s=delay_s, seed=seed,
         signing_key=signing_key, allow_unsigned=allow_unsigned, max_items=max_items,
+        param_names=param_names,
     )  # fmt: skip
     fleet_spec: int | list[VehicleConfig] = vehicles
     if state_dir is not None:

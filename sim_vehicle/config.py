@@ -52,6 +52,8 @@ class VehicleConfig:
         first_plan_id: Plan id of the first accepted plan (None: random, so restarts differ).
         state_path: JSON file holding the stored plans and the signing streams' last timestamps
             across restarts (see :mod:`sim_vehicle.store`); None keeps them in memory only.
+        param_names: Whose parameter names (and units) the vehicle answers parameter reads
+            with: "px4" (MPC_XY_VEL_MAX [m/s] ...) or "ardupilot" (WPNAV_SPEED [cm/s] ...).
     """
 
     sysid: int = 1
@@ -59,7 +61,9 @@ class VehicleConfig:
     home_lon_deg: float = 8.545594
     home_alt_m: float = 488.0
     speedup: float = 1.0
-    max_speed_m_s: float = 12.0
+    # What plans command by default (the scenario's v_max_m_s); a stock PX4 flies at most 12
+    # (MPC_XY_VEL_MAX): a vehicle slower than its plan falls behind the schedule on every leg.
+    max_speed_m_s: float = 15.0
     cruise_speed_m_s: float = 5.0
     max_climb_m_s: float = 3.0
     max_descent_m_s: float = 1.5
@@ -85,6 +89,7 @@ class VehicleConfig:
     mission_final_ack_repeats: int = 3
     first_plan_id: int | None = None
     state_path: Path | None = None
+    param_names: str = "px4"
 
     def __post_init__(self) -> None:
         if not 1 <= self.sysid <= 255:
@@ -133,6 +138,8 @@ class VehicleConfig:
             raise ConfigError(f"max items {self.max_items} not in 1..65535", field="max_items")
         if self.mission_max_retries < 0:
             raise ConfigError("retries must be >= 0", field="mission_max_retries")
+        if self.param_names not in ("px4", "ardupilot"):
+            raise ConfigError(f"{self.param_names!r} is not px4 or ardupilot", field="param_names")
         if self.mission_final_ack_repeats < 0:
             raise ConfigError("repeats must be >= 0", field="mission_final_ack_repeats")
 

@@ -169,10 +169,12 @@ def service(
 
 @contextlib.contextmanager
 def sim_vehicles(
-    count: int, *, base_port: int, speedup: float
+    count: int, *, base_port: int, speedup: float, max_speed_m_s: float = 15.0
 ) -> Iterator[tuple[list[str], Started]]:
     """``python -m sim_vehicle`` as a subprocess; yields the vehicles' URLs; SIGINT at the end."""
-    started = Started.start(sim_command(count, base_port=base_port, speedup=speedup))
+    started = Started.start(
+        sim_command(count, base_port=base_port, speedup=speedup, max_speed_m_s=max_speed_m_s)
+    )
     try:
         if started.proc.poll() is not None:
             raise DemoError(f"the simulator exited with code {started.proc.returncode}")

@@ -155,7 +155,11 @@ class Vehicles:
     def __init__(self, count: int, *, speedup: float = 100.0) -> None:
         self.base_port = free_udp_base_port(count)
         self.urls = [f"udpout:127.0.0.1:{self.base_port + i}" for i in range(count)]
-        self.process = Started.start(sim_command(count, base_port=self.base_port, speedup=speedup))
+        # as fast as the fast plans they fly (a slower vehicle fails the flight's readiness check)
+        fast = float(FAST_SCENARIO["v_max_m_s"])
+        self.process = Started.start(
+            sim_command(count, base_port=self.base_port, speedup=speedup, max_speed_m_s=fast)
+        )
 
     def close(self) -> None:
         self.process.stop(signal.SIGINT)

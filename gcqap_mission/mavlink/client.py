@@ -50,6 +50,15 @@ from gcqap_mission.mavlink.codec import (
     Other,
     Signing,
 )
+from gcqap_mission.mavlink.params import (
+    LIMIT_PARAM_GROUPS,
+    LIMIT_PARAM_NAMES,
+    ParamRead,
+    ParamRequestRead,
+    ParamValue,
+    VehicleLimits,
+    vehicle_limits,
+)
 from gcqap_mission.mavlink.protocol import (
     DEFAULT_TIMEOUT_S,
     ITEM_TIMEOUT_S,
@@ -260,6 +269,8 @@ class MissionClient:
         self._inbox: asyncio.Queue[MissionEvent] | None = None
         self._current_lock = asyncio.Lock()
         self._current_inbox: asyncio.Queue[CurrentEvent] | None = None
+        self._param_lock = asyncio.Lock()
+        self._param_inbox: asyncio.Queue[ParamValue] | None = None
         self._tasks: list[asyncio.Task[None]] = []
         self._heartbeat_seen = asyncio.Event()
         self._heard_s = -math.inf  # when anything last came from the vehicle
@@ -361,6 +372,9 @@ class MissionClient:
                 elif isinstance(received.event, CommandAck | Current):
                     if self._current_inbox is not None:
                         self._current_inbox.put_nowait(received.event)
+                elif isinstance(received.event, ParamValue):
+                    if self._param_inbox is not None:
+                        self._param_inbox.put_nowait(received.event)
                 elif self._inbox is not None:
                     self._inbox.put_nowait(received.event)
 
@@ -393,7 +407,7 @@ class MissionClient:
             self.link_error = exc
             _log.warning("send failed: %s", exc)
 
-    def _send(self, events: Sequence[MissionEvent | SetCurrent]) -> None:
+    def _send(self, events: Sequence[MissionEvent | SetCurrent | ParamRequestRead]) -> None:
         for event in events:
             self._send_raw(
                 self._codec.encode(
@@ -572,6 +586,47 @@ class MissionClient:
             finally:
                 self._current_inbox = None
         return sm.outcome()
+
+    async def read_params(
+        self,
+        names: Sequence[str],
+        *,
+        timeout_s: float = 0.5,
+        attempts: int = 3,
+        enough: Sequence[Sequence[str]] = (),
+    ) -> dict[str, float]:
+        """The vehicle's values of the parameters ``names`` (PARAM_REQUEST_READ by name, each
+        unanswered name asked again every ``timeout_s``, ``attempts`` sends at most; done early
+        once one group of ``enough`` has answered). A name the vehicle does not have is left
+        out: vehicles stay silent about those."""
+        sm = ParamRead(names=names, timeout_s=timeout_s, attempts=attempts, enough=enough)
+        self.start()
+        async with self._param_lock:
+            inbox: asyncio.Queue[ParamValue] = asyncio.Queue()
+            self._param_inbox = inbox
+            try:
+                self._send(sm.start(self._clock()))
+                while not sm.done:
+                    try:
+                        event = await asyncio.wait_for(
+                            inbox.get(), max(0.0, sm.wakeup_s - self._clock())
+                        )
+                        self._send(sm.receive(event, self._clock()))
+                    except TimeoutError:
+                        pass
+                    self._send(sm.poll(self._clock()))
+            finally:
+                self._param_inbox = None
+        return dict(sm.values)
+
+    async def read_limits(self, *, timeout_s: float = 0.5, attempts: int = 3) -> VehicleLimits:
+        """What the vehicle's parameters say it can fly (speed, acceleration, ceiling): PX4's and
+        ArduPilot's names asked at once (:data:`~gcqap_mission.mavlink.params.LIMIT_PARAMS`);
+        an empty :class:`VehicleLimits` if none answered."""
+        values = await self.read_params(
+            LIMIT_PARAM_NAMES, timeout_s=timeout_s, attempts=attempts, enough=LIMIT_PARAM_GROUPS
+        )
+        return vehicle_limits(values)
 
     async def _verify(
         self,

@@ -1,7 +1,9 @@
 """The only pymavlink importer: protocol events and :class:`MissionItem` <-> MAVLink 2 bytes.
 
 Besides the mission protocol: DO_SET_MISSION_CURRENT out (COMMAND_LONG), COMMAND_ACK and
-MISSION_CURRENT (with its ``mission_id`` extension) in, for setting the current item.
+MISSION_CURRENT (with its ``mission_id`` extension) in, for setting the current item; and the
+parameter protocol's PARAM_REQUEST_READ / PARAM_REQUEST_LIST out, PARAM_VALUE in
+(:mod:`gcqap_mission.mavlink.params`).
 
 One :class:`Codec` per link owns one ``mav2.MAVLink`` (its sequence number and signing state);
 nothing here touches ``mavutil`` globals or environment variables.
@@ -36,6 +38,7 @@ from dataclasses import dataclass, field
 from pymavlink.dialects.v20 import common as mav2
 
 from gcqap_mission.errors import ConfigError
+from gcqap_mission.mavlink.params import ParamRequestList, ParamRequestRead, ParamValue
 from gcqap_mission.mavlink.protocol import (
     MAV_CMD_DO_SET_MISSION_CURRENT,
     Ack,
@@ -91,7 +94,7 @@ class Received:
     src_component: int
     target_system: int | None
     target_component: int | None
-    event: MissionEvent | CurrentEvent | Heartbeat | Other
+    event: MissionEvent | CurrentEvent | ParamValue | Heartbeat | Other
     signed: bool
 
 
@@ -301,7 +304,11 @@ class Codec:
         return frame
 
     def encode(
-        self, event: MissionEvent | SetCurrent, *, target_system: int, target_component: int
+        self,
+        event: MissionEvent | SetCurrent | ParamRequestRead | ParamRequestList,
+        *,
+        target_system: int,
+        target_component: int,
     ) -> bytes:
         """One MAVLink 2 frame carrying ``event`` to ``target_system``/``target_component``."""
         ts, tc = target_system, target_component
@@ -323,6 +330,10 @@ class Codec:
             msg = mav2.MAVLink_mission_request_list_message(ts, tc, event.mission_type)
         elif isinstance(event, ClearAll):
             msg = mav2.MAVLink_mission_clear_all_message(ts, tc, event.mission_type)
+        elif isinstance(event, ParamRequestRead):  # by name: param_index -1
+            msg = mav2.MAVLink_param_request_read_message(ts, tc, event.name.encode("ascii"), -1)
+        elif isinstance(event, ParamRequestList):
+            msg = mav2.MAVLink_param_request_list_message(ts, tc)
         else:
             raise TypeError(f"cannot encode {event!r}")
         return self._pack(msg)
@@ -386,7 +397,7 @@ class Codec:
 
     def _received(self, msg: mav2.MAVLink_message, frame: bytes, signed: bool) -> Received:
         kind = msg.get_type()
-        event: MissionEvent | CurrentEvent | Heartbeat | Other
+        event: MissionEvent | CurrentEvent | ParamValue | Heartbeat | Other
         if kind == "MISSION_COUNT":
             opaque = _extension_u32(frame, msg.unpacker.size)
             event = Count(count=msg.count, mission_type=msg.mission_type, opaque_id=opaque)
@@ -406,6 +417,10 @@ class Codec:
         elif kind == "MISSION_CURRENT":  # its mission_id extension follows what pymavlink knows
             mission_id = _extension_u32(frame, msg.unpacker.size)
             event = Current(seq=msg.seq, total=msg.total, mission_id=mission_id)
+        elif kind == "PARAM_VALUE":  # as sent: the limit parameters are REAL32 on PX4 and ArduPilot
+            event = ParamValue(name=msg.param_id, value=float(msg.param_value),
+                               param_type=msg.param_type, count=msg.param_count,
+                               index=msg.param_index)  # fmt: skip
         elif kind == "HEARTBEAT":
             event = Heartbeat(
                 type=msg.type, autopilot=msg.autopilot, system_status=msg.system_status

@@ -24,6 +24,9 @@ from api.store import PlanStore
 # Small enough to plan in well under a second (oracle off), big enough to be a real plan: the
 # campaign's own fast scenario, one definition for both.
 SMALL_SCENARIO: dict[str, Any] = FAST_SCENARIO
+# Simulated vehicles that fly SMALL_SCENARIO's plans are as fast as those plans command: a slower
+# vehicle fails the flight's readiness check (its MPC_XY_VEL_MAX below the mission's speed).
+SIM_SPEED_M_S = float(SMALL_SCENARIO["v_max_m_s"])
 
 # A job that trains for many seconds (tens of thousands of episodes): for progress and cancel.
 LONG_SCENARIO: dict[str, Any] = {

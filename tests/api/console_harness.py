@@ -81,7 +81,8 @@ def service(**env: str) -> Iterator[Service]:
 def vehicles(count: int, *, speedup: float) -> Iterator[list[str]]:
     """``count`` simulated vehicles on free loopback ports; their URLs."""
     base = free_udp_base_port(count)
-    with sim_vehicles(count, base_port=base, speedup=speedup) as (urls, _sim):
+    fast = float(FAST_SCENARIO["v_max_m_s"])  # as fast as the plans they fly
+    with sim_vehicles(count, base_port=base, speedup=speedup, max_speed_m_s=fast) as (urls, _sim):
         yield urls
 
 

@@ -10,7 +10,7 @@ import httpx
 import pytest
 from alembic.autogenerate import compare_metadata
 from alembic.migration import MigrationContext
-from conftest import ClientFactory, long_body, small_body, wait_status
+from conftest import SIM_SPEED_M_S, ClientFactory, long_body, small_body, wait_status
 from served import Served, cli
 from sqlalchemy import create_engine, inspect, text
 
@@ -156,7 +156,7 @@ async def test_vehicles_uploads_and_flights_on_postgresql(
     from api.demo.processes import free_udp_base_port, sim_vehicles
 
     base = free_udp_base_port(2)
-    with sim_vehicles(2, base_port=base, speedup=50.0) as (urls, _sim):
+    with sim_vehicles(2, base_port=base, speedup=50.0, max_speed_m_s=SIM_SPEED_M_S) as (urls, _sim):
         async with make_client(database_url=pg_url) as client:
             vehicles = await register(client, urls)
             plan_id = await plan_upload(client, vehicles)

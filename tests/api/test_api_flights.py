@@ -10,7 +10,7 @@ from collections.abc import Iterator
 from typing import Any
 
 import pytest
-from conftest import ApiClient, ClientFactory, small_body
+from conftest import SIM_SPEED_M_S, ApiClient, ClientFactory, small_body
 from test_api_vehicles import register, until
 
 from api import telemetry as tm
@@ -26,7 +26,8 @@ SPEEDUP = 50.0
 @pytest.fixture(scope="module")
 def fleet_urls() -> Iterator[list[str]]:
     base = free_udp_base_port(3)
-    with sim_vehicles(3, base_port=base, speedup=SPEEDUP) as (urls, _sim):
+    fleet = sim_vehicles(3, base_port=base, speedup=SPEEDUP, max_speed_m_s=SIM_SPEED_M_S)
+    with fleet as (urls, _sim):
         yield urls
 
 
@@ -55,6 +56,13 @@ async def test_flight_lifecycle(client: ApiClient, fleet_urls: list[str]) -> Non
     start = flight["start"]
     assert set(start["arm"].values()) == {"accepted"} == set(start["mission_start"].values())
     assert 0 <= start["start_spread_s"] < 0.5 and start["send_spread_s"] < 0.05
+    # what each vehicle reported it can fly, read over MAVLink before the start
+    for check in start["readiness"]:
+        assert check["limits"]["autopilot"] == "px4", check
+        assert check["limits"]["max_speed_m_s"] == SIM_SPEED_M_S
+        assert check["limits"]["parameters"]["MPC_XY_VEL_MAX"] == SIM_SPEED_M_S
+        # the letter's timing assumes instant speed changes; the vehicles accelerate at 3 m/s^2
+        assert any("assumes speed changes at once" in w for w in check["warnings"]), check
     # pause one vehicle, then resume it: each acknowledged
     vid = vehicles[1]["id"]
     r = await client.post(f"/flights/{flight['id']}/commands", json={"command": "pause",
@@ -159,10 +167,47 @@ async def test_readiness_fails_for_each_reason_and_sends_nothing(
     assert r.status_code == 422 and r.json()["field"] == "assignments.0.vehicle_id", r.text
 
 
+async def test_vehicles_slower_than_the_plan_are_refused_naming_their_parameter(
+    client: ApiClient,
+) -> None:
+    """A stock PX4 (MPC_XY_VEL_MAX 12 m/s) and an ArduPilot (WPNAV_SPEED 1200 cm/s) under a plan
+    that commands 20 m/s: not ready, each reason naming the parameter read; nothing is sent."""
+    base = free_udp_base_port(2)
+    procs = [
+        subprocess.Popen([*sim_command(1, base_port=base + i, speedup=SPEEDUP, max_speed_m_s=12.0),
+                          "--param-names", names],
+                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        for i, names in enumerate(("px4", "ardupilot"))
+    ]  # fmt: skip
+    try:
+        vehicles = [
+            (await client.post("/vehicles", json={"name": f"slow-{i}", "url": url})).json()
+            for i, url in enumerate(f"udpout:127.0.0.1:{base + i}" for i in range(2))
+        ]
+        for v in vehicles:
+            await until(client, f"/vehicles/{v['id']}",
+                        lambda b: b["link"] == "up" and b["position"] is not None)  # fmt: skip
+        plan_id = await plan_upload(client, vehicles)
+        r = await client.post("/flights", json=flight_body(plan_id, vehicles))
+        assert r.status_code == 409, r.text
+        px4, ardupilot = r.json()["errors"]
+        speed = f"the plan commands {SIM_SPEED_M_S:g} m/s, the vehicle flies at most 12 m/s"
+        assert f"{speed} (MPC_XY_VEL_MAX 12)" in " ".join(px4["reasons"]), px4
+        assert f"{speed} (WPNAV_SPEED 1200)" in " ".join(ardupilot["reasons"]), ardupilot
+        assert px4["limits"]["max_accel_m_s2"] == ardupilot["limits"]["max_accel_m_s2"] == 3.0
+        for v in vehicles:  # nothing was sent: still disarmed, no flight
+            assert (await client.get(f"/vehicles/{v['id']}")).json()["armed"] is False
+        assert (await client.get("/flights")).json() == []
+    finally:
+        for p in procs:
+            p.kill()
+            p.wait()
+
+
 async def test_a_vehicle_killed_mid_flight(client: ApiClient) -> None:
     base = free_udp_base_port(2)
-    proc = subprocess.Popen(sim_command(2, base_port=base, speedup=SPEEDUP),
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
+    cmd = sim_command(2, base_port=base, speedup=SPEEDUP, max_speed_m_s=SIM_SPEED_M_S)
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         urls = [f"udpout:127.0.0.1:{base + i}" for i in range(2)]
         vehicles = await register(client, urls)
@@ -203,7 +248,8 @@ async def test_restart_relinks_vehicles_and_keeps_uploads_and_flights(
     make_client: ClientFactory,
 ) -> None:
     base = free_udp_base_port(2)
-    with sim_vehicles(2, base_port=base, speedup=SPEEDUP) as (urls, _sim):
+    fleet = sim_vehicles(2, base_port=base, speedup=SPEEDUP, max_speed_m_s=SIM_SPEED_M_S)
+    with fleet as (urls, _sim):
         async with make_client() as client:
             vehicles = await register(client, urls)
             plan_id = await plan_upload(client, vehicles)

@@ -12,7 +12,7 @@ from dataclasses import replace
 from typing import Any
 
 import pytest
-from conftest import ApiClient, long_body, small_body
+from conftest import SIM_SPEED_M_S, ApiClient, long_body, small_body
 from test_api_vehicles import register
 
 from api.demo.processes import free_udp_base_port, sim_vehicles
@@ -145,7 +145,8 @@ SPEEDUP = 100.0
 def fleet_urls() -> Iterator[list[str]]:
     """Two simulated vehicles for the module (each test lands them before it ends)."""
     base = free_udp_base_port(2)
-    with sim_vehicles(2, base_port=base, speedup=SPEEDUP) as (urls, _sim):
+    fleet = sim_vehicles(2, base_port=base, speedup=SPEEDUP, max_speed_m_s=SIM_SPEED_M_S)
+    with fleet as (urls, _sim):
         yield urls
 
 
