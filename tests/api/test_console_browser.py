@@ -14,7 +14,7 @@ from collections.abc import Iterator
 from typing import Any
 
 import pytest
-from conftest import ClientFactory, long_body, small_body, wait_status
+from conftest import LONG_SCENARIO, ClientFactory, long_body, small_body, wait_status
 from console_harness import (
     FAST_SCENARIO,
     Service,
@@ -355,6 +355,30 @@ def test_operator_plans_replays_flies_and_sends_rtl(svc: Service, chromium: Any)
         # no basemap configured: the console asked nothing of anyone but this service
         elsewhere = [u for u in page.requests if not u.startswith((f"{svc.base}/", "blob:"))]
         assert page.requests and elsewhere == []
+
+
+@pytest.mark.integration
+def test_the_forms_line_follows_its_plan_to_a_cancelled_end(svc: Service, chromium: Any) -> None:
+    """The line under the new-plan form says what became of the plan it submitted (it said
+    "queued" whatever happened next)."""
+    from playwright.sync_api import expect
+
+    page = sign_in(chromium, svc, "planner")
+    page.get_by_text("New plan").click()
+    page.get_by_label("Preset", exact=True).select_option("letter")
+    page.get_by_label("More scenario fields").fill(json.dumps(LONG_SCENARIO))
+    page.get_by_role("button", name="Plan", exact=True).click()
+    row = page.locator("#plans-table tbody tr").first
+    expect(row).to_have_attribute("data-status", "running", timeout=60_000)
+    plan_id = row.get_attribute("data-plan")
+    line = page.locator("#plan-form-status")
+    expect(line).to_have_text(f"Plan {plan_id[:8]} running.")
+    expect(page.locator("#plan-title")).to_contain_text(f"Plan {plan_id[:8]}")
+    page.get_by_role("button", name="Cancel plan").click()
+    expect(row).to_have_attribute("data-status", "cancelled", timeout=30_000)
+    expect(line).to_have_text(re.compile(rf"^Plan {plan_id[:8]} cancelled: cancelled after \d+ of"))
+    assert page.errors == []  # type: ignore[attr-defined]
+    page.context.close()
 
 
 @pytest.fixture(scope="module")
