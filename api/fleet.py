@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import asyncio
 import dataclasses
-import datetime as dt
 import logging
 import time
 from collections.abc import Sequence
@@ -240,7 +239,7 @@ class Fleet:
                 )
             state = self.links[a.vehicle_id].state
             if state.link != "up":  # it would only time out: say why now, and send nothing
-                raise LinkNotUp(a.vehicle_id, link=state.link, since=_iso(state.link_since),
+                raise LinkNotUp(a.vehicle_id, link=state.link, since=state.link_since_text,
                                 field=f"assignments.{i}.vehicle_id")  # fmt: skip
             seen.add(a.vehicle_id)
             vehicles.append({"vehicle_id": a.vehicle_id, "uav": a.uav, "status": "pending",
@@ -334,11 +333,6 @@ class Fleet:
         finally:
             for e in doc["vehicles"]:
                 self._busy.discard(e["vehicle_id"])
-
-
-def _iso(t: dt.datetime) -> str:
-    """A UTC time as the service writes it elsewhere: ISO 8601, milliseconds, ``Z``."""
-    return t.astimezone(dt.UTC).isoformat(timespec="milliseconds").replace("+00:00", "Z")
 
 
 def _result(r: UploadResult) -> dict[str, Any]:

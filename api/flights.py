@@ -211,8 +211,10 @@ class Flights:
             link = self.fleet.links.get(a.vehicle_id)
             reasons: list[str] = []
             s = None if link is None else link.state
-            if s is None or s.link != "up":
-                reasons.append(f"link {'closed' if s is None else s.link}")
+            if s is None:
+                reasons.append("link closed")
+            elif s.link != "up":
+                reasons.append(f"link {s.link} since {s.link_since_text}")
             held = record.held
             if held is None:
                 reasons.append("holds no plan uploaded by this service")

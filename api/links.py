@@ -86,6 +86,11 @@ class VehicleState:
         now = time.monotonic() if now_s is None else now_s
         return last.boot_s + max(0.0, now - last.received_s) * max(rate, 0.0)
 
+    @property
+    def link_since_text(self) -> str:
+        """When ``link`` last changed, as the service writes times: ISO 8601, ms, ``Z``."""
+        return self.link_since.isoformat(timespec="milliseconds").replace("+00:00", "Z")
+
     def heartbeat_age_s(self, now_s: float | None = None) -> float | None:
         if self.last_heartbeat_s is None:
             return None

@@ -131,7 +131,8 @@ async def test_readiness_fails_for_each_reason_and_sends_nothing(
     r = await client.post("/flights", json=body_dead)
     assert r.status_code == 409
     (ghost,) = r.json()["errors"]
-    assert {"link connecting", "position unknown", "armed state unknown"} <= set(ghost["reasons"])
+    assert {"position unknown", "armed state unknown"} <= set(ghost["reasons"])
+    assert any(x.startswith("link connecting since 20") for x in ghost["reasons"]), ghost
     # another plan than the one vehicle 0 holds, or another UAV of it
     other_plan = (await client.post("/plans", params={"wait": "true"},
                                     json=small_body(seed=7))).json()["id"]  # fmt: skip
