@@ -22,9 +22,11 @@ from gcqap_mission._typing import BoolArray, FloatArray
 from gcqap_mission.condensation.graph import WaypointGraph
 from gcqap_mission.errors import FormatError
 from gcqap_mission.learning.evaluate import Evaluation, OracleResult
+from gcqap_mission.learning.radio_record import RadioDecision
 from gcqap_mission.model.scenario import Scenario, config_error_from
 
 PLAN_FORMAT_VERSION = 2
+ORACLE_TOLERANCE = 0.05  # a plan this far above its oracle's network outage says so
 _READABLE_VERSIONS = (1, 2)
 
 
@@ -100,6 +102,28 @@ class Plan:
     user_xy_m: FloatArray = field(default_factory=lambda: np.zeros((0, 2)))
     is_priority: BoolArray = field(default_factory=lambda: np.zeros(0, dtype=bool))
     lineage: Lineage = field(default_factory=Lineage)
+    # the radio settings the planner decided (docs/MODEL.md section 2b); None when the scenario
+    # decides none (its ``radio_plan`` is None): the key is then left out of the file
+    radio_plan: RadioDecision | None = None
+
+    @property
+    def oracle_excess(self) -> float:
+        """How far the plan's network outage lies above its oracle's, relative (0.05 = 5 %);
+        nan without an oracle. :attr:`above_oracle` flags a plan more than 5 % (and 0.005) above."""
+        if self.oracle is None:
+            return math.nan
+        mine, best = self.evaluation.outage_network, self.oracle.evaluation.outage_network
+        if best <= 0:
+            return 0.0 if mine <= 0 else math.inf
+        return (mine - best) / best
+
+    @property
+    def above_oracle(self) -> bool:
+        """The plan's network outage is more than 5 % (and more than 0.005) above its oracle's."""
+        if self.oracle is None:
+            return False
+        gap = self.evaluation.outage_network - self.oracle.evaluation.outage_network
+        return gap > 0.005 and self.oracle_excess > ORACLE_TOLERANCE
 
     @property
     def plan_id(self) -> str:
@@ -159,6 +183,7 @@ class Plan:
             "timings_s": dict(self.timings_s),
             "users": {"xy_m": self.user_xy_m.tolist(), "priority": self.is_priority.tolist()},
             "lineage": self.lineage.to_dict(),
+            **({} if self.radio_plan is None else {"radio_plan": self.radio_plan.to_dict()}),
         }
 
     def to_json(self, *, indent: int | None = None) -> str:
@@ -228,6 +253,9 @@ class Plan:
                 is_priority=np.array(data["users"]["priority"], dtype=bool),
                 # version 1 files have no lineage: original plans
                 lineage=Lineage.from_dict(data["lineage"]) if "lineage" in data else Lineage(),
+                radio_plan=None
+                if data.get("radio_plan") is None
+                else RadioDecision.from_dict(data["radio_plan"]),
             )
         except (KeyError, TypeError, ValueError, IndexError) as exc:
             raise FormatError(f"plan file is malformed: {exc!r}") from None
@@ -269,6 +297,8 @@ def _timeless(d: dict[str, Any]) -> dict[str, Any]:
     d.pop("timings_s")
     if d["oracle"]:
         d["oracle"].pop("wall_time_s")
+    if d.get("radio_plan"):
+        d["radio_plan"].pop("wall_time_s")
     return d
 
 
@@ -277,4 +307,11 @@ def plans_equal(a: Plan, b: Plan) -> bool:
     return json.dumps(_timeless(a.to_dict())) == json.dumps(_timeless(b.to_dict()))
 
 
-__all__ = ["PLAN_FORMAT_VERSION", "Lineage", "Plan", "Trajectory", "plans_equal"]
+__all__ = [
+    "ORACLE_TOLERANCE",
+    "PLAN_FORMAT_VERSION",
+    "Lineage",
+    "Plan",
+    "Trajectory",
+    "plans_equal",
+]

@@ -12,7 +12,7 @@ through the named streams of :mod:`gcqap_mission.rng`.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -124,6 +124,19 @@ def plan(
     prep = condense(scenario, scheme=scheme_spec(scheme).id, seed=seed)
     timings["condensation"] = prep.condensed.wall_time_s
     rs = streams(seed)
+    decision = None
+    if scenario.radio_plan is not None:
+        from gcqap_mission.learning.radio_plan import decide_radio
+        from gcqap_mission.learning.radio_record import apply_setting
+
+        decision = decide_radio(
+            prep.graph.points_m, prep.user_xy_m, prep.is_priority, scenario.radio,
+            scenario.radio_plan, num_uavs=scenario.num_uavs, altitude_m=scenario.altitude_m,
+            corridor_m=(scenario.min_alt_m, scenario.max_alt_m), rng=generator(rs["radio"]),
+        )  # fmt: skip
+        timings["radio_plan"] = decision.wall_time_s
+        # from here on the scenario is the one the plan flies: its radio settings and altitude
+        scenario = apply_setting(scenario, decision.setting)
     lp = scenario.learning
     env, exploration = training_env(scenario, prep, seed=seed)
     start = start_waypoints(prep.graph, scenario.launch_points())
@@ -150,7 +163,17 @@ def plan(
     )
     timings["evaluation"] = time.perf_counter() - t_eval
     oracle_result = None
-    if oracle:
+    if oracle and decision is not None:
+        from gcqap_mission.learning.radio_plan import joint_oracle
+
+        oracle_result, oracle_setting = joint_oracle(
+            scenario, prep.graph, prep.user_xy_m, prep.is_priority, decision,
+            slots=lp.slots_per_episode, rollouts=lp.eval_rollouts, rng=generator(rs["oracle"]),
+            engine=engine,
+        )  # fmt: skip
+        decision = replace(decision, oracle_setting=oracle_setting)
+        timings["oracle"] = oracle_result.wall_time_s
+    elif oracle:
         oracle_result = static_oracle(
             prep.graph,
             env.path_loss_table_db,
@@ -194,6 +217,7 @@ def plan(
         timings_s=timings,
         user_xy_m=prep.user_xy_m,
         is_priority=prep.is_priority,
+        radio_plan=decision,
     )
 
 

@@ -3,10 +3,14 @@
 - ``letter``: the letter exactly as this project resolves it (docs/MODEL.md): full frequency reuse,
   each UAV's own reward (eq. (M9)), 400 episodes at a constant step size, speed changes at once.
   ``preset_scenario("letter")`` plans exactly what ``Scenario()`` plans.
-- ``operational``: the regime where placement matters and a plan worth flying: per-cell resource
-  blocks, the expected-reward learner (:mod:`gcqap_mission.learning.expected`), which reaches the
-  best placement the graph allows, and slots long enough for a multirotor at 3 m/s^2 to fly every
-  300 m edge from rest to rest on the schedule.
+- ``operational``: a plan worth flying: an LTE-like uplink (100 resource blocks of 180 kHz, noise
+  kT F per block) whose radio plan (power control, block plan, altitude) the planner decides with
+  the placement (:mod:`gcqap_mission.learning.radio_plan`), the expected-reward learner
+  (:mod:`gcqap_mission.learning.expected`), and slots long enough for a multirotor at 3 m/s^2 to
+  fly every 300 m edge from rest to rest on the schedule.
+- ``letter-rb``: the earlier operational model, kept as a named option: the letter's radio with
+  per-cell resource blocks taken from the lowest (R = ceil(K / N), -90 dBm per block, P0 -80 dBm),
+  the expected-reward learner and the same timing.
 
 Each preset's choices and the reason for each are :data:`PRESET_NOTES` (the README's table and the
 plan summary print them). A preset is a starting point: ``preset_scenario(name, overrides)``
@@ -22,23 +26,39 @@ from typing import Any, Literal
 from gcqap_mission.errors import ConfigError
 from gcqap_mission.model.scenario import Scenario, scenario_from_dict
 
-PresetName = Literal["letter", "operational"]
-PRESET_NAMES: tuple[PresetName, ...] = ("letter", "operational")
+PresetName = Literal["operational", "letter", "letter-rb"]
+PRESET_NAMES: tuple[PresetName, ...] = ("operational", "letter", "letter-rb")
 DEFAULT_PRESET: PresetName = "operational"
+
+# The expected-reward learner of the operational presets (docs/MODEL.md section 4).
+_EXPECTED_LEARNER: dict[str, Any] = {
+    "reward": "objective",
+    "reward_samples": 16,
+    "episodes": 700,
+    "epsilon_decay": 0.993,
+    "restarts": 12,
+    "settle": True,
+}
 
 # What each preset sets beyond Scenario()'s defaults (the letter's), as a partial scenario.
 _OVERRIDES: dict[str, dict[str, Any]] = {
     "letter": {},
-    "operational": {
+    "letter-rb": {
         "radio": {"interference": "rb"},
-        "learning": {
-            "reward": "objective",
-            "reward_samples": 16,
-            "episodes": 700,
-            "epsilon_decay": 0.993,
-            "restarts": 12,
-            "settle": True,
+        "learning": _EXPECTED_LEARNER,
+        "slot_s": 25.0,
+        "max_accel_m_s2": 3.0,
+    },
+    "operational": {
+        "radio": {
+            "interference": "rb",
+            "bandwidth_hz": 18e6,
+            "block_bandwidth_hz": 180e3,
+            "noise_figure_db": 7.0,
+            "block_assignment": "random",
         },
+        "radio_plan": {},
+        "learning": _EXPECTED_LEARNER,
         "slot_s": 25.0,
         "max_accel_m_s2": 3.0,
     },
@@ -53,6 +73,18 @@ PRESET_NOTES: dict[str, tuple[tuple[str, str, str], ...]] = {
         ("timing", "20 s slots, speed changes at once", "the letter is silent; 300 m edges"),
     ),
     "operational": (
+        ("band", "100 blocks of 180 kHz (18 MHz)", "an LTE 20 MHz uplink carrier: R does not "
+         "shrink as the fleet grows, and every user of a cell can have a block of its own"),
+        ("noise", "kT F per block, F = 7 dB", "the noise a 180 kHz block sees (-114.4 dBm), not "
+         "-90 dBm on every block"),
+        ("radio plan", "decided with the placement", "P0 and alpha (3GPP's ranges), the block "
+         "plan (spread at random or coordinated across cells, priority first) and the fleet's "
+         "altitude in the corridor, each chosen for the letter's objective (M10)"),
+        ("reward", "the letter's objective, expected", "as letter-rb"),
+        ("learner", "12 runs x 700 episodes, epsilon 0.993^e", "as letter-rb"),
+        ("timing", "25 s slots at 3 m/s^2", "as letter-rb"),
+    ),
+    "letter-rb": (
         ("interference", "per-cell resource blocks (rb)", "under full reuse ~67 interferers reach "
          "every UAV and no placement helps; with blocks placement matters"),
         ("reward", "the letter's objective, expected", "every UAV learns from minus "

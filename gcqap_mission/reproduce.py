@@ -29,13 +29,23 @@ from gcqap_mission.planner import SCHEME_LABELS, SCHEMES
 from gcqap_mission.presets import preset_scenario
 
 # (name, preset, overrides): the configurations of the main table
+# "uncoordinated": the operational model with cells that cannot share a block plan (each spreads
+# its users over the band at random): the radio plan decides power and altitude only.
+_UNCOORDINATED: dict[str, Any] = {"radio_plan": {"assignments": ["random"]}}
 CONFIGS: tuple[tuple[str, str, dict[str, Any]], ...] = (
     ("letter", "letter", {}),
-    ("letter-rb", "letter", {"radio": {"interference": "rb"}}),
+    ("letter-rb", "letter-rb", {}),
     ("operational", "operational", {}),
+    ("uncoordinated", "operational", _UNCOORDINATED),
 )
 MU_PR_VALUES = (15.0, 30.0, 40.0, 60.0, 80.0)
-MU_PR_PRESETS = ("letter", "operational")
+# (name, preset, overrides) of the mu_pr sweep
+MU_PR_CONFIGS: tuple[tuple[str, str, dict[str, Any]], ...] = (
+    ("letter", "letter", {}),
+    ("operational", "operational", {}),
+    ("uncoordinated", "operational", _UNCOORDINATED),
+)
+MU_PR_PRESETS = tuple(name for name, _, _ in MU_PR_CONFIGS)
 CLASSES = ("priority", "non_priority", "network")
 
 # The letter's numbers (its simulation section and Fig. 2), GC-QAP / GC-k-means / GC-SNRP.
@@ -90,8 +100,8 @@ def reproduction_cells(
         for scheme in schemes
     ]
     cells += [
-        CellSpec(f"mu_pr/{preset}", preset, q, "qap", s, False, mu_pr=mu)
-        for preset in MU_PR_PRESETS
+        CellSpec(f"mu_pr/{name}", preset, _deep(over, q), "qap", s, False, mu_pr=mu)
+        for name, preset, over in MU_PR_CONFIGS
         for mu in MU_PR_VALUES
         for s in seeds
     ]
@@ -269,9 +279,11 @@ def report_markdown(s: Summary, *, command: str, figures: Mapping[str, str]) -> 
         "interval of the mean over seeds (Student t). The oracle",
         "is the best static placement on each scheme's own graph (docs/MODEL.md section 5).",
         "Configurations: `letter` (the letter as written: full reuse, each UAV's own reward),",
-        "`letter-rb` (the letter's learner with per-cell resource blocks, where placement",
-        "matters) and `operational` (the default preset: resource blocks, the expected-reward",
-        "learner, 3 m/s^2 vehicles).",
+        "`letter-rb` (the letter's radio with per-cell resource blocks on the lowest blocks,",
+        "the expected-reward learner, 3 m/s^2 vehicles), `operational` (the default preset: an",
+        "LTE-like uplink whose radio plan (power control, block plan, altitude) the planner",
+        "decides with the placement) and `uncoordinated` (operational with cells that spread",
+        "their blocks at random and cannot coordinate them).",
         "",
         "## Outage per class and scheme (Fig. 2b)",
         "",
@@ -286,12 +298,13 @@ def report_markdown(s: Summary, *, command: str, figures: Mapping[str, str]) -> 
         ]
         for scheme in SCHEMES:
             t = s.table[(name, scheme)]
-            ratio = t["outage_network"][0] / t["oracle_outage_network"][0]
+            best = t["oracle_outage_network"][0]
+            ratio = f"{t['outage_network'][0] / best:.3f}" if best > 0 else "- (oracle 0)"
             lines.append(
                 f"| {SCHEME_LABELS[scheme]} | {_fmt(*t['outage_priority'])} | "
                 f"{_fmt(*t['outage_non_priority'])} | {_fmt(*t['outage_network'])} | "
                 f"{_fmt(*t['oracle_outage_priority'])} | {_fmt(*t['oracle_outage_network'])} | "
-                f"{ratio:.3f} |"
+                f"{ratio} |"
             )
         lines.append("")
         lines.append("Paired by seed, GC-QAP minus the baseline (negative: GC-QAP better):")
@@ -453,6 +466,7 @@ def write_outputs(
 
 __all__ = [
     "CONFIGS",
+    "MU_PR_CONFIGS",
     "CellSpec",
     "MU_PR_VALUES",
     "Summary",

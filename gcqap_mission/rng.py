@@ -9,7 +9,16 @@ from __future__ import annotations
 import numpy as np
 
 # Stream names, in spawn order. Appending a name keeps every existing stream unchanged.
-STREAMS = ("users", "condensation", "training", "exploration", "evaluation", "oracle", "replan")
+STREAMS = (
+    "users",
+    "condensation",
+    "training",
+    "exploration",
+    "evaluation",
+    "oracle",
+    "replan",
+    "radio",
+)
 
 
 def streams(seed: int) -> dict[str, np.random.SeedSequence]:

@@ -89,7 +89,8 @@ def test_cli_plan_runs_the_operational_preset_by_default(tmp_path, capsys) -> No
     code = run(["plan", "--scenario", str(scenario), "--no-oracle", "--output", str(out)])
     assert code == 0
     printed = capsys.readouterr().out
-    assert "operational" in printed and "per-cell resource blocks" in printed
+    assert "operational" in printed and "100 blocks of 180 kHz" in printed
+    assert "radio plan: open-loop power (decided)" in printed
     assert Plan.load(out).scenario.preset == "operational"
     assert run(["plan", "--preset", "letter", "--scenario", str(scenario), "--no-oracle"]) == 0
     assert "letter" in capsys.readouterr().out

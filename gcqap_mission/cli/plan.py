@@ -18,6 +18,7 @@ from gcqap_mission.cli.common import (
     preset_value,
     progress_bar,
 )
+from gcqap_mission.plan_file import ORACLE_TOLERANCE
 from gcqap_mission.planner import SCHEME_LABELS, Plan, plan
 from gcqap_mission.presets import PRESET_NOTES
 from gcqap_mission.sweep.worker import one_thread
@@ -76,6 +77,9 @@ def summary_table(p: Plan) -> Table:
         f"{sc.num_uavs} / {len(p.is_priority)} ({int(p.is_priority.sum())})",
     )
     t.add_row("interference / reward", f"{sc.radio.interference} / {sc.learning.reward}")
+    if p.radio_plan is not None:
+        for quantity, value in p.radio_plan.rows():
+            t.add_row(quantity, value)
     t.add_row(f"condensation cost ({p.condensation_cost_name})", f"{p.condensation_cost:.6g}")
     t.add_row("condensation time [s]", f"{p.timings_s.get('condensation', 0.0):.3f}")
     t.add_row(
@@ -106,6 +110,12 @@ def summary_table(p: Plan) -> Table:
             t.add_row(
                 "plan objective mu_pr P_pr + mu_nr P_nr",
                 f"{e.objective(sc.radio.mu_pr, sc.radio.mu_nr):.3f}",
+            )
+        if p.above_oracle:
+            t.add_row(
+                "WARNING: above the oracle",
+                f"network outage {p.oracle_excess:+.0%} relative to the oracle's "
+                f"(more than {ORACLE_TOLERANCE:.0%})",
             )
     return t
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 import math
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from gcqap_mission.units import SPEED_OF_LIGHT_M_S, THERMAL_NOISE_DBM_HZ
 
@@ -124,4 +124,58 @@ class RadioParams(Frozen):
         return THERMAL_NOISE_DBM_HZ + 10.0 * math.log10(b_hz) + self.noise_figure_db
 
 
-__all__ = ["BLOCK_ASSIGNMENTS", "BlockAssignment", "Frozen", "RadioParams"]
+ALPHA_CHOICES: tuple[float, ...] = (0.0, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0)  # 3GPP TS 36.213
+
+
+class RadioPlanParams(Frozen):
+    """Which radio settings the planner decides with the placement (docs/MODEL.md section 2b).
+
+    A setting not decided keeps the scenario's own value (``radio`` and ``altitude_m``): an
+    operator fixes one by switching its decision off and giving the value.
+    """
+
+    power_control: bool = Field(
+        True, description="decide the open-loop P0 and alpha_OL, network-wide"
+    )
+    block_plan: bool = Field(
+        True,
+        description="decide the block assignment (among `assignments`) and whether priority "
+        'users are ranked first (interference="rb" only)',
+    )
+    altitude: bool = Field(True, description="decide the fleet's altitude in the corridor")
+    assignments: tuple[BlockAssignment, ...] = Field(
+        ("random", "coordinated"),
+        min_length=1,
+        description="the block assignments the planner may choose from",
+    )
+    p0_min_dbm: float = Field(-126.0, ge=-126, le=24, description="lowest P0 considered")
+    p0_max_dbm: float = Field(24.0, ge=-126, le=24, description="highest P0 considered")
+    alpha_choices: tuple[float, ...] = Field(
+        ALPHA_CHOICES, min_length=1, description="the alpha_OL values considered (3GPP's set)"
+    )
+    altitude_step_m: float = Field(
+        10.0, gt=0, le=1000, description="spacing of the altitudes considered in the corridor"
+    )
+    samples: int = Field(64, ge=4, le=4096, description="common draws every setting is scored on")
+    rounds: int = Field(
+        2, ge=1, le=10, description="rounds of placement proxy and setting, alternately"
+    )
+
+    @model_validator(mode="after")
+    def _check(self) -> RadioPlanParams:
+        if self.p0_min_dbm > self.p0_max_dbm:
+            raise ValueError(f"empty P0 range [{self.p0_min_dbm}, {self.p0_max_dbm}] dBm")
+        for a in self.alpha_choices:
+            if not 0.0 <= a <= 1.0:
+                raise ValueError(f"alpha_choices: {a} lies outside [0, 1]")
+        return self
+
+
+__all__ = [
+    "ALPHA_CHOICES",
+    "BLOCK_ASSIGNMENTS",
+    "BlockAssignment",
+    "Frozen",
+    "RadioParams",
+    "RadioPlanParams",
+]

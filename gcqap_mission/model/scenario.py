@@ -18,7 +18,8 @@ from pydantic import Field, ValidationError, model_validator
 from gcqap_mission._typing import BoolArray, FloatArray
 from gcqap_mission.errors import ConfigError
 from gcqap_mission.model.mobility import MobilityParams, user_knots
-from gcqap_mission.model.params import Frozen, RadioParams
+from gcqap_mission.model.params import Frozen, RadioParams, RadioPlanParams
+from gcqap_mission.validation import config_error
 
 
 class User(Frozen):
@@ -198,6 +199,13 @@ class Scenario(Frozen):
     num_waypoints: int = Field(33, ge=1, description="M, the condensation budget")
     origin: GeoOrigin = GeoOrigin()
     radio: RadioParams = RadioParams()
+    radio_plan: RadioPlanParams | None = Field(
+        None,
+        exclude_if=lambda v: v is None,
+        description="the radio settings the planner decides with the placement (power control, "
+        "block plan, altitude; docs/MODEL.md section 2b); None = every setting as given (the "
+        "letter)",
+    )
     learning: LearningParams = LearningParams()
     annealing: AnnealingParams = AnnealingParams()
     snrp: SnrpParams = SnrpParams()
@@ -381,13 +389,9 @@ class Scenario(Frozen):
 
 
 def config_error_from(exc: ValidationError) -> ConfigError:
-    """The first error of a pydantic ValidationError as a one-line :class:`ConfigError`."""
-    first = exc.errors()[0]
-    loc = ".".join(str(p) for p in first.get("loc", ()) if not str(p).startswith("function-"))
-    msg = str(first.get("msg", "invalid value")).removeprefix("Value error, ")
-    more = len(exc.errors()) - 1
-    suffix = f" (and {more} more)" if more else ""
-    return ConfigError(msg + suffix, field=loc or None)
+    """Every error of a Scenario's pydantic ValidationError in one :class:`ConfigError`, each
+    naming its field as the scenario spells it (see :mod:`gcqap_mission.validation`)."""
+    return config_error(exc, Scenario)
 
 
 def scenario_from_dict(data: dict[str, object]) -> Scenario:

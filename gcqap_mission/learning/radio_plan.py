@@ -1,0 +1,379 @@
+"""The radio plan: the settings an operator configures, decided with the placement.
+
+docs/MODEL.md section 2b. The letter's problem (M10) minimises over the UAVs' positions *and* the
+users' transmit powers (C5) with the altitude in the corridor (C4). The planner decides, beside the
+placement, what an operator of an LTE-like uplink sets: the open-loop power control (P0 in 1 dB
+steps in [-126, 24] dBm, alpha_OL from 3GPP's set), the block plan (the assignment rule and
+whether priority users are ranked first) and the fleet's altitude. Settings the scenario does not
+hand to the planner (:class:`~gcqap_mission.model.params.RadioPlanParams`) keep their values.
+
+Every setting is scored by the letter's objective ``mu_pr P_pr + mu_nr P_nr`` of a static
+placement on common draws with conditional outage probabilities (M12), the oracle's scoring
+kernel: differences between settings are not fading noise.
+
+- :func:`best_setting`: coordinate descent over the settings at one placement (P0 by a coarse
+  grid and a 1 dB refinement for each alpha; then the block plan; then the altitude), repeated
+  while it improves.
+- :func:`proxy_placement`: a cheap placement to tune on before learning: greedy (each UAV in turn
+  at the waypoint that lowers the objective most), then coordinate descent.
+- :func:`decide_radio`: alternately the proxy placement and the setting, ``rounds`` times.
+
+Stream: ``decide_radio`` draws ``standard_exponential((S, M, K))`` and ``random((S, K))`` (the
+block-order keys, under "rb") from the generator it is given, once; nothing else.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import replace
+
+import numpy as np
+
+from gcqap_mission._typing import BoolArray, FloatArray, IntArray
+from gcqap_mission.condensation.graph import WaypointGraph
+from gcqap_mission.learning.evaluate import OracleResult, moving_user_tables, static_oracle
+from gcqap_mission.learning.fast import OracleScorer, SlotTables
+from gcqap_mission.learning.radio_record import (
+    RadioDecision,
+    RadioSetting,
+    apply_setting,
+    given_setting,
+)
+from gcqap_mission.learning.training import Engine
+from gcqap_mission.model.params import RadioParams, RadioPlanParams
+from gcqap_mission.model.radio import path_loss_db
+from gcqap_mission.model.scenario import Scenario
+
+
+def altitude_levels(
+    min_alt_m: float, max_alt_m: float, step_m: float, given_m: float
+) -> tuple[float, ...]:
+    """The altitudes considered: the corridor in ``step_m`` steps from its floor, its ceiling, and
+    the scenario's own altitude (ascending, each once)."""
+    n = int(math.floor((max_alt_m - min_alt_m) / step_m + 1e-9))
+    levels = {min_alt_m + i * step_m for i in range(n + 1)} | {max_alt_m, given_m}
+    return tuple(sorted(v for v in levels if min_alt_m <= v <= max_alt_m and v > 0))
+
+
+class SettingScorer:
+    """The objective of placements at radio settings, on one set of common draws.
+
+    Path-loss tables are built once per altitude; the scoring tables once per setting.
+    """
+
+    def __init__(
+        self,
+        points_m: FloatArray,
+        user_xy_m: FloatArray,
+        is_priority: BoolArray,
+        radio: RadioParams,
+        *,
+        num_uavs: int,
+        fading: FloatArray,
+        keys: FloatArray | None,
+    ) -> None:
+        self.points_m = points_m
+        self.user_xy_m = user_xy_m
+        self.is_priority = np.ascontiguousarray(is_priority, dtype=np.bool_)
+        self.base = radio
+        self.num_uavs = num_uavs
+        self.fading = np.ascontiguousarray(fading)
+        self.keys = keys
+        self._tables: dict[float, FloatArray] = {}
+        self._scores: dict[tuple[RadioSetting, tuple[int, ...]], float] = {}
+        self._fading_at: dict[tuple[int, ...], FloatArray] = {}
+        self._loaded = False
+        self._power: dict[tuple[RadioSetting, tuple[int, ...]], float] = {}
+        self.scored = 0
+
+    def table(self, altitude_m: float) -> FloatArray:
+        if altitude_m not in self._tables:
+            self._tables[altitude_m] = path_loss_db(
+                self.points_m, self.user_xy_m, altitude_m=altitude_m, params=self.base
+            )
+        return self._tables[altitude_m]
+
+    def scorer(self, setting: RadioSetting, rows: IntArray | None = None) -> OracleScorer:
+        """The scoring kernel's tables at ``setting``, for the waypoints ``rows`` (all: None)."""
+        table = self.table(setting.altitude_m)
+        if rows is not None:
+            table = table[rows]
+        if not self._loaded:  # the first build loads (or compiles) the kernels
+            OracleScorer.build(table, self.is_priority, setting.radio(self.base), self.num_uavs)
+            self._loaded = True
+        radio = setting.radio(self.base)
+        return OracleScorer(SlotTables.build(table, self.is_priority, radio, self.num_uavs))
+
+    def objective(self, setting: RadioSetting, placement: tuple[int, ...]) -> float:
+        """The objective of one placement at ``setting``: the tables of its own waypoints only
+        (the same floats as on the whole table: every entry is computed element by element)."""
+        key = (setting, placement)
+        if key not in self._scores:
+            rows = np.array(placement, dtype=np.int64)
+            if placement not in self._fading_at:
+                self._fading_at[placement] = np.ascontiguousarray(self.fading[:, rows, :])
+            tup = np.arange(rows.size, dtype=np.int64)[None]
+            scorer = self.scorer(setting, rows)
+            self._scores[key] = float(
+                scorer.samples(tup, self._fading_at[placement], self.keys).mean()
+            )
+            self.scored += 1
+        return self._scores[key]
+
+    def rank(self, setting: RadioSetting, placement: tuple[int, ...]) -> tuple[float, float]:
+        """The order settings are chosen by: the objective, then (among equal objectives, e.g.
+        every user clear of outage) the lower mean transmit power, users at their nearest UAV."""
+        key = (setting, placement)
+        if key not in self._power:
+            loss = self.table(setting.altitude_m)[np.array(placement, dtype=np.int64)].min(axis=0)
+            radio = self.base
+            tx_dbm = np.minimum(
+                radio.p_max_dbm,
+                setting.p0_dbm + setting.alpha_ol * loss + 10.0 * np.log10(radio.resource_blocks),
+            )
+            self._power[key] = float(tx_dbm.mean())
+        return (self.objective(setting, placement), self._power[key])
+
+    def objectives(self, setting: RadioSetting, tuples: IntArray) -> FloatArray:
+        """The objective of many placements at one setting (not cached)."""
+        self.scored += tuples.shape[0]
+        return self.scorer(setting).samples(tuples, self.fading, self.keys).mean(axis=1)
+
+
+def p0_span(
+    sc: SettingScorer, s: RadioSetting, placement: tuple[int, ...], lo: float, hi: float
+) -> tuple[float, float]:
+    """The P0 range where the setting's alpha changes anything at ``placement``.
+
+    With ``PL_k`` a user's loss to its nearest UAV of the placement, every P0 above
+    ``P_max - alpha min PL`` puts every user at P_max (all the same setting), and below
+    ``P_max - alpha max PL - 60 dB`` every user is 60 dB under P_max (hopeless): the grid stays
+    between, within [lo, hi].
+    """
+    loss = sc.table(s.altitude_m)[np.array(placement, dtype=np.int64)].min(axis=0)
+    p_max = sc.base.p_max_dbm
+    top = min(hi, math.ceil(p_max - s.alpha_ol * float(loss.min())))
+    bottom = max(lo, math.floor(p_max - s.alpha_ol * float(loss.max()) - 60.0))
+    return (bottom, top) if bottom <= top else (lo, hi)
+
+
+def _p0_line(
+    sc: SettingScorer, s: RadioSetting, placement: tuple[int, ...], lo: float, hi: float
+) -> RadioSetting:
+    """The best P0 for the setting's alpha: a 6 dB grid over :func:`p0_span`, then 1 dB steps
+    around its best (the 6 dB grid brackets a unimodal minimum within 3 dB), by
+    :meth:`SettingScorer.rank`."""
+    lo, hi = p0_span(sc, s, placement, lo, hi)
+    grid = np.arange(math.ceil(lo), math.floor(hi) + 1, 6.0)
+    if grid.size == 0 or grid[-1] < math.floor(hi):
+        grid = np.append(grid, math.floor(hi))
+
+    def at(p0: float) -> RadioSetting:
+        return RadioSetting(p0, s.alpha_ol, s.block_assignment, s.priority_first, s.altitude_m)
+
+    best = min((at(float(p)) for p in grid), key=lambda c: sc.rank(c, placement))
+    fine = [best.p0_dbm + d for d in range(-3, 4) if lo <= best.p0_dbm + d <= hi]
+    return min((at(float(p)) for p in fine), key=lambda c: sc.rank(c, placement))
+
+
+def best_setting(
+    sc: SettingScorer,
+    start: RadioSetting,
+    placement: tuple[int, ...],
+    params: RadioPlanParams,
+    *,
+    altitudes: tuple[float, ...],
+    rb: bool,
+) -> RadioSetting:
+    """Coordinate descent over the decided settings at ``placement`` (see the module doc)."""
+    cur = start
+    cur_val = sc.rank(cur, placement)
+    for _ in range(4):  # a sweep that changes nothing ends the descent
+        before = cur
+        if params.power_control:
+            cands = []
+            for alpha in params.alpha_choices:
+                s = RadioSetting(
+                    cur.p0_dbm, float(alpha), cur.block_assignment, cur.priority_first,
+                    cur.altitude_m,
+                )  # fmt: skip
+                cands.append(_p0_line(sc, s, placement, params.p0_min_dbm, params.p0_max_dbm))
+            cands.append(cur)
+            cur = min(cands, key=lambda c: sc.rank(c, placement))
+        if params.block_plan and rb:
+            cands = [
+                RadioSetting(cur.p0_dbm, cur.alpha_ol, a, pf, cur.altitude_m)
+                for a in params.assignments
+                for pf in (False, True)
+            ] + [cur]
+            cur = min(cands, key=lambda c: sc.rank(c, placement))
+        if params.altitude:
+            cands = [
+                RadioSetting(cur.p0_dbm, cur.alpha_ol, cur.block_assignment, cur.priority_first, h)
+                for h in altitudes
+            ] + [cur]
+            cur = min(cands, key=lambda c: sc.rank(c, placement))
+        val = sc.rank(cur, placement)
+        if cur == before or val >= cur_val:
+            break
+        cur_val = val
+    return cur
+
+
+def proxy_placement(
+    sc: SettingScorer, setting: RadioSetting, num_waypoints: int
+) -> tuple[int, ...]:
+    """Greedy placement (UAV after UAV at the waypoint that lowers the objective most), then
+    coordinate descent (each UAV moved to its best waypoint, the others held) until none moves."""
+    n = sc.num_uavs
+    chosen: list[int] = []
+    for _ in range(n):
+        free = np.array([w for w in range(num_waypoints) if w not in chosen], dtype=np.int64)
+        trial = (
+            np.column_stack([np.repeat([chosen], free.size, axis=0), free])
+            if chosen
+            else free[:, None]
+        )
+        vals = sc.objectives(setting, np.ascontiguousarray(trial, dtype=np.int64))
+        chosen.append(int(free[int(np.argmin(vals))]))
+    cur = np.array(sorted(chosen), dtype=np.int64)
+    cur_val = sc.objective(setting, tuple(int(v) for v in cur))
+    improved = True
+    while improved:
+        improved = False
+        for i in range(n):
+            others = np.delete(cur, i)
+            cands = np.setdiff1d(np.arange(num_waypoints), others)
+            trial = np.repeat(cur[None], cands.size, axis=0)
+            trial[:, i] = cands
+            vals = sc.objectives(setting, trial)
+            j = int(np.argmin(vals))
+            if vals[j] < cur_val - 1e-12:
+                cur, cur_val, improved = np.sort(trial[j]), float(vals[j]), True
+    return tuple(int(v) for v in cur)
+
+
+def decided_names(params: RadioPlanParams, rb: bool) -> tuple[str, ...]:
+    names = []
+    if params.power_control:
+        names.append("power_control")
+    if params.block_plan and rb:
+        names.append("block_plan")
+    if params.altitude:
+        names.append("altitude")
+    return tuple(names)
+
+
+def decide_radio(
+    points_m: FloatArray,
+    user_xy_m: FloatArray,
+    is_priority: BoolArray,
+    radio: RadioParams,
+    params: RadioPlanParams,
+    *,
+    num_uavs: int,
+    altitude_m: float,
+    corridor_m: tuple[float, float],
+    rng: np.random.Generator,
+) -> RadioDecision:
+    """The radio plan for a scenario's waypoints and users (see the module doc)."""
+    t0 = time.perf_counter()
+    m, k = points_m.shape[0], user_xy_m.shape[0]
+    rb = radio.interference == "rb"
+    fading = rng.standard_exponential((params.samples, m, k))
+    keys = rng.random((params.samples, k)) if rb else None
+    sc = SettingScorer(
+        points_m, user_xy_m, is_priority, radio, num_uavs=num_uavs, fading=fading, keys=keys
+    )
+    altitudes = altitude_levels(*corridor_m, params.altitude_step_m, altitude_m)
+    given = given_setting(radio, altitude_m)
+    setting = given
+    placement = proxy_placement(sc, setting, m)
+    for _ in range(params.rounds):
+        setting = best_setting(sc, setting, placement, params, altitudes=altitudes, rb=rb)
+        nxt = proxy_placement(sc, setting, m)
+        if nxt == placement:
+            break
+        placement = nxt
+    setting = best_setting(sc, setting, placement, params, altitudes=altitudes, rb=rb)
+    return RadioDecision(
+        setting=setting,
+        decided=decided_names(params, rb),
+        given=given,
+        placement=placement,
+        objective=sc.objective(setting, placement),
+        objective_given=sc.objective(given, placement),
+        settings_scored=sc.scored,
+        wall_time_s=time.perf_counter() - t0,
+    )
+
+
+def joint_oracle(
+    scenario: Scenario,
+    graph: WaypointGraph,
+    user_xy_m: FloatArray,
+    is_priority: BoolArray,
+    decision: RadioDecision,
+    *,
+    slots: int,
+    rollouts: int,
+    rng: np.random.Generator,
+    engine: Engine = "fast",
+    max_rounds: int = 3,
+) -> tuple[OracleResult, RadioSetting]:
+    """The oracle on the joint space (placement x radio setting), docs/MODEL.md section 5.
+
+    From the plan's setting: the static oracle's best placement at the setting (screen, race),
+    then the best setting at that placement on fresh draws (:func:`best_setting`), alternately,
+    until the setting stays (at most ``max_rounds`` placements). The last static oracle, at the
+    last setting, is the result: its race, standard error and evaluation are the joint winner's.
+    Stream: per round the static oracle's draws, then the setting search's ``(S, M, K)`` fading
+    and ``(S, K)`` keys.
+    """
+    params = scenario.radio_plan
+    if params is None:
+        raise ValueError("the joint oracle needs the scenario's radio_plan")
+    base = scenario.radio
+    rb = base.interference == "rb"
+    m, k = graph.size, user_xy_m.shape[0]
+    altitudes = altitude_levels(
+        scenario.min_alt_m, scenario.max_alt_m, params.altitude_step_m, decision.given.altitude_m
+    )
+    setting = decision.setting
+    t0 = time.perf_counter()
+    result: OracleResult | None = None
+    result_setting = setting
+    for _ in range(max_rounds):
+        sc_at = apply_setting(scenario, setting)
+        table = path_loss_db(graph.points_m, user_xy_m, altitude_m=setting.altitude_m, params=base)
+        result = static_oracle(
+            graph, table, is_priority, sc_at.radio, num_uavs=scenario.num_uavs,
+            params=scenario.oracle, slots=slots, rollouts=rollouts, rng=rng, engine=engine,
+            evaluation_table_db=moving_user_tables(sc_at, graph.points_m, slots),
+        )  # fmt: skip
+        result_setting = setting
+        fading = rng.standard_exponential((params.samples, m, k))
+        keys = rng.random((params.samples, k)) if rb else None
+        sc = SettingScorer(
+            graph.points_m, user_xy_m, is_priority, base, num_uavs=scenario.num_uavs,
+            fading=fading, keys=keys,
+        )  # fmt: skip
+        nxt = best_setting(sc, setting, result.waypoints, params, altitudes=altitudes, rb=rb)
+        if nxt == setting:
+            break
+        setting = nxt
+    assert result is not None  # max_rounds >= 1
+    # on the round budget, a last better setting without its oracle placement is left out
+    return replace(result, wall_time_s=time.perf_counter() - t0), result_setting
+
+
+__all__ = [
+    "joint_oracle",
+    "SettingScorer",
+    "altitude_levels",
+    "best_setting",
+    "decide_radio",
+    "decided_names",
+    "proxy_placement",
+]

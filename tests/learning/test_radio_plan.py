@@ -1,0 +1,153 @@
+"""The radio plan: the settings the planner decides with the placement (docs/MODEL.md 2b)."""
+
+from __future__ import annotations
+
+import itertools
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gcqap_mission import Scenario
+from gcqap_mission.learning.radio_plan import (
+    SettingScorer,
+    altitude_levels,
+    best_setting,
+    p0_span,
+)
+from gcqap_mission.learning.radio_record import RadioSetting
+from gcqap_mission.model.params import ALPHA_CHOICES, RadioParams, RadioPlanParams
+from gcqap_mission.plan_file import Plan, plans_equal
+from gcqap_mission.planner import plan
+from gcqap_mission.presets import preset_scenario
+
+FIXTURES = Path(__file__).resolve().parents[1] / "fixtures"
+SMALL = {
+    "users": {"count": 40, "priority_fraction": 0.2, "seed": 3},
+    "num_waypoints": 16,
+    "v_max_m_s": 20.0,
+    "grid_spacing_m": 50.0,
+    "learning": {"episodes": 30, "slots_per_episode": 20, "eval_rollouts": 4},
+    "oracle": {"fading_samples": 16, "race_candidates": 8, "race_samples": 64},
+}
+
+
+def _small_world(seed: int, k: int = 24, m: int = 8):
+    rng = np.random.default_rng(seed)
+    points = rng.uniform(0, 600, (m, 2))
+    users = rng.uniform(0, 600, (k, 2))
+    is_pr = rng.random(k) < 0.3
+    return rng, points, users, is_pr
+
+
+@pytest.mark.parametrize(
+    ("seed", "assignments"), [(1000, ("random", "coordinated")), (1001, ("random",))]
+)
+def test_the_search_recovers_the_brute_force_best_setting(seed, assignments):
+    """At a fixed placement the coordinate descent finds the setting a brute force over the whole
+    grid (every P0 in 1 dB steps, every alpha, block plan and altitude) finds best."""
+    rng, points, users, is_pr = _small_world(seed)
+    # rb_count 12 < K: cells share blocks, so the block plan and the power both matter
+    radio = RadioParams(interference="rb", rb_count=12, mu_pr=40.0)
+    params = RadioPlanParams(assignments=assignments, altitude_step_m=35.0, samples=16)
+    fading = rng.standard_exponential((16, points.shape[0], users.shape[0]))
+    keys = rng.random((16, users.shape[0]))
+    sc = SettingScorer(points, users, is_pr, radio, num_uavs=2, fading=fading, keys=keys)
+    placement = (1, 5)
+    altitudes = altitude_levels(50.0, 120.0, 35.0, 100.0)
+    start = RadioSetting(-80.0, 1.0, "random", False, 100.0)
+    found = best_setting(sc, start, placement, params, altitudes=altitudes, rb=True)
+    best = math.inf
+    for alpha, assign, pf, h in itertools.product(
+        ALPHA_CHOICES, assignments, (False, True), altitudes
+    ):
+        probe = RadioSetting(0.0, alpha, assign, pf, h)
+        lo, hi = p0_span(sc, probe, placement, -126.0, 24.0)
+        for p0 in range(int(lo), int(hi) + 1):
+            s = RadioSetting(float(p0), alpha, assign, pf, h)
+            best = min(best, sc.objective(s, placement))
+    assert sc.objective(found, placement) == pytest.approx(best, abs=1e-12)
+    assert sc.objective(found, placement) < sc.objective(start, placement)
+
+
+def test_the_p0_span_leaves_out_only_settings_equal_to_its_ends():
+    rng, points, users, is_pr = _small_world(1002)
+    radio = RadioParams(interference="rb", rb_count=30)
+    fading = rng.standard_exponential((8, points.shape[0], users.shape[0]))
+    keys = rng.random((8, users.shape[0]))
+    sc = SettingScorer(points, users, is_pr, radio, num_uavs=2, fading=fading, keys=keys)
+    s = RadioSetting(0.0, 0.8, "random", False, 100.0)
+    lo, hi = p0_span(sc, s, (0, 3), -126.0, 24.0)
+    top = RadioSetting(hi, 0.8, "random", False, 100.0)
+    above = RadioSetting(min(24.0, hi + 10.0), 0.8, "random", False, 100.0)
+    assert sc.objective(top, (0, 3)) == sc.objective(above, (0, 3))  # everyone at P_max
+
+
+def test_operational_plans_decide_their_radio_plan_and_fly_it():
+    p = plan(preset_scenario("operational", SMALL), scheme="qap", seed=1000, oracle=False)
+    d = p.radio_plan
+    assert d is not None
+    assert set(d.decided) == {"power_control", "block_plan", "altitude"}
+    sc = p.scenario
+    # the plan's scenario holds the decided values: evaluation, missions and re-plans use them
+    assert sc.radio.p0_dbm == d.setting.p0_dbm and sc.radio.alpha_ol == d.setting.alpha_ol
+    assert sc.radio.block_assignment == d.setting.block_assignment
+    assert sc.altitude_m == d.setting.altitude_m
+    assert sc.min_alt_m <= sc.altitude_m <= sc.max_alt_m
+    assert -126 <= sc.radio.p0_dbm <= 24 and sc.radio.alpha_ol in ALPHA_CHOICES
+    assert d.objective <= d.objective_given
+    # the same scenario and seed, the same plan, bit for bit; the file round-trips
+    again = plan(preset_scenario("operational", SMALL), scheme="qap", seed=1000, oracle=False)
+    assert plans_equal(p, again)
+    back = Plan.from_json(p.to_json())
+    assert back.radio_plan == p.radio_plan and plans_equal(p, back)
+    from gcqap_mission.mission.convert import plan_to_missions
+
+    missions = plan_to_missions(p)
+    for m in missions:
+        assert {round(it.z, 3) for it in m.waypoints} == {round(sc.altitude_m, 3)}
+
+
+def test_an_operator_fixes_a_setting_and_the_planner_plans_the_rest():
+    fixed = preset_scenario(
+        "operational",
+        {
+            **SMALL,
+            "radio": {"p0_dbm": -70.0, "alpha_ol": 0.8},
+            "radio_plan": {"power_control": False},
+        },
+    )
+    p = plan(fixed, scheme="qap", seed=1001, oracle=False)
+    assert p.radio_plan is not None
+    assert p.radio_plan.decided == ("block_plan", "altitude")
+    assert (p.scenario.radio.p0_dbm, p.scenario.radio.alpha_ol) == (-70.0, 0.8)
+
+
+def test_the_letter_plans_what_it_planned_before_the_radio_plan():
+    old = Plan.load(FIXTURES / "plan-before-radio-plan-letter.json")
+    assert old.radio_plan is None
+    new = plan(preset_scenario("letter", SMALL), scheme="qap", seed=5, oracle=True)
+    assert new.radio_plan is None
+    assert plans_equal(old, new)
+    assert new.plan_id == old.plan_id
+
+
+def test_letter_rb_is_the_earlier_operational_model_bit_for_bit():
+    old = json.loads((FIXTURES / "plan-before-radio-plan-operational.json").read_text())
+    new = json.loads(
+        plan(preset_scenario("letter-rb", SMALL), scheme="qap", seed=5, oracle=True).to_json()
+    )
+    for d in (old, new):
+        d.pop("timings_s")
+        d["oracle"].pop("wall_time_s")
+        d["scenario"].pop("preset")
+    assert new == old
+
+
+def test_plan_files_of_the_previous_version_still_load():
+    for name in ("letter", "operational"):
+        p = Plan.load(FIXTURES / f"plan-before-radio-plan-{name}.json")
+        assert p.radio_plan is None and p.oracle is not None
+        assert isinstance(p.scenario, Scenario)
