@@ -10,12 +10,14 @@ from typing import Any
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
+from pydantic import BaseModel
 from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.routing import compile_path
 
 from api.exceptions import NotAuthenticated, QueueFull, ServiceError
 from api.problems import ErrorOut, error_out, status_for
 from gcqap_mission.errors import GcqapError
+from gcqap_mission.validation import problems
 
 _log = logging.getLogger(__name__)
 
@@ -37,22 +39,34 @@ def _field_of(loc: tuple[Any, ...] | list[Any]) -> str:
     return ".".join(p for p in parts if not p.startswith("function-")) or "body"
 
 
-async def _validation_handler(_request: Request, exc: Exception) -> JSONResponse:
+def _body_model(request: Request) -> type[BaseModel] | None:
+    """The pydantic model of the matched route's JSON body, if it has one."""
+    body = getattr(request.scope.get("route"), "body_field", None)
+    annotation = getattr(getattr(body, "field_info", None), "annotation", None)
+    return (
+        annotation if isinstance(annotation, type) and issubclass(annotation, BaseModel) else None
+    )
+
+
+async def _validation_handler(request: Request, exc: Exception) -> JSONResponse:
     assert isinstance(exc, RequestValidationError)
-    errors = [
-        {"field": _field_of(e.get("loc", ())), "message": str(e.get("msg", "invalid"))}
-        for e in exc.errors()
-    ]
-    first = errors[0] if errors else {"field": "body", "message": "invalid request"}
-    message = first["message"].removeprefix("Value error, ")
-    more = f" (and {len(errors) - 1} more)" if len(errors) > 1 else ""
+    model = _body_model(request)
+    found: list[tuple[str, str]] = []
+    for e in exc.errors():  # body errors read along the body's model: suggestions, no tags
+        loc = tuple(e.get("loc", ()))
+        if loc[:1] == ("body",):
+            found += [(f or "body", m) for f, m in problems([{**e, "loc": loc[1:]}], model)]
+        else:
+            message = str(e.get("msg", "invalid")).removeprefix("Value error, ")
+            found.append((_field_of(loc), message))
+    found = list(dict.fromkeys(found)) or [("body", "invalid request")]
     return _respond(
         422,
         ErrorOut(
             error="RequestValidationError",
-            message=f"{first['field']}: {message}{more}",
-            field=first["field"],
-            errors=errors,
+            message="; ".join(f"{f}: {m}" for f, m in found),
+            field=found[0][0],
+            errors=[{"field": f, "message": m} for f, m in found],
         ),
     )
 

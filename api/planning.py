@@ -12,7 +12,6 @@ scenario gets a 422 naming the field to change instead of taking the only worker
 from __future__ import annotations
 
 import math
-import re
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
@@ -24,7 +23,15 @@ from gcqap_mission.presets import DEFAULT_PRESET, preset_scenario
 from gcqap_mission.replan import Replan, StartPosition
 
 #: A segment of a pydantic error location that names a model or type of a union, not a field.
-_MODEL_TAG = re.compile(r"^([A-Z][A-Za-z0-9]*|\w+\[.*\])$")
+
+
+def _body_field(field: str | None) -> str:
+    """A scenario field as the REST body spells it (``scenario.users.count``)."""
+    if field is None:
+        return "scenario"
+    if field == "preset" or field.startswith("scenario"):
+        return field
+    return f"scenario.{field}"
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -42,13 +49,7 @@ class PlanRequest:
         try:
             return preset_scenario(self.preset, self.overrides)
         except ConfigError as exc:
-            if exc.field:  # pydantic names a union's member models: users.GeneratedUsers.count
-                exc.field = ".".join(p for p in exc.field.split(".") if not _MODEL_TAG.match(p))
-            if exc.field and exc.field != "preset" and not exc.field.startswith("scenario"):
-                exc.field = f"scenario.{exc.field}"
-            elif exc.field is None:
-                exc.field = "scenario"
-            raise
+            raise exc.renamed(_body_field) from None
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)

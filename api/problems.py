@@ -109,7 +109,11 @@ def error_out(exc: BaseException) -> ErrorOut:
         reason = f"limit {exc.limit:g}, asked {exc.value:g}"
     message = str(exc).replace("\n", " ") or type(exc).__name__
     plan_id = getattr(exc, "plan_id", None)
-    errors = list(exc.vehicles) if isinstance(exc, NotReady) else None
+    errors: list[dict[str, Any]] | None = None
+    if isinstance(exc, NotReady):
+        errors = list(exc.vehicles)
+    elif isinstance(exc, ConfigError) and exc.also:  # every problem, the first included
+        errors = [{"field": f, "message": m} for f, m in exc.problems]
     return ErrorOut(
         error=type(exc).__name__,
         message=message,

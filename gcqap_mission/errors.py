@@ -18,6 +18,8 @@ can name it.
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
+
 
 class GcqapError(Exception):
     """Root of every error raised on purpose by gcqap-mission."""
@@ -43,15 +45,37 @@ class ConfigError(GcqapError, ValueError):
     Attributes:
         field: Dotted name of the parameter to change (``"v_max_m_s"``, ``"users.count"``), or
             ``None`` when no single field is to blame.
+        also: The other problems of the same input, each ``(field, message)``: every one is
+            reported, not only the first.
     """
 
-    def __init__(self, message: str, *, field: str | None = None) -> None:
+    def __init__(
+        self,
+        message: str,
+        *,
+        field: str | None = None,
+        also: Sequence[tuple[str | None, str]] = (),
+    ) -> None:
         super().__init__(message)
         self.field = field
+        self.also = tuple(also)
+
+    @property
+    def problems(self) -> tuple[tuple[str | None, str], ...]:
+        """Every problem, the first (``field`` and the message) included, as (field, message)."""
+        return ((self.field, super().__str__()), *self.also)
+
+    def renamed(self, name: Callable[[str | None], str | None]) -> ConfigError:
+        """The same problems with every field passed through ``name`` (e.g. a scenario field as
+        a command-line option or a REST body path)."""
+        return ConfigError(
+            super().__str__(),
+            field=name(self.field),
+            also=[(name(field), message) for field, message in self.also],
+        )
 
     def __str__(self) -> str:
-        message = super().__str__()
-        return f"{self.field}: {message}" if self.field else message
+        return "; ".join(f"{f}: {m}" if f else m for f, m in self.problems)
 
 
 class LimitViolation(GcqapError, ValueError):

@@ -86,8 +86,7 @@ def load_scenario(
         options = {"learning.episodes": "--episodes"}
         if max_accel_m_s2 is not None:
             options["max_accel_m_s2"] = "--max-accel"
-        option = options.get(exc.field or "", exc.field)
-        raise ConfigError(str(exc).split(": ", 1)[-1], field=option) from None
+        raise exc.renamed(lambda field: options.get(field or "", field)) from None
 
 
 @contextmanager

@@ -136,10 +136,7 @@ def register(app: typer.Typer) -> None:
                     progress=advance,
                 )
         except ConfigError as exc:
-            option = _OPTIONS.get(exc.field or "")
-            if option is None:
-                raise
-            raise ConfigError(str(exc).split(": ", 1)[-1], field=option) from None
+            raise exc.renamed(lambda field: _OPTIONS.get(field or "", field)) from None
         from rich.table import Table
 
         table = Table(

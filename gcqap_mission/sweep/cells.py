@@ -169,18 +169,21 @@ def _point_scenario(spec: SweepSpec, point: Mapping[str, Any]) -> Scenario:
     try:
         return preset_scenario(spec.preset, overrides)
     except ConfigError as exc:
-        field = exc.field or ""
-        message = str(exc).split(": ", 1)[-1] if exc.field else str(exc)
-        for key, value in point.items():
-            if field == key or field.startswith(key + ".") or key.startswith(field + "."):
-                raise ConfigError(
-                    f"value {json.dumps(value)}: {message}", field=f"grid.{key}"
-                ) from None
-        if field == "preset":
+        if exc.field == "preset":
             raise
-        where = f"scenario.{field}" if field else "scenario"
-        grid_note = f" (at grid point {json.dumps(dict(point))})" if point else ""
-        raise ConfigError(message + grid_note, field=where) from None
+        (field, message), *others = (_spec_problem(f, m, point) for f, m in exc.problems)
+        raise ConfigError(message, field=field, also=others) from None
+
+
+def _spec_problem(field: str | None, message: str, point: Mapping[str, Any]) -> tuple[str, str]:
+    """A problem of a grid point's scenario as the SPEC names it: the grid field that set the
+    value, else ``scenario.<field>`` with the grid point."""
+    inner = field or ""
+    for key, value in point.items():
+        if inner == key or inner.startswith(key + ".") or key.startswith(inner + "."):
+            return f"grid.{key}", f"value {json.dumps(value)}: {message}"
+    grid_note = f" (at grid point {json.dumps(dict(point))})" if point else ""
+    return (f"scenario.{inner}" if inner else "scenario"), message + grid_note
 
 
 def expand(spec: SweepSpec, *, confirmed: bool = False, version: str | None = None) -> list[Cell]:

@@ -18,7 +18,6 @@ Every error names the field of the SPEC (``grid.radio.mu_pr``, ``seeds``, ...) s
 
 from __future__ import annotations
 
-import difflib
 import json
 import math
 import types
@@ -37,9 +36,10 @@ from pydantic import (
 )
 
 from gcqap_mission.errors import ConfigError
-from gcqap_mission.model.scenario import Scenario, config_error_from
+from gcqap_mission.model.scenario import Scenario
 from gcqap_mission.planner import SCHEMES
 from gcqap_mission.presets import DEFAULT_PRESET, check_preset
+from gcqap_mission.validation import closest, config_error
 
 #: A sweep larger than this many cells runs only when asked explicitly (``--yes``).
 MAX_CELLS_WITHOUT_CONFIRMATION = 100_000
@@ -140,9 +140,9 @@ def check_field_path(key: str) -> None:
     for depth, part in enumerate(parts):
         fields = model.model_fields
         if part not in fields:
-            close = difflib.get_close_matches(part, list(fields), n=1)
-            hint = f" (did you mean {'.'.join([*parts[:depth], close[0]])!r}?)" if close else ""
-            owner = "Scenario" if depth == 0 else ".".join(parts[:depth])
+            close = closest(part, fields)  # suggested as the whole key, as the grid has it
+            hint = f" (did you mean {'.'.join([*parts[:depth], close])!r}?)" if close else ""
+            owner = "the scenario" if depth == 0 else ".".join(parts[:depth])
             raise ConfigError(f"unknown field {part!r} of {owner}{hint}", field=where)
         if depth == len(parts) - 1:
             return
@@ -202,6 +202,9 @@ def spec_from_dict(data: object, *, require_grid: bool = True) -> SweepSpec:
         raise ConfigError("a sweep SPEC must be an object (mapping)", field="spec")
     if require_grid:
         if "grid" not in data:
+            for key in data:  # a misspelt grid is an unknown field, not a missing grid
+                if isinstance(key, str) and closest(key, SweepSpec.model_fields) == "grid":
+                    raise ConfigError("unknown field (did you mean 'grid'?)", field=key)
             raise ConfigError(
                 'missing: name at least one field, e.g. {"num_uavs": [2, 3]}', field="grid"
             )
@@ -213,7 +216,7 @@ def spec_from_dict(data: object, *, require_grid: bool = True) -> SweepSpec:
     try:
         spec = SweepSpec.model_validate(dict(data))
     except ValidationError as exc:
-        raise config_error_from(exc) from None
+        raise config_error(exc, SweepSpec) from None
     return validate_spec(spec)
 
 
