@@ -21,7 +21,13 @@ from api.store import SWEEP_STATUSES, SweepRecord, SweepStatus
 from api.sweeps import SweepRunner, param_names, spec_of, validate_sweep
 from gcqap_mission.presets import PRESET_NAMES
 from gcqap_mission.sweep import SweepSpec
-from gcqap_mission.sweep.aggregate import CONFIDENCE, SUMMARY_FIGURES, aggregate, to_markdown
+from gcqap_mission.sweep.aggregate import (
+    CONFIDENCE,
+    SUMMARY_FIGURES,
+    SUMMARY_NOTE,
+    aggregate,
+    to_markdown,
+)
 from gcqap_mission.sweep.spec import MAX_CELLS, MAX_CELLS_WITHOUT_CONFIRMATION
 
 router = APIRouter(prefix="/sweeps", tags=["sweeps"], responses=AUTH_RESPONSES)
@@ -90,8 +96,9 @@ class SweepRowsOut(BaseModel):
 
 
 class SweepSummaryOut(BaseModel):
-    """Mean and 95 % confidence interval (Student's t over seeds) per cell: for each figure
-    ``<figure>_mean``, ``_ci95`` (half-width), ``_low``, ``_high``; null where undefined."""
+    """Mean and 95 % confidence interval over seeds per cell (Student's t within the figure's
+    range for outage and rates, the percentile bootstrap for times): for each figure
+    ``<figure>_mean``, ``_low``, ``_high``; null where undefined."""
 
     sweep_id: str
     keys: list[str] = Field(description="the grid fields; a cell is preset, scheme and these")
@@ -284,7 +291,7 @@ _TEXT = {"schema": {"type": "string"}}
         200: {
             "model": SweepSummaryOut,
             "description": "JSON (`format=json`), CSV with every column, or a Markdown table "
-            "of mean ± 95 % half-width",
+            "of mean [95 % confidence interval]",
             "content": {"text/csv": _TEXT, "text/markdown": _TEXT},
         },
         **NOT_FOUND,
@@ -296,18 +303,15 @@ def sweep_summary(
     runner: RunnerDep,
     format: Annotated[Literal["json", "csv", "markdown"], Query()] = "json",
 ) -> Response:
-    """Mean and 95 % confidence interval over seeds (Student's t) of every summarised figure,
-    per cell (preset, scheme and grid point), over the rows stored so far."""
+    """Mean and 95 % confidence interval over seeds of every summarised figure, per cell
+    (preset, scheme and grid point), over the rows stored so far (see SweepSummaryOut)."""
     record = runner.store.get(sweep_id)
     keys = param_names(spec_of(record))
     summary = aggregate(runner.rows(record), keys=keys)
     if format == "csv":
         return Response(summary.to_csv(index=False), media_type="text/csv")
     if format == "markdown":
-        text = (
-            f"Mean ± half-width of the {CONFIDENCE:.0%} confidence interval (Student's t) over "
-            "seeds.\n\n" + to_markdown(summary, keys=keys)
-        )
+        text = SUMMARY_NOTE + "\n\n" + to_markdown(summary, keys=keys)
         return Response(text, media_type="text/markdown")
     out = SweepSummaryOut(
         sweep_id=sweep_id, keys=list(keys), figures=list(SUMMARY_FIGURES), confidence=CONFIDENCE,

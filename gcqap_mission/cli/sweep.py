@@ -155,7 +155,8 @@ def plans_progress(total: int, description: str, *, log_every_s: float = 30.0) -
 
 
 # The printed table keeps to outage per class, the oracle and the plan time; the CSV and the
-# Markdown beside the results hold every summarised figure.
+# Markdown beside the results hold every summarised figure. Its heads are the figures' names, as
+# in the CSV, the REST summary and the console.
 _PRINTED = (
     "outage_priority",
     "outage_non_priority",
@@ -164,14 +165,6 @@ _PRINTED = (
     "oracle_outage_network",
     "time_plan_s",
 )
-_LABELS = {
-    "outage_priority": "priority",
-    "outage_non_priority": "non-priority",
-    "outage_network": "network",
-    "oracle_outage_priority": "oracle priority",
-    "oracle_outage_network": "oracle network",
-    "time_plan_s": "plan [s]",
-}
 
 
 def print_summary(summary: Any, keys: tuple[str, ...], title: str) -> None:
@@ -184,8 +177,7 @@ def print_summary(summary: Any, keys: tuple[str, ...], title: str) -> None:
     head, lines = summary_lines(summary, keys=keys, figures=_PRINTED)
     table = Table(title=escape(title), box=None, pad_edge=False)
     for i, name in enumerate(head):
-        label = _LABELS.get(name, name)
-        table.add_column(escape(label), justify="left" if i < 2 + len(keys) else "right")
+        table.add_column(escape(name), justify="left" if i < 2 + len(keys) else "right")
     for line in lines:
         table.add_row(*(escape(x) for x in line))
     console().print(table)
@@ -226,7 +218,7 @@ def register(app: typer.Typer) -> None:
 
         Each finished plan is appended to --results at once: Ctrl-C or a killed run keeps every
         finished row, and the same command resumes. The summary (mean and 95 % confidence
-        interval per cell) is printed and written beside the results as .summary.csv and .md.
+        interval per cell, inside each figure's range) is printed and written beside the results as .summary.csv and .md.
         """
         from gcqap_mission.sweep.aggregate import aggregate, write_summary
         from gcqap_mission.sweep.cells import expand
@@ -274,6 +266,6 @@ def register(app: typer.Typer) -> None:
         print_summary(
             summary,
             out.param_names,
-            f"{spec.preset}: outage, mean ± 95 % CI over {len(spec.seeds)} seeds "
+            f"{spec.preset}: mean [95 % confidence interval] over {len(spec.seeds)} seeds "
             f"(every figure in {csv_path.name}, {md_path.name})",
         )

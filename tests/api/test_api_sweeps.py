@@ -215,13 +215,17 @@ def test_a_sweep_runs_on_the_services_workers_and_gives_the_engines_rows(
         for line, (_, want) in zip(cells, expected.iterrows(), strict=True):
             for f in ("outage_priority", "outage_network"):
                 assert line[f"{f}_mean"] == want[f"{f}_mean"]
-                assert line[f"{f}_ci95"] == want[f"{f}_ci95"]
+                for bound in ("low", "high"):
+                    assert line[f"{f}_{bound}"] == want[f"{f}_{bound}"]
         csv = viewer.get(f"/sweeps/{sid}/summary", params={"format": "csv"})
         assert csv.headers["content-type"].startswith("text/csv")
         assert len(pd.read_csv(io.StringIO(csv.text))) == 2
         md = viewer.get(f"/sweeps/{sid}/summary", params={"format": "markdown"})
         assert md.headers["content-type"].startswith("text/markdown")
-        assert "| preset | scheme | num_uavs | seeds | failed |" in md.text and " ± " in md.text
+        assert (
+            "| preset | scheme | num_uavs | seeds | failed |" in md.text
+            and "confidence interval" in md.text
+        )
 
         parquet = viewer.get(f"/sweeps/{sid}/results.parquet")
         assert parquet.headers["content-type"] == "application/vnd.apache.parquet"

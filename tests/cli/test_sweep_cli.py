@@ -106,11 +106,17 @@ def test_sweep_writes_rows_and_the_summary_and_resumes(tmp_path, capsys):
     assert run(["sweep", str(path), "--results", str(res), "--jobs", "2"]) == 0
     captured = capsys.readouterr()
     assert "16 cells: 16 run now" in captured.err
-    assert "outage, mean ± 95 % CI over 2 seeds" in captured.out
+    assert "mean [95 % confidence interval] over 2 seeds" in captured.out
+    for head in ("outage_priority", "outage_network", "time_plan_s"):  # as REST and the console
+        assert head in captured.out
     df = pd.read_parquet(res)
     assert len(df) == 16 and df["error"].isna().all()
     summary = pd.read_csv(tmp_path / "out.summary.csv")
-    assert len(summary) == 8 and {"outage_priority_mean", "outage_priority_ci95"} <= set(summary)
+    assert len(summary) == 8 and {
+        "outage_priority_mean",
+        "outage_priority_low",
+        "outage_priority_high",
+    } <= set(summary)
     assert (tmp_path / "out.summary.md").read_text().count("\n| letter |") == 8
     assert run(["sweep", str(path), "--results", str(res)]) == 0
     assert "16 cells: 0 run now" in capsys.readouterr().err

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 import threading
 
 import numpy as np
@@ -182,7 +183,7 @@ def test_scenario_cells_give_compare_s_figures(small_scenario):
             assert list(rows[key]) == table[scheme][key], (scheme, key)
 
 
-def test_summary_is_mean_and_t_interval_over_seeds(tmp_path):
+def test_summary_is_mean_and_t_interval_over_seeds_within_the_range(tmp_path):
     res = tmp_path / "r.parquet"
     out = run_sweep(_spec(seeds=4, schemes=["qap"]), results=res)
     summary = aggregate(out.rows, keys=out.param_names)
@@ -191,14 +192,18 @@ def test_summary_is_mean_and_t_interval_over_seeds(tmp_path):
         values = out.rows[out.rows["num_uavs"] == line["num_uavs"]]["outage_network"].to_numpy()
         half = stats.t.ppf(0.975, len(values) - 1) * values.std(ddof=1) / np.sqrt(len(values))
         assert line["outage_network_mean"] == pytest.approx(values.mean())
-        assert line["outage_network_ci95"] == pytest.approx(half)
-        assert line["outage_network_high"] == pytest.approx(values.mean() + half)
+        assert line["outage_network_low"] == pytest.approx(max(0.0, values.mean() - half))
+        assert line["outage_network_high"] == pytest.approx(min(1.0, values.mean() + half))
+        times = out.rows[out.rows["num_uavs"] == line["num_uavs"]]["time_plan_s"].to_numpy()
+        assert times.min() <= line["time_plan_s_low"] <= line["time_plan_s_mean"]
+        assert line["time_plan_s_mean"] <= line["time_plan_s_high"] <= times.max()
         assert line["seeds"] == 4 and line["failed"] == 0
     csv_path, md_path = write_summary(summary, res, keys=out.param_names)
     assert csv_path.name == "r.summary.csv" and md_path.name == "r.summary.md"
     assert len(pd.read_csv(csv_path)) == 2
     md = md_path.read_text()
-    assert "| num_uavs |" in md.replace("| preset | scheme ", "") and " ± " in md
+    assert "| num_uavs |" in md.replace("| preset | scheme ", "")
+    assert re.search(r"\| 0\.\d{4} \[0\.\d{4}, [01]\.\d{4}\] \|", md), md
     assert mean_ci([0.5])[1] != mean_ci([0.5])[1]  # one seed: no interval (nan)
     assert mean_ci([math.nan, 0.2, 0.4])[2] == 2
 

@@ -135,10 +135,11 @@ export class SweepsView {
     box.append(actions);
     const keys = summary.keys;
     const figs = SUMMARY_FIGURES.filter((f) => summary.figures.includes(f));
-    box.append(h("h3", { text: `Summary: mean ± ${Math.round(summary.confidence * 100)} % half-width over seeds` }));
+    box.append(h("h3", { text: `Summary: mean [${Math.round(summary.confidence * 100)} % confidence interval] over seeds` }));
     box.append(table("Summary per cell", ["preset", "scheme", ...keys, "seeds", ...figs],
       summary.cells.map((c) => [c.preset, c.scheme, ...keys.map((k) => c[k]), c.seeds,
-        ...figs.map((f) => (c[`${f}_mean`] === null ? null : `${fmt(c[`${f}_mean`], 4)} ± ${fmt(c[`${f}_ci95`], 4)}`))])));
+        ...figs.map((f) => (c[`${f}_mean`] === null ? null : c[`${f}_low`] === null ? fmt(c[`${f}_mean`], 4)
+          : `${fmt(c[`${f}_mean`], 4)} [${fmt(c[`${f}_low`], 4)}, ${fmt(c[`${f}_high`], 4)}]`))])));
     box.append(h("h3", { text: `Rows (${Math.min(rows.total, ROWS_SHOWN)} of ${rows.total})` }));
     const cols = [...keys, ...ROW_COLUMNS];
     box.append(table("Stored rows", cols, rows.rows.map((r) => cols.map((c) => r[c]))));
