@@ -1,4 +1,8 @@
-"""``gcqap-mission upload``: one UAV's mission (and optionally fence, rally) of a plan to a vehicle.
+"""``gcqap-mission upload``: one UAV's mission, geofence and rally points of a plan to a vehicle.
+
+Like ``POST /v1/plans/{id}/uploads`` and the console, it sends every plan the plan file holds
+(the fence and rally points unless the scenario's ``mission.include_fence`` / ``include_rally``
+left them out); ``--no-fence`` / ``--no-rally`` leave one out.
 
 Every upload is verified by reading the plan back; the report says what the vehicle holds.
 Exit 0 when everything was accepted, 1 when the vehicle did not answer or refused (one-line
@@ -21,7 +25,7 @@ from gcqap_mission.mavlink.client import ClientOptions, UploadResult
 from gcqap_mission.mavlink.codec import Signing
 from gcqap_mission.mavlink.fleet import VehicleReport, VehicleTarget, upload_vehicle
 from gcqap_mission.mavlink.transport import UdpUrl
-from gcqap_mission.mission.convert import fence_items, mission_for_uav, rally_items
+from gcqap_mission.mission.convert import mission_for_uav
 from gcqap_mission.mission.items import MissionType
 from gcqap_mission.planner import Plan
 
@@ -75,8 +79,12 @@ def register(app: typer.Typer) -> None:
         system_id: Annotated[
             int, typer.Option("--system-id", min=1, max=255, help="the vehicle's system id")
         ] = 1,
-        fence: Annotated[bool, typer.Option("--fence", help="also upload the geofence")] = False,
-        rally: Annotated[bool, typer.Option("--rally", help="also upload rally points")] = False,
+        fence: Annotated[
+            bool, typer.Option("--fence/--no-fence", help="upload the plan's geofence too")
+        ] = True,
+        rally: Annotated[
+            bool, typer.Option("--rally/--no-rally", help="upload the plan's rally points too")
+        ] = True,
         signing_key: Annotated[
             str | None, typer.Option("--signing-key", help="MAVLink 2 signing key, 64 hex digits")
         ] = None,
@@ -98,8 +106,9 @@ def register(app: typer.Typer) -> None:
             missions = mission_for_uav(loaded, uav)
         except ConfigError as exc:
             raise ConfigError(str(exc).split(": ", 1)[-1], field="--uav") from None
-        fence_plan = (missions.fence or fence_items(loaded.scenario)) if fence else None
-        rally_plan = (missions.rally or rally_items(loaded.scenario)) if rally else None
+        # what REST uploads: the plan's fence and rally points, where its scenario includes them
+        fence_plan = missions.fence if fence and missions.fence else None
+        rally_plan = missions.rally if rally and missions.rally else None
         target = VehicleTarget(
             uav=uav,
             url=url,
@@ -115,6 +124,16 @@ def register(app: typer.Typer) -> None:
         typer.echo(f"UAV {uav} -> system {system_id} at {url}")
         for result in report.results:
             typer.echo("  " + _line(result))
+        for asked, sent, kind, setting in (
+            (fence, fence_plan, "FENCE", "include_fence"),
+            (rally, rally_plan, "RALLY", "include_rally"),
+        ):
+            if not asked:
+                typer.echo(f"  {kind}: not sent (--no-{kind.lower()})")
+            elif sent is None:
+                typer.echo(
+                    f"  {kind}: none in the plan (its scenario's mission.{setting} is false)"
+                )
         if report.accepted:
             return
         failed = next((r for r in report.results if not r.accepted), None)

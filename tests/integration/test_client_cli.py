@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 from gcqap_mission.cli.app import run
-from gcqap_mission.mission.convert import fence_items, mission_for_uav, rally_items
+from gcqap_mission.mission.convert import mission_for_uav
 from gcqap_mission.planner import Plan
 from sim_vehicle.config import VehicleConfig
 from sim_vehicle.fleet import SimFleet
@@ -59,17 +59,16 @@ async def test_upload_mission_fence_rally_signed(
             v.pymavlink_url,
             "--system-id",
             str(v.sysid),
-            "--fence",
-            "--rally",
             "--signing-key",
             KEY_HEX,
-        ]
+        ]  # fence and rally points by default, as REST and the console upload them
         code = await asyncio.to_thread(run, argv)
         out = capsys.readouterr().out
         assert code == 0, out
         assert v.plan(0) == expected.mission
-        assert v.plan(1) == (expected.fence or fence_items(plan.scenario))
-        assert v.plan(2) == (expected.rally or rally_items(plan.scenario))
+        assert expected.fence and expected.rally  # the scenario includes both (the default)
+        assert v.plan(1) == expected.fence
+        assert v.plan(2) == expected.rally
         assert f"MISSION: accepted {len(expected.mission)} items, plan id {v.plan_id(0)}" in out
         assert "FENCE: accepted" in out and "RALLY: accepted" in out
 
@@ -101,7 +100,7 @@ async def test_upload_wrong_key_fails_with_one_line(
         assert len(lines) == 1 and lines[0].startswith("error: MissionTimeout")
 
 
-@pytest.mark.parametrize("extra", [[], ["--fence", "--rally"]], ids=["mission", "all_plans"])
+@pytest.mark.parametrize("extra", [["--no-fence", "--no-rally"], []], ids=["mission", "all_plans"])
 async def test_upload_without_a_key_to_a_signed_vehicle_ends_within_its_deadline(
     plan_file: Path, capsys: pytest.CaptureFixture[str], extra: list[str]
 ) -> None:
@@ -158,3 +157,19 @@ def test_unknown_uav_exit_2(plan_file: Path, capsys: pytest.CaptureFixture[str])
         ["upload", "--plan", str(plan_file), "--uav", "99", "--url", "udpout:127.0.0.1:5760"]
     )
     assert code == 2 and "--uav" in capsys.readouterr().err
+
+
+async def test_upload_no_fence_no_rally_sends_the_mission_alone(
+    plan_file: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    plan = Plan.load(plan_file)
+    async with SimFleet(1) as fleet:
+        v = fleet.vehicles[0]
+        argv = ["upload", "--plan", str(plan_file), "--uav", "0", "--url", v.pymavlink_url,
+                "--system-id", str(v.sysid), "--no-fence", "--no-rally"]  # fmt: skip
+        code = await asyncio.to_thread(run, argv)
+        out = capsys.readouterr().out
+        assert code == 0, out
+        assert v.plan(0) == mission_for_uav(plan, 0).mission
+        assert v.plan(1) == () and v.plan(2) == ()
+        assert "FENCE: not sent (--no-fence)" in out and "RALLY: not sent (--no-rally)" in out
