@@ -59,6 +59,7 @@ from api.planning import Limits, ReplanRequest, check_limits
 from api.problems import error_out
 from api.store import JobDoc, PlanRecord
 from gcqap_mission.errors import ConfigError, GcqapError, MissionRejected, MissionTimeout
+from gcqap_mission.mavlink.client import MissionClient
 from gcqap_mission.mavlink.params import FlightNeeds, VehicleLimits, check_needs
 from gcqap_mission.mission.convert import UavMission, slot_runs
 from gcqap_mission.mission.geo import geodetic_to_local
@@ -195,7 +196,8 @@ class Flights:
         missions = {m.uav: m for m in await self.fleet.missions(plan_id)}
         # the acceleration the missions' timing assumes (None: speed changes at once)
         accel = FlightLimits.from_scenario((await self._plan(plan_id)).scenario).max_accel_m_s2
-        out = []
+        out: list[dict[str, Any]] = []
+        asks: list[tuple[dict[str, Any], MissionClient, FlightNeeds]] = []
         seen: set[str] = set()
         for i, a in enumerate(assignments):
             if a.uav not in missions:
@@ -239,16 +241,21 @@ class Flights:
                 reasons.append(f"in flight {other}")
             if a.vehicle_id in self.fleet._busy:  # noqa: SLF001 - same package
                 reasons.append("busy with an upload")
-            warnings: list[str] = []
-            limits: dict[str, Any] | None = None
+            entry: dict[str, Any] = {"vehicle_id": a.vehicle_id, "uav": a.uav,
+                                     "ready": not reasons, "reasons": reasons, "warnings": [],
+                                     "limits": None}  # fmt: skip
+            out.append(entry)
             if link is not None and link.client is not None and s is not None and s.link == "up":
-                reported = await link.client.read_limits()
-                verdict = check_needs(_needs(missions[a.uav], accel), reported)
-                reasons.extend(verdict.refusals)
-                warnings.extend(verdict.warnings)
-                limits = _limits_doc(reported)
-            out.append({"vehicle_id": a.vehicle_id, "uav": a.uav, "ready": not reasons,
-                        "reasons": reasons, "warnings": warnings, "limits": limits})  # fmt: skip
+                asks.append((entry, link.client, _needs(missions[a.uav], accel)))
+        # what each vehicle says it can fly, asked of all at once (a vehicle without these
+        # parameters takes its read's whole timeout)
+        reported = await asyncio.gather(*(client.read_limits() for _e, client, _n in asks))
+        for (entry, _client, needs), limits in zip(asks, reported, strict=True):
+            verdict = check_needs(needs, limits)
+            entry["reasons"].extend(verdict.refusals)
+            entry["warnings"].extend(verdict.warnings)
+            entry["ready"] = not entry["reasons"]
+            entry["limits"] = _limits_doc(limits)
         return out
 
     async def start(
