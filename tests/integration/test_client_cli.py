@@ -135,6 +135,19 @@ def test_upload_to_a_vehicle_that_does_not_answer(
     assert "heard nothing at all (no HEARTBEAT, no reply)" in err[0], err  # what it heard
 
 
+async def test_upload_to_the_wrong_system_id_says_which_systems_it_heard(
+    plan_file: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    async with SimFleet(1) as fleet:
+        v = fleet.vehicles[0]
+        argv = ["upload", "--plan", str(plan_file), "--uav", "0", "--url", v.pymavlink_url,
+                "--system-id", "7", "--timeout", "3"]  # fmt: skip
+        code = await asyncio.to_thread(run, argv)
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 1 and len(err) == 1 and "MissionTimeout" in err[0], err
+    assert "heard nothing from system 7, only from system(s) 1" in err[0], err
+
+
 @pytest.mark.parametrize(
     ("args", "field"),
     [
