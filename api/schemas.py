@@ -18,6 +18,7 @@ from api.planning import PlanRequest
 from api.problems import ErrorOut
 from api.store import AuditRecord, KeyRecord, PlanRecord, Role, Status
 from gcqap_mission.learning.evaluate import Evaluation
+from gcqap_mission.learning.radio_record import RadioDecision, RadioSetting
 from gcqap_mission.mission.convert import UavMission
 from gcqap_mission.mission.items import MissionItem
 from gcqap_mission.planner import SCHEME_LABELS, Plan
@@ -27,7 +28,8 @@ SchemeName = Literal["kmeans", "snrp", "qap"]
 
 
 def _num(value: float) -> float | None:
-    return None if math.isnan(value) else float(value)
+    """A float for JSON: None where it has no finite value (nan, or inf: above an oracle of 0)."""
+    return None if not math.isfinite(value) else float(value)
 
 
 class _In(BaseModel):
@@ -245,6 +247,48 @@ class OracleOut(BaseModel):
     exhaustive: bool
 
 
+class RadioSettingOut(BaseModel):
+    p0_dbm: float = Field(description="open-loop power control target P0 per block")
+    alpha_ol: float = Field(description="open-loop compensation factor")
+    block_assignment: str = Field(description="lowest, random or coordinated")
+    priority_first: bool
+    altitude_m: float = Field(description="the fleet's altitude above home")
+
+    @classmethod
+    def from_domain(cls, s: RadioSetting) -> RadioSettingOut:
+        return cls(
+            p0_dbm=s.p0_dbm,
+            alpha_ol=s.alpha_ol,
+            block_assignment=s.block_assignment,
+            priority_first=s.priority_first,
+            altitude_m=s.altitude_m,
+        )
+
+
+class RadioPlanOut(BaseModel):
+    """The radio settings the planner decided with the placement (docs/MODEL.md section 2b)."""
+
+    decided: list[str] = Field(description="power_control, block_plan, altitude: those decided")
+    setting: RadioSettingOut = Field(description="what the plan flies with")
+    given: RadioSettingOut = Field(description="the scenario's own values")
+    objective: float | None = Field(description="mu_pr P_pr + mu_nr P_nr at the setting")
+    objective_given: float | None = Field(description="the same at the scenario's own values")
+    oracle_setting: RadioSettingOut | None = Field(description="the joint oracle's setting")
+
+    @classmethod
+    def from_domain(cls, d: RadioDecision) -> RadioPlanOut:
+        return cls(
+            decided=list(d.decided),
+            setting=RadioSettingOut.from_domain(d.setting),
+            given=RadioSettingOut.from_domain(d.given),
+            objective=_num(d.objective),
+            objective_given=_num(d.objective_given),
+            oracle_setting=None
+            if d.oracle_setting is None
+            else RadioSettingOut.from_domain(d.oracle_setting),
+        )
+
+
 class PlanSummaryOut(BaseModel):
     """What a researcher reads first: sizes, outage per class, the oracle, timings."""
 
@@ -263,6 +307,15 @@ class PlanSummaryOut(BaseModel):
     mean_rate_bps: float | None
     oracle: OracleOut | None
     timings_s: dict[str, float]
+    radio_plan: RadioPlanOut | None = Field(
+        None, description="the radio settings decided with the placement; null: all as given"
+    )
+    oracle_excess: float | None = Field(
+        None, description="network outage above the oracle's, relative (0.05 = 5 %)"
+    )
+    above_oracle: bool = Field(
+        False, description="the network outage lies more than 5 % (and 0.005) above the oracle's"
+    )
 
     @classmethod
     def from_domain(cls, p: Plan) -> PlanSummaryOut:
@@ -289,6 +342,9 @@ class PlanSummaryOut(BaseModel):
                 exhaustive=p.oracle.exhaustive,
             ),
             timings_s=dict(p.timings_s),
+            radio_plan=None if p.radio_plan is None else RadioPlanOut.from_domain(p.radio_plan),
+            oracle_excess=_num(p.oracle_excess),
+            above_oracle=p.above_oracle,
         )
 
 

@@ -326,7 +326,8 @@ def joint_oracle(
 
     From the plan's setting: the static oracle's best placement at the setting (screen, race),
     then the best setting at that placement on fresh draws (:func:`best_setting`), alternately,
-    until the setting stays (at most ``max_rounds`` placements). The last static oracle, at the
+    until the setting no longer lowers the objective at the oracle's placement (at most
+    ``max_rounds`` placements). The last static oracle, at the
     last setting, is the result: its race, standard error and evaluation are the joint winner's.
     Stream: per round the static oracle's draws, then the setting search's ``(S, M, K)`` fading
     and ``(S, K)`` keys.
@@ -360,8 +361,9 @@ def joint_oracle(
             fading=fading, keys=keys,
         )  # fmt: skip
         nxt = best_setting(sc, setting, result.waypoints, params, altitudes=altitudes, rb=rb)
-        if nxt == setting:
-            break
+        now, then = sc.objective(setting, result.waypoints), sc.objective(nxt, result.waypoints)
+        if then >= now - 1e-9 - 1e-6 * now:
+            break  # no better setting at the oracle's placement: a new search would find it again
         setting = nxt
     assert result is not None  # max_rounds >= 1
     # on the round budget, a last better setting without its oracle placement is left out

@@ -20,6 +20,7 @@ from gcqap_mission.errors import (
     MissionRejected,
     MissionTimeout,
 )
+from gcqap_mission.learning.radio_record import apply_setting
 from gcqap_mission.mission.convert import plan_to_missions
 from gcqap_mission.planner import Plan, plan, plans_equal
 from gcqap_mission.presets import preset_scenario
@@ -115,8 +116,35 @@ async def test_default_preset_is_operational(client: httpx.AsyncClient) -> None:
     assert r.status_code == 200, r.text
     assert r.json()["preset"] == "operational"
     stored = Plan.from_json((await client.get(f"/plans/{r.json()['id']}/plan")).content)
-    assert stored.scenario == preset_scenario("operational", SMALL_SCENARIO)
+    # the scenario asked for, with the radio settings the planner decided (what the plan flies)
+    assert stored.radio_plan is not None
+    asked = preset_scenario("operational", SMALL_SCENARIO)
+    assert stored.scenario == apply_setting(asked, stored.radio_plan.setting)
     assert stored.scenario.radio.interference == "rb"
+
+
+async def test_operational_summary_carries_the_radio_plan_and_the_oracle_check(
+    client: httpx.AsyncClient,
+) -> None:
+    body = {
+        "scenario": {**SMALL_SCENARIO, "oracle": {"fading_samples": 8, "race_samples": 16}},
+        "seed": 1000,
+        "oracle": True,
+    }
+    job = await _submit_wait(client, body)
+    s = job["summary"]
+    r = s["radio_plan"]
+    assert set(r["decided"]) == {"power_control", "block_plan", "altitude"}
+    stored = Plan.from_json((await client.get(f"/plans/{job['id']}/plan")).content)
+    assert stored.radio_plan is not None
+    assert r["setting"]["p0_dbm"] == stored.scenario.radio.p0_dbm
+    assert r["setting"]["altitude_m"] == stored.scenario.altitude_m
+    assert r["given"]["p0_dbm"] == -80.0  # the scenario's own value
+    assert s["above_oracle"] == stored.above_oracle
+    assert isinstance(s["above_oracle"], bool)
+    # the letter decides nothing: no radio plan in its summary
+    letter = await _submit_wait(client, small_body())
+    assert letter["summary"]["radio_plan"] is None
 
 
 async def test_same_seed_same_plan_json(client: httpx.AsyncClient) -> None:

@@ -286,7 +286,23 @@ function summaryTable(s) {
     `planned in ${fmt(t.total, 2)} s` + (s.oracle ? `; oracle ${s.oracle.exhaustive ? "exhaustive" : "local search"}, ` +
       `${s.oracle.tuples_scored} placements scored` : "; no oracle"),
   ]);
-  return [table, facts];
+  const out = [table, facts];
+  if (s.above_oracle) {
+    out.unshift(h("p", { class: "warning", role: "status", "data-testid": "above-oracle", text:
+      `This plan's network outage is ${(100 * s.oracle_excess).toFixed(1)} % above its oracle's ` +
+      "(more than 5 %): a better placement exists on this graph." }));
+  }
+  const r = s.radio_plan;
+  if (r) {
+    const how = (name) => (r.decided.includes(name) ? "decided" : "given");
+    const st = r.setting;
+    out.push(h("p", { class: "muted", "data-testid": "radio-plan", text:
+      `Radio plan: P0 ${st.p0_dbm} dBm, alpha ${st.alpha_ol} (${how("power_control")}); ` +
+      `blocks ${st.block_assignment}${st.priority_first ? ", priority first" : ""} (${how("block_plan")}); ` +
+      `altitude ${st.altitude_m} m (${how("altitude")}); objective ${fmt(r.objective_given, 3)} at the ` +
+      `scenario's own settings, ${fmt(r.objective, 3)} planned.` }));
+  }
+  return out;
 }
 
 export class PlanView {
