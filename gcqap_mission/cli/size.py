@@ -144,12 +144,14 @@ def register(app: typer.Typer) -> None:
             box=None,
             pad_edge=False,
         )
-        for head in ("UAVs", "altitude m", "priority", "non-priority", "network", "meets"):
+        heads = ("UAVs", "altitude m", "flown m", "priority", "non-priority", "network", "meets")
+        for head in heads:
             table.add_column(head, justify="right")
         for p in result.points:
             note = "yes" if p.meets else ("failed" if p.failed else "no")
             table.add_row(
-                str(p.num_uavs), f"{p.altitude_m:g}", *(_fmt(p.mean[c], p.high[c]) for c in CLASSES),
+                str(p.num_uavs), f"{p.altitude_m:g}", f"{p.flown_altitude_m:.0f}",
+                *(_fmt(p.mean[c], p.high[c]) for c in CLASSES),
                 note,
             )  # fmt: skip
         out = console()
@@ -161,7 +163,7 @@ def register(app: typer.Typer) -> None:
         if result.answer is not None:
             a = result.answer
             out.print(
-                f"answer: {a.num_uavs} UAVs at {a.altitude_m:g} m meet {goal} with 95 % "
+                f"answer: {a.num_uavs} UAVs at {a.flown_altitude_m:.0f} m meet {goal} with 95 % "
                 f"confidence (priority {a.mean['outage_priority']:.3f}, upper bound "
                 f"{a.high['outage_priority']:.3f}; network {a.mean['outage_network']:.3f}); "
                 f"curve in {plot}"
@@ -173,7 +175,7 @@ def register(app: typer.Typer) -> None:
         else:
             out.print(
                 f"no fleet of {min_uavs} to {max_uavs} UAVs meets {goal} with 95 % confidence; "
-                f"closest: {best.num_uavs} UAVs at {best.altitude_m:g} m, priority "
+                f"closest: {best.num_uavs} UAVs at {best.flown_altitude_m:.0f} m, priority "
                 f"{best.mean['outage_priority']:.3f} (upper bound "
                 f"{best.high['outage_priority']:.3f}), network "
                 f"{best.mean['outage_network']:.3f} (upper bound "

@@ -40,6 +40,8 @@ class SizingPoint:
     high: dict[str, float]  # upper 95 % bound per class (nan with fewer than 2 seeds)
     meets: bool
     excess: float  # largest (upper bound - target) over the targets; <= 0 when met
+    # the altitude flown, mean over seeds: the scenario's, or the radio plan's where it decides
+    flown_altitude_m: float = math.nan
 
 
 @dataclass(frozen=True)
@@ -67,6 +69,7 @@ class SizingResult:
                 {
                     "num_uavs": p.num_uavs,
                     "altitude_m": p.altitude_m,
+                    "flown_altitude_m": p.flown_altitude_m,
                     "seeds": p.seeds,
                     "failed": p.failed,
                     **{f"{c}_mean": p.mean[c] for c in CLASSES},
@@ -175,6 +178,8 @@ def size_fleet(
                 (high[c] - t if not math.isnan(high[c]) else math.inf) for c, t in targets.items()
             )
             failed = int(r["failed"])
+            at = out.rows["altitude_m"] == r["altitude_m"]
+            flown = out.rows.loc[at, "flown_altitude_m"].mean() if at.any() else math.nan
             point = SizingPoint(
                 num_uavs=n,
                 altitude_m=float(r["altitude_m"]),
@@ -184,6 +189,7 @@ def size_fleet(
                 high=high,
                 meets=failed == 0 and excess <= 0.0,
                 excess=excess if failed == 0 else math.inf,
+                flown_altitude_m=float(flown),
             )
             points.append(point)
             if point.meets:

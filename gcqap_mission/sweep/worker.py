@@ -38,6 +38,10 @@ FLOAT_FIGURES = (
     "oracle_objective",  # the oracle's race: the winner's objective and its standard error
     "oracle_objective_se",
     "condensation_cost",
+    # the radio settings flown (decided by the radio plan, else the scenario's own)
+    "flown_altitude_m",
+    "p0_dbm",
+    "alpha_ol",
 )
 INT_FIGURES = ("candidate_count", "waypoint_count", "user_count", "priority_user_count")
 ORACLE_FLAGS = ("oracle_tuples_scored", "oracle_exhaustive")
@@ -194,6 +198,9 @@ def run_task(task: Task) -> dict[str, Any]:
         if task.keep_plan:
             out["plan_json"] = p.to_json()
         out["condensation_cost"] = float(p.condensation_cost)
+        out["flown_altitude_m"] = float(p.scenario.altitude_m)
+        out["p0_dbm"] = float(p.scenario.radio.p0_dbm)
+        out["alpha_ol"] = float(p.scenario.radio.alpha_ol)
         out["candidate_count"] = int(p.candidate_count)
         out["waypoint_count"] = len(p.waypoints_m)
         out["user_count"] = len(p.is_priority)

@@ -174,6 +174,8 @@ def test_size_finds_the_smallest_fleet_and_stops(tmp_path):
     never = size_fleet(target_priority_outage=0.0, max_uavs=3, **common)
     assert never.answer is None and len(never.points) == 6
     assert never.best is min(never.points, key=lambda p: p.excess)
+    # the letter decides no altitude: each point flies the altitude it was given
+    assert all(p.flown_altitude_m == p.altitude_m for p in never.points)
     # a target first met at some size: that size, the best altitude there, and nothing beyond
     highs = {(p.num_uavs, p.altitude_m): p.high["outage_priority"] for p in never.points}
     target = min(highs[(3, 60.0)], highs[(3, 100.0)])
