@@ -14,6 +14,7 @@ import dataclasses
 import logging
 import math
 import signal
+from enum import StrEnum
 from pathlib import Path
 from typing import Annotated
 
@@ -28,6 +29,16 @@ logger = logging.getLogger(__name__)
 
 DEFAULT_BASE_PORT = 14540  # PX4 SITL's first vehicle port
 _DEFAULT = VehicleConfig()  # the defaults of the flags, defined once there
+
+
+class ParamNames(StrEnum):
+    """Whose parameter names the vehicles answer with (``--param-names``, shown as choices)."""
+
+    px4 = "px4"
+    ardupilot = "ardupilot"
+
+
+_DEFAULT_PARAM_NAMES = ParamNames(_DEFAULT.param_names)
 
 # VehicleConfig field -> the flag that sets it, so errors name what the user typed.
 _FLAG_OF = {
@@ -168,12 +179,12 @@ def sim(
         float, typer.Option(help="Default mission speed, m/s.")
     ] = _DEFAULT.cruise_speed_m_s,
     param_names: Annotated[
-        str,
+        ParamNames,
         typer.Option(
             help="Answer parameter reads with PX4's names (px4: MPC_XY_VEL_MAX, MPC_ACC_HOR in "
             "m/s, m/s^2) or ArduPilot's (ardupilot: WPNAV_SPEED, WPNAV_ACCEL in cm/s, cm/s^2)."
         ),
-    ] = _DEFAULT.param_names,
+    ] = _DEFAULT_PARAM_NAMES,
     loss: Annotated[float, typer.Option(help="Packet loss probability, each way.")] = 0.0,
     duplicate: Annotated[float, typer.Option(help="Duplication probability.")] = 0.0,
     reorder: Annotated[float, typer.Option(help="Reordering probability.")] = 0.0,
@@ -207,7 +218,7 @@ def sim(
         home=home, speedup=speedup, max_speed=max_speed, cruise_speed=cruise_speed, loss=loss,
         duplicate=duplicate, reorder=reorder, delay=delay, delay_s=delay_s, seed=seed,
         signing_key=signing_key, allow_unsigned=allow_unsigned, max_items=max_items,
-        param_names=param_names,
+        param_names=param_names.value,
     )  # fmt: skip
     fleet_spec: int | list[VehicleConfig] = vehicles
     if state_dir is not None:
@@ -234,4 +245,4 @@ def register(app: typer.Typer) -> None:
     app.command("sim")(sim)
 
 
-__all__ = ["build_config", "parse_home", "parse_key", "register", "serve", "sim"]
+__all__ = ["ParamNames", "build_config", "parse_home", "parse_key", "register", "serve", "sim"]

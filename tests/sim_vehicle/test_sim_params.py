@@ -75,3 +75,14 @@ async def test_the_client_reads_each_vehicles_limits_over_udp() -> None:
     assert (ardupilot.autopilot, ardupilot.max_speed_m_s, ardupilot.max_accel_m_s2) == (
         "ardupilot", 15.0, 2.5)  # fmt: skip
     assert ardupilot.source("max_speed_m_s") == "WPNAV_SPEED 1500"
+
+
+def test_sim_command_line_shows_and_checks_the_param_names(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    from gcqap_mission.cli.app import run
+
+    assert run(["sim", "--param-names", "betaflight"]) == 2
+    assert "--param-names" in capsys.readouterr().err
+    assert run(["sim", "--help"]) == 0
+    assert "px4|ardupilot" in capsys.readouterr().out
