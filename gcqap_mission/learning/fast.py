@@ -218,10 +218,16 @@ class OracleScorer:
         )  # fmt: skip
 
     def samples(
-        self, tuples: IntArray, fading: FloatArray, keys: FloatArray | None = None
+        self,
+        tuples: IntArray,
+        fading: FloatArray,
+        keys: FloatArray | None = None,
+        *,
+        orders: IntArray | None = None,
     ) -> FloatArray:
         """(C, S): the letter's objective of each tuple per draw, on conditional outage
-        probabilities (the same floats' specification: ``conditional_objective_samples``)."""
+        probabilities (the same floats' specification: ``conditional_objective_samples``).
+        ``orders`` are :func:`block_orders` of ``keys`` when the caller has them already."""
         t = self.tables
         if t.rb and keys is None:
             raise ValueError("interference='rb' needs the block-order keys")
@@ -229,8 +235,8 @@ class OracleScorer:
         tup = np.ascontiguousarray(tuples, dtype=np.int64)
         out = np.empty((tup.shape[0], fading.shape[0]))
         kern.conditional_scores(
-            tup, np.ascontiguousarray(fading, dtype=np.float64), block_orders(keys, k, t.rb),
-            block_keys(keys, k, t.rb), t.gain_lin, t.tx_w, t.cond_a, t.cond_b, t.is_priority, t.noise_w,
+            tup, np.ascontiguousarray(fading, dtype=np.float64),
+            block_orders(keys, k, t.rb) if orders is None else orders, block_keys(keys, k, t.rb), t.gain_lin, t.tx_w, t.cond_a, t.cond_b, t.is_priority, t.noise_w,
             t.threshold_lin, t.mu_pr, t.mu_nr, t.rb, t.blocks, t.assign, out,
         )  # fmt: skip
         return out

@@ -33,7 +33,7 @@ import numpy as np
 from gcqap_mission._typing import BoolArray, FloatArray, IntArray
 from gcqap_mission.condensation.graph import WaypointGraph
 from gcqap_mission.learning.evaluate import OracleResult, moving_user_tables, static_oracle
-from gcqap_mission.learning.fast import OracleScorer, SlotTables
+from gcqap_mission.learning.fast import OracleScorer, SlotTables, block_orders
 from gcqap_mission.learning.radio_record import (
     RadioDecision,
     RadioSetting,
@@ -84,6 +84,8 @@ class SettingScorer:
         self._scores: dict[tuple[RadioSetting, tuple[int, ...]], float] = {}
         self._fading_at: dict[tuple[int, ...], FloatArray] = {}
         self._loaded = False
+        self._radio: dict[RadioSetting, RadioParams] = {}
+        self.orders = block_orders(keys, user_xy_m.shape[0], radio.interference == "rb")
         self._power: dict[tuple[RadioSetting, tuple[int, ...]], float] = {}
         self.scored = 0
 
@@ -94,15 +96,20 @@ class SettingScorer:
             )
         return self._tables[altitude_m]
 
+    def radio(self, setting: RadioSetting) -> RadioParams:
+        if setting not in self._radio:
+            self._radio[setting] = setting.radio(self.base)
+        return self._radio[setting]
+
     def scorer(self, setting: RadioSetting, rows: IntArray | None = None) -> OracleScorer:
         """The scoring kernel's tables at ``setting``, for the waypoints ``rows`` (all: None)."""
         table = self.table(setting.altitude_m)
         if rows is not None:
             table = table[rows]
+        radio = self.radio(setting)
         if not self._loaded:  # the first build loads (or compiles) the kernels
-            OracleScorer.build(table, self.is_priority, setting.radio(self.base), self.num_uavs)
+            OracleScorer.build(table, self.is_priority, radio, self.num_uavs)
             self._loaded = True
-        radio = setting.radio(self.base)
         return OracleScorer(SlotTables.build(table, self.is_priority, radio, self.num_uavs))
 
     def objective(self, setting: RadioSetting, placement: tuple[int, ...]) -> float:
@@ -115,8 +122,9 @@ class SettingScorer:
                 self._fading_at[placement] = np.ascontiguousarray(self.fading[:, rows, :])
             tup = np.arange(rows.size, dtype=np.int64)[None]
             scorer = self.scorer(setting, rows)
+            draws = self._fading_at[placement]
             self._scores[key] = float(
-                scorer.samples(tup, self._fading_at[placement], self.keys).mean()
+                scorer.samples(tup, draws, self.keys, orders=self.orders).mean()
             )
             self.scored += 1
         return self._scores[key]
@@ -138,7 +146,8 @@ class SettingScorer:
     def objectives(self, setting: RadioSetting, tuples: IntArray) -> FloatArray:
         """The objective of many placements at one setting (not cached)."""
         self.scored += tuples.shape[0]
-        return self.scorer(setting).samples(tuples, self.fading, self.keys).mean(axis=1)
+        scorer = self.scorer(setting)
+        return scorer.samples(tuples, self.fading, self.keys, orders=self.orders).mean(axis=1)
 
 
 def p0_span(
