@@ -11,7 +11,6 @@ from collections.abc import Sequence
 from types import FrameType
 from typing import Annotated, Any
 
-import httpx
 import typer
 
 from gcqap_mission.errors import ConfigError
@@ -197,6 +196,8 @@ def register(app: typer.Typer) -> None:
     ) -> None:
         """The operator's job end to end through the REST API: service, simulated vehicles,
         plan, upload, in_sync, flight, RTL, flown against planned."""
+        import httpx
+
         from api.demo import run_demo
         from api.demo.processes import DemoError
 

@@ -42,8 +42,29 @@ COMMAND_MODULES = (
 )
 
 
-def build_app() -> typer.Typer:
-    """A fresh Typer app with every command registered."""
+def build_app(command: str | None = None) -> typer.Typer:
+    """A fresh Typer app with every command registered, or only what adds ``command`` (the
+    command line's first word): its module when it is one of this package's, else the plugins'.
+
+    A command's start then imports what it runs and not the rest (``keys list`` no simulator and
+    no sweep engine, ``plan`` no simulator and no web service). A name that nothing adds gets the
+    whole app, for click's usage error.
+    """
+    app = _new_app()
+    core = None if command is None else command.replace("-", "_")
+    if core in COMMAND_MODULES:
+        importlib.import_module(f"gcqap_mission.cli.{core}").register(app)
+        return app
+    if command is None:
+        for name in COMMAND_MODULES:
+            importlib.import_module(f"gcqap_mission.cli.{name}").register(app)
+    _register_plugins(app)
+    if command is not None and command not in _names(app):
+        return build_app()
+    return app
+
+
+def _new_app() -> typer.Typer:
     app = typer.Typer(
         name="gcqap-mission",
         help="GC-QAP mission planner for UAV aerial base stations, connected over MAVLink.",
@@ -52,8 +73,16 @@ def build_app() -> typer.Typer:
         pretty_exceptions_enable=False,
         rich_markup_mode=None,
     )
-    for name in COMMAND_MODULES:
-        importlib.import_module(f"gcqap_mission.cli.{name}").register(app)
+    # a group even with one command registered (Typer runs a lone command as the app itself)
+    app.callback()(_group)
+    return app
+
+
+def _group() -> None:
+    pass
+
+
+def _register_plugins(app: typer.Typer) -> None:
     for ep in entry_points(group="gcqap_mission.commands"):
         try:
             register = ep.load()
@@ -61,7 +90,18 @@ def build_app() -> typer.Typer:
             _log.warning("command %r unavailable: %s", ep.name, exc)
             continue
         register(app)
-    return app
+
+
+def _names(app: typer.Typer) -> set[str]:
+    commands = {c.name for c in app.registered_commands}
+    return {n for n in (*commands, *(g.name for g in app.registered_groups)) if n}
+
+
+def command_of(argv: Sequence[str] | None) -> str | None:
+    """The command ``argv`` (default: the process arguments) names, or None (options first,
+    ``--help``, nothing)."""
+    args = list(sys.argv[1:] if argv is None else argv)
+    return args[0] if args and not args[0].startswith("-") else None
 
 
 def _fail(message: str, code: int) -> int:
@@ -109,7 +149,7 @@ def run_app(app: typer.Typer, argv: Sequence[str] | None = None, *, prog_name: s
 
 def run(argv: Sequence[str] | None = None) -> int:
     """Run the CLI on ``argv`` and return the exit code (never raises for user errors)."""
-    return run_app(build_app(), argv, prog_name="gcqap-mission")
+    return run_app(build_app(command_of(argv)), argv, prog_name="gcqap-mission")
 
 
 def main() -> None:
@@ -117,4 +157,4 @@ def main() -> None:
     sys.exit(run())
 
 
-__all__ = ["COMMAND_MODULES", "build_app", "main", "run", "run_app"]
+__all__ = ["COMMAND_MODULES", "build_app", "command_of", "main", "run", "run_app"]

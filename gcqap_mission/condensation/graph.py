@@ -5,7 +5,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.sparse.csgraph import connected_components
 
 from gcqap_mission._typing import BoolArray, FloatArray, IntArray
 from gcqap_mission.errors import ConfigError
@@ -58,6 +57,10 @@ def build_graph(points_m: FloatArray, *, step_limit_m: float) -> WaypointGraph:
     pts = np.asarray(points_m, dtype=np.float64)
     dist = np.hypot(*(pts[:, None, :] - pts[None, :, :]).transpose(2, 0, 1))
     adjacency = dist <= step_limit_m + _EDGE_SLACK_M
+    # imported here: scipy.sparse takes about a third of the package's import, which every
+    # command line start (``gcqap-mission keys list`` included) would pay for a graph it never builds
+    from scipy.sparse.csgraph import connected_components
+
     n_comp, labels = connected_components(adjacency, directed=False)
     if n_comp > 1:
         sizes = sorted(np.bincount(labels).tolist(), reverse=True)

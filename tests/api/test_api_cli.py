@@ -4,6 +4,8 @@ nothing leaked), ``keys list`` prints aligned columns."""
 from __future__ import annotations
 
 import signal
+import subprocess
+import sys
 from pathlib import Path
 
 import httpx
@@ -11,7 +13,7 @@ import pytest
 
 from api.cli import aligned
 from tests.api.conftest import small_body
-from tests.api.served import Served, cli
+from tests.api.served import Served, clean_env, cli
 
 
 @pytest.mark.integration
@@ -51,3 +53,32 @@ def test_keys_list_columns_line_up(tmp_path: Path) -> None:
 
 def test_aligned_pads_every_column_to_its_widest_cell() -> None:
     assert aligned(("a", "bb"), [("xxx", "y"), ("z", "w")]) == ["a    bb", "xxx  y", "z    w"]
+
+
+#: What ``keys list`` has no use for: the radio's sparse graphs, the sweep engine and its tables,
+#: the plots, the compiled kernels, the web client.
+_NOT_FOR_KEYS = ("scipy", "numba", "pandas", "pyarrow", "matplotlib", "httpx",
+                 "gcqap_mission.sweep", "gcqap_mission.cli.plan")  # fmt: skip
+
+
+def test_keys_list_imports_only_what_it_runs(tmp_path: Path) -> None:
+    """``keys list`` once imported every command's modules (2.8 s on a busy machine); what it
+    loads is checked, not how long it takes, so the test holds on a loaded machine too."""
+    db = f"sqlite:///{tmp_path / 'keys.db'}"
+    code = (
+        "import sys; from gcqap_mission.cli.app import run; "
+        f"code = run(['keys', 'list', '--database', {db!r}]); "
+        f"print(code, sorted(m for m in {_NOT_FOR_KEYS!r} if m in sys.modules), file=sys.stderr)"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=120, env=clean_env())  # fmt: skip
+    assert out.stderr.strip().splitlines()[-1] == "0 []", out.stderr
+
+
+def test_every_command_is_listed_and_a_misspelt_one_suggested() -> None:
+    listed = cli("--help")
+    assert listed.returncode == 0
+    for command in ("plan", "sweep", "size", "upload", "serve", "keys", "demo", "sim"):
+        assert f"  {command} " in listed.stdout, command
+    typo = cli("kyes", "list")
+    assert typo.returncode == 2 and "Did you mean 'keys'?" in typo.stderr, typo.stderr
