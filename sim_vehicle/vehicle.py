@@ -22,7 +22,10 @@ A mission accepted in flight replaces the one flown at once and whole; the vehic
 item the upload flags ``current`` (PX4's rule; see :meth:`SimVehicle.set_mission`).
 
 Fence: inclusion polygons (5001) and circles (5003) of the FENCE plan; outside every inclusion
-region (or inside an exclusion region, 5002 / 5004) while airborne -> RTL and a STATUSTEXT.
+region (or inside an exclusion region, 5002 / 5004) while airborne -> RTL and a STATUSTEXT. A
+mission leg into an exclusion polygon (its target inside one, or the straight leg from where the
+vehicle is across one) is refused before it is flown, as PX4's and ArduPilot's fence checks refuse
+such a waypoint: a STATUSTEXT naming the item, and the vehicle holds where it is.
 """
 
 from __future__ import annotations
@@ -33,7 +36,12 @@ from collections import deque
 from dataclasses import dataclass
 from typing import NamedTuple
 
-from gcqap_mission.mission.geometry import Point, fence_polygons, point_in_polygon
+from gcqap_mission.mission.geometry import (
+    Point,
+    edge_crossings,
+    fence_polygons,
+    point_in_polygon,
+)
 from gcqap_mission.mission.items import MavCmd, MavFrame, MissionItem
 from sim_vehicle.config import VehicleConfig
 
@@ -417,6 +425,17 @@ class SimVehicle:
                 self._target = _Vec(self._pos.n, self._pos.e, self._alt_of(it))
                 return
             if it.command in _NAV_TARGET_CMDS:
+                if self._leg_into_exclusion(it.lon_deg, it.lat_deg):
+                    self._events.append(
+                        StatusText(
+                            SEVERITY_CRITICAL,
+                            f"Geofence violation: item {self.current_seq} lies in or behind an "
+                            "exclusion fence, holding",
+                        )
+                    )
+                    self._mission_owned = False
+                    self._set_hold()
+                    return
                 n, e = self._to_local(it.lat_deg, it.lon_deg)
                 self._target = _Vec(n, e, self._alt_of(it))
                 return
@@ -508,6 +527,24 @@ class SimVehicle:
             self._target = _Vec(0.0, 0.0, 0.0)
         elif self._rtl_phase == "land" and self.landed:
             self._touchdown()
+
+    def _leg_into_exclusion(self, lon_deg: float, lat_deg: float) -> bool:
+        """True if the straight leg from here to (lon, lat) ends in or crosses an exclusion
+        polygon: each piece between the leg's crossings of a polygon's edges is tested at its
+        midpoint (both ends outside may still cross one)."""
+        if not self._exclusion:
+            return False
+        lat0, lon0 = self._to_geo(self._pos.n, self._pos.e)
+        a, b = (lon0, lat0), (lon_deg, lat_deg)
+        for poly in self._exclusion:
+            ts = sorted([0.0, 1.0, *edge_crossings(poly, a, b)])
+            for t0, t1 in zip(ts, ts[1:], strict=False):
+                s = 0.5 * (t0 + t1)
+                if point_in_polygon(poly, a[0] + s * (b[0] - a[0]), a[1] + s * (b[1] - a[1])):
+                    return True
+            if point_in_polygon(poly, *b):
+                return True
+        return False
 
     def _check_fence(self) -> None:
         regions = self._inclusion or self._circles_in

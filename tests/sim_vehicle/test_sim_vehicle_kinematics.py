@@ -214,6 +214,67 @@ def test_fence_breach_switches_to_rtl_with_statustext() -> None:
     assert v.mission_state is MissionState.PAUSED
 
 
+def _exclusion(corners_ne: list[tuple[float, float]]) -> tuple[MissionItem, ...]:
+    return tuple(
+        MissionItem(
+            seq=i,
+            command=MavCmd.NAV_FENCE_POLYGON_VERTEX_EXCLUSION,
+            param1=float(len(corners_ne)),
+            x=_offset(CFG, n, e)[0],
+            y=_offset(CFG, n, e)[1],
+            mission_type=MissionType.FENCE,
+        )  # fmt: skip
+        for i, (n, e) in enumerate(corners_ne)
+    )
+
+
+@pytest.mark.parametrize(
+    ("target_ne", "why"),
+    [((200.0, 0.0), "crosses"), ((110.0, 0.0), "ends inside")],
+)
+def test_a_leg_into_an_exclusion_fence_is_refused_before_it_is_flown(
+    target_ne: tuple[float, float], why: str
+) -> None:
+    # a zone 100-120 m north of home, across the leg: the vehicle holds at the waypoint before it
+    zone = _exclusion([(100.0, -30.0), (120.0, -30.0), (120.0, 30.0), (100.0, 30.0)])
+    v = _started([_takeoff(0, 10.0), _wp(1, 40.0, 0.0, 10.0), _wp(2, *target_ne, 10.0)])
+    v.set_fence(zone)
+    texts: list[StatusText] = []
+    reached: list[int] = []
+    max_north = 0.0
+    for _ in range(1500):
+        v.step(0.1)
+        for event in v.drain_events():
+            if isinstance(event, StatusText):
+                texts.append(event)
+            elif isinstance(event, ItemReached):
+                reached.append(event.seq)
+        lat = v.position.lat_deg
+        max_north = max(max_north, math.radians(lat - CFG.home_lat_deg) * 6_378_137.0)
+        if texts:
+            break
+    assert texts, why
+    assert "item 2" in texts[0].text and "exclusion" in texts[0].text
+    assert 1 in reached and 2 not in reached
+    assert v.mode is FlightMode.HOLD
+    _fly(v, 10.0)
+    assert max_north < 45.0 and _distance_m(v, 40.0, 0.0) < 5.0  # it never set off toward the zone
+
+
+def test_a_leg_beside_an_exclusion_fence_is_flown() -> None:
+    zone = _exclusion([(100.0, 30.0), (120.0, 30.0), (120.0, 60.0), (100.0, 60.0)])
+    v = _started([_takeoff(0, 10.0), _wp(1, 40.0, 0.0, 10.0), _wp(2, 200.0, 0.0, 10.0)])
+    v.set_fence(zone)
+    events = []
+    for _ in range(1500):
+        v.step(0.1)
+        events += v.drain_events()
+        if ItemReached(2) in events:
+            break
+    assert ItemReached(2) in events
+    assert not [e for e in events if isinstance(e, StatusText)]
+
+
 def test_disarmed_vehicle_does_not_move_and_cannot_disarm_in_air() -> None:
     v = SimVehicle(CFG)
     v.set_mission((_takeoff(0, 10.0), _wp(1, 50.0, 0.0, 10.0)))
