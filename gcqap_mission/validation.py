@@ -82,6 +82,7 @@ class _Walk:
         self.branches: list[tuple[tuple[str, ...], str]] = []  # (path at the union, member tag)
         self.owner: type[BaseModel] | None = None
         self.at_branch_root = False
+        self.branch_kinds: list[str] = []  # what each member of the last union takes
         current: Any = model
         for part in loc:
             text = str(part)
@@ -94,6 +95,7 @@ class _Walk:
                 chosen = next((m for m in members if _tag(m) == text), None)
                 if chosen is not None:
                     self.branches.append((tuple(self.path), text))
+                    self.branch_kinds = list(dict.fromkeys(_kind(m) for m in members))
                     self.at_branch_root = True
                     current = chosen
                     continue
@@ -114,6 +116,19 @@ class _Walk:
                 current = args[1]
             else:
                 current = None
+
+
+def _kind(annotation: Any) -> str:
+    """What a value of ``annotation`` is in the user's JSON words."""
+    if _model_of(annotation) is not None:
+        return "an object"
+    origin = typing.get_origin(annotation) or annotation
+    if origin in (tuple, list, set, frozenset):
+        return "a list"
+    if origin is dict:
+        return "an object"
+    names = {float: "a number", int: "an integer", str: "a string", bool: "true or false"}
+    return names.get(origin, _type_repr(annotation))
 
 
 def _nth(args: list[Any], index: int) -> Any:
@@ -146,17 +161,12 @@ def problems(
     walked = [(_Walk(model, e.get("loc", ())), e) for e in errors]
     # A union's member that failed only as a whole on a type error was not what the user meant,
     # when another member got further; when none did, say what each member expects.
-    wrong_type: dict[tuple[str, ...], list[str]] = {}
     deeper: set[tuple[str, ...]] = set()
     for w, e in walked:
         for at, _tag_name in w.branches[:-1]:
             deeper.add(at)
-        if w.branches:
-            at = w.branches[-1][0]
-            if w.at_branch_root and e.get("type") in _EXPECTED:
-                wrong_type.setdefault(at, []).append(_EXPECTED[e["type"]])
-            else:
-                deeper.add(at)
+        if w.branches and not (w.at_branch_root and e.get("type") in _EXPECTED):
+            deeper.add(w.branches[-1][0])
     out: list[tuple[str | None, str]] = []
     said: set[tuple[str, ...]] = set()
     for w, e in walked:
@@ -164,9 +174,8 @@ def problems(
             at = w.branches[-1][0]
             if at in deeper or at in said:
                 continue
-            said.add(at)
-            kinds = list(dict.fromkeys(wrong_type[at]))
-            message = f"should be {' or '.join(kinds)}"
+            said.add(at)  # every member's kind: a discriminated union reports only the one tried
+            message = f"should be {' or '.join(w.branch_kinds)}"
         else:
             message = _message(w, e)
         field = ".".join([*prefix, *w.path]) or None
