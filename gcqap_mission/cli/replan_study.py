@@ -33,7 +33,7 @@ from rich.markup import escape
 from gcqap_mission.cli.common import PresetOption, console, load_scenario, preset_value
 from gcqap_mission.cli.plan import _PlainTable
 from gcqap_mission.errors import ConfigError
-from gcqap_mission.model.scenario import Scenario
+from gcqap_mission.model.scenario import GeneratedUsers, Scenario
 from gcqap_mission.sweep.aggregate import mean_ci
 
 CLASSES = ("outage_priority", "outage_non_priority", "outage_network")
@@ -53,11 +53,9 @@ def study_seed(
     from gcqap_mission.replan import Flight, rolling_replan, slot_oracle
 
     users = base.users
-    if not isinstance(users, tuple):
+    if isinstance(users, GeneratedUsers):
         users = users.model_copy(update={"seed": seed})
-    scenario = base.with_updates(
-        users=users.model_dump() if not isinstance(users, tuple) else users
-    )
+    scenario = base.with_updates(users=users if isinstance(users, tuple) else users.model_dump())
     t0 = time.perf_counter()
     parent = plan(scenario, seed=seed, oracle=False)
     plan_s = time.perf_counter() - t0

@@ -16,7 +16,10 @@ from gcqap_mission.model.scenario import Scenario
 
 @dataclass(frozen=True, slots=True)
 class CandidateGrid:
-    """The dense candidate set V: centres of a square grid, index = iy * nx + ix."""
+    """The dense candidate set V: centres of a square grid over the area's bounding box
+    (nx by ny), index = iy * nx + ix; for a scenario with a GeoJSON area or no-fly zones, only the
+    centres where a UAV may hold a waypoint (:meth:`Scenario.allowed_mask`: inside the area, beyond
+    the acceptance radius of every zone), in the same order."""
 
     points_m: FloatArray  # (V, 2)
     nx: int
@@ -29,6 +32,14 @@ class CandidateGrid:
         s = scenario.grid_spacing_m
         ix, iy = np.meshgrid(np.arange(nx), np.arange(ny))  # iy-major after ravel
         pts = np.column_stack([(ix.ravel() + 0.5) * s, (iy.ravel() + 0.5) * s])
+        if scenario.is_place:
+            pts = pts[scenario.allowed_mask(pts)]
+            if pts.shape[0] == 0:
+                raise ConfigError(
+                    f"no candidate waypoint of the {s:g} m grid lies inside the area and clear of "
+                    "the no-fly zones: lower grid_spacing_m, or shrink the zones",
+                    field="grid_spacing_m",
+                )
         return cls(points_m=pts, nx=nx, ny=ny, spacing_m=s)
 
     @property

@@ -4,7 +4,9 @@ The local frame of a plan: x east, y north of the area's south-west corner, in m
 ENU tangent plane at the origin (``origin.lat_deg``, ``origin.lon_deg``, ``origin.alt_m``): the
 local point (x, y) is the ENU point (e=x, n=y, u=0), and its latitude/longitude are those of that
 point (pymap3d ``enu2geodetic``). Mission altitudes are relative to home, so the geodetic height of
-the tangent-plane point (a few cm above the origin's height 1 km away) is not used.
+the tangent-plane point (a few cm above the origin's height 1 km away) is not used. The two
+conversions live with the scenario's places (:mod:`gcqap_mission.model.places`, which derives a
+frame from a GeoJSON area with them) and are re-exported here beside MAVLink's integer degrees.
 
 The inverse takes a latitude/longitude and finds the geodetic height at which the point lies on the
 tangent plane (u = 0) by Newton's method on ``geodetic2enu`` (du/dh is the cosine of the angle
@@ -21,43 +23,11 @@ from __future__ import annotations
 from typing import overload
 
 import numpy as np
-import pymap3d
 
 from gcqap_mission._typing import FloatArray, IntArray
-from gcqap_mission.model.scenario import GeoOrigin
+from gcqap_mission.model.places import GeoOrigin, geodetic_to_local, local_to_geodetic
 
 E7 = 10_000_000  # MAVLink integer degrees per degree
-_NEWTON_STEPS = 3  # |u| after 2 steps is ~1e-12 m for 100 km; 3 for margin
-
-
-def local_to_geodetic(
-    x_m: FloatArray | float, y_m: FloatArray | float, *, origin: GeoOrigin
-) -> tuple[FloatArray, FloatArray]:
-    """Latitude and longitude [deg] of local points (x east, y north) [m], same shape as ``x_m``."""
-    lat, lon, _h = pymap3d.enu2geodetic(
-        np.asarray(x_m, dtype=np.float64),
-        np.asarray(y_m, dtype=np.float64),
-        0.0,
-        origin.lat_deg,
-        origin.lon_deg,
-        origin.alt_m,
-    )
-    return np.asarray(lat, dtype=np.float64), np.asarray(lon, dtype=np.float64)
-
-
-def geodetic_to_local(
-    lat_deg: FloatArray | float, lon_deg: FloatArray | float, *, origin: GeoOrigin
-) -> tuple[FloatArray, FloatArray]:
-    """Local (x east, y north) [m] of latitude/longitude points, the inverse of
-    :func:`local_to_geodetic`."""
-    lat = np.asarray(lat_deg, dtype=np.float64)
-    lon = np.asarray(lon_deg, dtype=np.float64)
-    h = np.full(np.broadcast(lat, lon).shape, origin.alt_m, dtype=np.float64)
-    e = n = np.zeros_like(h)
-    for _ in range(_NEWTON_STEPS):
-        e, n, u = pymap3d.geodetic2enu(lat, lon, h, origin.lat_deg, origin.lon_deg, origin.alt_m)
-        h = h - np.asarray(u)
-    return np.asarray(e, dtype=np.float64), np.asarray(n, dtype=np.float64)
 
 
 @overload

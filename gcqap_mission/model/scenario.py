@@ -14,12 +14,30 @@ from typing import Literal, Self
 
 import numpy as np
 from pydantic import Field, ValidationError, model_validator
+from pydantic_core import PydanticKnownError
 
 from gcqap_mission._typing import BoolArray, FloatArray
 from gcqap_mission.errors import ConfigError
 from gcqap_mission.model.mobility import MobilityParams, user_knots
 from gcqap_mission.model.params import Frozen, RadioParams, RadioPlanParams
+from gcqap_mission.model.places import (
+    GeoOrigin,
+    GeoPolygon,
+    GeoUsers,
+    LocalZone,
+    NoFlyZone,
+    PointM,
+    area_frame,
+    inside_mask,
+    is_feature_collection,
+)
 from gcqap_mission.validation import config_error
+
+# Slack of the area's frame: the area's bounding box and its south-west corner, as read back from
+# a scenario's JSON, agree with the area to rounding (nanometres, 1e-12 degrees)
+_FRAME_TOLERANCE_M = 1e-6
+_FRAME_TOLERANCE_DEG = 1e-9
+_MAX_AREA_M = 100_000.0  # width_m's and height_m's bound
 
 
 class User(Frozen):
@@ -37,18 +55,12 @@ class GeneratedUsers(Frozen):
     priority_fraction: float = Field(0.2, ge=0, le=1)
     seed: int = Field(0, ge=0, description="seed of the user layout (separate from the plan seed)")
 
-
-class GeoOrigin(Frozen):
-    """WGS84 position of the local frame's origin (the area's south-west corner) and home altitude.
-
-    Default: PX4 SITL's default home (Zurich), a well-known empty test location.
-    """
-
-    lat_deg: float = Field(47.397742, ge=-90, le=90)
-    lon_deg: float = Field(8.545594, ge=-180, le=180)
-    alt_m: float = Field(
-        488.0, ge=-500, le=9000, description="home altitude above the ellipsoid (AMSL)"
-    )
+    @model_validator(mode="before")
+    @classmethod
+    def _not_geojson(cls, data: object) -> object:
+        if is_feature_collection(data):  # the users are GeoUsers: not the member meant here
+            raise PydanticKnownError("model_type", {"class_name": cls.__name__})
+        return data
 
 
 class AnnealingParams(Frozen):
@@ -165,9 +177,28 @@ class Scenario(Frozen):
         description="the named preset this scenario was built from (a record: it changes nothing "
         "by itself; see gcqap_mission.presets)",
     )
-    width_m: float = Field(1000.0, gt=0, le=100_000, description="area extent east")
-    height_m: float = Field(1000.0, gt=0, le=100_000, description="area extent north")
-    users: GeneratedUsers | tuple[User, ...] = GeneratedUsers()
+    width_m: float = Field(
+        1000.0, gt=0, le=100_000, description="area extent east (derived from area when given)"
+    )
+    height_m: float = Field(
+        1000.0, gt=0, le=100_000, description="area extent north (derived from area when given)"
+    )
+    area: GeoPolygon | None = Field(
+        None,
+        exclude_if=lambda v: v is None,
+        description="the area as a GeoJSON Polygon ([lon, lat] positions); it sets width_m, "
+        "height_m and the origin's latitude and longitude (the south-west corner of its bounding "
+        "box); None = the rectangle [0, width_m] x [0, height_m] east and north of origin",
+    )
+    no_fly_zones: tuple[NoFlyZone, ...] = Field(
+        (),
+        exclude_if=lambda v: not v,
+        max_length=1000,
+        description="GeoJSON Polygons the UAVs may not enter (optional name, floor_m, ceiling_m "
+        "above home): no waypoint inside one or within the acceptance radius of it, no leg "
+        "across one; missions carry each as an exclusion fence",
+    )
+    users: GeneratedUsers | tuple[User, ...] | GeoUsers = GeneratedUsers()
     num_uavs: int = Field(3, ge=1, le=64)
     launch_points_m: tuple[tuple[float, float], ...] | None = Field(
         None, description="(x, y) per UAV; None = evenly spaced 50 m inside the south edge"
@@ -219,6 +250,54 @@ class Scenario(Frozen):
         "the letter's model",
     )
 
+    @model_validator(mode="before")
+    @classmethod
+    def _frame_from_area(cls, data: object) -> object:
+        """With ``area``, width_m, height_m and the origin's latitude and longitude are the area's
+        (:func:`~gcqap_mission.model.places.area_frame`); given ones (other than the defaults)
+        must agree with it."""
+        if not isinstance(data, dict) or data.get("area") is None:
+            return data
+        try:
+            area = GeoPolygon.model_validate(data["area"])
+            given = data.get("origin")
+            origin = GeoOrigin.model_validate(given if given is not None else {})
+        except ValidationError:
+            return data  # the field validation says what is wrong with them
+        frame, width, height = area_frame(area, alt_m=origin.alt_m)
+        if max(width, height) > _MAX_AREA_M:
+            raise ValueError(
+                f"area: spans {width / 1000:.0f} km east by {height / 1000:.0f} km north, more than "
+                f"{_MAX_AREA_M / 1000:.0f} km: GeoJSON positions are [longitude, latitude]"
+            )
+        out = dict(data)
+        # a field at its default counts as left out: presets merge a scenario onto the defaults
+        for name, value in (("width_m", width), ("height_m", height)):
+            had = out.get(name)
+            default = cls.model_fields[name].default
+            if (
+                isinstance(had, int | float)
+                and had != default
+                and abs(had - value) > _FRAME_TOLERANCE_M
+            ):
+                raise ValueError(
+                    f"{name} {had} m differs from the area's {value:.3f} m: leave {name} out, "
+                    "the area sets it"
+                )
+            out[name] = value
+        if given is not None:
+            for name in ("lat_deg", "lon_deg"):
+                had = getattr(origin, name)
+                default = GeoOrigin.model_fields[name].default
+                if had != default and abs(had - getattr(frame, name)) > _FRAME_TOLERANCE_DEG:
+                    raise ValueError(
+                        f"origin.{name} {getattr(origin, name)} differs from the area's south-west "
+                        f"corner {getattr(frame, name):.9f}: give origin.alt_m only, the area sets "
+                        "the rest"
+                    )
+        out["origin"] = frame
+        return out
+
     @model_validator(mode="after")
     def _check(self) -> Self:
         if self.min_alt_m >= self.max_alt_m:
@@ -228,15 +307,45 @@ class Scenario(Frozen):
                 raise ValueError(
                     f"launch_points_m has {len(self.launch_points_m)} points for {self.num_uavs} UAVs"
                 )
+            pts = np.array(self.launch_points_m, dtype=np.float64)
+            outside = ~self.inside_area(pts)
             for i, (x, y) in enumerate(self.launch_points_m):
-                if not (0 <= x <= self.width_m and 0 <= y <= self.height_m):
+                if outside[i]:
                     raise ValueError(f"launch point {i} ({x}, {y}) lies outside the area")
+            for zone in self.local_zones():
+                hit = inside_mask(zone.vertices_m, pts, tolerance_m=0.0)
+                if hit.any():
+                    i = int(np.flatnonzero(hit)[0])
+                    raise ValueError(
+                        f"launch point {i} {self.launch_points_m[i]} lies inside {zone.label}: "
+                        "move the launch point or the zone"
+                    )
         if isinstance(self.users, tuple):
             if not self.users:
                 raise ValueError("users: at least one user is needed")
             for i, u in enumerate(self.users):
                 if not (0 <= u.x_m <= self.width_m and 0 <= u.y_m <= self.height_m):
                     raise ValueError(f"user {i} ({u.x_m}, {u.y_m}) lies outside the area")
+        if self.area is not None and not isinstance(self.users, GeneratedUsers):
+            xy, _ = self._initial_layout()
+            away = np.flatnonzero(~self.inside_area(xy))
+            if away.size:
+                i = int(away[0])
+                raise ValueError(
+                    f"users: user {i} ({xy[i, 0]:.1f}, {xy[i, 1]:.1f}) m lies outside the area "
+                    f"({away.size} users outside in all)"
+                )
+        elif isinstance(self.users, GeoUsers):
+            xy, _ = self._initial_layout()
+            inside = (
+                (xy >= 0).all(axis=1) & (xy[:, 0] <= self.width_m) & (xy[:, 1] <= self.height_m)
+            )
+            if not inside.all():
+                i = int(np.flatnonzero(~inside)[0])
+                raise ValueError(
+                    f"users: user {i} ({xy[i, 0]:.1f}, {xy[i, 1]:.1f}) m lies outside the area "
+                    "east and north of origin"
+                )
         if self.mobility is not None and self.mobility.model == "tracks":
             paths = self.mobility.given_paths()
             if len(paths) != self.num_users:
@@ -267,7 +376,59 @@ class Scenario(Frozen):
 
     @property
     def num_users(self) -> int:
-        return self.users.count if isinstance(self.users, GeneratedUsers) else len(self.users)
+        if isinstance(self.users, GeneratedUsers):
+            return self.users.count
+        if isinstance(self.users, GeoUsers):
+            return len(self.users.features)
+        return len(self.users)
+
+    # ----------------------------------------------------------------- the place
+    def area_m(self) -> tuple[PointM, ...]:
+        """The area's boundary in the local frame [m], without the closing repeat: the GeoJSON
+        area's vertices, or the rectangle (SW, SE, NE, NW) without one."""
+        if self.area is None:
+            w, h = self.width_m, self.height_m
+            return ((0.0, 0.0), (w, 0.0), (w, h), (0.0, h))
+        return self.area.local_m(origin=self.origin)
+
+    def inside_area(self, points_m: FloatArray) -> BoolArray:
+        """(P,) True where a local point [m] lies in the area (on its boundary included)."""
+        pts = np.asarray(points_m, dtype=np.float64).reshape(-1, 2)
+        if self.area is None:
+            x, y = pts[:, 0], pts[:, 1]
+            return (x >= 0) & (x <= self.width_m) & (y >= 0) & (y <= self.height_m)
+        return inside_mask(self.area_m(), pts, tolerance_m=_FRAME_TOLERANCE_M)
+
+    def local_zones(self) -> tuple[LocalZone, ...]:
+        """The no-fly zones that constrain this plan, in the local frame: those whose floor and
+        ceiling meet the altitude corridor (the radio plan may fly anywhere in it, and every
+        climb and descent passes through it)."""
+        return tuple(
+            LocalZone(
+                index=i,
+                label=f"no_fly_zones[{i}]" + (f" ({z.name!r})" if z.name else ""),
+                vertices_m=z.local_m(origin=self.origin),
+            )
+            for i, z in enumerate(self.no_fly_zones)
+            if z.overlaps(self.min_alt_m, self.max_alt_m)
+        )
+
+    def allowed_mask(self, points_m: FloatArray) -> BoolArray:
+        """(P,) True where a UAV may hold a waypoint: inside the area and farther than the
+        acceptance radius from every no-fly zone (a vehicle reaches a waypoint anywhere within
+        that radius)."""
+        pts = np.asarray(points_m, dtype=np.float64).reshape(-1, 2)
+        ok = self.inside_area(pts)
+        radius = self.mission.acceptance_radius_m
+        for zone in self.local_zones():
+            ok &= ~inside_mask(zone.vertices_m, pts, tolerance_m=radius)
+        return ok
+
+    @property
+    def is_place(self) -> bool:
+        """True when the scenario has a GeoJSON area or no-fly zones (the rectangle form without
+        zones plans exactly as it always has)."""
+        return self.area is not None or bool(self.no_fly_zones)
 
     def user_layout(self) -> tuple[FloatArray, BoolArray]:
         """User positions (K, 2) [m] at the scenario's slot 0 and priority flags (K,).
@@ -285,13 +446,37 @@ class Scenario(Frozen):
         if isinstance(self.users, tuple):
             xy = np.array([[u.x_m, u.y_m] for u in self.users], dtype=np.float64)
             return xy, np.array([u.priority for u in self.users], dtype=bool)
+        if isinstance(self.users, GeoUsers):
+            x, y = self.users.local_m(origin=self.origin)
+            priority = np.array([f.properties.priority for f in self.users.features], dtype=bool)
+            return np.column_stack([x, y]), priority
         rng = np.random.default_rng(self.users.seed)
         k = self.users.count
-        xy = rng.uniform((0.0, 0.0), (self.width_m, self.height_m), size=(k, 2))
+        if self.area is None:
+            xy = rng.uniform((0.0, 0.0), (self.width_m, self.height_m), size=(k, 2))
+        else:
+            xy = self._uniform_in_area(rng, k)
         n_priority = int(round(k * self.users.priority_fraction))
         priority = np.zeros(k, dtype=bool)
         priority[rng.choice(k, size=n_priority, replace=False)] = True
         return xy, priority
+
+    def _uniform_in_area(self, rng: np.random.Generator, k: int) -> FloatArray:
+        """k points uniform in the area: uniform in its bounding box, those outside dropped."""
+        box_m2 = self.width_m * self.height_m
+        import shapely.geometry
+
+        share = max(shapely.geometry.Polygon(self.area_m()).area / box_m2, 1e-3)
+        found: list[FloatArray] = []
+        count = 0
+        while count < k:
+            batch = rng.uniform(
+                (0.0, 0.0), (self.width_m, self.height_m), size=(int(k / share) + 16, 2)
+            )
+            batch = batch[self.inside_area(batch)]
+            found.append(batch)
+            count += batch.shape[0]
+        return np.concatenate(found)[:k]
 
     @property
     def motion_seed(self) -> int:
@@ -340,7 +525,35 @@ class Scenario(Frozen):
             return np.array(self.launch_points_m, dtype=np.float64)
         n = self.num_uavs
         xs = (np.arange(n) + 0.5) * self.width_m / n
-        return np.column_stack([xs, np.full(n, min(50.0, self.height_m / 2))])
+        points = np.column_stack([xs, np.full(n, min(50.0, self.height_m / 2))])
+        if not self.is_place:
+            return points
+        return self._nearest_allowed(points)
+
+    def _nearest_allowed(self, points_m: FloatArray) -> FloatArray:
+        """Each point, or where it is not allowed (:meth:`allowed_mask`), the nearest point a
+        metre inside what is."""
+        import shapely
+        from shapely.geometry import Point, Polygon
+        from shapely.ops import nearest_points
+
+        out = np.array(points_m, dtype=np.float64)
+        bad = np.flatnonzero(~self.allowed_mask(out))
+        if bad.size == 0:
+            return out
+        region = Polygon(self.area_m()).buffer(-1.0)
+        radius = self.mission.acceptance_radius_m + 1.0
+        for zone in self.local_zones():
+            region = region.difference(Polygon(zone.vertices_m).buffer(radius))
+        if shapely.is_empty(region):
+            raise ConfigError(
+                "no-fly zones cover the whole area: nowhere is left to launch from or fly to",
+                field="no_fly_zones",
+            )
+        for i in bad:
+            p = nearest_points(region, Point(out[i]))[0]
+            out[i] = (p.x, p.y)
+        return out
 
     def check_altitude(self) -> None:
         """Raise :class:`ConfigError` if the flight altitude lies outside the corridor."""
@@ -381,6 +594,10 @@ class Scenario(Frozen):
     def with_updates(self, **updates: object) -> Scenario:
         """A validated copy with top-level fields replaced (``model_copy`` skips validation)."""
         data = self.model_dump()
+        if "area" in updates:  # the new area sets the frame (the origin keeps its altitude)
+            for name in ("width_m", "height_m"):
+                data.pop(name)
+            data["origin"] = {"alt_m": self.origin.alt_m}
         data.update(updates)
         try:
             return Scenario.model_validate(data)
@@ -406,9 +623,12 @@ __all__ = [
     "AnnealingParams",
     "GeneratedUsers",
     "GeoOrigin",
+    "GeoPolygon",
+    "GeoUsers",
     "LearningParams",
     "MissionParams",
     "MobilityParams",
+    "NoFlyZone",
     "OracleParams",
     "Scenario",
     "SnrpParams",
