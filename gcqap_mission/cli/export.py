@@ -10,7 +10,7 @@ import typer
 
 from gcqap_mission.errors import ConfigError, LimitViolation
 from gcqap_mission.mission.convert import UavMission, mission_for_uav, plan_to_missions
-from gcqap_mission.mission.geojson import write_geojson
+from gcqap_mission.mission.geojson import place_features, write_geojson
 from gcqap_mission.mission.qgc_plan import FIRMWARE_ARDUPILOT, FIRMWARE_PX4, write_qgc_plan
 from gcqap_mission.mission.wpl import write_wpl
 from gcqap_mission.planner import Plan
@@ -20,8 +20,9 @@ HELP = """Write a plan's missions in a ground-station format.
 qgc-plan (QGroundControl .plan: mission, geofence, rally points) and wpl (QGC WPL 110, mission
 items only) hold one UAV per file, as ground stations expect: with --uav I the file is OUTPUT;
 without --uav one file per UAV is written, OUTPUT with "_uav<I>" before its suffix (out.plan ->
-out_uav0.plan, out_uav1.plan, ...). geojson holds the trajectories, waypoints, fence and rally
-points of every UAV in one file, or of UAV I with --uav I.
+out_uav0.plan, out_uav1.plan, ...). geojson holds the area, the no-fly zones, the users (with
+priority), then the trajectories, waypoints, fence and rally points of every UAV in one file, or of
+UAV I with --uav I.
 
 With --autopilot ardupilot, WPL files start with ArduPilot's home line (item 0) and .plan files
 say firmwareType ArduPilot; the default (px4) writes the items exactly as planned.
@@ -94,7 +95,10 @@ def register(app: typer.Typer) -> None:
         written: list[Path] = []
         try:
             if fmt is FormatOpt.geojson:
-                write_geojson(output, missions, properties={"scheme": p.scheme, "seed": p.seed})
+                place = place_features(p.scenario, user_xy_m=p.user_xy_m, is_priority=p.is_priority)
+                write_geojson(
+                    output, missions, properties={"scheme": p.scheme, "seed": p.seed}, place=place
+                )
                 written.append(output)
             else:
                 for m in missions:

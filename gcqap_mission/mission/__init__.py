@@ -29,7 +29,12 @@ from gcqap_mission.mission.geo import (
     local_to_e7,
     local_to_geodetic,
 )
-from gcqap_mission.mission.geojson import dumps_geojson, missions_geojson, write_geojson
+from gcqap_mission.mission.geojson import (
+    dumps_geojson,
+    missions_geojson,
+    place_features,
+    write_geojson,
+)
 from gcqap_mission.mission.items import MavCmd, MavFrame, MissionItem, MissionResult, MissionType
 from gcqap_mission.mission.limits import (
     FlightLimits,
@@ -82,6 +87,7 @@ __all__ = [
     "local_to_geodetic",
     "mission_for_uav",
     "missions_geojson",
+    "place_features",
     "plan_to_missions",
     "qgc_plan_dict",
     "rally_items",

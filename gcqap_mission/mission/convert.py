@@ -71,7 +71,8 @@ class UavMission:
     Attributes:
         uav: UAV index in the plan.
         mission: MISSION items (takeoff, speed, waypoints, RTL/LAND).
-        fence: FENCE items (the area as an inclusion polygon), empty if not included.
+        fence: FENCE items (the area as an inclusion polygon, each no-fly zone as an exclusion
+            polygon), empty if not included.
         rally: RALLY items (the launch points), empty if not included.
         home_lat_e7, home_lon_e7: The UAV's launch point (its home).
         home_amsl_m: Home altitude above mean sea level (the scenario origin's altitude).
@@ -270,30 +271,41 @@ def _float32_at_most(value: float) -> float:
 
 
 def fence_items(scenario: Scenario) -> tuple[MissionItem, ...]:
-    """The area [0, width] x [0, height] as one inclusion polygon, counter-clockwise from the SW
-    corner (SW, SE, NE, NW); p1 = vertex count on every vertex. Vertices are rounded to 1e-7
-    degrees away from the area's centre, so the fence never cuts into the area."""
-    w, h = scenario.width_m, scenario.height_m
-    corners = np.array([(0.0, 0.0), (w, 0.0), (w, h), (0.0, h)])
-    lat_deg, lon_deg = local_to_geodetic(corners[:, 0], corners[:, 1], origin=scenario.origin)
-    # Round each vertex away from the centre, so the vehicle's fence contains the whole area.
-    lat = _round_outward(lat_deg * E7)
-    lon = _round_outward(lon_deg * E7)
-    n = len(corners)
-    return tuple(
-        MissionItem(
-            seq=i,
-            command=MavCmd.NAV_FENCE_POLYGON_VERTEX_INCLUSION,
-            frame=MavFrame.GLOBAL,
-            param1=n,
-            x=int(lat[i]),
-            y=int(lon[i]),
-            mission_type=MissionType.FENCE,
-            current=1 if i == 0 else 0,
-            autocontinue=0,
-        )
-        for i in range(n)
-    )
+    """The area as one inclusion polygon, then every no-fly zone that meets the altitude corridor
+    as an exclusion polygon (``NAV_FENCE_POLYGON_VERTEX_EXCLUSION``), in ``no_fly_zones`` order;
+    p1 = the polygon's vertex count on every vertex. The rectangle form's area is counter-clockwise
+    from the SW corner (SW, SE, NE, NW); a GeoJSON area and zones keep their ring's order.
+
+    Vertices are rounded to 1e-7 degrees away from their polygon's centre: the vehicle's inclusion
+    fence contains the whole area and each exclusion fence the whole zone."""
+    polygons: list[tuple[MavCmd, FloatArray]] = [
+        (MavCmd.NAV_FENCE_POLYGON_VERTEX_INCLUSION, np.array(scenario.area_m()))
+    ]
+    polygons += [
+        (MavCmd.NAV_FENCE_POLYGON_VERTEX_EXCLUSION, np.array(zone.vertices_m))
+        for zone in scenario.local_zones()
+    ]
+    items: list[MissionItem] = []
+    for command, corners in polygons:
+        lat_deg, lon_deg = local_to_geodetic(corners[:, 0], corners[:, 1], origin=scenario.origin)
+        lat = _round_outward(lat_deg * E7)
+        lon = _round_outward(lon_deg * E7)
+        n = len(corners)
+        items += [
+            MissionItem(
+                seq=len(items) + i,
+                command=command,
+                frame=MavFrame.GLOBAL,
+                param1=n,
+                x=int(lat[i]),
+                y=int(lon[i]),
+                mission_type=MissionType.FENCE,
+                current=1 if not items and i == 0 else 0,
+                autocontinue=0,
+            )
+            for i in range(n)
+        ]
+    return tuple(items)
 
 
 def _round_outward(values_e7: FloatArray) -> IntArray:

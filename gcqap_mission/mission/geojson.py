@@ -6,6 +6,11 @@ rally points (once, from the first mission that has them). Coordinates are ``[lo
 with ``alt`` in metres above home (the mission's frame; GeoJSON does not fix the altitude
 reference, so ``properties.altitude_reference`` says it), exactly the items' 1e-7 degree values.
 Polygon rings are closed and counter-clockwise, as RFC 7946 asks for exterior rings.
+
+Given the plan's scenario and users, the place comes first: the area (``kind`` ``"area"``, the
+scenario's GeoJSON area as given, or the rectangle's corners), every no-fly zone (``"no_fly_zone"``,
+as given, with its name, floor, ceiling and whether it meets the altitude corridor) and every
+user (``"user"``, ``priority``).
 """
 
 from __future__ import annotations
@@ -15,9 +20,13 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
+from gcqap_mission._typing import BoolArray, FloatArray
 from gcqap_mission.mission.convert import UavMission
-from gcqap_mission.mission.geo import E7
+from gcqap_mission.mission.geo import E7, local_to_geodetic
 from gcqap_mission.mission.items import MavCmd, MissionItem
+from gcqap_mission.model.scenario import Scenario
 
 _POSITIONAL = (MavCmd.NAV_TAKEOFF, MavCmd.NAV_WAYPOINT, MavCmd.NAV_LAND)
 
@@ -75,11 +84,63 @@ def _fence_features(fence: Sequence[MissionItem]) -> list[dict[str, Any]]:
     return out
 
 
+def place_features(
+    scenario: Scenario, *, user_xy_m: FloatArray, is_priority: BoolArray
+) -> list[dict[str, Any]]:
+    """The area, the no-fly zones and the users of a plan's scenario as GeoJSON Features."""
+    if scenario.area is not None:
+        area = [[list(p) for p in ring] for ring in scenario.area.coordinates]
+    else:
+        corners = np.array(scenario.area_m())
+        lat, lon = local_to_geodetic(corners[:, 0], corners[:, 1], origin=scenario.origin)
+        area = [_ring_ccw([[float(a), float(b)] for a, b in zip(lon, lat, strict=True)])]
+    out: list[dict[str, Any]] = [
+        {
+            "type": "Feature",
+            "geometry": {"type": "Polygon", "coordinates": area},
+            "properties": {"kind": "area"},
+        }
+    ]
+    for i, zone in enumerate(scenario.no_fly_zones):
+        out.append(
+            {
+                "type": "Feature",
+                "geometry": {
+                    "type": "Polygon",
+                    "coordinates": [[list(p) for p in ring] for ring in zone.coordinates],
+                },
+                "properties": {
+                    "kind": "no_fly_zone",
+                    "index": i,
+                    "name": zone.name,
+                    "floor_m": zone.floor_m,
+                    "ceiling_m": zone.ceiling_m,
+                    "constrains_plan": zone.overlaps(scenario.min_alt_m, scenario.max_alt_m),
+                },
+            }
+        )
+    xy = np.asarray(user_xy_m, dtype=np.float64).reshape(-1, 2)
+    lat, lon = local_to_geodetic(xy[:, 0], xy[:, 1], origin=scenario.origin)
+    for k in range(xy.shape[0]):
+        out.append(
+            {
+                "type": "Feature",
+                "geometry": {"type": "Point", "coordinates": [float(lon[k]), float(lat[k])]},
+                "properties": {"kind": "user", "index": k, "priority": bool(is_priority[k])},
+            }
+        )
+    return out
+
+
 def missions_geojson(
-    missions: Sequence[UavMission], *, properties: dict[str, Any] | None = None
+    missions: Sequence[UavMission],
+    *,
+    properties: dict[str, Any] | None = None,
+    place: Sequence[dict[str, Any]] = (),
 ) -> dict[str, Any]:
-    """The FeatureCollection of ``missions``; ``properties`` are added to every trajectory."""
-    features: list[dict[str, Any]] = []
+    """The FeatureCollection of ``missions``; ``properties`` are added to every trajectory;
+    ``place`` (:func:`place_features`) goes first."""
+    features: list[dict[str, Any]] = list(place)
     for m in missions:
         path = [it for it in m.mission if it.command in _POSITIONAL]
         features.append(
@@ -140,4 +201,4 @@ def write_geojson(path: str | Path, missions: Sequence[UavMission], **options: A
     Path(path).write_text(dumps_geojson(missions, **options))
 
 
-__all__ = ["dumps_geojson", "missions_geojson", "write_geojson"]
+__all__ = ["dumps_geojson", "missions_geojson", "place_features", "write_geojson"]

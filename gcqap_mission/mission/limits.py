@@ -36,6 +36,9 @@ Timing model (the *slot schedule*), with slot length ``slot_s`` = Delta and comm
 Distances are computed from the items' integer latitude/longitude, so a tolerance
 ``position_tolerance_m`` (default 5 cm: the 1e-7 degree rounding of both ends of a leg) applies to
 lengths and to the fence; altitudes carry ``altitude_tolerance_m`` for float32 rounding.
+
+**zone**: no positional item lies inside a no-fly zone (``exclusions_m``, the scenario's zones that
+meet its altitude corridor) and no leg between two items meets one, by more than that tolerance.
 """
 
 from __future__ import annotations
@@ -77,6 +80,7 @@ class FlightLimits:
         slot_s: Slot length Delta of the schedule (scenario ``slot_s``, default 20 s).
         fence_m: Inclusion polygon in local metres (x east, y north), vertices in order, no
             self-intersection; the scenario area ``[0, width] x [0, height]`` by default.
+        exclusions_m: Exclusion polygons (no-fly zones) in local metres, each like ``fence_m``.
         max_accel_m_s2: Horizontal acceleration of the vehicle for leg times (None: reaches the
             commanded speed at once; PX4's MPC_ACC_HOR default is 3 m/s^2).
         altitude_tolerance_m: Slack on the corridor for float32 altitudes.
@@ -89,6 +93,7 @@ class FlightLimits:
     max_speed_m_s: float
     slot_s: float
     fence_m: tuple[Point, ...]
+    exclusions_m: tuple[tuple[Point, ...], ...] = ()
     max_accel_m_s2: float | None = None
     altitude_tolerance_m: float = 1e-3
     position_tolerance_m: float = 0.05
@@ -110,23 +115,31 @@ class FlightLimits:
         object.__setattr__(self, "fence_m", tuple((float(x), float(y)) for x, y in self.fence_m))
         if polygon_self_intersects(self.fence_m):
             raise ConfigError("the fence polygon intersects itself", field="fence_m")
+        zones = tuple(tuple((float(x), float(y)) for x, y in z) for z in self.exclusions_m)
+        object.__setattr__(self, "exclusions_m", zones)
+        for i, zone in enumerate(zones):
+            if len(zone) < 3 or polygon_self_intersects(zone):
+                raise ConfigError(
+                    f"exclusion polygon {i} needs at least 3 vertices and no self-intersection",
+                    field="exclusions_m",
+                )
 
     @classmethod
     def from_scenario(
         cls, scenario: Scenario, *, max_accel_m_s2: float | None = None
     ) -> FlightLimits:
-        """The corridor, v_max, slot length and area fence of ``scenario``.
+        """The corridor, v_max, slot length, area fence and no-fly zones of ``scenario``.
 
         ``max_accel_m_s2`` None takes the scenario's (itself None under the letter's model).
         """
-        w, h = scenario.width_m, scenario.height_m
         return cls(
             max_accel_m_s2=scenario.max_accel_m_s2 if max_accel_m_s2 is None else max_accel_m_s2,
             min_alt_m=scenario.min_alt_m,
             max_alt_m=scenario.max_alt_m,
             max_speed_m_s=scenario.v_max_m_s,
             slot_s=scenario.slot_s,
-            fence_m=((0.0, 0.0), (w, 0.0), (w, h), (0.0, h)),
+            fence_m=scenario.area_m(),
+            exclusions_m=tuple(z.vertices_m for z in scenario.local_zones()),
         )
 
     def contains(self, x_m: float, y_m: float) -> bool:
@@ -134,6 +147,31 @@ class FlightLimits:
         return point_in_polygon(self.fence_m, x_m, y_m) or (
             distance_to_boundary(self.fence_m, x_m, y_m) <= self.position_tolerance_m
         )
+
+    def zone_at(self, x_m: float, y_m: float) -> int | None:
+        """The index of an exclusion polygon that (x, y) lies inside of by more than
+        ``position_tolerance_m``, or None when it lies in none."""
+        for i, zone in enumerate(self.exclusions_m):
+            if point_in_polygon(zone, x_m, y_m) and (
+                distance_to_boundary(zone, x_m, y_m) > self.position_tolerance_m
+            ):
+                return i
+        return None
+
+    def zone_crossed(self, a: Point, b: Point) -> int | None:
+        """The index of an exclusion polygon the straight leg a-b enters by more than
+        ``position_tolerance_m``, or None: the leg is cut where it crosses the zone's edges and
+        each piece's midpoint tested (a leg between two outside points may cross a zone)."""
+        for i, zone in enumerate(self.exclusions_m):
+            ts = sorted([0.0, 1.0, *edge_crossings(zone, a, b)])
+            for t0, t1 in zip(ts, ts[1:], strict=False):
+                s = 0.5 * (t0 + t1)
+                x, y = a[0] + s * (b[0] - a[0]), a[1] + s * (b[1] - a[1])
+                if point_in_polygon(zone, x, y) and (
+                    distance_to_boundary(zone, x, y) > self.position_tolerance_m
+                ):
+                    return i
+        return None
 
 
 def leg_time_s(distance_m: float, *, speed_m_s: float, accel_m_s2: float | None) -> float:
@@ -192,7 +230,7 @@ def check_mission(
     """Every violation of a trajectory mission (see the module docstring), in seq order.
 
     Reasons: ``"sequence"``, ``"mission_type"``, ``"structure"``, ``"command"``, ``"frame"``,
-    ``"altitude"``, ``"fence"``, ``"speed"``, ``"schedule"``.
+    ``"altitude"``, ``"fence"``, ``"zone"``, ``"speed"``, ``"schedule"``.
     """
     out: list[Violation] = []
     if not items:
@@ -278,6 +316,12 @@ def check_mission(
             out.append(Violation(i, "fence", f"position ({x:.2f}, {y:.2f}) m is outside the fence"))
         elif prev_xy is not None and _segment_leaves(limits, prev_xy, (x, y)):
             out.append(Violation(i, "fence", "the leg to this item crosses the fence"))
+        if (zone := limits.zone_at(x, y)) is not None:
+            out.append(
+                Violation(i, "zone", f"position ({x:.2f}, {y:.2f}) m is inside no-fly zone {zone}")
+            )
+        elif prev_xy is not None and (zone := limits.zone_crossed(prev_xy, (x, y))) is not None:
+            out.append(Violation(i, "zone", f"the leg to this item crosses no-fly zone {zone}"))
         d = math.hypot(x - prev_xy[0], y - prev_xy[1]) if prev_xy is not None else 0.0
         if cmd == MavCmd.NAV_WAYPOINT:
             if speed is None:

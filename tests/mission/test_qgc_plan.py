@@ -13,6 +13,7 @@ from hypothesis import given, settings
 
 from gcqap_mission.errors import FormatError
 from gcqap_mission.mission.convert import UavMission, trajectory_to_mission
+from gcqap_mission.mission.items import MavCmd
 from gcqap_mission.mission.qgc_plan import (
     dumps_qgc_plan,
     loads_qgc_plan,
@@ -193,3 +194,13 @@ def test_mavsdk_reads_random_fences_and_rally_points_like_we_do(
     data = mavsdk_mission_raw.import_qgroundcontrol_mission_from_string(dumps_qgc_plan(m))
     assert [_as_tuple(i) for i in data.geofence_items] == [_as_tuple(i) for i in fence]
     assert [_as_tuple(i) for i in data.rally_items] == [_as_tuple(i) for i in rally]
+
+
+def test_mavsdk_reads_the_exclusion_fences_of_a_real_place(mavsdk_mission_raw) -> None:
+    place = json.loads((Path(__file__).parents[1] / "fixtures" / "place.json").read_text())
+    sc = Scenario.model_validate(place)
+    m = trajectory_to_mission(np.array([[240.0, 150.0], [250.0, 250.0]]), scenario=sc, uav=0)
+    data = mavsdk_mission_raw.import_qgroundcontrol_mission_from_string(dumps_qgc_plan(m))
+    assert [_as_tuple(i) for i in data.geofence_items] == [_as_tuple(i) for i in m.fence]
+    commands = [i.command for i in data.geofence_items]
+    assert commands.count(int(MavCmd.NAV_FENCE_POLYGON_VERTEX_EXCLUSION)) == 4 + 3
