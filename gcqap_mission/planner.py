@@ -147,6 +147,15 @@ def plan(
         progress=progress, engine=engine,
     )  # fmt: skip
     timings["training"] = training.wall_time_s
+    if decision is not None and scenario.radio_plan is not None:
+        from gcqap_mission.learning.radio_plan import choose_paths
+
+        # fresh draws (a child of the radio stream): not those the placement was found on
+        (rng_choice,) = spawn_generators(rs["radio"], 1)
+        paths, flown = choose_paths(
+            env, paths, start, decision, scenario.radio_plan, rng=rng_choice
+        )
+        decision = replace(decision, flown_to_placement=flown)
     t_eval = time.perf_counter()
     # moving users (scenario.mobility): each slot evaluated where the users are then (MODEL.md (M18))
     moving = moving_user_tables(scenario, prep.graph.points_m, lp.slots_per_episode)

@@ -8,7 +8,7 @@
   the placement (:mod:`gcqap_mission.learning.radio_plan`), the expected-reward learner
   (:mod:`gcqap_mission.learning.expected`), and slots long enough for a multirotor at 3 m/s^2 to
   fly every 300 m edge from rest to rest on the schedule.
-- ``letter-rb``: the earlier operational model, kept as a named option: the letter's radio with
+- ``letter-rb``: the earlier operational scenario, kept as a named option: the letter's radio with
   per-cell resource blocks taken from the lowest (R = ceil(K / N), -90 dBm per block, P0 -80 dBm),
   the expected-reward learner and the same timing.
 

@@ -162,6 +162,35 @@ def stable_argsort(keys, order, tmp):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True, error_model="numpy")
+def fading_rows_into(tup, m, rows):  # type: ignore[no-untyped-def]
+    """``fading_rows`` of :mod:`gcqap_mission.learning.evaluate` into ``rows`` (N,): a UAV's fading
+    row is its waypoint's, a UAV on a waypoint an earlier one holds takes the lowest unused row."""
+    n = tup.shape[0]
+    spare = 0
+    for i in range(n):
+        w = tup[i]
+        dup = False
+        for j in range(i):
+            if tup[j] == w:
+                dup = True
+                break
+        if not dup:
+            rows[i] = w
+            continue
+        while True:  # the lowest row no UAV of the tuple holds and no duplicate took yet
+            used = False
+            for j in range(n):
+                if tup[j] == spare:
+                    used = True
+                    break
+            if not used:
+                break
+            spare += 1
+        rows[i] = spare
+        spare += 1
+
+
+@njit(cache=True, error_model="numpy")
 def assign_blocks(  # type: ignore[no-untyped-def]
     order,  # (K,) int64 users in ascending key, ties by index
     keys_row,  # (K,) the users' keys ("random" only)
@@ -503,11 +532,13 @@ def oracle_scores(  # type: ignore[no-untyped-def]
     frac_pr = np.empty(s_samples)
     frac_nr = np.empty(s_samples)
     scores = np.empty(c_tuples)
+    rows = np.empty(n_uav, dtype=np.int64)
     for c in range(c_tuples):
         tup = tuples[c]
+        fading_rows_into(tup, fading.shape[1], rows)
         for s in range(s_samples):
             o_pr, o_nr = slot(
-                tup, fading[s], tup, gain_tab, txw_tab, is_pr, noise_w, thr_lin, mu_pr, mu_nr,
+                tup, fading[s], rows, gain_tab, txw_tab, is_pr, noise_w, thr_lin, mu_pr, mu_nr,
                 rb, blocks, assign, orders[s] if rb else no_order, keys[s] if rb else no_keys, gain, rx,
                 serving, sinr, outage, reward, row, per_block, block, counts, occupied,
             )  # fmt: skip
@@ -568,7 +599,7 @@ def eval_slots(  # type: ignore[no-untyped-def]
 
 @njit(cache=True, error_model="numpy")
 def objective_samples(  # type: ignore[no-untyped-def]
-    tup,  # (N,) int64 waypoints (a UAV's fading row is its waypoint's: common random numbers)
+    tup,  # (N,) int64 waypoints (a UAV's fading row is its waypoint's, fading_rows_into)
     fading,  # (S, M, K)
     orders,  # (S, K) int64 under "rb": each draw's users in ascending block-order key; else (0, K)
     keys,  # (S, K) the draws' block-order keys under "rb", else (0, K)
@@ -616,9 +647,11 @@ def objective_samples(  # type: ignore[no-untyped-def]
     c_nr = mu_nr / n_non if n_non > 0 else 0.0
     for k in range(k_users):
         w_pr[k] = c_pr if is_pr[k] else c_nr
+    rows = np.empty(n_uav, dtype=np.int64)
+    fading_rows_into(tup, fading.shape[1], rows)
     for s in range(fading.shape[0]):
         slot(
-            tup, fading[s], tup, gain_tab, txw_tab, is_pr, noise_w, thr_lin, mu_pr, mu_nr, rb,
+            tup, fading[s], rows, gain_tab, txw_tab, is_pr, noise_w, thr_lin, mu_pr, mu_nr, rb,
             blocks, assign, orders[s] if rb else no_order, keys[s] if rb else no_keys, gain, rx, serving,
             sinr, outage, reward, row, per_block, block, counts, occupied,
         )  # fmt: skip

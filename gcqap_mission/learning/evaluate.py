@@ -298,6 +298,25 @@ class OracleResult:
     candidates_raced: int = 0
 
 
+def fading_rows(tup: IntArray, num_waypoints: int) -> IntArray:
+    """The rows of the common draws (S, M, K) each UAV of a static placement takes its fading from.
+
+    A UAV's row is its waypoint's (common random numbers across placements), except for a UAV on a
+    waypoint an earlier UAV of the tuple holds already: it takes the lowest row no UAV of the tuple
+    uses, so that co-located UAVs fade independently, as two UAVs do (with one row they would be
+    one UAV twice: equal gains, and (M12) would count the copy's gain as the user's own).
+    """
+    rows = np.array(tup, dtype=np.int64)
+    taken = set(int(v) for v in rows)
+    spare = (r for r in range(num_waypoints) if r not in taken)
+    seen: set[int] = set()
+    for i, w in enumerate(rows.tolist()):
+        if w in seen:
+            rows[i] = next(spare)
+        seen.add(w)
+    return rows
+
+
 def indicator_objective_scores(
     tuples: IntArray,
     table: FloatArray,
@@ -318,7 +337,8 @@ def indicator_objective_scores(
         tup = tuples[lo : lo + per]  # (c, N)
         c = tup.shape[0]
         pl = np.repeat(table[tup], s, axis=0)  # (c*S, N, K)
-        fad = fading[:, tup, :].transpose(1, 0, 2, 3).reshape(c * s, tup.shape[1], -1)
+        rows = np.stack([fading_rows(t, fading.shape[1]) for t in tup])  # (C, N)
+        fad = fading[:, rows, :].transpose(1, 0, 2, 3).reshape(c * s, tup.shape[1], -1)
         kk = None if keys is None else np.tile(keys, (c, 1))
         out = evaluate_slots(pl, fad, is_priority, radio, rb_keys=kk)
         pr = np.nan_to_num(out.outage_priority).reshape(c, s).mean(axis=1)
@@ -349,7 +369,11 @@ def conditional_objective_samples(
         tup = tuples[c]
         pl = np.broadcast_to(table[tup], (s, n, table.shape[1]))
         p = conditional_outage_probability(
-            pl, fading[:, tup, :], radio, rb_keys=keys, is_priority=pr
+            pl,
+            fading[:, fading_rows(tup, fading.shape[1]), :],
+            radio,
+            rb_keys=keys,
+            is_priority=pr,
         )
         f_pr = p[:, pr].sum(axis=1) / n_pr if n_pr else np.zeros(s)
         f_nr = p[:, ~pr].sum(axis=1) / n_nr if n_nr else np.zeros(s)
@@ -568,6 +592,7 @@ __all__ = [
     "conditional_objective_samples",
     "indicator_objective_scores",
     "evaluate_paths",
+    "fading_rows",
     "moving_user_tables",
     "slot_oracle_paths",
     "slot_path_loss_tables",

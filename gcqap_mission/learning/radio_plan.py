@@ -24,6 +24,7 @@ block-order keys, under "rb") from the generator it is given, once; nothing else
 
 from __future__ import annotations
 
+import itertools
 import math
 import time
 from dataclasses import replace
@@ -32,7 +33,13 @@ import numpy as np
 
 from gcqap_mission._typing import BoolArray, FloatArray, IntArray
 from gcqap_mission.condensation.graph import WaypointGraph
-from gcqap_mission.learning.evaluate import OracleResult, moving_user_tables, static_oracle
+from gcqap_mission.learning.env import WaypointEnv
+from gcqap_mission.learning.evaluate import (
+    OracleResult,
+    fading_rows,
+    moving_user_tables,
+    static_oracle,
+)
 from gcqap_mission.learning.fast import OracleScorer, SlotTables, block_orders
 from gcqap_mission.learning.radio_record import (
     RadioDecision,
@@ -119,7 +126,8 @@ class SettingScorer:
         if key not in self._scores:
             rows = np.array(placement, dtype=np.int64)
             if placement not in self._fading_at:
-                self._fading_at[placement] = np.ascontiguousarray(self.fading[:, rows, :])
+                draws = self.fading[:, fading_rows(rows, self.fading.shape[1]), :]
+                self._fading_at[placement] = np.ascontiguousarray(draws)
             tup = np.arange(rows.size, dtype=np.int64)[None]
             scorer = self.scorer(setting, rows)
             draws = self._fading_at[placement]
@@ -379,8 +387,106 @@ def joint_oracle(
     return replace(result, wall_time_s=time.perf_counter() - t0), result_setting
 
 
+def _hops_to(env: WaypointEnv, goal: int) -> dict[int, int]:
+    """Breadth-first hop counts over the env's feasible moves between ``goal`` and every
+    waypoint (the moves are symmetric: the graph is undirected and "stay" is always one)."""
+    hops, frontier = {goal: 0}, [goal]
+    while frontier:
+        nxt = []
+        for v in frontier:
+            for w in env.feasible(v):
+                if int(w) not in hops:
+                    hops[int(w)] = hops[v] + 1
+                    nxt.append(int(w))
+        frontier = nxt
+    return hops
+
+
+def fly_to(env: WaypointEnv, start: IntArray, target: tuple[int, ...], slots: int) -> IntArray:
+    """(N, T + 1) paths from ``start`` to the waypoints of ``target``, held once reached.
+
+    UAVs are matched to the target's waypoints to minimise the longest flight, then the total
+    (every matching for N <= 7, else UAV after UAV to its nearest free waypoint); each flies a
+    shortest path of feasible moves (ties to the lowest waypoint index).
+    """
+    n = len(start)
+    to_goal = [_hops_to(env, int(w)) for w in target]
+    far = env.graph.size + 1
+    cost = [[to_goal[j].get(int(start[i]), far) for j in range(n)] for i in range(n)]
+    if n <= 7:
+        match = min(
+            itertools.permutations(range(n)),
+            key=lambda m: (
+                max(cost[i][m[i]] for i in range(n)),
+                sum(cost[i][m[i]] for i in range(n)),
+                m,
+            ),
+        )
+    else:
+        free, chosen = set(range(n)), []
+        for i in range(n):
+            j = min(free, key=lambda j: (cost[i][j], j))
+            chosen.append(j)
+            free.discard(j)
+        match = tuple(chosen)
+    paths = np.empty((n, slots + 1), dtype=np.int64)
+    for i in range(n):
+        goal, back = int(target[match[i]]), to_goal[match[i]]
+        cur = int(start[i])
+        for t in range(slots + 1):
+            paths[i, t] = cur
+            if cur != goal:
+                cur = min(
+                    (int(w) for w in env.feasible(cur) if int(w) in back),
+                    key=lambda w: (back[w], w),
+                )
+    return paths
+
+
+def path_objective(sc: SettingScorer, setting: RadioSetting, paths: IntArray) -> float:
+    """Mean of (M10) over slots 1..T of ``paths`` (N, T + 1), each slot's joint placement scored
+    statically on the scorer's draws (its users do not move)."""
+    slots = paths.shape[1] - 1
+    total = 0.0
+    for t in range(1, slots + 1):
+        total += sc.objective(setting, tuple(sorted(int(v) for v in paths[:, t])))
+    return total / slots
+
+
+def choose_paths(
+    env: WaypointEnv,
+    learned: IntArray,
+    start: IntArray,
+    decision: RadioDecision,
+    params: RadioPlanParams,
+    *,
+    rng: np.random.Generator,
+) -> tuple[IntArray, bool]:
+    """The learned trajectories, or flights to the radio plan's tuning placement held there when
+    those earn a lower objective (:func:`path_objective` on fresh draws, independent of the search
+    that found the placement). Independent learners end now and then with two UAVs on one
+    waypoint, an equilibrium no single UAV leaves; the placement the setting was tuned at is a
+    second candidate. Returns (paths, whether the flights to the placement were taken)."""
+    m, k = env.graph.size, env.user_xy_m.shape[0]
+    rb = env.radio.interference == "rb"
+    sc = SettingScorer(
+        env.graph.points_m, env.user_xy_m, env.is_priority, env.radio,
+        num_uavs=env.num_uavs, fading=rng.standard_exponential((params.samples, m, k)),
+        keys=rng.random((params.samples, k)) if rb else None,
+    )  # fmt: skip
+    flights = fly_to(env, start, decision.placement, learned.shape[1] - 1)
+    if path_objective(sc, decision.setting, flights) < path_objective(
+        sc, decision.setting, learned
+    ):
+        return flights, True
+    return learned, False
+
+
 __all__ = [
+    "choose_paths",
+    "fly_to",
     "joint_oracle",
+    "path_objective",
     "SettingScorer",
     "altitude_levels",
     "best_setting",

@@ -47,6 +47,8 @@ class RadioDecision:
     settings_scored: int
     wall_time_s: float
     oracle_setting: RadioSetting | None = None  # the joint oracle's setting, when it ran
+    # the plan flies straight to ``placement`` instead of the learned rollout (it earned less)
+    flown_to_placement: bool = False
 
     def rows(self) -> list[tuple[str, str]]:
         """(quantity, value) rows of the plan summary: each setting, decided or given."""
@@ -73,6 +75,13 @@ class RadioDecision:
                 f"{self.objective_given:.3f} -> {self.objective:.3f}",
             ),
         ]
+        if self.flown_to_placement:
+            out.append(
+                (
+                    "trajectories",
+                    f"flown straight to {self.placement} (it earned more than the learned rollout)",
+                )
+            )
         if self.oracle_setting is not None and self.oracle_setting != s:
             o = self.oracle_setting
             out.append(
@@ -87,6 +96,7 @@ class RadioDecision:
 
     def to_dict(self) -> dict[str, Any]:
         return {
+            "flown_to_placement": self.flown_to_placement,
             "oracle_setting": None
             if self.oracle_setting is None
             else _setting_dict(self.oracle_setting),
@@ -111,6 +121,7 @@ class RadioDecision:
             objective_given=float(data["objective_given"]),
             settings_scored=int(data["settings_scored"]),
             wall_time_s=float(data["wall_time_s"]),
+            flown_to_placement=bool(data.get("flown_to_placement", False)),
             oracle_setting=None
             if data.get("oracle_setting") is None
             else RadioSetting(**data["oracle_setting"]),

@@ -47,6 +47,36 @@ def test_conditional_outage_has_the_indicators_mean_and_less_spread(interference
     assert p.std(axis=0).sum() < 0.9 * ind.std(axis=0).sum()
 
 
+@pytest.mark.parametrize("assignment", ["lowest", "random"])
+def test_co_located_uavs_are_scored_as_two_uavs(assignment: str) -> None:
+    """Two UAVs on one waypoint fade independently: the conditional scoring of such a placement
+    has the mean of its outage indicators, as for any other (with one fading row for both, the
+    copy's gain counted as the user's own and the outage came out far too low)."""
+    rng = np.random.default_rng(1003)
+    m, k = 6, 40
+    table = path_loss_db(
+        rng.uniform(0, 800, (m, 2)), rng.uniform(0, 800, (k, 2)), altitude_m=100.0,
+        params=RadioParams(),
+    )  # fmt: skip
+    is_pr = rng.random(k) < 0.3
+    radio = RadioParams(interference="rb", rb_count=40, p0_dbm=-60.0, block_assignment=assignment)
+    tuples = np.array([[1, 1, 4], [2, 2, 2]])
+    s = 4000
+    fading = rng.standard_exponential((s, m, k))
+    keys = rng.random((s, k))
+    cond = conditional_objective_samples(tuples, table, fading, keys, is_pr, radio)
+    for c, tup in enumerate(tuples):
+        # the same placement with independent fading per UAV, outage counted
+        pl = np.broadcast_to(table[tup], (s, 3, k))
+        own = rng.standard_exponential((s, 3, k))
+        out = evaluate_slots(pl, own, is_pr, radio, rb_keys=keys)
+        per = radio.mu_pr * out.outage_priority + radio.mu_nr * out.outage_non_priority
+        se = per.std() / np.sqrt(s)
+        assert abs(cond[c].mean() - per.mean()) < 5 * se, (tup, cond[c].mean(), per.mean())
+    fast = OracleScorer.build(table, is_pr, radio, 3).samples(tuples, fading, keys)
+    np.testing.assert_allclose(fast, cond, rtol=1e-12, atol=1e-12)
+
+
 @pytest.mark.parametrize("interference", ["full", "rb"])
 def test_kernel_scores_are_the_numpy_specification(interference: str) -> None:
     rng = np.random.default_rng(5)

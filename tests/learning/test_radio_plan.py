@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import itertools
-import json
 import math
 from pathlib import Path
 
@@ -134,16 +133,18 @@ def test_the_letter_plans_what_it_planned_before_the_radio_plan():
     assert new.plan_id == old.plan_id
 
 
-def test_letter_rb_is_the_earlier_operational_model_bit_for_bit():
-    old = json.loads((FIXTURES / "plan-before-radio-plan-operational.json").read_text())
-    new = json.loads(
-        plan(preset_scenario("letter-rb", SMALL), scheme="qap", seed=5, oracle=True).to_json()
-    )
-    for d in (old, new):
-        d.pop("timings_s")
-        d["oracle"].pop("wall_time_s")
-        d["scenario"].pop("preset")
-    assert new == old
+def test_letter_rb_is_the_earlier_operational_model():
+    """letter-rb is the earlier operational scenario field for field, and its oracle (placements of
+    distinct waypoints) finds the same placement with the same race, bit for bit. Its learned plans
+    differ where the learner scored two UAVs on one waypoint: that scoring gave both one fading row
+    (tests/learning/test_expected.py::test_co_located_uavs_are_scored_as_two_uavs)."""
+    old = Plan.load(FIXTURES / "plan-before-radio-plan-operational.json")
+    new = plan(preset_scenario("letter-rb", SMALL), scheme="qap", seed=5, oracle=True)
+    assert new.scenario.model_copy(update={"preset": "operational"}) == old.scenario
+    assert new.oracle is not None and old.oracle is not None
+    for field in ("waypoints", "objective", "objective_se", "runner_up_gap", "evaluation"):
+        assert getattr(new.oracle, field) == getattr(old.oracle, field), field
+    assert np.array_equal(new.waypoints_m, old.waypoints_m)
 
 
 def test_plan_files_of_the_previous_version_still_load():
