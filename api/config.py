@@ -9,10 +9,11 @@ from __future__ import annotations
 from functools import lru_cache
 from pathlib import Path
 
-from pydantic import Field, field_validator
+from pydantic import Field, field_validator, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 from api.planning import Limits
+from api.tiles import open_mbtiles
 from gcqap_mission.errors import ConfigError
 
 LOOPBACK_NAMES = ["127.0.0.1", "::1", "localhost"]
@@ -60,7 +61,12 @@ class Settings(BaseSettings):
         console_tile_url: Basemap tiles of the console's map, an ``http(s)://`` template with
             ``{z}``, ``{x}`` and ``{y}`` (slippy-map tiles); None (the default): no basemap, the
             console fetches nothing from elsewhere.
-        console_tile_attribution: The tiles' attribution, shown under the map.
+        console_tile_attribution: The tiles' attribution, shown under the map (an MBTiles
+            file's own ``attribution`` metadata when this is not set).
+        console_tiles: A local MBTiles file of the console's basemap (an SQLite tile set, see
+            :mod:`api.tiles`), served by the service itself at ``/v1/console/tiles/{z}/{x}/{y}``;
+            not beside ``console_tile_url``. Neither: the map's background is blank, with a
+            graticule.
     """
 
     model_config = SettingsConfigDict(env_prefix="GCQAP_", env_file=".env", extra="ignore")
@@ -90,6 +96,7 @@ class Settings(BaseSettings):
     max_work: float = Field(1e10, gt=0)
     console_tile_url: str | None = None
     console_tile_attribution: str | None = Field(None, max_length=200)
+    console_tiles: Path | None = None
 
     @field_validator("signing_key")
     @classmethod
@@ -114,6 +121,24 @@ class Settings(BaseSettings):
         ):
             raise ValueError("console_tile_url must be an http(s) URL with {z}, {x} and {y}")
         return value
+
+    @field_validator("console_tiles", mode="before")
+    @classmethod
+    def _mbtiles(cls, value: object) -> Path | None:
+        if value is None or value == "":
+            return None
+        path = Path(str(value))
+        open_mbtiles(path)  # ConfigError is a ValueError: reported naming this field
+        return path
+
+    @model_validator(mode="after")
+    def _one_basemap(self) -> Settings:
+        if self.console_tiles is not None and self.console_tile_url is not None:
+            raise ValueError(
+                "console_tiles and console_tile_url both set: the console's map has one basemap, "
+                "a local MBTiles file or a tile server (unset one)"
+            )
+        return self
 
     @field_validator("console_tile_attribution")
     @classmethod

@@ -1,21 +1,26 @@
 """The operator's console: its static page at ``/`` (no key: the page holds no data) and the
 routes it needs beyond the others: ``GET /v1/whoami`` (the key's role, so the page offers only
-what the role may do), ``GET /v1/console/settings`` (the basemap) and
-``GET /v1/plans/{id}/replay`` (a plan slot by slot, for the replay slider).
+what the role may do), ``GET /v1/console/settings`` (the basemap),
+``GET /v1/console/tiles/{z}/{x}/{y}`` (the basemap's tiles from a local MBTiles file,
+``GCQAP_CONSOLE_TILES``) and ``GET /v1/plans/{id}/replay`` (a plan slot by slot, for the replay
+slider).
 
-The page and its ES modules live in ``api/console/`` (package data, nothing fetched at run
-time); every answer of theirs carries a Content-Security-Policy that lets the page reach this
-service only (and the tile server, when ``GCQAP_CONSOLE_TILE_URL`` names one).
+The page and its ES modules live in ``api/console/`` (package data), Leaflet's files come from the
+installed ``xstatic-leaflet`` package at ``/console/leaflet/``: nothing is fetched at run time.
+Every answer of theirs carries a Content-Security-Policy that lets the page reach this service
+only (and the tile server, when ``GCQAP_CONSOLE_TILE_URL`` names one).
 """
 
 from __future__ import annotations
 
 import math
-from pathlib import Path
-from typing import Any
+from functools import lru_cache
+from pathlib import Path as FilePath
+from typing import Annotated, Any, Literal
 from urllib.parse import urlsplit
 
-from fastapi import APIRouter, FastAPI, Request
+import xstatic.pkg.leaflet
+from fastapi import APIRouter, FastAPI, Path, Request
 from fastapi.responses import FileResponse
 from pydantic import BaseModel, Field
 from starlette.responses import Response
@@ -25,13 +30,17 @@ from starlette.types import Scope
 from api.auth import ViewerKey
 from api.config import Settings
 from api.deps import SettingsDep, StoreDep
-from api.exceptions import PlanNotReady
+from api.exceptions import PlanNotReady, UnknownResource
 from api.routes import AUTH_RESPONSES, CONFLICT, NOT_FOUND
 from api.store import Role
+from api.tiles import MAX_ZOOM, Mbtiles, open_mbtiles
 from gcqap_mission.planner import Plan, slot_replay
 
-CONSOLE_DIR = Path(__file__).resolve().parents[1] / "console"
+CONSOLE_DIR = FilePath(__file__).resolve().parents[1] / "console"
 ASSETS_PATH = "/console"
+LEAFLET_DIR = FilePath(xstatic.pkg.leaflet.BASE_DIR)
+LEAFLET_PATH = f"{ASSETS_PATH}/leaflet"
+TILES_ROUTE = "/console/tiles/{z}/{x}/{y}"
 PAGE_PATH = "/"
 
 router = APIRouter(tags=["console"], responses=AUTH_RESPONSES)
@@ -46,12 +55,24 @@ class WhoAmIOut(BaseModel):
 
 
 class ConsoleSettingsOut(BaseModel):
-    """What the console's map draws under the plan: slippy-map tiles, or none."""
+    """What the console's map draws under the plan: slippy-map tiles, or none (a blank
+    background with a graticule)."""
 
+    tile_source: Literal["mbtiles", "url"] | None = Field(
+        description="mbtiles: this service's tiles (GCQAP_CONSOLE_TILES), read with the key; "
+        "url: a tile server's (GCQAP_CONSOLE_TILE_URL); null: no basemap (the default)"
+    )
     tile_url: str | None = Field(
-        description="an http(s) template with {z}, {x}, {y}; null: no basemap (the default)"
+        description="a template with {z}, {x}, {y}: an http(s) URL, or this service's tile route"
     )
     tile_attribution: str | None
+    tile_min_zoom: int | None = Field(description="mbtiles: the file's least zoom level")
+    tile_max_zoom: int | None = Field(
+        description="mbtiles: the file's greatest zoom level (deeper zooms enlarge its tiles)"
+    )
+    tile_bounds_deg: tuple[float, float, float, float] | None = Field(
+        description="mbtiles: west, south, east, north [deg] the file covers (its metadata)"
+    )
 
 
 class ReplayOut(BaseModel):
@@ -86,11 +107,65 @@ def whoami(key: ViewerKey) -> WhoAmIOut:
     return WhoAmIOut(id=key.id, name=key.name, role=key.role)
 
 
+@lru_cache(maxsize=4)
+def _open_mbtiles(path: FilePath) -> Mbtiles:
+    return open_mbtiles(path)  # its metadata read once (Settings checked the file)
+
+
+def _mbtiles(settings: Settings) -> Mbtiles | None:
+    return None if settings.console_tiles is None else _open_mbtiles(settings.console_tiles)
+
+
 @router.get("/console/settings")
 def console_settings(_key: ViewerKey, settings: SettingsDep) -> ConsoleSettingsOut:
-    """The console's basemap (``GCQAP_CONSOLE_TILE_URL``; none by default)."""
+    """The console's basemap (``GCQAP_CONSOLE_TILES`` or ``GCQAP_CONSOLE_TILE_URL``; none by
+    default)."""
+    mb = _mbtiles(settings)
+    if mb is not None:
+        return ConsoleSettingsOut(
+            tile_source="mbtiles",
+            tile_url=f"/v1{TILES_ROUTE}",
+            tile_attribution=settings.console_tile_attribution or mb.attribution,
+            tile_min_zoom=mb.min_zoom,
+            tile_max_zoom=mb.max_zoom,
+            tile_bounds_deg=mb.bounds_deg,
+        )
+    url = settings.console_tile_url
     return ConsoleSettingsOut(
-        tile_url=settings.console_tile_url, tile_attribution=settings.console_tile_attribution
+        tile_source=None if url is None else "url",
+        tile_url=url,
+        tile_attribution=settings.console_tile_attribution,
+        tile_min_zoom=None,
+        tile_max_zoom=None,
+        tile_bounds_deg=None,
+    )
+
+
+@router.get(
+    TILES_ROUTE,
+    responses={**NOT_FOUND, 200: {"content": {"image/png": {}}, "description": "the tile"}},
+    response_class=Response,
+)
+def console_tile(
+    z: Annotated[int, Path(ge=0, le=MAX_ZOOM, description="zoom level")],
+    x: Annotated[int, Path(ge=0, description="column, from the west")],
+    y: Annotated[int, Path(ge=0, description="row, from the north")],
+    _key: ViewerKey,
+    settings: SettingsDep,
+) -> Response:
+    """One tile of the MBTiles basemap (``GCQAP_CONSOLE_TILES``), in the file's own format; 404
+    where the file has none (the map shows its background there) or no file is set."""
+    mb = _mbtiles(settings)
+    if mb is None:
+        raise UnknownResource("tile set", "GCQAP_CONSOLE_TILES is not set")
+    if x >= 1 << z or y >= 1 << z:
+        raise UnknownResource("tile", f"{z}/{x}/{y} (zoom {z} has {1 << z} columns and rows)")
+    data = mb.tile(z=z, x=x, y=y)
+    if data is None:
+        raise UnknownResource("tile", f"{z}/{x}/{y}")
+    # a tile of the file never changes while the service runs: the browser keeps it an hour
+    return Response(
+        data, media_type=mb.media_type, headers={"Cache-Control": "private, max-age=3600"}
     )
 
 
@@ -151,7 +226,7 @@ def security_headers(settings: Settings) -> dict[str, str]:
 class _ConsoleFiles(StaticFiles):
     """The console's files with :func:`security_headers` on every answer."""
 
-    def __init__(self, *, directory: Path, headers: dict[str, str]) -> None:
+    def __init__(self, *, directory: FilePath, headers: dict[str, str]) -> None:
         super().__init__(directory=directory)
         self._headers = headers
 
@@ -170,13 +245,18 @@ def mount(app: FastAPI, settings: Settings) -> None:
     def console_page(_request: Request) -> FileResponse:
         return FileResponse(index, media_type="text/html", headers=headers)
 
+    # Leaflet's files, from the installed package; mounted first, inside the console's path
+    app.mount(LEAFLET_PATH, _ConsoleFiles(directory=LEAFLET_DIR, headers=headers), name="leaflet")
     app.mount(ASSETS_PATH, _ConsoleFiles(directory=CONSOLE_DIR, headers=headers), name="console")
 
 
 __all__ = [
     "ASSETS_PATH",
     "CONSOLE_DIR",
+    "LEAFLET_DIR",
+    "LEAFLET_PATH",
     "PAGE_PATH",
+    "TILES_ROUTE",
     "ConsoleSettingsOut",
     "ReplayOut",
     "WhoAmIOut",

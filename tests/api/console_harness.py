@@ -5,8 +5,12 @@ Debian's Chromium driven by Playwright (never a downloaded browser)."""
 from __future__ import annotations
 
 import contextlib
+import math
 import shutil
+import sqlite3
+import struct
 import tempfile
+import zlib
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -150,3 +154,67 @@ def plan_now(svc: Service, **changes: Any) -> dict[str, Any]:
         r = c.post("/plans", params={"wait": "true"}, json=body)
         r.raise_for_status()
         return r.json()  # type: ignore[no-any-return]
+
+
+# --- a small MBTiles basemap ----------------------------------------------------------------------
+def png(width: int, height: int, rgb: tuple[int, int, int]) -> bytes:
+    """A PNG of one colour, written with zlib (no imaging library)."""
+
+    def chunk(kind: bytes, data: bytes) -> bytes:
+        return (
+            struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
+        )
+
+    row = b"\x00" + bytes(rgb) * width  # filter type 0, then the pixels
+    header = struct.pack(">IIBBBBB", width, height, 8, 2, 0, 0, 0)  # 8-bit RGB
+    return (b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", header)
+            + chunk(b"IDAT", zlib.compress(row * height)) + chunk(b"IEND", b""))  # fmt: skip
+
+
+def tile_range(lat_deg: float, lon_deg: float, z: int) -> tuple[int, int]:
+    """The slippy-map column and row (from the north) of the tile holding a point."""
+    lat = math.radians(lat_deg)
+    x = int((lon_deg + 180) / 360 * 2**z)
+    y = int((1 - math.log(math.tan(lat) + 1 / math.cos(lat)) / math.pi) / 2 * 2**z)
+    return x, y
+
+
+def tile_colour(z: int, x: int, y: int) -> tuple[int, int, int]:
+    """A tile's colour in :func:`make_mbtiles`: a checkerboard, a shade per zoom level."""
+    light = (x + y) % 2 == 0
+    return (200 + z % 5 * 10, 225, 200) if light else (170, 200 + z % 5 * 10, 230)
+
+
+def make_mbtiles(
+    path: Path,
+    *,
+    bounds_deg: tuple[float, float, float, float],
+    zooms: range,
+    attribution: str = "test tiles",
+) -> dict[tuple[int, int, int], bytes]:
+    """An MBTiles 1.3 file of 256 px PNG tiles covering ``bounds_deg`` (west, south, east, north)
+    at each zoom of ``zooms`` (rows stored from the south, as TMS); its tiles by (z, x, y) with
+    y from the north, as the slippy map's URLs count them."""
+    west, south, east, north = bounds_deg
+    tiles: dict[tuple[int, int, int], bytes] = {}
+    con = sqlite3.connect(path)
+    try:
+        con.execute("CREATE TABLE metadata (name TEXT, value TEXT)")
+        con.execute("CREATE TABLE tiles (zoom_level INTEGER, tile_column INTEGER, "
+                    "tile_row INTEGER, tile_data BLOB)")  # fmt: skip
+        meta = {"name": "test area", "format": "png", "attribution": attribution,
+                "bounds": f"{west},{south},{east},{north}",
+                "minzoom": str(zooms.start), "maxzoom": str(zooms.stop - 1)}  # fmt: skip
+        con.executemany("INSERT INTO metadata VALUES (?, ?)", meta.items())
+        for z in zooms:
+            x0, y0 = tile_range(north, west, z)
+            x1, y1 = tile_range(south, east, z)
+            for x in range(x0, x1 + 1):
+                for y in range(y0, y1 + 1):
+                    tiles[z, x, y] = png(256, 256, tile_colour(z, x, y))
+                    con.execute("INSERT INTO tiles VALUES (?, ?, ?, ?)",
+                                (z, x, 2**z - 1 - y, tiles[z, x, y]))  # fmt: skip
+        con.commit()
+    finally:
+        con.close()
+    return tiles

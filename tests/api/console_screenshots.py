@@ -38,7 +38,7 @@ def main(argv: list[str] | None = None) -> int:
             job = r.json()
         page = sign_in(b, svc, "operator")
         page.locator(f'#plans-table tr[data-plan="{job["id"]}"] button').click()
-        expect(page.locator("#map polyline.track")).to_have_count(job["summary"]["num_uavs"])
+        expect(page.locator("#map path.track")).to_have_count(job["summary"]["num_uavs"])
         slider = page.get_by_label("Slot", exact=True)
         slider.fill("12")
         expect(page.locator("#slot-out")).to_contain_text("Slot 12 of")

@@ -7,10 +7,10 @@ from __future__ import annotations
 
 import base64
 import json
-import math
 import re
 import time
 from collections.abc import Iterator
+from pathlib import Path
 from typing import Any
 
 import pytest
@@ -19,10 +19,12 @@ from console_harness import (
     FAST_SCENARIO,
     Service,
     browser,
+    make_mbtiles,
     plan_now,
     register,
     service,
     sign_in,
+    tile_range,
     vehicles,
     why_no_browser,
 )
@@ -62,7 +64,8 @@ async def test_whoami_settings_and_the_tile_server_in_the_policy(
         op = (await client.get("/whoami", headers=client.auth("operator"))).json()
         assert op["role"] == "operator"
         got = (await client.get("/console/settings")).json()
-        assert got == {"tile_url": None, "tile_attribution": None}
+        assert got == {"tile_source": None, "tile_url": None, "tile_attribution": None,
+                       "tile_min_zoom": None, "tile_max_zoom": None, "tile_bounds_deg": None}  # fmt: skip
         doc = client.app.openapi()
         assert set(doc["paths"]["/v1/whoami"]["get"]["responses"]) >= {"200", "401", "403"}
         assert "404" in doc["paths"]["/v1/plans/{plan_id}/replay"]["get"]["responses"]
@@ -70,7 +73,8 @@ async def test_whoami_settings_and_the_tile_server_in_the_policy(
     async with make_client(role="viewer", console_tile_url=tiles,
                            console_tile_attribution="(c) tiles") as client:  # fmt: skip
         got = (await client.get("/console/settings")).json()
-        assert got == {"tile_url": tiles, "tile_attribution": "(c) tiles"}
+        assert got["tile_source"] == "url" and got["tile_url"] == tiles
+        assert got["tile_attribution"] == "(c) tiles" and got["tile_max_zoom"] is None
         csp = (await client.get(ROOT)).headers["content-security-policy"]
         assert "img-src 'self' data: https://tiles.example.org;" in csp
     with pytest.raises(ValueError, match="console_tile_url"):
@@ -134,42 +138,126 @@ COUNT_FLIGHT_EVENTS = """() => {
 }"""
 
 LABELS_APART = """() => {
-    const boxes = [...document.querySelectorAll("#map .uav-marker text, #map .vehicle-marker text")]
+    const boxes = [...document.querySelectorAll("#map .uav-marker .label, #map .vehicle-marker .label")]
         .map((t) => t.getBoundingClientRect());
     const meet = (a, b) => a.left < b.right && b.left < a.right && a.top < b.bottom && b.top < a.bottom;
     return boxes.length > 1 && boxes.every((a, i) => boxes.every((b, j) => i === j || !meet(a, b)));
 }"""
 
+# Where Leaflet draws a latitude and longitude, in the page's pixels.
+ON_PAGE = """([lat, lon]) => {
+    const p = window.gcqapConsole.map.map.latLngToContainerPoint([lat, lon]);
+    const el = document.getElementById("map");
+    const box = el.getBoundingClientRect(); // the map's points start inside its border
+    return [p.x + box.left + el.clientLeft, p.y + box.top + el.clientTop];
+}"""
 
-def _check_map_frame(page: Any, plan: dict[str, Any]) -> None:
-    """Metre ticks where their labels say, a scale bar as long as it says, north, the legend."""
+# Each planned track's vertices [[lat, lon], ...] by UAV, as the map holds them.
+TRACKS = """() => Object.fromEntries(window.gcqapConsole.map.layers.tracks.getLayers()
+    .filter((l) => l.getElement().classList.contains("track"))
+    .map((l) => [l.getElement().dataset.uav, l.getLatLngs().map((p) => [p.lat, p.lng])]))"""
+
+# Metres one pixel spans along the scale bar's line, as the map measures them.
+SCALE_M_PER_PX = """() => {
+    const map = window.gcqapConsole.map.map;
+    const line = document.querySelector("#map .leaflet-control-scale-line").getBoundingClientRect();
+    const box = document.getElementById("map").getBoundingClientRect();
+    const y = line.top - box.top;
+    const a = map.containerPointToLatLng([line.left - box.left, y]);
+    const b = map.containerPointToLatLng([line.left - box.left + 100, y]);
+    return map.distance(a, b) / 100;
+}"""
+
+
+def _geodetic(sc: dict[str, Any], x_m: float, y_m: float) -> tuple[float, float]:
+    """Latitude and longitude of a plan's local point: pymap3d's ENU, not the console's code."""
+    import pymap3d
+
+    o = sc["origin"]
+    lat, lon, _alt = pymap3d.enu2geodetic(x_m, y_m, 0.0, o["lat_deg"], o["lon_deg"], o["alt_m"])
+    return float(lat), float(lon)
+
+
+def _box(page: Any, selector: str) -> tuple[float, float, float, float]:
+    return tuple(
+        page.locator(selector).evaluate(  # type: ignore[return-value]
+            "e => { const r = e.getBoundingClientRect(); return [r.left, r.top, r.right, r.bottom]; }"
+        )
+    )
+
+
+def _check_map(page: Any, plan: dict[str, Any]) -> None:
+    """The plan in WGS84: the area where its corners are, the tracks' vertices, graticule lines
+    where their labels say, a scale bar as long as it says, the pointer's coordinates, north, the
+    legend."""
     from playwright.sync_api import expect
 
     sc = plan["scenario"]
-    for axis, extent in (("x", sc["width_m"]), ("y", sc["height_m"])):
-        ticks = page.locator(f"#map line.tick[data-tick-{axis}-m]").evaluate_all(
-            f"els => els.map((e) => [Number(e.dataset.tick{axis.upper()}M), Number(e.getAttribute('{axis}1'))])"
-        )
-        assert len(ticks) >= 3 and ticks[0][0] == 0, ticks
-        step = ticks[1][0] - ticks[0][0]
-        assert ticks[-1][0] <= extent < ticks[-1][0] + step, (ticks, extent)
-        for metres, drawn in ticks:  # the map's units are metres; y is drawn from the north edge
-            assert drawn == pytest.approx(metres if axis == "x" else extent - metres)
-    scale = page.locator("#map .scale-bar")
-    length_m = float(scale.get_attribute("data-length-m"))
-    expect(scale.locator("text")).to_have_text(f"{length_m:g} m")
-    drawn_m = scale.locator("path").evaluate("p => p.getBBox().width")
-    assert drawn_m == pytest.approx(length_m) and 0 < length_m <= sc["width_m"]
+    corners = [_geodetic(sc, x, y) for x in (0, sc["width_m"]) for y in (0, sc["height_m"])]
+    drawn = [page.evaluate(ON_PAGE, list(c)) for c in corners]
+    left, top, right, bottom = _box(page, "#map path.area")
+    want = (min(p[0] for p in drawn), min(p[1] for p in drawn),
+            max(p[0] for p in drawn), max(p[1] for p in drawn))  # fmt: skip
+    assert (left, top, right, bottom) == pytest.approx(want, abs=2.0)  # its stroke's width
+    assert right - left > 200 and bottom - top > 200  # the view is the area's
+    tracks = page.evaluate(TRACKS)
+    for t in plan["trajectories"]:
+        assert tracks[str(t["uav"])][0] == pytest.approx(_geodetic(sc, *t["positions_m"][0]),
+                                                         abs=1e-7)  # fmt: skip
+    # no basemap: a graticule, each line where its label says
+    for axis, name in (("lat", "N"), ("lon", "E")):
+        lines = page.locator(f"#map path.graticule[data-{axis}]")
+        assert lines.count() >= 2
+        for i in range(lines.count()):
+            value = float(lines.nth(i).get_attribute(f"data-{axis}"))
+            x0, y0, x1, y1 = lines.nth(i).evaluate(
+                "e => { const r = e.getBoundingClientRect(); return [r.left, r.top, r.right, r.bottom]; }"
+            )
+            at = page.evaluate(
+                ON_PAGE, [value, corners[0][1]] if axis == "lat" else [corners[0][0], value]
+            )
+            assert ((y0 + y1) / 2 if axis == "lat" else (x0 + x1) / 2) == pytest.approx(
+                at[1] if axis == "lat" else at[0], abs=1.0)  # fmt: skip
+            label = page.locator(
+                f'#map .graticule-label[data-{axis}="{lines.nth(i).get_attribute(f"data-{axis}")}"]'
+            )
+            expect(label).to_contain_text(f"° {name}")
+    # the scale bar: as long as it says, at the map's own measure
+    line = page.locator("#map .leaflet-control-scale-line")
+    number, unit = line.inner_text().split()
+    length_m = float(number) * (1000 if unit == "km" else 1)
+    width_px = line.evaluate("e => e.getBoundingClientRect().width")
+    assert width_px * page.evaluate(SCALE_M_PER_PX) == pytest.approx(length_m, rel=0.03)
     expect(page.locator("#map .north text")).to_have_text("N")
+    # the pointer's coordinates: over a UAV, the UAV's latitude and longitude
+    uav = page.locator("#map .uav-marker").first
+    lat, lon = float(uav.get_attribute("data-lat")), float(uav.get_attribute("data-lon"))
+    x, y = page.evaluate(ON_PAGE, [lat, lon])
+    page.mouse.move(x, y)
+    coords = page.locator("#map-coords")
+    expect(coords).to_contain_text("° N, ")
+    shown = [float(coords.get_attribute("data-lat")), float(coords.get_attribute("data-lon"))]
+    assert page.evaluate(ON_PAGE, shown) == pytest.approx([x, y], abs=1.0)  # within a pixel
     legend = page.locator("#map-legend")
-    for kind, text in (("waypoint", "waypoint"), ("edge", "graph edge"),
-                       ("track", "planned track"), ("trail", "flown track")):  # fmt: skip
+    for kind, text in (("waypoint", "waypoint"), ("edge", "graph edge"), ("area", "area"),
+                       ("track", "planned track"), ("trail", "flown track"),
+                       ("graticule", "latitude, longitude")):  # fmt: skip
         expect(legend.locator(f'[data-legend="{kind}"]')).to_contain_text(text)
 
 
 def _uav_xy(page: Any, uav: int) -> tuple[float, float]:
     marker = page.locator(f'#map .uav-marker[data-uav="{uav}"]')
     return float(marker.get_attribute("data-x")), float(marker.get_attribute("data-y"))
+
+
+def _uav_on_map(page: Any, sc: dict[str, Any], uav: int, xy_m: list[float]) -> None:
+    """The UAV's marker at the latitude and longitude of its local position, drawn there."""
+    marker = page.locator(f'#map .uav-marker[data-uav="{uav}"]')
+    lat, lon = _geodetic(sc, *xy_m)
+    got = float(marker.get_attribute("data-lat")), float(marker.get_attribute("data-lon"))
+    assert got == pytest.approx((lat, lon), abs=1e-6)
+    left, top, _r, _b = _box(page, f'#map .uav-marker[data-uav="{uav}"]')
+    assert (left, top) == pytest.approx(tuple(page.evaluate(ON_PAGE, [lat, lon])), abs=1.0)
 
 
 @pytest.mark.integration
@@ -208,14 +296,9 @@ def test_operator_plans_replays_flies_and_sends_rtl(svc: Service, chromium: Any)
     expect(page.locator("#map .user.priority")).to_have_count(sum(users["priority"]))
     expect(page.locator("#map .waypoint")).to_have_count(len(plan["waypoints_m"]))
     expect(page.locator("#map .edge")).to_have_count(len(plan["edges"]))
-    expect(page.locator("#map polyline.track")).to_have_count(len(trajs))
-    for t in trajs:
-        pts = page.locator(f'#map polyline.track[data-uav="{t["uav"]}"]').get_attribute("points")
-        first = [float(v) for v in pts.split()[0].split(",")]
-        x0, y0 = t["positions_m"][0]
-        assert first == pytest.approx([x0, plan["scenario"]["height_m"] - y0])
+    expect(page.locator("#map path.track")).to_have_count(len(trajs))
     expect(page.locator("#summary")).to_contain_text("oracle")
-    _check_map_frame(page, plan)
+    _check_map(page, plan)
     # the training curve in the CLI plot's unit (the return per slot) and labelled so
     expect(page.locator("#curve-y-label")).to_have_text("system reward per slot")
     expect(page.locator("#curve polyline.raw")).to_have_count(1)
@@ -229,6 +312,7 @@ def test_operator_plans_replays_flies_and_sends_rtl(svc: Service, chromium: Any)
     slot = next(s for s, p in enumerate(mover["positions_m"]) if p != mover["positions_m"][0])
     u = mover["uav"]
     assert _uav_xy(page, u) == pytest.approx(tuple(mover["positions_m"][0]), abs=0.1)
+    _uav_on_map(page, plan["scenario"], u, mover["positions_m"][0])
     assert page.locator("#map .user").first.get_attribute("data-outage") == ""
     slider = page.get_by_label("Slot", exact=True)
     slider.focus()
@@ -238,6 +322,7 @@ def test_operator_plans_replays_flies_and_sends_rtl(svc: Service, chromium: Any)
         f"Slot {slot} of {len(mover['positions_m']) - 1}"
     )
     assert _uav_xy(page, u) == pytest.approx(tuple(mover["positions_m"][slot]), abs=0.1)
+    _uav_on_map(page, plan["scenario"], u, mover["positions_m"][slot])
     assert page.locator("#map .user").first.get_attribute("data-outage") != ""
     expect(page.locator("#map .link")).to_have_count(len(users["priority"]))
     # exports
@@ -331,7 +416,7 @@ def test_operator_plans_replays_flies_and_sends_rtl(svc: Service, chromium: Any)
         # a viewer sees the same plan and flight, and no operator buttons
         viewer = sign_in(chromium, svc, "viewer")
         viewer.locator(f'#plans-table tr[data-plan="{plan_id}"] button').click()
-        expect(viewer.locator("#map polyline.track")).to_have_count(len(trajs))
+        expect(viewer.locator("#map path.track")).to_have_count(len(trajs))
         expect(viewer.locator("#flight-body")).to_contain_text(f"Flight {flight['id'][:8]}")
         expect(
             viewer.locator(f'#map .vehicle-marker[data-vehicle="{target["id"]}"]')
@@ -409,7 +494,7 @@ def test_each_role_is_offered_what_it_may_do(
         page.locator(f'#plans-table tr[data-plan="{done["id"]}"] button').click()
         expect(page.locator("#plan-title")).to_contain_text(f"Plan {done['id'][:8]}")
         expect(page.locator("#replay")).to_be_visible()
-        expect(page.locator("#map polyline.track")).to_have_count(done["summary"]["num_uavs"])
+        expect(page.locator("#map path.track")).to_have_count(done["summary"]["num_uavs"])
         expect(page.locator("#plan-form")).to_have_count(form)
         expect(page.get_by_role("button", name="Re-run plan")).to_have_count(rerun)
         expect(page.get_by_role("button", name="Upload…")).to_have_count(vehicle_ops)
@@ -473,7 +558,9 @@ def test_basemap_tiles_under_the_map_when_a_tile_server_is_set(svc: Service, chr
     with svc.client("viewer") as c:
         origin = c.get(f"/plans/{done['id']}/plan").json()["scenario"]["origin"]
     tiles = "https://tiles.example.org"
-    settings = {"tile_url": f"{tiles}/{{z}}/{{x}}/{{y}}.png", "tile_attribution": "test tiles"}
+    settings = {"tile_source": "url", "tile_url": f"{tiles}/{{z}}/{{x}}/{{y}}.png",
+                "tile_attribution": "test tiles", "tile_min_zoom": None, "tile_max_zoom": None,
+                "tile_bounds_deg": None}  # fmt: skip
     served: list[str] = []  # asked of the tile server
     loaded: list[str] = []  # answered to the page
 
@@ -495,19 +582,73 @@ def test_basemap_tiles_under_the_map_when_a_tile_server_is_set(svc: Service, chr
 
     page = sign_in(chromium, svc, "viewer", before=configured)
     page.locator(f'#plans-table tr[data-plan="{done["id"]}"] button').click()
-    expect(page.locator("#map polyline.track")).to_have_count(done["summary"]["num_uavs"])
-    images = page.locator("#map image.tile")
+    expect(page.locator("#map path.track")).to_have_count(done["summary"]["num_uavs"])
+    images = page.locator("#map img.leaflet-tile")
     expect(images.first).to_be_attached()
-    hrefs = images.evaluate_all("els => els.map((e) => e.getAttribute('href'))")
+    page.wait_for_function(TILES_SHOWN, arg=1)
+    hrefs = images.evaluate_all("els => els.map((e) => e.getAttribute('src'))")
     z = int(hrefs[0].split("/")[3])
     # the tile under the scenario's origin (the area's south-west corner) is among them
-    lat, lon = math.radians(origin["lat_deg"]), origin["lon_deg"]
-    x = int((lon + 180) / 360 * 2**z)
-    y = int((1 - math.log(math.tan(lat) + 1 / math.cos(lat)) / math.pi) / 2 * 2**z)
+    x, y = tile_range(origin["lat_deg"], origin["lon_deg"], z)
     assert f"{tiles}/{z}/{x}/{y}.png" in hrefs, hrefs
     assert 1 <= len(hrefs) <= 64 and 1 <= z <= 19
     expect(page.locator("#map-legend")).to_contain_text("test tiles")
+    expect(page.locator("#map path.graticule")).to_have_count(0)  # tiles instead
     while len(loaded) < len(hrefs):  # each tile fetched once, answered 200
         page.wait_for_event("requestfinished")
     assert sorted(served) == sorted(hrefs) == sorted(loaded), (served, loaded)
     assert page.errors == []  # type: ignore[attr-defined]
+
+
+# Every tile of the map's basemap shown, each decoded as an image `size` pixels wide.
+TILES_SHOWN = """(size) => {
+    const tiles = [...document.querySelectorAll("#map img.leaflet-tile")];
+    return tiles.length > 0 && tiles.every((t) => t.classList.contains("leaflet-tile-loaded")
+        && t.complete && t.naturalWidth === size);
+}"""
+
+
+@pytest.mark.integration
+def test_basemap_from_a_local_mbtiles_file(svc: Service, chromium: Any, tmp_path: Path) -> None:
+    """GCQAP_CONSOLE_TILES: the service serves the file's tiles, the console reads them with its
+    key and shows them under the plan (each the file's tile for its place), asks for none outside
+    the file, and nothing of anyone else."""
+    from playwright.sync_api import expect
+
+    with svc.client("viewer") as c:  # the plans' origin (the area's south-west corner)
+        o = c.get(f"/plans/{plan_now(svc)['id']}/plan").json()["scenario"]["origin"]
+    lat0, lon0 = o["lat_deg"], o["lon_deg"]
+    path = tmp_path / "area.mbtiles"
+    bounds = (lon0 - 0.03, lat0 - 0.03, lon0 + 0.04, lat0 + 0.04)
+    tiles = make_mbtiles(path, bounds_deg=bounds, zooms=range(12, 17), attribution="area tiles")
+    with service(GCQAP_CONSOLE_TILES=str(path)) as svc:
+        done = plan_now(svc)
+        page = sign_in(chromium, svc, "viewer")
+        page.locator(f'#plans-table tr[data-plan="{done["id"]}"] button').click()
+        expect(page.locator("#map path.track")).to_have_count(done["summary"]["num_uavs"])
+        page.wait_for_function(TILES_SHOWN, arg=256, timeout=20_000)
+        shown = page.locator("#map img.leaflet-tile").evaluate_all(
+            "els => els.map((e) => [e.dataset.tile, e.getAttribute('src')])"
+        )
+        zooms = set()
+        for key, src in shown:
+            z, x, y = (int(v) for v in key.split("/"))
+            zooms.add(z)
+            assert src.startswith("data:image/png;base64,"), src[:40]
+            assert base64.b64decode(src.split(",", 1)[1]) == tiles[z, x, y], key
+        (z,) = zooms
+        x, y = tile_range(lat0, lon0, z)
+        assert f"{z}/{x}/{y}" in {key for key, _src in shown}
+        expect(page.locator("#map-legend")).to_contain_text("area tiles")
+        expect(page.locator("#map path.graticule")).to_have_count(0)
+        # out to a view wider than the file: no tile asked for outside it (none answered 404)
+        page.evaluate("() => window.gcqapConsole.map.map.setZoom(11, { animate: false })")
+        page.wait_for_function(TILES_SHOWN, arg=256, timeout=20_000)
+        asked = [u for u in page.requests if "/v1/console/tiles/" in u]  # type: ignore[attr-defined]
+        for url in asked:  # below the file's least zoom, its least zoom's tiles made smaller
+            z, x, y = (int(v) for v in url.rsplit("/", 3)[1:])
+            assert (z, x, y) in tiles, url
+        assert asked and all(u.startswith(f"{svc.base}/v1/console/tiles/") for u in asked)
+        elsewhere = [u for u in page.requests if not u.startswith((f"{svc.base}/", "data:"))]  # type: ignore[attr-defined]
+        assert elsewhere == [] and page.errors == []  # type: ignore[attr-defined]
+        page.context.close()

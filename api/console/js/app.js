@@ -68,7 +68,16 @@ async function start(key) {
 
   const map = new PlanMap(document.getElementById("map"), document.getElementById("map-legend"),
     document.getElementById("map-desc"));
-  map.setTiles(settings.tile_url, settings.tile_attribution);
+  // this service's own tiles are read with the key (a tile server's load as images)
+  map.setTiles(settings, async (url) => {
+    const { blob } = await api.download(url.replace(/^\/v1/, ""));
+    return new Promise((done, fail) => {
+      const reader = new FileReader();
+      reader.onload = () => done(reader.result);
+      reader.onerror = () => fail(reader.error);
+      reader.readAsDataURL(blob);
+    });
+  });
   const ctx = { api, role: me.role, map, planOptions: () => planOptions(api) };
   const view = new PlanView(ctx);
   const fleet = new FleetPanel(ctx);

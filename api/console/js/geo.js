@@ -1,6 +1,6 @@
 // A plan's local frame (x east, y north, metres) is the ENU tangent plane at the scenario's
 // origin (gcqap_mission/mission/geo.py). These are the same WGS84 formulas, for drawing vehicle
-// positions (latitude/longitude) and basemap tiles on the plan's map.
+// positions (latitude/longitude) and the plan's local metres on the plan's map.
 
 const A = 6378137.0; // WGS84 semi-major axis [m]
 const F = 1 / 298.257223563;
@@ -43,51 +43,4 @@ export function toGeodetic(xM, yM, origin) {
     lon += (xM - e) / (111320 * Math.cos(lat * RAD));
   }
   return [lat, lon];
-}
-
-// --- slippy-map tiles (Web Mercator) ---
-export function tileX(lonDeg, z) {
-  return ((lonDeg + 180) / 360) * 2 ** z;
-}
-
-export function tileY(latDeg, z) {
-  const lat = latDeg * RAD;
-  return ((1 - Math.log(Math.tan(lat) + 1 / Math.cos(lat)) / Math.PI) / 2) * 2 ** z;
-}
-
-export function tileLon(x, z) {
-  return (x / 2 ** z) * 360 - 180;
-}
-
-export function tileLat(y, z) {
-  const n = Math.PI - (2 * Math.PI * y) / 2 ** z;
-  return (180 / Math.PI) * Math.atan(Math.sinh(n));
-}
-
-/** Tiles covering the local box [x0, x1] x [y0, y1] at about `across` tiles over its width. */
-export function tilesFor(box, origin, { across = 4, maxTiles = 64 } = {}) {
-  const [la0, lo0] = toGeodetic(box.x0, box.y0, origin);
-  const [la1, lo1] = toGeodetic(box.x1, box.y1, origin);
-  const widthM = box.x1 - box.x0;
-  const earth = 40075016.686 * Math.cos(origin.lat_deg * RAD);
-  let z = Math.round(Math.log2((earth * across) / Math.max(widthM, 1)));
-  z = Math.max(1, Math.min(19, z));
-  for (;;) {
-    const xa = Math.floor(tileX(Math.min(lo0, lo1), z));
-    const xb = Math.floor(tileX(Math.max(lo0, lo1), z));
-    const ya = Math.floor(tileY(Math.max(la0, la1), z));
-    const yb = Math.floor(tileY(Math.min(la0, la1), z));
-    if ((xb - xa + 1) * (yb - ya + 1) <= maxTiles || z <= 1) {
-      const out = [];
-      for (let x = xa; x <= xb; x += 1) {
-        for (let y = ya; y <= yb; y += 1) {
-          const [west, north] = toLocal(tileLat(y, z), tileLon(x, z), origin);
-          const [east, south] = toLocal(tileLat(y + 1, z), tileLon(x + 1, z), origin);
-          out.push({ z, x, y, west, east, north: north, south: south });
-        }
-      }
-      return out;
-    }
-    z -= 1;
-  }
 }
