@@ -15,7 +15,8 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
 from gcqap_mission.errors import ConfigError
-from gcqap_mission.model.scenario import Scenario, scenario_from_dict
+from gcqap_mission.model.places import users_from_csv
+from gcqap_mission.model.scenario import GeneratedUsers, Scenario, scenario_from_dict
 from gcqap_mission.presets import DEFAULT_PRESET, PRESET_NAMES, preset_scenario
 
 PresetOpt = StrEnum("PresetOpt", {name: name for name in PRESET_NAMES})  # type: ignore[misc]
@@ -52,10 +53,11 @@ def load_scenario(
     reward: str | None = None,
     users_seed: int | None = None,
     max_accel_m_s2: float | None = None,
+    users_file: Path | None = None,
 ) -> Scenario:
     """Preset ``preset`` (else the file's ``preset``, else the default, operational) with the
     scenario file ``path`` (a partial scenario: any field may be left out) and the command-line
-    overrides applied on top."""
+    overrides applied on top; ``users_file`` (``--users``: GeoJSON or CSV) replaces the users."""
     overrides: dict[str, Any] | None = None
     if path is not None:
         try:
@@ -77,16 +79,53 @@ def load_scenario(
         data["radio"]["interference"] = interference
     if max_accel_m_s2 is not None:
         data["max_accel_m_s2"] = max_accel_m_s2
-    if users_seed is not None and not isinstance(base.users, tuple):
+    if users_seed is not None and isinstance(base.users, GeneratedUsers):
         data["users"]["seed"] = users_seed
+    if users_file is not None:
+        data["users"] = read_users_file(users_file)
     try:
         return scenario_from_dict(data)
     except ConfigError as exc:
         # Name the command-line option behind a field where there is one.
         options = {"learning.episodes": "--episodes"}
+        if users_file is not None:
+            options["users"] = "--users"
         if max_accel_m_s2 is not None:
             options["max_accel_m_s2"] = "--max-accel"
         raise exc.renamed(lambda field: options.get(field or "", field)) from None
+
+
+UsersFileOpt = Annotated[
+    Path | None,
+    typer.Option(
+        "--users",
+        help="the users, replacing the scenario's: a GeoJSON FeatureCollection of Points "
+        "(property priority: true/false) or a CSV with columns lat, lon and optionally priority",
+    ),
+]
+
+
+def read_users_file(path: Path) -> dict[str, Any]:
+    """``--users FILE``: a ``.csv`` (columns lat, lon, priority) or a GeoJSON FeatureCollection
+    (``.geojson``, ``.json``), as the scenario's ``users``."""
+    try:
+        text = Path(path).read_text()
+    except OSError as exc:
+        raise ConfigError(f"cannot read {path}: {exc.strerror}", field="--users") from None
+    if path.suffix.lower() == ".csv":
+        try:
+            return users_from_csv(text, source=str(path))
+        except ValueError as exc:
+            raise ConfigError(str(exc), field="--users") from None
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise ConfigError(f"{path} is neither a .csv nor GeoJSON: {exc}", field="--users") from None
+    if not isinstance(data, dict) or data.get("type") != "FeatureCollection":
+        raise ConfigError(
+            f"{path} is not a GeoJSON FeatureCollection of user Points", field="--users"
+        )
+    return data
 
 
 @contextmanager

@@ -12,6 +12,7 @@ from rich.table import Table
 
 from gcqap_mission.cli.common import (
     PresetOption,
+    UsersFileOpt,
     console,
     fmt_outage,
     load_scenario,
@@ -157,6 +158,7 @@ def register(app: typer.Typer) -> None:
             ),
         ] = None,
         max_accel: MaxAccelOpt = None,
+        users: UsersFileOpt = None,
         oracle: Annotated[
             bool, typer.Option(help="also compute the best static placement on the graph")
         ] = True,
@@ -179,6 +181,7 @@ def register(app: typer.Typer) -> None:
             interference=None if interference is None else interference.value,
             reward=None if reward is None else reward.value,
             max_accel_m_s2=max_accel,
+            users_file=users,
         )
         # one BLAS/OpenMP thread, as in sweeps and the service: the same plan bit for bit
         # (GC-k-means' inertia sums in another order on more threads)
