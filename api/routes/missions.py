@@ -19,7 +19,7 @@ from api.schemas import (
 from api.store import PlanStore
 from gcqap_mission.errors import ConfigError
 from gcqap_mission.mission.convert import UavMission, plan_to_missions
-from gcqap_mission.mission.geojson import dumps_geojson
+from gcqap_mission.mission.geojson import dumps_geojson, place_features
 from gcqap_mission.mission.qgc_plan import dumps_qgc_plan
 from gcqap_mission.mission.wpl import dumps_wpl
 from gcqap_mission.planner import Plan
@@ -27,12 +27,17 @@ from gcqap_mission.planner import Plan
 router = APIRouter(prefix="/plans", tags=["missions"], responses={**AUTH_RESPONSES, **NOT_FOUND})
 
 
-def load_missions(store: PlanStore, plan_id: str) -> tuple[UavMission, ...]:
-    """Convert a stored plan to its missions; each passes the validator (else LimitViolation)."""
+def load_plan(store: PlanStore, plan_id: str) -> Plan:
+    """A done plan from the store (else PlanNotReady)."""
     text = store.plan_json(plan_id)
     if text is None:
         raise PlanNotReady(plan_id, store.get_plan(plan_id).status)
-    return plan_to_missions(Plan.from_json(text))
+    return Plan.from_json(text)
+
+
+def load_missions(store: PlanStore, plan_id: str) -> tuple[UavMission, ...]:
+    """Convert a stored plan to its missions; each passes the validator (else LimitViolation)."""
+    return plan_to_missions(load_plan(store, plan_id))
 
 
 @router.get("/{plan_id}/missions", responses=CONFLICT)
@@ -72,8 +77,10 @@ def export_plan(
     uav: Annotated[int | None, Query(ge=0)] = None,
 ) -> Response:
     """One UAV's mission as QGroundControl .plan or QGC WPL 110 (``uav`` required), or the GeoJSON
-    of every UAV (or of ``uav``), exactly what ``gcqap-mission export`` writes (PX4 convention)."""
-    missions = load_missions(store, plan_id)
+    of the place (area, no-fly zones, users) and every UAV (or ``uav``), exactly what
+    ``gcqap-mission export`` writes (PX4 convention)."""
+    p = load_plan(store, plan_id)
+    missions = plan_to_missions(p)
     if uav is not None:
         chosen = [m for m in missions if m.uav == uav]
         if not chosen:
@@ -83,7 +90,8 @@ def export_plan(
     elif fmt is not ExportFormat.geojson:
         raise ConfigError(f"{fmt.value} holds one UAV per file: give uav", field="uav")
     if fmt is ExportFormat.geojson:
-        body = dumps_geojson(missions)
+        place = place_features(p.scenario, user_xy_m=p.user_xy_m, is_priority=p.is_priority)
+        body = dumps_geojson(missions, properties={"scheme": p.scheme, "seed": p.seed}, place=place)
     elif fmt is ExportFormat.qgc_plan:
         body = dumps_qgc_plan(missions[0])
     else:

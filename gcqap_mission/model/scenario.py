@@ -252,6 +252,20 @@ class Scenario(Frozen):
 
     @model_validator(mode="before")
     @classmethod
+    def _geojson_users_alone(cls, data: object) -> object:
+        """GeoJSON users without the generated users' fields at their defaults: presets merge a
+        scenario onto the defaults, which would give a FeatureCollection ``count`` and ``seed``."""
+        if not isinstance(data, dict):
+            return data
+        users = data.get("users")
+        if not (isinstance(users, dict) and is_feature_collection(users)):
+            return data
+        defaults = GeneratedUsers.model_fields
+        kept = {k: v for k, v in users.items() if not (k in defaults and v == defaults[k].default)}
+        return {**data, "users": kept}
+
+    @model_validator(mode="before")
+    @classmethod
     def _frame_from_area(cls, data: object) -> object:
         """With ``area``, width_m, height_m and the origin's latitude and longitude are the area's
         (:func:`~gcqap_mission.model.places.area_frame`); given ones (other than the defaults)

@@ -149,3 +149,13 @@ def test_users_from_csv_read_lat_lon_priority_and_name_a_bad_line() -> None:
         users_from_csv("lat,lon,priority\n47.3,8.5,1\n47.3,8.5,maybe\n")
     with pytest.raises(ValueError, match="lacks lon"):
         users_from_csv("lat,long\n47.3,8.5\n")
+
+
+def test_a_geojson_scenario_applies_on_a_preset() -> None:
+    # presets merge a scenario onto the defaults: the generated users' defaults must not stick
+    from gcqap_mission.presets import preset_scenario
+
+    sc = preset_scenario("operational", place())
+    assert sc.num_users == len(place()["users"]["features"]) and sc.area is not None
+    with pytest.raises(ConfigError, match="users.count"):
+        preset_scenario("operational", {**place(), "users": {**place()["users"], "count": 7}})
