@@ -4,12 +4,16 @@ and ``demo`` (the main job end to end)."""
 
 from __future__ import annotations
 
+import atexit
+import contextlib
 import datetime as dt
 import ipaddress
+import os
 import signal
+import sys
 from collections.abc import Sequence
 from types import FrameType
-from typing import Annotated, Any
+from typing import Annotated, Any, NoReturn
 
 import typer
 
@@ -39,6 +43,22 @@ class _Terminated(Exception):
 
 def _raise_terminated(_signum: int, _frame: FrameType | None) -> None:
     raise _Terminated
+
+
+def _exit_after_shutdown(code: int) -> NoReturn:
+    """End the process once the service has shut down, without the interpreter's teardown.
+
+    The service's shutdown has closed what it opened (event streams, links, planning workers,
+    the store) and the exit handlers run here (multiprocessing releases its semaphores, logging
+    flushes). What is skipped is the teardown that follows them, every module cleared and a few
+    hundred thousand objects of the planner's libraries collected one by one: 1-2 s on a busy
+    two-core machine, the longest part of a stop, and nothing outside the process sees it.
+    """
+    atexit._run_exitfuncs()
+    for stream in (sys.stdout, sys.stderr):
+        with contextlib.suppress(OSError, ValueError):
+            stream.flush()
+    os._exit(code)
 
 
 def aligned(headers: Sequence[str], rows: Sequence[Sequence[str]]) -> list[str]:
@@ -117,12 +137,16 @@ def register(app: typer.Typer) -> None:
         # tracker warned of "5 leaked semaphore objects" at every stop. This handler ends the
         # run instead: a clean stop on SIGTERM exits 0, as a service manager expects.
         previous = signal.signal(signal.SIGTERM, _raise_terminated)
+        code = 0
         try:
             Server(config).run()
         except _Terminated:
             pass
+        except KeyboardInterrupt:  # Ctrl-C, raised again by uvicorn once it has shut down
+            code = 130
         finally:
             signal.signal(signal.SIGTERM, previous)
+        _exit_after_shutdown(code)
 
     keys = typer.Typer(help="API keys of the REST service: create, list, revoke.")
     app.add_typer(keys, name="keys")

@@ -40,6 +40,12 @@ from gcqap_mission.planner import Plan
 
 _log = logging.getLogger(__name__)
 
+#: Seconds a running job has, from the service's stop request, to stop at a training episode
+#: before its worker is killed (one episode takes milliseconds on an idle machine).
+STOP_GRACE_S = 1.0
+#: Seconds the jobs' threads get to store their outcome once their workers have exited.
+_STORE_WAIT_S = 2.0
+
 Summarize = Callable[[Plan], dict[str, Any]]
 #: Guards which worker a job is on, so that a late stop request never reaches the next job.
 _WORKER_LOCK = threading.Lock()
@@ -99,6 +105,7 @@ class PlanJobs:
         self._jobs: dict[str, _Job] = {}
         self._lock = threading.Lock()
         self._closed = False
+        self._stop_asked_at: float | None = None
         self._idle: queue.SimpleQueue[PlanProcess] = queue.SimpleQueue()
         self._processes: list[PlanProcess] = []
         # The fork server (a few seconds: it loads the planner) starts now, in the background,
@@ -213,28 +220,45 @@ class PlanJobs:
         """Stop taking jobs and ask every unfinished one to stop (does not wait)."""
         with self._lock:
             self._closed = True
+            if self._stop_asked_at is None:
+                self._stop_asked_at = time.monotonic()
             jobs = list(self._jobs.values())
         for job in jobs:
             job.ask_stop("interrupted")
 
-    def shutdown(self, *, timeout_s: float = 5.0) -> None:
-        """Stop taking jobs, interrupt every unfinished one, wait for the workers."""
+    def shutdown(self, *, grace_s: float = STOP_GRACE_S) -> None:
+        """Stop taking jobs and interrupt every unfinished one; returns once every worker has
+        exited and every job's outcome is stored.
+
+        A running job stops at its next training episode, which on a busy machine may be
+        seconds away: its worker gets ``grace_s`` from the first stop request
+        (:meth:`begin_shutdown`, which the service calls before it waits for open requests),
+        then is killed and the job stored as interrupted at its last progress. So the stop
+        takes at most ``grace_s`` plus a kill and the store's last writes, however loaded
+        the machine.
+        """
         self.begin_shutdown()
         with self._lock:
             jobs = list(self._jobs.values())
+            asked_at = self._stop_asked_at or time.monotonic()
         self._executor.shutdown(wait=False, cancel_futures=True)
-        deadline = time.monotonic() + timeout_s
+        deadline = asked_at + grace_s
+        self._wait_jobs(jobs, deadline)
+        with self._lock:
+            processes, self._processes = self._processes, []
+        for proc in processes:  # exited, or killed now: their jobs' threads end at once
+            proc.close(timeout_s=deadline - time.monotonic())
+        self._wait_jobs(jobs, time.monotonic() + _STORE_WAIT_S)
+        n = self.store.interrupt_unfinished("the service stopped before the job finished")
+        if n:
+            _log.warning("%d plan job(s) interrupted at shutdown", n)
+
+    @staticmethod
+    def _wait_jobs(jobs: list[_Job], deadline: float) -> None:
         for job in jobs:
             if job.future is not None and not job.future.cancelled():
                 with contextlib.suppress(Exception):  # its outcome is stored already
                     job.future.result(timeout=max(0.0, deadline - time.monotonic()))
-        with self._lock:
-            processes, self._processes = self._processes, []
-        for proc in processes:
-            proc.close(timeout_s=max(0.5, deadline - time.monotonic()))
-        n = self.store.interrupt_unfinished("the service stopped before the job finished")
-        if n:
-            _log.warning("%d plan job(s) interrupted at shutdown", n)
 
     # --- running -------------------------------------------------------------------------------
     def _emit(self, plan_id: str, event: str, data: dict[str, Any]) -> None:
@@ -322,6 +346,7 @@ class PlanJobs:
                 proc = None
             if self._closed:  # the service is stopping: its workers go with it
                 job.stop_status = "interrupted"
+                self.store.set_progress(job.id, job.done, job.total)
                 self._stopped(job, f"interrupted after {job.done} of {job.total} episodes")
                 return
             _log.error("plan job %s: %s", job.id, exc)
@@ -369,4 +394,4 @@ class PlanJobs:
         return ("plan", sc, request)
 
 
-__all__ = ["Listener", "PlanJobs", "Summarize"]
+__all__ = ["Listener", "PlanJobs", "STOP_GRACE_S", "Summarize"]

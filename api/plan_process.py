@@ -23,11 +23,13 @@ other systems, exits at its next progress message.
 
 from __future__ import annotations
 
+import atexit
 import contextlib
 import ctypes
 import functools
 import logging
 import multiprocessing
+import os
 import signal
 import sys
 import threading
@@ -50,6 +52,8 @@ _log = logging.getLogger(__name__)
 #: script (``gcqap-mission``: the command line), so those are preloaded too.
 PRELOAD = ["gcqap_mission.cli", "api.plan_process", "api.plan_warm"]
 _PR_SET_PDEATHSIG = 1
+#: Seconds to wait for a killed (or exiting) worker to be reaped: SIGKILL is not refused.
+_REAP_S = 5.0
 
 _context_lock = threading.Lock()
 _context: Any = None
@@ -66,6 +70,7 @@ def _mp_context() -> Any:
             if "forkserver" in multiprocessing.get_all_start_methods():
                 server = multiprocessing.get_context("forkserver")
                 server.set_forkserver_preload(PRELOAD)
+                atexit.register(_stop_server)
                 _context = server
             else:  # pragma: no cover - Windows without forkserver
                 _context = multiprocessing.get_context("spawn")
@@ -82,6 +87,21 @@ def start_server() -> None:
             forkserver.ensure_running()
     except Exception:  # the first job will try again and report it
         _log.exception("could not start the planning fork server")
+
+
+def _stop_server() -> None:
+    """At exit: kill the fork server this process started, if it runs. It holds no state (its
+    workers are closed by then, and die with it), and left to notice its parent's exit it would
+    tear down the preloaded planner first: seconds on a busy machine, while it still holds the
+    service's stderr and a place in its service manager's process group."""
+    from multiprocessing import forkserver
+
+    pid = getattr(getattr(forkserver, "_forkserver", None), "_forkserver_pid", None)
+    if pid is None:
+        return
+    with contextlib.suppress(OSError):  # gone already
+        os.kill(pid, signal.SIGKILL)
+        os.waitpid(pid, 0)
 
 
 def _die_with_parent() -> None:
@@ -187,6 +207,16 @@ class PlanProcess:
         ctx = _mp_context()
         self._conn, child = ctx.Pipe(duplex=True)
         self.stop = ctx.Event()
+        # The pipe is used by the job's thread (run) and closed by whoever closes the worker
+        # (the job's thread, or the service's shutdown, at the same moment): _lock makes its
+        # closing happen once, and never while run() still reads it (a file descriptor closed
+        # twice, or under a reader, is EBADF at best and another file's at worst).
+        self._lock = threading.Lock()
+        self._running = False
+        self._closing = False
+        self._released = False
+        # The worker's exit status is read from the fork server once: one waiter at a time.
+        self._wait_lock = threading.Lock()
         self._proc = ctx.Process(
             target=_serve, args=(child, self.stop), name="gcqap-plan-worker", daemon=True
         )
@@ -195,7 +225,20 @@ class PlanProcess:
 
     @property
     def alive(self) -> bool:
-        return self._proc.is_alive()
+        with self._wait_lock:
+            return self._proc.is_alive()
+
+    def _exited(self, timeout_s: float) -> bool:
+        """Whether the worker has exited, waiting for it up to ``timeout_s``."""
+        with self._wait_lock:
+            self._proc.join(timeout=max(0.0, timeout_s))
+            return self._proc.exitcode is not None
+
+    def _release(self) -> None:
+        # with self._lock held
+        if not self._released:
+            self._released = True
+            self._conn.close()
 
     @property
     def pid(self) -> int | None:
@@ -206,8 +249,21 @@ class PlanProcess:
 
         Raises:
             JobStopped: The task stopped on :attr:`stop`. GcqapError: The planner's error.
-            WorkerDied: The worker exited, or crashed on an unexpected error.
+            WorkerDied: The worker exited, crashed on an unexpected error, or is being closed.
         """
+        with self._lock:
+            if self._closing:
+                raise WorkerDied("the planning process is being closed")
+            self._running = True
+        try:
+            return self._run(task, on_progress)
+        finally:
+            with self._lock:
+                self._running = False
+                if self._closing:  # close() left the pipe to us
+                    self._release()
+
+    def _run(self, task: tuple[Any, ...], on_progress: Callable[[int, int], None]) -> Any:
         try:
             self._conn.send(task)
             while True:
@@ -223,21 +279,33 @@ class PlanProcess:
                 else:
                     raise WorkerDied(f"the planning process failed: {msg[1]}")
         except (EOFError, OSError) as exc:
-            self._proc.join(timeout=1.0)
+            self._exited(_REAP_S)
             raise WorkerDied(
                 f"the planning process exited with code {self._proc.exitcode} before it answered"
             ) from exc
 
     def close(self, *, timeout_s: float = 2.0) -> None:
-        """Ask the worker to exit, then terminate it if it has not within ``timeout_s``."""
+        """Ask the worker to exit (a task it computes stops at its next episode); kill it if it
+        has not exited within ``timeout_s``. Returns once it has exited: within ``timeout_s``
+        plus the moment a SIGKILL takes.
+
+        Safe from any thread, more than once, while :meth:`run` waits on another thread (which
+        then raises JobStopped, or WorkerDied once the worker is killed).
+        """
         self.stop.set()
-        with contextlib.suppress(OSError, ValueError):
-            self._conn.send(None)
-        self._proc.join(timeout=timeout_s)
-        if self._proc.is_alive():
-            self._proc.kill()
-            self._proc.join(timeout=timeout_s)
-        self._conn.close()
+        with self._lock:
+            self._closing = True
+            if not self._running and not self._released:  # idle: waiting for its next task
+                with contextlib.suppress(OSError):
+                    self._conn.send(None)
+        if not self._exited(timeout_s):
+            with contextlib.suppress(OSError):  # exited meanwhile
+                self._proc.kill()
+            if not self._exited(_REAP_S):  # pragma: no cover - SIGKILL is not refused
+                _log.error("planning process %s outlived SIGKILL for %.1f s", self.pid, _REAP_S)
+        with self._lock:
+            if not self._running:  # else run() closes the pipe as it returns
+                self._release()
 
 
 __all__ = ["PRELOAD", "PlanProcess", "WorkerDied", "run_plan", "run_replan", "start_server"]

@@ -3,14 +3,21 @@ job (named) and is replaced, a cancel reaches the worker, and none outlives the 
 
 from __future__ import annotations
 
+import collections
 import json
 import os
 import signal
+import threading
+import time
+from multiprocessing.connection import Connection
 
 import pytest
 from conftest import ClientFactory, long_body, small_body, wait_status
 
+from api.exceptions import JobStopped
+from api.jobs import STOP_GRACE_S
 from api.plan_process import PlanProcess, WorkerDied, run_plan
+from api.store import PlanStore
 
 pytestmark = pytest.mark.timeout(120)
 
@@ -102,3 +109,102 @@ async def test_every_scheme_plans_in_a_worker_as_the_library_plans_it(
     for doc in (served, expected):  # times it took, and the service's own version record
         del doc["timings_s"], doc["lineage"], doc["oracle"]["wall_time_s"]
     assert served == expected
+
+
+def _closes_counted(monkeypatch: pytest.MonkeyPatch) -> collections.Counter[int]:
+    """Count every closing of a pipe end by file descriptor, each held open a moment longer
+    (the window in which a second closer, unguarded, closes the same descriptor again)."""
+    closed: collections.Counter[int] = collections.Counter()
+    real = Connection._close
+
+    def slow_close(self: Connection, *args: object) -> None:
+        closed[self.fileno()] += 1
+        time.sleep(0.2)
+        real(self, *args)
+
+    monkeypatch.setattr(Connection, "_close", slow_close)
+    return closed
+
+
+def test_closing_from_two_threads_at_once_closes_the_pipe_once(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """At shutdown the service and the job's own thread close the same worker at once: the
+    pipe was closed twice (``OSError: [Errno 9] Bad file descriptor`` at best)."""
+    proc = PlanProcess()
+    closed = _closes_counted(monkeypatch)
+    start = threading.Barrier(2)
+    errors: list[BaseException] = []
+
+    def close() -> None:
+        start.wait()
+        try:
+            proc.close(timeout_s=10.0)
+        except BaseException as exc:  # noqa: BLE001 - reported below
+            errors.append(exc)
+
+    threads = [threading.Thread(target=close) for _ in range(2)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(timeout=30.0)
+    assert errors == [] and not proc.alive
+    assert list(closed.values()) == [1]
+
+
+def test_closing_while_a_task_runs_stops_it_and_closes_the_pipe_once(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    from api.planning import PlanRequest
+
+    body = long_body()
+    request = PlanRequest(preset=body["preset"], overrides=body["scenario"],
+                          scheme=body["scheme"], seed=body["seed"], oracle=False)  # fmt: skip
+    proc = PlanProcess()
+    closed = _closes_counted(monkeypatch)
+    progressed = threading.Event()
+    outcome: list[BaseException] = []
+
+    def run() -> None:
+        try:
+            proc.run(("plan", request.scenario(), request),
+                     on_progress=lambda _d, _t: progressed.set())  # fmt: skip
+        except BaseException as exc:  # noqa: BLE001 - reported below
+            outcome.append(exc)
+
+    thread = threading.Thread(target=run)
+    thread.start()
+    assert progressed.wait(60.0)
+    proc.close(timeout_s=10.0)
+    thread.join(timeout=30.0)
+    assert not thread.is_alive() and not proc.alive
+    assert [type(e) for e in outcome] == [JobStopped]
+    assert list(closed.values()) == [1]
+    with pytest.raises(WorkerDied, match="being closed"):  # and it takes no task any more
+        proc.run(("plan", None, None), on_progress=lambda _d, _t: None)
+
+
+async def test_shutdown_kills_a_worker_that_cannot_reach_its_next_episode_in_time(
+    make_client: ClientFactory, db_url: str
+) -> None:
+    """A worker starved of CPU (here: stopped outright) never reaches the episode at which it
+    would stop: the service stops within its grace anyway, the job stored as interrupted at
+    its last progress."""
+    async with make_client() as client:
+        job = (await client.post("/plans", json=long_body())).json()
+        await wait_status(client, job["id"], lambda j: j["status"] == "running"
+                          and j["progress"]["episodes_done"] > 0)  # fmt: skip
+        (worker,) = _workers(client)
+        assert worker.pid is not None
+        os.kill(worker.pid, signal.SIGSTOP)
+        t0 = time.monotonic()
+    took_s = time.monotonic() - t0
+    assert not worker.alive
+    assert took_s < STOP_GRACE_S + 3.0, f"shutdown took {took_s:.1f} s"
+    store = PlanStore(db_url)
+    try:
+        record = store.get_plan(job["id"])
+    finally:
+        store.close()
+    assert record.status == "interrupted"
+    assert 0 < record.episodes_done < record.episodes_total
