@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import importlib
 import logging
+import os
 import sys
 from collections.abc import Sequence
 from importlib.metadata import entry_points
@@ -154,6 +155,11 @@ def run(argv: Sequence[str] | None = None) -> int:
 
 def main() -> None:
     """Console-script entry point."""
+    # Every Python process a command starts (the service's planning fork server and its workers,
+    # a sweep's workers, multiprocessing's resource tracker) runs without the folder it was
+    # started from on its module path: multiprocessing starts them with ``python -c``, which puts
+    # that folder first, so a user's api.py (or selectors.py) there would be imported, not ours.
+    os.environ["PYTHONSAFEPATH"] = "1"
     sys.exit(run())
 
 

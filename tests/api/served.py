@@ -29,9 +29,10 @@ def clean_env(**extra: str) -> dict[str, str]:
 
 
 class Served:
-    """Start ``serve`` on a free port; ``url`` is its ``/v1`` base; ``stop()`` signals it."""
+    """Start ``serve`` on a free port (in ``cwd``, default this folder); ``url`` is its ``/v1``
+    base; ``stop()`` signals it."""
 
-    def __init__(self, database_url: str, **env: str) -> None:
+    def __init__(self, database_url: str, *, cwd: Path | None = None, **env: str) -> None:
         with bind_loopback() as probe:
             self.port = probe.getsockname()[1]
         self.url = f"http://127.0.0.1:{self.port}/v1"
@@ -50,6 +51,7 @@ class Served:
             stderr=subprocess.PIPE,
             text=True,
             env=clean_env(**env),
+            cwd=cwd,
         )
         deadline = time.monotonic() + 30.0
         while True:

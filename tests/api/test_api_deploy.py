@@ -117,6 +117,32 @@ def test_serve_stops_on_sigterm_with_a_running_job_then_recovers(tmp_path: Path)
     assert "Traceback" not in err
 
 
+#: Files a user may well keep in the folder the service starts from, named like the service's
+#: packages and a standard module its planning processes import before anything of ours.
+_USER_MODULES = ("api", "gcqap_mission", "sim_vehicle", "selectors")
+
+
+@pytest.mark.integration
+def test_serve_never_imports_the_users_files_of_its_start_folder(tmp_path: Path) -> None:
+    folder = tmp_path / "work"
+    folder.mkdir()
+    for name in _USER_MODULES:  # each leaves a mark and fails when imported
+        (folder / f"{name}.py").write_text(
+            f"open({str(folder / (name + '.imported'))!r}, 'w').close()\n"
+            f"raise ImportError('the user\\'s {name}.py was imported')\n"
+        )
+    db_url = f"sqlite:///{tmp_path / 'served.db'}"
+    key = cli("keys", "create", "--role", "planner", "--database", db_url).stdout.strip()
+    headers = {"Authorization": f"Bearer {key}"}
+    with Served(db_url, cwd=folder) as served:
+        r = httpx.post(f"{served.url}/plans", json=small_body(), headers=headers,
+                       params={"wait": "true"}, timeout=120)  # fmt: skip
+        code, _seconds, err = served.stop(signal.SIGTERM)
+    assert r.status_code == 200 and r.json()["status"] == "done", (r.text, err)
+    assert code in (0, -signal.SIGTERM) and "Traceback" not in err, err
+    assert sorted(p.name for p in folder.glob("*.imported")) == []
+
+
 def test_systemd_unit_runs_an_existing_command_on_loopback() -> None:
     unit = (DEPLOY / "gcqap-mission.service").read_text()
     (exec_start,) = [line for line in unit.splitlines() if line.startswith("ExecStart=")]
