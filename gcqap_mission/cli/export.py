@@ -1,4 +1,5 @@
-"""``gcqap-mission export``: a plan's missions as QGroundControl .plan, QGC WPL 110 or GeoJSON."""
+"""``gcqap-mission export``: a plan's missions as QGroundControl .plan, QGC WPL 110, GeoJSON or
+KML."""
 
 from __future__ import annotations
 
@@ -10,7 +11,8 @@ import typer
 
 from gcqap_mission.errors import ConfigError, LimitViolation
 from gcqap_mission.mission.convert import UavMission, mission_for_uav, plan_to_missions
-from gcqap_mission.mission.geojson import place_features, write_geojson
+from gcqap_mission.mission.geojson import missions_geojson, place_features, write_geojson
+from gcqap_mission.mission.kml import geojson_to_kml
 from gcqap_mission.mission.qgc_plan import FIRMWARE_ARDUPILOT, FIRMWARE_PX4, write_qgc_plan
 from gcqap_mission.mission.wpl import write_wpl
 from gcqap_mission.planner import Plan
@@ -22,7 +24,7 @@ items only) hold one UAV per file, as ground stations expect: with --uav I the f
 without --uav one file per UAV is written, OUTPUT with "_uav<I>" before its suffix (out.plan ->
 out_uav0.plan, out_uav1.plan, ...). geojson holds the area, the no-fly zones, the users (with
 priority), then the trajectories, waypoints, fence and rally points of every UAV in one file, or of
-UAV I with --uav I.
+UAV I with --uav I; kml holds the same features as KML 2.2 placemarks.
 
 With --autopilot ardupilot, WPL files start with ArduPilot's home line (item 0) and .plan files
 say firmwareType ArduPilot; the default (px4) writes the items exactly as planned.
@@ -33,6 +35,7 @@ class FormatOpt(StrEnum):
     qgc_plan = "qgc-plan"
     wpl = "wpl"
     geojson = "geojson"
+    kml = "kml"
 
 
 class AutopilotOpt(StrEnum):
@@ -94,11 +97,14 @@ def register(app: typer.Typer) -> None:
         missions = _missions(p, uav, speed, accel)
         written: list[Path] = []
         try:
-            if fmt is FormatOpt.geojson:
+            if fmt in (FormatOpt.geojson, FormatOpt.kml):
                 place = place_features(p.scenario, user_xy_m=p.user_xy_m, is_priority=p.is_priority)
-                write_geojson(
-                    output, missions, properties={"scheme": p.scheme, "seed": p.seed}, place=place
-                )
+                props = {"scheme": p.scheme, "seed": p.seed}
+                if fmt is FormatOpt.geojson:
+                    write_geojson(output, missions, properties=props, place=place)
+                else:
+                    data = missions_geojson(missions, properties=props, place=place)
+                    output.write_text(geojson_to_kml(data))
                 written.append(output)
             else:
                 for m in missions:

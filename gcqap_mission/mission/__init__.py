@@ -36,6 +36,7 @@ from gcqap_mission.mission.geojson import (
     write_geojson,
 )
 from gcqap_mission.mission.items import MavCmd, MavFrame, MissionItem, MissionResult, MissionType
+from gcqap_mission.mission.kml import geojson_to_kml
 from gcqap_mission.mission.limits import (
     FlightLimits,
     Violation,
@@ -80,6 +81,7 @@ __all__ = [
     "fence_from_items",
     "fence_items",
     "geodetic_to_local",
+    "geojson_to_kml",
     "leg_time_s",
     "loads_qgc_plan",
     "loads_wpl",

@@ -5,12 +5,14 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from xml.etree import ElementTree as ET
 
 import pytest
 from shapely.geometry import LineString, Point, shape
 
 from gcqap_mission import Plan
 from gcqap_mission.cli.app import run
+from gcqap_mission.mission.kml import KML_NS
 
 EXAMPLES = Path(__file__).parents[2] / "docs" / "examples"
 
@@ -64,6 +66,11 @@ def test_a_place_plans_and_exports_with_its_zone_and_users(
     for f in by_kind["waypoint"]:
         point = Point(f["geometry"]["coordinates"][:2])
         assert area.contains(point) and not zone.contains(point)
+
+    kml = tmp_path / "plan.kml"
+    assert run(["export", "--plan", str(plan_json), "--format", "kml", "--output", str(kml)]) == 0
+    marks = ET.parse(kml).getroot().findall(f"{{{KML_NS}}}Document/{{{KML_NS}}}Placemark")
+    assert len(marks) == sum(len(v) for v in by_kind.values())
 
     qgc = tmp_path / "out.plan"
     assert run(["export", "--plan", str(plan_json), "--format", "qgc-plan", "--uav", "0",

@@ -195,5 +195,5 @@ def test_cli_run_exits_2_with_one_line(
     )
     assert "--plan" in capsys.readouterr().err
     assert (
-        cli_app.run(["export", "--plan", str(plan_file), "--format", "kml", "--output", "z"]) == 2
+        cli_app.run(["export", "--plan", str(plan_file), "--format", "kmz", "--output", "z"]) == 2
     )
