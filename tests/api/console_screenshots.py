@@ -1,7 +1,8 @@
 """Screenshots of the operator's console for the README: ``python tests/api/console_screenshots.py``.
 
 It starts what the browser tests start (``gcqap-mission serve`` on a free port, simulated
-vehicles, Debian's Chromium through Playwright), plans the default preset, and writes
+vehicles, Debian's Chromium through Playwright), plans the default preset over a real place (an
+irregular area with two no-fly zones, :data:`console_harness.PLACE`), and writes
 ``docs/console/plan.png`` (the plan view at 1280x800, replayed to a slot), ``flight.png`` (a flight
 under way, the vehicles over their planned tracks) and ``tablet.png`` (the same on a tablet).
 """
@@ -12,7 +13,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from console_harness import browser, register, service, sign_in, vehicles, why_no_browser
+from console_harness import PLACE, browser, register, service, sign_in, vehicles, why_no_browser
 
 ROOT = Path(__file__).resolve().parents[2]
 SPEEDUP = 40.0
@@ -31,7 +32,8 @@ def main(argv: list[str] | None = None) -> int:
 
     args.out.mkdir(parents=True, exist_ok=True)
     with service() as svc, browser() as b:
-        body = {"preset": "operational", "scheme": "qap", "seed": args.seed, "oracle": True}
+        body = {"preset": "operational", "scheme": "qap", "seed": args.seed, "oracle": True,
+                "scenario": PLACE}  # fmt: skip
         with svc.client("planner") as c:
             r = c.post("/plans", params={"wait": "true"}, json=body, timeout=300)
             r.raise_for_status()

@@ -17,6 +17,7 @@ import pytest
 from conftest import LONG_SCENARIO, ClientFactory, long_body, small_body, wait_status
 from console_harness import (
     FAST_SCENARIO,
+    PLACE,
     Service,
     browser,
     make_mbtiles,
@@ -204,24 +205,30 @@ def _check_map(page: Any, plan: dict[str, Any]) -> None:
     for t in plan["trajectories"]:
         assert tracks[str(t["uav"])][0] == pytest.approx(_geodetic(sc, *t["positions_m"][0]),
                                                          abs=1e-7)  # fmt: skip
-    # no basemap: a graticule, each line where its label says
+    # no basemap: a graticule, each line where it says (and its label, where one has room)
     for axis, name in (("lat", "N"), ("lon", "E")):
         lines = page.locator(f"#map path.graticule[data-{axis}]")
         assert lines.count() >= 2
         for i in range(lines.count()):
-            value = float(lines.nth(i).get_attribute(f"data-{axis}"))
+            text = lines.nth(i).get_attribute(f"data-{axis}")
             x0, y0, x1, y1 = lines.nth(i).evaluate(
                 "e => { const r = e.getBoundingClientRect(); return [r.left, r.top, r.right, r.bottom]; }"
             )
             at = page.evaluate(
-                ON_PAGE, [value, corners[0][1]] if axis == "lat" else [corners[0][0], value]
+                ON_PAGE,
+                [float(text), corners[0][1]] if axis == "lat" else [corners[0][0], float(text)],
             )
             assert ((y0 + y1) / 2 if axis == "lat" else (x0 + x1) / 2) == pytest.approx(
                 at[1] if axis == "lat" else at[0], abs=1.0)  # fmt: skip
-            label = page.locator(
-                f'#map .graticule-label[data-{axis}="{lines.nth(i).get_attribute(f"data-{axis}")}"]'
-            )
-            expect(label).to_contain_text(f"° {name}")
+        labels = page.locator(f"#map .graticule-label[data-{axis}]")
+        assert labels.count() >= 1
+        for i in range(labels.count()):
+            value = float(labels.nth(i).get_attribute(f"data-{axis}"))
+            digits = len(labels.nth(i).get_attribute(f"data-{axis}").partition(".")[2])
+            expect(labels.nth(i)).to_have_text(f"{abs(value):.{digits}f}° {name}")
+            expect(
+                page.locator(f'#map path.graticule[data-{axis}="{value:.{digits}f}"]')
+            ).to_have_count(1)
     # the scale bar: as long as it says, at the map's own measure
     line = page.locator("#map .leaflet-control-scale-line")
     number, unit = line.inner_text().split()
@@ -540,6 +547,57 @@ def test_sweeps_tab_shows_progress_and_results(
         expect(tables.nth(1)).to_contain_text(f"{r['outage_network']:.4f}")
     expect(page.get_by_role("button", name="Run sweep")).to_have_count(0)  # a viewer's
     assert page.errors == []  # type: ignore[attr-defined]
+
+
+# Each vector layer of one of the map's groups: its data-* and its rings' [lat, lon] vertices.
+VERTICES = """(group) => window.gcqapConsole.map.layers[group].getLayers().map((l) => {
+    const ll = l.getLatLngs ? l.getLatLngs() : [l.getLatLng()];
+    const ring = Array.isArray(ll[0]) ? ll[0] : ll;
+    return [{ ...l.getElement().dataset }, ring.map((p) => [p.lat, p.lng])];
+})"""
+
+
+@pytest.mark.integration
+def test_a_place_on_the_map_its_area_and_no_fly_zones(svc: Service, chromium: Any) -> None:
+    """A scenario's GeoJSON area and zones drawn where they are, named, with a legend entry; the
+    waypoints and tracks the map shows lie inside the area and outside every zone (shapely on what
+    the map holds)."""
+    import shapely
+    from playwright.sync_api import expect
+
+    done = plan_now(svc, scenario={**FAST_SCENARIO, **PLACE})
+    page = sign_in(chromium, svc, "viewer")
+    page.locator(f'#plans-table tr[data-plan="{done["id"]}"] button').click()
+    expect(page.locator("#map path.track")).to_have_count(done["summary"]["num_uavs"])
+    expect(page.locator("#map path.zone")).to_have_count(2)
+    (area,) = page.evaluate(VERTICES, "area")
+    assert area[0] == {"area": "polygon"}
+    given = [[lat, lon] for lon, lat in PLACE["area"]["coordinates"][0]]
+    assert area[1] == given[:-1]  # Leaflet keeps a ring without its closing point
+    zones = page.evaluate(VERTICES, "zones")
+    for (data, ring), zone in zip(zones, PLACE["no_fly_zones"], strict=True):
+        assert ring == [[lat, lon] for lon, lat in zone["coordinates"][0]][:-1]
+        el = page.locator(f'#map path.zone[data-zone="{data["zone"]}"]')
+        expect(el.locator("title")).to_contain_text(f"no-fly zone '{zone['name']}'")
+        left, top, right, bottom = el.evaluate(
+            "e => { const r = e.getBoundingClientRect(); return [r.left, r.top, r.right, r.bottom]; }"
+        )
+        lons = [p[0] for p in zone["coordinates"][0]]
+        lats = [p[1] for p in zone["coordinates"][0]]
+        nw = page.evaluate(ON_PAGE, [max(lats), min(lons)])
+        se = page.evaluate(ON_PAGE, [min(lats), max(lons)])
+        assert (left, top, right, bottom) == pytest.approx((*nw, *se), abs=2.0)
+    expect(page.locator("#map-legend [data-legend='zone']")).to_have_text("no-fly zone")
+    expect(page.locator("#map-desc")).to_contain_text("2 no-fly zones")
+    shape = shapely.Polygon([(lon, lat) for lat, lon in area[1]])
+    holes = [shapely.Polygon([(lon, lat) for lat, lon in ring]) for _d, ring in zones]
+    for group in ("waypoints", "tracks"):
+        for _data, points in page.evaluate(VERTICES, group):
+            geom = shapely.LineString([(lon, lat) for lat, lon in points]) if len(points) > 1 else (
+                shapely.Point(points[0][1], points[0][0]))  # fmt: skip
+            assert shape.contains(geom) and not any(z.intersects(geom) for z in holes), group
+    assert page.errors == []  # type: ignore[attr-defined]
+    page.context.close()
 
 
 TILE_PNG = base64.b64decode(

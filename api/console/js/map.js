@@ -92,17 +92,22 @@ const Graticule = L.LayerGroup.extend({
     };
     const south = b.getSouth();
     const west = b.getWest();
+    const size = map.getSize();
+    // labels clear of the corners' controls and of each other (the north row, the west column)
+    const at = (lat, lon) => map.latLngToContainerPoint([lat, lon]);
     for (let lat = Math.ceil(south / step) * step; lat <= b.getNorth(); lat += step) {
       const p = L.polyline([[lat, west - 1], [lat, b.getEast() + 1]], line);
       this.addLayer(p);
       p.getElement()?.setAttribute("data-lat", lat.toFixed(digits));
-      label([lat, west], formatLat(lat, digits), "lat", { lat: lat.toFixed(digits) });
+      const y = at(lat, west).y;
+      if (y > 26 && y < size.y - 110) label([lat, west], formatLat(lat, digits), "lat", { lat: lat.toFixed(digits) });
     }
     for (let lon = Math.ceil(west / step) * step; lon <= b.getEast(); lon += step) {
       const p = L.polyline([[south - 1, lon], [b.getNorth() + 1, lon]], line);
       this.addLayer(p);
       p.getElement()?.setAttribute("data-lon", lon.toFixed(digits));
-      label([b.getNorth(), lon], formatLon(lon, digits), "lon", { lon: lon.toFixed(digits) });
+      const x = at(south, lon).x;
+      if (x > 76 && x < size.x - 130) label([b.getNorth(), lon], formatLon(lon, digits), "lon", { lon: lon.toFixed(digits) });
     }
   },
 });
