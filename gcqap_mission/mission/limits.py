@@ -38,7 +38,8 @@ Distances are computed from the items' integer latitude/longitude, so a toleranc
 lengths and to the fence; altitudes carry ``altitude_tolerance_m`` for float32 rounding.
 
 **zone**: no positional item lies inside a no-fly zone (``exclusions_m``, the scenario's zones that
-meet its altitude corridor) and no leg between two items meets one, by more than that tolerance.
+meet its altitude corridor) and no leg between two items, nor the straight return from the last one
+to the takeoff point (RTL), meets one by more than that tolerance.
 """
 
 from __future__ import annotations
@@ -290,6 +291,17 @@ def check_mission(
         if cmd == MavCmd.NAV_RETURN_TO_LAUNCH:
             if it.frame not in _NON_POSITIONAL_FRAMES:
                 out.append(Violation(i, "frame", f"frame {it.frame} for RTL"))
+            # the vehicle flies straight home (the takeoff point) from where it is
+            home = (float(xs[0]), float(ys[0]))
+            if prev_xy is not None and (zone := limits.zone_crossed(prev_xy, home)) is not None:
+                out.append(
+                    Violation(
+                        i,
+                        "zone",
+                        f"the return to launch crosses no-fly zone {zone}: end the mission with "
+                        "a landing (mission.end_action land) or move the zone",
+                    )
+                )
             continue
         # positional: takeoff, waypoint, land
         if it.frame != MavFrame.GLOBAL_RELATIVE_ALT_INT:

@@ -94,7 +94,7 @@ def test_the_validator_refuses_an_item_or_a_leg_in_a_zone(positions: Any, where:
     m = trajectory_to_mission(positions, scenario=sc.with_updates(no_fly_zones=[]), uav=0)
     limits = FlightLimits.from_scenario(sc)
     found = check_mission(m.mission, limits=limits, origin=sc.origin)
-    assert [v.reason for v in found] == ["zone"]
+    assert {v.reason for v in found} == {"zone"} and where in found[0].message
 
 
 def test_a_leg_along_a_zone_within_the_rounding_tolerance_passes() -> None:
@@ -148,3 +148,15 @@ def test_rectangle_scenarios_keep_their_one_fence_polygon() -> None:
     x, _y = geodetic_to_local(fence[0].x / E7, fence[0].y / E7, origin=sc.origin)
     assert fence[0].x <= lat_e7[0] and fence[2].x >= lat_e7[1] and float(x) <= 0.0
     assert fence[0].y <= lon_e7[0]
+
+
+def test_a_return_to_launch_across_a_zone_is_refused_and_a_landing_is_not() -> None:
+    # home is the launch point south-west of the helipad; the last waypoint lies north-east of it
+    sc = _place().with_updates(v_max_m_s=30.0)
+    positions = np.array([[240.0, 150.0], [240.0, 560.0], [560.0, 560.0]])
+    with pytest.raises(LimitViolation, match="return to launch crosses no-fly zone 0") as info:
+        trajectory_to_mission(positions, scenario=sc, uav=0)
+    assert info.value.reason == "zone" and "end_action land" in str(info.value)
+    landing = sc.with_updates(mission={**sc.mission.model_dump(), "end_action": "land"})
+    m = trajectory_to_mission(positions, scenario=landing, uav=0)
+    assert m.mission[-1].command == MavCmd.NAV_LAND
