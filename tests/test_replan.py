@@ -145,7 +145,7 @@ def test_start_positions_are_respected(parent: Plan) -> None:
 
 def test_moved_users_change_the_plan_and_the_diff_says_where(parent: Plan) -> None:
     xy = parent.user_xy_m.copy()
-    xy[:, 0] = 1000.0 - xy[:, 0]  # every user mirrored east-west
+    xy = 1000.0 - xy  # every user mirrored through the area's centre: the parent's cells are stale
     r = replan(parent, users=xy, from_slot=6, switch_threshold_se=0.0)
     assert r.plan.scenario.mobility is None
     assert np.array_equal(r.plan.user_xy_m, xy)
