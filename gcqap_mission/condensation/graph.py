@@ -53,8 +53,8 @@ class WaypointGraph:
 def build_graph(
     points_m: FloatArray, *, step_limit_m: float, zones: Sequence[LocalZone] = ()
 ) -> WaypointGraph:
-    """Connect waypoints within ``step_limit_m`` whose leg meets no zone; raise if the graph is
-    disconnected.
+    """Connect waypoints within ``step_limit_m`` whose leg meets no zone (docs/MODEL.md (M16),
+    (M26)); raise if the graph is disconnected.
 
     Args:
         points_m: (M, 2) waypoints [m].

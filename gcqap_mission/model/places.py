@@ -310,8 +310,9 @@ def users_from_csv(text: str, *, source: str = "users") -> dict[str, Any]:
 
 
 def area_frame(area: GeoPolygon, *, alt_m: float) -> tuple[GeoOrigin, float, float]:
-    """The local frame an area is planned in: the origin at the south-west corner of the area's
-    bounding box in the tangent plane there, and the box's width and height [m].
+    """The local frame an area is planned in (docs/MODEL.md (M24)): the origin at the south-west
+    corner of the area's bounding box in the tangent plane there, and the box's width and height
+    [m].
 
     The origin is re-centred on the box's corner a few times (the tangent plane tilts with it),
     so every vertex lies in ``[0, width] x [0, height]`` to a few nanometres.

@@ -428,8 +428,8 @@ class Scenario(Frozen):
         )
 
     def allowed_mask(self, points_m: FloatArray) -> BoolArray:
-        """(P,) True where a UAV may hold a waypoint: inside the area and farther than the
-        acceptance radius from every no-fly zone (a vehicle reaches a waypoint anywhere within
+        """(P,) True where a UAV may hold a waypoint (docs/MODEL.md (M25)): inside the area and
+        farther than the acceptance radius from every no-fly zone (a vehicle reaches a waypoint anywhere within
         that radius)."""
         pts = np.asarray(points_m, dtype=np.float64).reshape(-1, 2)
         ok = self.inside_area(pts)
