@@ -20,12 +20,15 @@ class _In(BaseModel):
 class VehicleIn(_In):
     """``POST /v1/vehicles``: a vehicle to register (its URL's host must be on the allow-list)."""
 
+    # The example names a documentation address (RFC 5737), which no vehicle holds and the
+    # default allow-list refuses: tools send examples as they are, and 127.0.0.1:14540 is where
+    # the simulators (ours, PX4's) listen by default, an operator's own vehicle among them.
     model_config = ConfigDict(
         extra="forbid",
         frozen=True,
         json_schema_extra={
             "examples": [
-                {"name": "uav-1", "url": "udpout:127.0.0.1:14540", "system_id": 1, "signing": False}
+                {"name": "uav-1", "url": "udpout:192.0.2.10:14540", "system_id": 1, "signing": False}
             ]  # fmt: skip
         },
     )

@@ -24,7 +24,15 @@ from pathlib import Path
 
 import httpx
 
-from api.soak.harness import Service, Vehicles, auth, fast_plan, make_keys, register_vehicles
+from api.soak.harness import (
+    Service,
+    Vehicles,
+    auth,
+    fast_plan,
+    make_keys,
+    register_vehicles,
+    silent_vehicle,
+)
 from api.store import ROLES
 from soak.report import Row
 
@@ -90,7 +98,7 @@ def read_report(path: Path, tally: Tally) -> None:
 
 async def _schemathesis(
     svc: Service, key: str, *, examples: int, seed: int, report: Path, protected: list[str],
-    quick: bool,
+    own_urls: list[str], quick: bool,
 ) -> int:  # fmt: skip
     exe = Path(sys.executable).with_name("schemathesis")
     cmd = [
@@ -102,7 +110,8 @@ async def _schemathesis(
         "--report", "ndjson", "--report-ndjson-path", str(report),
         "--phases", "examples,fuzzing" if quick else "examples,coverage,fuzzing,stateful",
     ]  # fmt: skip
-    env = {"SCHEMATHESIS_HOOKS": "api.soak.st_hooks", "SOAK_PROTECTED_KEYS": ",".join(protected)}
+    env = {"SCHEMATHESIS_HOOKS": "api.soak.st_hooks", "SOAK_PROTECTED_KEYS": ",".join(protected),
+           "SOAK_OWN_VEHICLE_URLS": ",".join(own_urls)}  # fmt: skip
     proc = await asyncio.create_subprocess_exec(
         *cmd, stdout=asyncio.subprocess.DEVNULL, stderr=asyncio.subprocess.DEVNULL,
         env={**os.environ, **env, "NO_COLOR": "1"}, cwd=report.parent,
@@ -114,7 +123,11 @@ async def run_api_fuzz(quick: bool, seed: int) -> list[Row]:
     examples = QUICK_EXAMPLES if quick else FULL_EXAMPLES
     roles = ("admin",) if quick else ROLES
     tallies = {role: Tally() for role in roles}
-    with tempfile.TemporaryDirectory(prefix="gcqap-soak-fuzz-") as tmp, Vehicles(2) as sims:
+    with (
+        tempfile.TemporaryDirectory(prefix="gcqap-soak-fuzz-") as tmp,
+        Vehicles(2) as sims,
+        silent_vehicle() as silent,
+    ):
         db = f"sqlite:///{Path(tmp) / 'fuzz.db'}"
         keys = make_keys(db)
         svc = Service(db, env={"GCQAP_MAX_QUEUED_JOBS": "4"})
@@ -130,7 +143,7 @@ async def run_api_fuzz(quick: bool, seed: int) -> list[Row]:
                     report = Path(tmp) / f"{role}.ndjson"
                     await _schemathesis(svc, keys[role][1], examples=examples, seed=seed,
                                         report=report, protected=[k for k, _ in keys.values()],
-                                        quick=quick)  # fmt: skip
+                                        own_urls=[silent, *sims.urls], quick=quick)  # fmt: skip
                     if report.exists():
                         read_report(report, tallies[role])
                     else:

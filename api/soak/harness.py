@@ -14,10 +14,12 @@ import os
 import pwd
 import shutil
 import signal
+import socket
 import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -171,6 +173,15 @@ class Vehicles:
         self.close()
 
 
+@contextlib.contextmanager
+def silent_vehicle(host: str = "127.0.0.1") -> Iterator[str]:
+    """The ``udpout:`` URL of a UDP socket bound here on a free port and kept (silent) for the
+    block: a vehicle that never answers, at an address no one else's program holds."""
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+        sock.bind((host, 0))
+        yield f"udpout:{host}:{sock.getsockname()[1]}"
+
+
 def postgres_bin() -> Path | None:
     """The newest Debian PostgreSQL server binaries (``/usr/lib/postgresql/N/bin``), if any."""
     root = Path("/usr/lib/postgresql")
@@ -265,4 +276,5 @@ async def links_up(http: httpx.AsyncClient, ids: list[str], timeout_s: float = 3
 
 
 __all__ = ["FAST_SCENARIO", "UNFINISHED", "Postgres", "Service", "Vehicles", "auth", "fast_plan",
-           "finished", "links_up", "make_keys", "postgres_bin", "register_vehicles"]  # fmt: skip
+           "finished", "links_up", "make_keys", "postgres_bin", "register_vehicles",
+           "silent_vehicle"]  # fmt: skip

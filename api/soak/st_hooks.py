@@ -9,16 +9,24 @@ checked.
   becomes 0.3 s so every case ends (a malformed one is left for the service to refuse).
 - ``POST /v1/keys/{key_id}/revoke``: the keys the fuzz itself uses (``SOAK_PROTECTED_KEYS``,
   comma-separated ids) are replaced by an unknown id, so the run does not lock itself out.
+- ``POST /v1/vehicles``: a URL the service would open (any loopback one; others it refuses)
+  that is not one the fuzz opened itself (``SOAK_OWN_VEHICLE_URLS``, comma-separated, the
+  first a silent socket) becomes that silent socket's, so no case registers, and uploads to,
+  whatever listens on this machine (an operator's simulator on 14540, a ground station on
+  14550).
 """
 
 from __future__ import annotations
 
+import ipaddress
 import os
 from typing import Any
 
 import schemathesis
 
 from api.soak.harness import FAST_SCENARIO
+from gcqap_mission.errors import ConfigError
+from gcqap_mission.mavlink.transport import UdpUrl
 
 EVENTS_TIMEOUT_S = 0.3
 
@@ -28,6 +36,19 @@ def _under(base: dict[str, Any], top: dict[str, Any]) -> dict[str, Any]:
     for k, v in top.items():
         out[k] = _under(base[k], v) if isinstance(v, dict) and isinstance(base.get(k), dict) else v
     return out
+
+
+def _opens_a_foreign_link(url: Any, own: list[str]) -> bool:
+    if not isinstance(url, str) or url in own:
+        return False
+    try:
+        host = UdpUrl.parse(url).host
+    except ConfigError:
+        return False  # refused by the service: nothing is opened
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
 
 
 @schemathesis.hook
@@ -44,6 +65,10 @@ def before_call(context: Any, case: Any, kwargs: Any = None) -> None:  # noqa: A
         if given is None or (number and given > EVENTS_TIMEOUT_S):  # others: left as generated
             query["timeout_s"] = EVENTS_TIMEOUT_S
         case.query = query
+    elif method == "POST" and path.endswith("/vehicles") and isinstance(case.body, dict):
+        own = list(filter(None, os.environ.get("SOAK_OWN_VEHICLE_URLS", "").split(",")))
+        if own and _opens_a_foreign_link(case.body.get("url"), own):
+            case.body = {**case.body, "url": own[0]}
     elif path.endswith("/revoke") and case.path_parameters:
         protected = set(filter(None, os.environ.get("SOAK_PROTECTED_KEYS", "").split(",")))
         if str(case.path_parameters.get("key_id")) in protected:

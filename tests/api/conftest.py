@@ -5,6 +5,7 @@
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import os
 import uuid
 from collections.abc import AsyncIterator, Callable, Iterator
@@ -18,7 +19,7 @@ from pg import PostgresServer, why_unavailable
 
 from api.config import Settings
 from api.main import create_app
-from api.soak.harness import FAST_SCENARIO
+from api.soak.harness import FAST_SCENARIO, silent_vehicle
 from api.store import PlanStore
 
 # Small enough to plan in well under a second (oracle off), big enough to be a real plan: the
@@ -62,6 +63,19 @@ class ApiClient(httpx.AsyncClient):
 
 
 ClientFactory = Callable[..., AbstractAsyncContextManager[ApiClient]]
+
+
+SilentUrl = Callable[..., str]
+
+
+@pytest.fixture
+def silent_url() -> Iterator[SilentUrl]:
+    """``silent_url(host="127.0.0.1")``: the ``udpout:`` URL of a UDP socket this test binds on
+    a free port of ``host`` and keeps open (and silent) until it ends: a vehicle that never
+    answers, at an address no one else's program can hold (no test sends to a port it did not
+    open itself, such as 9 or a simulator's default 14540)."""
+    with contextlib.ExitStack() as held:
+        yield lambda host="127.0.0.1": held.enter_context(silent_vehicle(host))
 
 
 @pytest.fixture

@@ -10,7 +10,7 @@ from typing import Any
 
 import httpx
 import pytest
-from conftest import small_body
+from conftest import SilentUrl, small_body
 
 from api.config import Settings
 from api.main import create_app
@@ -107,10 +107,10 @@ def test_replay_false_follows_from_now_and_names_where_to_resume(
         assert again[0]["id"] == got[0][4:]
 
 
-def test_event_filters_and_gap(served: tuple[str, dict[str, str]]) -> None:
+def test_event_filters_and_gap(served: tuple[str, dict[str, str]], silent_url: SilentUrl) -> None:
     base, auth = served
     with httpx.Client(base_url=base, headers=auth) as client:
-        v = client.post("/vehicles", json={"name": "quiet", "url": "udpout:127.0.0.1:9"}).json()
+        v = client.post("/vehicles", json={"name": "quiet", "url": silent_url()}).json()
         got = read_events(client, "/events", kind="vehicle", vehicle_id=v["id"], max_events=1)
         assert got[0]["event"] == "vehicle.registered" and got[0]["data"]["vehicle_id"] == v["id"]
         for seed in range(12):  # 40 events retained; these make well over 40
@@ -120,7 +120,7 @@ def test_event_filters_and_gap(served: tuple[str, dict[str, str]]) -> None:
         assert first == "event: gap"
 
 
-def test_metrics(served: tuple[str, dict[str, str]]) -> None:
+def test_metrics(served: tuple[str, dict[str, str]], silent_url: SilentUrl) -> None:
     base, auth = served
     root = base.removesuffix("/v1")
     with httpx.Client(base_url=root, headers=auth) as client:
@@ -129,7 +129,7 @@ def test_metrics(served: tuple[str, dict[str, str]]) -> None:
             client.post("/v1/plans", json=small_body(), params={"wait": "true"}).status_code == 200
         )
         client.post("/v1/plans", json={"seed": -1})
-        client.post("/v1/vehicles", json={"name": "m", "url": "udpout:127.0.0.1:9"})
+        client.post("/v1/vehicles", json={"name": "m", "url": silent_url()})
         assert client.get("/", headers={"Authorization": ""}).status_code == 200  # the console
         r = client.get("/metrics")
         assert r.status_code == 200 and r.headers["content-type"].startswith("text/plain")

@@ -10,7 +10,7 @@ from collections.abc import Iterator
 from typing import Any
 
 import pytest
-from conftest import SIM_SPEED_M_S, ApiClient, ClientFactory, small_body
+from conftest import SIM_SPEED_M_S, ApiClient, ClientFactory, SilentUrl, small_body
 from test_api_vehicles import register, until
 
 from api import telemetry as tm
@@ -101,7 +101,7 @@ async def test_flight_lifecycle(client: ApiClient, fleet_urls: list[str]) -> Non
 
 
 async def test_readiness_fails_for_each_reason_and_sends_nothing(
-    client: ApiClient, fleet_urls: list[str]
+    client: ApiClient, fleet_urls: list[str], silent_url: SilentUrl
 ) -> None:
     vehicles = await register(client, fleet_urls)
     plan_id = await plan_upload(client, vehicles[:2])  # vehicle 2 holds no plan
@@ -112,9 +112,7 @@ async def test_readiness_fails_for_each_reason_and_sends_nothing(
         assert (await other.upload(held.items[:-1], MissionType.MISSION)).accepted
     await until(client, f"/vehicles/{vehicles[1]['id']}", lambda b: b["in_sync"] is False)
     # a vehicle that does not answer: link not up, no position
-    dead = (
-        await client.post("/vehicles", json={"name": "ghost", "url": "udpout:127.0.0.1:9"})
-    ).json()
+    dead = (await client.post("/vehicles", json={"name": "ghost", "url": silent_url()})).json()
     before = (await client.get("/vehicles")).json()
     body = {"plan_id": plan_id, "assignments": [
         {"uav": 0, "vehicle_id": vehicles[0]["id"]}, {"uav": 1, "vehicle_id": vehicles[1]["id"]},

@@ -7,7 +7,7 @@ import re
 from typing import Any
 
 import httpx
-from conftest import ClientFactory, long_body, small_body, wait_status
+from conftest import ClientFactory, SilentUrl, long_body, small_body, wait_status
 
 
 def _operations(doc: dict[str, Any]) -> list[tuple[str, re.Pattern[str], dict[str, Any]]]:
@@ -19,7 +19,7 @@ def _operations(doc: dict[str, Any]) -> list[tuple[str, re.Pattern[str], dict[st
     return ops
 
 
-async def test_every_answer_is_declared(make_client: ClientFactory) -> None:
+async def test_every_answer_is_declared(make_client: ClientFactory, silent_url: SilentUrl) -> None:
     seen: list[httpx.Response] = []
 
     async def record(response: httpx.Response) -> None:
@@ -69,10 +69,8 @@ async def test_every_answer_is_declared(make_client: ClientFactory) -> None:
         await client.post(f"/keys/{made['id']}/revoke")
         await client.post("/keys/nope/revoke")
         await client.get("/audit")
-        v = (
-            await client.post("/vehicles", json={"name": "dead", "url": "udpout:127.0.0.1:9"})
-        ).json()
-        await client.post("/vehicles", json={"name": "dead", "url": "udpout:127.0.0.1:10"})  # 409
+        v = (await client.post("/vehicles", json={"name": "dead", "url": silent_url()})).json()
+        await client.post("/vehicles", json={"name": "dead", "url": silent_url()})  # 409
         await client.get("/vehicles")
         await client.get(f"/vehicles/{v['id']}")
         await client.get("/vehicles/nope")
@@ -88,9 +86,7 @@ async def test_every_answer_is_declared(make_client: ClientFactory) -> None:
         await client.get("/events", params={"timeout_s": 0.05})
         await client.get("../metrics")
         await client.get("/health", headers={"Host": "evil.example"})  # 400
-        spare = (
-            await client.post("/vehicles", json={"name": "spare", "url": "udpout:127.0.0.1:11"})
-        ).json()
+        spare = (await client.post("/vehicles", json={"name": "spare", "url": silent_url()})).json()
         await client.delete(f"/vehicles/{spare['id']}")  # 204
         await client.delete(f"/vehicles/{v['id']}")
 

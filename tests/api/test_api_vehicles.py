@@ -5,16 +5,19 @@ from __future__ import annotations
 
 import asyncio
 import datetime as dt
+import ipaddress
 from collections.abc import Iterator
 from typing import Any
 
 import httpx
 import pytest
-from conftest import ApiClient, ClientFactory, small_body
+from conftest import ApiClient, ClientFactory, SilentUrl, small_body
 
 from api import links
 from api.demo.processes import free_udp_base_port, sim_vehicles
+from gcqap_mission.errors import ConfigError
 from gcqap_mission.mavlink.client import MissionClient
+from gcqap_mission.mavlink.transport import UdpUrl
 from gcqap_mission.mission.items import MissionType
 
 pytestmark = pytest.mark.integration
@@ -168,15 +171,59 @@ async def test_registration_refused(client: ApiClient, body: dict, status: int, 
     assert (await client.get("/vehicles")).json() == []
 
 
-async def test_vehicle_hosts_setting_widens_the_allow_list(make_client: ClientFactory) -> None:
-    async with make_client(vehicle_hosts=["127.0.0.0/8", "10.1.0.0/16"]) as client:
-        r = await client.post("/vehicles", json={"name": "lan", "url": "udpout:10.1.2.3:14550"})
+#: Addresses reserved for documentation (RFC 5737, RFC 3849): no one's vehicle listens there.
+DOCUMENTATION_NETWORKS = [
+    ipaddress.ip_network(n)
+    for n in ("192.0.2.0/24", "198.51.100.0/24", "203.0.113.0/24", "2001:db8::/32")
+]
+
+
+def _vehicle_urls(node: Any) -> list[str]:
+    """Every string of an OpenAPI document that is a vehicle URL (not a pattern like HOST)."""
+    if isinstance(node, dict):
+        return [u for v in node.values() for u in _vehicle_urls(v)]
+    if isinstance(node, list):
+        return [u for v in node for u in _vehicle_urls(v)]
+    if isinstance(node, str) and node.startswith(("udpout:", "udpin:")):
+        try:
+            UdpUrl.parse(node)
+        except ConfigError:
+            return []
+        return [node]
+    return []
+
+
+async def test_documented_vehicle_urls_reach_no_one(client: ApiClient) -> None:
+    """Tools send a schema's examples as they are: the API fuzz registered the documented
+    vehicle, ``udpout:127.0.0.1:14540`` (where the simulators, ours and PX4's, listen by
+    default), and uploaded a mission to whatever listened there. Every vehicle URL of the
+    OpenAPI document names a documentation address, refused before any link is opened."""
+    doc = (await client.get("/openapi.json")).json()
+    urls = _vehicle_urls(doc)
+    assert urls, "the document shows a vehicle URL"
+    for url in urls:
+        host = ipaddress.ip_address(UdpUrl.parse(url).host)
+        assert any(host in net for net in DOCUMENTATION_NETWORKS), url
+    for example in doc["components"]["schemas"]["VehicleIn"]["examples"]:
+        r = await client.post("/vehicles", json=example)
+        assert r.status_code == 422 and r.json()["field"] == "url", r.text
+    assert (await client.get("/vehicles")).json() == []
+
+
+async def test_vehicle_hosts_setting_widens_the_allow_list(
+    make_client: ClientFactory, silent_url: SilentUrl
+) -> None:
+    # networks of loopback addresses stand for a LAN's: the test holds every address it
+    # registers, and sends nothing off this machine
+    async with make_client(vehicle_hosts=["127.0.0.1", "127.77.0.0/16"]) as client:
+        lan = silent_url("127.77.2.3")
+        r = await client.post("/vehicles", json={"name": "lan", "url": lan})
         assert r.status_code == 201, r.text
-        r = await client.post("/vehicles", json={"name": "lan2", "url": "udpout:10.2.2.3:14550"})
-        assert r.status_code == 422
-        r = await client.post("/vehicles", json={"name": "lan", "url": "udpout:127.0.0.1:9"})
+        r = await client.post("/vehicles", json={"name": "lan2", "url": "udpout:127.78.2.3:14550"})
+        assert r.status_code == 422 and r.json()["field"] == "url", r.text
+        r = await client.post("/vehicles", json={"name": "lan", "url": silent_url()})
         assert r.status_code == 409 and r.json()["field"] == "name"
-        r = await client.post("/vehicles", json={"name": "x", "url": "udpout:10.1.2.3:14550"})
+        r = await client.post("/vehicles", json={"name": "x", "url": lan})
         assert r.status_code == 409 and r.json()["field"] == "url"
         vid = (await client.get("/vehicles")).json()[0]["id"]
         assert (await client.delete(f"/vehicles/{vid}")).status_code == 204
