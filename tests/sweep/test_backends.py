@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import os
 import signal
+import socket
 import subprocess
 import sys
 import threading
@@ -175,12 +176,16 @@ def test_separate_scheduler_and_worker_processes_give_the_same_rows(reference, t
 
 
 def test_unreachable_scheduler_is_a_backend_error():
-    with (
-        pytest.raises(BackendError) as err,
-        DaskBackend(scheduler="tcp://127.0.0.1:9", connect_timeout_s=1.0),
-    ):
-        pass
-    assert "tcp://127.0.0.1:9" in str(err.value)
+    # a port this test holds and never listens on: refused, and nothing reaches anyone's program
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as held:
+        held.bind(("127.0.0.1", 0))
+        address = f"tcp://127.0.0.1:{held.getsockname()[1]}"
+        with (
+            pytest.raises(BackendError) as err,
+            DaskBackend(scheduler=address, connect_timeout_s=1.0),
+        ):
+            pass
+    assert address in str(err.value)
 
 
 @pytest.mark.parametrize("address", ["127.0.0.1:8786", "tcp://host", "http://h:1"])
