@@ -13,7 +13,8 @@ from gcqap_mission.planner import SCHEME_LABELS, Plan
 
 
 def plot_plan(p: Plan, path: str | Path) -> None:
-    """Users (priority marked), candidate grid, waypoints and edges, trajectories, training curve."""
+    """Users (priority marked), candidate grid, waypoints and edges, trajectories, training curve;
+    a real place's area outline and no-fly zones."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -23,6 +24,12 @@ def plot_plan(p: Plan, path: str | Path) -> None:
     fig, (ax, ax2) = plt.subplots(1, 2, figsize=(13, 6), gridspec_kw={"width_ratios": [1.1, 1]})
     grid = CandidateGrid.for_scenario(sc)
     ax.scatter(*grid.points_m.T, s=2, c="0.85", label=f"candidate grid |V| = {grid.size}")
+    if sc.is_place:  # a real place: its area's outline and the no-fly zones that constrain it
+        area = np.array([*sc.area_m(), sc.area_m()[0]])
+        ax.plot(*area.T, c="0.3", lw=1.0, zorder=1, label="area")
+        for i, zone in enumerate(sc.local_zones()):
+            ax.fill(*np.array(zone.vertices_m).T, facecolor="tab:red", alpha=0.18,
+                    edgecolor="tab:red", zorder=1, label="no-fly zones" if i == 0 else None)  # fmt: skip
     for a, b in p.graph.edges():
         ax.plot(*p.waypoints_m[[a, b]].T, c="0.7", lw=0.6, zorder=1)
     ax.scatter(
