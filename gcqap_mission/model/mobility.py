@@ -21,7 +21,7 @@ Scenario` holds the parameters and gives ``user_positions``.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Literal, Self
 
@@ -126,13 +126,17 @@ def random_waypoint_knots(
     pause_s: float,
     until_s: float,
     rngs: Sequence[np.random.Generator],
+    area_m: Sequence[tuple[float, float]] | None = None,
 ) -> UserKnots:
     """Random-waypoint paths (eq. (M17)) from ``start_xy_m`` (K, 2), covering [0, ``until_s``].
 
     User k draws its destinations ``rngs[k].uniform((0, 0), (width_m, height_m))`` one at a time,
     walks to each at ``speed_m_s`` and pauses ``pause_s`` (the walk starts at once, at time 0).
-    A user's knots depend only on its own generator: a longer ``until_s`` extends them.
+    A user's knots depend only on its own generator: a longer ``until_s`` extends them. With
+    ``area_m`` (a real place's boundary, docs/MODEL.md (M24)), a destination whose straight walk
+    would leave the area is drawn again, so every position stays in it.
     """
+    walk_ok = _walks_inside(area_m)
     start = np.asarray(start_xy_m, dtype=np.float64)
     if len(rngs) != start.shape[0]:
         raise ValueError(f"{len(rngs)} generators for {start.shape[0]} users")
@@ -147,6 +151,8 @@ def random_waypoint_knots(
             leg_s = float(np.hypot(*(dest - p))) / speed_m_s
             if leg_s <= 0.0:  # a destination where the user stands: draw again
                 continue
+            if walk_ok is not None and not walk_ok(p, dest):
+                continue
             t += leg_s
             kt.append(t)
             kxy.append(dest)
@@ -158,6 +164,23 @@ def random_waypoint_knots(
         times.append(np.array(kt))
         points.append(np.array(kxy).reshape(-1, 2))
     return UserKnots(tuple(times), tuple(points))
+
+
+def _walks_inside(
+    area_m: Sequence[tuple[float, float]] | None,
+) -> Callable[[FloatArray, FloatArray], bool] | None:
+    """A test that the straight walk a-b stays in the area (1 mm of slack), or None for none."""
+    if area_m is None:
+        return None
+    from shapely.geometry import LineString, Polygon
+    from shapely.prepared import prep
+
+    area = prep(Polygon(area_m).buffer(1e-3))
+
+    def ok(a: FloatArray, b: FloatArray) -> bool:
+        return bool(area.contains(LineString([tuple(a), tuple(b)])))
+
+    return ok
 
 
 def motion_generators(seed: int, num_users: int) -> list[np.random.Generator]:
@@ -191,8 +214,10 @@ def user_knots(
     height_m: float,
     slot_s: float,
     until_s: float,
+    area_m: Sequence[tuple[float, float]] | None = None,
 ) -> UserKnots:
-    """The users' paths under ``params`` covering the motion's times [0, ``until_s``]."""
+    """The users' paths under ``params`` covering the motion's times [0, ``until_s``]; random
+    walks stay in ``area_m`` when given."""
     if params.model == "tracks":
         return given_knots(params, slot_s=slot_s)
     return random_waypoint_knots(
@@ -203,6 +228,7 @@ def user_knots(
         pause_s=params.pause_s,
         until_s=until_s,
         rngs=motion_generators(seed, layout_xy_m.shape[0]),
+        area_m=area_m,
     )
 
 

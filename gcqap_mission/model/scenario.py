@@ -367,8 +367,9 @@ class Scenario(Frozen):
                     f"mobility: {len(paths)} tracks for {self.num_users} users (one per user)"
                 )
             for i, path in enumerate(paths):
-                for x, y in path:
-                    if not (0 <= x <= self.width_m and 0 <= y <= self.height_m):
+                inside = self.inside_area(np.array(path, dtype=np.float64).reshape(-1, 2))
+                for (x, y), ok in zip(path, inside, strict=True):
+                    if not ok:
                         raise ValueError(f"mobility: track {i} ({x}, {y}) leaves the area")
         return self
 
@@ -526,6 +527,7 @@ class Scenario(Frozen):
             height_m=self.height_m,
             slot_s=self.slot_s,
             until_s=float(times_s[-1]),
+            area_m=None if self.area is None else self.area_m(),
         )
         return knots.at(times_s)
 

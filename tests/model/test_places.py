@@ -159,3 +159,22 @@ def test_a_geojson_scenario_applies_on_a_preset() -> None:
     assert sc.num_users == len(place()["users"]["features"]) and sc.area is not None
     with pytest.raises(ConfigError, match="users.count"):
         preset_scenario("operational", {**place(), "users": {**place()["users"], "count": 7}})
+
+
+def test_random_waypoint_users_walk_inside_an_irregular_area() -> None:
+    data = place()
+    # a concave area: the pentagon with a notch cut in from its north-west edge
+    ring = data["area"]["coordinates"][0]
+    notch = [
+        (ring[3][0] + ring[4][0]) / 2 - 0.0005,
+        (ring[3][1] + ring[4][1]) / 2 - 0.0025,
+    ]
+    data["area"]["coordinates"] = [[*ring[:4], notch, *ring[4:]]]
+    data["no_fly_zones"] = []
+    data["users"] = {"count": 30, "seed": 2}
+    data["mobility"] = {"model": "random_waypoint", "speed_m_s": 12.0, "seed": 5}
+    sc = scenario_from_dict(data)
+    area = Polygon(sc.area_m())
+    assert not area.equals(area.convex_hull)  # concave: straight walks could leave it
+    xy = sc.user_positions(120)  # 121 slots x 30 users, 40 minutes at 12 m/s
+    assert area.buffer(1e-2).contains(shapely.points(xy.reshape(-1, 2))).all()
