@@ -37,13 +37,14 @@ FAST_SCENARIO: dict[str, Any] = {
     "learning": {"episodes": 5, "slots_per_episode": 10, "eval_rollouts": 4},
 }
 
-# A real place: an irregular area and two no-fly zones (GeoJSON, [lon, lat]) around Zurich.
+# A real place: an irregular area and two no-fly zones (GeoJSON, [lon, lat]) around Zurich; the
+# simulated vehicles' home (the default origin, 47.397742 N 8.545594 E) lies in neither zone.
 PLACE: dict[str, Any] = {
     "area": {"type": "Polygon", "coordinates": [[[8.54, 47.395], [8.55, 47.3945], [8.552, 47.4],
              [8.546, 47.403], [8.5395, 47.4005], [8.54, 47.395]]]},
     "no_fly_zones": [
-        {"type": "Polygon", "name": "helipad", "coordinates": [[[8.544, 47.3975], [8.5465, 47.3975],
-         [8.5465, 47.399], [8.544, 47.399], [8.544, 47.3975]]]},
+        {"type": "Polygon", "name": "helipad", "coordinates": [[[8.5415, 47.3985], [8.5438, 47.3985],
+         [8.5438, 47.4], [8.5415, 47.4], [8.5415, 47.3985]]]},
         {"type": "Polygon", "name": "crowd", "ceiling_m": 200, "coordinates": [[[8.548, 47.3995],
          [8.5505, 47.3995], [8.5495, 47.4015], [8.548, 47.3995]]]},
     ],
