@@ -50,6 +50,7 @@ ROUTE_ROLES: dict[tuple[str, str], str | None] = {
     ("GET", "/metrics"): "viewer",
     ("GET", "/v1/whoami"): "viewer",
     ("GET", "/v1/console/settings"): "viewer",
+    ("GET", "/v1/console/tiles/{z}/{x}/{y}"): "viewer",
     ("GET", "/v1/plans/{plan_id}/replay"): "viewer",
     ("POST", "/v1/keys"): "admin",
     ("GET", "/v1/keys"): "admin",
