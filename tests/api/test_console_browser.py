@@ -141,8 +141,12 @@ COUNT_FLIGHT_EVENTS = """() => {
 LABELS_APART = """() => {
     const boxes = [...document.querySelectorAll("#map .uav-marker .label, #map .vehicle-marker .label")]
         .map((t) => t.getBoundingClientRect());
+    const marks = [...document.querySelectorAll("#map .uav-marker .dot, #map .vehicle-marker .arrow")]
+        .map((m) => { const r = m.getBoundingClientRect();
+                      return { left: r.left + 1, top: r.top + 1, right: r.right - 1, bottom: r.bottom - 1 }; });
     const meet = (a, b) => a.left < b.right && b.left < a.right && a.top < b.bottom && b.top < a.bottom;
-    return boxes.length > 1 && boxes.every((a, i) => boxes.every((b, j) => i === j || !meet(a, b)));
+    return boxes.length > 1 && boxes.every((a, i) => boxes.every((b, j) => i === j || !meet(a, b))
+        && marks.every((m) => !meet(a, m)));
 }"""
 
 # Where Leaflet draws a latitude and longitude, in the page's pixels.
@@ -344,7 +348,8 @@ def test_operator_plans_replays_flies_and_sends_rtl(svc: Service, chromium: Any)
             expect(row_v).to_contain_text("up", timeout=20_000)
             # MAVLink's UINT16_MAX total is no mission, not 0 of 65535 items
             expect(row_v.locator("td").nth(4)).to_have_text("no mission")
-        # all at one launch point: their labels (and the UAVs' at slot 0) stacked apart
+        # all at one launch point: their labels (and the UAVs' at slot 0) stacked apart, clear
+        # of every UAV's dot and vehicle's arrow
         expect(page.locator("#map .vehicle-marker")).to_have_count(len(fleet), timeout=20_000)
         page.wait_for_function(LABELS_APART, timeout=10_000)
         page.get_by_role("button", name="Upload…").click()

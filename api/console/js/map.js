@@ -313,12 +313,17 @@ export class PlanMap {
     this.setSlot(0);
   }
 
-  /** Labels of the UAVs and vehicles stacked apart where markers meet (one launch point). */
+  /** Labels of the UAVs and vehicles stacked apart where markers meet (one launch point), and
+   * clear of the UAVs' and vehicles' own marks (a label under another UAV's dot is unread). */
   layoutLabels() {
     if (!this.plan) return;
     const labels = [...this.el.querySelectorAll(".uav-marker .label, .vehicle-marker .label")];
     for (const l of labels) l.style.transform = "";
-    const placed = [];
+    const marks = this.el.querySelectorAll(".uav-marker .dot, .vehicle-marker .arrow");
+    const placed = [...marks].map((m) => {
+      const r = m.getBoundingClientRect();
+      return [r.left + 1, r.top + 1, r.right - 1, r.bottom - 1];
+    });
     for (const l of labels) {
       const r = l.getBoundingClientRect();
       const line = r.height * 1.05;
