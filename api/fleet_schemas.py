@@ -28,7 +28,12 @@ class VehicleIn(_In):
         frozen=True,
         json_schema_extra={
             "examples": [
-                {"name": "uav-1", "url": "udpout:192.0.2.10:14540", "system_id": 1, "signing": False}
+                {
+                    "name": "uav-1",
+                    "url": "udpout:192.0.2.10:14540",
+                    "system_id": 1,
+                    "signing": False,
+                }
             ]  # fmt: skip
         },
     )

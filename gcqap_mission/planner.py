@@ -70,7 +70,10 @@ def condense(scenario: Scenario, *, scheme: Scheme = "qap", seed: int = 0) -> Co
     condensed = make_condenser(scheme, scenario).condense(
         data, budget=scenario.num_waypoints, rng=generator(rs["condensation"])
     )
-    graph = build_graph(condensed.points_m, step_limit_m=scenario.step_limit_m)
+    # no edge whose straight leg meets a no-fly zone (docs/MODEL.md (M26))
+    graph = build_graph(
+        condensed.points_m, step_limit_m=scenario.step_limit_m, zones=scenario.local_zones()
+    )
     return CondensedScenario(user_xy, is_pr, grid, condensed, graph)
 
 

@@ -130,3 +130,36 @@ def test_missions_of_an_accelerating_fleet_hold_every_slot(small_scenario):
     assert limits.max_accel_m_s2 == 3.0
     for m in plan_to_missions(p):
         validate_mission(m.mission, limits=limits, origin=sc.origin)
+
+
+def test_plans_over_a_place_keep_every_leg_out_of_its_zones() -> None:
+    """The docs' example place (an irregular area, two no-fly zones): no waypoint in a zone, no
+    graph edge and so no flown leg that meets one, and the missions pass the validator."""
+    import json
+    from pathlib import Path
+
+    from shapely.geometry import LineString, Point, Polygon
+
+    from gcqap_mission.mission.convert import plan_to_missions
+    from gcqap_mission.presets import preset_scenario
+
+    place = json.loads((Path(__file__).parents[1] / "docs/examples/zurich-place.json").read_text())
+    small = {
+        "users": {"count": 40, "seed": 4},
+        "learning": {"episodes": 20, "slots_per_episode": 20, "eval_rollouts": 2},
+        "mission": {"end_action": "land"},
+    }
+    for preset in ("letter", "operational"):
+        sc = preset_scenario(preset, {**place, **small})
+        zones = [Polygon(z.vertices_m) for z in sc.local_zones()]
+        assert len(zones) == 2
+        p = plan(sc, scheme="qap", seed=1, oracle=False)
+        for a, b in p.graph.edges():
+            leg = LineString([p.waypoints_m[a], p.waypoints_m[b]])
+            assert not any(z.intersects(leg) for z in zones), (preset, a, b)
+        for w in p.waypoints_m:
+            assert not any(z.contains(Point(w)) for z in zones)
+        for t in p.trajectories:
+            for a, b in zip(t.waypoint_indices[:-1], t.waypoint_indices[1:], strict=True):
+                assert a == b or p.adjacency[a, b]
+        assert len(plan_to_missions(p)) == sc.num_uavs  # the validator refuses a leg into a zone

@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from gcqap_mission.errors import ConfigError
-from gcqap_mission.model.scenario import Scenario
+from gcqap_mission.model.scenario import GeneratedUsers, Scenario
 from gcqap_mission.presets import preset_scenario
 from gcqap_mission.sweep.spec import SweepSpec, check_size
 
@@ -90,7 +90,7 @@ class Cell:
 def cell_scenario(scenario_json: str, *, seed: int, vary_users: bool) -> Scenario:
     """The Scenario of a grid point for ``seed``: generated users drawn from ``seed`` if asked."""
     sc = _parsed(scenario_json)
-    if vary_users and not isinstance(sc.users, tuple):
+    if vary_users and isinstance(sc.users, GeneratedUsers):  # listed or GeoJSON users stay
         return sc.with_updates(users={**sc.users.model_dump(), "seed": seed})
     return sc
 
