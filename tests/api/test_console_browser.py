@@ -605,6 +605,193 @@ def test_a_place_on_the_map_its_area_and_no_fly_zones(svc: Service, chromium: An
     page.context.close()
 
 
+def _ring_close(got: list[list[float]], want: list[list[float]], tol_deg: float) -> None:
+    """Two closed GeoJSON rings ([lon, lat]) with the same corners in the same order."""
+    assert len(got) == len(want) and got[0] == got[-1]
+    for g, w in zip(got, want, strict=True):
+        assert g == pytest.approx(w, abs=tol_deg)
+
+
+# A pixel at the zoom the place's area is shown at spans about 1.5 m: 5e-5 degrees is 4-6 m.
+CLICK_TOL_DEG = 5e-5
+
+
+def _click_at(page: Any, lat: float, lon: float) -> None:
+    page.mouse.click(*page.evaluate(ON_PAGE, [lat, lon]))
+
+
+@pytest.mark.integration
+def test_a_place_drawn_on_the_map_plans_through_the_form(
+    svc: Service, chromium: Any, tmp_path: Path
+) -> None:
+    """An area and a no-fly zone drawn by clicks on the map (with a corner undone, a drawing
+    cancelled, a shape finished from the keyboard) fill the form's scenario field; the plan it
+    submits holds that area and zone."""
+    import shapely
+    from playwright.sync_api import expect
+
+    shown = plan_now(svc, scenario={**FAST_SCENARIO, **PLACE})
+    page = sign_in(chromium, svc, "planner")
+    page.locator(f'#plans-table tr[data-plan="{shown["id"]}"] button').click()
+    expect(page.locator("#map path.zone")).to_have_count(2)  # a plan over the place is shown
+    page.get_by_text("New plan").click()
+    page.get_by_label("Preset", exact=True).select_option("letter")
+    page.get_by_label("More scenario fields").fill(json.dumps(FAST_SCENARIO))
+    area = PLACE["area"]["coordinates"][0]
+    zone = PLACE["no_fly_zones"][0]["coordinates"][0]
+    # the operator scrolls back to the map and moves it to the place (the whole area in view)
+    page.evaluate("window.scrollTo(0, 0)")
+    lats, lons = [p[1] for p in area], [p[0] for p in area]
+    page.evaluate("""(b) => window.gcqapConsole.map.map.fitBounds(b, { padding: [70, 70], animate: false })""",
+                  [[min(lats), min(lons)], [max(lats), max(lons)]])  # fmt: skip
+    page.get_by_role("button", name="Draw area").click()
+    expect(page.get_by_role("button", name="Draw area")).to_have_attribute("aria-pressed", "true")
+    for lon, lat in area[:-1]:
+        _click_at(page, lat, lon)
+    expect(page.locator('#map [data-draft="corner"]')).to_have_count(len(area) - 1)
+    expect(page.locator("#map path.sketch-area")).to_have_count(1)  # the polygon while drawing
+    _click_at(page, (lats[0] + lats[2]) / 2, (lons[0] + lons[2]) / 2)  # a stray corner, undone
+    page.get_by_role("button", name="Undo corner").click()
+    expect(page.locator('#map [data-draft="corner"]')).to_have_count(len(area) - 1)
+    page.get_by_role("button", name="Finish shape").click()
+    expect(page.locator("#map path.draft-area")).to_have_count(1)
+    expect(page.locator("#draw-tools")).to_be_hidden()
+    # a zone begun and cancelled from the keyboard leaves nothing
+    page.get_by_role("button", name="Draw no-fly zone").click()
+    _click_at(page, zone[0][1], zone[0][0])
+    page.keyboard.press("Escape")
+    expect(page.locator("#draw-status")).to_have_text("Drawing the no-fly zone cancelled.")
+    expect(page.locator('#map [data-draft="corner"]')).to_have_count(0)
+    # the zone: three corners clicked, a stray one taken back with Backspace, the last one the
+    # map's centre (moved there) added from the keyboard, Enter on the map closes it
+    page.get_by_role("button", name="Draw no-fly zone").click()
+    for lon, lat in zone[:3]:
+        _click_at(page, lat, lon)
+    _click_at(page, lats[1], (lons[0] + lons[1]) / 2)
+    page.keyboard.press("Backspace")
+    expect(page.locator('#map [data-draft="corner"]')).to_have_count(3)
+    page.evaluate(
+        "([lat, lon]) => window.gcqapConsole.map.map.panTo([lat, lon], { animate: false })",
+        [zone[3][1], zone[3][0]],
+    )
+    page.get_by_role("button", name="Add map centre").focus()
+    page.keyboard.press("Enter")
+    expect(page.locator('#map [data-draft="corner"]')).to_have_count(4)
+    page.locator("#map").focus()
+    page.keyboard.press("Enter")
+    expect(page.locator("#map path.draft-zone")).to_have_count(1)
+    expect(page.locator("#draw-status")).to_have_text(
+        "A no-fly zone of 4 corners is in the scenario field."
+    )
+    field = json.loads(page.get_by_label("More scenario fields").input_value())
+    assert (
+        field["users"] == FAST_SCENARIO["users"] and field["learning"] == FAST_SCENARIO["learning"]
+    )
+    _ring_close(field["area"]["coordinates"][0], area, CLICK_TOL_DEG)
+    (drawn_zone,) = field["no_fly_zones"]
+    assert drawn_zone["name"] == "zone 1" and drawn_zone["type"] == "Polygon"
+    _ring_close(drawn_zone["coordinates"][0], zone, CLICK_TOL_DEG)
+    page.screenshot(path=str(tmp_path / "drawn.png"))
+    page.get_by_role("button", name="Plan", exact=True).click()
+    row = page.locator("#plans-table tbody tr").first
+    expect(row).to_have_attribute("data-status", "done", timeout=60_000)
+    plan_id = row.get_attribute("data-plan")
+    with svc.client("viewer") as c:
+        sc = c.get(f"/plans/{plan_id}/plan").json()["scenario"]
+    _ring_close(sc["area"]["coordinates"][0], area, CLICK_TOL_DEG)
+    (stored,) = sc["no_fly_zones"]
+    assert stored["name"] == "zone 1"
+    _ring_close(stored["coordinates"][0], zone, CLICK_TOL_DEG)
+    given = shapely.Polygon(area)
+    assert (
+        shapely.Polygon(sc["area"]["coordinates"][0]).symmetric_difference(given).area
+        < 0.01 * given.area
+    )
+    expect(page.locator("#map path.zone")).to_have_count(1)  # the plan drawn under the place
+    assert page.errors == []  # type: ignore[attr-defined]
+    page.context.close()
+
+
+DROP = """([name, text]) => {
+    const data = new DataTransfer();
+    data.items.add(new File([text], name, { type: "application/geo+json" }));
+    const map = document.getElementById("map");
+    for (const type of ["dragenter", "dragover", "drop"]) {
+        map.dispatchEvent(new DragEvent(type, { dataTransfer: data, bubbles: true, cancelable: true }));
+    }
+}"""
+
+
+@pytest.mark.integration
+def test_a_geojson_file_dropped_on_the_map_plans_through_the_form(
+    svc: Service, chromium: Any, tmp_path: Path
+) -> None:
+    """A FeatureCollection (an area, a zone, user points, a track left out) dropped on the map
+    fills the scenario field and plans as it is; a file whose area crosses itself, chosen
+    through the file input, is refused by the service with the field named beside the form."""
+    from playwright.sync_api import expect
+
+    page = sign_in(chromium, svc, "planner")
+    page.get_by_text("New plan").click()
+    page.get_by_label("Preset", exact=True).select_option("letter")
+    page.get_by_label("More scenario fields").fill(json.dumps({k: v for k, v in FAST_SCENARIO.items()
+                                                               if k != "users"}))  # fmt: skip
+    # a bow tie: the service names the field and says why
+    bow = tmp_path / "bow.geojson"
+    bow.write_text(json.dumps({"type": "Polygon", "coordinates": [[[8.54, 47.395], [8.55, 47.4],
+                                                                   [8.55, 47.395], [8.54, 47.4], [8.54, 47.395]]]}))  # fmt: skip
+    page.get_by_label("GeoJSON file").set_input_files(str(bow))
+    expect(page.locator("#draw-status")).to_have_text(
+        "bow.geojson: the area in the scenario field."
+    )
+    page.get_by_role("button", name="Plan", exact=True).click()
+    status = page.locator("#plan-form-status")
+    expect(status).to_contain_text("422")
+    expect(status).to_contain_text("not a simple polygon")
+    expect(status).to_contain_text("(field: scenario.area")
+    # the place as a FeatureCollection, dropped on the map
+    crowd = PLACE["no_fly_zones"][1]
+    users = [([8.5445, 47.3965], True), ([8.549, 47.397], False), ([8.5425, 47.4015], False)]
+    collection = {"type": "FeatureCollection", "features": [
+        {"type": "Feature", "geometry": PLACE["area"], "properties": {"kind": "area"}},
+        {"type": "Feature", "geometry": {"type": "Polygon", "coordinates": crowd["coordinates"]},
+         "properties": {"kind": "no_fly_zone", "name": "crowd", "ceiling_m": 200, "floor_m": None}},
+        {"type": "Feature", "geometry": {"type": "LineString", "coordinates": [[8.545, 47.397], [8.546, 47.398]]},
+         "properties": {"kind": "trajectory"}},
+        *({"type": "Feature", "geometry": {"type": "Point", "coordinates": xy}, "properties": {"priority": p}}
+          for xy, p in users),
+    ]}  # fmt: skip
+    page.evaluate(DROP, ["place.geojson", json.dumps(collection)])
+    expect(page.locator("#draw-status")).to_have_text(
+        "place.geojson: the area, 1 no-fly zone, 3 users in the scenario field (1 other feature left out)."
+    )
+    expect(page.locator("#map path.draft-area")).to_have_count(1)
+    expect(page.locator("#map path.draft-zone")).to_have_count(1)
+    expect(status).to_be_hidden()  # the refusal was of the place before
+    field = json.loads(page.get_by_label("More scenario fields").input_value())
+    assert field["area"] == PLACE["area"]
+    assert field["no_fly_zones"] == [{"type": "Polygon", "coordinates": crowd["coordinates"],
+                                      "name": "crowd", "ceiling_m": 200}]  # fmt: skip
+    page.screenshot(path=str(tmp_path / "dropped.png"))
+    page.get_by_role("button", name="Plan", exact=True).click()
+    row = page.locator("#plans-table tbody tr").first
+    expect(row).to_have_attribute("data-status", "done", timeout=60_000)
+    plan_id = row.get_attribute("data-plan")
+    with svc.client("viewer") as c:
+        plan = c.get(f"/plans/{plan_id}/plan").json()
+    sc = plan["scenario"]
+    assert sc["area"]["coordinates"] == PLACE["area"]["coordinates"]
+    (zone,) = sc["no_fly_zones"]
+    assert zone["coordinates"] == crowd["coordinates"]
+    assert (zone["name"], zone["ceiling_m"], zone["floor_m"]) == ("crowd", 200, None)
+    assert plan["users"]["priority"] == [p for _xy, p in users]
+    for (x_m, y_m), (lonlat, _p) in zip(plan["users"]["xy_m"], users, strict=True):
+        assert _geodetic(sc, x_m, y_m) == pytest.approx((lonlat[1], lonlat[0]), abs=1e-6)
+    expect(page.locator("#map .user")).to_have_count(3)
+    assert [e for e in page.errors if "422" not in e] == []  # type: ignore[attr-defined]
+    page.context.close()
+
+
 TILE_PNG = base64.b64decode(
     "iVBORw0KGgoAAAANSUhEUgAAAAEAAAABCAYAAAAfFcSJAAAADUlEQVR42mP8z8DwHwAFBQIAX8jx0gAAAABJRU5ErkJggg=="
 )  # 1x1

@@ -3,6 +3,7 @@
 // exports).
 
 import { describeError, roleAtLeast, serialized } from "./api.js";
+import { PlaceDrawing } from "./draw.js";
 import { clear, fmt, h, keepingFocus, saveFile, shortId, svg } from "./svg.js";
 
 const SCHEME_LABELS = { kmeans: "GC-k-means", snrp: "GC-SNRP", qap: "GC-QAP" };
@@ -142,10 +143,81 @@ export class PlansPanel {
       document.getElementById("pf-file-box").hidden = v !== "file";
     };
     radios.forEach((r) => r.addEventListener("change", sync));
+    this.initPlace();
     this.form.addEventListener("submit", (ev) => {
       ev.preventDefault();
       this.submit();
     });
+  }
+
+  // --- the place: drawn on the map or read from a file, held by the scenario field ---
+  initPlace() {
+    const el = (id) => document.getElementById(id);
+    const field = el("pf-overrides");
+    const status = el("draw-status");
+    this.drawing = new PlaceDrawing(this.ctx.map, {
+      els: { area: el("draw-area"), zone: el("draw-zone"), tools: el("draw-tools"), centre: el("draw-centre"),
+        undo: el("draw-undo"), finish: el("draw-finish"), cancel: el("draw-cancel"), file: el("pf-geojson"), status },
+      onShape: (kind, polygon) => this.editScenario((sc) => {
+        if (kind === "area") sc.area = polygon;
+        else {
+          const zones = Array.isArray(sc.no_fly_zones) ? sc.no_fly_zones : [];
+          sc.no_fly_zones = [...zones, { ...polygon, name: `zone ${zones.length + 1}` }];
+        }
+      }),
+      onFile: (place) => this.editScenario((sc) => {
+        for (const k of ["area", "no_fly_zones", "users"]) if (k in place) sc[k] = place[k];
+        // the file's users go with its place: the form keeps them (neither generated nor a file)
+        if ("users" in place) {
+          el("pf-users-preset").checked = true;
+          el("pf-users-preset").dispatchEvent(new Event("change"));
+        }
+      }),
+    });
+    el("place-clear").addEventListener("click", () => {
+      const cleared = this.editScenario((sc) => {
+        delete sc.area;
+        delete sc.no_fly_zones;
+      });
+      if (!cleared) return;
+      status.className = "status";
+      status.textContent = "The place is cleared: the preset's area.";
+    });
+    field.addEventListener("input", () => this.drawing.show(this.fieldScenario()));
+  }
+
+  /** The scenario field's object, or null when it is empty or not a JSON object. */
+  fieldScenario() {
+    const text = document.getElementById("pf-overrides").value.trim();
+    if (!text) return {};
+    try {
+      const sc = JSON.parse(text);
+      return sc && typeof sc === "object" && !Array.isArray(sc) ? sc : null;
+    } catch {
+      return null;
+    }
+  }
+
+  /** Change the scenario field's object with `change(scenario)` and draw its place; false when
+   * the field holds no JSON object (it is left as it is). */
+  editScenario(change) {
+    const field = document.getElementById("pf-overrides");
+    const sc = this.fieldScenario();
+    if (sc === null) {
+      const status = document.getElementById("draw-status");
+      status.className = "status error";
+      status.textContent = "More scenario fields: not a JSON object; the place was not added (correct or empty it).";
+      return false;
+    }
+    change(sc);
+    const formStatus = document.getElementById("plan-form-status");
+    if (formStatus.classList.contains("error") && !this.submitted) formStatus.textContent = ""; // of another place
+    // a field per line, each value on one line: the place stays readable and editable
+    const lines = Object.entries(sc).map(([k, v]) => `  ${JSON.stringify(k)}: ${JSON.stringify(v)}`);
+    field.value = lines.length ? `{\n${lines.join(",\n")}\n}` : "";
+    field.rows = Math.min(Math.max(3, lines.length + 2), 12);
+    this.drawing.show(sc);
+    return true;
   }
 
   async body() {
