@@ -76,3 +76,18 @@ async def test_the_uploaded_exclusion_fence_makes_the_vehicle_refuse_a_leg_into_
         # it holds at the last planned waypoint, far from the zone
         lat_deg, lon_deg, _alt = vehicle.position
         assert abs(lat_deg - last_wp.x / 1e7) < 5e-5 and abs(lon_deg - last_wp.y / 1e7) < 5e-5
+
+
+def test_the_readme_example_place_leaves_the_simulators_home_outside_its_zones() -> None:
+    """`gcqap-mission sim` starts its vehicles at PX4's default home (Zurich): the README's example
+    place must not put a no-fly zone there, or its vehicles would start inside one and refuse
+    their first leg."""
+    from shapely.geometry import Point, shape
+
+    example = Path(__file__).parents[2] / "docs" / "examples" / "zurich-place.json"
+    place = json.loads(example.read_text())
+    home = VehicleConfig()
+    point = Point(home.home_lon_deg, home.home_lat_deg)
+    assert shape(place["area"]).contains(point)
+    for zone in place["no_fly_zones"]:
+        assert not shape(zone).buffer(0.0002).contains(point), zone.get("name")
