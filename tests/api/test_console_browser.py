@@ -620,6 +620,23 @@ def _click_at(page: Any, lat: float, lon: float) -> None:
     page.mouse.click(*page.evaluate(ON_PAGE, [lat, lon]))
 
 
+def _submit_and_wait(page: Any) -> str:
+    """Submit the new-plan form (its list of plans loaded); the id of the plan it made, once that
+    plan is done."""
+    from playwright.sync_api import expect
+
+    rows = page.locator("#plans-table tbody tr")
+    before = rows.count()
+    page.get_by_role("button", name="Plan", exact=True).click()
+    expect(rows).to_have_count(before + 1)  # the new plan, first
+    row = rows.first
+    plan_id = row.get_attribute("data-plan")
+    expect(page.locator(f'#plans-table tr[data-plan="{plan_id}"]')).to_have_attribute(
+        "data-status", "done", timeout=60_000
+    )
+    return str(plan_id)
+
+
 @pytest.mark.integration
 def test_a_place_drawn_on_the_map_plans_through_the_form(
     svc: Service, chromium: Any, tmp_path: Path
@@ -692,12 +709,11 @@ def test_a_place_drawn_on_the_map_plans_through_the_form(
     assert drawn_zone["name"] == "zone 1" and drawn_zone["type"] == "Polygon"
     _ring_close(drawn_zone["coordinates"][0], zone, CLICK_TOL_DEG)
     page.screenshot(path=str(tmp_path / "drawn.png"))
-    page.get_by_role("button", name="Plan", exact=True).click()
-    row = page.locator("#plans-table tbody tr").first
-    expect(row).to_have_attribute("data-status", "done", timeout=60_000)
-    plan_id = row.get_attribute("data-plan")
+    plan_id = _submit_and_wait(page)
     with svc.client("viewer") as c:
-        sc = c.get(f"/plans/{plan_id}/plan").json()["scenario"]
+        got = c.get(f"/plans/{plan_id}/plan")
+        assert got.status_code == 200, (plan_id, got.status_code, got.text)
+        sc = got.json()["scenario"]
     _ring_close(sc["area"]["coordinates"][0], area, CLICK_TOL_DEG)
     (stored,) = sc["no_fly_zones"]
     assert stored["name"] == "zone 1"
@@ -708,6 +724,19 @@ def test_a_place_drawn_on_the_map_plans_through_the_form(
         < 0.01 * given.area
     )
     expect(page.locator("#map path.zone")).to_have_count(1)  # the plan drawn under the place
+    # the field is the place's one home: an edit there redraws it, Clear place empties it
+    without_zone = {**field, "no_fly_zones": []}
+    page.get_by_label("More scenario fields").fill(json.dumps(without_zone))
+    expect(page.locator("#map path.draft-zone")).to_have_count(0)
+    expect(page.locator("#map path.draft-area")).to_have_count(1)
+    page.get_by_role("button", name="Clear place").click()
+    expect(page.locator("#map path.draft-area")).to_have_count(0)
+    cleared = json.loads(page.get_by_label("More scenario fields").input_value())
+    assert (
+        "area" not in cleared
+        and "no_fly_zones" not in cleared
+        and cleared["users"] == field["users"]
+    )
     assert page.errors == []  # type: ignore[attr-defined]
     page.context.close()
 
@@ -731,7 +760,9 @@ def test_a_geojson_file_dropped_on_the_map_plans_through_the_form(
     through the file input, is refused by the service with the field named beside the form."""
     from playwright.sync_api import expect
 
+    listed = plan_now(svc)
     page = sign_in(chromium, svc, "planner")
+    expect(page.locator(f'#plans-table tr[data-plan="{listed["id"]}"]')).to_have_count(1)  # loaded
     page.get_by_text("New plan").click()
     page.get_by_label("Preset", exact=True).select_option("letter")
     page.get_by_label("More scenario fields").fill(json.dumps({k: v for k, v in FAST_SCENARIO.items()
@@ -773,10 +804,7 @@ def test_a_geojson_file_dropped_on_the_map_plans_through_the_form(
     assert field["no_fly_zones"] == [{"type": "Polygon", "coordinates": crowd["coordinates"],
                                       "name": "crowd", "ceiling_m": 200}]  # fmt: skip
     page.screenshot(path=str(tmp_path / "dropped.png"))
-    page.get_by_role("button", name="Plan", exact=True).click()
-    row = page.locator("#plans-table tbody tr").first
-    expect(row).to_have_attribute("data-status", "done", timeout=60_000)
-    plan_id = row.get_attribute("data-plan")
+    plan_id = _submit_and_wait(page)
     with svc.client("viewer") as c:
         plan = c.get(f"/plans/{plan_id}/plan").json()
     sc = plan["scenario"]
