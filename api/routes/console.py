@@ -70,8 +70,11 @@ class ConsoleSettingsOut(BaseModel):
     tile_max_zoom: int | None = Field(
         description="mbtiles: the file's greatest zoom level (deeper zooms enlarge its tiles)"
     )
-    tile_bounds_deg: tuple[float, float, float, float] | None = Field(
-        description="mbtiles: west, south, east, north [deg] the file covers (its metadata)"
+    # a list, not a tuple: a tuple's JSON schema (array-form "items") is no valid OpenAPI schema
+    tile_bounds_deg: list[float] | None = Field(
+        min_length=4,
+        max_length=4,
+        description="mbtiles: west, south, east, north [deg] the file covers (its metadata)",
     )
 
 
@@ -128,7 +131,7 @@ def console_settings(_key: ViewerKey, settings: SettingsDep) -> ConsoleSettingsO
             tile_attribution=settings.console_tile_attribution or mb.attribution,
             tile_min_zoom=mb.min_zoom,
             tile_max_zoom=mb.max_zoom,
-            tile_bounds_deg=mb.bounds_deg,
+            tile_bounds_deg=None if mb.bounds_deg is None else list(mb.bounds_deg),
         )
     url = settings.console_tile_url
     return ConsoleSettingsOut(
