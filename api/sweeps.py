@@ -96,6 +96,11 @@ class _ServicePool(LocalBackend):
                     items.pop(ids.get_nowait(), None)  # ids the manager thread will not see
                 except queue.Empty:
                     break
+            # and every cancelled item it still holds (taken off the queue, not yet dropped)
+            for work_id, item in list(items.items()):
+                future = getattr(item, "future", None)
+                if future is not None and future.cancelled():
+                    items.pop(work_id, None)
         processes = getattr(pool, "_processes", None) or {}
         for proc in list(processes.values()):
             with contextlib.suppress(Exception):

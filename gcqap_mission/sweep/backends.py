@@ -325,6 +325,9 @@ class DaskBackend:
                     host="127.0.0.1",
                     scheduler_port=0,
                     dashboard_address=None,
+                    # no dashboard, and its HTTP routes on a free loopback port: without this
+                    # they take 8787, which another cluster (or a notebook) may hold
+                    scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
                     memory_limit=self._memory_limit,
                     silence_logs=logging.WARNING,
                 )

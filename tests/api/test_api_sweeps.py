@@ -423,6 +423,7 @@ def test_a_sweep_runs_on_a_dask_cluster(serve: Callable[..., Any], reference: pd
     with distributed.LocalCluster(
         n_workers=1, threads_per_worker=1, processes=True, host="127.0.0.1",
         dashboard_address=None, scheduler_port=0,
+        scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
     ) as cluster:  # fmt: skip
         address = cluster.scheduler_address
         assert address.startswith("tcp://127.0.0.1:")
