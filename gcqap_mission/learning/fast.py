@@ -24,6 +24,7 @@ from gcqap_mission.learning import _fast_kernels as kern
 from gcqap_mission.learning.env import WaypointEnv
 from gcqap_mission.learning.training import Progress, TrainingResult, epsilon_at, initial_tables
 from gcqap_mission.model.params import BLOCK_ASSIGNMENTS, RadioParams
+from gcqap_mission.model.radio import user_p0_dbm
 from gcqap_mission.model.scenario import LearningParams
 from gcqap_mission.units import db_to_lin, dbm_to_w
 
@@ -56,7 +57,9 @@ class SlotTables:
         # The same numpy expressions as evaluate_slots, element for element.
         tx_dbm = np.minimum(
             radio.p_max_dbm,
-            radio.p0_dbm + radio.alpha_ol * pl + 10.0 * np.log10(radio.resource_blocks),
+            user_p0_dbm(radio, is_priority)
+            + radio.alpha_ol * pl
+            + 10.0 * np.log10(radio.resource_blocks),
         )
         rb = radio.interference == "rb"
         gain = np.ascontiguousarray(db_to_lin(-pl))

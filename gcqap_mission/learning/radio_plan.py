@@ -48,8 +48,8 @@ from gcqap_mission.learning.radio_record import (
     given_setting,
 )
 from gcqap_mission.learning.training import Engine
-from gcqap_mission.model.params import RadioParams, RadioPlanParams
-from gcqap_mission.model.radio import path_loss_db
+from gcqap_mission.model.params import P0_UE_OFFSET_RANGE_DB, RadioParams, RadioPlanParams
+from gcqap_mission.model.radio import path_loss_db, user_p0_dbm
 from gcqap_mission.model.scenario import Scenario
 
 
@@ -143,10 +143,12 @@ class SettingScorer:
         key = (setting, placement)
         if key not in self._power:
             loss = self.table(setting.altitude_m)[np.array(placement, dtype=np.int64)].min(axis=0)
-            radio = self.base
+            radio = self.radio(setting)
             tx_dbm = np.minimum(
                 radio.p_max_dbm,
-                setting.p0_dbm + setting.alpha_ol * loss + 10.0 * np.log10(radio.resource_blocks),
+                user_p0_dbm(radio, self.is_priority)
+                + setting.alpha_ol * loss
+                + 10.0 * np.log10(radio.resource_blocks),
             )
             self._power[key] = float(tx_dbm.mean())
         return (self.objective(setting, placement), self._power[key])
@@ -163,15 +165,16 @@ def p0_span(
 ) -> tuple[float, float]:
     """The P0 range where the setting's alpha changes anything at ``placement``.
 
-    With ``PL_k`` a user's loss to its nearest UAV of the placement, every P0 above
-    ``P_max - alpha min PL`` puts every user at P_max (all the same setting), and below
-    ``P_max - alpha max PL - 60 dB`` every user is 60 dB under P_max (hopeless): the grid stays
-    between, within [lo, hi].
+    With ``PL_k`` a user's loss to its nearest UAV of the placement and ``d_k`` its P0 offset
+    (the priority users' one, else 0), every P0 above ``P_max - min(alpha PL + d)`` puts every
+    user at P_max (all the same setting), and below ``P_max - max(alpha PL + d) - 60 dB`` every
+    user is 60 dB under P_max (hopeless): the grid stays between, within [lo, hi].
     """
     loss = sc.table(s.altitude_m)[np.array(placement, dtype=np.int64)].min(axis=0)
+    reach = s.alpha_ol * loss + np.where(sc.is_priority, s.p0_priority_offset_db, 0.0)
     p_max = sc.base.p_max_dbm
-    top = min(hi, math.ceil(p_max - s.alpha_ol * float(loss.min())))
-    bottom = max(lo, math.floor(p_max - s.alpha_ol * float(loss.max()) - 60.0))
+    top = min(hi, math.ceil(p_max - float(reach.min())))
+    bottom = max(lo, math.floor(p_max - float(reach.max()) - 60.0))
     return (bottom, top) if bottom <= top else (lo, hi)
 
 
@@ -187,7 +190,7 @@ def _p0_line(
         grid = np.append(grid, math.floor(hi))
 
     def at(p0: float) -> RadioSetting:
-        return RadioSetting(p0, s.alpha_ol, s.block_assignment, s.priority_first, s.altitude_m)
+        return replace(s, p0_dbm=p0)
 
     best = min((at(float(p)) for p in grid), key=lambda c: sc.rank(c, placement))
     fine = [best.p0_dbm + d for d in range(-3, 4) if lo <= best.p0_dbm + d <= hi]
@@ -211,25 +214,30 @@ def best_setting(
         if params.power_control:
             cands = []
             for alpha in params.alpha_choices:
-                s = RadioSetting(
-                    cur.p0_dbm, float(alpha), cur.block_assignment, cur.priority_first,
-                    cur.altitude_m,
-                )  # fmt: skip
+                s = replace(cur, alpha_ol=float(alpha))
                 cands.append(_p0_line(sc, s, placement, params.p0_min_dbm, params.p0_max_dbm))
             cands.append(cur)
             cur = min(cands, key=lambda c: sc.rank(c, placement))
+        if params.priority_power and sc.is_priority.any():
+            lo, hi = P0_UE_OFFSET_RANGE_DB
+            # two lines through the current setting: the offset with P0 held (the priority users'
+            # target moves) and, when P0 is decided too, with P0 + offset held (the others' moves)
+            top = cur.p0_dbm + cur.p0_priority_offset_db
+            cands = [cur]
+            for d in range(int(lo), int(hi) + 1):
+                cands.append(replace(cur, p0_priority_offset_db=float(d)))
+                if params.power_control and params.p0_min_dbm <= top - d <= params.p0_max_dbm:
+                    cands.append(replace(cur, p0_dbm=top - d, p0_priority_offset_db=float(d)))
+            cur = min(cands, key=lambda c: sc.rank(c, placement))
         if params.block_plan and rb:
             cands = [
-                RadioSetting(cur.p0_dbm, cur.alpha_ol, a, pf, cur.altitude_m)
+                replace(cur, block_assignment=a, priority_first=pf)
                 for a in params.assignments
                 for pf in (False, True)
             ] + [cur]
             cur = min(cands, key=lambda c: sc.rank(c, placement))
         if params.altitude:
-            cands = [
-                RadioSetting(cur.p0_dbm, cur.alpha_ol, cur.block_assignment, cur.priority_first, h)
-                for h in altitudes
-            ] + [cur]
+            cands = [replace(cur, altitude_m=h) for h in altitudes] + [cur]
             cur = min(cands, key=lambda c: sc.rank(c, placement))
         val = sc.rank(cur, placement)
         if cur == before or val >= cur_val:
@@ -275,6 +283,8 @@ def decided_names(params: RadioPlanParams, rb: bool) -> tuple[str, ...]:
     names = []
     if params.power_control:
         names.append("power_control")
+    if params.priority_power:
+        names.append("priority_power")
     if params.block_plan and rb:
         names.append("block_plan")
     if params.altitude:

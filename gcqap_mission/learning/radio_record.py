@@ -22,6 +22,9 @@ class RadioSetting:
     block_assignment: str
     priority_first: bool
     altitude_m: float
+    p0_priority_offset_db: float = (
+        0.0  # the priority users' UE-specific P0 offset, docs/MODEL.md (M27)
+    )
 
     def radio(self, base: RadioParams) -> RadioParams:
         return base.model_copy(
@@ -30,8 +33,16 @@ class RadioSetting:
                 "alpha_ol": self.alpha_ol,
                 "block_assignment": self.block_assignment,
                 "priority_first": self.priority_first,
+                "p0_priority_offset_db": self.p0_priority_offset_db,
             }
         )
+
+    def power_text(self) -> str:
+        """P0 and alpha as the summaries write them (with the priority users' offset, if any)."""
+        text = f"P0 {self.p0_dbm:g} dBm, alpha {self.alpha_ol:g}"
+        if self.p0_priority_offset_db != 0.0:
+            text += f", priority P0 {self.p0_priority_offset_db:+g} dB"
+        return text
 
 
 @dataclass(frozen=True, slots=True)
@@ -53,7 +64,7 @@ class RadioDecision:
     def rows(self) -> list[tuple[str, str]]:
         """(quantity, value) rows of the plan summary: each setting, decided or given."""
         s = self.setting
-        power = "power_control" in self.decided
+        power = "power_control" in self.decided or "priority_power" in self.decided
         blocks = "block_plan" in self.decided
         alt = "altitude" in self.decided
 
@@ -63,7 +74,7 @@ class RadioDecision:
         out = [
             (
                 f"radio plan: open-loop power ({how(power)})",
-                f"P0 {s.p0_dbm:g} dBm, alpha {s.alpha_ol:g}",
+                s.power_text(),
             ),
             (
                 f"radio plan: blocks ({how(blocks)})",
@@ -87,7 +98,7 @@ class RadioDecision:
             out.append(
                 (
                     "oracle's radio setting",
-                    f"P0 {o.p0_dbm:g} dBm, alpha {o.alpha_ol:g}, {o.block_assignment}"
+                    f"{o.power_text()}, {o.block_assignment}"
                     + (", priority first" if o.priority_first else "")
                     + f", {o.altitude_m:g} m",
                 )
@@ -129,18 +140,26 @@ class RadioDecision:
 
 
 def _setting_dict(s: RadioSetting) -> dict[str, Any]:
-    return {
+    out: dict[str, Any] = {
         "p0_dbm": s.p0_dbm,
         "alpha_ol": s.alpha_ol,
         "block_assignment": s.block_assignment,
         "priority_first": s.priority_first,
         "altitude_m": s.altitude_m,
     }
+    if s.p0_priority_offset_db != 0.0:  # left out at 0, as in the scenario (plan files before it)
+        out["p0_priority_offset_db"] = s.p0_priority_offset_db
+    return out
 
 
 def given_setting(radio: RadioParams, altitude_m: float) -> RadioSetting:
     return RadioSetting(
-        radio.p0_dbm, radio.alpha_ol, radio.block_assignment, radio.priority_first, altitude_m
+        radio.p0_dbm,
+        radio.alpha_ol,
+        radio.block_assignment,
+        radio.priority_first,
+        altitude_m,
+        radio.p0_priority_offset_db,
     )
 
 

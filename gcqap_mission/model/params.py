@@ -23,6 +23,9 @@ class Frozen(BaseModel):
     model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)
 
 
+P0_UE_OFFSET_RANGE_DB: tuple[float, float] = (-8.0, 7.0)  # 3GPP TS 36.213 p0-UE-PUSCH
+
+
 class RadioParams(Frozen):
     """The uplink radio model of one slot (docs/MODEL.md section 2).
 
@@ -92,6 +95,14 @@ class RadioParams(Frozen):
         description="a cell ranks its priority users before the others (they get its blocks "
         "first, before any block is reused inside the cell)",
     )
+    p0_priority_offset_db: float = Field(
+        0.0,
+        ge=P0_UE_OFFSET_RANGE_DB[0],
+        le=P0_UE_OFFSET_RANGE_DB[1],
+        exclude_if=lambda v: v == 0.0,
+        description="the UE-specific P0 offset of priority users (3GPP's P0-UE-PUSCH, -8 to 7 "
+        "dB): their open-loop target is P0 plus this, the others' P0 (docs/MODEL.md (M27))",
+    )
 
     @property
     def k0_db(self) -> float:
@@ -137,6 +148,11 @@ class RadioPlanParams(Frozen):
     power_control: bool = Field(
         True, description="decide the open-loop P0 and alpha_OL, network-wide"
     )
+    priority_power: bool = Field(
+        True,
+        description="decide the priority users' UE-specific P0 offset (p0_priority_offset_db, "
+        "in 1 dB steps over 3GPP's -8 to 7 dB), weighed by mu_pr",
+    )
     block_plan: bool = Field(
         True,
         description="decide the block assignment (among `assignments`) and whether priority "
@@ -173,6 +189,7 @@ class RadioPlanParams(Frozen):
 
 __all__ = [
     "ALPHA_CHOICES",
+    "P0_UE_OFFSET_RANGE_DB",
     "BLOCK_ASSIGNMENTS",
     "BlockAssignment",
     "Frozen",

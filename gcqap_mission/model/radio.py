@@ -163,6 +163,19 @@ class _Uplink:
     bandwidth_hz: float
 
 
+def user_p0_dbm(params: RadioParams, is_priority: BoolArray | None) -> float | FloatArray:
+    """The open-loop target of each user, docs/MODEL.md (M27): P0, plus the UE-specific offset
+    for priority users. A scalar (the letter's one P0) while the offset is 0; else (K,)."""
+    if params.p0_priority_offset_db == 0.0:
+        return params.p0_dbm
+    if is_priority is None:
+        raise ConfigError(
+            "p0_priority_offset_db needs the users' priority labels", field="is_priority"
+        )
+    offset = np.where(np.asarray(is_priority, dtype=bool), params.p0_priority_offset_db, 0.0)
+    return params.p0_dbm + offset  # type: ignore[no-any-return]
+
+
 def _uplink(
     path_loss_db_bnk: FloatArray,
     fading_bnk: FloatArray | None,
@@ -181,7 +194,9 @@ def _uplink(
     pl_serving = np.take_along_axis(pl, serving[:, None, :], axis=1)[:, 0, :]
     tx_dbm = np.minimum(
         params.p_max_dbm,
-        params.p0_dbm + params.alpha_ol * pl_serving + 10.0 * np.log10(params.resource_blocks),
+        user_p0_dbm(params, is_priority)
+        + params.alpha_ol * pl_serving
+        + 10.0 * np.log10(params.resource_blocks),
     )
     tx_w = dbm_to_w(tx_dbm)
     rx_w = tx_w[:, None, :] * gain  # (B, N, K) power of user k received at UAV n

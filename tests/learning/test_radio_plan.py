@@ -4,10 +4,12 @@ from __future__ import annotations
 
 import itertools
 import math
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import pytest
+from pydantic import ValidationError
 
 from gcqap_mission import Scenario
 from gcqap_mission.learning.radio_plan import (
@@ -16,11 +18,14 @@ from gcqap_mission.learning.radio_plan import (
     best_setting,
     p0_span,
 )
+from gcqap_mission.learning.fast import SlotTables
 from gcqap_mission.learning.radio_record import RadioSetting
 from gcqap_mission.model.params import ALPHA_CHOICES, RadioParams, RadioPlanParams
+from gcqap_mission.model.radio import evaluate_uplink, path_loss_db
 from gcqap_mission.plan_file import Plan, plans_equal
 from gcqap_mission.planner import plan
 from gcqap_mission.presets import preset_scenario
+from gcqap_mission.units import dbm_to_w
 
 FIXTURES = Path(__file__).resolve().parents[1] / "fixtures"
 SMALL = {
@@ -50,7 +55,9 @@ def test_the_search_recovers_the_brute_force_best_setting(seed, assignments):
     rng, points, users, is_pr = _small_world(seed)
     # rb_count 12 < K: cells share blocks, so the block plan and the power both matter
     radio = RadioParams(interference="rb", rb_count=12, mu_pr=40.0)
-    params = RadioPlanParams(assignments=assignments, altitude_step_m=35.0, samples=16)
+    params = RadioPlanParams(
+        assignments=assignments, altitude_step_m=35.0, samples=16, priority_power=False
+    )
     fading = rng.standard_exponential((16, points.shape[0], users.shape[0]))
     keys = rng.random((16, users.shape[0]))
     sc = SettingScorer(points, users, is_pr, radio, num_uavs=2, fading=fading, keys=keys)
@@ -71,6 +78,47 @@ def test_the_search_recovers_the_brute_force_best_setting(seed, assignments):
     assert sc.objective(found, placement) < sc.objective(start, placement)
 
 
+@pytest.mark.parametrize("seed", [1003, 1004])
+def test_the_search_recovers_the_brute_force_best_priority_offset(seed):
+    """With the priority users' UE-specific P0 offset decided too, the descent finds the best
+    (P0, offset) pair of a brute force over both grids (alpha, blocks and altitude held)."""
+    rng, points, users, is_pr = _small_world(seed)
+    radio = RadioParams(interference="rb", rb_count=12, mu_pr=40.0)
+    params = RadioPlanParams(alpha_choices=(0.8,), block_plan=False, altitude=False, samples=16)
+    fading = rng.standard_exponential((16, points.shape[0], users.shape[0]))
+    keys = rng.random((16, users.shape[0]))
+    sc = SettingScorer(points, users, is_pr, radio, num_uavs=2, fading=fading, keys=keys)
+    placement = (1, 5)
+    start = RadioSetting(-80.0, 0.8, "random", False, 100.0)
+    found = best_setting(sc, start, placement, params, altitudes=(100.0,), rb=True)
+    best = math.inf
+    for d in range(-8, 8):
+        probe = RadioSetting(0.0, 0.8, "random", False, 100.0, float(d))
+        lo, hi = p0_span(sc, probe, placement, -126.0, 24.0)
+        for p0 in range(int(lo), int(hi) + 1):
+            best = min(best, sc.objective(replace(probe, p0_dbm=float(p0)), placement))
+    assert sc.objective(found, placement) == pytest.approx(best, abs=1e-12)
+
+
+def test_the_priority_offset_moves_only_the_priority_users_power():
+    """(M27): a priority user's open-loop power is P0 + offset + alpha PL, the others' P0 + alpha
+    PL, both capped at P_max; the kernels' tables and the numpy reference agree."""
+    users = np.array([[0.0, 0.0], [300.0, 0.0], [600.0, 0.0]])
+    is_pr = np.array([True, False, True])
+    radio = RadioParams(p0_dbm=-100.0, alpha_ol=1.0, p0_priority_offset_db=6.0)
+    pl = path_loss_db(np.array([[0.0, 0.0]]), users, altitude_m=100.0, params=radio)[0]
+    want = np.minimum(23.0, -100.0 + pl + np.where(is_pr, 6.0, 0.0))
+    tables = SlotTables.build(pl[None], is_pr, radio, 1)
+    np.testing.assert_array_equal(tables.tx_w[0], dbm_to_w(want))
+    report = evaluate_uplink(np.array([[0.0, 0.0]]), users, is_pr, altitude_m=100.0, params=radio)
+    np.testing.assert_array_equal(report.tx_power_dbm, want)
+    plain = RadioParams(p0_dbm=-100.0, alpha_ol=1.0)
+    assert plain.model_dump() == RadioParams().model_copy(update={"p0_dbm": -100.0}).model_dump()
+    assert "p0_priority_offset_db" not in plain.model_dump_json()
+    with pytest.raises(ValidationError, match="p0_priority_offset_db"):
+        RadioParams(p0_priority_offset_db=8.0)
+
+
 def test_the_p0_span_leaves_out_only_settings_equal_to_its_ends():
     rng, points, users, is_pr = _small_world(1002)
     radio = RadioParams(interference="rb", rb_count=30)
@@ -88,7 +136,7 @@ def test_operational_plans_decide_their_radio_plan_and_fly_it():
     p = plan(preset_scenario("operational", SMALL), scheme="qap", seed=1000, oracle=False)
     d = p.radio_plan
     assert d is not None
-    assert set(d.decided) == {"power_control", "block_plan", "altitude"}
+    assert set(d.decided) == {"power_control", "priority_power", "block_plan", "altitude"}
     sc = p.scenario
     # the plan's scenario holds the decided values: evaluation, missions and re-plans use them
     assert sc.radio.p0_dbm == d.setting.p0_dbm and sc.radio.alpha_ol == d.setting.alpha_ol
@@ -120,7 +168,7 @@ def test_an_operator_fixes_a_setting_and_the_planner_plans_the_rest():
     )
     p = plan(fixed, scheme="qap", seed=1001, oracle=False)
     assert p.radio_plan is not None
-    assert p.radio_plan.decided == ("block_plan", "altitude")
+    assert p.radio_plan.decided == ("priority_power", "block_plan", "altitude")
     assert (p.scenario.radio.p0_dbm, p.scenario.radio.alpha_ol) == (-70.0, 0.8)
 
 

@@ -109,6 +109,7 @@ def test_new_fields_are_validated_and_left_out_of_the_json_at_their_defaults():
         "noise_figure_db",
         "block_assignment",
         "priority_first",
+        "p0_priority_offset_db",
     }
     with pytest.raises(ValidationError, match="block_assignment"):
         RadioParams(block_assignment="spread")  # type: ignore[arg-type]
