@@ -12,13 +12,13 @@ import pytest
 from pydantic import ValidationError
 
 from gcqap_mission import Scenario
+from gcqap_mission.learning.fast import SlotTables
 from gcqap_mission.learning.radio_plan import (
     SettingScorer,
     altitude_levels,
     best_setting,
     p0_span,
 )
-from gcqap_mission.learning.fast import SlotTables
 from gcqap_mission.learning.radio_record import RadioSetting
 from gcqap_mission.model.params import ALPHA_CHOICES, RadioParams, RadioPlanParams
 from gcqap_mission.model.radio import evaluate_uplink, path_loss_db
