@@ -248,21 +248,22 @@ class OracleOut(BaseModel):
 
 
 class RadioSettingOut(BaseModel):
+    """One radio setting, read from the library's record field by field (one definition)."""
+
+    model_config = ConfigDict(from_attributes=True)
+
     p0_dbm: float = Field(description="open-loop power control target P0 per block")
     alpha_ol: float = Field(description="open-loop compensation factor")
     block_assignment: str = Field(description="lowest, random or coordinated")
     priority_first: bool
     altitude_m: float = Field(description="the fleet's altitude above home")
+    p0_priority_offset_db: float = Field(
+        description="the priority users' UE-specific P0 offset (their target is P0 plus this)"
+    )
 
     @classmethod
     def from_domain(cls, s: RadioSetting) -> RadioSettingOut:
-        return cls(
-            p0_dbm=s.p0_dbm,
-            alpha_ol=s.alpha_ol,
-            block_assignment=s.block_assignment,
-            priority_first=s.priority_first,
-            altitude_m=s.altitude_m,
-        )
+        return cls.model_validate(s)
 
 
 class RadioPlanOut(BaseModel):

@@ -42,6 +42,7 @@ FLOAT_FIGURES = (
     "flown_altitude_m",
     "p0_dbm",
     "alpha_ol",
+    "p0_priority_offset_db",
 )
 INT_FIGURES = ("candidate_count", "waypoint_count", "user_count", "priority_user_count")
 ORACLE_FLAGS = ("oracle_tuples_scored", "oracle_exhaustive")
@@ -201,6 +202,7 @@ def run_task(task: Task) -> dict[str, Any]:
         out["flown_altitude_m"] = float(p.scenario.altitude_m)
         out["p0_dbm"] = float(p.scenario.radio.p0_dbm)
         out["alpha_ol"] = float(p.scenario.radio.alpha_ol)
+        out["p0_priority_offset_db"] = float(p.scenario.radio.p0_priority_offset_db)
         out["candidate_count"] = int(p.candidate_count)
         out["waypoint_count"] = len(p.waypoints_m)
         out["user_count"] = len(p.is_priority)

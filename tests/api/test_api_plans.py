@@ -134,10 +134,12 @@ async def test_operational_summary_carries_the_radio_plan_and_the_oracle_check(
     job = await _submit_wait(client, body)
     s = job["summary"]
     r = s["radio_plan"]
-    assert set(r["decided"]) == {"power_control", "block_plan", "altitude"}
+    assert set(r["decided"]) == {"power_control", "priority_power", "block_plan", "altitude"}
     stored = Plan.from_json((await client.get(f"/plans/{job['id']}/plan")).content)
     assert stored.radio_plan is not None
     assert r["setting"]["p0_dbm"] == stored.scenario.radio.p0_dbm
+    offset = stored.scenario.radio.p0_priority_offset_db
+    assert r["setting"]["p0_priority_offset_db"] == offset
     assert r["setting"]["altitude_m"] == stored.scenario.altitude_m
     assert r["given"]["p0_dbm"] == -80.0  # the scenario's own value
     assert s["above_oracle"] == stored.above_oracle

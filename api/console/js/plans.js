@@ -370,6 +370,9 @@ function summaryTable(s) {
     const st = r.setting;
     out.push(h("p", { class: "muted", "data-testid": "radio-plan", text:
       `Radio plan: P0 ${st.p0_dbm} dBm, alpha ${st.alpha_ol} (${how("power_control")}); ` +
+      (st.p0_priority_offset_db
+        ? `priority users' P0 ${st.p0_priority_offset_db > 0 ? "+" : ""}${st.p0_priority_offset_db} dB (${how("priority_power")}); `
+        : "") +
       `blocks ${st.block_assignment}${st.priority_first ? ", priority first" : ""} (${how("block_plan")}); ` +
       `altitude ${st.altitude_m} m (${how("altitude")}); objective ${fmt(r.objective_given, 3)} at the ` +
       `scenario's own settings, ${fmt(r.objective, 3)} planned.` }));
