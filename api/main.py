@@ -25,7 +25,7 @@ from api.config import Settings, get_settings
 from api.errors import install_error_handlers
 from api.events import EventBus
 from api.fleet import Fleet
-from api.flights import Flights
+from api.services.flights import Flights
 from api.jobs import PlanJobs
 from api.metrics import HttpMetrics, ServiceMetrics
 from api.middleware import AuditLog, BodyLimit, HostAllowList, LoadShed
