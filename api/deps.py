@@ -9,8 +9,8 @@ from fastapi import Depends, Request
 from api.config import Settings, get_settings
 from api.events import EventBus
 from api.fleet import Fleet
-from api.services.flights import Flights
 from api.jobs import PlanJobs
+from api.services.flights import Flights
 from api.store import PlanStore
 
 

@@ -25,20 +25,26 @@ from api.config import Settings, get_settings
 from api.errors import install_error_handlers
 from api.events import EventBus
 from api.fleet import Fleet
-from api.services.flights import Flights
 from api.jobs import PlanJobs
 from api.metrics import HttpMetrics, ServiceMetrics
 from api.middleware import AuditLog, BodyLimit, HostAllowList, LoadShed
+from api.problems import error_out
 from api.routes import admin, console, events, health, missions, plans, vehicles
 from api.routes import flights as flight_routes
 from api.routes import sweeps as sweep_routes
 from api.schemas import summarize
+from api.services.flights import Flights
 from api.store import PlanStore, SweepStore
 from api.sweeps import SweepRunner
 
 _log = logging.getLogger(__name__)
 
 API_PREFIX = "/v1"
+
+
+def _error_doc(exc: BaseException) -> dict[str, Any]:
+    """A failure as a flight's record keeps it: the error table's body of the exception."""
+    return error_out(exc).model_dump(exclude_none=True)
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:
@@ -73,7 +79,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             link_timeout_s=s.link_timeout_s,
             upload_timeout_s=s.upload_timeout_s,
         )
-        flights = Flights(fleet, bus=bus, jobs=jobs, limits=s.limits())
+        flights = Flights(fleet, bus=bus, describe_error=_error_doc, jobs=jobs, limits=s.limits())
 
         def on_sweep(sweep_id: str, event: str, data: dict[str, Any]) -> None:
             bus.publish(f"sweep.{event}", data, sweep_id=sweep_id)

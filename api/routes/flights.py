@@ -6,7 +6,6 @@ from __future__ import annotations
 from typing import Annotated, Any
 
 from fastapi import APIRouter, Query, Request, Response, status
-from fastapi.concurrency import run_in_threadpool
 
 from api.auth import OperatorKey, ViewerKey, audit_context
 from api.deps import FlightsDep
@@ -56,7 +55,7 @@ async def list_flights(
     limit: Annotated[int, Query(ge=1, le=1000)] = 100,
 ) -> list[FlightOut]:
     """Flights, newest first (stored state; ``GET /v1/flights/{id}`` is live)."""
-    jobs = await run_in_threadpool(flights.fleet.store.flights, plan_id, limit)
+    jobs = await flights.stored(plan_id, limit)
     return [FlightOut.from_domain(j) for j in jobs]
 
 
@@ -75,7 +74,7 @@ async def command_flight(
     flight or the listed vehicles; each acknowledged or reported failed per vehicle."""
     async with released_slot(http.scope):
         results = await flights.command(flight_id, body.command, body.vehicles)
-    return [CommandResultOut.model_validate(r) for r in results]
+    return [CommandResultOut.model_validate(r.model_dump()) for r in results]
 
 
 @router.post("/{flight_id}/swap", responses={**NOT_FOUND, **CONFLICT})
@@ -93,4 +92,4 @@ async def swap_flight(
     audit_context(http)["target"] = flight_id
     async with released_slot(http.scope):
         swapped = await flights.swap(flight_id, body.plan_id, by=key.name)
-    return SwapOut.model_validate(swapped)
+    return SwapOut.model_validate(swapped.model_dump())
