@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from itertools import combinations
 from typing import Protocol
@@ -415,6 +416,41 @@ class _Race:
     raced: int
 
 
+def placement_descent(
+    score: Callable[[IntArray], FloatArray],
+    start: IntArray,
+    start_score: float,
+    num_waypoints: int,
+    *,
+    seen: dict[tuple[int, ...], float] | None = None,
+) -> tuple[IntArray, float, int]:
+    """Coordinate descent over placements: each UAV in turn moved to the waypoint (not held by
+    another) whose placement ``score`` rates lowest, the others held, until none moves.
+
+    ``score`` maps (T, N) placements to (T,) objectives; every placement scored is written to
+    ``seen`` (sorted tuple -> score) when given. Returns the placement (sorted), its score and
+    the number of placements scored.
+    """
+    cur, cur_score, scored = start, start_score, 0
+    improved = True
+    while improved:
+        improved = False
+        for i in range(cur.size):
+            others = np.delete(cur, i)
+            cands = np.setdiff1d(np.arange(num_waypoints), others)
+            trial = np.repeat(cur[None], cands.size, axis=0)
+            trial[:, i] = cands
+            sc = score(trial)
+            scored += cands.size
+            if seen is not None:
+                for t, v in zip(trial, sc, strict=True):
+                    seen[tuple(sorted(int(x) for x in t))] = float(v)
+            j = int(np.argmin(sc))
+            if sc[j] < cur_score - 1e-12:
+                cur, cur_score, improved = np.sort(trial[j]), float(sc[j]), True
+    return cur, cur_score, scored
+
+
 def _best_placement(
     scorer: _Scorer,
     m: int,
@@ -445,21 +481,12 @@ def _best_placement(
             cur = np.sort(rng.choice(m, size=num_uavs, replace=False))
             cur_score = float(scorer.samples(cur[None], fading, keys).mean())
             screened[tuple(int(v) for v in cur)] = cur_score
-            improved = True
-            while improved:
-                improved = False
-                for i in range(num_uavs):
-                    others = np.delete(cur, i)
-                    cands = np.setdiff1d(np.arange(m), others)
-                    trial = np.repeat(cur[None], cands.size, axis=0)
-                    trial[:, i] = cands
-                    sc = scorer.samples(trial, fading, keys).mean(axis=1)
-                    scored += cands.size
-                    for t, v in zip(trial, sc, strict=True):
-                        screened[tuple(sorted(int(x) for x in t))] = float(v)
-                    j = int(np.argmin(sc))
-                    if sc[j] < cur_score - 1e-12:
-                        cur, cur_score, improved = np.sort(trial[j]), float(sc[j]), True
+
+            def score(trial: IntArray) -> FloatArray:
+                return scorer.samples(trial, fading, keys).mean(axis=1)  # type: ignore[no-any-return]
+
+            _, _, n_scored = placement_descent(score, cur, cur_score, m, seen=screened)
+            scored += n_scored
     # the race: leading candidates (ties by tuple order) on fresh draws
     leaders = sorted(screened.items(), key=lambda kv: (kv[1], kv[0]))[: params.race_candidates]
     cand = np.array([t for t, _ in leaders], dtype=np.int64).reshape(-1, num_uavs)

@@ -38,6 +38,7 @@ from gcqap_mission.learning.evaluate import (
     OracleResult,
     fading_rows,
     moving_user_tables,
+    placement_descent,
     static_oracle,
 )
 from gcqap_mission.learning.fast import OracleScorer, SlotTables, block_orders
@@ -262,20 +263,11 @@ def proxy_placement(
         )
         vals = sc.objectives(setting, np.ascontiguousarray(trial, dtype=np.int64))
         chosen.append(int(free[int(np.argmin(vals))]))
-    cur = np.array(sorted(chosen), dtype=np.int64)
-    cur_val = sc.objective(setting, tuple(int(v) for v in cur))
-    improved = True
-    while improved:
-        improved = False
-        for i in range(n):
-            others = np.delete(cur, i)
-            cands = np.setdiff1d(np.arange(num_waypoints), others)
-            trial = np.repeat(cur[None], cands.size, axis=0)
-            trial[:, i] = cands
-            vals = sc.objectives(setting, trial)
-            j = int(np.argmin(vals))
-            if vals[j] < cur_val - 1e-12:
-                cur, cur_val, improved = np.sort(trial[j]), float(vals[j]), True
+    start = np.array(sorted(chosen), dtype=np.int64)
+    start_val = sc.objective(setting, tuple(int(v) for v in start))
+    cur, _, _ = placement_descent(
+        lambda trial: sc.objectives(setting, trial), start, start_val, num_waypoints
+    )
     return tuple(int(v) for v in cur)
 
 
