@@ -74,7 +74,7 @@ bench-api: $(STAMP)
 # The reliability and security campaign: loopback only, stops by itself (about 22 min here).
 SOAK_ARGS ?=
 soak: $(STAMP)
-	$(PY) -m soak $(SOAK_ARGS)
+	$(PY) -m tests.soak $(SOAK_ARGS)
 
 clean:
 	rm -rf $(VENV) build *.egg-info .pytest_cache .mypy_cache .ruff_cache

@@ -15,12 +15,12 @@ from typing import Any
 
 import httpx
 import pytest
-from pg import PostgresServer, why_unavailable
 
 from api.config import Settings
 from api.main import create_app
-from api.soak.harness import FAST_SCENARIO, silent_vehicle
 from api.store import PlanStore
+from tests.soak.harness import FAST_SCENARIO, silent_vehicle
+from tests.support.postgres import PostgresServer, why_unavailable
 
 # Small enough to plan in well under a second (oracle off), big enough to be a real plan: the
 # campaign's own fast scenario, one definition for both.

@@ -17,10 +17,10 @@ from pathlib import Path
 from typing import Any
 
 import httpx
-from served import Served
 
 from api.demo.processes import free_udp_base_port, sim_vehicles
 from api.store import PlanStore
+from tests.support.service import Served
 
 CHROMIUM = Path("/usr/bin/chromium")
 CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",

@@ -13,7 +13,7 @@ import pytest
 
 from api.cli import aligned
 from tests.api.conftest import small_body
-from tests.api.served import Served, clean_env, cli
+from tests.support.service import Served, clean_env, cli
 
 
 @pytest.mark.integration

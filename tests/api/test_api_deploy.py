@@ -12,10 +12,10 @@ from pathlib import Path
 import httpx
 import pytest
 from conftest import long_body, small_body
-from served import Served, cli
 
 from api.config import Settings
 from api.store import PlanStore
+from tests.support.service import Served, cli
 
 DEPLOY = Path(__file__).resolve().parents[2] / "deploy"
 

@@ -14,8 +14,8 @@ from conftest import SilentUrl, small_body
 
 from api.config import Settings
 from api.main import create_app
-from api.server import serve_in_thread
 from api.store import PlanStore
+from tests.support.server import serve_in_thread
 
 pytestmark = pytest.mark.integration
 

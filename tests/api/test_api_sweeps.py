@@ -18,13 +18,13 @@ import httpx
 import pandas as pd
 import pytest
 from conftest import SMALL_SCENARIO, ClientFactory
-from served import Served, cli
 
 from api.config import Settings
 from api.main import create_app
-from api.server import serve_in_thread
 from api.store import PlanStore, SweepStore
 from gcqap_mission.sweep import TIMING_COLUMNS, aggregate, read_rows, run_sweep, spec_from_dict
+from tests.support.server import serve_in_thread
+from tests.support.service import Served, cli
 
 TINY = SMALL_SCENARIO  # a plan in a fraction of a second
 # 2 cells x 2 seeds

@@ -12,13 +12,13 @@ import sys
 import time
 from collections.abc import Sequence
 
-from soak.fuzz import run_fuzz
-from soak.hooks import PENDING, service_parts
-from soak.links import run_link_fuzz
-from soak.report import Row, format_rows
-from soak.safety import run_safety
-from soak.signing import run_signing
-from soak.uploads import run_uploads
+from tests.soak.fuzz import run_fuzz
+from tests.soak.hooks import PENDING, service_parts
+from tests.soak.links import run_link_fuzz
+from tests.soak.report import Row, format_rows
+from tests.soak.safety import run_safety
+from tests.soak.signing import run_signing
+from tests.soak.uploads import run_uploads
 
 PARTS = ("fuzz", "link-fuzz", "signing", "uploads", "safety")
 FULL = {

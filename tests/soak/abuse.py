@@ -32,8 +32,8 @@ from typing import Any
 
 import httpx
 
-from api.soak.harness import Service, auth, fast_plan, make_keys
-from soak.report import Row, percentile
+from tests.soak.harness import Service, auth, fast_plan, make_keys
+from tests.soak.report import Row, percentile
 
 MB = 1 << 20
 HEALTH_P99_S = 0.100

@@ -24,7 +24,8 @@ from pathlib import Path
 
 import httpx
 
-from api.soak.harness import (
+from api.store import ROLES
+from tests.soak.harness import (
     Service,
     Vehicles,
     auth,
@@ -33,8 +34,7 @@ from api.soak.harness import (
     register_vehicles,
     silent_vehicle,
 )
-from api.store import ROLES
-from soak.report import Row
+from tests.soak.report import Row
 
 HANG_S = 30.0
 EXCLUDED_CHECKS = ("positive_data_acceptance",)
@@ -110,7 +110,7 @@ async def _schemathesis(
         "--report", "ndjson", "--report-ndjson-path", str(report),
         "--phases", "examples,fuzzing" if quick else "examples,coverage,fuzzing,stateful",
     ]  # fmt: skip
-    env = {"SCHEMATHESIS_HOOKS": "api.soak.st_hooks", "SOAK_PROTECTED_KEYS": ",".join(protected),
+    env = {"SCHEMATHESIS_HOOKS": "tests.soak.st_hooks", "SOAK_PROTECTED_KEYS": ",".join(protected),
            "SOAK_OWN_VEHICLE_URLS": ",".join(own_urls)}  # fmt: skip
     proc = await asyncio.create_subprocess_exec(
         *cmd, stdout=asyncio.subprocess.DEVNULL, stderr=asyncio.subprocess.DEVNULL,

@@ -28,7 +28,7 @@ from pathlib import Path
 
 import httpx
 
-from api.soak.harness import (
+from tests.soak.harness import (
     UNFINISHED,
     Postgres,
     Service,
@@ -41,7 +41,7 @@ from api.soak.harness import (
     postgres_bin,
     register_vehicles,
 )
-from soak.report import Row
+from tests.soak.report import Row
 
 FINISHED = {"done", "failed", "cancelled", "aborted"}
 RELINK_S = 30.0

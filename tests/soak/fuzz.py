@@ -38,8 +38,8 @@ from gcqap_mission.mission.items import MissionItem, MissionType
 from sim_vehicle.config import VehicleConfig
 from sim_vehicle.fleet import SimFleet
 from sim_vehicle.mission_server import _validate_plan
-from soak.raw import read_plan
-from soak.report import Row
+from tests.soak.raw import read_plan
+from tests.soak.report import Row
 
 KEY = hashlib.sha256(b"gcqap soak key").digest()
 HOST = "127.0.0.1"

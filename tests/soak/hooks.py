@@ -10,10 +10,10 @@ from __future__ import annotations
 import importlib
 from collections.abc import Awaitable, Callable
 
-from soak.report import Row
+from tests.soak.report import Row
 
 PartFn = Callable[[bool, int], Awaitable[list[Row]]]
-SERVICE_PARTS_MODULE = "api.soak"
+SERVICE_PARTS_MODULE = "tests.soak.parts"
 PENDING = ("api-fuzz", "resource-abuse", "crash-consistency")
 
 

@@ -36,13 +36,13 @@ from typing import Any
 import httpx
 from pymavlink.dialects.v20 import common as mav2
 
-from api.soak.abuse import Prober
-from api.soak.harness import Service, auth, fast_plan, finished, links_up, make_keys
 from gcqap_mission.mission.items import MissionType
 from sim_vehicle.config import VehicleConfig
 from sim_vehicle.fleet import SimFleet
-from soak.fuzz import KEY, MSG_IDS, FrameMaker
-from soak.report import Row
+from tests.soak.abuse import Prober
+from tests.soak.fuzz import KEY, MSG_IDS, FrameMaker
+from tests.soak.harness import Service, auth, fast_plan, finished, links_up, make_keys
+from tests.soak.report import Row
 
 HOST = "127.0.0.1"
 HANG_S = 1.0  # an answer slower than this during the fuzz counts as a hang

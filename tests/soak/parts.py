@@ -2,11 +2,11 @@
 
 ``PARTS`` (name -> ``async (quick, seed) -> rows``) is what ``soak.hooks`` picks up:
 
-- ``api-fuzz`` (:mod:`api.soak.fuzz`): schemathesis against the service's own OpenAPI document,
+- ``api-fuzz`` (:mod:`tests.soak.api_fuzz`): schemathesis against the service's own OpenAPI document,
   with a key of each role, on a real uvicorn process;
-- ``resource-abuse`` (:mod:`api.soak.abuse`): huge bodies, huge and non-finite numbers, deep JSON,
+- ``resource-abuse`` (:mod:`tests.soak.abuse`): huge bodies, huge and non-finite numbers, deep JSON,
   a flood of requests, while ``/v1/health`` is timed and the server's memory is watched;
-- ``crash-consistency`` (:mod:`api.soak.crash`): SIGKILL of the service in the middle of plan
+- ``crash-consistency`` (:mod:`tests.soak.crash`): SIGKILL of the service in the middle of plan
   jobs, uploads and flights, on SQLite and on PostgreSQL, then restart and check.
 
 Every part starts and stops its own processes (the service, simulated vehicles, a PostgreSQL
@@ -25,19 +25,19 @@ PartFn = Callable[[bool, int], Awaitable["list[Row]"]]
 
 
 async def _api_fuzz(quick: bool, seed: int) -> list[Row]:
-    from api.soak.fuzz import run_api_fuzz
+    from tests.soak.api_fuzz import run_api_fuzz
 
     return await run_api_fuzz(quick, seed)
 
 
 async def _resource_abuse(quick: bool, seed: int) -> list[Row]:
-    from api.soak.abuse import run_resource_abuse
+    from tests.soak.abuse import run_resource_abuse
 
     return await run_resource_abuse(quick, seed)
 
 
 async def _crash_consistency(quick: bool, seed: int) -> list[Row]:
-    from api.soak.crash import run_crash_consistency
+    from tests.soak.crash import run_crash_consistency
 
     return await run_crash_consistency(quick, seed)
 

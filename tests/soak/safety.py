@@ -31,7 +31,7 @@ from gcqap_mission.mission.geo import e7_to_local, local_to_e7
 from gcqap_mission.mission.items import MavCmd, MissionItem
 from gcqap_mission.mission.limits import FlightLimits, leg_time_s, validate_mission
 from gcqap_mission.model.scenario import Scenario
-from soak.report import Row
+from tests.soak.report import Row
 
 BREAKS = ("outside_fence", "altitude", "speed", "long_leg", "sequence")
 TOL_M = 0.05

@@ -28,9 +28,9 @@ from gcqap_mission.mavlink.codec import Codec, Signing
 from gcqap_mission.mission.items import MissionType
 from sim_vehicle.config import VehicleConfig
 from sim_vehicle.fleet import SimFleet
-from soak.fuzz import KEY, waypoints
-from soak.raw import read_plan
-from soak.report import Row
+from tests.soak.fuzz import KEY, waypoints
+from tests.soak.raw import read_plan
+from tests.soak.report import Row
 
 WRONG = hashlib.sha256(b"not the soak key").digest()
 HOST = "127.0.0.1"

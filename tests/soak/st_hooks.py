@@ -1,5 +1,5 @@
 """Schemathesis hooks of the API fuzz (loaded by ``schemathesis run`` through
-``SCHEMATHESIS_HOOKS=api.soak.st_hooks``): they keep every case fast without weakening what is
+``SCHEMATHESIS_HOOKS=tests.soak.st_hooks``): they keep every case fast without weakening what is
 checked.
 
 - ``POST /v1/plans``: a scenario that is a JSON object gets the small fast scenario under it
@@ -24,9 +24,9 @@ from typing import Any
 
 import schemathesis
 
-from api.soak.harness import FAST_SCENARIO
 from gcqap_mission.errors import ConfigError
 from gcqap_mission.mavlink.transport import UdpUrl
+from tests.soak.harness import FAST_SCENARIO
 
 EVENTS_TIMEOUT_S = 0.3
 

@@ -11,9 +11,9 @@ from pymavlink.dialects.v20 import common as mav2
 
 from gcqap_mission.mavlink.codec import Codec, Signing, split_frames
 from sim_vehicle.signing import SignatureGuard
-from soak.__main__ import main
-from soak.fuzz import KINDS, MSG_IDS, FrameMaker, raw_v2
-from soak.report import Row, format_rows, percentile
+from tests.soak.__main__ import main
+from tests.soak.fuzz import KINDS, MSG_IDS, FrameMaker, raw_v2
+from tests.soak.report import Row, format_rows, percentile
 
 KEY = hashlib.sha256(b"gcqap soak test").digest()
 

@@ -7,8 +7,8 @@ import asyncio
 
 import pytest
 
-from soak.hooks import PENDING, service_parts
-from soak.report import Row
+from tests.soak.hooks import PENDING, service_parts
+from tests.soak.report import Row
 
 
 def test_every_service_part_is_provided() -> None:

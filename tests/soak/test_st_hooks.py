@@ -1,4 +1,4 @@
-"""The API fuzz's schemathesis hooks (``api.soak.st_hooks``): no case registers a vehicle at an
+"""The API fuzz's schemathesis hooks (``tests.soak.st_hooks``): no case registers a vehicle at an
 address the fuzz did not open itself."""
 
 from __future__ import annotations
@@ -10,7 +10,7 @@ import pytest
 
 pytest.importorskip("schemathesis", reason="the hooks are schemathesis'")
 
-from api.soak import st_hooks  # noqa: E402 - after the skip
+from tests.soak import st_hooks  # noqa: E402 - after the skip
 
 OWN = ["udpout:127.0.0.1:40001", "udpout:127.0.0.1:40002"]
 

@@ -30,8 +30,8 @@ from gcqap_mission.mavlink.client import ClientOptions, MissionClient
 from gcqap_mission.mission.items import MissionItem, MissionType
 from sim_vehicle.config import VehicleConfig
 from sim_vehicle.fleet import SimFleet
-from soak.raw import read_plan
-from soak.report import Row
+from tests.soak.raw import read_plan
+from tests.soak.report import Row
 
 LOSSES = (0.0, 0.2, 0.4)
 #: Vehicle/client pairs per loss level, run side by side (each on its own port): the waits are

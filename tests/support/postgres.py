@@ -14,7 +14,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from api.server import bind_loopback
+from tests.support.server import bind_loopback
 
 START_TIMEOUT_S = 30.0
 

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import httpx
 
-from api.server import bind_loopback
+from tests.support.server import bind_loopback
 
 EXE = Path(sys.executable).with_name("gcqap-mission")
 
