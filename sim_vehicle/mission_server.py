@@ -312,7 +312,7 @@ class MissionServer:
             return [self._request(up, now_s)]
         self._upload = None
         plan = tuple(up.items)
-        result = _validate_plan(up.mission_type, plan)
+        result = validate_plan(up.mission_type, plan)
         if result is MissionResult.ACCEPTED:
             self._commit(up.mission_type, plan)
         ack = self._ack(peer, up.mission_type, result)
@@ -489,7 +489,7 @@ _HANDLERS: dict[str, Callable[..., list[mav2.MAVLink_message]]] = {
 }
 
 
-def _validate_plan(mission_type: int, items: tuple[MissionItem, ...]) -> MissionResult:
+def validate_plan(mission_type: int, items: tuple[MissionItem, ...]) -> MissionResult:
     """Whole-plan checks: fence polygons must come as runs of ``param1`` (>= 3) vertices."""
     if mission_type != MissionType.FENCE:
         return MissionResult.ACCEPTED
@@ -518,4 +518,5 @@ __all__ = [
     "MissionServer",
     "Peer",
     "StoredPlan",
+    "validate_plan",
 ]

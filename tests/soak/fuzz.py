@@ -37,7 +37,7 @@ from gcqap_mission.mavlink.transport import UdpTransport, memory_pair
 from gcqap_mission.mission.items import MissionItem, MissionType
 from sim_vehicle.config import VehicleConfig
 from sim_vehicle.fleet import SimFleet
-from sim_vehicle.mission_server import _validate_plan
+from sim_vehicle.mission_server import validate_plan
 from tests.soak.raw import read_plan
 from tests.soak.report import Row
 
@@ -374,7 +374,7 @@ async def run_fuzz(*, frames: int, seed: int) -> list[Row]:
             maker_p = FrameMaker(seed + 1, target=2, key=None)
             errors_before = errors.count
             hangs_p, worst_p = await _flood_vehicle(plain_v, maker_p, per_vehicle)
-            broken = sum(_validate_plan(t, plain_v.plan(t)).name != "ACCEPTED" for t in (0, 1, 2))
+            broken = sum(validate_plan(t, plain_v.plan(t)).name != "ACCEPTED" for t in (0, 1, 2))
             legit_p = await _legit_upload(plain_v, key=None)
             rows.append(Row(
                 part="mavlink fuzz",
