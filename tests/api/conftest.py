@@ -1,15 +1,14 @@
 """Fixtures of the REST tests: an app on a temporary SQLite file, driven in-process over ASGI
-(``make_client``), or ``gcqap-mission serve`` as a real uvicorn process on a free port
-(``tests/api/served.py``)."""
+(``make_client``); the helpers the tests import (bodies, the client) are in
+``tests.support.rest``, ``gcqap-mission serve`` as a real process in ``tests.support.service``."""
 
 from __future__ import annotations
 
-import asyncio
 import contextlib
 import os
 import uuid
-from collections.abc import AsyncIterator, Callable, Iterator
-from contextlib import AbstractAsyncContextManager, asynccontextmanager
+from collections.abc import AsyncIterator, Iterator
+from contextlib import asynccontextmanager
 from pathlib import Path
 from typing import Any
 
@@ -19,53 +18,9 @@ import pytest
 from api.config import Settings
 from api.main import create_app
 from api.store import PlanStore
-from tests.soak.harness import FAST_SCENARIO, silent_vehicle
 from tests.support.postgres import PostgresServer, why_unavailable
-
-# Small enough to plan in well under a second (oracle off), big enough to be a real plan: the
-# campaign's own fast scenario, one definition for both.
-SMALL_SCENARIO: dict[str, Any] = FAST_SCENARIO
-# Simulated vehicles that fly SMALL_SCENARIO's plans are as fast as those plans command: a slower
-# vehicle fails the flight's readiness check (its MPC_XY_VEL_MAX below the mission's speed).
-SIM_SPEED_M_S = float(SMALL_SCENARIO["v_max_m_s"])
-
-# A job that trains for many seconds (tens of thousands of episodes): for progress and cancel.
-LONG_SCENARIO: dict[str, Any] = {
-    **SMALL_SCENARIO,
-    "users": {"count": 200, "seed": 1},
-    "learning": {"episodes": 20_000, "slots_per_episode": 200, "eval_rollouts": 2},
-}
-
-
-def small_body(**changes: Any) -> dict[str, Any]:
-    body: dict[str, Any] = {"preset": "letter", "scenario": dict(SMALL_SCENARIO), "scheme": "qap",
-                            "seed": 3, "oracle": False}  # fmt: skip
-    body.update(changes)
-    return body
-
-
-def long_body(**changes: Any) -> dict[str, Any]:
-    return small_body(scenario=dict(LONG_SCENARIO), **changes)
-
-
-class ApiClient(httpx.AsyncClient):
-    """An httpx client on ``/v1`` of an in-process app, with a key of ``role`` by default."""
-
-    store: PlanStore
-    app: Any
-
-    def key(self, role: str, name: str | None = None) -> str:
-        """A new key of ``role`` in the app's store."""
-        return self.store.create_key(role=role, name=name or f"test-{role}")[1]
-
-    def auth(self, role: str) -> dict[str, str]:
-        return {"Authorization": f"Bearer {self.key(role)}"}
-
-
-ClientFactory = Callable[..., AbstractAsyncContextManager[ApiClient]]
-
-
-SilentUrl = Callable[..., str]
+from tests.support.rest import ApiClient, ClientFactory, SilentUrl
+from tests.support.service import silent_vehicle
 
 
 @pytest.fixture
@@ -110,24 +65,6 @@ def make_client(db_url: str) -> ClientFactory:
 async def client(make_client: ClientFactory) -> AsyncIterator[ApiClient]:
     async with make_client() as c:
         yield c
-
-
-async def wait_status(
-    client: httpx.AsyncClient,
-    plan_id: str,
-    until: Callable[[dict[str, Any]], bool],
-    *,
-    timeout_s: float = 60.0,
-) -> dict[str, Any]:
-    """Poll ``GET /plans/{id}`` until ``until(job)``; fails after ``timeout_s``."""
-    loop = asyncio.get_running_loop()
-    deadline = loop.time() + timeout_s
-    while True:
-        job = (await client.get(f"/plans/{plan_id}")).json()
-        if until(job):
-            return job
-        assert loop.time() < deadline, f"plan {plan_id} still {job['status']}: {job}"
-        await asyncio.sleep(0.02)
 
 
 @pytest.fixture(scope="session")

@@ -6,11 +6,11 @@ import json
 
 import httpx
 import pytest
-from conftest import ClientFactory, small_body
 
 from api.config import Settings
 from api.main import create_app
 from api.store import ROLES
+from tests.support.rest import ClientFactory, small_body
 
 # The lowest role of every /v1 route (None: no key needed). A route missing here fails the test.
 ROUTE_ROLES: dict[tuple[str, str], str | None] = {

@@ -12,7 +12,7 @@ import httpx
 import pytest
 
 from api.cli import aligned
-from tests.api.conftest import small_body
+from tests.support.rest import small_body
 from tests.support.service import Served, clean_env, cli
 
 

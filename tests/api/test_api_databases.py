@@ -10,12 +10,12 @@ import httpx
 import pytest
 from alembic.autogenerate import compare_metadata
 from alembic.migration import MigrationContext
-from conftest import SIM_SPEED_M_S, ClientFactory, long_body, small_body, wait_status
 from sqlalchemy import create_engine, inspect, text
 
 from api import migrations
 from api.store import PlanStore
 from api.tables import Base
+from tests.support.rest import SIM_SPEED_M_S, ClientFactory, long_body, small_body, wait_status
 from tests.support.service import Served, cli
 
 

@@ -11,10 +11,10 @@ from pathlib import Path
 
 import httpx
 import pytest
-from conftest import long_body, small_body
 
 from api.config import Settings
 from api.store import PlanStore
+from tests.support.rest import long_body, small_body
 from tests.support.service import Served, cli
 
 DEPLOY = Path(__file__).resolve().parents[2] / "deploy"

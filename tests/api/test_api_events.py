@@ -10,11 +10,11 @@ from typing import Any
 
 import httpx
 import pytest
-from conftest import SilentUrl, small_body
 
 from api.config import Settings
 from api.main import create_app
 from api.store import PlanStore
+from tests.support.rest import SilentUrl, small_body
 from tests.support.server import serve_in_thread
 
 pytestmark = pytest.mark.integration

@@ -5,12 +5,12 @@ from __future__ import annotations
 import json
 
 import httpx
-from conftest import small_body
 
 from gcqap_mission.mission.convert import plan_to_missions
 from gcqap_mission.mission.qgc_plan import loads_qgc_plan
 from gcqap_mission.mission.wpl import loads_wpl
 from gcqap_mission.planner import Plan
+from tests.support.rest import small_body
 
 
 async def test_export_formats_read_back_to_the_plans_items(client: httpx.AsyncClient) -> None:

@@ -10,13 +10,13 @@ from collections.abc import Iterator
 from typing import Any
 
 import pytest
-from conftest import SIM_SPEED_M_S, ApiClient, ClientFactory, SilentUrl, small_body
 from test_api_vehicles import register, until
 
 from api import telemetry as tm
 from api.demo.processes import free_udp_base_port, sim_command, sim_vehicles
 from gcqap_mission.mavlink.client import MissionClient
 from gcqap_mission.mission.items import MissionType
+from tests.support.rest import SIM_SPEED_M_S, ApiClient, ClientFactory, SilentUrl, small_body
 
 pytestmark = pytest.mark.integration
 

@@ -1,12 +1,13 @@
-"""Failures the campaign's API fuzz (``python -m soak --parts api-fuzz``, schemathesis) and resource
-abuse found, one test each."""
+"""Failures the campaign's API fuzz (``python -m tests.soak --parts api-fuzz``, schemathesis) and
+resource abuse found, one test each."""
 
 from __future__ import annotations
 
 import asyncio
 
 import pytest
-from conftest import ApiClient, ClientFactory, long_body
+
+from tests.support.rest import ApiClient, ClientFactory, long_body
 
 
 @pytest.mark.parametrize("path", ["/plans", "/audit"])
@@ -36,7 +37,7 @@ async def test_405_allow_names_every_method_of_the_path(
     assert r.json()["error"] == "HTTPException"
 
 
-# --- found by the resource-abuse part (``python -m soak --parts resource-abuse``) ------------------
+# --- found by the resource-abuse part (``python -m tests.soak --parts resource-abuse``) ------------
 @pytest.mark.parametrize("depth", [1_000, 100_000])
 async def test_json_nested_too_deep_is_422_naming_the_body(client: ApiClient, depth: int) -> None:
     for text in (

@@ -3,7 +3,7 @@ meant, never a model class of the service."""
 
 from __future__ import annotations
 
-from tests.api.conftest import ClientFactory, small_body
+from tests.support.rest import ClientFactory, small_body
 
 
 async def test_a_misspelt_body_field_is_suggested(make_client: ClientFactory) -> None:

@@ -7,7 +7,8 @@ import re
 from typing import Any
 
 import httpx
-from conftest import ClientFactory, SilentUrl, long_body, small_body, wait_status
+
+from tests.support.rest import ClientFactory, SilentUrl, long_body, small_body, wait_status
 
 
 def _operations(doc: dict[str, Any]) -> list[tuple[str, re.Pattern[str], dict[str, Any]]]:

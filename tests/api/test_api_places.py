@@ -8,8 +8,9 @@ from pathlib import Path
 from typing import Any
 
 import httpx
-from conftest import small_body
 from shapely.geometry import LineString, shape
+
+from tests.support.rest import small_body
 
 EXAMPLES = Path(__file__).parents[2] / "docs" / "examples"
 

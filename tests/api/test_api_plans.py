@@ -7,7 +7,6 @@ import math
 
 import httpx
 import pytest
-from conftest import SMALL_SCENARIO, ClientFactory, small_body, wait_status
 
 from api.config import Settings, get_settings
 from api.problems import STATUS_TABLE, status_for
@@ -24,6 +23,7 @@ from gcqap_mission.learning.radio_record import apply_setting
 from gcqap_mission.mission.convert import plan_to_missions
 from gcqap_mission.planner import Plan, plan, plans_equal
 from gcqap_mission.presets import preset_scenario
+from tests.support.rest import SMALL_SCENARIO, ClientFactory, small_body, wait_status
 
 
 async def _submit_wait(client: httpx.AsyncClient, body: dict) -> dict:

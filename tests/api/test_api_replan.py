@@ -12,7 +12,6 @@ from dataclasses import replace
 from typing import Any
 
 import pytest
-from conftest import SIM_SPEED_M_S, ApiClient, long_body, small_body
 from test_api_vehicles import register
 
 from api.demo.processes import free_udp_base_port, sim_vehicles
@@ -23,6 +22,7 @@ from gcqap_mission.mission.items import MavCmd, MissionType
 from gcqap_mission.planner import Plan
 from sim_vehicle.gcs import RawGcs
 from sim_vehicle.wire import mission_current_ids
+from tests.support.rest import SIM_SPEED_M_S, ApiClient, long_body, small_body
 
 
 async def _plan(client: ApiClient, **changes: Any) -> dict[str, Any]:

@@ -17,12 +17,12 @@ from typing import Any
 import httpx
 import pandas as pd
 import pytest
-from conftest import SMALL_SCENARIO, ClientFactory
 
 from api.config import Settings
 from api.main import create_app
 from api.store import PlanStore, SweepStore
 from gcqap_mission.sweep import TIMING_COLUMNS, aggregate, read_rows, run_sweep, spec_from_dict
+from tests.support.rest import SMALL_SCENARIO, ClientFactory
 from tests.support.server import serve_in_thread
 from tests.support.service import Served, cli
 

@@ -11,7 +11,6 @@ from typing import Any
 
 import httpx
 import pytest
-from conftest import ApiClient, ClientFactory, SilentUrl, small_body
 
 from api import links
 from api.demo.processes import free_udp_base_port, sim_vehicles
@@ -19,6 +18,7 @@ from gcqap_mission.errors import ConfigError
 from gcqap_mission.mavlink.client import MissionClient
 from gcqap_mission.mavlink.transport import UdpUrl
 from gcqap_mission.mission.items import MissionType
+from tests.support.rest import ApiClient, ClientFactory, SilentUrl, small_body
 
 pytestmark = pytest.mark.integration
 

@@ -14,7 +14,6 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from conftest import LONG_SCENARIO, ClientFactory, long_body, small_body, wait_status
 from console_harness import (
     FAST_SCENARIO,
     PLACE,
@@ -31,6 +30,7 @@ from console_harness import (
 )
 
 from api.routes.console import CONSOLE_DIR
+from tests.support.rest import LONG_SCENARIO, ClientFactory, long_body, small_body, wait_status
 
 SPEEDUP = 20.0  # a 10-slot mission of 20 s slots flies in about 12 s
 ROOT = "http://127.0.0.1/"  # the in-process clients' base is /v1

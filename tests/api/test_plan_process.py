@@ -12,12 +12,12 @@ import time
 from multiprocessing.connection import Connection
 
 import pytest
-from conftest import ClientFactory, long_body, small_body, wait_status
 
 from api.exceptions import JobStopped
 from api.jobs import STOP_GRACE_S
 from api.plan_process import PlanProcess, WorkerDied, run_plan
 from api.store import PlanStore
+from tests.support.rest import ClientFactory, long_body, small_body, wait_status
 
 pytestmark = pytest.mark.timeout(120)
 

@@ -9,12 +9,12 @@ from pathlib import Path
 
 import pytest
 import xstatic.pkg.leaflet
-from conftest import ClientFactory
 from console_harness import make_mbtiles, tile_range
 from pydantic import ValidationError
 
 from api.config import Settings
 from api.tiles import open_mbtiles
+from tests.support.rest import ClientFactory
 
 BOUNDS = (8.54, 47.39, 8.56, 47.41)  # west, south, east, north [deg]: around the default origin
 ROOT = "http://127.0.0.1/"

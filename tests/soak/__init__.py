@@ -1,17 +1,16 @@
-"""The reliability and security campaign (``make soak``, ``python -m soak``): loopback only, bounded.
+"""The reliability and security campaign (``make soak``, ``python -m tests.soak``): loopback only,
+bounded.
 
-Parts: MAVLink fuzz (:mod:`soak.fuzz`), MAVLink fuzz at a real service's vehicle links
-(:mod:`soak.links`), signing (:mod:`soak.signing`), uploads under faults
-(:mod:`soak.uploads`), safety properties (:mod:`soak.safety`); each prints rows of one table
-(:mod:`soak.report`). ``--quick`` runs every part in seconds (``make test`` does, in
-``tests/soak``).
+Parts (:mod:`tests.soak.parts`, the one registry): MAVLink fuzz (:mod:`tests.soak.fuzz`), MAVLink
+fuzz at a real service's vehicle links (:mod:`tests.soak.links`), signing
+(:mod:`tests.soak.signing`), uploads under faults (:mod:`tests.soak.uploads`), safety properties
+(:mod:`tests.soak.safety`), and the parts that drive the REST service's own process: API fuzz with
+schemathesis (:mod:`tests.soak.api_fuzz`), resource abuse (:mod:`tests.soak.abuse`) and crash
+consistency of plan jobs, uploads and flights (:mod:`tests.soak.crash`). Each prints rows of one
+table (:mod:`tests.soak.report`). ``--quick`` runs every part in seconds (``make test`` does, in
+this package's ``test_*.py``).
 
-It is a top-level package beside ``sim_vehicle`` and ``api``, not under ``tests/``: it is a tool
-with a command line that starts vehicles (and, for the service parts, the service) and sits above
-every package it exercises, which none of them may import; it is not shipped in the wheel.
-
-Parts that need the REST service (API fuzz with schemathesis, resource abuse, crash consistency of
-plan jobs, uploads and flights) live with the service: :mod:`soak.hooks` picks up ``api.soak``'s
-``PARTS`` (name -> ``async (quick: bool, seed: int) -> list[Row]``), and the campaign runs them
-after its own parts by default.
+It lives with the tests: it starts vehicles, the service and a PostgreSQL server through the
+test-support helpers (:mod:`tests.support`) and sits above every package it exercises, which none
+of them imports; nothing of it is shipped in the wheel.
 """

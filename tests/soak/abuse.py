@@ -32,8 +32,10 @@ from typing import Any
 
 import httpx
 
-from tests.soak.harness import Service, auth, fast_plan, make_keys
+from api.demo.processes import ServeProcess
+from tests.soak.harness import START_TIMEOUT_S, auth, make_keys, serve
 from tests.soak.report import Row, percentile
+from tests.support.rest import small_body
 
 MB = 1 << 20
 HEALTH_P99_S = 0.100
@@ -63,7 +65,7 @@ def _nested_scenario(depth: int) -> str:
 
 def cases() -> list[Case]:
     """Every abusive request of the part (bodies are built here, up to ~20 MB)."""
-    plan = fast_plan()
+    plan = small_body(seed=0)
 
     def body(**scenario: Any) -> bytes:
         return json.dumps({**plan, "scenario": {**plan["scenario"], **scenario}}).encode()
@@ -142,12 +144,12 @@ def users_listed(size: int) -> bytes:
     so that building it does not stall the prober's clock."""
     count = 10**6 if size >= 50 * MB else 10**5
     users = [{"x_m": float(i % 1000), "y_m": float(i // 1000)} for i in range(count)]
-    plan = fast_plan()
+    plan = small_body(seed=0)
     return json.dumps({**plan, "scenario": {**plan["scenario"], "users": users}}).encode()
 
 
 async def big_bodies(
-    svc: Service, key: str, size: int, listed: bytes
+    svc: ServeProcess, key: str, size: int, listed: bytes
 ) -> list[tuple[str, bool, str]]:
     """A ``size``-byte body with Content-Length and chunked, and ``listed`` (a plan listing 10^6
     users): (name, ok, detail) each."""
@@ -258,7 +260,7 @@ def flood(port: int, key: str, *, clients: int, rate: float, seconds: float) -> 
 def _requests(port: int, key: str) -> list[tuple[str, bytes]]:
     """The flood's mix, one in ten a plan submission (the queue fills: 429), the rest reads."""
     head = f"Host: 127.0.0.1:{port}\r\nAuthorization: Bearer {key}\r\n"
-    plan = json.dumps(fast_plan()).encode()
+    plan = json.dumps(small_body(seed=0)).encode()
     post = (f"POST /v1/plans HTTP/1.1\r\n{head}Content-Type: application/json\r\n"
             f"Content-Length: {len(plan)}\r\n\r\n").encode() + plan  # fmt: skip
 
@@ -369,17 +371,17 @@ async def run_resource_abuse(quick: bool, seed: int) -> list[Row]:  # noqa: ARG0
     with tempfile.TemporaryDirectory(prefix="gcqap-soak-abuse-") as tmp:
         db = f"sqlite:///{Path(tmp) / 'abuse.db'}"
         keys = make_keys(db)
-        svc = Service(db, env={"GCQAP_MAX_QUEUED_JOBS": "8"})  # every other setting its default
-        await svc.start()
+        svc = serve(db, {"GCQAP_MAX_QUEUED_JOBS": "8"})  # every other setting its default
+        await asyncio.to_thread(svc.start, START_TIMEOUT_S)
         listed = users_listed(size)
         bad_input = cases()
-        prober = Prober(svc.base)
+        prober = Prober(svc.base_url)
         prober.start()
         try:
-            rss_start = svc.peak_rss_kib()
+            rss_start = peak_rss_kib(svc.pid)
             bodies = await big_bodies(svc, keys["planner"][1], size, listed)
             results = []
-            async with httpx.AsyncClient(base_url=svc.base, headers=auth(keys["operator"][1]),
+            async with httpx.AsyncClient(base_url=svc.base_url, headers=auth(keys["operator"][1]),
                                          timeout=CASE_TIMEOUT_S * 3) as http:  # fmt: skip
                 for case in bad_input:
                     ok, detail, took = await _case(http, case)
@@ -390,13 +392,13 @@ async def run_resource_abuse(quick: bool, seed: int) -> list[Row]:  # noqa: ARG0
                 flooded = await loop.run_in_executor(
                     pool, _flood_entry, svc.port, keys["planner"][1], clients, rate, seconds
                 )
-            async with httpx.AsyncClient(base_url=svc.base, headers=auth(keys["planner"][1]),
+            async with httpx.AsyncClient(base_url=svc.base_url, headers=auth(keys["planner"][1]),
                                          timeout=120) as http:  # fmt: skip
                 await _drain(http)
-                r = await http.post("/plans", params={"wait": "true"}, json=fast_plan(seed))
+                r = await http.post("/plans", params={"wait": "true"}, json=small_body(seed=seed))
                 plan_ok = r.status_code == 200 and r.json().get("status") == "done"
-            rss_peak = svc.peak_rss_kib()
-            workers_peak = svc.worker_peak_rss_kib()
+            rss_peak = peak_rss_kib(svc.pid)
+            workers_peak = descendants_peak_rss_kib(svc.pid)
         finally:
             await prober.stop()
             svc.stop()
@@ -453,6 +455,35 @@ async def _drain(http: httpx.AsyncClient, timeout_s: float = 120.0) -> None:
         if not busy:
             return
         await asyncio.sleep(0.2)
+
+
+def peak_rss_kib(pid: int) -> int | None:
+    """The process's peak resident set (VmHWM of /proc/PID/status), KiB."""
+    try:
+        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1])
+    except OSError:
+        return None
+    return None
+
+
+def descendants_peak_rss_kib(pid: int) -> list[int]:
+    """Peak resident sets of the process's descendants (the service's planning fork server and
+    workers, sweep workers), KiB, largest first; [] when /proc does not list children."""
+    todo, found = [pid], []
+    while todo:
+        parent = todo.pop()
+        try:
+            text = Path(f"/proc/{parent}/task/{parent}/children").read_text()
+        except OSError:
+            continue
+        for child in (int(c) for c in text.split()):
+            todo.append(child)
+            peak = peak_rss_kib(child)
+            if peak is not None:
+                found.append(peak)
+    return sorted(found, reverse=True)
 
 
 def _flood_entry(port: int, key: str, clients: int, rate: float, seconds: float) -> dict[str, Any]:

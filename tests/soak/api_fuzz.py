@@ -24,17 +24,13 @@ from pathlib import Path
 
 import httpx
 
+from api.demo.processes import ServeProcess
 from api.store import ROLES
-from tests.soak.harness import (
-    Service,
-    Vehicles,
-    auth,
-    fast_plan,
-    make_keys,
-    register_vehicles,
-    silent_vehicle,
-)
+from tests.soak.harness import START_TIMEOUT_S, auth, make_keys, register_vehicles, serve
 from tests.soak.report import Row
+from tests.support import ROOT
+from tests.support.rest import SIM_SPEED_M_S, small_body
+from tests.support.service import silent_vehicle, vehicles
 
 HANG_S = 30.0
 EXCLUDED_CHECKS = ("positive_data_acceptance",)
@@ -97,12 +93,12 @@ def read_report(path: Path, tally: Tally) -> None:
 
 
 async def _schemathesis(
-    svc: Service, key: str, *, examples: int, seed: int, report: Path, protected: list[str],
+    svc: ServeProcess, key: str, *, examples: int, seed: int, report: Path, protected: list[str],
     own_urls: list[str], quick: bool,
 ) -> int:  # fmt: skip
     exe = Path(sys.executable).with_name("schemathesis")
     cmd = [
-        str(exe), "run", f"{svc.base}/openapi.json", "-H", f"Authorization: Bearer {key}",
+        str(exe), "run", f"{svc.base_url}/openapi.json", "-H", f"Authorization: Bearer {key}",
         "--checks", "all", "--exclude-checks", ",".join(EXCLUDED_CHECKS),
         "--max-examples", str(examples), "--seed", str(seed), "--no-shrink",
         "--request-timeout", str(HANG_S), "--max-response-time", str(HANG_S),
@@ -111,7 +107,9 @@ async def _schemathesis(
         "--phases", "examples,fuzzing" if quick else "examples,coverage,fuzzing,stateful",
     ]  # fmt: skip
     env = {"SCHEMATHESIS_HOOKS": "tests.soak.st_hooks", "SOAK_PROTECTED_KEYS": ",".join(protected),
-           "SOAK_OWN_VEHICLE_URLS": ",".join(own_urls)}  # fmt: skip
+           "SOAK_OWN_VEHICLE_URLS": ",".join(own_urls),
+           # the hooks are imported from this repository's tests, whatever the folder it runs in
+           "PYTHONPATH": os.pathsep.join(filter(None, (str(ROOT), os.environ.get("PYTHONPATH"))))}
     proc = await asyncio.create_subprocess_exec(
         *cmd, stdout=asyncio.subprocess.DEVNULL, stderr=asyncio.subprocess.DEVNULL,
         env={**os.environ, **env, "NO_COLOR": "1"}, cwd=report.parent,
@@ -125,31 +123,31 @@ async def run_api_fuzz(quick: bool, seed: int) -> list[Row]:
     tallies = {role: Tally() for role in roles}
     with (
         tempfile.TemporaryDirectory(prefix="gcqap-soak-fuzz-") as tmp,
-        Vehicles(2) as sims,
+        vehicles(2, max_speed_m_s=SIM_SPEED_M_S) as sims,
         silent_vehicle() as silent,
     ):
         db = f"sqlite:///{Path(tmp) / 'fuzz.db'}"
         keys = make_keys(db)
-        svc = Service(db, env={"GCQAP_MAX_QUEUED_JOBS": "4"})
-        await svc.start()
+        svc = serve(db, {"GCQAP_MAX_QUEUED_JOBS": "4"})
+        await asyncio.to_thread(svc.start, START_TIMEOUT_S)
         try:
             admin = keys["admin"][1]
-            async with httpx.AsyncClient(base_url=svc.base, headers=auth(admin),
+            async with httpx.AsyncClient(base_url=svc.base_url, headers=auth(admin),
                                          timeout=60) as http:  # fmt: skip
-                vehicle_ids = await register_vehicles(http, sims.urls)
-                r = await http.post("/plans", params={"wait": "true"}, json=fast_plan(seed))
+                vehicle_ids = await register_vehicles(http, sims)
+                r = await http.post("/plans", params={"wait": "true"}, json=small_body(seed=seed))
                 r.raise_for_status()
                 for role in roles:
                     report = Path(tmp) / f"{role}.ndjson"
                     await _schemathesis(svc, keys[role][1], examples=examples, seed=seed,
                                         report=report, protected=[k for k, _ in keys.values()],
-                                        own_urls=[silent, *sims.urls], quick=quick)  # fmt: skip
+                                        own_urls=[silent, *sims], quick=quick)  # fmt: skip
                     if report.exists():
                         read_report(report, tallies[role])
                     else:
                         tallies[role].errors += 1
                 health = await http.get("/health")
-                plan = await http.post("/plans", params={"wait": "true"}, json=fast_plan(seed + 1))
+                plan = await http.post("/plans", params={"wait": "true"}, json=small_body(seed=seed + 1))
                 after_ok = [
                     health.status_code == 200 and health.json().get("status") == "ok",
                     plan.status_code == 200 and plan.json().get("status") == "done",

@@ -29,19 +29,19 @@ from pathlib import Path
 import httpx
 
 from tests.soak.harness import (
+    START_TIMEOUT_S,
     UNFINISHED,
-    Postgres,
-    Service,
-    Vehicles,
     auth,
-    fast_plan,
     finished,
     links_up,
     make_keys,
-    postgres_bin,
     register_vehicles,
+    serve,
 )
 from tests.soak.report import Row
+from tests.support.postgres import PostgresServer, why_unavailable
+from tests.support.rest import SIM_SPEED_M_S, SMALL_SCENARIO, small_body
+from tests.support.service import vehicles
 
 FINISHED = {"done", "failed", "cancelled", "aborted"}
 RELINK_S = 30.0
@@ -103,9 +103,8 @@ async def snapshot(http: httpx.AsyncClient, upload_plan: str, flight_plan: str) 
 async def _plans_driver(http: httpx.AsyncClient, rng: random.Random, n: int, t: Tally) -> None:
     for _ in range(n):
         episodes = rng.choice((5, 20, 60))
-        body = fast_plan(rng.randrange(1000), learning={"episodes": episodes,
-                                                        "slots_per_episode": 10,
-                                                        "eval_rollouts": 2})  # fmt: skip
+        learning = {"episodes": episodes, "slots_per_episode": 10, "eval_rollouts": 2}
+        body = small_body(seed=rng.randrange(1000), scenario={**SMALL_SCENARIO, "learning": learning})
         r = await http.post("/plans", json=body)
         if r.status_code == 202:
             t.plans += 1
@@ -201,14 +200,14 @@ async def _campaign(database_url: str, db_file: Path | None, targets: Targets, s
     key = keys["operator"][1]
     env = {"GCQAP_MAX_QUEUED_JOBS": "100", "GCQAP_RATE_PER_KEY": "100000",
            "GCQAP_LINK_TIMEOUT_S": "2"}  # fmt: skip
-    svc = Service(database_url, env=env)
-    with Vehicles(4, speedup=100.0) as sims:
-        async with httpx.AsyncClient(base_url=svc.base, headers=auth(key), timeout=60) as http:
-            await svc.start()
-            ids = await register_vehicles(http, sims.urls)
+    svc = serve(database_url, env)
+    with vehicles(4, speedup=100.0, max_speed_m_s=SIM_SPEED_M_S) as sims:
+        async with httpx.AsyncClient(base_url=svc.base_url, headers=auth(key), timeout=60) as http:
+            await asyncio.to_thread(svc.start, START_TIMEOUT_S)
+            ids = await register_vehicles(http, sims)
             plans = []
             for s in (seed, seed + 1):
-                r = await http.post("/plans", params={"wait": "true"}, json=fast_plan(s))
+                r = await http.post("/plans", params={"wait": "true"}, json=small_body(seed=s))
                 r.raise_for_status()
                 plans.append(r.json()["id"])
             upload_plan, flight_plan = plans
@@ -220,7 +219,7 @@ async def _campaign(database_url: str, db_file: Path | None, targets: Targets, s
 
             async def restart_and_check(before: Snapshot) -> None:
                 t0 = time.monotonic()
-                await svc.start()
+                await asyncio.to_thread(svc.start, START_TIMEOUT_S)
                 t.restart_s.append(time.monotonic() - t0)
                 t0 = time.monotonic()
                 up = await links_up(http, ids, RELINK_S)
@@ -295,12 +294,14 @@ async def run_crash_consistency(quick: bool, seed: int) -> list[Row]:
                         note="; ".join(t.integrity_failed[:2])))  # fmt: skip
     if quick:
         return rows
-    if postgres_bin() is None:
+    reason = why_unavailable()
+    if reason is not None:
         rows.append(Row(part="crash consistency", check="PostgreSQL: not run", cases=0,
-                        failures=0, note="no server binaries under /usr/lib/postgresql"))  # fmt: skip
+                        failures=0, note=reason))
         return rows
-    with Postgres() as pg:
-        rows += _rows("PostgreSQL", await _campaign(pg.url, None, targets, seed + 7))
+    with PostgresServer() as pg:
+        url = pg.create_database("soak")
+        rows += _rows("PostgreSQL", await _campaign(url, None, targets, seed + 7))
     return rows
 
 

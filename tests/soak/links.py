@@ -36,13 +36,15 @@ from typing import Any
 import httpx
 from pymavlink.dialects.v20 import common as mav2
 
+from api.demo.processes import ServeProcess
 from gcqap_mission.mission.items import MissionType
 from sim_vehicle.config import VehicleConfig
 from sim_vehicle.fleet import SimFleet
 from tests.soak.abuse import Prober
 from tests.soak.fuzz import KEY, MSG_IDS, FrameMaker
-from tests.soak.harness import Service, auth, fast_plan, finished, links_up, make_keys
+from tests.soak.harness import START_TIMEOUT_S, auth, finished, links_up, make_keys, serve
 from tests.soak.report import Row
+from tests.support.rest import SMALL_SCENARIO, small_body
 
 HOST = "127.0.0.1"
 HANG_S = 1.0  # an answer slower than this during the fuzz counts as a hang
@@ -218,8 +220,8 @@ async def run_link_fuzz(*, frames: int, seed: int) -> list[Row]:
         db = f"sqlite:///{Path(tmp) / 'soak.db'}"
         key = make_keys(db)["operator"][1]
         env = {"GCQAP_SIGNING_KEY": KEY.hex(), "GCQAP_RATE_PER_KEY": "100000",
-               "GCQAP_LINK_TIMEOUT_S": "2"}  # fmt: skip
-        svc = Service(db, env=env)
+               "GCQAP_LINK_TIMEOUT_S": "2"}
+        svc = serve(db, env)
         configs = [VehicleConfig(sysid=1, position_rate_hz=4.0),
                    VehicleConfig(sysid=2, position_rate_hz=4.0, signing_key=KEY)]  # fmt: skip
         async with SimFleet(configs) as fleet:
@@ -227,7 +229,7 @@ async def run_link_fuzz(*, frames: int, seed: int) -> list[Row]:
             for relay in relays:
                 await relay.open()
             try:
-                await svc.start()
+                await asyncio.to_thread(svc.start, START_TIMEOUT_S)  # the vehicles fly on in this loop meanwhile
                 return await _campaign(svc, key, fleet.vehicles, relays, per_link, seed)
             finally:
                 svc.stop()
@@ -236,9 +238,9 @@ async def run_link_fuzz(*, frames: int, seed: int) -> list[Row]:
 
 
 async def _campaign(
-    svc: Service, key: str, vehicles: list[Any], relays: list[Relay], per_link: int, seed: int
+    svc: ServeProcess, key: str, vehicles: list[Any], relays: list[Relay], per_link: int, seed: int
 ) -> list[Row]:
-    async with httpx.AsyncClient(base_url=svc.base, headers=auth(key), timeout=60) as http:
+    async with httpx.AsyncClient(base_url=svc.base_url, headers=auth(key), timeout=60) as http:
         ids = []
         for i, (relay, signing) in enumerate(zip(relays, (False, True), strict=True)):
             r = await http.post("/vehicles", json={
@@ -249,7 +251,7 @@ async def _campaign(
         if not await links_up(http, ids):
             raise RuntimeError("the service's links to the simulated vehicles did not come up")
         r = await http.post("/plans", params={"wait": "true"},
-                            json=fast_plan(seed, num_uavs=2))  # fmt: skip
+                            json=small_body(seed=seed, scenario={**SMALL_SCENARIO, "num_uavs": 2}))
         r.raise_for_status()
         plan_id = r.json()["id"]
         first = await _upload(http, plan_id, ids)
@@ -259,7 +261,7 @@ async def _campaign(
         record_before = (await http.get(f"/uploads/{first['id']}")).json()
         signed_before = (await http.get(f"/vehicles/{ids[1]}")).json()
 
-        probe = Prober(svc.base, PROBE_PERIOD_S, paths=("/health", "/vehicles"),
+        probe = Prober(svc.base_url, PROBE_PERIOD_S, paths=("/health", "/vehicles"),
                        headers=auth(key))  # fmt: skip
         probe.start()
         makers = [LinkFrames(seed * 7 + i, sysid=i + 1) for i in range(len(relays))]
@@ -269,8 +271,8 @@ async def _campaign(
             plain_state = (await http.get(f"/vehicles/{ids[0]}")).json()
         finally:
             await probe.stop()
-        alive = svc.process is not None and svc.process.proc.poll() is None
-        errors = _service_errors(svc.log())
+        alive = svc.running()
+        errors = _service_errors(svc.lines)
 
         # The signed vehicle sits on the ground, disarmed, all along: what the service reports of
         # it must not move (a forged HEARTBEAT or position taken would show here).

@@ -26,7 +26,7 @@ import schemathesis
 
 from gcqap_mission.errors import ConfigError
 from gcqap_mission.mavlink.transport import UdpUrl
-from tests.soak.harness import FAST_SCENARIO
+from tests.support.rest import SMALL_SCENARIO
 
 EVENTS_TIMEOUT_S = 0.3
 
@@ -57,7 +57,7 @@ def before_call(context: Any, case: Any, kwargs: Any = None) -> None:  # noqa: A
     if method == "POST" and path.endswith("/plans") and isinstance(case.body, dict):
         scenario = case.body.get("scenario", {})
         if isinstance(scenario, dict):
-            case.body = {**case.body, "scenario": _under(FAST_SCENARIO, scenario)}
+            case.body = {**case.body, "scenario": _under(SMALL_SCENARIO, scenario)}
     elif method == "GET" and path.endswith("/events"):
         query = dict(case.query or {})
         given = query.get("timeout_s")

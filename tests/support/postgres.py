@@ -1,7 +1,7 @@
-"""A throw-away PostgreSQL server for the tests: ``initdb`` in a temporary directory, ``postgres``
-on a free port of 127.0.0.1 (as the ``postgres`` user when the tests run as root, since the server
-refuses root), stopped and deleted at the end. Debian's ``postgresql`` package provides the
-binaries (``make test-postgres`` installs it); :func:`find_bin` is None without them."""
+"""A throw-away PostgreSQL server for the tests and the campaign: ``initdb`` in a temporary
+directory, ``postgres`` on a free port of 127.0.0.1 (as the ``postgres`` user when run as root,
+since the server refuses root), stopped and deleted at the end. Debian's ``postgresql`` package
+provides the binaries (``make test-postgres`` installs it); :func:`find_bin` is None without them."""
 
 from __future__ import annotations
 
