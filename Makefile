@@ -71,7 +71,8 @@ bench-mavlink: $(STAMP)
 bench-api: $(STAMP)
 	$(PY) -m api.bench_health
 
-# The reliability and security campaign: loopback only, stops by itself (about 22 min here).
+# The reliability and security campaign (tests/soak, docs/RELIABILITY.md): loopback only, stops by
+# itself (28 min in the last measured run); `make soak SOAK_ARGS=--quick` runs every part in seconds.
 SOAK_ARGS ?=
 soak: $(STAMP)
 	$(PY) -m tests.soak $(SOAK_ARGS)
