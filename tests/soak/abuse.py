@@ -74,39 +74,99 @@ def cases() -> list[Case]:
         return text.encode()
 
     return [
-        Case("10^6 users (count)", "POST", "/plans", body(users={"count": 10**6}),
-             field="scenario.users.count"),
+        Case(
+            "10^6 users (count)",
+            "POST",
+            "/plans",
+            body(users={"count": 10**6}),
+            field="scenario.users.count",
+        ),
         Case("10^4 UAVs", "POST", "/plans", body(num_uavs=10**4), field="scenario.num_uavs"),
-        Case("10^9 episodes", "POST", "/plans", body(learning={"episodes": 10**9}),
-             field="scenario.learning.episodes"),
-        Case("10^9 annealing levels", "POST", "/plans", body(annealing={"max_levels": 10**9}),
-             field="scenario.annealing.max_levels"),
-        Case("10^18 users (count)", "POST", "/plans", body(users={"count": 10**18}),
-             field="scenario.users.count"),
-        Case("JSON nested 10^5 deep (body)", "POST", "/plans", raw(_deep(100_000)),
-             (422,), "body"),
-        Case("JSON nested 10^5 deep (scenario)", "POST", "/plans",
-             raw(_nested_scenario(100_000)), (422,), "body"),
-        Case("JSON nested 500 deep (scenario)", "POST", "/plans", raw(_nested_scenario(500)),
-             (422,), "scenario.a"),
+        Case(
+            "10^9 episodes",
+            "POST",
+            "/plans",
+            body(learning={"episodes": 10**9}),
+            field="scenario.learning.episodes",
+        ),
+        Case(
+            "10^9 annealing levels",
+            "POST",
+            "/plans",
+            body(annealing={"max_levels": 10**9}),
+            field="scenario.annealing.max_levels",
+        ),
+        Case(
+            "10^18 users (count)",
+            "POST",
+            "/plans",
+            body(users={"count": 10**18}),
+            field="scenario.users.count",
+        ),
+        Case("JSON nested 10^5 deep (body)", "POST", "/plans", raw(_deep(100_000)), (422,), "body"),
+        Case(
+            "JSON nested 10^5 deep (scenario)",
+            "POST",
+            "/plans",
+            raw(_nested_scenario(100_000)),
+            (422,),
+            "body",
+        ),
+        Case(
+            "JSON nested 500 deep (scenario)",
+            "POST",
+            "/plans",
+            raw(_nested_scenario(500)),
+            (422,),
+            "scenario.a",
+        ),
         Case("NaN seed", "POST", "/plans", raw('{"seed": NaN}'), field="seed"),
-        Case("NaN speed", "POST", "/plans", raw('{"scenario": {"v_max_m_s": NaN}}'),
-             field="scenario.v_max_m_s"),
-        Case("Infinity speed", "POST", "/plans", raw('{"scenario": {"v_max_m_s": Infinity}}'),
-             field="scenario.v_max_m_s"),
-        Case("1e999 speed", "POST", "/plans", raw('{"scenario": {"v_max_m_s": 1e999}}'),
-             field="scenario.v_max_m_s"),
-        Case("-Infinity altitude", "POST", "/plans",
-             raw('{"scenario": {"altitude_m": -Infinity}}'), field="scenario.altitude_m"),
-        Case("Infinity users", "POST", "/plans", raw('{"scenario": {"users": {"count": '
-             'Infinity}}}'), field="scenario.users.count"),
-        Case("NaN system id", "POST", "/vehicles",
-             raw('{"name": "v", "url": "udpout:127.0.0.1:9", "system_id": NaN}'),
-             field="system_id"),
+        Case(
+            "NaN speed",
+            "POST",
+            "/plans",
+            raw('{"scenario": {"v_max_m_s": NaN}}'),
+            field="scenario.v_max_m_s",
+        ),
+        Case(
+            "Infinity speed",
+            "POST",
+            "/plans",
+            raw('{"scenario": {"v_max_m_s": Infinity}}'),
+            field="scenario.v_max_m_s",
+        ),
+        Case(
+            "1e999 speed",
+            "POST",
+            "/plans",
+            raw('{"scenario": {"v_max_m_s": 1e999}}'),
+            field="scenario.v_max_m_s",
+        ),
+        Case(
+            "-Infinity altitude",
+            "POST",
+            "/plans",
+            raw('{"scenario": {"altitude_m": -Infinity}}'),
+            field="scenario.altitude_m",
+        ),
+        Case(
+            "Infinity users",
+            "POST",
+            "/plans",
+            raw('{"scenario": {"users": {"count": Infinity}}}'),
+            field="scenario.users.count",
+        ),
+        Case(
+            "NaN system id",
+            "POST",
+            "/vehicles",
+            raw('{"name": "v", "url": "udpout:127.0.0.1:9", "system_id": NaN}'),
+            field="system_id",
+        ),
         Case("NaN in the query", "GET", "/events?timeout_s=nan", field="timeout_s"),
         Case("Infinity in the query", "GET", "/events?timeout_s=inf", field="timeout_s"),
         Case("10^400 limit in the query", "GET", "/plans?limit=1" + "0" * 400, field="limit"),
-    ]  # fmt: skip
+    ]
 
 
 async def _raw_http(
@@ -155,8 +215,10 @@ async def big_bodies(
     users): (name, ok, detail) each."""
     out = []
     block = b"x" * MB
-    common = (f"POST /v1/plans HTTP/1.1\r\nHost: 127.0.0.1\r\nAuthorization: Bearer {key}\r\n"
-              "Content-Type: application/json\r\n")  # fmt: skip
+    common = (
+        f"POST /v1/plans HTTP/1.1\r\nHost: 127.0.0.1\r\nAuthorization: Bearer {key}\r\n"
+        "Content-Type: application/json\r\n"
+    )
 
     def fixed() -> Iterator[bytes]:
         for _ in range(size // MB):
@@ -174,13 +236,25 @@ async def big_bodies(
             yield listed[k : k + MB]
 
     for name, head, chunks, whole in (
-        (f"{size // MB} MB body, Content-Length", f"{common}Content-Length: {size}\r\n\r\n",
-         fixed, size),
-        (f"{size // MB} MB body, chunked", f"{common}Transfer-Encoding: chunked\r\n\r\n",
-         chunked, size),
-        (f"{count:,} users listed ({len(listed) / MB:.0f} MB)",
-         f"{common}Content-Length: {len(listed)}\r\n\r\n", listing, len(listed)),
-    ):  # fmt: skip
+        (
+            f"{size // MB} MB body, Content-Length",
+            f"{common}Content-Length: {size}\r\n\r\n",
+            fixed,
+            size,
+        ),
+        (
+            f"{size // MB} MB body, chunked",
+            f"{common}Transfer-Encoding: chunked\r\n\r\n",
+            chunked,
+            size,
+        ),
+        (
+            f"{count:,} users listed ({len(listed) / MB:.0f} MB)",
+            f"{common}Content-Length: {len(listed)}\r\n\r\n",
+            listing,
+            len(listed),
+        ),
+    ):
         status, body, sent, resets = None, None, 0, 0
         while resets < 3:  # the server closes with the body unread: a reset may overtake its answer
             try:
@@ -261,18 +335,35 @@ def _requests(port: int, key: str) -> list[tuple[str, bytes]]:
     """The flood's mix, one in ten a plan submission (the queue fills: 429), the rest reads."""
     head = f"Host: 127.0.0.1:{port}\r\nAuthorization: Bearer {key}\r\n"
     plan = json.dumps(small_body(seed=0)).encode()
-    post = (f"POST /v1/plans HTTP/1.1\r\n{head}Content-Type: application/json\r\n"
-            f"Content-Length: {len(plan)}\r\n\r\n").encode() + plan  # fmt: skip
+    post = (
+        f"POST /v1/plans HTTP/1.1\r\n{head}Content-Type: application/json\r\n"
+        f"Content-Length: {len(plan)}\r\n\r\n"
+    ).encode() + plan
 
     def get(path: str) -> bytes:
         return f"GET /v1{path} HTTP/1.1\r\n{head}\r\n".encode()
 
-    reads = [get("/plans?limit=5"), get("/vehicles"), get("/health"), get("/plans/" + "0" * 32),
-             get("/plans?status=done&limit=2")]  # fmt: skip
+    reads = [
+        get("/plans?limit=5"),
+        get("/vehicles"),
+        get("/health"),
+        get("/plans/" + "0" * 32),
+        get("/plans?status=done&limit=2"),
+    ]
     mix = [("POST /plans", post)]
     for i in range(9):
-        mix.append((["GET /plans", "GET /vehicles", "GET /health", "GET /plans/{id}",
-                     "GET /plans?status"][i % 5], reads[i % 5]))  # fmt: skip
+        mix.append(
+            (
+                [
+                    "GET /plans",
+                    "GET /vehicles",
+                    "GET /health",
+                    "GET /plans/{id}",
+                    "GET /plans?status",
+                ][i % 5],
+                reads[i % 5],
+            )
+        )
     return mix
 
 
@@ -292,8 +383,9 @@ async def _read_response(reader: asyncio.StreamReader) -> tuple[int, bytes]:
     return int(status_line.split()[1]), body
 
 
-async def _flood(port: int, key: str, *, clients: int, rate: float,
-                 seconds: float) -> dict[str, Any]:  # fmt: skip
+async def _flood(
+    port: int, key: str, *, clients: int, rate: float, seconds: float
+) -> dict[str, Any]:
     statuses: collections.Counter[str] = collections.Counter()
     times: list[float] = []
     errors: list[str] = []
@@ -338,15 +430,21 @@ async def _flood(port: int, key: str, *, clients: int, rate: float,
 
     await asyncio.gather(*(client(c) for c in range(clients)))
     took = time.monotonic() - start
-    return {"statuses": dict(statuses), "errors": errors, "times": times,
-            "sent": clients * per_client, "took_s": took}  # fmt: skip
+    return {
+        "statuses": dict(statuses),
+        "errors": errors,
+        "times": times,
+        "sent": clients * per_client,
+        "took_s": took,
+    }
 
 
 async def _case(http: httpx.AsyncClient, case: Case) -> tuple[bool, str, float]:
     t0 = time.perf_counter()
     try:
-        r = await http.request(case.method, case.path, content=case.body,
-                               headers={"content-type": "application/json"})  # fmt: skip
+        r = await http.request(
+            case.method, case.path, content=case.body, headers={"content-type": "application/json"}
+        )
     except httpx.HTTPError as exc:
         return False, type(exc).__name__, time.perf_counter() - t0
     took = time.perf_counter() - t0
@@ -381,8 +479,9 @@ async def run_resource_abuse(quick: bool, seed: int) -> list[Row]:  # noqa: ARG0
             rss_start = peak_rss_kib(svc.pid)
             bodies = await big_bodies(svc, keys["planner"][1], size, listed)
             results = []
-            async with httpx.AsyncClient(base_url=svc.base_url, headers=auth(keys["operator"][1]),
-                                         timeout=CASE_TIMEOUT_S * 3) as http:  # fmt: skip
+            async with httpx.AsyncClient(
+                base_url=svc.base_url, headers=auth(keys["operator"][1]), timeout=CASE_TIMEOUT_S * 3
+            ) as http:
                 for case in bad_input:
                     ok, detail, took = await _case(http, case)
                     results.append((case.name, ok, detail, took))
@@ -392,8 +491,9 @@ async def run_resource_abuse(quick: bool, seed: int) -> list[Row]:  # noqa: ARG0
                 flooded = await loop.run_in_executor(
                     pool, _flood_entry, svc.port, keys["planner"][1], clients, rate, seconds
                 )
-            async with httpx.AsyncClient(base_url=svc.base_url, headers=auth(keys["planner"][1]),
-                                         timeout=120) as http:  # fmt: skip
+            async with httpx.AsyncClient(
+                base_url=svc.base_url, headers=auth(keys["planner"][1]), timeout=120
+            ) as http:
                 await _drain(http)
                 r = await http.post("/plans", params={"wait": "true"}, json=small_body(seed=seed))
                 plan_ok = r.status_code == 200 and r.json().get("status") == "done"
@@ -403,46 +503,72 @@ async def run_resource_abuse(quick: bool, seed: int) -> list[Row]:  # noqa: ARG0
             await prober.stop()
             svc.stop()
     bad = [f"{n}: {d}" for n, ok, d in bodies if not ok]
-    rows.append(Row(part="resource abuse", check="huge bodies: 413 before they are read",
-                    cases=len(bodies), failures=len(bad),
-                    note="; ".join(d for _n, _ok, d in bodies)))  # fmt: skip
+    rows.append(
+        Row(
+            part="resource abuse",
+            check="huge bodies: 413 before they are read",
+            cases=len(bodies),
+            failures=len(bad),
+            note="; ".join(d for _n, _ok, d in bodies),
+        )
+    )
     bad_cases = [f"{n}: {d}" for n, ok, d, _t in results if not ok]
-    rows.append(Row(
-        part="resource abuse", check="huge, deep, NaN/Infinity input: 4xx naming the field",
-        cases=len(results), failures=len(bad_cases), times_s=tuple(t for *_x, t in results),
-        note="; ".join(bad_cases) if bad_cases else
-        ", ".join(sorted({d for _n, _ok, d, _t in results})),
-    ))  # fmt: skip
+    rows.append(
+        Row(
+            part="resource abuse",
+            check="huge, deep, NaN/Infinity input: 4xx naming the field",
+            cases=len(results),
+            failures=len(bad_cases),
+            times_s=tuple(t for *_x, t in results),
+            note="; ".join(bad_cases)
+            if bad_cases
+            else ", ".join(sorted({d for _n, _ok, d, _t in results})),
+        )
+    )
     statuses = flooded["statuses"]
     allowed = {"200", "202", "404", "429"}
     wrong = sum(n for s, n in statuses.items() if s not in allowed) + len(flooded["errors"])
     achieved = flooded["sent"] / max(flooded["took_s"], 1e-9)
-    rows.append(Row(
-        part="resource abuse",
-        check=f"{clients} clients, {rate:.0f} req/s offered for {seconds:.0f} s: served or 429",
-        cases=flooded["sent"], failures=wrong, times_s=tuple(flooded["times"]),
-        note=f"{achieved:.0f} req/s achieved (service defaults); "
-        + ", ".join(f"{s}: {n}" for s, n in sorted(statuses.items()))
-        + (f"; errors {collections.Counter(flooded['errors']).most_common(3)}"
-           if flooded["errors"] else "")
-        + f"; a normal plan after: {'done' if plan_ok else 'FAILED'}",
-    ))  # fmt: skip
+    rows.append(
+        Row(
+            part="resource abuse",
+            check=f"{clients} clients, {rate:.0f} req/s offered for {seconds:.0f} s: served or 429",
+            cases=flooded["sent"],
+            failures=wrong,
+            times_s=tuple(flooded["times"]),
+            note=f"{achieved:.0f} req/s achieved (service defaults); "
+            + ", ".join(f"{s}: {n}" for s, n in sorted(statuses.items()))
+            + (
+                f"; errors {collections.Counter(flooded['errors']).most_common(3)}"
+                if flooded["errors"]
+                else ""
+            )
+            + f"; a normal plan after: {'done' if plan_ok else 'FAILED'}",
+        )
+    )
     p99 = percentile(prober.times, 99) or 0.0
-    rows.append(Row(
-        part="resource abuse",
-        check="/v1/health throughout: always ok"
-        + ("" if quick else f", p99 < {health_p99_s * 1000:.0f} ms"),
-        cases=len(prober.times), failures=prober.failures + (p99 >= health_p99_s),
-        times_s=tuple(prober.times),
-        note=f"p99 {p99 * 1000:.0f} ms, max {max(prober.times, default=0) * 1000:.0f} ms",
-    ))  # fmt: skip
+    rows.append(
+        Row(
+            part="resource abuse",
+            check="/v1/health throughout: always ok"
+            + ("" if quick else f", p99 < {health_p99_s * 1000:.0f} ms"),
+            cases=len(prober.times),
+            failures=prober.failures + (p99 >= health_p99_s),
+            times_s=tuple(prober.times),
+            note=f"p99 {p99 * 1000:.0f} ms, max {max(prober.times, default=0) * 1000:.0f} ms",
+        )
+    )
     peak = rss_peak or 0
-    rows.append(Row(
-        part="resource abuse", check=f"server peak RSS under {PEAK_RSS_LIMIT_KIB // 1024} MiB",
-        cases=1, failures=int(not 0 < peak < PEAK_RSS_LIMIT_KIB) + int(not plan_ok),
-        note=f"VmHWM {peak / 1024:.0f} MiB (after start-up {(rss_start or 0) / 1024:.0f} MiB); "
-        f"planning processes {', '.join(f'{w / 1024:.0f}' for w in workers_peak) or 'none'} MiB",
-    ))  # fmt: skip
+    rows.append(
+        Row(
+            part="resource abuse",
+            check=f"server peak RSS under {PEAK_RSS_LIMIT_KIB // 1024} MiB",
+            cases=1,
+            failures=int(not 0 < peak < PEAK_RSS_LIMIT_KIB) + int(not plan_ok),
+            note=f"VmHWM {peak / 1024:.0f} MiB (after start-up {(rss_start or 0) / 1024:.0f} MiB); "
+            f"planning processes {', '.join(f'{w / 1024:.0f}' for w in workers_peak) or 'none'} MiB",
+        )
+    )
     return rows
 
 
@@ -450,8 +576,11 @@ async def _drain(http: httpx.AsyncClient, timeout_s: float = 120.0) -> None:
     """Wait until no plan job is queued or running (the flood filled the queue)."""
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
-        busy = [p for s in ("queued", "running")
-                for p in (await http.get("/plans", params={"status": s})).json()]  # fmt: skip
+        busy = [
+            p
+            for s in ("queued", "running")
+            for p in (await http.get("/plans", params={"status": s})).json()
+        ]
         if not busy:
             return
         await asyncio.sleep(0.2)

@@ -78,8 +78,11 @@ def read_report(path: Path, tally: Tally) -> None:
                     tally.hangs += 1
                 if int(response["status_code"]) >= 500:
                     tally.server_errors += 1
-            failed = [c["name"] for c in recorder.get("checks", {}).get(case_id, [])
-                      if c["status"] == "failure"]  # fmt: skip
+            failed = [
+                c["name"]
+                for c in recorder.get("checks", {}).get(case_id, [])
+                if c["status"] == "failure"
+            ]
             if failed:
                 tally.failed += 1
                 tally.by_check.update(failed)
@@ -93,27 +96,63 @@ def read_report(path: Path, tally: Tally) -> None:
 
 
 async def _schemathesis(
-    svc: ServeProcess, key: str, *, examples: int, seed: int, report: Path, protected: list[str],
-    own_urls: list[str], quick: bool,
-) -> int:  # fmt: skip
+    svc: ServeProcess,
+    key: str,
+    *,
+    examples: int,
+    seed: int,
+    report: Path,
+    protected: list[str],
+    own_urls: list[str],
+    quick: bool,
+) -> int:
     exe = Path(sys.executable).with_name("schemathesis")
     cmd = [
-        str(exe), "run", f"{svc.base_url}/openapi.json", "-H", f"Authorization: Bearer {key}",
-        "--checks", "all", "--exclude-checks", ",".join(EXCLUDED_CHECKS),
-        "--max-examples", str(examples), "--seed", str(seed), "--no-shrink",
-        "--request-timeout", str(HANG_S), "--max-response-time", str(HANG_S),
-        "--suppress-health-check", "all", "--workers", "1", "--warnings", "off",
-        "--report", "ndjson", "--report-ndjson-path", str(report),
-        "--phases", "examples,fuzzing" if quick else "examples,coverage,fuzzing,stateful",
-    ]  # fmt: skip
-    env = {"SCHEMATHESIS_HOOKS": "tests.soak.st_hooks", "SOAK_PROTECTED_KEYS": ",".join(protected),
-           "SOAK_OWN_VEHICLE_URLS": ",".join(own_urls),
-           # the hooks are imported from this repository's tests, whatever the folder it runs in
-           "PYTHONPATH": os.pathsep.join(filter(None, (str(ROOT), os.environ.get("PYTHONPATH"))))}
+        str(exe),
+        "run",
+        f"{svc.base_url}/openapi.json",
+        "-H",
+        f"Authorization: Bearer {key}",
+        "--checks",
+        "all",
+        "--exclude-checks",
+        ",".join(EXCLUDED_CHECKS),
+        "--max-examples",
+        str(examples),
+        "--seed",
+        str(seed),
+        "--no-shrink",
+        "--request-timeout",
+        str(HANG_S),
+        "--max-response-time",
+        str(HANG_S),
+        "--suppress-health-check",
+        "all",
+        "--workers",
+        "1",
+        "--warnings",
+        "off",
+        "--report",
+        "ndjson",
+        "--report-ndjson-path",
+        str(report),
+        "--phases",
+        "examples,fuzzing" if quick else "examples,coverage,fuzzing,stateful",
+    ]
+    env = {
+        "SCHEMATHESIS_HOOKS": "tests.soak.st_hooks",
+        "SOAK_PROTECTED_KEYS": ",".join(protected),
+        "SOAK_OWN_VEHICLE_URLS": ",".join(own_urls),
+        # the hooks are imported from this repository's tests, whatever the folder it runs in
+        "PYTHONPATH": os.pathsep.join(filter(None, (str(ROOT), os.environ.get("PYTHONPATH")))),
+    }
     proc = await asyncio.create_subprocess_exec(
-        *cmd, stdout=asyncio.subprocess.DEVNULL, stderr=asyncio.subprocess.DEVNULL,
-        env={**os.environ, **env, "NO_COLOR": "1"}, cwd=report.parent,
-    )  # fmt: skip
+        *cmd,
+        stdout=asyncio.subprocess.DEVNULL,
+        stderr=asyncio.subprocess.DEVNULL,
+        env={**os.environ, **env, "NO_COLOR": "1"},
+        cwd=report.parent,
+    )
     return await proc.wait()
 
 
@@ -132,22 +171,32 @@ async def run_api_fuzz(quick: bool, seed: int) -> list[Row]:
         await asyncio.to_thread(svc.start, START_TIMEOUT_S)
         try:
             admin = keys["admin"][1]
-            async with httpx.AsyncClient(base_url=svc.base_url, headers=auth(admin),
-                                         timeout=60) as http:  # fmt: skip
+            async with httpx.AsyncClient(
+                base_url=svc.base_url, headers=auth(admin), timeout=60
+            ) as http:
                 vehicle_ids = await register_vehicles(http, sims)
                 r = await http.post("/plans", params={"wait": "true"}, json=small_body(seed=seed))
                 r.raise_for_status()
                 for role in roles:
                     report = Path(tmp) / f"{role}.ndjson"
-                    await _schemathesis(svc, keys[role][1], examples=examples, seed=seed,
-                                        report=report, protected=[k for k, _ in keys.values()],
-                                        own_urls=[silent, *sims], quick=quick)  # fmt: skip
+                    await _schemathesis(
+                        svc,
+                        keys[role][1],
+                        examples=examples,
+                        seed=seed,
+                        report=report,
+                        protected=[k for k, _ in keys.values()],
+                        own_urls=[silent, *sims],
+                        quick=quick,
+                    )
                     if report.exists():
                         read_report(report, tallies[role])
                     else:
                         tallies[role].errors += 1
                 health = await http.get("/health")
-                plan = await http.post("/plans", params={"wait": "true"}, json=small_body(seed=seed + 1))
+                plan = await http.post(
+                    "/plans", params={"wait": "true"}, json=small_body(seed=seed + 1)
+                )
                 after_ok = [
                     health.status_code == 200 and health.json().get("status") == "ok",
                     plan.status_code == 200 and plan.json().get("status") == "done",
@@ -160,24 +209,39 @@ async def run_api_fuzz(quick: bool, seed: int) -> list[Row]:
     for role, t in tallies.items():
         checks = ", ".join(f"{k} {v}" for k, v in sorted(t.by_check.items())) or "none failed"
         phases = ", ".join(f"{k} {v}" for k, v in sorted(t.by_phase.items()))
-        rows.append(Row(
-            part="api fuzz", check=f"{role} key: no 5xx, responses as documented",
-            cases=t.cases, failures=t.failed + t.server_errors + t.errors,
-            times_s=tuple(t.times),
-            note=f"{len(t.operations)} operations; {phases}; 5xx {t.server_errors}; checks failed: "
-            f"{checks}" + (f"; e.g. {t.examples[0]}" if t.examples else ""),
-        ))  # fmt: skip
+        rows.append(
+            Row(
+                part="api fuzz",
+                check=f"{role} key: no 5xx, responses as documented",
+                cases=t.cases,
+                failures=t.failed + t.server_errors + t.errors,
+                times_s=tuple(t.times),
+                note=f"{len(t.operations)} operations; {phases}; 5xx {t.server_errors}; checks failed: "
+                f"{checks}" + (f"; e.g. {t.examples[0]}" if t.examples else ""),
+            )
+        )
     total = sum(t.cases for t in tallies.values())
     hangs = sum(t.hangs for t in tallies.values())
     worst = max((max(t.times, default=0.0) for t in tallies.values()), default=0.0)
-    rows.append(Row(part="api fuzz", check=f"no response slower than {HANG_S:.0f} s (hang)",
-                    cases=total, failures=hangs, note=f"slowest {worst:.2f} s"))  # fmt: skip
+    rows.append(
+        Row(
+            part="api fuzz",
+            check=f"no response slower than {HANG_S:.0f} s (hang)",
+            cases=total,
+            failures=hangs,
+            note=f"slowest {worst:.2f} s",
+        )
+    )
     kept = len(set(vehicle_ids) & still)
-    rows.append(Row(
-        part="api fuzz", check="healthy afterwards: /v1/health ok, a normal plan done",
-        cases=len(after_ok), failures=after_ok.count(False),
-        note=f"{kept}/{len(vehicle_ids)} simulated vehicles still registered (DELETE is fuzzed too)",
-    ))  # fmt: skip
+    rows.append(
+        Row(
+            part="api fuzz",
+            check="healthy afterwards: /v1/health ok, a normal plan done",
+            cases=len(after_ok),
+            failures=after_ok.count(False),
+            note=f"{kept}/{len(vehicle_ids)} simulated vehicles still registered (DELETE is fuzzed too)",
+        )
+    )
     return rows
 
 

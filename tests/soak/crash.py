@@ -104,7 +104,9 @@ async def _plans_driver(http: httpx.AsyncClient, rng: random.Random, n: int, t: 
     for _ in range(n):
         episodes = rng.choice((5, 20, 60))
         learning = {"episodes": episodes, "slots_per_episode": 10, "eval_rollouts": 2}
-        body = small_body(seed=rng.randrange(1000), scenario={**SMALL_SCENARIO, "learning": learning})
+        body = small_body(
+            seed=rng.randrange(1000), scenario={**SMALL_SCENARIO, "learning": learning}
+        )
         r = await http.post("/plans", json=body)
         if r.status_code == 202:
             t.plans += 1
@@ -113,8 +115,11 @@ async def _plans_driver(http: httpx.AsyncClient, rng: random.Random, n: int, t: 
 async def _uploads_driver(
     http: httpx.AsyncClient, plan_id: str, vehicles: list[str], t: Tally, stop_at: int
 ) -> None:
-    body = {"assignments": [{"uav": i, "vehicle_id": v} for i, v in enumerate(vehicles)],
-            "fence": True, "rally": True}  # fmt: skip
+    body = {
+        "assignments": [{"uav": i, "vehicle_id": v} for i, v in enumerate(vehicles)],
+        "fence": True,
+        "rally": True,
+    }
     while t.uploads < stop_at:
         r = await http.post(f"/plans/{plan_id}/uploads", json=body)
         if r.status_code == 409:  # a vehicle still busy (an upload the kill cut short)
@@ -131,8 +136,13 @@ async def _ready(http: httpx.AsyncClient, vehicles: list[str]) -> None:
     while True:
         r = await http.get("/vehicles")
         state = {v["id"]: v for v in r.json()} if r.status_code == 200 else {}
-        if all(v in state and state[v]["link"] == "up" and state[v]["armed"] is False
-               and state[v]["in_sync"] for v in vehicles):  # fmt: skip
+        if all(
+            v in state
+            and state[v]["link"] == "up"
+            and state[v]["armed"] is False
+            and state[v]["in_sync"]
+            for v in vehicles
+        ):
             return
         await asyncio.sleep(0.1)
 
@@ -140,8 +150,10 @@ async def _ready(http: httpx.AsyncClient, vehicles: list[str]) -> None:
 async def _flights_driver(
     http: httpx.AsyncClient, plan_id: str, vehicles: list[str], t: Tally, stop_at: int
 ) -> None:
-    body = {"plan_id": plan_id,
-            "assignments": [{"uav": i, "vehicle_id": v} for i, v in enumerate(vehicles)]}  # fmt: skip
+    body = {
+        "plan_id": plan_id,
+        "assignments": [{"uav": i, "vehicle_id": v} for i, v in enumerate(vehicles)],
+    }
     while t.flights < stop_at:
         await _ready(http, vehicles)
         r = await http.post("/flights", json=body)
@@ -198,8 +210,11 @@ async def _campaign(database_url: str, db_file: Path | None, targets: Targets, s
     rng = random.Random(seed)
     keys = make_keys(database_url)
     key = keys["operator"][1]
-    env = {"GCQAP_MAX_QUEUED_JOBS": "100", "GCQAP_RATE_PER_KEY": "100000",
-           "GCQAP_LINK_TIMEOUT_S": "2"}  # fmt: skip
+    env = {
+        "GCQAP_MAX_QUEUED_JOBS": "100",
+        "GCQAP_RATE_PER_KEY": "100000",
+        "GCQAP_LINK_TIMEOUT_S": "2",
+    }
     svc = serve(database_url, env)
     with vehicles(4, speedup=100.0, max_speed_m_s=SIM_SPEED_M_S) as sims:
         async with httpx.AsyncClient(base_url=svc.base_url, headers=auth(key), timeout=60) as http:
@@ -211,8 +226,10 @@ async def _campaign(database_url: str, db_file: Path | None, targets: Targets, s
                 r.raise_for_status()
                 plans.append(r.json()["id"])
             upload_plan, flight_plan = plans
-            first = await http.post(f"/plans/{flight_plan}/uploads", json={
-                "assignments": [{"uav": i, "vehicle_id": v} for i, v in enumerate(ids[2:])]})  # fmt: skip
+            first = await http.post(
+                f"/plans/{flight_plan}/uploads",
+                json={"assignments": [{"uav": i, "vehicle_id": v} for i, v in enumerate(ids[2:])]},
+            )
             first.raise_for_status()
             await finished(http, f"/uploads/{first.json()['id']}")
             before: Snapshot | None = None
@@ -232,20 +249,34 @@ async def _campaign(database_url: str, db_file: Path | None, targets: Targets, s
                 if before is not None:
                     await restart_and_check(before)
                     before = None
-                if (t.plans >= targets.plans and t.uploads >= targets.uploads
-                        and t.flights >= targets.flights):  # fmt: skip
+                if (
+                    t.plans >= targets.plans
+                    and t.uploads >= targets.uploads
+                    and t.flights >= targets.flights
+                ):
                     break
                 per_cycle_uploads = max(1, targets.uploads // 5)
                 drivers = [
-                    asyncio.create_task(_plans_driver(
-                        http, rng, min(targets.plans_per_cycle, targets.plans - t.plans), t)),
-                    asyncio.create_task(_uploads_driver(
-                        http, upload_plan, ids[:2], t,
-                        min(targets.uploads, t.uploads + per_cycle_uploads))),
-                    asyncio.create_task(_flights_driver(
-                        http, flight_plan, ids[2:], t,
-                        min(targets.flights, t.flights + 3))),
-                ]  # fmt: skip
+                    asyncio.create_task(
+                        _plans_driver(
+                            http, rng, min(targets.plans_per_cycle, targets.plans - t.plans), t
+                        )
+                    ),
+                    asyncio.create_task(
+                        _uploads_driver(
+                            http,
+                            upload_plan,
+                            ids[:2],
+                            t,
+                            min(targets.uploads, t.uploads + per_cycle_uploads),
+                        )
+                    ),
+                    asyncio.create_task(
+                        _flights_driver(
+                            http, flight_plan, ids[2:], t, min(targets.flights, t.flights + 3)
+                        )
+                    ),
+                ]
                 await asyncio.sleep(rng.uniform(*targets.kill_after_s))  # the kill's moment
                 before = await snapshot(http, upload_plan, flight_plan)
                 svc.kill()
@@ -264,22 +295,33 @@ async def _campaign(database_url: str, db_file: Path | None, targets: Targets, s
 def _rows(backend: str, t: Tally) -> list[Row]:
     kinds = ", ".join(f"{k} {v}" for k, v in sorted(t.interrupted.items())) or "none"
     return [
-        Row(part="crash consistency", check=f"{backend}: finished records kept across kill -9",
-            cases=t.finished_seen, failures=len(t.lost),
+        Row(
+            part="crash consistency",
+            check=f"{backend}: finished records kept across kill -9",
+            cases=t.finished_seen,
+            failures=len(t.lost),
             note=f"{t.kills} kills over {t.plans} plan jobs, {t.uploads} uploads, {t.flights} "
-            f"flights" + (f"; lost: {t.lost[:3]}" if t.lost else "")),
-        Row(part="crash consistency",
+            f"flights" + (f"; lost: {t.lost[:3]}" if t.lost else ""),
+        ),
+        Row(
+            part="crash consistency",
             check=f"{backend}: cut-short jobs interrupted, plans re-run to done",
             cases=t.cut_short + t.reruns,
             failures=len(t.left_unfinished) + len(t.reruns_failed),
             note=f"interrupted: {kinds}; {t.reruns} re-runs"
             + (f"; left unfinished {t.left_unfinished[:3]}" if t.left_unfinished else "")
-            + (f"; re-runs failed {t.reruns_failed[:3]}" if t.reruns_failed else "")),
-        Row(part="crash consistency", check=f"{backend}: vehicles re-linked after restart",
-            cases=t.relinks, failures=t.relinks_failed, times_s=tuple(t.relink_s),
+            + (f"; re-runs failed {t.reruns_failed[:3]}" if t.reruns_failed else ""),
+        ),
+        Row(
+            part="crash consistency",
+            check=f"{backend}: vehicles re-linked after restart",
+            cases=t.relinks,
+            failures=t.relinks_failed,
+            times_s=tuple(t.relink_s),
             note="restart to health: p50 "
-            f"{sorted(t.restart_s)[len(t.restart_s) // 2] if t.restart_s else 0:.1f} s"),
-    ]  # fmt: skip
+            f"{sorted(t.restart_s)[len(t.restart_s) // 2] if t.restart_s else 0:.1f} s",
+        ),
+    ]
 
 
 async def run_crash_consistency(quick: bool, seed: int) -> list[Row]:
@@ -289,15 +331,28 @@ async def run_crash_consistency(quick: bool, seed: int) -> list[Row]:
         db_file = Path(tmp) / "crash.db"
         t = await _campaign(f"sqlite:///{db_file}", db_file, targets, seed)
         rows += _rows("SQLite", t)
-        rows.append(Row(part="crash consistency", check="SQLite: PRAGMA integrity_check ok",
-                        cases=t.integrity, failures=len(t.integrity_failed),
-                        note="; ".join(t.integrity_failed[:2])))  # fmt: skip
+        rows.append(
+            Row(
+                part="crash consistency",
+                check="SQLite: PRAGMA integrity_check ok",
+                cases=t.integrity,
+                failures=len(t.integrity_failed),
+                note="; ".join(t.integrity_failed[:2]),
+            )
+        )
     if quick:
         return rows
     reason = why_unavailable()
     if reason is not None:
-        rows.append(Row(part="crash consistency", check="PostgreSQL: not run", cases=0,
-                        failures=0, note=reason))
+        rows.append(
+            Row(
+                part="crash consistency",
+                check="PostgreSQL: not run",
+                cases=0,
+                failures=0,
+                note=reason,
+            )
+        )
         return rows
     with PostgresServer() as pg:
         url = pg.create_database("soak")

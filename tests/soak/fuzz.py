@@ -78,9 +78,19 @@ def raw_v2(
 ) -> bytes:
     """A MAVLink 2 frame with a correct CRC for ``msgid`` (payload bytes as given)."""
     header = bytes(
-        [0xFD, len(payload), flags, 0, seq, sysid, compid, msgid & 0xFF, msgid >> 8 & 0xFF,
-         msgid >> 16 & 0xFF]
-    )  # fmt: skip
+        [
+            0xFD,
+            len(payload),
+            flags,
+            0,
+            seq,
+            sysid,
+            compid,
+            msgid & 0xFF,
+            msgid >> 8 & 0xFF,
+            msgid >> 16 & 0xFF,
+        ]
+    )
     return header + payload + _crc(header + payload, msgid)
 
 
@@ -114,10 +124,22 @@ class FrameMaker:
             )
         if choice == 2:
             return mav2.MAVLink_mission_item_int_message(
-                target, compid, r.randrange(65536), r.randrange(256), r.randrange(65536),
-                r.randrange(256), r.randrange(256), r.uniform(-1e9, 1e9), 0, 0, float("nan"),
-                r.randrange(-2**31, 2**31), r.randrange(-2**31, 2**31), r.uniform(-1e6, 1e6), mt,
-            )  # fmt: skip
+                target,
+                compid,
+                r.randrange(65536),
+                r.randrange(256),
+                r.randrange(65536),
+                r.randrange(256),
+                r.randrange(256),
+                r.uniform(-1e9, 1e9),
+                0,
+                0,
+                float("nan"),
+                r.randrange(-(2**31), 2**31),
+                r.randrange(-(2**31), 2**31),
+                r.uniform(-1e6, 1e6),
+                mt,
+            )
         if choice == 3:
             return mav2.MAVLink_mission_request_list_message(target, compid, mt)
         if choice == 4:
@@ -126,9 +148,12 @@ class FrameMaker:
             return mav2.MAVLink_mission_request_int_message(target, compid, r.randrange(65536), mt)
         if choice == 6:
             return mav2.MAVLink_command_long_message(
-                target, compid, r.choice((400, 22, 176, 300, 20, 21, r.randrange(65536))), 0,
+                target,
+                compid,
+                r.choice((400, 22, 176, 300, 20, 21, r.randrange(65536))),
+                0,
                 *(r.uniform(-1e4, 1e4) for _ in range(7)),
-            )  # fmt: skip
+            )
         return mav2.MAVLink_set_mode_message(target, r.randrange(256), r.randrange(2**32))
 
     def _target_pair(self) -> tuple[int, int]:
@@ -147,11 +172,12 @@ class FrameMaker:
         size = mav2.mavlink_map[msgid].unpacker.size
         payload = r.randbytes(r.randint(1, max(1, size)))
         return raw_v2(
-            msgid, payload,
+            msgid,
+            payload,
             sysid=r.randrange(256) if sysid is None else sysid,
             compid=r.randrange(256) if compid is None else compid,
             seq=r.randrange(256),
-        )  # fmt: skip
+        )
 
     def _mission_frame(self) -> bytes:
         self._plain.srcSystem = self.rng.randrange(1, 256)
@@ -362,29 +388,35 @@ async def run_fuzz(*, frames: int, seed: int) -> list[Row]:
             )
             handled = signed_v.stats["rx_datagrams"]
             legit_s = await _legit_upload(signed_v, key=KEY)
-            rows.append(Row(
-                part="mavlink fuzz", check="signing vehicle: no crash/hang, plans unchanged",
-                cases=handled, failures=hangs_s + changed + errors.count + (not legit_s),
-                note=f"{handled / took_s:,.0f} frames/s, worst batch {worst_s:.2f} s; "
-                f"{len(maker_s.ids_seen)}/{len(MSG_IDS)} msg ids; "
-                f"rejected {signed_v.stats['rx_rejected']:,}; legit upload after: "
-                f"{'ok' if legit_s else 'FAILED'}",
-            ))  # fmt: skip
+            rows.append(
+                Row(
+                    part="mavlink fuzz",
+                    check="signing vehicle: no crash/hang, plans unchanged",
+                    cases=handled,
+                    failures=hangs_s + changed + errors.count + (not legit_s),
+                    note=f"{handled / took_s:,.0f} frames/s, worst batch {worst_s:.2f} s; "
+                    f"{len(maker_s.ids_seen)}/{len(MSG_IDS)} msg ids; "
+                    f"rejected {signed_v.stats['rx_rejected']:,}; legit upload after: "
+                    f"{'ok' if legit_s else 'FAILED'}",
+                )
+            )
 
             maker_p = FrameMaker(seed + 1, target=2, key=None)
             errors_before = errors.count
             hangs_p, worst_p = await _flood_vehicle(plain_v, maker_p, per_vehicle)
             broken = sum(validate_plan(t, plain_v.plan(t)).name != "ACCEPTED" for t in (0, 1, 2))
             legit_p = await _legit_upload(plain_v, key=None)
-            rows.append(Row(
-                part="mavlink fuzz",
-                check="plain vehicle: no crash/hang, only whole plans stored",
-                cases=plain_v.stats["rx_datagrams"],
-                failures=hangs_p + broken + (errors.count - errors_before) + (not legit_p),
-                note=f"worst batch {worst_p:.2f} s; plan changes by well-formed unsigned "
-                f"commands are legitimate here; "
-                f"legit upload after: {'ok' if legit_p else 'FAILED'}",
-            ))  # fmt: skip
+            rows.append(
+                Row(
+                    part="mavlink fuzz",
+                    check="plain vehicle: no crash/hang, only whole plans stored",
+                    cases=plain_v.stats["rx_datagrams"],
+                    failures=hangs_p + broken + (errors.count - errors_before) + (not legit_p),
+                    note=f"worst batch {worst_p:.2f} s; plan changes by well-formed unsigned "
+                    f"commands are legitimate here; "
+                    f"legit upload after: {'ok' if legit_p else 'FAILED'}",
+                )
+            )
 
             # Our client: the codec on every kind of frame, then a live signed client.
             maker_c = FrameMaker(seed + 2, target=1, key=KEY)
@@ -394,14 +426,16 @@ async def run_fuzz(*, frames: int, seed: int) -> list[Row]:
             downloads, wrong, injected = await _client_under_fuzz(
                 signed_v, FrameMaker(seed + 3, target=1, key=None), max(500, frames // 50)
             )
-            rows.append(Row(
-                part="mavlink fuzz",
-                check="our client: no crash/hang, unsigned/forged frames ignored",
-                cases=len(codec_frames) * 2 + injected,
-                failures=crashes + wrongly + wrong + (errors.count - errors_before),
-                note=f"signing codec took {wrongly} unsigned/forged frames, {rightly} right-keyed; "
-                f"{downloads} downloads under fuzz, {wrong} wrong",
-            ))  # fmt: skip
+            rows.append(
+                Row(
+                    part="mavlink fuzz",
+                    check="our client: no crash/hang, unsigned/forged frames ignored",
+                    cases=len(codec_frames) * 2 + injected,
+                    failures=crashes + wrongly + wrong + (errors.count - errors_before),
+                    note=f"signing codec took {wrongly} unsigned/forged frames, {rightly} right-keyed; "
+                    f"{downloads} downloads under fuzz, {wrong} wrong",
+                )
+            )
     finally:
         logging.getLogger().removeHandler(errors)
     return rows

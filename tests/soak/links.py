@@ -84,33 +84,54 @@ class LinkFrames:
                 msg = mav2.MAVLink_mission_count_message(*GCS, u16, mt)
             case 3:
                 msg = mav2.MAVLink_mission_item_int_message(
-                    *GCS, u16, r.randrange(256), u16, r.randrange(256), r.randrange(256),
-                    r.uniform(-1e38, 1e38), float("nan"), float("inf"), -float("inf"),
-                    i32, r.randrange(-(2**31), 2**31), r.uniform(-1e38, 1e38), mt,
-                )  # fmt: skip
+                    *GCS,
+                    u16,
+                    r.randrange(256),
+                    u16,
+                    r.randrange(256),
+                    r.randrange(256),
+                    r.uniform(-1e38, 1e38),
+                    float("nan"),
+                    float("inf"),
+                    -float("inf"),
+                    i32,
+                    r.randrange(-(2**31), 2**31),
+                    r.uniform(-1e38, 1e38),
+                    mt,
+                )
             case 4:
-                msg = mav2.MAVLink_command_ack_message(u16, r.randrange(256), r.randrange(256),
-                                                       i32, *GCS)  # fmt: skip
+                msg = mav2.MAVLink_command_ack_message(
+                    u16, r.randrange(256), r.randrange(256), i32, *GCS
+                )
             case 5:
                 msg = mav2.MAVLink_mission_current_message(
                     u16, r.randrange(65536), r.randrange(256), r.randrange(256)
                 )
             case 6:
                 msg = mav2.MAVLink_global_position_int_message(
-                    r.randrange(2**32), i32, r.randrange(-(2**31), 2**31),
-                    r.randrange(-(2**31), 2**31), r.randrange(-(2**31), 2**31),
-                    r.randrange(-(2**15), 2**15), r.randrange(-(2**15), 2**15),
-                    r.randrange(-(2**15), 2**15), u16,
-                )  # fmt: skip
+                    r.randrange(2**32),
+                    i32,
+                    r.randrange(-(2**31), 2**31),
+                    r.randrange(-(2**31), 2**31),
+                    r.randrange(-(2**31), 2**31),
+                    r.randrange(-(2**15), 2**15),
+                    r.randrange(-(2**15), 2**15),
+                    r.randrange(-(2**15), 2**15),
+                    u16,
+                )
             case 7:
                 msg = mav2.MAVLink_statustext_message(r.randrange(256), r.randbytes(50))
             case 8:
                 msg = mav2.MAVLink_mission_item_reached_message(u16)
             case _:
                 msg = mav2.MAVLink_heartbeat_message(
-                    r.randrange(256), r.randrange(256), r.randrange(256), r.randrange(2**32),
-                    r.randrange(256), r.randrange(256),
-                )  # fmt: skip
+                    r.randrange(256),
+                    r.randrange(256),
+                    r.randrange(256),
+                    r.randrange(2**32),
+                    r.randrange(256),
+                    r.randrange(256),
+                )
         self._well_formed_ids.add(msg.get_msgId())
         return bytes(msg.pack(self._mav, force_mavlink1=False))
 
@@ -195,8 +216,11 @@ def _service_errors(lines: list[str]) -> list[str]:
 
 
 async def _upload(http: httpx.AsyncClient, plan_id: str, ids: list[str]) -> dict[str, Any]:
-    body = {"assignments": [{"uav": i, "vehicle_id": v} for i, v in enumerate(ids)],
-            "fence": True, "rally": True}  # fmt: skip
+    body = {
+        "assignments": [{"uav": i, "vehicle_id": v} for i, v in enumerate(ids)],
+        "fence": True,
+        "rally": True,
+    }
     r = await http.post(f"/plans/{plan_id}/uploads", json=body)
     r.raise_for_status()
     return await finished(http, f"/uploads/{r.json()['id']}", timeout_s=120.0)
@@ -219,17 +243,24 @@ async def run_link_fuzz(*, frames: int, seed: int) -> list[Row]:
     with tempfile.TemporaryDirectory(prefix="gcqap-soak-link-") as tmp:
         db = f"sqlite:///{Path(tmp) / 'soak.db'}"
         key = make_keys(db)["operator"][1]
-        env = {"GCQAP_SIGNING_KEY": KEY.hex(), "GCQAP_RATE_PER_KEY": "100000",
-               "GCQAP_LINK_TIMEOUT_S": "2"}
+        env = {
+            "GCQAP_SIGNING_KEY": KEY.hex(),
+            "GCQAP_RATE_PER_KEY": "100000",
+            "GCQAP_LINK_TIMEOUT_S": "2",
+        }
         svc = serve(db, env)
-        configs = [VehicleConfig(sysid=1, position_rate_hz=4.0),
-                   VehicleConfig(sysid=2, position_rate_hz=4.0, signing_key=KEY)]  # fmt: skip
+        configs = [
+            VehicleConfig(sysid=1, position_rate_hz=4.0),
+            VehicleConfig(sysid=2, position_rate_hz=4.0, signing_key=KEY),
+        ]
         async with SimFleet(configs) as fleet:
             relays = [Relay(v.port) for v in fleet.vehicles]
             for relay in relays:
                 await relay.open()
             try:
-                await asyncio.to_thread(svc.start, START_TIMEOUT_S)  # the vehicles fly on in this loop meanwhile
+                await asyncio.to_thread(
+                    svc.start, START_TIMEOUT_S
+                )  # the vehicles fly on in this loop meanwhile
                 return await _campaign(svc, key, fleet.vehicles, relays, per_link, seed)
             finally:
                 svc.stop()
@@ -243,15 +274,24 @@ async def _campaign(
     async with httpx.AsyncClient(base_url=svc.base_url, headers=auth(key), timeout=60) as http:
         ids = []
         for i, (relay, signing) in enumerate(zip(relays, (False, True), strict=True)):
-            r = await http.post("/vehicles", json={
-                "name": f"fuzzed-{i + 1}", "url": f"udpout:{HOST}:{relay.port}",
-                "system_id": i + 1, "signing": signing})  # fmt: skip
+            r = await http.post(
+                "/vehicles",
+                json={
+                    "name": f"fuzzed-{i + 1}",
+                    "url": f"udpout:{HOST}:{relay.port}",
+                    "system_id": i + 1,
+                    "signing": signing,
+                },
+            )
             r.raise_for_status()
             ids.append(r.json()["id"])
         if not await links_up(http, ids):
             raise RuntimeError("the service's links to the simulated vehicles did not come up")
-        r = await http.post("/plans", params={"wait": "true"},
-                            json=small_body(seed=seed, scenario={**SMALL_SCENARIO, "num_uavs": 2}))
+        r = await http.post(
+            "/plans",
+            params={"wait": "true"},
+            json=small_body(seed=seed, scenario={**SMALL_SCENARIO, "num_uavs": 2}),
+        )
         r.raise_for_status()
         plan_id = r.json()["id"]
         first = await _upload(http, plan_id, ids)
@@ -261,8 +301,9 @@ async def _campaign(
         record_before = (await http.get(f"/uploads/{first['id']}")).json()
         signed_before = (await http.get(f"/vehicles/{ids[1]}")).json()
 
-        probe = Prober(svc.base_url, PROBE_PERIOD_S, paths=("/health", "/vehicles"),
-                       headers=auth(key))  # fmt: skip
+        probe = Prober(
+            svc.base_url, PROBE_PERIOD_S, paths=("/health", "/vehicles"), headers=auth(key)
+        )
         probe.start()
         makers = [LinkFrames(seed * 7 + i, sysid=i + 1) for i in range(len(relays))]
         try:
@@ -278,9 +319,10 @@ async def _campaign(
         # it must not move (a forged HEARTBEAT or position taken would show here).
         pos0, pos1 = signed_before.get("position") or {}, signed_state.get("position") or {}
         state_wrong = [
-            name for name in ("armed", "mode", "landed_state")
+            name
+            for name in ("armed", "mode", "landed_state")
             if signed_state.get(name) != signed_before.get(name)
-        ]  # fmt: skip
+        ]
         if any(abs(pos1.get(k, 0.0) - pos0.get(k, 0.0)) > 1e-4 for k in ("lat_deg", "lon_deg")):
             state_wrong.append("position")
         plans_after = [[v.plan(t) for t in (0, 1, 2)] for v in vehicles]
@@ -298,7 +340,9 @@ async def _campaign(
     sent = sum(relay.sent for relay in relays)
     seen = len(set().union(*(m.ids_seen for m in makers)))
     return [
-        Row(part="link fuzz", check="service: no crash/hang, health and links answered",
+        Row(
+            part="link fuzz",
+            check="service: no crash/hang, health and links answered",
             cases=sent,
             failures=bad + len(errors) + (not alive) + (forged_reached == 0),
             times_s=tuple(probe.times),
@@ -306,18 +350,27 @@ async def _campaign(
             f"{seen}/{len(MSG_IDS)} msg ids; plain link took {forged_reached} forged "
             f"MISSION_ITEM_REACHED (it reached the code); {len(probe.times)} probes, "
             f"{bad} bad{': ' + first_bad if bad else ''}; "
-            f"service errors logged {len(errors)}{': ' + errors[0][:80] if errors else ''}"),
-        Row(part="link fuzz", check="signed link: forged telemetry not taken",
-            cases=per_link, failures=len(state_wrong),
-            note="armed, mode and position are the real vehicle's" if not state_wrong
-            else f"wrong: {', '.join(state_wrong)}"),
-        Row(part="link fuzz", check="plans unchanged; links work afterwards", cases=2,
-            failures=(plans_before != plans_after) + (record_before != record_after)
-            + (not works),
+            f"service errors logged {len(errors)}{': ' + errors[0][:80] if errors else ''}",
+        ),
+        Row(
+            part="link fuzz",
+            check="signed link: forged telemetry not taken",
+            cases=per_link,
+            failures=len(state_wrong),
+            note="armed, mode and position are the real vehicle's"
+            if not state_wrong
+            else f"wrong: {', '.join(state_wrong)}",
+        ),
+        Row(
+            part="link fuzz",
+            check="plans unchanged; links work afterwards",
+            cases=2,
+            failures=(plans_before != plans_after) + (record_before != record_after) + (not works),
             note=f"vehicles' plans {'unchanged' if plans_before == plans_after else 'CHANGED'}; "
             f"upload record {'unchanged' if record_before == record_after else 'CHANGED'}; "
-            f"links up again: {relinked}; upload after: {'ok' if works else 'FAILED'}"),
-    ]  # fmt: skip
+            f"links up again: {relinked}; upload after: {'ok' if works else 'FAILED'}",
+        ),
+    ]
 
 
 __all__ = ["LinkFrames", "Relay", "run_link_fuzz"]

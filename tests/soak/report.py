@@ -65,8 +65,9 @@ def format_rows(rows: Sequence[Row]) -> str:
     """The rows as one aligned plain-text table (Markdown-compatible pipes)."""
     table = [HEADER, *(r.cells() for r in rows)]
     widths = [max(len(r[i]) for r in table) for i in range(len(HEADER))]
-    lines = ["| " + " | ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)) + " |"
-             for r in table]  # fmt: skip
+    lines = [
+        "| " + " | ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)) + " |" for r in table
+    ]
     lines.insert(1, "|" + "|".join("-" * (w + 2) for w in widths) + "|")
     return "\n".join(lines)
 

@@ -43,12 +43,17 @@ def _scenario(rng: random.Random) -> Scenario:
     hi = lo + rng.uniform(10, 100)
     uavs = rng.randint(1, 8)
     return Scenario(
-        width_m=w, height_m=h, num_uavs=uavs,
+        width_m=w,
+        height_m=h,
+        num_uavs=uavs,
         launch_points_m=tuple((rng.uniform(0, w), rng.uniform(0, h)) for _ in range(uavs)),
-        min_alt_m=lo, max_alt_m=hi, altitude_m=rng.uniform(lo, hi),
-        v_max_m_s=rng.uniform(3, 30), slot_s=rng.uniform(5, 60),
+        min_alt_m=lo,
+        max_alt_m=hi,
+        altitude_m=rng.uniform(lo, hi),
+        v_max_m_s=rng.uniform(3, 30),
+        slot_s=rng.uniform(5, 60),
         max_accel_m_s2=rng.choice((None, rng.uniform(1, 8))),
-    )  # fmt: skip
+    )
 
 
 def _trajectory(rng: random.Random, sc: Scenario) -> np.ndarray:
@@ -159,16 +164,24 @@ def run_safety(*, scenarios: int, seed: int) -> list[Row]:
             misses[kind] += 1
     took = time.monotonic() - start
     rows = [
-        Row(part="safety", check="items outside fence/corridor, legs above v_max",
-            cases=scenarios, failures=outside + refused,
+        Row(
+            part="safety",
+            check="items outside fence/corridor, legs above v_max",
+            cases=scenarios,
+            failures=outside + refused,
             note=f"{converted} converted, {refused} feasible walks refused; "
-            f"{scenarios / took:,.0f} scenarios/s"),
-    ]  # fmt: skip
+            f"{scenarios / took:,.0f} scenarios/s",
+        ),
+    ]
     rows += [
-        Row(part="safety", check=f"validator misses: {kind}", cases=tried[kind],
-            failures=misses[kind])
+        Row(
+            part="safety",
+            check=f"validator misses: {kind}",
+            cases=tried[kind],
+            failures=misses[kind],
+        )
         for kind in BREAKS
-    ]  # fmt: skip
+    ]
     return rows
 
 

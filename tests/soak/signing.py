@@ -127,12 +127,19 @@ async def run_signing(*, packets: int, seed: int) -> list[Row]:
                 got = dict(v.signing_counts)
                 accepted = got.get("signed", 0) - before.get("signed", 0)
                 changed = int(v.plan(MissionType.MISSION) != plan or v.armed)
-                rows.append(Row(
-                    part="signing", check=f"vehicle: {kind} packets accepted",
-                    cases=len(frames), failures=accepted + changed,
-                    note=", ".join(f"{k} {got.get(k, 0) - before.get(k, 0)}"
-                                   for k in sorted(got) if got.get(k, 0) != before.get(k, 0)),
-                ))  # fmt: skip
+                rows.append(
+                    Row(
+                        part="signing",
+                        check=f"vehicle: {kind} packets accepted",
+                        cases=len(frames),
+                        failures=accepted + changed,
+                        note=", ".join(
+                            f"{k} {got.get(k, 0) - before.get(k, 0)}"
+                            for k in sorted(got)
+                            if got.get(k, 0) != before.get(k, 0)
+                        ),
+                    )
+                )
             # No lock-out: the legitimate stream (link 7) and a new one still work.
             sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
             hb = mav2.MAVLink_heartbeat_message(6, 8, 0, 0, 4, 3)
@@ -147,11 +154,15 @@ async def run_signing(*, packets: int, seed: int) -> list[Row]:
                 new = waypoints(15, base=99)
                 upload_ok = (await client.upload(new)).accepted
             held = await read_plan(v.port, MissionType.MISSION, key=KEY)
-            rows.append(Row(
-                part="signing", check="vehicle: legitimate peer not locked out afterwards",
-                cases=2, failures=(not stream_ok) + (not (upload_ok and held == new)),
-                note="same stream after far-future forgeries; a signed upload, read back raw",
-            ))  # fmt: skip
+            rows.append(
+                Row(
+                    part="signing",
+                    check="vehicle: legitimate peer not locked out afterwards",
+                    cases=2,
+                    failures=(not stream_ok) + (not (upload_ok and held == new)),
+                    note="same stream after far-future forgeries; a signed upload, read back raw",
+                )
+            )
 
     # Our client's codec: the same attacks on the messages a vehicle sends.
     vehicle_tx = _signer(KEY, link_id=0, sysid=1, compid=1)
@@ -180,14 +191,24 @@ async def run_signing(*, packets: int, seed: int) -> list[Row]:
         kinds["forged_ts"].append(bytes(m.pack(f)))
     for kind, frames in kinds.items():
         taken = sum(len(codec.decode(f)) for f in frames)
-        rows.append(Row(part="signing", check=f"client: {kind} packets accepted",
-                        cases=len(frames), failures=taken))  # fmt: skip
+        rows.append(
+            Row(
+                part="signing",
+                check=f"client: {kind} packets accepted",
+                cases=len(frames),
+                failures=taken,
+            )
+        )
     vehicle_tx.signing.timestamp = max(vehicle_tx.signing.timestamp, _ts())
     after = len(codec.decode(bytes(vmsgs[0].pack(vehicle_tx))))
-    rows.append(Row(
-        part="signing", check="client: legitimate vehicle not locked out afterwards",
-        cases=1 + len(good), failures=(after != 1) + (accepted_good != len(good)),
-    ))  # fmt: skip
+    rows.append(
+        Row(
+            part="signing",
+            check="client: legitimate vehicle not locked out afterwards",
+            cases=1 + len(good),
+            failures=(after != 1) + (accepted_good != len(good)),
+        )
+    )
     return rows
 
 

@@ -51,8 +51,10 @@ def test_frame_maker_covers_every_kind_and_message_id() -> None:
 
 def test_report_rows_and_percentiles() -> None:
     assert percentile([3.0, 1.0, 2.0, 4.0], 50) == 2.0 and percentile([], 90) is None
-    rows = [Row(part="p", check="c", cases=2, failures=0, times_s=(1.0, 2.0)),
-            Row(part="p", check="d", cases=1, failures=1)]  # fmt: skip
+    rows = [
+        Row(part="p", check="c", cases=2, failures=0, times_s=(1.0, 2.0)),
+        Row(part="p", check="d", cases=1, failures=1),
+    ]
     table = format_rows(rows)
     assert "| ok " in table and "FAIL" in table and len(table.splitlines()) == 4
     assert not Row(part="p", check="none", cases=0, failures=0).ok

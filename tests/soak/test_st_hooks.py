@@ -19,8 +19,10 @@ def _sent(body: Any, monkeypatch: pytest.MonkeyPatch) -> Any:
     monkeypatch.setenv("SOAK_OWN_VEHICLE_URLS", ",".join(OWN))
     case = SimpleNamespace(
         operation=SimpleNamespace(method="post", path="/v1/vehicles"),
-        body=body, query=None, path_parameters=None,
-    )  # fmt: skip
+        body=body,
+        query=None,
+        path_parameters=None,
+    )
     st_hooks.before_call(None, case)
     return case.body
 

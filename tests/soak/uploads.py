@@ -43,29 +43,50 @@ KILL_SHARE = 0.15  # cases in which the vehicle is killed and restarted mid-tran
 def _mission(rng: random.Random, n: int) -> tuple[MissionItem, ...]:
     base = rng.randrange(10**6)
     return tuple(
-        MissionItem(seq=i, command=16, param1=float(rng.randrange(10)),
-                    x=473977420 + 30 * i + base, y=85455940 - 20 * i, z=20.0 + i % 9)
+        MissionItem(
+            seq=i,
+            command=16,
+            param1=float(rng.randrange(10)),
+            x=473977420 + 30 * i + base,
+            y=85455940 - 20 * i,
+            z=20.0 + i % 9,
+        )
         for i in range(n)
-    )  # fmt: skip
+    )
 
 
 def _fence(rng: random.Random) -> tuple[MissionItem, ...]:
     n = rng.randint(3, 10)
     r = rng.uniform(200, 2000)
     return tuple(
-        MissionItem(seq=i, command=5001, frame=0, param1=float(n), mission_type=1, autocontinue=0,
-                    x=473977420 + int(r * 90 * math.cos(2 * math.pi * i / n)),
-                    y=85455940 + int(r * 130 * math.sin(2 * math.pi * i / n)))
+        MissionItem(
+            seq=i,
+            command=5001,
+            frame=0,
+            param1=float(n),
+            mission_type=1,
+            autocontinue=0,
+            x=473977420 + int(r * 90 * math.cos(2 * math.pi * i / n)),
+            y=85455940 + int(r * 130 * math.sin(2 * math.pi * i / n)),
+        )
         for i in range(n)
-    )  # fmt: skip
+    )
 
 
 def _rally(rng: random.Random) -> tuple[MissionItem, ...]:
     return tuple(
-        MissionItem(seq=i, command=5100, frame=3, mission_type=2, autocontinue=0,
-                    x=473977420 + rng.randrange(-9000, 9000), y=85455940 + i * 500, z=30.0)
+        MissionItem(
+            seq=i,
+            command=5100,
+            frame=3,
+            mission_type=2,
+            autocontinue=0,
+            x=473977420 + rng.randrange(-9000, 9000),
+            y=85455940 + i * 500,
+            z=30.0,
+        )
         for i in range(rng.randint(1, 10))
-    )  # fmt: skip
+    )
 
 
 def _case(rng: random.Random, max_items: int) -> tuple[int, tuple[MissionItem, ...]]:
@@ -143,8 +164,10 @@ async def _worker(
             tally.previous += 1
         else:
             tally.partial += 1
-            differs = next((i for i, (a, b) in enumerate(zip(got, plan, strict=False)) if a != b),
-                           min(len(got), len(plan)))  # fmt: skip
+            differs = next(
+                (i for i, (a, b) in enumerate(zip(got, plan, strict=False)) if a != b),
+                min(len(got), len(plan)),
+            )
             tally.partials.append(
                 f"vehicle {v.sysid} type {kind}: read {len(got)} items, new {len(plan)}, "
                 f"previous {len(previous)}, first differing item {differs}, "
@@ -164,18 +187,30 @@ async def run_uploads(
     split over its ``pairs`` vehicle/client pairs, every pair running at once."""
     rows: list[Row] = []
     shares = [uploads // len(LOSSES) + (i < uploads % len(LOSSES)) for i in range(len(LOSSES))]
-    workers = [(level, cases) for level, (n, share) in enumerate(zip(pairs, shares, strict=True))
-               for cases in (share // n + (j < share % n) for j in range(n)) if cases]  # fmt: skip
+    workers = [
+        (level, cases)
+        for level, (n, share) in enumerate(zip(pairs, shares, strict=True))
+        for cases in (share // n + (j < share % n) for j in range(n))
+        if cases
+    ]
     with tempfile.TemporaryDirectory(prefix="gcqap-soak-") as tmp:
         configs = [
             VehicleConfig(
-                sysid=i + 1, loss_in=LOSSES[level], loss_out=LOSSES[level], duplicate=0.1,
-                reorder=0.1, delay=0.05, delay_s=0.1, fault_seed=seed + i,
-                mission_item_timeout_s=0.05, mission_max_retries=40, position_rate_hz=1.0,
+                sysid=i + 1,
+                loss_in=LOSSES[level],
+                loss_out=LOSSES[level],
+                duplicate=0.1,
+                reorder=0.1,
+                delay=0.05,
+                delay_s=0.1,
+                fault_seed=seed + i,
+                mission_item_timeout_s=0.05,
+                mission_max_retries=40,
+                position_rate_hz=1.0,
                 state_path=Path(tmp) / f"vehicle-{i + 1}.json",
             )
             for i, (level, _cases) in enumerate(workers)
-        ]  # fmt: skip
+        ]
         tallies = [_Tally() for _ in LOSSES]
         async with SimFleet(configs) as fleet:
             await asyncio.gather(
@@ -187,17 +222,20 @@ async def run_uploads(
     used = [sum(1 for level, _ in workers if level == i) for i in range(len(LOSSES))]
     for loss, t, n in zip(LOSSES, tallies, used, strict=True):
         rate = t.accepted / t.cases if t.cases else 0.0
-        rows.append(Row(
-            part="uploads", check=f"{loss:.0%} loss: exactly new or previous plan",
-            cases=t.cases,
-            failures=t.partial + t.false_accept + t.wrong_report + t.read_failed,
-            times_s=tuple(t.times),
-            note=f"success {rate:.1%}; new {t.new}, previous {t.previous}, partial {t.partial}; "
-            f"killed {t.killed}; false accepts {t.false_accept}, wrong reports {t.wrong_report}; "
-            f"sent again after the read-back {t.rounds} ({t.rounds_killed} killed); "
-            f"{t.items / max(1, t.cases):.0f} items/case; {n} pairs at once"
-            + "".join(f"; partial: {p}" for p in t.partials),
-        ))  # fmt: skip
+        rows.append(
+            Row(
+                part="uploads",
+                check=f"{loss:.0%} loss: exactly new or previous plan",
+                cases=t.cases,
+                failures=t.partial + t.false_accept + t.wrong_report + t.read_failed,
+                times_s=tuple(t.times),
+                note=f"success {rate:.1%}; new {t.new}, previous {t.previous}, partial {t.partial}; "
+                f"killed {t.killed}; false accepts {t.false_accept}, wrong reports {t.wrong_report}; "
+                f"sent again after the read-back {t.rounds} ({t.rounds_killed} killed); "
+                f"{t.items / max(1, t.cases):.0f} items/case; {n} pairs at once"
+                + "".join(f"; partial: {p}" for p in t.partials),
+            )
+        )
     return rows
 
 

@@ -70,18 +70,42 @@ class PostgresServer:
         subprocess.run([*self.as_user, *cmd], check=True, capture_output=True, text=True)
 
     def start(self) -> PostgresServer:
-        self._run(str(self.bindir / "initdb"), "-D", str(self.data), "-U", self.user,
-                  "--auth=trust", "--no-sync", "-E", "UTF8")  # fmt: skip
+        self._run(
+            str(self.bindir / "initdb"),
+            "-D",
+            str(self.data),
+            "-U",
+            self.user,
+            "--auth=trust",
+            "--no-sync",
+            "-E",
+            "UTF8",
+        )
         with bind_loopback() as probe:
             self.port = probe.getsockname()[1]
         self.proc = subprocess.Popen(
-            [*self.as_user, str(self.bindir / "postgres"), "-D", str(self.data),
-             "-p", str(self.port), "-h", "127.0.0.1", "-k", str(self.tmp),
-             "-c", "fsync=off", "-c", "synchronous_commit=off", "-c", "full_page_writes=off"],
+            [
+                *self.as_user,
+                str(self.bindir / "postgres"),
+                "-D",
+                str(self.data),
+                "-p",
+                str(self.port),
+                "-h",
+                "127.0.0.1",
+                "-k",
+                str(self.tmp),
+                "-c",
+                "fsync=off",
+                "-c",
+                "synchronous_commit=off",
+                "-c",
+                "full_page_writes=off",
+            ],
             stdout=subprocess.PIPE,
             stderr=subprocess.STDOUT,
             text=True,
-        )  # fmt: skip
+        )
         import psycopg
 
         deadline = time.monotonic() + START_TIMEOUT_S
