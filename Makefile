@@ -71,10 +71,11 @@ bench-mavlink: $(STAMP)
 bench-api: $(STAMP)
 	$(PY) -m api.bench_health
 
-# The reliability and security campaign: loopback only, stops by itself (about 22 min here).
+# The reliability and security campaign (tests/soak, docs/RELIABILITY.md): loopback only, stops by
+# itself (28 min in the last measured run); `make soak SOAK_ARGS=--quick` runs every part in seconds.
 SOAK_ARGS ?=
 soak: $(STAMP)
-	$(PY) -m soak $(SOAK_ARGS)
+	$(PY) -m tests.soak $(SOAK_ARGS)
 
 clean:
 	rm -rf $(VENV) build *.egg-info .pytest_cache .mypy_cache .ruff_cache

@@ -12,8 +12,8 @@ import httpx
 import pytest
 
 from api.cli import aligned
-from tests.api.conftest import small_body
-from tests.api.served import Served, clean_env, cli
+from tests.support.rest import small_body
+from tests.support.service import Served, clean_env, cli
 
 
 @pytest.mark.integration

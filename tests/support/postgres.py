@@ -1,7 +1,7 @@
-"""A throw-away PostgreSQL server for the tests: ``initdb`` in a temporary directory, ``postgres``
-on a free port of 127.0.0.1 (as the ``postgres`` user when the tests run as root, since the server
-refuses root), stopped and deleted at the end. Debian's ``postgresql`` package provides the
-binaries (``make test-postgres`` installs it); :func:`find_bin` is None without them."""
+"""A throw-away PostgreSQL server for the tests and the campaign: ``initdb`` in a temporary
+directory, ``postgres`` on a free port of 127.0.0.1 (as the ``postgres`` user when run as root,
+since the server refuses root), stopped and deleted at the end. Debian's ``postgresql`` package
+provides the binaries (``make test-postgres`` installs it); :func:`find_bin` is None without them."""
 
 from __future__ import annotations
 
@@ -14,7 +14,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from api.server import bind_loopback
+from tests.support.server import bind_loopback
 
 START_TIMEOUT_S = 30.0
 
@@ -70,18 +70,42 @@ class PostgresServer:
         subprocess.run([*self.as_user, *cmd], check=True, capture_output=True, text=True)
 
     def start(self) -> PostgresServer:
-        self._run(str(self.bindir / "initdb"), "-D", str(self.data), "-U", self.user,
-                  "--auth=trust", "--no-sync", "-E", "UTF8")  # fmt: skip
+        self._run(
+            str(self.bindir / "initdb"),
+            "-D",
+            str(self.data),
+            "-U",
+            self.user,
+            "--auth=trust",
+            "--no-sync",
+            "-E",
+            "UTF8",
+        )
         with bind_loopback() as probe:
             self.port = probe.getsockname()[1]
         self.proc = subprocess.Popen(
-            [*self.as_user, str(self.bindir / "postgres"), "-D", str(self.data),
-             "-p", str(self.port), "-h", "127.0.0.1", "-k", str(self.tmp),
-             "-c", "fsync=off", "-c", "synchronous_commit=off", "-c", "full_page_writes=off"],
+            [
+                *self.as_user,
+                str(self.bindir / "postgres"),
+                "-D",
+                str(self.data),
+                "-p",
+                str(self.port),
+                "-h",
+                "127.0.0.1",
+                "-k",
+                str(self.tmp),
+                "-c",
+                "fsync=off",
+                "-c",
+                "synchronous_commit=off",
+                "-c",
+                "full_page_writes=off",
+            ],
             stdout=subprocess.PIPE,
             stderr=subprocess.STDOUT,
             text=True,
-        )  # fmt: skip
+        )
         import psycopg
 
         deadline = time.monotonic() + START_TIMEOUT_S

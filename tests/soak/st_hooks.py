@@ -1,5 +1,5 @@
 """Schemathesis hooks of the API fuzz (loaded by ``schemathesis run`` through
-``SCHEMATHESIS_HOOKS=api.soak.st_hooks``): they keep every case fast without weakening what is
+``SCHEMATHESIS_HOOKS=tests.soak.st_hooks``): they keep every case fast without weakening what is
 checked.
 
 - ``POST /v1/plans``: a scenario that is a JSON object gets the small fast scenario under it
@@ -24,9 +24,9 @@ from typing import Any
 
 import schemathesis
 
-from api.soak.harness import FAST_SCENARIO
 from gcqap_mission.errors import ConfigError
 from gcqap_mission.mavlink.transport import UdpUrl
+from tests.support.rest import SMALL_SCENARIO
 
 EVENTS_TIMEOUT_S = 0.3
 
@@ -57,7 +57,7 @@ def before_call(context: Any, case: Any, kwargs: Any = None) -> None:  # noqa: A
     if method == "POST" and path.endswith("/plans") and isinstance(case.body, dict):
         scenario = case.body.get("scenario", {})
         if isinstance(scenario, dict):
-            case.body = {**case.body, "scenario": _under(FAST_SCENARIO, scenario)}
+            case.body = {**case.body, "scenario": _under(SMALL_SCENARIO, scenario)}
     elif method == "GET" and path.endswith("/events"):
         query = dict(case.query or {})
         given = query.get("timeout_s")
