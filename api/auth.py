@@ -14,8 +14,8 @@ from typing import Annotated, Any
 from fastapi import Depends, Request
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 
+from api.db.plans import KeyRecord, PlanStore, Role, role_rank
 from api.exceptions import Forbidden, NotAuthenticated
-from api.store import KeyRecord, PlanStore, Role, role_rank
 
 _bearer = HTTPBearer(auto_error=False, description="an API key (`gcqap-mission keys create`)")
 

@@ -97,8 +97,8 @@ def register(app: typer.Typer) -> None:
         (create one with ``gcqap-mission keys create --role admin``)."""
         import uvicorn
 
+        from api.db.plans import PlanStore
         from api.main import create_app
-        from api.store import PlanStore
 
         settings = _settings(database)
         if not is_loopback(host):
@@ -158,7 +158,7 @@ def register(app: typer.Typer) -> None:
         database: DatabaseOption = None,
     ) -> None:
         """Create a key and print it, and only it, on stdout (the store keeps its hash)."""
-        from api.store import ROLES, PlanStore
+        from api.db.plans import ROLES, PlanStore
 
         if role not in ROLES:
             raise ConfigError(f"must be one of {', '.join(ROLES)}, not {role!r}", field="--role")
@@ -172,7 +172,7 @@ def register(app: typer.Typer) -> None:
     @keys.command("list")
     def keys_list(database: DatabaseOption = None) -> None:
         """Every key: id, name, role, first characters, created, revoked."""
-        from api.store import PlanStore
+        from api.db.plans import PlanStore
 
         store = PlanStore(_settings(database).database_url)
         try:
@@ -192,8 +192,8 @@ def register(app: typer.Typer) -> None:
         database: DatabaseOption = None,
     ) -> None:
         """Revoke a key: the service refuses it (401) from the next request on."""
+        from api.db.plans import PlanStore
         from api.exceptions import Conflict, UnknownResource
-        from api.store import PlanStore
 
         store = PlanStore(_settings(database).database_url)
         try:

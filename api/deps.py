@@ -7,11 +7,11 @@ from typing import Annotated
 from fastapi import Depends, Request
 
 from api.config import Settings, get_settings
+from api.db.plans import PlanStore
 from api.events import EventBus
 from api.fleet import Fleet
 from api.flights import Flights
 from api.jobs import PlanJobs
-from api.store import PlanStore
 
 
 async def _store(request: Request) -> PlanStore:

@@ -7,8 +7,8 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
+from api.db.plans import JobDoc, VehicleRecord
 from api.links import VehicleLink
-from api.store import JobDoc, VehicleRecord
 
 
 class _In(BaseModel):

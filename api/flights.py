@@ -49,6 +49,7 @@ from typing import Any
 from fastapi.concurrency import run_in_threadpool
 
 from api import telemetry as tm
+from api.db.plans import JobDoc, PlanRecord
 from api.events import EventBus
 from api.exceptions import Conflict, NotReady, PlanNotReady, ServiceError, UnknownResource
 from api.fleet import Assignment, Fleet, unregistered
@@ -57,7 +58,6 @@ from api.jobs import PlanJobs
 from api.links import Position, VehicleLink
 from api.planning import Limits, ReplanRequest, check_limits
 from api.problems import error_out
-from api.store import JobDoc, PlanRecord
 from gcqap_mission.errors import ConfigError, GcqapError, MissionRejected, MissionTimeout
 from gcqap_mission.mavlink.client import MissionClient
 from gcqap_mission.mavlink.params import FlightNeeds, VehicleLimits, check_needs

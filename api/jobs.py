@@ -1,4 +1,4 @@
-"""Plan jobs: persisted in the :class:`~api.store.PlanStore`, computed in worker processes.
+"""Plan jobs: persisted in the :class:`~api.db.plans.PlanStore`, computed in worker processes.
 
 Planning is CPU bound (seconds to minutes), so it never runs in the service's process: a
 :class:`PlanJobs` owns a small pool of supervising threads, each with its planning worker
@@ -30,10 +30,10 @@ from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any
 
+from api.db.plans import PlanRecord, PlanStore, Status
 from api.exceptions import Conflict, JobStopped, PlanNotReady, QueueFull
 from api.plan_process import PlanProcess, WorkerDied, start_server
 from api.planning import PlanRequest, ReplanRequest
-from api.store import PlanRecord, PlanStore, Status
 from gcqap_mission.errors import GcqapError
 from gcqap_mission.model.scenario import Scenario
 from gcqap_mission.planner import Plan

@@ -22,6 +22,7 @@ from fastapi import FastAPI
 from fastapi.concurrency import run_in_threadpool
 
 from api.config import Settings, get_settings
+from api.db.plans import PlanStore, SweepStore
 from api.errors import install_error_handlers
 from api.events import EventBus
 from api.fleet import Fleet
@@ -33,7 +34,6 @@ from api.routes import admin, console, events, health, missions, plans, vehicles
 from api.routes import flights as flight_routes
 from api.routes import sweeps as sweep_routes
 from api.schemas import summarize
-from api.store import PlanStore, SweepStore
 from api.sweeps import SweepRunner
 
 _log = logging.getLogger(__name__)

@@ -14,9 +14,9 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
+from api.db.plans import AuditRecord, KeyRecord, PlanRecord, Role, Status
 from api.planning import PlanRequest
 from api.problems import ErrorOut
-from api.store import AuditRecord, KeyRecord, PlanRecord, Role, Status
 from gcqap_mission.learning.evaluate import Evaluation
 from gcqap_mission.learning.radio_record import RadioDecision, RadioSetting
 from gcqap_mission.mission.convert import UavMission

@@ -33,9 +33,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from api.db.plans import SweepRecord, SweepStatus, SweepStore
 from api.exceptions import Conflict, OverLimit, QueueFull
 from api.planning import Limits, check_limits
-from api.store import SweepRecord, SweepStatus, SweepStore
 from gcqap_mission.errors import ConfigError, GcqapError
 from gcqap_mission.model.scenario import Scenario
 from gcqap_mission.sweep import BackendError, Cell, DaskBackend, LocalBackend, SweepSpec

@@ -29,10 +29,10 @@ from starlette.types import Scope
 
 from api.auth import ViewerKey
 from api.config import Settings
+from api.db.plans import Role
 from api.deps import SettingsDep, StoreDep
 from api.exceptions import PlanNotReady, UnknownResource
 from api.routes import AUTH_RESPONSES, CONFLICT, NOT_FOUND
-from api.store import Role
 from api.tiles import MAX_ZOOM, Mbtiles, open_mbtiles
 from gcqap_mission.planner import Plan, slot_replay
 

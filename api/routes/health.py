@@ -13,9 +13,9 @@ from fastapi import APIRouter, Request
 from fastapi.responses import JSONResponse
 
 from api.auth import ViewerKey
+from api.db.plans import PlanStore
 from api.routes import AUTH_RESPONSES
 from api.schemas import HealthOut
-from api.store import PlanStore
 
 router = APIRouter(tags=["health"], responses={400: AUTH_RESPONSES[400]})
 

@@ -9,6 +9,7 @@ from fastapi import APIRouter, Query
 from fastapi.responses import Response
 
 from api.auth import ViewerKey
+from api.db.plans import PlanStore
 from api.deps import StoreDep
 from api.exceptions import PlanNotReady
 from api.routes import AUTH_RESPONSES, CONFLICT, NOT_FOUND
@@ -16,7 +17,6 @@ from api.schemas import (
     MissionsOut,
     UavMissionOut,
 )
-from api.store import PlanStore
 from gcqap_mission.errors import ConfigError
 from gcqap_mission.mission.convert import UavMission, plan_to_missions
 from gcqap_mission.mission.geojson import dumps_geojson, place_features

@@ -9,6 +9,7 @@ from fastapi import APIRouter, Query, Request, Response, status
 from fastapi.concurrency import run_in_threadpool
 
 from api.auth import PlannerKey, ViewerKey, audit_context
+from api.db.plans import STATUSES, PlanRecord, Status
 from api.deps import FlightsDep, JobsDep, SettingsDep, StoreDep
 from api.exceptions import Conflict, PlanNotReady
 from api.middleware import released_slot
@@ -16,7 +17,6 @@ from api.planning import PlanRequest, ReplanRequest, check_limits, mobility_user
 from api.problems import ErrorOut
 from api.routes import AUTH_RESPONSES, CONFLICT, NOT_FOUND, Offset
 from api.schemas import MobilityAtIn, PlanIn, PlanOut, ReplanIn, UsersIn, UsersOut
-from api.store import STATUSES, PlanRecord, Status
 from gcqap_mission.errors import ConfigError, GcqapError
 from gcqap_mission.model.scenario import Scenario, User
 from gcqap_mission.replan import StartPosition

@@ -13,11 +13,11 @@ from fastapi.concurrency import run_in_threadpool
 from pydantic import BaseModel, Field
 
 from api.auth import PlannerKey, ViewerKey, audit_context
+from api.db.plans import SWEEP_STATUSES, SweepRecord, SweepStatus
 from api.deps import SettingsDep
 from api.exceptions import Conflict
 from api.problems import ErrorOut
 from api.routes import AUTH_RESPONSES, CONFLICT, NOT_FOUND
-from api.store import SWEEP_STATUSES, SweepRecord, SweepStatus
 from api.sweeps import SweepRunner, param_names, spec_of, validate_sweep
 from gcqap_mission.presets import PRESET_NAMES
 from gcqap_mission.sweep import SweepSpec

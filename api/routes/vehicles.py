@@ -9,12 +9,12 @@ from fastapi import APIRouter, Query, Request, Response, status
 from fastapi.concurrency import run_in_threadpool
 
 from api.auth import OperatorKey, ViewerKey, audit_context
+from api.db.plans import VehicleRecord
 from api.deps import FleetDep, FlightsDep
 from api.exceptions import Conflict
 from api.fleet import Assignment
 from api.fleet_schemas import UploadIn, UploadOut, VehicleIn, VehicleOut
 from api.routes import AUTH_RESPONSES, CONFLICT, NOT_FOUND
-from api.store import VehicleRecord
 
 router = APIRouter(tags=["vehicles"], responses=AUTH_RESPONSES)
 

@@ -24,6 +24,7 @@ from pathlib import Path
 
 import httpx
 
+from api.db.plans import ROLES
 from api.soak.harness import (
     Service,
     Vehicles,
@@ -33,7 +34,6 @@ from api.soak.harness import (
     register_vehicles,
     silent_vehicle,
 )
-from api.store import ROLES
 from soak.report import Row
 
 HANG_S = 30.0

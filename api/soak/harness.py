@@ -25,8 +25,8 @@ from typing import Any
 
 import httpx
 
+from api.db.plans import ROLES, PlanStore
 from api.demo.processes import Started, free_tcp_port, free_udp_base_port, sim_command
-from api.store import ROLES, PlanStore
 
 START_TIMEOUT_S = 60.0
 #: Job statuses that are not final yet (plan jobs, uploads, flights).

@@ -18,9 +18,9 @@ import pytest
 from pg import PostgresServer, why_unavailable
 
 from api.config import Settings
+from api.db.plans import PlanStore
 from api.main import create_app
 from api.soak.harness import FAST_SCENARIO, silent_vehicle
-from api.store import PlanStore
 
 # Small enough to plan in well under a second (oracle off), big enough to be a real plan: the
 # campaign's own fast scenario, one definition for both.

@@ -19,8 +19,8 @@ from typing import Any
 import httpx
 from served import Served
 
+from api.db.plans import PlanStore
 from api.demo.processes import free_udp_base_port, sim_vehicles
-from api.store import PlanStore
 
 CHROMIUM = Path("/usr/bin/chromium")
 CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",

@@ -9,8 +9,8 @@ import pytest
 from conftest import ClientFactory, small_body
 
 from api.config import Settings
+from api.db.plans import ROLES
 from api.main import create_app
-from api.store import ROLES
 
 # The lowest role of every /v1 route (None: no key needed). A route missing here fails the test.
 ROUTE_ROLES: dict[tuple[str, str], str | None] = {

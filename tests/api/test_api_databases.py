@@ -14,9 +14,9 @@ from conftest import SIM_SPEED_M_S, ClientFactory, long_body, small_body, wait_s
 from served import Served, cli
 from sqlalchemy import create_engine, inspect, text
 
-from api import migrations
-from api.store import PlanStore
-from api.tables import Base
+from api.db import migrations
+from api.db.plans import PlanStore
+from api.db.tables import Base
 
 
 @pytest.fixture(params=["sqlite", "postgresql"])

@@ -15,7 +15,7 @@ from conftest import long_body, small_body
 from served import Served, cli
 
 from api.config import Settings
-from api.store import PlanStore
+from api.db.plans import PlanStore
 
 DEPLOY = Path(__file__).resolve().parents[2] / "deploy"
 

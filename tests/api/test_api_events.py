@@ -13,9 +13,9 @@ import pytest
 from conftest import SilentUrl, small_body
 
 from api.config import Settings
+from api.db.plans import PlanStore
 from api.main import create_app
 from api.server import serve_in_thread
-from api.store import PlanStore
 
 pytestmark = pytest.mark.integration
 

@@ -21,9 +21,9 @@ from conftest import SMALL_SCENARIO, ClientFactory
 from served import Served, cli
 
 from api.config import Settings
+from api.db.plans import PlanStore, SweepStore
 from api.main import create_app
 from api.server import serve_in_thread
-from api.store import PlanStore, SweepStore
 from gcqap_mission.sweep import TIMING_COLUMNS, aggregate, read_rows, run_sweep, spec_from_dict
 
 TINY = SMALL_SCENARIO  # a plan in a fraction of a second

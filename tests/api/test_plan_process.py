@@ -14,10 +14,10 @@ from multiprocessing.connection import Connection
 import pytest
 from conftest import ClientFactory, long_body, small_body, wait_status
 
+from api.db.plans import PlanStore
 from api.exceptions import JobStopped
 from api.jobs import STOP_GRACE_S
 from api.plan_process import PlanProcess, WorkerDied, run_plan
-from api.store import PlanStore
 
 pytestmark = pytest.mark.timeout(120)
 

@@ -22,9 +22,8 @@ from sqlalchemy.engine import Engine
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import defer, sessionmaker
 
-from api import migrations
-from api.exceptions import Conflict, PlanNotReady, UnknownPlan, UnknownResource
-from api.tables import (
+from api.db import migrations
+from api.db.tables import (
     AuditRow,
     FlightRow,
     KeyRow,
@@ -34,6 +33,7 @@ from api.tables import (
     UploadRow,
     VehicleRow,
 )
+from api.exceptions import Conflict, PlanNotReady, UnknownPlan, UnknownResource
 from gcqap_mission.errors import ConfigError
 
 Status = Literal["queued", "running", "done", "failed", "cancelled", "interrupted"]
@@ -162,7 +162,7 @@ class PlanStore:
     Args:
         database_url: SQLAlchemy URL (``sqlite:///path.db``, ``postgresql+psycopg://...``).
         migrate: Bring the schema to the newest Alembic migration first (the default; see
-            :mod:`api.migrations`).
+            :mod:`api.db.migrations`).
     """
 
     def __init__(self, database_url: str, *, migrate: bool = True) -> None:

@@ -1,4 +1,4 @@
-"""Alembic environment of the service's store: run by :func:`api.migrations.upgrade` (the store
+"""Alembic environment of the service's store: run by :func:`api.db.migrations.upgrade` (the store
 does it when it opens) or by the ``alembic`` command with ``-x url=...``."""
 
 from __future__ import annotations
@@ -6,7 +6,7 @@ from __future__ import annotations
 from alembic import context
 from sqlalchemy import create_engine
 
-from api.tables import Base
+from api.db.tables import Base
 
 config = context.config
 target_metadata = Base.metadata

@@ -1,4 +1,4 @@
-"""Alembic migrations of the store's schema (:mod:`api.tables`), applied when the store opens.
+"""Alembic migrations of the store's schema (:mod:`api.db.tables`), applied when the store opens.
 
 Revisions, oldest first:
 

@@ -1,4 +1,4 @@
-"""The database schema (SQLAlchemy 2 declarative tables); Alembic migrations in ``api/migrations``
+"""The database schema (SQLAlchemy 2 declarative tables); Alembic migrations in ``api/db/migrations``
 create and evolve it, and ``tests/api/test_api_migrations.py`` checks they agree.
 
 Every timestamp is stored and read back as an aware UTC datetime (:class:`UtcDateTime`), on
