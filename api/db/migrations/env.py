@@ -1,10 +1,11 @@
-"""Alembic environment of the service's store: run by :func:`api.db.migrations.upgrade` (the store
-does it when it opens) or by the ``alembic`` command with ``-x url=...``."""
+"""Alembic environment of the service's database: run by :func:`api.db.migrations.upgrade` (the
+database does it when it opens) or by the ``alembic`` command with ``-x url=...``."""
 
 from __future__ import annotations
 
 from alembic import context
 from sqlalchemy import create_engine
+from sqlalchemy.engine import Connection
 
 from api.db.tables import Base
 
@@ -23,8 +24,12 @@ def run() -> None:
     if not url:
         raise SystemExit("give the database: alembic -x url=sqlite:///gcqap.db upgrade head")
     if context.is_offline_mode():
-        context.configure(url=url, target_metadata=target_metadata, literal_binds=True,
-                          render_as_batch=url.startswith("sqlite"))  # fmt: skip
+        context.configure(
+            url=url,
+            target_metadata=target_metadata,
+            literal_binds=True,
+            render_as_batch=url.startswith("sqlite"),
+        )
         with context.begin_transaction():
             context.run_migrations()
         return
@@ -34,7 +39,7 @@ def run() -> None:
     engine.dispose()
 
 
-def _migrate(connection) -> None:  # type: ignore[no-untyped-def]
+def _migrate(connection: Connection) -> None:
     context.configure(
         connection=connection,
         target_metadata=target_metadata,

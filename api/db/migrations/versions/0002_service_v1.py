@@ -65,6 +65,12 @@ def downgrade() -> None:
     op.drop_index("ix_api_keys_name", table_name="api_keys")
     op.drop_table("api_keys")
     with op.batch_alter_table("plans") as batch:
-        for column in ("started", "submitted_by", "episodes_total", "episodes_done",
-                       "overrides_json", "preset"):  # fmt: skip
+        for column in (
+            "started",
+            "submitted_by",
+            "episodes_total",
+            "episodes_done",
+            "overrides_json",
+            "preset",
+        ):
             batch.drop_column(column)
