@@ -14,7 +14,8 @@ from typing import Annotated, Any
 from fastapi import Depends, Request
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 
-from api.db.plans import KeyRecord, PlanStore, Role, role_rank
+from api.db.keys import KeyRecord, KeyStore, role_rank
+from api.db.tables import Role
 from api.exceptions import Forbidden, NotAuthenticated
 
 _bearer = HTTPBearer(auto_error=False, description="an API key (`gcqap-mission keys create`)")
@@ -39,8 +40,8 @@ def require(role: Role) -> Any:
     ) -> KeyRecord:
         if credentials is None or credentials.scheme.lower() != "bearer":
             raise NotAuthenticated("an API key is needed: Authorization: Bearer KEY")
-        store: PlanStore = request.app.state.store
-        key = store.authenticate(credentials.credentials)
+        keys: KeyStore = request.app.state.keys
+        key = keys.authenticate(credentials.credentials)
         if key is None:
             raise NotAuthenticated("unknown or revoked API key")
         audit_context(request)["key"] = key

@@ -97,16 +97,17 @@ def register(app: typer.Typer) -> None:
         (create one with ``gcqap-mission keys create --role admin``)."""
         import uvicorn
 
-        from api.db.plans import PlanStore
+        from api.db.engine import Database
+        from api.db.keys import KeyStore
         from api.main import create_app
 
         settings = _settings(database)
         if not is_loopback(host):
-            store = PlanStore(settings.database_url)
+            db = Database(settings.database_url)
             try:
-                keys = store.active_keys()
+                keys = KeyStore(db).active_keys()
             finally:
-                store.close()
+                db.close()
             if keys == 0:
                 raise ConfigError(
                     f"refusing to listen on {host} while no API key exists: create one first "
@@ -158,27 +159,30 @@ def register(app: typer.Typer) -> None:
         database: DatabaseOption = None,
     ) -> None:
         """Create a key and print it, and only it, on stdout (the store keeps its hash)."""
-        from api.db.plans import ROLES, PlanStore
+        from api.db.engine import Database
+        from api.db.keys import KeyStore
+        from api.db.tables import ROLES
 
         if role not in ROLES:
             raise ConfigError(f"must be one of {', '.join(ROLES)}, not {role!r}", field="--role")
-        store = PlanStore(_settings(database).database_url)
+        db = Database(_settings(database).database_url)
         try:
-            _record, key = store.create_key(role=role, name=name)
+            _record, key = KeyStore(db).create_key(role=role, name=name)
         finally:
-            store.close()
+            db.close()
         typer.echo(key)
 
     @keys.command("list")
     def keys_list(database: DatabaseOption = None) -> None:
         """Every key: id, name, role, first characters, created, revoked."""
-        from api.db.plans import PlanStore
+        from api.db.engine import Database
+        from api.db.keys import KeyStore
 
-        store = PlanStore(_settings(database).database_url)
+        db = Database(_settings(database).database_url)
         try:
-            records = store.list_keys()
+            records = KeyStore(db).list_keys()
         finally:
-            store.close()
+            db.close()
         rows = [
             (k.id, k.name, k.role, f"{k.prefix}...", _when(k.created), _when(k.revoked))
             for k in records
@@ -192,16 +196,17 @@ def register(app: typer.Typer) -> None:
         database: DatabaseOption = None,
     ) -> None:
         """Revoke a key: the service refuses it (401) from the next request on."""
-        from api.db.plans import PlanStore
+        from api.db.engine import Database
+        from api.db.keys import KeyStore
         from api.exceptions import Conflict, UnknownResource
 
-        store = PlanStore(_settings(database).database_url)
+        db = Database(_settings(database).database_url)
         try:
-            record = store.revoke_key(key)
+            record = KeyStore(db).revoke_key(key)
         except (UnknownResource, Conflict) as exc:
             raise ConfigError(str(exc), field="KEY") from None
         finally:
-            store.close()
+            db.close()
         typer.echo(f"revoked {record.id} ({record.name}, {record.role})")
 
     @app.command("demo")

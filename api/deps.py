@@ -1,4 +1,5 @@
-"""Shared dependencies as ``Annotated`` aliases (settings, store, plan jobs, fleet, events)."""
+"""Shared dependencies as ``Annotated`` aliases (settings, plans, keys, audit log, plan jobs, fleet,
+events)."""
 
 from __future__ import annotations
 
@@ -7,6 +8,8 @@ from typing import Annotated
 from fastapi import Depends, Request
 
 from api.config import Settings, get_settings
+from api.db.audit import AuditStore
+from api.db.keys import KeyStore
 from api.db.plans import PlanStore
 from api.events import EventBus
 from api.fleet import Fleet
@@ -16,6 +19,14 @@ from api.jobs import PlanJobs
 
 async def _store(request: Request) -> PlanStore:
     return request.app.state.store  # type: ignore[no-any-return]
+
+
+async def _keys(request: Request) -> KeyStore:
+    return request.app.state.keys
+
+
+async def _audit(request: Request) -> AuditStore:
+    return request.app.state.audit
 
 
 async def _jobs(request: Request) -> PlanJobs:
@@ -36,9 +47,20 @@ async def _bus(request: Request) -> EventBus:
 
 SettingsDep = Annotated[Settings, Depends(get_settings)]
 StoreDep = Annotated[PlanStore, Depends(_store)]
+KeysDep = Annotated[KeyStore, Depends(_keys)]
+AuditDep = Annotated[AuditStore, Depends(_audit)]
 JobsDep = Annotated[PlanJobs, Depends(_jobs)]
 FleetDep = Annotated[Fleet, Depends(_fleet)]
 BusDep = Annotated[EventBus, Depends(_bus)]
 FlightsDep = Annotated[Flights, Depends(_flights)]
 
-__all__ = ["BusDep", "FleetDep", "FlightsDep", "JobsDep", "SettingsDep", "StoreDep"]
+__all__ = [
+    "AuditDep",
+    "BusDep",
+    "FleetDep",
+    "FlightsDep",
+    "JobsDep",
+    "KeysDep",
+    "SettingsDep",
+    "StoreDep",
+]

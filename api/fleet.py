@@ -25,7 +25,8 @@ from typing import Any
 from fastapi.concurrency import run_in_threadpool
 
 from api.addresses import check_vehicle_url
-from api.db.plans import FleetStore, JobDoc, PlanStore, VehicleRecord
+from api.db.fleet import FleetStore, JobDoc, VehicleRecord
+from api.db.plans import PlanStore
 from api.events import EventBus
 from api.exceptions import Conflict, LinkNotUp, PlanNotReady, UnknownResource
 from api.links import VehicleLink
@@ -70,7 +71,7 @@ class Fleet:
         upload_timeout_s: float,
     ) -> None:
         self.plans = plans
-        self.store = FleetStore(plans)
+        self.store = FleetStore(plans.db)
         self.bus = bus
         self.vehicle_hosts = list(vehicle_hosts)
         self.signing_key = None if signing_key is None else bytes.fromhex(signing_key)

@@ -7,7 +7,7 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from api.db.plans import JobDoc, VehicleRecord
+from api.db.fleet import JobDoc, VehicleRecord
 from api.links import VehicleLink
 
 

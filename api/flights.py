@@ -49,7 +49,8 @@ from typing import Any
 from fastapi.concurrency import run_in_threadpool
 
 from api import telemetry as tm
-from api.db.plans import JobDoc, PlanRecord
+from api.db.fleet import JobDoc
+from api.db.plans import PlanRecord
 from api.events import EventBus
 from api.exceptions import Conflict, NotReady, PlanNotReady, ServiceError, UnknownResource
 from api.fleet import Assignment, Fleet, unregistered

@@ -30,7 +30,8 @@ from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any
 
-from api.db.plans import PlanRecord, PlanStore, Status
+from api.db.plans import PlanRecord, PlanStore
+from api.db.tables import PlanStatus
 from api.exceptions import Conflict, JobStopped, PlanNotReady, QueueFull
 from api.plan_process import PlanProcess, WorkerDied, start_server
 from api.planning import PlanRequest, ReplanRequest
@@ -59,14 +60,14 @@ class _Job:
     request: PlanRequest | ReplanRequest
     scenario: Scenario
     stop: threading.Event = field(default_factory=threading.Event)
-    stop_status: Status = "cancelled"
+    stop_status: PlanStatus = "cancelled"
     done: int = 0
     total: int = 0
     written_at: float = 0.0
     future: Future[None] | None = None
     worker: PlanProcess | None = None  # while its worker computes it
 
-    def ask_stop(self, status: Status) -> None:
+    def ask_stop(self, status: PlanStatus) -> None:
         self.stop_status = status
         self.stop.set()
         with _WORKER_LOCK:  # never the stop of the worker's next job

@@ -22,7 +22,11 @@ from fastapi import FastAPI
 from fastapi.concurrency import run_in_threadpool
 
 from api.config import Settings, get_settings
-from api.db.plans import PlanStore, SweepStore
+from api.db.audit import AuditStore
+from api.db.engine import Database
+from api.db.keys import KeyStore
+from api.db.plans import PlanStore
+from api.db.sweeps import SweepStore
 from api.errors import install_error_handlers
 from api.events import EventBus
 from api.fleet import Fleet
@@ -47,7 +51,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
-        store = await run_in_threadpool(PlanStore, s.database_url)
+        db = await run_in_threadpool(Database, s.database_url)
+        store = PlanStore(db)
         stale = store.interrupt_unfinished("the service stopped before the job finished")
         if stale:
             _log.warning("%d unfinished plan job(s) from an earlier run marked interrupted", stale)
@@ -80,11 +85,12 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
         sweeps = await run_in_threadpool(
             lambda: SweepRunner(
-                SweepStore(store), results_dir=s.data_dir / "sweeps", workers=s.sweep_workers,
+                SweepStore(db), results_dir=s.data_dir / "sweeps", workers=s.sweep_workers,
                 scheduler=s.sweep_scheduler, max_queued=s.max_queued_jobs, listener=on_sweep,
             )
         )  # fmt: skip
-        app.state.store, app.state.jobs, app.state.bus = store, jobs, bus
+        app.state.db, app.state.store, app.state.jobs, app.state.bus = db, store, jobs, bus
+        app.state.keys, app.state.audit = KeyStore(db), AuditStore(db)
         app.state.fleet, app.state.flights = fleet, flights
         app.state.sweeps = sweeps
 
@@ -103,7 +109,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             await fleet.close()
             await run_in_threadpool(jobs.shutdown)
             await run_in_threadpool(sweeps.shutdown)
-            store.close()
+            db.close()
 
     app = FastAPI(
         title="gcqap-mission",
@@ -140,7 +146,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     )
     app.add_middleware(BodyLimit, max_bytes=s.max_body_bytes)
     app.add_middleware(
-        AuditLog, store_of=lambda: getattr(app.state, "store", None), prefix=API_PREFIX
+        AuditLog, audit_of=lambda: getattr(app.state, "audit", None), prefix=API_PREFIX
     )
     app.add_middleware(
         LoadShed,

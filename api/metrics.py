@@ -23,7 +23,7 @@ from prometheus_client.core import GaugeMetricFamily
 from prometheus_client.registry import Collector
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
-from api.db.plans import STATUSES, SWEEP_STATUSES
+from api.db.tables import PLAN_STATUSES, SWEEP_STATUSES
 from api.events import Event
 
 CONTENT_TYPE = "text/plain; version=0.0.4; charset=utf-8"
@@ -39,7 +39,7 @@ class _StateCollector(Collector):
         fleet = getattr(st, "fleet", None)
         jobs = GaugeMetricFamily("gcqap_plan_jobs", "plan jobs by status", labels=["status"])
         if store is not None:
-            for status in STATUSES:
+            for status in PLAN_STATUSES:
                 jobs.add_metric([status], store.count_plans(status))
         yield jobs
         links = GaugeMetricFamily("gcqap_vehicles", "registered vehicles by link state",

@@ -301,9 +301,9 @@ class LoadShed:
 
 
 class AuditLog:
-    def __init__(self, app: ASGIApp, *, store_of: Any, prefix: str = "") -> None:
+    def __init__(self, app: ASGIApp, *, audit_of: Any, prefix: str = "") -> None:
         self.app = app
-        self.store_of = store_of  # () -> PlanStore | None (the store opens in the lifespan)
+        self.audit_of = audit_of  # () -> AuditStore | None (it opens in the lifespan)
         self.prefix = prefix  # of the included routers (their routes' paths may lack it)
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
@@ -322,8 +322,8 @@ class AuditLog:
         try:
             await self.app(scope, receive, send_status)
         finally:
-            store = self.store_of()
-            if store is not None:
+            audit = self.audit_of()
+            if audit is not None:
                 route = scope.get("route")
                 route_path = getattr(route, "path", None)
                 if route_path is None:
@@ -334,7 +334,7 @@ class AuditLog:
                 target = ctx.get("target") or next(iter(params.values()), None)
                 try:
                     await anyio.to_thread.run_sync(
-                        lambda: store.add_audit(
+                        lambda: audit.add(
                             key=ctx.get("key"),
                             method=scope["method"],
                             path=scope.get("path", ""),

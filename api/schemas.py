@@ -14,7 +14,10 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
-from api.db.plans import AuditRecord, KeyRecord, PlanRecord, Role, Status
+from api.db.audit import AuditRecord
+from api.db.keys import KeyRecord
+from api.db.plans import PlanRecord
+from api.db.tables import Outcome, PlanStatus, Role
 from api.planning import PlanRequest
 from api.problems import ErrorOut
 from gcqap_mission.learning.evaluate import Evaluation
@@ -357,7 +360,7 @@ class PlanOut(BaseModel):
     """A plan job: its status, progress and, once done, its summary (or, once failed, why)."""
 
     id: str
-    status: Status
+    status: PlanStatus
     created: dt.datetime = Field(description="UTC, with its time zone")
     started: dt.datetime | None
     finished: dt.datetime | None
@@ -513,10 +516,7 @@ class KeyOut(BaseModel):
 
     @classmethod
     def from_domain(cls, k: KeyRecord) -> KeyOut:
-        return cls(
-            id=k.id, name=k.name, role=k.role, prefix=k.prefix, created=k.created,
-            revoked=k.revoked, last_used=k.last_used,
-        )  # fmt: skip
+        return cls.model_validate(k, from_attributes=True)
 
 
 class KeyCreatedOut(KeyOut):
@@ -530,21 +530,17 @@ class AuditOut(BaseModel):
     time: dt.datetime
     key_id: str | None
     key_name: str | None
-    role: str | None
+    role: Role | None
     method: str
     path: str
     action: str
     target: str | None
     status: int
-    outcome: Literal["ok", "denied", "error"]
+    outcome: Outcome
 
     @classmethod
     def from_domain(cls, a: AuditRecord) -> AuditOut:
-        return cls(
-            id=a.id, time=a.time, key_id=a.key_id, key_name=a.key_name, role=a.role,
-            method=a.method, path=a.path, action=a.action, target=a.target, status=a.status,
-            outcome=a.outcome,  # type: ignore[arg-type]
-        )  # fmt: skip
+        return cls.model_validate(a, from_attributes=True)
 
 
 __all__ = [

@@ -33,7 +33,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from api.db.plans import SweepRecord, SweepStatus, SweepStore
+from api.db.sweeps import SweepRecord, SweepStore
+from api.db.tables import SweepStatus
 from api.exceptions import Conflict, OverLimit, QueueFull
 from api.planning import Limits, check_limits
 from gcqap_mission.errors import ConfigError, GcqapError

@@ -1,15 +1,21 @@
-"""The database schema (SQLAlchemy 2 declarative tables); Alembic migrations in ``api/db/migrations``
-create and evolve it, and ``tests/api/test_api_migrations.py`` checks they agree.
+"""The database schema (SQLAlchemy 2 declarative tables); Alembic migrations in
+``api/db/migrations`` create and evolve it, and ``tests/api/test_api_databases.py`` checks they
+agree.
 
 Every timestamp is stored and read back as an aware UTC datetime (:class:`UtcDateTime`), on
-SQLite (which keeps no time zone) as on PostgreSQL.
+SQLite (which keeps no time zone) as on PostgreSQL. A column that holds one of a few words is typed
+with the ``Literal`` of those words, defined here once: the repositories' records and the API's
+schemas use the same one. A repository answers with a :class:`Record`, validated from the row's
+attributes rather than copied field by field.
 """
 
 from __future__ import annotations
 
 import datetime as dt
-from typing import Any
+import json
+from typing import Any, Literal, get_args
 
+from pydantic import BaseModel, ConfigDict
 from sqlalchemy import (
     JSON,
     DateTime,
@@ -24,6 +30,35 @@ from sqlalchemy import (
 )
 from sqlalchemy.engine import Dialect
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column
+
+PlanStatus = Literal["queued", "running", "done", "failed", "cancelled", "interrupted"]
+PLAN_STATUSES: tuple[PlanStatus, ...] = get_args(PlanStatus)
+
+SweepStatus = Literal["queued", "running", "done", "failed", "cancelled", "interrupted"]
+SWEEP_STATUSES: tuple[SweepStatus, ...] = get_args(SweepStatus)
+
+#: A plan or sweep that still holds a worker or waits for one.
+UNFINISHED: tuple[PlanStatus, ...] = ("queued", "running")
+
+Role = Literal["viewer", "planner", "operator", "admin"]
+#: Lowest first: a key of a role may do everything the roles before it may.
+ROLES: tuple[Role, ...] = get_args(Role)
+
+#: An audited request's outcome: ``ok`` below 400, ``denied`` for 401 and 403, else ``error``.
+Outcome = Literal["ok", "denied", "error"]
+
+
+class Record(BaseModel):
+    """A row read back, detached from its session: ``SomeRecord.model_validate(row,
+    from_attributes=True)`` reads the fields it declares from the row's attributes and checks them
+    (a ``Literal`` column holding another word raises)."""
+
+    model_config = ConfigDict(frozen=True)
+
+
+def now_utc() -> dt.datetime:
+    """The time a row is stamped with: aware, UTC."""
+    return dt.datetime.now(dt.UTC)
 
 
 class UtcDateTime(TypeDecorator[dt.datetime]):
@@ -65,7 +100,7 @@ class PlanRow(Base):
 
     id: Mapped[str] = mapped_column(String(32), primary_key=True)
     created: Mapped[dt.datetime] = mapped_column(UtcDateTime())
-    status: Mapped[str] = mapped_column(String(16), index=True)
+    status: Mapped[PlanStatus] = mapped_column(String(16), index=True)
     preset: Mapped[str | None] = mapped_column(String(32), nullable=True)
     scheme: Mapped[str] = mapped_column(String(16))
     seed: Mapped[int] = mapped_column(Integer)
@@ -91,6 +126,16 @@ class PlanRow(Base):
 
     __table_args__ = (UniqueConstraint("root_id", "version", name="uq_plans_root_id_version"),)
 
+    @property
+    def scenario(self) -> dict[str, Any]:
+        """The scenario as submitted (stored as sorted JSON text)."""
+        return json.loads(self.scenario_json)
+
+    @property
+    def overrides(self) -> dict[str, Any] | None:
+        """The preset's overrides as submitted (None: no preset, or none given)."""
+        return None if self.overrides_json is None else json.loads(self.overrides_json)
+
 
 class UploadRow(Base):
     __tablename__ = "uploads"
@@ -113,7 +158,7 @@ class KeyRow(Base):
 
     id: Mapped[str] = mapped_column(String(32), primary_key=True)
     name: Mapped[str] = mapped_column(String(64), index=True)
-    role: Mapped[str] = mapped_column(String(16))
+    role: Mapped[Role] = mapped_column(String(16))
     prefix: Mapped[str] = mapped_column(String(16), doc="first characters, to recognise a key")
     digest: Mapped[str] = mapped_column(String(64), unique=True)
     created: Mapped[dt.datetime] = mapped_column(UtcDateTime())
@@ -130,13 +175,13 @@ class AuditRow(Base):
     time: Mapped[dt.datetime] = mapped_column(UtcDateTime(), index=True)
     key_id: Mapped[str | None] = mapped_column(String(32), nullable=True)
     key_name: Mapped[str | None] = mapped_column(String(64), nullable=True)
-    role: Mapped[str | None] = mapped_column(String(16), nullable=True)
+    role: Mapped[Role | None] = mapped_column(String(16), nullable=True)
     method: Mapped[str] = mapped_column(String(8))
     path: Mapped[str] = mapped_column(String(300))
     action: Mapped[str] = mapped_column(String(100))
     target: Mapped[str | None] = mapped_column(String(100), nullable=True)
     status: Mapped[int] = mapped_column(Integer)
-    outcome: Mapped[str] = mapped_column(String(16))
+    outcome: Mapped[Outcome] = mapped_column(String(16))
 
 
 class VehicleRow(Base):
@@ -189,7 +234,7 @@ class SweepRow(Base):
 
     id: Mapped[str] = mapped_column(String(32), primary_key=True)
     created: Mapped[dt.datetime] = mapped_column(UtcDateTime())
-    status: Mapped[str] = mapped_column(String(16), index=True)
+    status: Mapped[SweepStatus] = mapped_column(String(16), index=True)
     submitted_by: Mapped[str | None] = mapped_column(String(64), nullable=True)
     spec: Mapped[dict[str, Any]] = mapped_column(JSON)
     backend: Mapped[str | None] = mapped_column(String(200), nullable=True)
@@ -202,14 +247,24 @@ class SweepRow(Base):
 
 
 __all__ = [
+    "PLAN_STATUSES",
+    "ROLES",
+    "SWEEP_STATUSES",
+    "UNFINISHED",
     "AuditRow",
     "Base",
     "FlightRow",
     "KeyRow",
+    "Outcome",
     "PlanRow",
+    "PlanStatus",
+    "Record",
+    "Role",
     "SweepRow",
+    "SweepStatus",
     "UploadJobRow",
     "UploadRow",
     "UtcDateTime",
     "VehicleRow",
+    "now_utc",
 ]

@@ -29,7 +29,7 @@ from starlette.types import Scope
 
 from api.auth import ViewerKey
 from api.config import Settings
-from api.db.plans import Role
+from api.db.tables import Role
 from api.deps import SettingsDep, StoreDep
 from api.exceptions import PlanNotReady, UnknownResource
 from api.routes import AUTH_RESPONSES, CONFLICT, NOT_FOUND

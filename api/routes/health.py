@@ -13,7 +13,7 @@ from fastapi import APIRouter, Request
 from fastapi.responses import JSONResponse
 
 from api.auth import ViewerKey
-from api.db.plans import PlanStore
+from api.db.engine import Database
 from api.routes import AUTH_RESPONSES
 from api.schemas import HealthOut
 
@@ -43,14 +43,14 @@ def openapi_document(request: Request, _key: ViewerKey) -> JSONResponse:
 async def health(request: Request) -> HealthOut:
     """The service is up and its database answers (a ping at most 0.5 s old)."""
     state = request.app.state
-    store: PlanStore = state.store
+    db: Database = state.db
     at, ok = getattr(state, "health_ping", (-math.inf, False))
     if time.monotonic() - at > PING_REUSE_S:
         # Its own threads: a flood that fills the shared thread pool must not queue the check.
         limiter = getattr(state, "health_limiter", None)
         if limiter is None:
             limiter = state.health_limiter = anyio.CapacityLimiter(4)
-        ok = await anyio.to_thread.run_sync(store.ping, limiter=limiter)
+        ok = await anyio.to_thread.run_sync(db.ping, limiter=limiter)
         state.health_ping = (time.monotonic(), ok)
     return HealthOut(
         status="ok" if ok else "degraded", version=VERSION, database="ok" if ok else "unavailable"

@@ -9,7 +9,8 @@ from fastapi import APIRouter, Query, Request, Response, status
 from fastapi.concurrency import run_in_threadpool
 
 from api.auth import PlannerKey, ViewerKey, audit_context
-from api.db.plans import STATUSES, PlanRecord, Status
+from api.db.plans import PlanRecord
+from api.db.tables import PLAN_STATUSES, PlanStatus
 from api.deps import FlightsDep, JobsDep, SettingsDep, StoreDep
 from api.exceptions import Conflict, PlanNotReady
 from api.middleware import released_slot
@@ -99,7 +100,9 @@ def list_plans(
     store: StoreDep,
     limit: Annotated[int, Query(ge=1, le=1000)] = 100,
     offset: Offset = 0,
-    status: Annotated[Status | None, Query(description=f"one of {', '.join(STATUSES)}")] = None,
+    status: Annotated[
+        PlanStatus | None, Query(description=f"one of {', '.join(PLAN_STATUSES)}")
+    ] = None,
 ) -> list[PlanOut]:
     """Stored plan jobs, newest first."""
     return [_out(jobs, r) for r in store.list_plans(limit=limit, offset=offset, status=status)]

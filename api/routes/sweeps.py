@@ -13,7 +13,8 @@ from fastapi.concurrency import run_in_threadpool
 from pydantic import BaseModel, Field
 
 from api.auth import PlannerKey, ViewerKey, audit_context
-from api.db.plans import SWEEP_STATUSES, SweepRecord, SweepStatus
+from api.db.sweeps import SweepRecord
+from api.db.tables import SWEEP_STATUSES, SweepStatus
 from api.deps import SettingsDep
 from api.exceptions import Conflict
 from api.problems import ErrorOut

@@ -9,7 +9,7 @@ from fastapi import APIRouter, Query, Request, Response, status
 from fastapi.concurrency import run_in_threadpool
 
 from api.auth import OperatorKey, ViewerKey, audit_context
-from api.db.plans import VehicleRecord
+from api.db.fleet import VehicleRecord
 from api.deps import FleetDep, FlightsDep
 from api.exceptions import Conflict
 from api.fleet import Assignment

@@ -24,7 +24,7 @@ from pathlib import Path
 
 import httpx
 
-from api.db.plans import ROLES
+from api.db.tables import ROLES
 from api.soak.harness import (
     Service,
     Vehicles,

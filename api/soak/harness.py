@@ -25,7 +25,9 @@ from typing import Any
 
 import httpx
 
-from api.db.plans import ROLES, PlanStore
+from api.db.engine import Database
+from api.db.keys import KeyStore
+from api.db.tables import ROLES
 from api.demo.processes import Started, free_tcp_port, free_udp_base_port, sim_command
 
 START_TIMEOUT_S = 60.0
@@ -49,15 +51,15 @@ def fast_plan(seed: int = 0, **scenario: Any) -> dict[str, Any]:
 
 def make_keys(database_url: str) -> dict[str, tuple[str, str]]:
     """A key of every role in the store (creating its schema): role -> (key id, key)."""
-    store = PlanStore(database_url)
+    db = Database(database_url)
     try:
         out: dict[str, tuple[str, str]] = {}
         for role in ROLES:
-            record, key = store.create_key(role=role, name=f"soak-{role}")
+            record, key = KeyStore(db).create_key(role=role, name=f"soak-{role}")
             out[role] = (record.id, key)
         return out
     finally:
-        store.close()
+        db.close()
 
 
 def _exe() -> str:

@@ -18,6 +18,8 @@ import pytest
 from pg import PostgresServer, why_unavailable
 
 from api.config import Settings
+from api.db.engine import Database
+from api.db.keys import KeyStore
 from api.db.plans import PlanStore
 from api.main import create_app
 from api.soak.harness import FAST_SCENARIO, silent_vehicle
@@ -51,12 +53,14 @@ def long_body(**changes: Any) -> dict[str, Any]:
 class ApiClient(httpx.AsyncClient):
     """An httpx client on ``/v1`` of an in-process app, with a key of ``role`` by default."""
 
+    db: Database
     store: PlanStore
+    keys: KeyStore
     app: Any
 
     def key(self, role: str, name: str | None = None) -> str:
-        """A new key of ``role`` in the app's store."""
-        return self.store.create_key(role=role, name=name or f"test-{role}")[1]
+        """A new key of ``role`` in the app's database."""
+        return self.keys.create_key(role=role, name=name or f"test-{role}")[1]
 
     def auth(self, role: str) -> dict[str, str]:
         return {"Authorization": f"Bearer {self.key(role)}"}
@@ -92,15 +96,16 @@ def make_client(db_url: str) -> ClientFactory:
     async def factory(*, role: str | None = "admin", **overrides: Any) -> AsyncIterator[ApiClient]:
         app = create_app(Settings(**{"database_url": db_url, **overrides}))
         async with app.router.lifespan_context(app):
-            store: PlanStore = app.state.store
+            keys: KeyStore = app.state.keys
             headers = {}
             if role is not None:
-                headers["Authorization"] = f"Bearer {store.create_key(role=role, name='test')[1]}"
+                headers["Authorization"] = f"Bearer {keys.create_key(role=role, name='test')[1]}"
             transport = httpx.ASGITransport(app=app, raise_app_exceptions=False)
             async with ApiClient(
                 transport=transport, base_url="http://127.0.0.1/v1", headers=headers
             ) as client:
-                client.store, client.app = store, app
+                client.db, client.store, client.keys = app.state.db, app.state.store, keys
+                client.app = app
                 yield client
 
     return factory

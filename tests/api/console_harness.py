@@ -19,7 +19,8 @@ from typing import Any
 import httpx
 from served import Served
 
-from api.db.plans import PlanStore
+from api.db.engine import Database
+from api.db.keys import KeyStore
 from api.demo.processes import free_udp_base_port, sim_vehicles
 
 CHROMIUM = Path("/usr/bin/chromium")
@@ -80,11 +81,12 @@ def service(**env: str) -> Iterator[Service]:
     """``gcqap-mission serve`` on a free port with a fresh SQLite store and a key of each role."""
     tmp = Path(tempfile.mkdtemp(prefix="gcqap-console-"))
     db = f"sqlite:///{tmp / 'console.db'}"
-    store = PlanStore(db)
+    database = Database(db)
     try:
+        store = KeyStore(database)
         keys = {role: store.create_key(role=role, name=f"{role}-1")[1] for role in ROLES}
     finally:
-        store.close()
+        database.close()
     try:
         env = {"GCQAP_PLAN_WORKERS": "1", "GCQAP_DATA_DIR": str(tmp / "data"), **env}
         with Served(db, **env) as served:

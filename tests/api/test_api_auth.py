@@ -9,7 +9,7 @@ import pytest
 from conftest import ClientFactory, small_body
 
 from api.config import Settings
-from api.db.plans import ROLES
+from api.db.tables import ROLES
 from api.main import create_app
 
 # The lowest role of every /v1 route (None: no key needed). A route missing here fails the test.
@@ -93,7 +93,7 @@ async def test_route_auth(make_client: ClientFactory, method: str, path: str) ->
         assert (await call({"Authorization": "Bearer gcqap_wrong"})).status_code == 401
         assert (await call({"Authorization": "Basic dXNlcjpwYXNz"})).status_code == 401
         revoked = client.key("admin", "gone")
-        client.store.revoke_key("gone")
+        client.keys.revoke_key("gone")
         assert (await call({"Authorization": f"Bearer {revoked}"})).status_code == 401
         for role in ROLES:
             r = await call(client.auth(role))

@@ -15,6 +15,9 @@ from served import Served, cli
 from sqlalchemy import create_engine, inspect, text
 
 from api.db import migrations
+from api.db.audit import AuditStore
+from api.db.engine import Database
+from api.db.keys import KeyStore
 from api.db.plans import PlanStore
 from api.db.tables import Base
 
@@ -76,19 +79,21 @@ def test_a_first_release_database_is_upgraded_in_place(any_db_url: str) -> None:
             )
     finally:
         engine.dispose()
-    store = PlanStore(any_db_url)
+    db = Database(any_db_url)
+    store = PlanStore(db)
     try:
-        assert migrations.current(store.engine) == migrations.head()
+        assert migrations.current(db.engine) == migrations.head()
         old = store.get_plan("old")
         assert old.status == "done" and old.episodes_done == 0 and old.preset is None
         assert (old.root_id, old.version, old.parent_id, old.start_slot) == ("old", 1, None, 0)
         assert old.created.tzinfo is not None
     finally:
-        store.close()
+        db.close()
 
 
 def test_store_keeps_aware_times_keys_and_audit(any_db_url: str) -> None:
-    store = PlanStore(any_db_url)
+    db = Database(any_db_url)
+    store, keys, audit = PlanStore(db), KeyStore(db), AuditStore(db)
     try:
         rec = store.create_plan(scenario={"a": 1}, scheme="qap", seed=1, oracle=False)
         assert store.mark_running(rec.id) and not store.mark_running(rec.id)
@@ -102,17 +107,17 @@ def test_store_keeps_aware_times_keys_and_audit(any_db_url: str) -> None:
         for stamp in (again.created, again.started, again.finished):
             assert stamp is not None and stamp.utcoffset() == dt.timedelta(0)
         assert again.created <= again.started <= again.finished  # type: ignore[operator]
-        key_rec, key = store.create_key(role="operator", name="ops")
-        assert store.authenticate(key) == store.authenticate(key)  # same record
-        assert store.authenticate(key + "x") is None and store.active_keys() == 1
-        store.add_audit(key=key_rec, method="POST", path="/v1/x", action="POST /v1/x",
-                        target="t", status=201)  # fmt: skip
-        (entry,) = store.audit()
+        key_rec, key = keys.create_key(role="operator", name="ops")
+        assert keys.authenticate(key) == keys.authenticate(key)  # same record
+        assert keys.authenticate(key + "x") is None and keys.active_keys() == 1
+        audit.add(key=key_rec, method="POST", path="/v1/x", action="POST /v1/x",
+                  target="t", status=201)  # fmt: skip
+        (entry,) = audit.entries()
         assert entry.key_name == "ops" and entry.outcome == "ok" and entry.time.tzinfo is not None
-        store.revoke_key(key_rec.id)
-        assert store.authenticate(key) is None and store.active_keys() == 0
+        keys.revoke_key(key_rec.id)
+        assert keys.authenticate(key) is None and keys.active_keys() == 0
     finally:
-        store.close()
+        db.close()
 
 
 async def test_api_on_each_database(make_client: ClientFactory, any_db_url: str) -> None:

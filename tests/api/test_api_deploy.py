@@ -15,7 +15,8 @@ from conftest import long_body, small_body
 from served import Served, cli
 
 from api.config import Settings
-from api.db.plans import PlanStore
+from api.db.engine import Database
+from api.db.keys import KeyStore
 
 DEPLOY = Path(__file__).resolve().parents[2] / "deploy"
 
@@ -42,14 +43,14 @@ def test_keys_commands(tmp_path: Path) -> None:
     key = made.stdout
     assert key.endswith("\n") and key.count("\n") == 1 and key.startswith("gcqap_")  # only it
     key = key.strip()
-    store = PlanStore(db)
+    database = Database(db)
     try:
-        record = store.authenticate(key)
+        record = KeyStore(database).authenticate(key)
         assert record is not None and record.role == "planner" and record.name == "ci"
         # only the hash is stored
         assert key not in (tmp_path / "keys.db").read_bytes().decode("latin-1")
     finally:
-        store.close()
+        database.close()
     listed = cli("keys", "list", "--database", db)
     assert listed.returncode == 0 and "ci" in listed.stdout and "planner" in listed.stdout
     assert key not in listed.stdout
@@ -57,11 +58,11 @@ def test_keys_commands(tmp_path: Path) -> None:
     assert bad.returncode == 2 and "--role" in bad.stderr and "Traceback" not in bad.stderr
     revoked = cli("keys", "revoke", "ci", "--database", db)
     assert revoked.returncode == 0, revoked.stderr
-    store = PlanStore(db)
+    database = Database(db)
     try:
-        assert store.authenticate(key) is None
+        assert KeyStore(database).authenticate(key) is None
     finally:
-        store.close()
+        database.close()
     missing = cli("keys", "revoke", "nope", "--database", db)
     assert missing.returncode == 2 and "nope" in missing.stderr
 

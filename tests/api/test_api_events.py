@@ -13,7 +13,8 @@ import pytest
 from conftest import SilentUrl, small_body
 
 from api.config import Settings
-from api.db.plans import PlanStore
+from api.db.engine import Database
+from api.db.keys import KeyStore
 from api.main import create_app
 from api.server import serve_in_thread
 
@@ -23,9 +24,9 @@ pytestmark = pytest.mark.integration
 @pytest.fixture
 def served(tmp_path: Path) -> Iterator[tuple[str, dict[str, str]]]:
     db = f"sqlite:///{tmp_path / 'events.db'}"
-    store = PlanStore(db)
-    key = store.create_key(role="operator", name="events")[1]
-    store.close()
+    database = Database(db)
+    key = KeyStore(database).create_key(role="operator", name="events")[1]
+    database.close()
     with serve_in_thread(create_app(Settings(database_url=db, event_retention=40))) as url:
         yield f"{url}/v1", {"Authorization": f"Bearer {key}"}
 
@@ -152,9 +153,9 @@ def test_metrics(served: tuple[str, dict[str, str]], silent_url: SilentUrl) -> N
 
 def test_last_event_id_from_before_a_restart_gets_a_gap_then_the_new_events(tmp_path: Path) -> None:
     db = f"sqlite:///{tmp_path / 'restart.db'}"
-    store = PlanStore(db)
-    key = store.create_key(role="planner", name="events")[1]
-    store.close()
+    database = Database(db)
+    key = KeyStore(database).create_key(role="planner", name="events")[1]
+    database.close()
     auth = {"Authorization": f"Bearer {key}"}
     with (
         serve_in_thread(create_app(Settings(database_url=db))) as url,

@@ -131,20 +131,20 @@ async def test_health_checks_share_one_database_ping_per_half_second(
     client: ApiClient, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     pings: list[float] = []
-    real = client.store.ping
+    real = client.db.ping
 
     def counted() -> bool:
         pings.append(0.0)
         return real()
 
-    monkeypatch.setattr(client.store, "ping", counted)
+    monkeypatch.setattr(client.db, "ping", counted)
     loop = asyncio.get_running_loop()
     t0 = loop.time()
     for _ in range(30):
         assert (await client.get("/health")).json()["database"] == "ok"
     took = loop.time() - t0
     assert 1 <= len(pings) <= 2 + took / 0.5, (len(pings), took)
-    monkeypatch.setattr(client.store, "ping", lambda: False)
+    monkeypatch.setattr(client.db, "ping", lambda: False)
     client.app.state.health_ping = (0.0, True)  # an old ping: the next check pings again
     degraded = (await client.get("/health")).json()
     assert degraded["status"] == "degraded" and degraded["database"] == "unavailable"

@@ -21,7 +21,8 @@ from conftest import SMALL_SCENARIO, ClientFactory
 from served import Served, cli
 
 from api.config import Settings
-from api.db.plans import PlanStore, SweepStore
+from api.db.engine import Database
+from api.db.sweeps import SweepStore
 from api.main import create_app
 from api.server import serve_in_thread
 from gcqap_mission.sweep import TIMING_COLUMNS, aggregate, read_rows, run_sweep, spec_from_dict
@@ -46,7 +47,7 @@ class Service:
 
     def client(self, role: str) -> httpx.Client:
         """A client on ``/v1`` with a new key of ``role`` (closed with the service)."""
-        key = self.app.state.store.create_key(role=role)[1]
+        key = self.app.state.keys.create_key(role=role)[1]
         c = httpx.Client(base_url=self.url, headers={"Authorization": f"Bearer {key}"}, timeout=60)
         self.clients.append(c)
         return c
@@ -303,14 +304,14 @@ async def test_a_sweep_left_running_by_a_killed_service_is_interrupted(
     make_client: ClientFactory, db_url: str, tmp_path: Path
 ) -> None:
     """A service killed outright leaves its sweep ``running``; the next start marks it."""
-    plans = PlanStore(db_url)
+    db = Database(db_url)
     try:
-        sweeps = SweepStore(plans)
+        sweeps = SweepStore(db)
         made = sweeps.create(spec=spec_from_dict(SPEC).model_dump(mode="json"), cells_total=4,
                              backend="local pool of 1", submitted_by="gone")  # fmt: skip
         assert sweeps.update(made.id, status="running", started=True, cells_done=1)
     finally:
-        plans.close()
+        db.close()
     async with make_client(role="planner", data_dir=tmp_path / "data") as client:
         got = (await client.get(f"/sweeps/{made.id}")).json()
         assert got["status"] == "interrupted" and "stopped" in got["error"]
@@ -407,11 +408,11 @@ def test_serve_stops_on_sigterm_mid_sweep_and_ends_its_workers(tmp_path: Path) -
     assert "Traceback" not in err
     _gone, alive = psutil.wait_procs(workers, timeout=10)  # the pool's resource tracker too
     assert not alive
-    plans = PlanStore(db_url)
+    db = Database(db_url)
     try:
-        got = SweepStore(plans).get(sid)
+        got = SweepStore(db).get(sid)
     finally:
-        plans.close()
+        db.close()
     assert got.status == "interrupted" and 1 <= got.cells_done < 12
     stored = read_rows(tmp_path / "data" / "sweeps" / f"{sid}.parquet")
     assert len(stored) == got.cells_done and stored["hash"].is_unique

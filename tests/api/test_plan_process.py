@@ -14,6 +14,7 @@ from multiprocessing.connection import Connection
 import pytest
 from conftest import ClientFactory, long_body, small_body, wait_status
 
+from api.db.engine import Database
 from api.db.plans import PlanStore
 from api.exceptions import JobStopped
 from api.jobs import STOP_GRACE_S
@@ -201,10 +202,10 @@ async def test_shutdown_kills_a_worker_that_cannot_reach_its_next_episode_in_tim
     took_s = time.monotonic() - t0
     assert not worker.alive
     assert took_s < STOP_GRACE_S + 3.0, f"shutdown took {took_s:.1f} s"
-    store = PlanStore(db_url)
+    db = Database(db_url)
     try:
-        record = store.get_plan(job["id"])
+        record = PlanStore(db).get_plan(job["id"])
     finally:
-        store.close()
+        db.close()
     assert record.status == "interrupted"
     assert 0 < record.episodes_done < record.episodes_total

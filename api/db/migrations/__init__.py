@@ -1,4 +1,5 @@
-"""Alembic migrations of the store's schema (:mod:`api.db.tables`), applied when the store opens.
+"""Alembic migrations of the database's schema (:mod:`api.db.tables`), applied when
+:class:`~api.db.engine.Database` opens it.
 
 Revisions, oldest first:
 
