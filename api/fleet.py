@@ -25,8 +25,9 @@ from typing import Any
 from fastapi.concurrency import run_in_threadpool
 
 from api.addresses import check_vehicle_url
-from api.db.fleet import FleetStore, JobDoc, VehicleRecord
+from api.db.fleet import FleetStore, UploadRecord, VehicleRecord
 from api.db.plans import PlanStore
+from api.db.tables import UploadStatus
 from api.events import EventBus
 from api.exceptions import Conflict, LinkNotUp, PlanNotReady, UnknownResource
 from api.links import VehicleLink
@@ -221,7 +222,7 @@ class Fleet:
     async def start_upload(
         self, plan_id: str, assignments: Sequence[Assignment], *, fence: bool, rally: bool,
         submitted_by: str | None,
-    ) -> JobDoc:  # fmt: skip
+    ) -> UploadRecord:  # fmt: skip
         missions = {m.uav: m for m in await self.missions(plan_id)}
         seen: set[str] = set()
         vehicles: list[dict[str, Any]] = []
@@ -322,7 +323,7 @@ class Fleet:
             await asyncio.gather(*(one(e) for e in doc["vehicles"]))
             doc["accepted"] = all(e["accepted"] for e in doc["vehicles"])
             doc["duration_s"] = round(time.monotonic() - t0, 6)
-            status = "done" if doc["accepted"] else "failed"
+            status: UploadStatus = "done" if doc["accepted"] else "failed"
             await run_in_threadpool(
                 lambda: self.store.set_upload(upload_id, status=status, doc=doc, finished=True)
             )

@@ -7,7 +7,8 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from api.db.fleet import JobDoc, VehicleRecord
+from api.db.fleet import FlightRecord, UploadRecord, VehicleRecord
+from api.db.tables import FlightStatus, UploadStatus
 from api.links import VehicleLink
 
 
@@ -222,7 +223,7 @@ class UploadVehicleOut(BaseModel):
 class UploadOut(BaseModel):
     id: str
     plan_id: str
-    status: Literal["running", "done", "failed", "interrupted"]
+    status: UploadStatus
     created: dt.datetime
     finished: dt.datetime | None
     submitted_by: str | None
@@ -233,10 +234,10 @@ class UploadOut(BaseModel):
     vehicles: list[UploadVehicleOut]
 
     @classmethod
-    def from_domain(cls, j: JobDoc) -> UploadOut:
+    def from_domain(cls, j: UploadRecord) -> UploadOut:
         d = j.doc
         return cls(
-            id=j.id, plan_id=j.plan_id, status=j.status,  # type: ignore[arg-type]
+            id=j.id, plan_id=j.plan_id, status=j.status,
             created=j.created, finished=j.finished, submitted_by=j.submitted_by,
             accepted=d.get("accepted"), duration_s=d.get("duration_s"), fence=d["fence"],
             rally=d["rally"], vehicles=[UploadVehicleOut.model_validate(v) for v in d["vehicles"]],
@@ -380,7 +381,7 @@ class FlightOut(BaseModel):
 
     id: str
     plan_id: str
-    status: Literal["flying", "done", "aborted", "interrupted"]
+    status: FlightStatus
     created: dt.datetime
     finished: dt.datetime | None
     submitted_by: str | None
@@ -396,10 +397,10 @@ class FlightOut(BaseModel):
     replans: list[ReplanEntryOut]
 
     @classmethod
-    def from_domain(cls, j: JobDoc) -> FlightOut:
+    def from_domain(cls, j: FlightRecord) -> FlightOut:
         d = j.doc
         return cls(
-            id=j.id, plan_id=j.plan_id, status=j.status,  # type: ignore[arg-type]
+            id=j.id, plan_id=j.plan_id, status=j.status,
             created=j.created, finished=j.finished, submitted_by=j.submitted_by,
             assignments=d["assignments"], start=d["start"],
             vehicles=[FlightVehicleOut.model_validate(v) for v in d["vehicles"]],

@@ -49,8 +49,9 @@ from typing import Any
 from fastapi.concurrency import run_in_threadpool
 
 from api import telemetry as tm
-from api.db.fleet import JobDoc
+from api.db.fleet import FlightRecord
 from api.db.plans import PlanRecord
+from api.db.tables import FlightStatus
 from api.events import EventBus
 from api.exceptions import Conflict, NotReady, PlanNotReady, ServiceError, UnknownResource
 from api.fleet import Assignment, Fleet, unregistered
@@ -133,7 +134,7 @@ class _Flight:
     doc: dict[str, Any]
     root_id: str = ""
     current: _Version | None = None  # the version last swapped in (the first plan at first)
-    status: str = "flying"
+    status: FlightStatus = "flying"
     task: asyncio.Task[None] | None = None
     replan_every_slots: int | None = None
     next_replan_slot: int = 0
@@ -262,7 +263,7 @@ class Flights:
     async def start(
         self, plan_id: str, assignments: Sequence[Assignment], *, submitted_by: str | None,
         replan_every_slots: int | None = None,
-    ) -> JobDoc:  # fmt: skip
+    ) -> FlightRecord:  # fmt: skip
         checks = await self.readiness(plan_id, assignments)
         if not all(c["ready"] for c in checks):
             bad = [c for c in checks if not c["ready"]]
@@ -290,7 +291,7 @@ class Flights:
             "arm": {vid: a.result for vid, a in zip(vehicles, arms, strict=True)},
             "readiness": start_readiness,
         }
-        status = "flying"
+        status: FlightStatus = "flying"
         if not all(a.accepted for a in arms):
             await asyncio.gather(*(v.link.command(tm.MAV_CMD_COMPONENT_ARM_DISARM, (0.0,))
                                    for v in vehicles.values()))  # fmt: skip
@@ -577,14 +578,14 @@ class Flights:
                 for t, p in enumerate(per_slot)]  # fmt: skip
 
     # --- read and command -----------------------------------------------------------------------
-    async def view(self, flight_id: str) -> JobDoc:
+    async def view(self, flight_id: str) -> FlightRecord:
         f = self.active.get(flight_id)
         if f is None:
             return await run_in_threadpool(self.fleet.store.flight, flight_id)
         f.doc["vehicles"] = self._vehicle_docs(f)
         f.doc["result"] = await run_in_threadpool(self._analysis, f)
         job = await run_in_threadpool(self.fleet.store.flight, flight_id)
-        return JobDoc(id=job.id, plan_id=job.plan_id, created=job.created, finished=job.finished,
+        return FlightRecord(id=job.id, plan_id=job.plan_id, created=job.created, finished=job.finished,
                       status=f.status, submitted_by=job.submitted_by, doc=f.doc)  # fmt: skip
 
     async def command(

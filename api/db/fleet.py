@@ -5,12 +5,21 @@ from __future__ import annotations
 
 import datetime as dt
 import uuid
-from typing import Any
+from typing import Any, TypeVar
 
 from sqlalchemy import select
 
 from api.db.engine import Database
-from api.db.tables import FlightRow, PlanRow, Record, UploadJobRow, VehicleRow, now_utc
+from api.db.tables import (
+    FlightRow,
+    FlightStatus,
+    PlanRow,
+    Record,
+    UploadJobRow,
+    UploadStatus,
+    VehicleRow,
+    now_utc,
+)
 from api.exceptions import Conflict, UnknownPlan, UnknownResource
 
 
@@ -24,16 +33,28 @@ class VehicleRecord(Record):
     held: dict[str, Any] | None
 
 
-class JobDoc(Record):
-    """An upload job or a flight: status, times and its JSON document."""
-
+class _JobRecord(Record):
     id: str
     plan_id: str
     created: dt.datetime
     finished: dt.datetime | None
-    status: str
     submitted_by: str | None
     doc: dict[str, Any]
+
+
+class UploadRecord(_JobRecord):
+    """An upload job: its status, times and its JSON document (a report per vehicle)."""
+
+    status: UploadStatus
+
+
+class FlightRecord(_JobRecord):
+    """A flight: its status, times and its JSON document (start, vehicles, commands, swaps)."""
+
+    status: FlightStatus
+
+
+_R = TypeVar("_R", bound=_JobRecord)
 
 
 class FleetStore:
@@ -97,12 +118,13 @@ class FleetStore:
     def _create(
         self,
         table: Any,
+        record: type[_R],
         *,
         plan_id: str,
         status: str,
         submitted_by: str | None,
         doc: dict[str, Any],
-    ) -> JobDoc:
+    ) -> _R:
         with self.db.transaction() as s:
             if s.get(PlanRow, plan_id) is None:
                 raise UnknownPlan(plan_id)
@@ -115,14 +137,14 @@ class FleetStore:
                 doc=doc,
             )
             s.add(row)
-        return JobDoc.model_validate(row, from_attributes=True)
+        return record.model_validate(row, from_attributes=True)
 
-    def _get(self, table: Any, ident: str, kind: str) -> JobDoc:
+    def _get(self, table: Any, record: type[_R], ident: str, kind: str) -> _R:
         with self.db.session() as s:
             row = s.get(table, ident)
             if row is None:
                 raise UnknownResource(kind, ident)
-            return JobDoc.model_validate(row, from_attributes=True)
+            return record.model_validate(row, from_attributes=True)
 
     def _set(
         self,
@@ -141,37 +163,59 @@ class FleetStore:
             if finished:
                 row.finished = now_utc()
 
-    def _list(self, table: Any, plan_id: str | None, limit: int) -> list[JobDoc]:
+    def _list(self, table: Any, record: type[_R], plan_id: str | None, limit: int) -> list[_R]:
         with self.db.session() as s:
             q = select(table)
             if plan_id is not None:
                 q = q.where(table.plan_id == plan_id)
             rows = s.scalars(q.order_by(table.created.desc(), table.id).limit(limit))
-            return [JobDoc.model_validate(r, from_attributes=True) for r in rows]
+            return [record.model_validate(r, from_attributes=True) for r in rows]
 
-    def create_upload(self, **kw: Any) -> JobDoc:
-        return self._create(UploadJobRow, **kw)
+    def create_upload(
+        self, *, plan_id: str, status: UploadStatus, submitted_by: str | None, doc: dict[str, Any]
+    ) -> UploadRecord:
+        return self._create(
+            UploadJobRow,
+            UploadRecord,
+            plan_id=plan_id,
+            status=status,
+            submitted_by=submitted_by,
+            doc=doc,
+        )
 
-    def upload(self, upload_id: str) -> JobDoc:
-        return self._get(UploadJobRow, upload_id, "upload")
+    def upload(self, upload_id: str) -> UploadRecord:
+        return self._get(UploadJobRow, UploadRecord, upload_id, "upload")
 
-    def set_upload(self, upload_id: str, **kw: Any) -> None:
-        self._set(UploadJobRow, upload_id, **kw)
+    def set_upload(
+        self, upload_id: str, *, status: UploadStatus, doc: dict[str, Any], finished: bool = False
+    ) -> None:
+        self._set(UploadJobRow, upload_id, status=status, doc=doc, finished=finished)
 
-    def uploads(self, plan_id: str | None = None, limit: int = 100) -> list[JobDoc]:
-        return self._list(UploadJobRow, plan_id, limit)
+    def uploads(self, plan_id: str | None = None, limit: int = 100) -> list[UploadRecord]:
+        return self._list(UploadJobRow, UploadRecord, plan_id, limit)
 
-    def create_flight(self, **kw: Any) -> JobDoc:
-        return self._create(FlightRow, **kw)
+    def create_flight(
+        self, *, plan_id: str, status: FlightStatus, submitted_by: str | None, doc: dict[str, Any]
+    ) -> FlightRecord:
+        return self._create(
+            FlightRow,
+            FlightRecord,
+            plan_id=plan_id,
+            status=status,
+            submitted_by=submitted_by,
+            doc=doc,
+        )
 
-    def flight(self, flight_id: str) -> JobDoc:
-        return self._get(FlightRow, flight_id, "flight")
+    def flight(self, flight_id: str) -> FlightRecord:
+        return self._get(FlightRow, FlightRecord, flight_id, "flight")
 
-    def set_flight(self, flight_id: str, **kw: Any) -> None:
-        self._set(FlightRow, flight_id, **kw)
+    def set_flight(
+        self, flight_id: str, *, status: FlightStatus, doc: dict[str, Any], finished: bool = False
+    ) -> None:
+        self._set(FlightRow, flight_id, status=status, doc=doc, finished=finished)
 
-    def flights(self, plan_id: str | None = None, limit: int = 100) -> list[JobDoc]:
-        return self._list(FlightRow, plan_id, limit)
+    def flights(self, plan_id: str | None = None, limit: int = 100) -> list[FlightRecord]:
+        return self._list(FlightRow, FlightRecord, plan_id, limit)
 
     def interrupt_unfinished(self) -> int:
         """Upload jobs and flights left running by an earlier process: interrupted."""
@@ -188,4 +232,4 @@ class FleetStore:
         return n
 
 
-__all__ = ["FleetStore", "JobDoc", "VehicleRecord"]
+__all__ = ["FleetStore", "FlightRecord", "UploadRecord", "VehicleRecord"]

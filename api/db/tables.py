@@ -37,6 +37,9 @@ PLAN_STATUSES: tuple[PlanStatus, ...] = get_args(PlanStatus)
 SweepStatus = Literal["queued", "running", "done", "failed", "cancelled", "interrupted"]
 SWEEP_STATUSES: tuple[SweepStatus, ...] = get_args(SweepStatus)
 
+UploadStatus = Literal["running", "done", "failed", "interrupted"]
+FlightStatus = Literal["flying", "done", "aborted", "interrupted"]
+
 #: A plan or sweep that still holds a worker or waits for one.
 UNFINISHED: tuple[PlanStatus, ...] = ("queued", "running")
 
@@ -207,7 +210,7 @@ class UploadJobRow(Base):
     plan_id: Mapped[str] = mapped_column(ForeignKey("plans.id"), index=True)
     created: Mapped[dt.datetime] = mapped_column(UtcDateTime())
     finished: Mapped[dt.datetime | None] = mapped_column(UtcDateTime(), nullable=True)
-    status: Mapped[str] = mapped_column(String(16))
+    status: Mapped[UploadStatus] = mapped_column(String(16))
     submitted_by: Mapped[str | None] = mapped_column(String(64), nullable=True)
     doc: Mapped[dict[str, Any]] = mapped_column(JSON)
 
@@ -221,7 +224,7 @@ class FlightRow(Base):
     plan_id: Mapped[str] = mapped_column(ForeignKey("plans.id"), index=True)
     created: Mapped[dt.datetime] = mapped_column(UtcDateTime())
     finished: Mapped[dt.datetime | None] = mapped_column(UtcDateTime(), nullable=True)
-    status: Mapped[str] = mapped_column(String(16))
+    status: Mapped[FlightStatus] = mapped_column(String(16))
     submitted_by: Mapped[str | None] = mapped_column(String(64), nullable=True)
     doc: Mapped[dict[str, Any]] = mapped_column(JSON)
 
@@ -254,6 +257,7 @@ __all__ = [
     "AuditRow",
     "Base",
     "FlightRow",
+    "FlightStatus",
     "KeyRow",
     "Outcome",
     "PlanRow",
@@ -264,6 +268,7 @@ __all__ = [
     "SweepStatus",
     "UploadJobRow",
     "UploadRow",
+    "UploadStatus",
     "UtcDateTime",
     "VehicleRow",
     "now_utc",
