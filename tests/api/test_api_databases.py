@@ -17,8 +17,10 @@ from sqlalchemy import create_engine, inspect, text
 from api.db import migrations
 from api.db.audit import AuditStore
 from api.db.engine import Database
+from api.db.fleet import FleetStore
 from api.db.keys import KeyStore
 from api.db.plans import PlanStore
+from api.db.sweeps import SweepStore
 from api.db.tables import Base
 
 
@@ -110,12 +112,92 @@ def test_store_keeps_aware_times_keys_and_audit(any_db_url: str) -> None:
         key_rec, key = keys.create_key(role="operator", name="ops")
         assert keys.authenticate(key) == keys.authenticate(key)  # same record
         assert keys.authenticate(key + "x") is None and keys.active_keys() == 1
-        audit.add(key=key_rec, method="POST", path="/v1/x", action="POST /v1/x",
-                  target="t", status=201)  # fmt: skip
+        audit.add(
+            key=key_rec, method="POST", path="/v1/x", action="POST /v1/x", target="t", status=201
+        )
         (entry,) = audit.entries()
         assert entry.key_name == "ops" and entry.outcome == "ok" and entry.time.tzinfo is not None
         keys.revoke_key(key_rec.id)
         assert keys.authenticate(key) is None and keys.active_keys() == 0
+    finally:
+        db.close()
+
+
+def test_rows_stored_by_the_service_read_back_as_its_records(any_db_url: str) -> None:
+    """Rows as the service writes them (JSON text, JSON columns, status words), put in by SQL
+    alone, come back through each repository as the records they stood for."""
+    t = dt.datetime(2026, 1, 2, 3, 4, 5, tzinfo=dt.UTC)
+    stamp = t.replace(tzinfo=None) if any_db_url.startswith("sqlite") else t  # as UtcDateTime
+    db = Database(any_db_url)
+    try:
+        with db.engine.begin() as conn:
+            for sql, values in (
+                (
+                    "INSERT INTO plans (id, created, status, preset, scheme, seed, oracle,"
+                    " scenario_json, overrides_json, episodes_done, episodes_total, summary,"
+                    " root_id, version, start_slot) VALUES ('p', :t, 'done', 'letter', 'qap', 3,"
+                    " true, :scenario, :overrides, 5, 5, :summary, 'p', 1, 0)",
+                    {
+                        "scenario": '{"a": 1, "b": [2]}',
+                        "overrides": '{"c": {"d": 4}}',
+                        "summary": '{"outage": 0.25}',
+                    },
+                ),
+                (
+                    "INSERT INTO api_keys (id, name, role, prefix, digest, created)"
+                    " VALUES ('k', 'ops', 'operator', 'gcqap_abcdef', 'x', :t)",
+                    {},
+                ),
+                (
+                    "INSERT INTO audit (time, key_id, key_name, role, method, path, action,"
+                    " target, status, outcome) VALUES (:t, 'k', 'ops', 'operator', 'POST',"
+                    " '/v1/x', 'POST /v1/x', NULL, 403, 'denied')",
+                    {},
+                ),
+                (
+                    "INSERT INTO vehicles (id, name, url, system_id, signing, created, held)"
+                    " VALUES ('v', 'uav-1', 'udpout:127.0.0.1:1', 7, false, :t, :held)",
+                    {"held": '{"plan_id": "p", "uav": 0}'},
+                ),
+                (
+                    "INSERT INTO upload_jobs (id, plan_id, created, status, doc)"
+                    " VALUES ('u', 'p', :t, 'done', '{\"vehicles\": []}')",
+                    {},
+                ),
+                (
+                    "INSERT INTO flights (id, plan_id, created, status, submitted_by, doc)"
+                    " VALUES ('f', 'p', :t, 'aborted', 'ops', '{\"commands\": []}')",
+                    {},
+                ),
+                (
+                    "INSERT INTO sweeps (id, created, status, spec, cells_total, cells_done,"
+                    " cells_failed) VALUES ('s', :t, 'cancelled', '{\"seeds\": [0]}', 4, 1, 0)",
+                    {},
+                ),
+            ):
+                conn.execute(text(sql), {"t": stamp, **values})
+        plan = PlanStore(db).get_plan("p")
+        assert (plan.status, plan.preset, plan.scheme, plan.seed) == ("done", "letter", "qap", 3)
+        assert plan.scenario == {"a": 1, "b": [2]} and plan.overrides == {"c": {"d": 4}}
+        assert plan.summary == {"outage": 0.25} and plan.oracle and plan.episodes_done == 5
+        assert plan.created == t and plan.finished is None
+        (key,) = KeyStore(db).list_keys()
+        assert (key.id, key.name, key.role, key.prefix) == ("k", "ops", "operator", "gcqap_abcdef")
+        assert key.created == t and key.revoked is None
+        (entry,) = AuditStore(db).entries()
+        assert (entry.role, entry.status, entry.outcome) == ("operator", 403, "denied")
+        assert entry.time == t and entry.target is None
+        fleet = FleetStore(db)
+        vehicle = fleet.vehicle("v")
+        assert (vehicle.system_id, vehicle.signing) == (7, False)
+        assert vehicle.held == {"plan_id": "p", "uav": 0}
+        upload, flight = fleet.upload("u"), fleet.flight("f")
+        assert (upload.status, upload.doc, upload.submitted_by) == ("done", {"vehicles": []}, None)
+        assert (flight.status, flight.doc) == ("aborted", {"commands": []})
+        assert flight.submitted_by == "ops"
+        sweep = SweepStore(db).get("s")
+        assert (sweep.status, sweep.spec) == ("cancelled", {"seeds": [0]})
+        assert (sweep.cells_total, sweep.cells_done, sweep.cells_failed) == (4, 1, 0)
     finally:
         db.close()
 
