@@ -64,7 +64,7 @@ class SweepStore:
             return SweepRecord.model_validate(row, from_attributes=True)
 
     def list(
-        self, *, limit: int = 100, offset: int = 0, status: str | None = None
+        self, *, limit: int = 100, offset: int = 0, status: SweepStatus | None = None
     ) -> list[SweepRecord]:
         with self.db.session() as s:
             q = select(SweepRow)
@@ -73,7 +73,7 @@ class SweepStore:
             q = q.order_by(SweepRow.created.desc(), SweepRow.id).limit(limit).offset(offset)
             return [SweepRecord.model_validate(r, from_attributes=True) for r in s.scalars(q)]
 
-    def count(self, *statuses: str) -> int:
+    def count(self, *statuses: SweepStatus) -> int:
         with self.db.session() as s:
             q = select(func.count()).select_from(SweepRow)
             if statuses:
