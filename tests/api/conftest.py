@@ -16,8 +16,8 @@ import httpx
 import pytest
 
 from api.config import Settings
+from api.db.keys import KeyStore
 from api.main import create_app
-from api.store import PlanStore
 from tests.support.postgres import PostgresServer, why_unavailable
 from tests.support.rest import ApiClient, ClientFactory, SilentUrl
 from tests.support.service import silent_vehicle
@@ -47,15 +47,16 @@ def make_client(db_url: str) -> ClientFactory:
     async def factory(*, role: str | None = "admin", **overrides: Any) -> AsyncIterator[ApiClient]:
         app = create_app(Settings(**{"database_url": db_url, **overrides}))
         async with app.router.lifespan_context(app):
-            store: PlanStore = app.state.store
+            keys: KeyStore = app.state.keys
             headers = {}
             if role is not None:
-                headers["Authorization"] = f"Bearer {store.create_key(role=role, name='test')[1]}"
+                headers["Authorization"] = f"Bearer {keys.create_key(role=role, name='test')[1]}"
             transport = httpx.ASGITransport(app=app, raise_app_exceptions=False)
             async with ApiClient(
                 transport=transport, base_url="http://127.0.0.1/v1", headers=headers
             ) as client:
-                client.store, client.app = store, app
+                client.db, client.store, client.keys = app.state.db, app.state.store, keys
+                client.app = app
                 yield client
 
     return factory

@@ -6,6 +6,7 @@ from __future__ import annotations
 import datetime as dt
 from typing import get_args
 
+from api.db.fleet import FlightRecord
 from api.fleet_schemas import CommandIn, FlightOut
 from api.services.flights import COMMANDS
 from api.services.flights.record import (
@@ -25,7 +26,6 @@ from api.services.flights.record import (
     UploadSummary,
     VehicleReport,
 )
-from api.store import JobDoc
 
 T = "2026-01-02T03:04:05.123456Z"
 
@@ -135,7 +135,7 @@ def _doc() -> FlightDoc:
 def test_the_stored_record_is_what_the_answer_reads() -> None:
     doc = _doc()
     stored = doc.model_dump()
-    job = JobDoc(
+    job = FlightRecord(
         id="f1",
         plan_id="p1",
         created=dt.datetime(2026, 1, 2, tzinfo=dt.UTC),

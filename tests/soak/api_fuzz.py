@@ -24,8 +24,8 @@ from pathlib import Path
 
 import httpx
 
+from api.db.tables import ROLES
 from api.demo.processes import ServeProcess
-from api.store import ROLES
 from tests.soak.harness import START_TIMEOUT_S, auth, make_keys, register_vehicles, serve
 from tests.soak.report import Row
 from tests.support import ROOT

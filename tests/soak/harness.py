@@ -12,8 +12,10 @@ from typing import Any
 
 import httpx
 
+from api.db.engine import Database
+from api.db.keys import KeyStore
+from api.db.tables import ROLES
 from api.demo.processes import ServeProcess, clean_env
-from api.store import ROLES, PlanStore
 
 #: The service's start-up limit for the campaign: a loaded machine, a restart after SIGKILL.
 START_TIMEOUT_S = 60.0
@@ -32,15 +34,15 @@ def serve(database_url: str, env: dict[str, str]) -> ServeProcess:
 
 def make_keys(database_url: str) -> dict[str, tuple[str, str]]:
     """A key of every role in the store (creating its schema): role -> (key id, key)."""
-    store = PlanStore(database_url)
+    db = Database(database_url)
     try:
         out: dict[str, tuple[str, str]] = {}
         for role in ROLES:
-            record, key = store.create_key(role=role, name=f"soak-{role}")
+            record, key = KeyStore(db).create_key(role=role, name=f"soak-{role}")
             out[role] = (record.id, key)
         return out
     finally:
-        store.close()
+        db.close()
 
 
 def auth(key: str) -> dict[str, str]:

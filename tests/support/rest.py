@@ -10,7 +10,9 @@ from typing import Any
 
 import httpx
 
-from api.store import PlanStore
+from api.db.engine import Database
+from api.db.keys import KeyStore
+from api.db.plans import PlanStore
 
 # Small enough to plan in well under a second (oracle off), big enough to be a real plan: 5 episodes
 # of 10 slots, 16 waypoints. The tests and the campaign plan it alike.
@@ -53,12 +55,14 @@ def long_body(**changes: Any) -> dict[str, Any]:
 class ApiClient(httpx.AsyncClient):
     """An httpx client on ``/v1`` of an in-process app, with a key of ``role`` by default."""
 
+    db: Database
     store: PlanStore
+    keys: KeyStore
     app: Any
 
     def key(self, role: str, name: str | None = None) -> str:
-        """A new key of ``role`` in the app's store."""
-        return self.store.create_key(role=role, name=name or f"test-{role}")[1]
+        """A new key of ``role`` in the app's database."""
+        return self.keys.create_key(role=role, name=name or f"test-{role}")[1]
 
     # a method in place of httpx's ``auth`` property (the client's own Auth, which these tests
     # leave unset): the tests send a role's key in the headers it returns

@@ -6,6 +6,7 @@ from __future__ import annotations
 import asyncio
 from dataclasses import dataclass, field
 
+from api.db.tables import FlightStatus
 from api.events import EventBus
 from api.exceptions import Conflict, PlanNotReady
 from api.fleet import Fleet
@@ -69,7 +70,9 @@ class FlightsContext:
             raise Conflict(f"flight {flight_id} is {status}: no {what}")
         return f
 
-    async def save(self, f: Flight, *, status: str | None = None, finished: bool = False) -> None:
+    async def save(
+        self, f: Flight, *, status: FlightStatus | None = None, finished: bool = False
+    ) -> None:
         """Store the flight's record (and its status, ``f.status`` unless given)."""
         await asyncio.to_thread(
             self.fleet.store.set_flight,

@@ -10,6 +10,7 @@ import time
 from collections.abc import Sequence
 from typing import Any
 
+from api.db.plans import PlanRecord
 from api.exceptions import Conflict, ServiceError
 from api.planning import ReplanRequest, check_limits
 from api.services.flights.clock import base_slot, current_slot
@@ -24,7 +25,6 @@ from api.services.flights.record import (
     utc_now_text,
 )
 from api.services.flights.swap import swap
-from api.store import PlanRecord
 from gcqap_mission.errors import ConfigError, GcqapError
 from gcqap_mission.mission.geo import geodetic_to_local
 from gcqap_mission.model.scenario import Scenario, User

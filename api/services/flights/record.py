@@ -18,13 +18,13 @@ from typing import Any, Literal, get_args
 
 from pydantic import BaseModel, Field, SerializerFunctionWrapHandler, model_serializer
 
+from api.db.tables import FlightStatus
 from api.flown import TrackPoint
 from api.links import VehicleLink
 from gcqap_mission.mission.convert import UavMission
 from gcqap_mission.model.scenario import User
 from gcqap_mission.planner import Plan
 
-FlightStatus = Literal["flying", "done", "aborted", "interrupted"]
 VehicleState = Literal[
     "starting", "flying", "paused", "rtl", "landing", "landed", "lost", "aborted"
 ]
@@ -315,7 +315,6 @@ __all__ = [
     "DescribeError",
     "Flight",
     "FlightDoc",
-    "FlightStatus",
     "FlightVehicle",
     "LagRow",
     "POSITION_MAX_AGE_S",

@@ -20,6 +20,7 @@ import asyncio
 from collections.abc import Sequence
 from typing import Any
 
+from api.db.fleet import FlightRecord
 from api.events import EventBus
 from api.fleet import Assignment, Fleet
 from api.jobs import PlanJobs
@@ -35,7 +36,6 @@ from api.services.flights.record import (
     SwapRecord,
 )
 from api.services.flights.report import analysis, vehicle_reports
-from api.store import JobDoc
 from gcqap_mission.model.scenario import User
 from gcqap_mission.replan import StartPosition
 
@@ -98,7 +98,7 @@ class Flights:
         *,
         submitted_by: str | None,
         replan_every_slots: int | None = None,
-    ) -> JobDoc:
+    ) -> FlightRecord:
         """Check every vehicle; all ready: arm them all, then start every mission back to back
         (NotReady: the reasons per vehicle, nothing sent)."""
         return await start.start(
@@ -109,7 +109,7 @@ class Flights:
             replan_every_slots=replan_every_slots,
         )
 
-    async def view(self, flight_id: str) -> JobDoc:
+    async def view(self, flight_id: str) -> FlightRecord:
         """The flight: live while it is followed, else as stored (UnknownResource: none)."""
         f = self._ctx.active.get(flight_id)
         store = self._ctx.fleet.store
@@ -118,7 +118,7 @@ class Flights:
         f.doc.vehicles = vehicle_reports(f)
         f.doc.result = await asyncio.to_thread(analysis, f)
         job = await asyncio.to_thread(store.flight, flight_id)
-        return JobDoc(
+        return FlightRecord(
             id=job.id,
             plan_id=job.plan_id,
             created=job.created,
@@ -128,7 +128,7 @@ class Flights:
             doc=f.doc.model_dump(),
         )
 
-    async def stored(self, plan_id: str | None, limit: int) -> list[JobDoc]:
+    async def stored(self, plan_id: str | None, limit: int) -> list[FlightRecord]:
         """Flights (of ``plan_id``, if given), newest first, as stored."""
         return await asyncio.to_thread(self._ctx.fleet.store.flights, plan_id, limit)
 

@@ -15,6 +15,8 @@ import time
 from collections.abc import Sequence
 
 from api import telemetry as tm
+from api.db.fleet import FlightRecord
+from api.db.tables import FlightStatus
 from api.exceptions import NotReady, UnknownResource
 from api.fleet import Assignment, unregistered
 from api.links import CommandResult
@@ -25,7 +27,6 @@ from api.services.flights.record import (
     AssignedVehicle,
     Flight,
     FlightDoc,
-    FlightStatus,
     FlightVehicle,
     Readiness,
     ReadLimits,
@@ -35,7 +36,6 @@ from api.services.flights.record import (
     utc_now_text,
 )
 from api.services.flights.report import vehicle_reports
-from api.store import JobDoc
 from gcqap_mission.errors import ConfigError
 from gcqap_mission.mavlink.client import MissionClient
 from gcqap_mission.mavlink.params import FlightNeeds, VehicleLimits, check_needs
@@ -122,7 +122,7 @@ async def start(
     *,
     submitted_by: str | None,
     replan_every_slots: int | None = None,
-) -> JobDoc:
+) -> FlightRecord:
     """Check every vehicle; all ready: arm them all, then start every mission back to back."""
     checks = await readiness(ctx, plan_id, assignments)
     if not all(c.ready for c in checks):
