@@ -76,7 +76,7 @@ def _when(at: dt.datetime | None) -> str:
 
 
 def _settings(database: str | None):  # type: ignore[no-untyped-def]
-    from api.config import Settings
+    from api.core.config import Settings
 
     return Settings() if database is None else Settings(database_url=database)
 
@@ -192,7 +192,7 @@ def register(app: typer.Typer) -> None:
         database: DatabaseOption = None,
     ) -> None:
         """Revoke a key: the service refuses it (401) from the next request on."""
-        from api.exceptions import Conflict, UnknownResource
+        from api.services.errors import Conflict, UnknownResource
         from api.store import PlanStore
 
         store = PlanStore(_settings(database).database_url)

@@ -6,11 +6,11 @@ from typing import Annotated
 
 from fastapi import Depends, Request
 
-from api.config import Settings, get_settings
-from api.events import EventBus
-from api.fleet import Fleet
+from api.core.config import Settings, get_settings
+from api.core.events import EventBus
 from api.flights import Flights
-from api.jobs import PlanJobs
+from api.services.fleet import Fleet
+from api.services.jobs import PlanJobs
 from api.store import PlanStore
 
 

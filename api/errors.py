@@ -1,5 +1,5 @@
-"""The FastAPI exception handlers: every error response is an :class:`~api.problems.ErrorOut`,
-with the status of :data:`api.problems.STATUS_TABLE` (never a stack trace)."""
+"""The FastAPI exception handlers: every error response is an :class:`~api.core.problems.ErrorOut`,
+with the status of :data:`api.core.problems.STATUS_TABLE` (never a stack trace)."""
 
 from __future__ import annotations
 
@@ -14,8 +14,8 @@ from pydantic import BaseModel
 from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.routing import compile_path
 
-from api.exceptions import NotAuthenticated, QueueFull, ServiceError
-from api.problems import ErrorOut, error_out, status_for
+from api.core.problems import ErrorOut, error_out, status_for
+from api.services.errors import NotAuthenticated, QueueFull, ServiceError
 from gcqap_mission.errors import GcqapError
 from gcqap_mission.validation import problems
 

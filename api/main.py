@@ -3,8 +3,8 @@
 ``create_app(settings)`` builds an app whose lifespan opens the store and the job runner (and
 closes them: running jobs are interrupted and marked so), the event bus, the fleet (one
 MAVLink link per registered vehicle, re-opened at start) and the sweep runner. Everything is
-under ``/v1``; every route but ``GET /v1/health`` needs an API key (:mod:`api.auth`). The
-middleware, outermost first: Host allow-list, audit log, body size limit (:mod:`api.middleware`),
+under ``/v1``; every route but ``GET /v1/health`` needs an API key (:mod:`api.core.auth`). The
+middleware, outermost first: Host allow-list, audit log, body size limit (:mod:`api.core.middleware`),
 HTTP metrics.
 
 Run it with ``gcqap-mission serve`` or ``uvicorn --factory api.main:create_app``.
@@ -21,20 +21,20 @@ from typing import Any
 from fastapi import FastAPI
 from fastapi.concurrency import run_in_threadpool
 
-from api.config import Settings, get_settings
+from api.core.config import Settings, get_settings
+from api.core.events import EventBus
+from api.core.metrics import HttpMetrics, ServiceMetrics
+from api.core.middleware import AuditLog, BodyLimit, HostAllowList, LoadShed
 from api.errors import install_error_handlers
-from api.events import EventBus
-from api.fleet import Fleet
 from api.flights import Flights
-from api.jobs import PlanJobs
-from api.metrics import HttpMetrics, ServiceMetrics
-from api.middleware import AuditLog, BodyLimit, HostAllowList, LoadShed
 from api.routes import admin, console, events, health, missions, plans, vehicles
 from api.routes import flights as flight_routes
 from api.routes import sweeps as sweep_routes
-from api.schemas import summarize
+from api.schemas.plans import summarize
+from api.services.fleet import Fleet
+from api.services.jobs import PlanJobs
+from api.services.sweeps import SweepRunner
 from api.store import PlanStore, SweepStore
-from api.sweeps import SweepRunner
 
 _log = logging.getLogger(__name__)
 
@@ -42,7 +42,7 @@ API_PREFIX = "/v1"
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:
-    """A new app; ``settings`` default to :func:`api.config.get_settings` (the environment)."""
+    """A new app; ``settings`` default to :func:`api.core.config.get_settings` (the environment)."""
     s = settings if settings is not None else get_settings()
 
     @asynccontextmanager

@@ -23,7 +23,7 @@ from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import defer, sessionmaker
 
 from api import migrations
-from api.exceptions import Conflict, PlanNotReady, UnknownPlan, UnknownResource
+from api.services.errors import Conflict, PlanNotReady, UnknownPlan, UnknownResource
 from api.tables import (
     AuditRow,
     FlightRow,

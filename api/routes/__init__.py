@@ -6,7 +6,7 @@ from typing import Annotated, Any
 
 from fastapi import Query
 
-from api.problems import ErrorOut
+from api.core.problems import ErrorOut
 
 _ERR = {"model": ErrorOut}
 #: OpenAPI answers every authenticated route may give.

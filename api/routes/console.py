@@ -27,13 +27,13 @@ from starlette.responses import Response
 from starlette.staticfiles import StaticFiles
 from starlette.types import Scope
 
-from api.auth import ViewerKey
-from api.config import Settings
+from api.core.auth import ViewerKey
+from api.core.config import Settings
+from api.core.tiles import MAX_ZOOM, Mbtiles, open_mbtiles
 from api.deps import SettingsDep, StoreDep
-from api.exceptions import PlanNotReady, UnknownResource
 from api.routes import AUTH_RESPONSES, CONFLICT, NOT_FOUND
+from api.services.errors import PlanNotReady, UnknownResource
 from api.store import Role
-from api.tiles import MAX_ZOOM, Mbtiles, open_mbtiles
 from gcqap_mission.planner import Plan, slot_replay
 
 CONSOLE_DIR = FilePath(__file__).resolve().parents[1] / "console"

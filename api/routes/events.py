@@ -12,10 +12,10 @@ from typing import Annotated
 from fastapi import APIRouter, Header, Query, Request
 from fastapi.responses import Response, StreamingResponse
 
-from api.auth import ViewerKey
+from api.core.auth import ViewerKey
+from api.core.events import Event
+from api.core.metrics import CONTENT_TYPE
 from api.deps import BusDep
-from api.events import Event
-from api.metrics import CONTENT_TYPE
 from api.routes import AUTH_RESPONSES
 from gcqap_mission.errors import ConfigError
 

@@ -8,13 +8,13 @@ from typing import Annotated, Any
 from fastapi import APIRouter, Query, Request, Response, status
 from fastapi.concurrency import run_in_threadpool
 
-from api.auth import OperatorKey, ViewerKey, audit_context
+from api.core.auth import OperatorKey, ViewerKey, audit_context
+from api.core.middleware import released_slot
+from api.core.problems import ErrorOut
 from api.deps import FlightsDep
-from api.fleet import Assignment
-from api.fleet_schemas import CommandIn, CommandResultOut, FlightIn, FlightOut, SwapIn, SwapOut
-from api.middleware import released_slot
-from api.problems import ErrorOut
 from api.routes import AUTH_RESPONSES, CONFLICT, NOT_FOUND
+from api.schemas.vehicles import CommandIn, CommandResultOut, FlightIn, FlightOut, SwapIn, SwapOut
+from api.services.fleet import Assignment
 
 router = APIRouter(prefix="/flights", tags=["flights"], responses=AUTH_RESPONSES)
 

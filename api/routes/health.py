@@ -12,9 +12,9 @@ import anyio.to_thread
 from fastapi import APIRouter, Request
 from fastapi.responses import JSONResponse
 
-from api.auth import ViewerKey
+from api.core.auth import ViewerKey
 from api.routes import AUTH_RESPONSES
-from api.schemas import HealthOut
+from api.schemas.plans import HealthOut
 from api.store import PlanStore
 
 router = APIRouter(tags=["health"], responses={400: AUTH_RESPONSES[400]})

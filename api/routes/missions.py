@@ -8,14 +8,14 @@ from typing import Annotated
 from fastapi import APIRouter, Query
 from fastapi.responses import Response
 
-from api.auth import ViewerKey
+from api.core.auth import ViewerKey
 from api.deps import StoreDep
-from api.exceptions import PlanNotReady
 from api.routes import AUTH_RESPONSES, CONFLICT, NOT_FOUND
-from api.schemas import (
+from api.schemas.plans import (
     MissionsOut,
     UavMissionOut,
 )
+from api.services.errors import PlanNotReady
 from api.store import PlanStore
 from gcqap_mission.errors import ConfigError
 from gcqap_mission.mission.convert import UavMission, plan_to_missions

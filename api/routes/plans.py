@@ -8,14 +8,14 @@ from typing import Annotated
 from fastapi import APIRouter, Query, Request, Response, status
 from fastapi.concurrency import run_in_threadpool
 
-from api.auth import PlannerKey, ViewerKey, audit_context
+from api.core.auth import PlannerKey, ViewerKey, audit_context
+from api.core.middleware import released_slot
+from api.core.problems import ErrorOut
 from api.deps import FlightsDep, JobsDep, SettingsDep, StoreDep
-from api.exceptions import Conflict, PlanNotReady
-from api.middleware import released_slot
-from api.planning import PlanRequest, ReplanRequest, check_limits, mobility_users
-from api.problems import ErrorOut
 from api.routes import AUTH_RESPONSES, CONFLICT, NOT_FOUND, Offset
-from api.schemas import MobilityAtIn, PlanIn, PlanOut, ReplanIn, UsersIn, UsersOut
+from api.schemas.plans import MobilityAtIn, PlanIn, PlanOut, ReplanIn, UsersIn, UsersOut
+from api.services.errors import Conflict, PlanNotReady
+from api.services.planning import PlanRequest, ReplanRequest, check_limits, mobility_users
 from api.store import STATUSES, PlanRecord, Status
 from gcqap_mission.errors import ConfigError, GcqapError
 from gcqap_mission.model.scenario import Scenario, User

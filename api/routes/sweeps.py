@@ -12,13 +12,13 @@ from fastapi import APIRouter, Body, Depends, Query, Request, Response, status
 from fastapi.concurrency import run_in_threadpool
 from pydantic import BaseModel, Field
 
-from api.auth import PlannerKey, ViewerKey, audit_context
+from api.core.auth import PlannerKey, ViewerKey, audit_context
+from api.core.problems import ErrorOut
 from api.deps import SettingsDep
-from api.exceptions import Conflict
-from api.problems import ErrorOut
 from api.routes import AUTH_RESPONSES, CONFLICT, NOT_FOUND
+from api.services.errors import Conflict
+from api.services.sweeps import SweepRunner, param_names, spec_of, validate_sweep
 from api.store import SWEEP_STATUSES, SweepRecord, SweepStatus
-from api.sweeps import SweepRunner, param_names, spec_of, validate_sweep
 from gcqap_mission.presets import PRESET_NAMES
 from gcqap_mission.sweep import SweepSpec
 from gcqap_mission.sweep.aggregate import (

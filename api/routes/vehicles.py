@@ -8,12 +8,12 @@ from typing import Annotated
 from fastapi import APIRouter, Query, Request, Response, status
 from fastapi.concurrency import run_in_threadpool
 
-from api.auth import OperatorKey, ViewerKey, audit_context
+from api.core.auth import OperatorKey, ViewerKey, audit_context
 from api.deps import FleetDep, FlightsDep
-from api.exceptions import Conflict
-from api.fleet import Assignment
-from api.fleet_schemas import UploadIn, UploadOut, VehicleIn, VehicleOut
 from api.routes import AUTH_RESPONSES, CONFLICT, NOT_FOUND
+from api.schemas.vehicles import UploadIn, UploadOut, VehicleIn, VehicleOut
+from api.services.errors import Conflict
+from api.services.fleet import Assignment
 from api.store import VehicleRecord
 
 router = APIRouter(tags=["vehicles"], responses=AUTH_RESPONSES)

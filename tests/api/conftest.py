@@ -17,7 +17,7 @@ import httpx
 import pytest
 from pg import PostgresServer, why_unavailable
 
-from api.config import Settings
+from api.core.config import Settings
 from api.main import create_app
 from api.soak.harness import FAST_SCENARIO, silent_vehicle
 from api.store import PlanStore

@@ -8,7 +8,7 @@ import httpx
 import pytest
 from conftest import ClientFactory, small_body
 
-from api.config import Settings
+from api.core.config import Settings
 from api.main import create_app
 from api.store import ROLES
 

@@ -14,7 +14,7 @@ import pytest
 from conftest import long_body, small_body
 from served import Served, cli
 
-from api.config import Settings
+from api.core.config import Settings
 from api.store import PlanStore
 
 DEPLOY = Path(__file__).resolve().parents[2] / "deploy"

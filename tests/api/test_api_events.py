@@ -12,7 +12,7 @@ import httpx
 import pytest
 from conftest import SilentUrl, small_body
 
-from api.config import Settings
+from api.core.config import Settings
 from api.main import create_app
 from api.server import serve_in_thread
 from api.store import PlanStore

@@ -9,7 +9,7 @@ import time
 import pytest
 from conftest import SMALL_SCENARIO, ApiClient, ClientFactory, long_body, small_body, wait_status
 
-from api.planning import Limits, check_limits, work_terms
+from api.services.planning import Limits, check_limits, work_terms
 from gcqap_mission.presets import preset_scenario
 
 

@@ -9,8 +9,8 @@ import httpx
 import pytest
 from conftest import SMALL_SCENARIO, ClientFactory, small_body, wait_status
 
-from api.config import Settings, get_settings
-from api.problems import STATUS_TABLE, status_for
+from api.core.config import Settings, get_settings
+from api.core.problems import STATUS_TABLE, status_for
 from gcqap_mission.errors import (
     ConfigError,
     FormatError,

@@ -15,8 +15,8 @@ import pytest
 from conftest import SIM_SPEED_M_S, ApiClient, long_body, small_body
 from test_api_vehicles import register
 
+from api.core.events import Event, EventBus
 from api.demo.processes import free_udp_base_port, sim_vehicles
-from api.events import Event, EventBus
 from gcqap_mission.mavlink.client import ClientOptions, MissionClient, compare_plans
 from gcqap_mission.mission.convert import slot_runs
 from gcqap_mission.mission.items import MavCmd, MissionType

@@ -20,7 +20,7 @@ import pytest
 from conftest import SMALL_SCENARIO, ClientFactory
 from served import Served, cli
 
-from api.config import Settings
+from api.core.config import Settings
 from api.main import create_app
 from api.server import serve_in_thread
 from api.store import PlanStore, SweepStore

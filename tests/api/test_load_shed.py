@@ -1,4 +1,4 @@
-"""The service's admission control (:class:`api.middleware.LoadShed`) on a bare ASGI app whose
+"""The service's admission control (:class:`api.core.middleware.LoadShed`) on a bare ASGI app whose
 requests finish when the test says: places, the waiting queue, its bounds, released places."""
 
 from __future__ import annotations
@@ -9,7 +9,7 @@ from typing import Any
 
 import pytest
 
-from api.middleware import LoadShed, released_slot
+from api.core.middleware import LoadShed, released_slot
 
 pytestmark = pytest.mark.timeout(30)
 

@@ -14,9 +14,9 @@ from multiprocessing.connection import Connection
 import pytest
 from conftest import ClientFactory, long_body, small_body, wait_status
 
-from api.exceptions import JobStopped
-from api.jobs import STOP_GRACE_S
-from api.plan_process import PlanProcess, WorkerDied, run_plan
+from api.services.errors import JobStopped
+from api.services.jobs import STOP_GRACE_S
+from api.services.plan_process import PlanProcess, WorkerDied, run_plan
 from api.store import PlanStore
 
 pytestmark = pytest.mark.timeout(120)
@@ -93,7 +93,7 @@ async def test_every_scheme_plans_in_a_worker_as_the_library_plans_it(
     """A GC-k-means plan once hung in a worker: scikit-learn's OpenMP pool, started in the fork
     server by its warm-up, does not exist in a forked child. Workers plan at one BLAS/OpenMP
     thread, as sweeps do, and give what the library gives at one thread, bit for bit."""
-    from api.planning import PlanRequest
+    from api.services.planning import PlanRequest
     from gcqap_mission.sweep.worker import one_thread
 
     body = small_body(scheme=scheme, oracle=True)
@@ -155,7 +155,7 @@ def test_closing_from_two_threads_at_once_closes_the_pipe_once(
 def test_closing_while_a_task_runs_stops_it_and_closes_the_pipe_once(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
-    from api.planning import PlanRequest
+    from api.services.planning import PlanRequest
 
     body = long_body()
     request = PlanRequest(preset=body["preset"], overrides=body["scenario"],

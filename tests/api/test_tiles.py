@@ -13,8 +13,8 @@ from conftest import ClientFactory
 from console_harness import make_mbtiles, tile_range
 from pydantic import ValidationError
 
-from api.config import Settings
-from api.tiles import open_mbtiles
+from api.core.config import Settings
+from api.core.tiles import open_mbtiles
 
 BOUNDS = (8.54, 47.39, 8.56, 47.41)  # west, south, east, north [deg]: around the default origin
 ROOT = "http://127.0.0.1/"

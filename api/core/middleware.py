@@ -33,8 +33,8 @@ from typing import Any
 import anyio.to_thread
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
-from api.auth import AUDIT_SCOPE_KEY
-from api.problems import ErrorOut
+from api.core.auth import AUDIT_SCOPE_KEY
+from api.core.problems import ErrorOut
 
 _log = logging.getLogger(__name__)
 

@@ -23,7 +23,7 @@ from prometheus_client.core import GaugeMetricFamily
 from prometheus_client.registry import Collector
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
-from api.events import Event
+from api.core.events import Event
 from api.store import STATUSES, SWEEP_STATUSES
 
 CONTENT_TYPE = "text/plain; version=0.0.4; charset=utf-8"

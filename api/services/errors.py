@@ -1,6 +1,6 @@
 """The service's own errors (a leaf module: imports nothing from ``api``).
 
-They sit beside :mod:`gcqap_mission.errors`; :mod:`api.problems` maps both to HTTP statuses.
+They sit beside :mod:`gcqap_mission.errors`; :mod:`api.core.problems` maps both to HTTP statuses.
 """
 
 from __future__ import annotations

@@ -14,8 +14,8 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
-from api.planning import PlanRequest
-from api.problems import ErrorOut
+from api.core.problems import ErrorOut
+from api.services.planning import PlanRequest
 from api.store import AuditRecord, KeyRecord, PlanRecord, Role, Status
 from gcqap_mission.learning.evaluate import Evaluation
 from gcqap_mission.learning.radio_record import RadioDecision, RadioSetting

@@ -1,4 +1,4 @@
-"""Imported by the planning fork server (:mod:`api.plan_process`) and by nothing else: holds the
+"""Imported by the planning fork server (:mod:`api.services.plan_process`) and by nothing else: holds the
 BLAS and OpenMP thread pools at one thread, then runs the tiny plans of ``gcqap-mission warmup``
 once, so that every planning worker forks with the numba kernels and the planner's lazy imports
 already loaded (a first plan in a cold worker spends 0.6-1.8 s loading them; in a worker forked

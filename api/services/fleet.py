@@ -24,11 +24,11 @@ from typing import Any
 
 from fastapi.concurrency import run_in_threadpool
 
-from api.addresses import check_vehicle_url
-from api.events import EventBus
-from api.exceptions import Conflict, LinkNotUp, PlanNotReady, UnknownResource
+from api.core.addresses import check_vehicle_url
+from api.core.events import EventBus
+from api.core.problems import error_out
 from api.links import VehicleLink
-from api.problems import error_out
+from api.services.errors import Conflict, LinkNotUp, PlanNotReady, UnknownResource
 from api.store import FleetStore, JobDoc, PlanStore, VehicleRecord
 from gcqap_mission.errors import ConfigError, MavlinkError
 from gcqap_mission.mavlink.client import UploadResult, compare_plans

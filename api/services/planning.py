@@ -1,7 +1,7 @@
 """What a plan job is, independent of HTTP: its request, its scenario, its size against the
 service's limits, and its summary.
 
-:class:`PlanRequest` is what :mod:`api.jobs` runs; the REST layer builds it from its body model.
+:class:`PlanRequest` is what :mod:`api.services.jobs` runs; the REST layer builds it from its body model.
 :class:`ReplanRequest` is a re-plan job (a new version of a done plan, warm-started from its
 Q-tables by :func:`gcqap_mission.replan.replan`), and :func:`replan_result` its stored result.
 :func:`check_limits` rejects a job whose size (users, UAVs, waypoints, episodes, candidate grid)
@@ -16,7 +16,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
-from api.exceptions import OverLimit
+from api.services.errors import OverLimit
 from gcqap_mission.errors import ConfigError
 from gcqap_mission.model.scenario import Scenario, User
 from gcqap_mission.presets import DEFAULT_PRESET, preset_scenario
@@ -180,7 +180,7 @@ def _finite(x: float) -> float | None:
 
 @dataclass(frozen=True, slots=True, kw_only=True)
 class Limits:
-    """Size limits of one plan job (defaults: ``api.config.Settings``)."""
+    """Size limits of one plan job (defaults: ``api.core.config.Settings``)."""
 
     max_users: int = 2_000
     max_uavs: int = 16

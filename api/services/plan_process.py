@@ -1,4 +1,4 @@
-"""Plan jobs' computation in worker processes, one per job thread of :class:`~api.jobs.PlanJobs`.
+"""Plan jobs' computation in worker processes, one per job thread of :class:`~api.services.jobs.PlanJobs`.
 
 Planning is CPU bound and mostly pure Python and numpy: run on a thread of the service's process,
 it holds the interpreter lock for most of each switch interval, and every request, event stream
@@ -14,7 +14,7 @@ talking to its thread over a pipe:
   ``("done", result)``, ``("stopped",)``, ``("error", GcqapError)`` or ``("crash", text)``.
 
 A stop request (cancel, shutdown) sets the worker's stop event; the worker's progress callback
-raises :class:`~api.exceptions.JobStopped` at the next episode, as it did on a thread. Workers
+raises :class:`~api.services.errors.JobStopped` at the next episode, as it did on a thread. Workers
 come from the ``forkserver`` start method with the planner preloaded: a fresh interpreter (never a
 fork of the service's threads) started once, from which each worker forks in milliseconds. A
 worker whose service dies (even by SIGKILL) is killed with it (Linux parent-death signal) or, on
@@ -37,8 +37,8 @@ from collections.abc import Callable
 from multiprocessing.connection import Connection
 from typing import Any
 
-from api.exceptions import JobStopped, ServiceError
-from api.planning import PlanRequest, ReplanRequest, replan_result
+from api.services.errors import JobStopped, ServiceError
+from api.services.planning import PlanRequest, ReplanRequest, replan_result
 from gcqap_mission.errors import GcqapError
 from gcqap_mission.model.scenario import Scenario
 from gcqap_mission.planner import Plan, plan, scheme_spec
@@ -48,9 +48,9 @@ from gcqap_mission.sweep.worker import limit_threads
 _log = logging.getLogger(__name__)
 
 #: Imported once by the fork server, so that every worker starts with them loaded (and the
-#: numba kernels warm: :mod:`api.plan_warm`). A worker re-runs the imports of the service's main
+#: numba kernels warm: :mod:`api.services.plan_warm`). A worker re-runs the imports of the service's main
 #: script (``gcqap-mission``: the command line), so those are preloaded too.
-PRELOAD = ["gcqap_mission.cli", "api.plan_process", "api.plan_warm"]
+PRELOAD = ["gcqap_mission.cli", "api.services.plan_process", "api.services.plan_warm"]
 _PR_SET_PDEATHSIG = 1
 #: Seconds to wait for a killed (or exiting) worker to be reaped: SIGKILL is not refused.
 _REAP_S = 5.0

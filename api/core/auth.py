@@ -4,7 +4,7 @@ Roles, lowest first: ``viewer`` (read), ``planner`` (+ plans), ``operator`` (+ v
 flights, commands), ``admin`` (+ keys, audit). A route declares the lowest role it needs with one
 of the ``Annotated`` aliases below (``key: PlannerKey``); a request without a key, or with an
 unknown or revoked one, gets 401, a key of a lower role 403. The key that passed is kept in the
-request's audit context (:mod:`api.middleware`), so the audit log names it.
+request's audit context (:mod:`api.core.middleware`), so the audit log names it.
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ from typing import Annotated, Any
 from fastapi import Depends, Request
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 
-from api.exceptions import Forbidden, NotAuthenticated
+from api.services.errors import Forbidden, NotAuthenticated
 from api.store import KeyRecord, PlanStore, Role, role_rank
 
 _bearer = HTTPBearer(auto_error=False, description="an API key (`gcqap-mission keys create`)")

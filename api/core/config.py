@@ -12,8 +12,8 @@ from pathlib import Path
 from pydantic import Field, field_validator, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
-from api.planning import Limits
-from api.tiles import open_mbtiles
+from api.core.tiles import open_mbtiles
+from api.services.planning import Limits
 from gcqap_mission.errors import ConfigError
 
 LOOPBACK_NAMES = ["127.0.0.1", "::1", "localhost"]
@@ -64,7 +64,7 @@ class Settings(BaseSettings):
         console_tile_attribution: The tiles' attribution, shown under the map (an MBTiles
             file's own ``attribution`` metadata when this is not set).
         console_tiles: A local MBTiles file of the console's basemap (an SQLite tile set, see
-            :mod:`api.tiles`), served by the service itself at ``/v1/console/tiles/{z}/{x}/{y}``;
+            :mod:`api.core.tiles`), served by the service itself at ``/v1/console/tiles/{z}/{x}/{y}``;
             not beside ``console_tile_url``. Neither: the map's background is blank, with a
             graticule.
     """

@@ -2,7 +2,7 @@
 
 Planning is CPU bound (seconds to minutes), so it never runs in the service's process: a
 :class:`PlanJobs` owns a small pool of supervising threads, each with its planning worker
-process (:class:`~api.plan_process.PlanProcess`, started at its first job and kept); ``submit``
+process (:class:`~api.services.plan_process.PlanProcess`, started at its first job and kept); ``submit``
 stores the job as *queued* and returns at once, the thread marks it *running*, has its worker
 compute the plan, then marks it *done* (plan JSON + summary), *failed* (the error and the field to
 change; a worker that dies fails its job and is replaced), *cancelled* (``cancel``) or
@@ -10,10 +10,10 @@ change; a worker that dies fails its job and is replaced), *cancelled* (``cancel
 
 Stopping a running job: the planner reports ``progress(episode, episodes)`` after every training
 episode; once the job is asked to stop, the worker's next report raises
-:class:`~api.exceptions.JobStopped`, which unwinds the planner within one episode. Progress is
+:class:`~api.services.errors.JobStopped`, which unwinds the planner within one episode. Progress is
 kept in memory at every episode and written to the store at most every ``progress_interval_s``.
 
-This module knows nothing of HTTP: it takes a :class:`~api.planning.PlanRequest` and a
+This module knows nothing of HTTP: it takes a :class:`~api.services.planning.PlanRequest` and a
 ``summarize`` function (plan -> JSON-able summary) from whoever builds it.
 """
 
@@ -30,9 +30,9 @@ from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any
 
-from api.exceptions import Conflict, JobStopped, PlanNotReady, QueueFull
-from api.plan_process import PlanProcess, WorkerDied, start_server
-from api.planning import PlanRequest, ReplanRequest
+from api.services.errors import Conflict, JobStopped, PlanNotReady, QueueFull
+from api.services.plan_process import PlanProcess, WorkerDied, start_server
+from api.services.planning import PlanRequest, ReplanRequest
 from api.store import PlanRecord, PlanStore, Status
 from gcqap_mission.errors import GcqapError
 from gcqap_mission.model.scenario import Scenario

@@ -15,7 +15,7 @@ LinkError (and any other MavlinkError)  502
 anything else                           500    (logged; never a stack trace in the response)
 =====================================  ======
 
-:mod:`api.schemas` (response models) and :mod:`api.errors` (the FastAPI handlers) both import this
+:mod:`api.schemas.plans` (response models) and :mod:`api.errors` (the FastAPI handlers) both import this
 module; it imports neither, so there is no import circle.
 """
 
@@ -25,7 +25,7 @@ from typing import Any
 
 from pydantic import BaseModel, Field
 
-from api.exceptions import (
+from api.services.errors import (
     Conflict,
     Forbidden,
     LinkNotUp,
