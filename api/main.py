@@ -25,7 +25,7 @@ from api.core.config import Settings, get_settings
 from api.core.events import EventBus
 from api.core.metrics import HttpMetrics, ServiceMetrics
 from api.core.middleware import AuditLog, BodyLimit, HostAllowList, LoadShed
-from api.errors import install_error_handlers
+from api.core.problems import install_error_handlers
 from api.flights import Flights
 from api.routes import admin, console, events, health, missions, plans, vehicles
 from api.routes import flights as flight_routes

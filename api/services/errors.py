@@ -1,9 +1,15 @@
-"""The service's own errors (a leaf module: imports nothing from ``api``).
+"""The service's own errors (a leaf module: imports nothing from ``api``), and what an error says.
 
 They sit beside :mod:`gcqap_mission.errors`; :mod:`api.core.problems` maps both to HTTP statuses.
+:func:`error_doc` describes one (class, message, field to change, reason) without HTTP: the service
+stores it in job records (a failed upload, swap or re-plan) and answers it as the error body.
 """
 
 from __future__ import annotations
+
+from typing import Any
+
+from gcqap_mission.errors import ConfigError, LimitViolation, MissionMismatch, MissionRejected
 
 
 class ServiceError(Exception):
@@ -105,6 +111,40 @@ class JobStopped(ServiceError):
         self.status = status
 
 
+def error_doc(exc: BaseException) -> dict[str, Any]:
+    """What went wrong: the error's class, its one-line message and, where known, the field to
+    change, the reason, the plan job and every problem (None values left out)."""
+    field = getattr(exc, "field", None)
+    reason: str | None = None
+    if isinstance(exc, LimitViolation):
+        reason = exc.reason or None
+        field = field or (None if exc.seq is None else f"mission.{exc.seq}")
+    elif isinstance(exc, MissionRejected):
+        reason = exc.result_name or str(exc.result)
+    elif isinstance(exc, MissionMismatch) and exc.seq is not None:
+        field = f"seq.{exc.seq}"
+    elif isinstance(exc, Forbidden):
+        reason = f"needs role {exc.needed}, the key has {exc.role}"
+    elif isinstance(exc, LinkNotUp):
+        reason = f"link {exc.link} since {exc.since}"
+    elif isinstance(exc, OverLimit):
+        reason = f"limit {exc.limit:g}, asked {exc.value:g}"
+    errors: list[dict[str, Any]] | None = None
+    if isinstance(exc, NotReady):
+        errors = list(exc.vehicles)
+    elif isinstance(exc, ConfigError) and exc.also:  # every problem, the first included
+        errors = [{"field": f, "message": m} for f, m in exc.problems]
+    doc = {
+        "error": type(exc).__name__,
+        "message": str(exc).replace("\n", " ") or type(exc).__name__,
+        "field": field,
+        "reason": reason,
+        "plan_id": getattr(exc, "plan_id", None),
+        "errors": errors,
+    }
+    return {k: v for k, v in doc.items() if v is not None}
+
+
 __all__ = [
     "Conflict",
     "Forbidden",
@@ -118,4 +158,5 @@ __all__ = [
     "ServiceError",
     "UnknownPlan",
     "UnknownResource",
+    "error_doc",
 ]

@@ -22,13 +22,11 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from fastapi.concurrency import run_in_threadpool
 
 from api.core.addresses import check_vehicle_url
 from api.core.events import EventBus
-from api.core.problems import error_out
 from api.links import VehicleLink
-from api.services.errors import Conflict, LinkNotUp, PlanNotReady, UnknownResource
+from api.services.errors import Conflict, LinkNotUp, PlanNotReady, UnknownResource, error_doc
 from api.store import FleetStore, JobDoc, PlanStore, VehicleRecord
 from gcqap_mission.errors import ConfigError, MavlinkError
 from gcqap_mission.mavlink.client import UploadResult, compare_plans
@@ -84,12 +82,12 @@ class Fleet:
 
     # --- lifecycle -----------------------------------------------------------------------------
     async def start(self) -> None:
-        stale = await run_in_threadpool(self.store.interrupt_unfinished)
+        stale = await asyncio.to_thread(self.store.interrupt_unfinished)
         if stale:
             _log.warning(
                 "%d upload job(s) or flight(s) from an earlier run marked interrupted", stale
             )
-        for v in await run_in_threadpool(self.store.vehicles):
+        for v in await asyncio.to_thread(self.store.vehicles):
             await self._open(v)
 
     async def close(self) -> None:
@@ -130,7 +128,7 @@ class Fleet:
             raise ConfigError(
                 "signing asked but the service has no GCQAP_SIGNING_KEY", field="signing"
             )
-        record = await run_in_threadpool(
+        record = await asyncio.to_thread(
             lambda: self.store.create_vehicle(
                 name=name, url=url, system_id=system_id, signing=signing
             )
@@ -138,7 +136,7 @@ class Fleet:
         try:
             await self._open(record)
         except Exception:
-            await run_in_threadpool(self.store.delete_vehicle, record.id)
+            await asyncio.to_thread(self.store.delete_vehicle, record.id)
             raise
         self.bus.publish("vehicle.registered", {"name": name}, vehicle_id=record.id)
         return record
@@ -146,7 +144,7 @@ class Fleet:
     async def remove(self, vehicle_id: str) -> None:
         if vehicle_id in self._busy:
             raise Conflict(f"vehicle {vehicle_id} is busy (an upload or a flight start)")
-        await run_in_threadpool(self.store.delete_vehicle, vehicle_id)
+        await asyncio.to_thread(self.store.delete_vehicle, vehicle_id)
         link = self.links.pop(vehicle_id, None)
         if link is not None:
             await link.close()
@@ -170,7 +168,7 @@ class Fleet:
                 raise PlanNotReady(plan_id, self.plans.get_plan(plan_id).status)
             return plan_to_missions(Plan.from_json(text))
 
-        missions = await run_in_threadpool(load)
+        missions = await asyncio.to_thread(load)
         self._missions[plan_id] = missions
         return missions
 
@@ -247,7 +245,7 @@ class Fleet:
                              "duration_s": None})  # fmt: skip
         doc = {"fence": fence, "rally": rally, "vehicles": vehicles, "accepted": None,
                "duration_s": None}  # fmt: skip
-        job = await run_in_threadpool(
+        job = await asyncio.to_thread(
             lambda: self.store.create_upload(
                 plan_id=plan_id, status="running", submitted_by=submitted_by, doc=doc
             )  # fmt: skip
@@ -266,7 +264,7 @@ class Fleet:
 
         async def save() -> None:
             async with lock:
-                await run_in_threadpool(
+                await asyncio.to_thread(
                     lambda: self.store.set_upload(upload_id, status="running", doc=doc)
                 )
 
@@ -275,7 +273,7 @@ class Fleet:
             link = self.links[vid]
             m = missions[entry["uav"]]
             start = time.monotonic()
-            await run_in_threadpool(self.store.set_held, vid, None)  # in transition
+            await asyncio.to_thread(self.store.set_held, vid, None)  # in transition
             plans: list[tuple[int, tuple[Any, ...]]] = [(MissionType.MISSION, m.mission)]
             if doc["fence"] and m.fence:
                 plans.append((MissionType.FENCE, m.fence))
@@ -296,7 +294,7 @@ class Fleet:
                         break
                     ids[TYPE_NAMES[kind]] = result.plan_id
             except MavlinkError as exc:
-                entry["error"] = error_out(exc).model_dump(exclude_none=True)
+                entry["error"] = error_doc(exc)
             accepted = entry["error"] is None and all(r["accepted"] for r in entry["results"]) \
                 and len(entry["results"]) == len(plans)  # fmt: skip
             if not accepted and entry["error"] is None:
@@ -310,7 +308,7 @@ class Fleet:
                 held = {"plan_id": plan_id, "upload_id": upload_id, "uav": entry["uav"],
                         "fence": bool(doc["fence"] and m.fence),
                         "rally": bool(doc["rally"] and m.rally), "ids": ids}  # fmt: skip
-                await run_in_threadpool(self.store.set_held, vid, held)
+                await asyncio.to_thread(self.store.set_held, vid, held)
                 self._held_at[vid] = time.monotonic()
             retries = sum(int(r["retries"]) for r in entry["results"])
             self.bus.publish("upload.vehicle_done",
@@ -322,7 +320,7 @@ class Fleet:
             doc["accepted"] = all(e["accepted"] for e in doc["vehicles"])
             doc["duration_s"] = round(time.monotonic() - t0, 6)
             status = "done" if doc["accepted"] else "failed"
-            await run_in_threadpool(
+            await asyncio.to_thread(
                 lambda: self.store.set_upload(upload_id, status=status, doc=doc, finished=True)
             )
             self.bus.publish("upload.done", {"accepted": doc["accepted"], "status": status},
@@ -345,7 +343,7 @@ def _result(r: UploadResult) -> dict[str, Any]:
         "retries": r.retries,
         "attempts": r.attempts,
         "rounds": r.rounds,
-        "error": None if r.error is None else error_out(r.error).model_dump(exclude_none=True),
+        "error": None if r.error is None else error_doc(r.error),
     }
 
 
