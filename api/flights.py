@@ -49,6 +49,7 @@ from typing import Any
 from fastapi.concurrency import run_in_threadpool
 
 from api import telemetry as tm
+from api.core.config import Limits
 from api.core.events import EventBus
 from api.core.problems import error_out
 from api.flown import TrackPoint, flown_vs_planned, planned_reach_s, slot_samples, waypoint_seqs
@@ -56,7 +57,7 @@ from api.links import Position, VehicleLink
 from api.services.errors import Conflict, NotReady, PlanNotReady, ServiceError, UnknownResource
 from api.services.fleet import Assignment, Fleet, unregistered
 from api.services.jobs import PlanJobs
-from api.services.planning import Limits, ReplanRequest, check_limits
+from api.services.planning import ReplanRequest, check_limits
 from api.store import JobDoc, PlanRecord
 from gcqap_mission.errors import ConfigError, GcqapError, MissionRejected, MissionTimeout
 from gcqap_mission.mavlink.client import MissionClient

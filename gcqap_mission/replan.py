@@ -124,6 +124,9 @@ class Replan:
         cold_planning_time_s: The same for a cold start on the same problem, when
             ``compare_cold=True`` asked for it (else None).
         cold: That cold plan (``compare_cold=True``), else None.
+        cold_episodes: Training episodes per run of that cold plan (else None).
+        cold_restarts: Its training runs (else None).
+        cold_objective_trained: Its :attr:`objective_trained` (else None).
     """
 
     plan: Plan
@@ -141,11 +144,25 @@ class Replan:
     planning_time_s: float
     cold_planning_time_s: float | None = None
     cold: Plan | None = None
+    cold_episodes: int | None = None
+    cold_restarts: int | None = None
+    cold_objective_trained: float | None = None
 
     @property
     def changed(self) -> bool:
         """Whether any UAV's trajectory changed."""
         return any(c.changed for c in self.changes)
+
+    @property
+    def same_as_cold(self) -> bool | None:
+        """Whether the cold plan of the same problem flies the same trajectories (None: no cold
+        plan was made)."""
+        if self.cold is None:
+            return None
+        return all(
+            a.waypoint_indices == b.waypoint_indices
+            for a, b in zip(self.plan.trajectories, self.cold.trajectories, strict=True)
+        )
 
 
 def replan(
@@ -195,9 +212,10 @@ def replan(
             lower the expected objective by more than this many paired standard errors (0: when
             they lower it at all).
         oracle: Also compute the best static placement for the new users on the graph.
-        compare_cold: Also make the cold plan of the same problem, for its planning time and
-            objective (``Replan.cold``, ``Replan.cold_planning_time_s``).
-        progress: Called with (episodes done, total) during training.
+        compare_cold: Also make the cold plan of the same problem (a warm start only), for its
+            planning time, budget and objective (``Replan.cold``, ``Replan.cold_*``).
+        progress: Called with (episodes done, total) during training; with ``compare_cold`` the
+            cold plan's episodes count on after this re-plan's.
         engine: "fast" or "reference" (:func:`gcqap_mission.planner.plan`'s).
 
     Returns:
@@ -307,12 +325,22 @@ def replan(
         evaluation=evaluation, oracle=oracle_result, timings_s=timings, user_xy_m=xy,
         is_priority=priority, lineage=lineage, **graph_fields,
     )  # fmt: skip
+    episodes_run = 0 if unchanged else budget.episodes
+    restarts_run = 0 if unchanged else budget.restarts
     cold = None
     if compare_cold and warm:
+        offset = episodes_run * restarts_run  # the cold plan's episodes count on after these
         cold = replan(
-            parent, from_slot=from_slot, users=users, start_positions=start_positions, seed=seed,
-            warm_start=False, switch_threshold_se=switch_threshold_se, engine=engine,
-        )  # fmt: skip
+            parent,
+            from_slot=from_slot,
+            users=users,
+            start_positions=start_positions,
+            seed=seed,
+            warm_start=False,
+            switch_threshold_se=switch_threshold_se,
+            progress=None if progress is None else _counted_on(progress, offset),
+            engine=engine,
+        )
     return Replan(
         plan=new_plan,
         parent_id=parent_id,
@@ -324,15 +352,27 @@ def replan(
         objective_previous=obj_prev,
         objective_trained=obj_new,
         objective_gain_se=gain_se,
-        episodes=0 if unchanged else budget.episodes,
-        restarts=0 if unchanged else budget.restarts,
+        episodes=episodes_run,
+        restarts=restarts_run,
         planning_time_s=planning_s,
         cold_planning_time_s=None if cold is None else cold.planning_time_s,
         cold=None if cold is None else cold.plan,
+        cold_episodes=None if cold is None else cold.episodes,
+        cold_restarts=None if cold is None else cold.restarts,
+        cold_objective_trained=None if cold is None else cold.objective_trained,
     )
 
 
 # ---------------------------------------------------------------------------- helpers of replan
+def _counted_on(progress: Progress, offset: int) -> Progress:
+    """``progress`` counting on from ``offset`` episodes (a second run after a first)."""
+
+    def counted(done: int, total: int) -> None:
+        progress(offset + done, offset + total)
+
+    return counted
+
+
 def _replanned_scenario(
     parent: Plan, from_slot: int, users: FloatArray | Sequence[User] | None
 ) -> Scenario:

@@ -6,6 +6,7 @@ pass their own :class:`Settings` to :func:`api.main.create_app` or override the 
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
 
@@ -13,10 +14,21 @@ from pydantic import Field, field_validator, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 from api.core.tiles import open_mbtiles
-from api.services.planning import Limits
 from gcqap_mission.errors import ConfigError
 
 LOOPBACK_NAMES = ["127.0.0.1", "::1", "localhost"]
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class Limits:
+    """Size limits of one plan job (defaults: :class:`Settings`)."""
+
+    max_users: int = 2_000
+    max_uavs: int = 16
+    max_waypoints: int = 200
+    max_episodes: int = 20_000
+    max_candidates: int = 40_000
+    max_work: float = 1e10
 
 
 class Settings(BaseSettings):
@@ -183,4 +195,4 @@ def get_settings() -> Settings:
     return Settings()
 
 
-__all__ = ["LOOPBACK_NAMES", "Settings", "get_settings"]
+__all__ = ["Limits", "LOOPBACK_NAMES", "Settings", "get_settings"]

@@ -6,37 +6,23 @@ from __future__ import annotations
 from typing import Annotated
 
 from fastapi import APIRouter, Query, Request, Response, status
-from fastapi.concurrency import run_in_threadpool
 
 from api.core.auth import PlannerKey, ViewerKey, audit_context
 from api.core.middleware import released_slot
 from api.core.problems import ErrorOut
 from api.deps import FlightsDep, JobsDep, SettingsDep, StoreDep
 from api.routes import AUTH_RESPONSES, CONFLICT, NOT_FOUND, Offset
-from api.schemas.plans import MobilityAtIn, PlanIn, PlanOut, ReplanIn, UsersIn, UsersOut
-from api.services.errors import Conflict, PlanNotReady
-from api.services.planning import PlanRequest, ReplanRequest, check_limits, mobility_users
+from api.schemas.plans import PlanIn, PlanOut, ReplanIn, UsersIn, UsersOut
+from api.services import plans
+from api.services.errors import PlanNotReady
 from api.store import STATUSES, PlanRecord, Status
-from gcqap_mission.errors import ConfigError, GcqapError
-from gcqap_mission.model.scenario import Scenario, User
-from gcqap_mission.replan import StartPosition
+from gcqap_mission.errors import GcqapError
 
 router = APIRouter(prefix="/plans", tags=["plans"], responses=AUTH_RESPONSES)
 
 
 def _out(jobs: JobsDep, record: PlanRecord) -> PlanOut:
     return PlanOut.from_domain(record, jobs.progress(record.id))
-
-
-async def _submit(
-    request: PlanRequest, jobs: JobsDep, settings: SettingsDep, submitted_by: str
-) -> PlanRecord:
-    def build() -> PlanRecord:
-        scenario = request.scenario()
-        check_limits(scenario, oracle=request.oracle, limits=settings.limits())
-        return jobs.submit(request, scenario, submitted_by=submitted_by)
-
-    return await run_in_threadpool(build)
 
 
 async def _answer(
@@ -51,7 +37,7 @@ async def _answer(
         except GcqapError as exc:
             exc.plan_id = record.id  # type: ignore[attr-defined]  # named in the error body
             raise
-        record = await run_in_threadpool(jobs.store.get_plan, record.id)
+        record = await plans.record(jobs, record.id)
         response.status_code = status.HTTP_200_OK
     return _out(jobs, record)
 
@@ -61,9 +47,12 @@ WAIT = Annotated[
 ]
 SUBMIT_RESPONSES: dict[int | str, dict[str, object]] = {
     200: {"model": PlanOut, "description": "with `wait=true`: the finished job"},
-    429: {"model": ErrorOut, "description": "too many queued jobs; see Retry-After",
-          "headers": {"Retry-After": {"schema": {"type": "integer"}, "description": "seconds"}}},
-}  # fmt: skip
+    429: {
+        "model": ErrorOut,
+        "description": "too many queued jobs; see Retry-After",
+        "headers": {"Retry-After": {"schema": {"type": "integer"}, "description": "seconds"}},
+    },
+}
 
 
 @router.post(
@@ -88,7 +77,9 @@ async def submit_plan(
     A job that fails with ``wait`` answers like the error itself (422 naming the field); the
     failed job stays stored with its error.
     """
-    record = await _submit(body.to_domain(), jobs, settings, key.name)
+    record = await plans.submit(
+        jobs, body.to_domain(), limits=settings.limits(), submitted_by=key.name
+    )
     return await _answer(record, jobs, http, response, wait)
 
 
@@ -137,17 +128,7 @@ async def rerun_plan(
 ) -> PlanOut:
     """A new job with the same preset, overrides, scheme, seed and oracle as ``plan_id`` (an
     interrupted, cancelled or failed one, typically)."""
-    old = await run_in_threadpool(jobs.store.get_plan, plan_id)
-    if old.status in ("queued", "running"):
-        raise Conflict(f"plan {plan_id} is {old.status}: wait for it or cancel it first")
-    request = PlanRequest(
-        preset=old.preset or "letter",
-        overrides=old.overrides if old.overrides is not None else old.scenario,
-        scheme=old.scheme,
-        seed=old.seed,
-        oracle=old.oracle,
-    )
-    record = await _submit(request, jobs, settings, key.name)
+    record = await plans.rerun(jobs, plan_id, limits=settings.limits(), submitted_by=key.name)
     return await _answer(record, jobs, http, response, wait)
 
 
@@ -175,37 +156,14 @@ async def replan_plan(
     says per UAV what changed against the plan flown on, and the planning time saved against a
     cold plan of the same problem. 404 unknown plan; 409 plan not done (or, for ``"now"``, not
     being flown); 422 naming the body field."""
-    parent = await run_in_threadpool(jobs.store.get_plan, plan_id)
-    if parent.status != "done":
-        raise PlanNotReady(parent.id, parent.status)
-    scenario = Scenario.model_validate(parent.scenario)
-    starts: tuple[StartPosition, ...] | None = None
-    if body.from_ == "now":
-        from_slot, starts = await flights.live_start(plan_id)
-    else:
-        from_slot = body.from_
-        slots = scenario.learning.slots_per_episode
-        if from_slot > slots:
-            raise ConfigError(f"the plan has slots 0..{slots}", field="from")
-    users: tuple[User, ...] | None = None
-    if isinstance(body.users, MobilityAtIn):
-        users = mobility_users(
-            scenario, at_slot=body.users.from_mobility_at_slot, from_slot=from_slot
-        )
-    elif body.users is not None:
-        users = tuple(User(x_m=u.x_m, y_m=u.y_m, priority=u.priority) for u in body.users)
-    request = ReplanRequest(
-        parent_id=plan_id, from_slot=from_slot, users=users, start_positions=starts,
-        seed=body.seed, warm_start=body.warm_start, compare_cold=body.compare_cold,
-        oracle=body.oracle, asked=body.model_dump(mode="json", by_alias=True, exclude_none=True),
-    )  # fmt: skip
-
-    def build() -> PlanRecord:
-        new = request.scenario(scenario)
-        check_limits(new, oracle=request.oracle, limits=settings.limits())
-        return jobs.submit_replan(request, new, submitted_by=key.name)
-
-    record = await run_in_threadpool(build)
+    record = await plans.replan(
+        jobs,
+        plan_id,
+        body.to_domain(),
+        live_start=flights.live_start,
+        limits=settings.limits(),
+        submitted_by=key.name,
+    )
     return await _answer(record, jobs, http, response, wait)
 
 
@@ -216,8 +174,7 @@ async def post_users(
     """Where the users of the plan's lineage are now (each with its priority): the next periodic
     re-plan of a flight of the lineage (``replan_every_slots``) plans for them. 422 naming the
     field for a user outside the plan's area."""
-    users = [User(x_m=u.x_m, y_m=u.y_m, priority=u.priority) for u in body.users]
-    return UsersOut.model_validate(await flights.post_users(plan_id, users))
+    return UsersOut.model_validate(await flights.post_users(plan_id, body.to_domain()))
 
 
 @router.get("/{plan_id}/versions", responses=NOT_FOUND)

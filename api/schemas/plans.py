@@ -15,16 +15,15 @@ from typing import Annotated, Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
 from api.core.problems import ErrorOut
-from api.services.planning import PlanRequest
+from api.services.planning import PlanRequest, ReplanAsk
 from api.store import AuditRecord, KeyRecord, PlanRecord, Role, Status
 from gcqap_mission.learning.evaluate import Evaluation
 from gcqap_mission.learning.radio_record import RadioDecision, RadioSetting
 from gcqap_mission.mission.convert import UavMission
 from gcqap_mission.mission.items import MissionItem
-from gcqap_mission.planner import SCHEME_LABELS, Plan
+from gcqap_mission.model.scenario import User
+from gcqap_mission.planner import SCHEME_LABELS, Plan, Scheme
 from gcqap_mission.presets import DEFAULT_PRESET, PRESET_NAMES
-
-SchemeName = Literal["kmeans", "snrp", "qap"]
 
 
 def _num(value: float) -> float | None:
@@ -61,7 +60,7 @@ class PlanIn(_In):
         description="a partial scenario (the JSON of gcqap_mission.Scenario, any field left out), "
         "deep-merged onto the preset",
     )
-    scheme: SchemeName = "qap"
+    scheme: Scheme = "qap"
     seed: int = Field(0, ge=0, le=2**63 - 1)
     oracle: bool = Field(True, description="also compute the best static placement")
 
@@ -82,6 +81,9 @@ class UserIn(_In):
     x_m: float = Field(allow_inf_nan=False)
     y_m: float = Field(allow_inf_nan=False)
     priority: bool = False
+
+    def to_domain(self) -> User:
+        return User(x_m=self.x_m, y_m=self.y_m, priority=self.priority)
 
 
 class MobilityAtIn(_In):
@@ -125,6 +127,24 @@ class ReplanIn(_In):
     )
     oracle: bool = Field(False, description="also compute the best static placement")
 
+    def to_domain(self) -> ReplanAsk:
+        users: tuple[User, ...] | None = None
+        at_slot: int | None = None
+        if isinstance(self.users, MobilityAtIn):
+            at_slot = self.users.from_mobility_at_slot
+        elif self.users is not None:
+            users = tuple(u.to_domain() for u in self.users)
+        return ReplanAsk(
+            from_slot=self.from_,
+            users=users,
+            users_at_slot=at_slot,
+            seed=self.seed,
+            warm_start=self.warm_start,
+            compare_cold=self.compare_cold,
+            oracle=self.oracle,
+            asked=self.model_dump(mode="json", by_alias=True, exclude_none=True),
+        )
+
     # One message naming the body field, instead of one per member of the unions.
     @field_validator("from_", mode="before")
     @classmethod
@@ -163,6 +183,9 @@ class UsersIn(_In):
     """``POST /v1/plans/{id}/users``: where the users of the plan's lineage are now."""
 
     users: list[UserIn] = Field(min_length=1, max_length=100_000)
+
+    def to_domain(self) -> list[User]:
+        return [u.to_domain() for u in self.users]
 
 
 class UsersOut(BaseModel):

@@ -22,7 +22,6 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
-
 from api.core.addresses import check_vehicle_url
 from api.core.events import EventBus
 from api.links import VehicleLink

@@ -30,9 +30,18 @@ from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any
 
+from api.core.config import Limits
 from api.services.errors import Conflict, JobStopped, PlanNotReady, QueueFull
-from api.services.plan_process import PlanProcess, WorkerDied, start_server
-from api.services.planning import PlanRequest, ReplanRequest
+from api.services.plan_process import (
+    PlanProcess,
+    PlanTask,
+    Replanned,
+    ReplanTask,
+    Task,
+    WorkerDied,
+    start_server,
+)
+from api.services.planning import PlanRequest, ReplanRequest, check_limits
 from api.store import PlanRecord, PlanStore, Status
 from gcqap_mission.errors import GcqapError
 from gcqap_mission.model.scenario import Scenario
@@ -114,47 +123,89 @@ class PlanJobs:
 
     # --- submitting ----------------------------------------------------------------------------
     def submit(
-        self, request: PlanRequest, scenario: Scenario, *, submitted_by: str | None = None
+        self,
+        request: PlanRequest | ReplanRequest,
+        *,
+        limits: Limits,
+        submitted_by: str | None = None,
+        parent_scenario: Scenario | None = None,
     ) -> PlanRecord:
-        """Store the job (queued) and start it; returns the stored record.
+        """The one way to a plan job: build its scenario, check it against ``limits``, store the
+        job (queued) and start it; returns the stored record.
+
+        A re-plan's scenario is its parent's (``parent_scenario``, else the stored parent's) with
+        the new users; it is the next version of the parent's lineage.
 
         Raises:
+            ConfigError: The scenario is invalid (naming the body field). OverLimit: The job is
+                over a limit. UnknownPlan: No parent. PlanNotReady: The parent is not done.
             QueueFull: ``max_queued`` jobs already wait for a worker.
         """
-        return self._submit(
-            request, scenario,
-            lambda: self.store.create_plan(
-                scenario=scenario.model_dump(mode="json"), scheme=request.scheme,
-                seed=request.seed, oracle=request.oracle, preset=request.preset,
-                overrides=dict(request.overrides),
-                episodes_total=scenario.learning.episodes * scenario.learning.restarts,
-                submitted_by=submitted_by,
-            ),
-        )  # fmt: skip
+        if isinstance(request, PlanRequest):
+            scenario = request.scenario()
+            check_limits(scenario, oracle=request.oracle, limits=limits)
+            return self._submit(
+                request,
+                scenario,
+                lambda: self.store.create_plan(
+                    scenario=scenario.model_dump(mode="json"),
+                    scheme=request.scheme,
+                    seed=request.seed,
+                    oracle=request.oracle,
+                    preset=request.preset,
+                    overrides=dict(request.overrides),
+                    episodes_total=scenario.learning.episodes * scenario.learning.restarts,
+                    submitted_by=submitted_by,
+                ),
+            )
+        parent = self._done_parent(request)
+        if parent_scenario is None:
+            parent_scenario = Scenario.model_validate(parent.scenario)
+        scenario = request.scenario(parent_scenario)
+        check_limits(scenario, oracle=request.oracle, limits=limits)
+        return self._submit_replan(request, scenario, parent, submitted_by)
 
     def submit_replan(
         self, request: ReplanRequest, scenario: Scenario, *, submitted_by: str | None = None
     ) -> PlanRecord:
-        """Store a re-plan job (queued; the next version of the parent's lineage) and start it.
+        """Store a re-plan job of a ``scenario`` checked already (queued; the next version of
+        the parent's lineage) and start it; :meth:`submit` builds and checks the scenario.
 
         Raises:
             UnknownPlan: No parent. PlanNotReady: The parent is not done.
             QueueFull: ``max_queued`` jobs already wait for a worker.
         """
+        return self._submit_replan(request, scenario, self._done_parent(request), submitted_by)
+
+    def _done_parent(self, request: ReplanRequest) -> PlanRecord:
         parent = self.store.get_plan(request.parent_id)
         if parent.status != "done":
             raise PlanNotReady(parent.id, parent.status)
+        return parent
+
+    def _submit_replan(
+        self,
+        request: ReplanRequest,
+        scenario: Scenario,
+        parent: PlanRecord,
+        submitted_by: str | None,
+    ) -> PlanRecord:
         return self._submit(
-            request, scenario,
+            request,
+            scenario,
             lambda: self.store.create_plan(
-                scenario=scenario.model_dump(mode="json"), scheme=parent.scheme,
+                scenario=scenario.model_dump(mode="json"),
+                scheme=parent.scheme,
                 seed=parent.seed if request.seed is None else request.seed,
-                oracle=request.oracle, preset=parent.preset, overrides=None,
-                submitted_by=submitted_by, parent_id=parent.id,
+                oracle=request.oracle,
+                preset=parent.preset,
+                overrides=None,
+                submitted_by=submitted_by,
+                parent_id=parent.id,
                 start_slot=parent.start_slot + request.from_slot,
                 replan={"request": request.doc(), "result": None},
             ),
-        )  # fmt: skip
+        )
 
     def _submit(
         self,
@@ -321,11 +372,14 @@ class PlanJobs:
                 if job.stop.is_set():  # asked before the worker was assigned
                     proc.stop.set()
             answer = proc.run(task, on_progress=progress)
-            if isinstance(job.request, ReplanRequest):
-                result, res = answer
+            if isinstance(answer, Replanned):
+                assert isinstance(job.request, ReplanRequest)  # a ReplanTask's answer
+                result = answer.plan
                 record = self.store.get_plan(job.request.parent_id)
-                replanned = {"request": job.request.doc(),
-                             "result": {**res, "parent_version": record.version}}  # fmt: skip
+                replanned = {
+                    "request": job.request.doc(),
+                    "result": {**answer.result, "parent_version": record.version},
+                }
             else:
                 result = answer
             if job.stop.is_set():  # asked to stop after training (evaluation, oracle)
@@ -378,7 +432,7 @@ class PlanJobs:
                         time_saved_s=res["time_saved_s"])  # fmt: skip
         self._emit(job.id, "done", done)
 
-    def _task(self, job: _Job) -> tuple[Any, ...]:
+    def _task(self, job: _Job) -> Task:
         """What the worker computes: the plan, or the re-plan from the parent's stored plan."""
         request = job.request
         if isinstance(request, ReplanRequest):
@@ -387,11 +441,11 @@ class PlanJobs:
             text = self.store.plan_json(request.parent_id)
             if text is None:  # the parent is done (checked at submission); plans are immutable
                 raise PlanNotReady(request.parent_id, self.store.get_plan(request.parent_id).status)
-            return ("replan", text, request)
+            return ReplanTask(parent_json=text, request=request)
         sc = job.scenario
         _log.info("planning %s seed %d (%d UAVs, %d users)", request.scheme, request.seed,
                   sc.num_uavs, sc.num_users)  # fmt: skip
-        return ("plan", sc, request)
+        return PlanTask(scenario=sc, request=request)
 
 
 __all__ = ["Listener", "PlanJobs", "STOP_GRACE_S", "Summarize"]

@@ -8,8 +8,8 @@ none). So a job's thread only supervises it (the store, the events, stop request
 itself is computed by a :class:`PlanProcess`: a worker process kept for the service's life,
 talking to its thread over a pipe:
 
-- thread -> worker: a task (``("plan", scenario, request)`` or ``("replan", parent plan JSON,
-  request)``), or None to exit;
+- thread -> worker: a task (a :class:`PlanTask`: the scenario and its request, or a
+  :class:`ReplanTask`: the parent's plan JSON and the re-plan request), or None to exit;
 - worker -> thread: ``("progress", done, total)`` after every training episode, then
   ``("done", result)``, ``("stopped",)``, ``("error", GcqapError)`` or ``("crash", text)``.
 
@@ -26,7 +26,6 @@ from __future__ import annotations
 import atexit
 import contextlib
 import ctypes
-import functools
 import logging
 import multiprocessing
 import os
@@ -34,6 +33,7 @@ import signal
 import sys
 import threading
 from collections.abc import Callable
+from dataclasses import dataclass
 from multiprocessing.connection import Connection
 from typing import Any
 
@@ -41,7 +41,7 @@ from api.services.errors import JobStopped, ServiceError
 from api.services.planning import PlanRequest, ReplanRequest, replan_result
 from gcqap_mission.errors import GcqapError
 from gcqap_mission.model.scenario import Scenario
-from gcqap_mission.planner import Plan, plan, scheme_spec
+from gcqap_mission.planner import Plan, plan
 from gcqap_mission.replan import Replan, replan
 from gcqap_mission.sweep.worker import limit_threads
 
@@ -117,7 +117,7 @@ def run_plan(
     """The planner call of a plan job."""
     return plan(
         scenario,
-        scheme=scheme_spec(request.scheme).id,
+        scheme=request.scheme,
         seed=request.seed,
         oracle=request.oracle,
         progress=progress,
@@ -126,37 +126,55 @@ def run_plan(
 
 def run_replan(
     parent: Plan, request: ReplanRequest, *, progress: Callable[[int, int], None]
-) -> tuple[Replan, Replan | None]:
-    """The library's re-plan of a job, then (``compare_cold``) the cold plan of the same problem;
+) -> Replan:
+    """The library's re-plan of a job and (``compare_cold``) the cold plan of the same problem;
     progress counts the episodes of both runs."""
-    offset = 0
-
-    def counted(done: int, total: int) -> None:
-        progress(offset + done, offset + total)
-
-    same_problem = functools.partial(
-        replan, parent, from_slot=request.from_slot,
+    return replan(
+        parent,
+        from_slot=request.from_slot,
         users=None if request.users is None else list(request.users),
         start_positions=None if request.start_positions is None else list(request.start_positions),
-        seed=request.seed, progress=counted,
-    )  # fmt: skip
-    made = same_problem(warm_start=request.warm_start, oracle=request.oracle)
-    if not (request.compare_cold and request.warm_start):
-        return made, None
-    offset = made.episodes * made.restarts
-    return made, same_problem(warm_start=False)
+        seed=request.seed,
+        warm_start=request.warm_start,
+        oracle=request.oracle,
+        compare_cold=request.compare_cold,
+        progress=progress,
+    )
 
 
-def _compute(task: tuple[Any, ...], progress: Callable[[int, int], None]) -> Any:
-    kind = task[0]
-    if kind == "plan":
-        _, scenario, request = task
-        return run_plan(scenario, request, progress=progress)
-    if kind == "replan":
-        _, parent_json, request = task
-        warm, cold = run_replan(Plan.from_json(parent_json), request, progress=progress)
-        return warm.plan, replan_result(warm, cold)
-    raise ValueError(f"unknown task {kind!r}")
+@dataclass(frozen=True, slots=True, kw_only=True)
+class PlanTask:
+    """A plan job's work for its worker: plan ``scenario`` as ``request`` asks."""
+
+    scenario: Scenario
+    request: PlanRequest
+
+    def compute(self, progress: Callable[[int, int], None]) -> Plan:
+        return run_plan(self.scenario, self.request, progress=progress)
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class ReplanTask:
+    """A re-plan job's work for its worker: re-plan the parent (its stored plan JSON)."""
+
+    parent_json: str
+    request: ReplanRequest
+
+    def compute(self, progress: Callable[[int, int], None]) -> Replanned:
+        made = run_replan(Plan.from_json(self.parent_json), self.request, progress=progress)
+        return Replanned(plan=made.plan, result=replan_result(made))
+
+
+@dataclass(frozen=True, slots=True, kw_only=True)
+class Replanned:
+    """What a :class:`ReplanTask` answers: the new plan and its stored result."""
+
+    plan: Plan
+    result: dict[str, Any]
+
+
+#: The work a :class:`PlanProcess` takes.
+Task = PlanTask | ReplanTask
 
 
 def _serve(conn: Connection, stop: Any) -> None:
@@ -178,7 +196,7 @@ def _serve(conn: Connection, stop: Any) -> None:
         if task is None:
             return
         try:
-            result = _compute(task, progress)
+            result = task.compute(progress)
             answer: tuple[Any, ...] = ("done", result)
         except JobStopped:
             answer = ("stopped",)
@@ -244,7 +262,7 @@ class PlanProcess:
     def pid(self) -> int | None:
         return self._proc.pid
 
-    def run(self, task: tuple[Any, ...], *, on_progress: Callable[[int, int], None]) -> Any:
+    def run(self, task: Task, *, on_progress: Callable[[int, int], None]) -> Plan | Replanned:
         """Run ``task`` in the worker; ``on_progress(done, total)`` on this thread at every episode.
 
         Raises:
@@ -263,7 +281,7 @@ class PlanProcess:
                 if self._closing:  # close() left the pipe to us
                     self._release()
 
-    def _run(self, task: tuple[Any, ...], on_progress: Callable[[int, int], None]) -> Any:
+    def _run(self, task: Task, on_progress: Callable[[int, int], None]) -> Plan | Replanned:
         try:
             self._conn.send(task)
             while True:
@@ -271,7 +289,8 @@ class PlanProcess:
                 if msg[0] == "progress":
                     on_progress(msg[1], msg[2])
                 elif msg[0] == "done":
-                    return msg[1]
+                    answer: Plan | Replanned = msg[1]
+                    return answer
                 elif msg[0] == "stopped":
                     raise JobStopped("stopped")
                 elif msg[0] == "error":
@@ -308,4 +327,15 @@ class PlanProcess:
                 self._release()
 
 
-__all__ = ["PRELOAD", "PlanProcess", "WorkerDied", "run_plan", "run_replan", "start_server"]
+__all__ = [
+    "PRELOAD",
+    "PlanProcess",
+    "PlanTask",
+    "ReplanTask",
+    "Replanned",
+    "Task",
+    "WorkerDied",
+    "run_plan",
+    "run_replan",
+    "start_server",
+]

@@ -14,9 +14,11 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Literal
 
+from api.core.config import Limits
 from api.services.errors import OverLimit
+from gcqap_mission.condensation.registry import Scheme
 from gcqap_mission.errors import ConfigError
 from gcqap_mission.model.scenario import Scenario, User
 from gcqap_mission.presets import DEFAULT_PRESET, preset_scenario
@@ -40,7 +42,7 @@ class PlanRequest:
 
     preset: str = DEFAULT_PRESET
     overrides: Mapping[str, Any] = field(default_factory=dict)
-    scheme: str = "qap"
+    scheme: Scheme = "qap"
     seed: int = 0
     oracle: bool = True
 
@@ -112,6 +114,30 @@ class ReplanRequest:
         }
 
 
+@dataclass(frozen=True, slots=True, kw_only=True)
+class ReplanAsk:
+    """A re-plan as the client asks for it, before it is resolved against the plan (and, for
+    ``"now"``, the flight flying it) into a :class:`ReplanRequest`.
+
+    Attributes:
+        from_slot: The parent's slot the new version takes over at, or ``"now"``: the current
+            slot of the flight flying it, each UAV from its live position.
+        users: Where the users are now (static from then on); None = the parent's users.
+        users_at_slot: Instead of ``users``: where the plan's mobility model has them at this
+            slot.
+        seed, warm_start, compare_cold, oracle, asked: As in :class:`ReplanRequest`.
+    """
+
+    from_slot: int | Literal["now"] = 0
+    users: tuple[User, ...] | None = None
+    users_at_slot: int | None = None
+    seed: int | None = None
+    warm_start: bool = True
+    compare_cold: bool = True
+    oracle: bool = False
+    asked: Mapping[str, Any] = field(default_factory=dict)
+
+
 def mobility_users(scenario: Scenario, *, at_slot: int, from_slot: int) -> tuple[User, ...] | None:
     """The users where the scenario's mobility model has them at slot ``at_slot``, static from
     then on; None when that is the re-plan slot itself (the re-plan then continues the motion)."""
@@ -130,21 +156,21 @@ def mobility_users(scenario: Scenario, *, at_slot: int, from_slot: int) -> tuple
     )
 
 
-def replan_result(warm: Replan, cold: Replan | None) -> dict[str, Any]:
+def replan_result(made: Replan) -> dict[str, Any]:
     """A re-plan job's stored result: per UAV what changed against the parent's continuation,
     and the planning time saved against the cold plan of the same problem (when made)."""
     result: dict[str, Any] = {
-        "from_slot": warm.from_slot,
-        "warm_start": warm.warm_start,
-        "kept_parent": warm.kept_parent,
-        "changed": warm.changed,
-        "episodes": warm.episodes,
-        "restarts": warm.restarts,
+        "from_slot": made.from_slot,
+        "warm_start": made.warm_start,
+        "kept_parent": made.kept_parent,
+        "changed": made.changed,
+        "episodes": made.episodes,
+        "restarts": made.restarts,
         "objective": {
-            "previous": _finite(warm.objective_previous),
-            "trained": _finite(warm.objective_trained),
-            "gain_se": _finite(warm.objective_gain_se),
-        },  # fmt: skip
+            "previous": _finite(made.objective_previous),
+            "trained": _finite(made.objective_trained),
+            "gain_se": _finite(made.objective_gain_se),
+        },
         "uavs": [
             {
                 "uav": c.uav,
@@ -154,40 +180,28 @@ def replan_result(warm: Replan, cold: Replan | None) -> dict[str, Any]:
                 "start_waypoint": c.start_waypoint,
                 "previous": list(c.previous),
                 "new": list(c.new),
-            }  # fmt: skip
-            for c in warm.changes
+            }
+            for c in made.changes
         ],
-        "planning_time_s": round(warm.planning_time_s, 6),
+        "planning_time_s": round(made.planning_time_s, 6),
         "cold": None,
         "time_saved_s": None,
     }
-    if cold is not None:
-        same = all(
-            a.waypoint_indices == b.waypoint_indices
-            for a, b in zip(warm.plan.trajectories, cold.plan.trajectories, strict=True)
-        )
-        result["cold"] = {"planning_time_s": round(cold.planning_time_s, 6),
-                          "episodes": cold.episodes, "restarts": cold.restarts,
-                          "same_trajectories": same,
-                          "objective": _finite(cold.objective_trained)}  # fmt: skip
-        result["time_saved_s"] = round(cold.planning_time_s - warm.planning_time_s, 6)
+    cold_s = made.cold_planning_time_s
+    if cold_s is not None:
+        result["cold"] = {
+            "planning_time_s": round(cold_s, 6),
+            "episodes": made.cold_episodes,
+            "restarts": made.cold_restarts,
+            "same_trajectories": made.same_as_cold,
+            "objective": _finite(made.cold_objective_trained),
+        }
+        result["time_saved_s"] = round(cold_s - made.planning_time_s, 6)
     return result
 
 
-def _finite(x: float) -> float | None:
-    return None if not math.isfinite(x) else round(float(x), 9)
-
-
-@dataclass(frozen=True, slots=True, kw_only=True)
-class Limits:
-    """Size limits of one plan job (defaults: ``api.core.config.Settings``)."""
-
-    max_users: int = 2_000
-    max_uavs: int = 16
-    max_waypoints: int = 200
-    max_episodes: int = 20_000
-    max_candidates: int = 40_000
-    max_work: float = 1e10
+def _finite(x: float | None) -> float | None:
+    return None if x is None or not math.isfinite(x) else round(float(x), 9)
 
 
 def work_terms(scenario: Scenario, *, oracle: bool) -> dict[str, float]:
@@ -262,8 +276,8 @@ def check_limits(scenario: Scenario, *, oracle: bool, limits: Limits) -> float:
 
 
 __all__ = [
-    "Limits",
     "PlanRequest",
+    "ReplanAsk",
     "ReplanRequest",
     "check_limits",
     "mobility_users",

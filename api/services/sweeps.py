@@ -33,8 +33,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from api.core.config import Limits
 from api.services.errors import Conflict, OverLimit, QueueFull
-from api.services.planning import Limits, check_limits
+from api.services.planning import check_limits
 from api.store import SweepRecord, SweepStatus, SweepStore
 from gcqap_mission.errors import ConfigError, GcqapError
 from gcqap_mission.model.scenario import Scenario

@@ -24,7 +24,7 @@ import types
 import typing
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any
 
 from pydantic import (
     BaseModel,
@@ -37,7 +37,7 @@ from pydantic import (
 
 from gcqap_mission.errors import ConfigError
 from gcqap_mission.model.scenario import Scenario
-from gcqap_mission.planner import SCHEMES
+from gcqap_mission.planner import SCHEMES, Scheme
 from gcqap_mission.presets import DEFAULT_PRESET, check_preset
 from gcqap_mission.validation import closest, config_error
 
@@ -47,8 +47,6 @@ MAX_CELLS_WITHOUT_CONFIRMATION = 100_000
 MAX_CELLS = 10_000_000
 # Grid keys that are not parameters of a plan: the preset is the SPEC's own field.
 _RESERVED_KEYS = {"preset": "name the preset with the SPEC's 'preset' field"}
-
-SchemeName = Literal["kmeans", "snrp", "qap"]
 
 
 class SweepSpec(BaseModel):
@@ -67,7 +65,7 @@ class SweepSpec(BaseModel):
     grid: dict[str, list[Any]] = Field(
         default_factory=dict, description="dotted Scenario field -> list of values"
     )
-    schemes: tuple[SchemeName, ...] = ("qap",)
+    schemes: tuple[Scheme, ...] = ("qap",)
     seeds: tuple[int, ...] = Field((0,), description="a count from 0, or a list of seeds")
     oracle: StrictBool = True
     vary_users: StrictBool = Field(
@@ -251,7 +249,6 @@ def load_spec(path: str | Path) -> SweepSpec:
 __all__ = [
     "MAX_CELLS",
     "MAX_CELLS_WITHOUT_CONFIRMATION",
-    "SchemeName",
     "SweepSpec",
     "check_field_path",
     "check_size",

@@ -9,7 +9,8 @@ import time
 import pytest
 from conftest import SMALL_SCENARIO, ApiClient, ClientFactory, long_body, small_body, wait_status
 
-from api.services.planning import Limits, check_limits, work_terms
+from api.core.config import Limits
+from api.services.planning import check_limits, work_terms
 from gcqap_mission.presets import preset_scenario
 
 

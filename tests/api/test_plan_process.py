@@ -16,10 +16,18 @@ from conftest import ClientFactory, long_body, small_body, wait_status
 
 from api.services.errors import JobStopped
 from api.services.jobs import STOP_GRACE_S
-from api.services.plan_process import PlanProcess, WorkerDied, run_plan
+from api.services.plan_process import PlanProcess, PlanTask, WorkerDied, run_plan
 from api.store import PlanStore
 
 pytestmark = pytest.mark.timeout(120)
+
+
+def _any_task() -> PlanTask:
+    """A task for a worker that never computes it (dead, or being closed)."""
+    from api.services.planning import PlanRequest
+
+    request = PlanRequest()
+    return PlanTask(scenario=request.scenario(), request=request)
 
 
 def _workers(client) -> list[PlanProcess]:  # noqa: ANN001 - the test client
@@ -81,7 +89,7 @@ def test_a_worker_that_exits_is_reported_not_waited_for() -> None:
         assert proc.pid is not None
         os.kill(proc.pid, signal.SIGKILL)
         with pytest.raises(WorkerDied, match="exited with code -9"):
-            proc.run(("plan", None, None), on_progress=lambda _d, _t: None)
+            proc.run(_any_task(), on_progress=lambda _d, _t: None)
     finally:
         proc.close()
 
@@ -167,7 +175,7 @@ def test_closing_while_a_task_runs_stops_it_and_closes_the_pipe_once(
 
     def run() -> None:
         try:
-            proc.run(("plan", request.scenario(), request),
+            proc.run(PlanTask(scenario=request.scenario(), request=request),
                      on_progress=lambda _d, _t: progressed.set())  # fmt: skip
         except BaseException as exc:  # noqa: BLE001 - reported below
             outcome.append(exc)
@@ -181,7 +189,7 @@ def test_closing_while_a_task_runs_stops_it_and_closes_the_pipe_once(
     assert [type(e) for e in outcome] == [JobStopped]
     assert list(closed.values()) == [1]
     with pytest.raises(WorkerDied, match="being closed"):  # and it takes no task any more
-        proc.run(("plan", None, None), on_progress=lambda _d, _t: None)
+        proc.run(_any_task(), on_progress=lambda _d, _t: None)
 
 
 async def test_shutdown_kills_a_worker_that_cannot_reach_its_next_episode_in_time(
