@@ -19,7 +19,6 @@ from contextlib import asynccontextmanager
 from typing import Any
 
 from fastapi import FastAPI
-from fastapi.concurrency import run_in_threadpool
 
 from api.core.config import Settings, get_settings
 from api.core.events import EventBus
@@ -47,7 +46,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
-        store = await run_in_threadpool(PlanStore, s.database_url)
+        store = await asyncio.to_thread(PlanStore, s.database_url)
         stale = store.interrupt_unfinished("the service stopped before the job finished")
         if stale:
             _log.warning("%d unfinished plan job(s) from an earlier run marked interrupted", stale)
@@ -78,7 +77,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         def on_sweep(sweep_id: str, event: str, data: dict[str, Any]) -> None:
             bus.publish(f"sweep.{event}", data, sweep_id=sweep_id)
 
-        sweeps = await run_in_threadpool(
+        sweeps = await asyncio.to_thread(
             lambda: SweepRunner(
                 SweepStore(store), results_dir=s.data_dir / "sweeps", workers=s.sweep_workers,
                 scheduler=s.sweep_scheduler, max_queued=s.max_queued_jobs, listener=on_sweep,
@@ -101,8 +100,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             bus.close()
             await flights.close()
             await fleet.close()
-            await run_in_threadpool(jobs.shutdown)
-            await run_in_threadpool(sweeps.shutdown)
+            await asyncio.to_thread(jobs.shutdown)
+            await asyncio.to_thread(sweeps.shutdown)
             store.close()
 
     app = FastAPI(

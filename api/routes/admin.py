@@ -9,7 +9,7 @@ from fastapi import APIRouter, Query, Request, status
 from api.core.auth import AdminKey, audit_context
 from api.deps import StoreDep
 from api.routes import AUTH_RESPONSES, NOT_FOUND, Offset
-from api.schemas.plans import AuditOut, KeyCreatedOut, KeyIn, KeyOut
+from api.schemas.admin import AuditOut, KeyCreatedOut, KeyIn, KeyOut
 
 router = APIRouter(tags=["admin"], responses=AUTH_RESPONSES)
 

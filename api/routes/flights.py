@@ -6,14 +6,13 @@ from __future__ import annotations
 from typing import Annotated, Any
 
 from fastapi import APIRouter, Query, Request, Response, status
-from fastapi.concurrency import run_in_threadpool
 
 from api.core.auth import OperatorKey, ViewerKey, audit_context
 from api.core.middleware import released_slot
 from api.core.problems import ErrorOut
 from api.deps import FlightsDep
 from api.routes import AUTH_RESPONSES, CONFLICT, NOT_FOUND
-from api.schemas.vehicles import CommandIn, CommandResultOut, FlightIn, FlightOut, SwapIn, SwapOut
+from api.schemas.flights import CommandIn, CommandResultOut, FlightIn, FlightOut, SwapIn, SwapOut
 from api.services.fleet import Assignment
 
 router = APIRouter(prefix="/flights", tags=["flights"], responses=AUTH_RESPONSES)
@@ -56,7 +55,7 @@ async def list_flights(
     limit: Annotated[int, Query(ge=1, le=1000)] = 100,
 ) -> list[FlightOut]:
     """Flights, newest first (stored state; ``GET /v1/flights/{id}`` is live)."""
-    jobs = await run_in_threadpool(flights.fleet.store.flights, plan_id, limit)
+    jobs = await flights.fleet.flights(plan_id, limit)
     return [FlightOut.from_domain(j) for j in jobs]
 
 

@@ -14,7 +14,7 @@ from fastapi.responses import JSONResponse
 
 from api.core.auth import ViewerKey
 from api.routes import AUTH_RESPONSES
-from api.schemas.plans import HealthOut
+from api.schemas.health import HealthOut
 from api.store import PlanStore
 
 router = APIRouter(tags=["health"], responses={400: AUTH_RESPONSES[400]})

@@ -11,7 +11,7 @@ from fastapi.responses import Response
 from api.core.auth import ViewerKey
 from api.deps import StoreDep
 from api.routes import AUTH_RESPONSES, CONFLICT, NOT_FOUND
-from api.schemas.plans import (
+from api.schemas.missions import (
     MissionsOut,
     UavMissionOut,
 )

@@ -3,21 +3,19 @@ summary over seeds and the Parquet results."""
 
 from __future__ import annotations
 
-import datetime as dt
 import io
 import math
 from typing import Annotated, Any, Literal
 
 from fastapi import APIRouter, Body, Depends, Query, Request, Response, status
-from fastapi.concurrency import run_in_threadpool
-from pydantic import BaseModel, Field
 
 from api.core.auth import PlannerKey, ViewerKey, audit_context
 from api.core.problems import ErrorOut
 from api.deps import SettingsDep
 from api.routes import AUTH_RESPONSES, CONFLICT, NOT_FOUND
+from api.schemas.sweeps import SweepOut, SweepRowsOut, SweepSummaryOut
 from api.services.errors import Conflict
-from api.services.sweeps import SweepRunner, param_names, spec_of, validate_sweep
+from api.services.sweeps import SweepRunner, param_names, spec_of
 from api.store import SWEEP_STATUSES, SweepRecord, SweepStatus
 from gcqap_mission.presets import PRESET_NAMES
 from gcqap_mission.sweep import SweepSpec
@@ -40,71 +38,6 @@ async def _runner(request: Request) -> SweepRunner:
 
 
 RunnerDep = Annotated[SweepRunner, Depends(_runner)]
-
-
-# --- models --------------------------------------------------------------------------------------
-class CellsOut(BaseModel):
-    total: int = Field(description="cells of the sweep (grid points x schemes x seeds)")
-    done: int = Field(description="cells stored, failed ones included")
-    failed: int = Field(description="stored cells whose plan failed (the row holds its error)")
-
-
-class RateOut(BaseModel):
-    cells_per_s: float = Field(description="cells this run completed per second")
-    time_left_s: float | None = Field(description="at that rate; null before the first cell")
-
-
-class SweepOut(BaseModel):
-    """A sweep: its SPEC, where it runs, its cells, and while it runs its rate."""
-
-    id: str
-    status: SweepStatus
-    created: dt.datetime
-    started: dt.datetime | None
-    finished: dt.datetime | None
-    submitted_by: str | None
-    backend: str | None = Field(description="the service's local pool, or a dask scheduler")
-    spec: dict[str, Any] = Field(description="the validated SPEC (seeds as a list)")
-    cells: CellsOut
-    progress: RateOut | None = Field(None, description="while running")
-    error: str | None = Field(None, description="why it stopped: cancelled, interrupted, failed")
-
-    @classmethod
-    def of(cls, record: SweepRecord, live: dict[str, Any] | None) -> SweepOut:
-        done, failed = record.cells_done, record.cells_failed
-        rate = None
-        if live is not None:
-            done, failed = live["done"], live["failed"]
-            rate = RateOut(cells_per_s=live["cells_per_s"], time_left_s=live["time_left_s"])
-        return cls(
-            id=record.id, status=record.status, created=record.created, started=record.started,
-            finished=record.finished, submitted_by=record.submitted_by, backend=record.backend,
-            spec=record.spec, cells=CellsOut(total=record.cells_total, done=done, failed=failed),
-            progress=rate, error=record.error,
-        )  # fmt: skip
-
-
-class SweepRowsOut(BaseModel):
-    """A page of a sweep's rows (one per stored cell), in results order: grid fields, scheme,
-    seed. Numbers are exact (JSON shortest round-trip); NaN is null."""
-
-    sweep_id: str
-    total: int = Field(description="rows stored")
-    offset: int
-    limit: int
-    rows: list[dict[str, Any]]
-
-
-class SweepSummaryOut(BaseModel):
-    """Mean and 95 % confidence interval over seeds per cell (Student's t within the figure's
-    range for outage and rates, the percentile bootstrap for times): for each figure
-    ``<figure>_mean``, ``_low``, ``_high``; null where undefined."""
-
-    sweep_id: str
-    keys: list[str] = Field(description="the grid fields; a cell is preset, scheme and these")
-    figures: list[str]
-    confidence: float
-    cells: list[dict[str, Any]]
 
 
 # --- JSON of pandas values -----------------------------------------------------------------------
@@ -210,12 +143,9 @@ async def submit_sweep(
     (unknown field with a suggestion, wrong type, empty grid, size), then every grid point
     against the service's limits of one plan: 422 naming the SPEC field. Its rows go to a
     Parquet directory under the service's data directory as each plan completes."""
-
-    def build() -> SweepRecord:
-        spec, cells = validate_sweep(body, confirmed=confirm, limits=settings.limits())
-        return runner.submit(spec, cells, submitted_by=key.name)
-
-    record = await run_in_threadpool(build)
+    record = await runner.submit_body(
+        body, confirmed=confirm, limits=settings.limits(), submitted_by=key.name
+    )
     return _answer(record, runner, http, response)
 
 

@@ -6,7 +6,6 @@ import asyncio
 from typing import Annotated
 
 from fastapi import APIRouter, Query, Request, Response, status
-from fastapi.concurrency import run_in_threadpool
 
 from api.core.auth import OperatorKey, ViewerKey, audit_context
 from api.deps import FleetDep, FlightsDep
@@ -43,14 +42,14 @@ async def register_vehicle(
 @router.get("/vehicles")
 async def list_vehicles(_key: ViewerKey, fleet: FleetDep) -> list[VehicleOut]:
     """Every registered vehicle: link, telemetry, the plan it holds and ``in_sync``."""
-    records = await run_in_threadpool(fleet.store.vehicles)
+    records = await fleet.vehicles()
     return list(await asyncio.gather(*(_out(fleet, v) for v in records)))
 
 
 @router.get("/vehicles/{vehicle_id}", responses=NOT_FOUND)
 async def get_vehicle(vehicle_id: str, _key: ViewerKey, fleet: FleetDep) -> VehicleOut:
     """One vehicle's link, telemetry, held plan and ``in_sync``."""
-    return await _out(fleet, await run_in_threadpool(fleet.store.vehicle, vehicle_id))
+    return await _out(fleet, await fleet.vehicle(vehicle_id))
 
 
 @router.delete(
@@ -109,12 +108,11 @@ async def list_plan_uploads(
     limit: Annotated[int, Query(ge=1, le=1000)] = 100,
 ) -> list[UploadOut]:
     """A plan's upload jobs, newest first."""
-    await run_in_threadpool(fleet.plans.get_plan, plan_id)  # 404 for an unknown plan
-    jobs = await run_in_threadpool(fleet.store.uploads, plan_id, limit)
+    jobs = await fleet.uploads(plan_id, limit)  # 404 for an unknown plan
     return [UploadOut.from_domain(j) for j in jobs]
 
 
 @router.get("/uploads/{upload_id}", responses=NOT_FOUND)
 async def get_upload(upload_id: str, _key: ViewerKey, fleet: FleetDep) -> UploadOut:
     """An upload job: its status and every vehicle's progress and results."""
-    return UploadOut.from_domain(await run_in_threadpool(fleet.store.upload, upload_id))
+    return UploadOut.from_domain(await fleet.upload(upload_id))

@@ -9,36 +9,23 @@ JSON has no NaN: a NaN (an outage class with no user, a default yaw) is sent as 
 from __future__ import annotations
 
 import datetime as dt
-import math
 from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
 from api.core.problems import ErrorOut
+from api.schemas.base import RequestModel, json_float
 from api.services.planning import PlanRequest, ReplanAsk
-from api.store import AuditRecord, KeyRecord, PlanRecord, Role, Status
+from api.store import PlanRecord, Status
 from gcqap_mission.learning.evaluate import Evaluation
 from gcqap_mission.learning.radio_record import RadioDecision, RadioSetting
-from gcqap_mission.mission.convert import UavMission
-from gcqap_mission.mission.items import MissionItem
 from gcqap_mission.model.scenario import User
 from gcqap_mission.planner import SCHEME_LABELS, Plan, Scheme
 from gcqap_mission.presets import DEFAULT_PRESET, PRESET_NAMES
 
 
-def _num(value: float) -> float | None:
-    """A float for JSON: None where it has no finite value (nan, or inf: above an oracle of 0)."""
-    return None if not math.isfinite(value) else float(value)
-
-
-class _In(BaseModel):
-    # strict: the body is exactly of the documented types (no 0 for false, "3" or 3.0 for 3);
-    # the subclasses' own model_config is merged onto this one
-    model_config = ConfigDict(extra="forbid", frozen=True, strict=True)
-
-
 # --- plans ---------------------------------------------------------------------------------------
-class PlanIn(_In):
+class PlanIn(RequestModel):
     """``POST /v1/plans``: what to plan. Every field may be left out."""
 
     model_config = ConfigDict(
@@ -74,7 +61,7 @@ class PlanIn(_In):
         )
 
 
-class UserIn(_In):
+class UserIn(RequestModel):
     """A ground user where it is now (the scenario's local frame: metres east and north of the
     area's south-west corner)."""
 
@@ -86,14 +73,14 @@ class UserIn(_In):
         return User(x_m=self.x_m, y_m=self.y_m, priority=self.priority)
 
 
-class MobilityAtIn(_In):
+class MobilityAtIn(RequestModel):
     """The users where the plan's own mobility model (``scenario.mobility``) has them at a slot
     of the plan."""
 
     from_mobility_at_slot: int = Field(ge=0, le=1_000_000)
 
 
-class ReplanIn(_In):
+class ReplanIn(RequestModel):
     """``POST /v1/plans/{id}/replan``: a new version of a done plan, warm-started from its
     Q-tables, for users who moved, from a slot on."""
 
@@ -179,7 +166,7 @@ def _first_error(exc: ValidationError) -> str:
     return f"{'.'.join(str(p) for p in first['loc'])}: {first['msg']}"
 
 
-class UsersIn(_In):
+class UsersIn(RequestModel):
     """``POST /v1/plans/{id}/users``: where the users of the plan's lineage are now."""
 
     users: list[UserIn] = Field(min_length=1, max_length=100_000)
@@ -254,12 +241,12 @@ class OutageOut(BaseModel):
     @classmethod
     def from_domain(cls, e: Evaluation) -> OutageOut:
         return cls(
-            priority=_num(e.outage_priority),
-            non_priority=_num(e.outage_non_priority),
-            network=_num(e.outage_network),
-            priority_std=_num(e.outage_priority_std),
-            non_priority_std=_num(e.outage_non_priority_std),
-            network_std=_num(e.outage_network_std),
+            priority=json_float(e.outage_priority),
+            non_priority=json_float(e.outage_non_priority),
+            network=json_float(e.outage_network),
+            priority_std=json_float(e.outage_priority_std),
+            non_priority_std=json_float(e.outage_non_priority_std),
+            network_std=json_float(e.outage_network_std),
         )
 
 
@@ -304,8 +291,8 @@ class RadioPlanOut(BaseModel):
             decided=list(d.decided),
             setting=RadioSettingOut.from_domain(d.setting),
             given=RadioSettingOut.from_domain(d.given),
-            objective=_num(d.objective),
-            objective_given=_num(d.objective_given),
+            objective=json_float(d.objective),
+            objective_given=json_float(d.objective_given),
             oracle_setting=None
             if d.oracle_setting is None
             else RadioSettingOut.from_domain(d.oracle_setting),
@@ -352,10 +339,10 @@ class PlanSummaryOut(BaseModel):
             candidate_count=p.candidate_count,
             waypoints=len(p.waypoints_m),
             graph_edges=len(p.graph.edges()),
-            condensation_cost=_num(p.condensation_cost),
+            condensation_cost=json_float(p.condensation_cost),
             condensation_cost_name=p.condensation_cost_name,
             outage=OutageOut.from_domain(p.evaluation),
-            mean_rate_bps=_num(p.evaluation.mean_rate_bps),
+            mean_rate_bps=json_float(p.evaluation.mean_rate_bps),
             oracle=None
             if p.oracle is None
             else OracleOut(
@@ -366,7 +353,7 @@ class PlanSummaryOut(BaseModel):
             ),
             timings_s=dict(p.timings_s),
             radio_plan=None if p.radio_plan is None else RadioPlanOut.from_domain(p.radio_plan),
-            oracle_excess=_num(p.oracle_excess),
+            oracle_excess=json_float(p.oracle_excess),
             above_oracle=p.above_oracle,
         )
 
@@ -438,158 +425,23 @@ def summarize(p: Plan) -> dict[str, Any]:
     return PlanSummaryOut.from_domain(p).model_dump(mode="json")
 
 
-# --- missions ------------------------------------------------------------------------------------
-class ItemOut(BaseModel):
-    """One MISSION_ITEM_INT (x, y: degrees * 1e7 in global frames; z: metres above home)."""
-
-    seq: int
-    command: int
-    frame: int
-    param1: float | None
-    param2: float | None
-    param3: float | None
-    param4: float | None
-    x: int
-    y: int
-    z: float | None
-    mission_type: int
-    current: int
-    autocontinue: int
-
-    @classmethod
-    def from_domain(cls, it: MissionItem) -> ItemOut:
-        return cls(
-            seq=it.seq,
-            command=it.command,
-            frame=it.frame,
-            param1=_num(it.param1),
-            param2=_num(it.param2),
-            param3=_num(it.param3),
-            param4=_num(it.param4),
-            x=it.x,
-            y=it.y,
-            z=_num(it.z),
-            mission_type=it.mission_type,
-            current=it.current,
-            autocontinue=it.autocontinue,
-        )
-
-
-class UavMissionOut(BaseModel):
-    uav: int
-    home_lat_e7: int
-    home_lon_e7: int
-    home_amsl_m: float
-    speed_m_s: float
-    slot_s: float
-    mission: list[ItemOut]
-    fence: list[ItemOut]
-    rally: list[ItemOut]
-
-    @classmethod
-    def from_domain(cls, m: UavMission) -> UavMissionOut:
-        return cls(
-            uav=m.uav,
-            home_lat_e7=m.home_lat_e7,
-            home_lon_e7=m.home_lon_e7,
-            home_amsl_m=m.home_amsl_m,
-            speed_m_s=m.speed_m_s,
-            slot_s=m.slot_s,
-            mission=[ItemOut.from_domain(i) for i in m.mission],
-            fence=[ItemOut.from_domain(i) for i in m.fence],
-            rally=[ItemOut.from_domain(i) for i in m.rally],
-        )
-
-
-class MissionsOut(BaseModel):
-    """Every UAV's mission, fence and rally items; ``validated``: they passed the limits check."""
-
-    plan_id: str
-    validated: bool
-    uavs: list[UavMissionOut]
-
-
-class HealthOut(BaseModel):
-    status: Literal["ok", "degraded"]
-    version: str
-    database: Literal["ok", "unavailable"]
-
-
-# --- keys and audit ------------------------------------------------------------------------------
-class KeyIn(_In):
-    """``POST /v1/keys``: a new key of ``role``."""
-
-    role: Role
-    name: str | None = Field(None, min_length=1, max_length=64)
-
-
-class KeyOut(BaseModel):
-    """A stored key (never the key itself, only its first characters)."""
-
-    id: str
-    name: str
-    role: Role
-    prefix: str
-    created: dt.datetime
-    revoked: dt.datetime | None
-    last_used: dt.datetime | None
-
-    @classmethod
-    def from_domain(cls, k: KeyRecord) -> KeyOut:
-        return cls(
-            id=k.id, name=k.name, role=k.role, prefix=k.prefix, created=k.created,
-            revoked=k.revoked, last_used=k.last_used,
-        )  # fmt: skip
-
-
-class KeyCreatedOut(KeyOut):
-    key: str = Field(description="the key; shown only here, the service keeps its hash only")
-
-
-class AuditOut(BaseModel):
-    """One state-changing request: who (key), what (action, path), target, outcome, when."""
-
-    id: int
-    time: dt.datetime
-    key_id: str | None
-    key_name: str | None
-    role: str | None
-    method: str
-    path: str
-    action: str
-    target: str | None
-    status: int
-    outcome: Literal["ok", "denied", "error"]
-
-    @classmethod
-    def from_domain(cls, a: AuditRecord) -> AuditOut:
-        return cls(
-            id=a.id, time=a.time, key_id=a.key_id, key_name=a.key_name, role=a.role,
-            method=a.method, path=a.path, action=a.action, target=a.target, status=a.status,
-            outcome=a.outcome,  # type: ignore[arg-type]
-        )  # fmt: skip
-
-
 __all__ = [
-    "AuditOut",
-    "ErrorOut",
-    "KeyCreatedOut",
-    "KeyIn",
-    "KeyOut",
-    "ProgressOut",
-    "summarize",
-    "HealthOut",
-    "ItemOut",
-    "MissionsOut",
+    "ColdOut",
+    "MobilityAtIn",
     "OracleOut",
     "OutageOut",
     "PlanIn",
     "PlanOut",
     "PlanSummaryOut",
+    "ProgressOut",
+    "RadioPlanOut",
+    "RadioSettingOut",
     "ReplanIn",
     "ReplanOut",
-    "UavMissionOut",
+    "ReplanResultOut",
+    "UavChangeOut",
     "UserIn",
     "UsersIn",
     "UsersOut",
+    "summarize",
 ]

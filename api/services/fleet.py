@@ -149,6 +149,27 @@ class Fleet:
             await link.close()
         self.bus.publish("vehicle.removed", {}, vehicle_id=vehicle_id)
 
+    async def vehicles(self) -> list[VehicleRecord]:
+        """Every registered vehicle's record."""
+        return await asyncio.to_thread(self.store.vehicles)
+
+    async def vehicle(self, vehicle_id: str) -> VehicleRecord:
+        """A registered vehicle's record (UnknownResource if there is none)."""
+        return await asyncio.to_thread(self.store.vehicle, vehicle_id)
+
+    async def uploads(self, plan_id: str, limit: int) -> list[JobDoc]:
+        """A plan's upload jobs, newest first (UnknownPlan for an unknown plan)."""
+        await asyncio.to_thread(self.plans.get_plan, plan_id)
+        return await asyncio.to_thread(self.store.uploads, plan_id, limit)
+
+    async def upload(self, upload_id: str) -> JobDoc:
+        """An upload job (UnknownResource if there is none)."""
+        return await asyncio.to_thread(self.store.upload, upload_id)
+
+    async def flights(self, plan_id: str | None, limit: int) -> list[JobDoc]:
+        """Stored flights (of ``plan_id``, or all), newest first."""
+        return await asyncio.to_thread(self.store.flights, plan_id, limit)
+
     def link(self, vehicle_id: str) -> VehicleLink:
         link = self.links.get(vehicle_id)
         if link is None:

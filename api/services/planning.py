@@ -1,9 +1,10 @@
 """What a plan job is, independent of HTTP: its request, its scenario, its size against the
 service's limits, and its summary.
 
-:class:`PlanRequest` is what :mod:`api.services.jobs` runs; the REST layer builds it from its body model.
-:class:`ReplanRequest` is a re-plan job (a new version of a done plan, warm-started from its
-Q-tables by :func:`gcqap_mission.replan.replan`), and :func:`replan_result` its stored result.
+:class:`PlanRequest` is what :mod:`api.services.jobs` runs; the REST layer builds it from its
+body model. :class:`ReplanRequest` is a re-plan job (a new version of a done plan, warm-started
+from its Q-tables by :func:`gcqap_mission.replan.replan`), resolved from a :class:`ReplanAsk`
+(what the client asked), and :func:`replan_result` its stored result.
 :func:`check_limits` rejects a job whose size (users, UAVs, waypoints, episodes, candidate grid)
 or estimated work is over the configured limit, before it is queued: a well-formed but extreme
 scenario gets a 422 naming the field to change instead of taking the only worker for hours.

@@ -22,6 +22,7 @@ This module knows nothing of HTTP.
 
 from __future__ import annotations
 
+import asyncio
 import contextlib
 import logging
 import queue
@@ -336,6 +337,23 @@ class SweepRunner:
             self._cv.notify_all()
         self._emit(record.id, "queued", {"status": "queued", "total": len(cells)})
         return record
+
+    async def submit_body(
+        self,
+        body: dict[str, Any],
+        *,
+        confirmed: bool,
+        limits: Limits,
+        submitted_by: str | None = None,
+    ) -> SweepRecord:
+        """Validate a SPEC as a client sent it against ``limits`` and submit it (off the event
+        loop: expanding a large grid takes a while)."""
+
+        def build() -> SweepRecord:
+            spec, cells = validate_sweep(body, confirmed=confirmed, limits=limits)
+            return self.submit(spec, cells, submitted_by=submitted_by)
+
+        return await asyncio.to_thread(build)
 
     def resume(self, sweep_id: str) -> SweepRecord:
         """Queue an interrupted, cancelled or failed sweep again: its stored cells are skipped."""
