@@ -141,29 +141,32 @@ class PlanJobs:
                 over a limit. UnknownPlan: No parent. PlanNotReady: The parent is not done.
             QueueFull: ``max_queued`` jobs already wait for a worker.
         """
+        parent: PlanRecord | None = None
         if isinstance(request, PlanRequest):
             scenario = request.scenario()
-            check_limits(scenario, oracle=request.oracle, limits=limits)
-            return self._submit(
-                request,
-                scenario,
-                lambda: self.store.create_plan(
-                    scenario=scenario.model_dump(mode="json"),
-                    scheme=request.scheme,
-                    seed=request.seed,
-                    oracle=request.oracle,
-                    preset=request.preset,
-                    overrides=dict(request.overrides),
-                    episodes_total=scenario.learning.episodes * scenario.learning.restarts,
-                    submitted_by=submitted_by,
-                ),
-            )
-        parent = self._done_parent(request)
-        if parent_scenario is None:
-            parent_scenario = Scenario.model_validate(parent.scenario)
-        scenario = request.scenario(parent_scenario)
+        else:
+            parent = self._done_parent(request)
+            if parent_scenario is None:
+                parent_scenario = Scenario.model_validate(parent.scenario)
+            scenario = request.scenario(parent_scenario)
         check_limits(scenario, oracle=request.oracle, limits=limits)
-        return self._submit_replan(request, scenario, parent, submitted_by)
+        if isinstance(request, ReplanRequest):
+            assert parent is not None  # fetched above
+            return self._submit_replan(request, scenario, parent, submitted_by)
+        return self._submit(
+            request,
+            scenario,
+            lambda: self.store.create_plan(
+                scenario=scenario.model_dump(mode="json"),
+                scheme=request.scheme,
+                seed=request.seed,
+                oracle=request.oracle,
+                preset=request.preset,
+                overrides=dict(request.overrides),
+                episodes_total=scenario.learning.episodes * scenario.learning.restarts,
+                submitted_by=submitted_by,
+            ),
+        )
 
     def submit_replan(
         self, request: ReplanRequest, scenario: Scenario, *, submitted_by: str | None = None
