@@ -1,9 +1,10 @@
-"""Request and response models of the REST API, with ``to_domain()`` / ``from_domain()``.
+"""Request and response models of plans and re-plans, with ``to_domain()`` / ``from_domain()``.
 
 A plan body names a preset and a partial scenario (the JSON of :class:`gcqap_mission.Scenario`);
 :func:`gcqap_mission.presets.preset_scenario` merges and validates it, so the REST scenario can
 never drift from the planner's parameters.
-JSON has no NaN: a NaN (an outage class with no user, a default yaw) is sent as ``null``.
+JSON has no NaN: a NaN (an outage class with no user) is sent as ``null``
+(:func:`api.schemas.base.json_float`).
 """
 
 from __future__ import annotations
