@@ -7,14 +7,14 @@ from typing import Annotated
 
 from fastapi import Depends, Request
 
-from api.config import Settings, get_settings
+from api.core.config import Settings, get_settings
+from api.core.events import EventBus
 from api.db.audit import AuditStore
 from api.db.keys import KeyStore
 from api.db.plans import PlanStore
-from api.events import EventBus
-from api.fleet import Fleet
-from api.jobs import PlanJobs
+from api.services.fleet import Fleet
 from api.services.flights import Flights
+from api.services.jobs import PlanJobs
 
 
 async def _store(request: Request) -> PlanStore:

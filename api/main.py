@@ -3,8 +3,8 @@
 ``create_app(settings)`` builds an app whose lifespan opens the store and the job runner (and
 closes them: running jobs are interrupted and marked so), the event bus, the fleet (one
 MAVLink link per registered vehicle, re-opened at start) and the sweep runner. Everything is
-under ``/v1``; every route but ``GET /v1/health`` needs an API key (:mod:`api.auth`). The
-middleware, outermost first: Host allow-list, audit log, body size limit (:mod:`api.middleware`),
+under ``/v1``; every route but ``GET /v1/health`` needs an API key (:mod:`api.core.auth`). The
+middleware, outermost first: Host allow-list, audit log, body size limit (:mod:`api.core.middleware`),
 HTTP metrics.
 
 Run it with ``gcqap-mission serve`` or ``uvicorn --factory api.main:create_app``.
@@ -19,27 +19,25 @@ from contextlib import asynccontextmanager
 from typing import Any
 
 from fastapi import FastAPI
-from fastapi.concurrency import run_in_threadpool
 
-from api.config import Settings, get_settings
+from api.core.config import Settings, get_settings
+from api.core.events import EventBus
+from api.core.metrics import HttpMetrics, ServiceMetrics
+from api.core.middleware import AuditLog, BodyLimit, HostAllowList, LoadShed
+from api.core.problems import error_out, install_error_handlers
 from api.db.audit import AuditStore
 from api.db.engine import Database
 from api.db.keys import KeyStore
 from api.db.plans import PlanStore
 from api.db.sweeps import SweepStore
-from api.errors import install_error_handlers
-from api.events import EventBus
-from api.fleet import Fleet
-from api.jobs import PlanJobs
-from api.metrics import HttpMetrics, ServiceMetrics
-from api.middleware import AuditLog, BodyLimit, HostAllowList, LoadShed
-from api.problems import error_out
 from api.routes import admin, console, events, health, missions, plans, vehicles
 from api.routes import flights as flight_routes
 from api.routes import sweeps as sweep_routes
-from api.schemas import summarize
+from api.schemas.plans import summarize
+from api.services.fleet import Fleet
 from api.services.flights import Flights
-from api.sweeps import SweepRunner
+from api.services.jobs import PlanJobs
+from api.services.sweeps import SweepRunner
 
 _log = logging.getLogger(__name__)
 
@@ -52,12 +50,12 @@ def _error_doc(exc: BaseException) -> dict[str, Any]:
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:
-    """A new app; ``settings`` default to :func:`api.config.get_settings` (the environment)."""
+    """A new app; ``settings`` default to :func:`api.core.config.get_settings` (the environment)."""
     s = settings if settings is not None else get_settings()
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
-        db = await run_in_threadpool(Database, s.database_url)
+        db = await asyncio.to_thread(Database, s.database_url)
         store = PlanStore(db)
         stale = store.interrupt_unfinished("the service stopped before the job finished")
         if stale:
@@ -89,7 +87,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         def on_sweep(sweep_id: str, event: str, data: dict[str, Any]) -> None:
             bus.publish(f"sweep.{event}", data, sweep_id=sweep_id)
 
-        sweeps = await run_in_threadpool(
+        sweeps = await asyncio.to_thread(
             lambda: SweepRunner(
                 SweepStore(db), results_dir=s.data_dir / "sweeps", workers=s.sweep_workers,
                 scheduler=s.sweep_scheduler, max_queued=s.max_queued_jobs, listener=on_sweep,
@@ -113,8 +111,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             bus.close()
             await flights.close()
             await fleet.close()
-            await run_in_threadpool(jobs.shutdown)
-            await run_in_threadpool(sweeps.shutdown)
+            await asyncio.to_thread(jobs.shutdown)
+            await asyncio.to_thread(sweeps.shutdown)
             db.close()
 
     app = FastAPI(

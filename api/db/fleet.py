@@ -20,7 +20,7 @@ from api.db.tables import (
     VehicleRow,
     now_utc,
 )
-from api.exceptions import Conflict, UnknownPlan, UnknownResource
+from api.services.errors import Conflict, UnknownPlan, UnknownResource
 
 
 class VehicleRecord(Record):

@@ -12,7 +12,7 @@ from sqlalchemy import func, select
 
 from api.db.engine import Database
 from api.db.tables import ROLES, KeyRow, Record, Role, now_utc
-from api.exceptions import Conflict, UnknownResource
+from api.services.errors import Conflict, UnknownResource
 from gcqap_mission.errors import ConfigError
 
 KEY_PREFIX = "gcqap_"

@@ -18,7 +18,7 @@ from sqlalchemy.orm import defer
 
 from api.db.engine import Database
 from api.db.tables import UNFINISHED, PlanRow, PlanStatus, Record, UploadRow, now_utc
-from api.exceptions import UnknownPlan
+from api.services.errors import UnknownPlan
 
 
 class PlanRecord(Record):

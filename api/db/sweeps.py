@@ -12,7 +12,7 @@ from sqlalchemy import func, select
 
 from api.db.engine import Database
 from api.db.tables import UNFINISHED, Record, SweepRow, SweepStatus, now_utc
-from api.exceptions import UnknownResource
+from api.services.errors import UnknownResource
 
 
 class SweepRecord(Record):

@@ -12,10 +12,10 @@ import anyio.to_thread
 from fastapi import APIRouter, Request
 from fastapi.responses import JSONResponse
 
-from api.auth import ViewerKey
+from api.core.auth import ViewerKey
 from api.db.engine import Database
 from api.routes import AUTH_RESPONSES
-from api.schemas import HealthOut
+from api.schemas.health import HealthOut
 
 router = APIRouter(tags=["health"], responses={400: AUTH_RESPONSES[400]})
 

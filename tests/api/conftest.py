@@ -15,7 +15,7 @@ from typing import Any
 import httpx
 import pytest
 
-from api.config import Settings
+from api.core.config import Settings
 from api.db.keys import KeyStore
 from api.main import create_app
 from tests.support.postgres import PostgresServer, why_unavailable

@@ -7,7 +7,7 @@ import json
 import httpx
 import pytest
 
-from api.config import Settings
+from api.core.config import Settings
 from api.db.tables import ROLES
 from api.main import create_app
 from tests.support.rest import ClientFactory, small_body

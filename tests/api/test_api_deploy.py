@@ -12,7 +12,7 @@ from pathlib import Path
 import httpx
 import pytest
 
-from api.config import Settings
+from api.core.config import Settings
 from api.db.engine import Database
 from api.db.keys import KeyStore
 from tests.support.rest import long_body, small_body

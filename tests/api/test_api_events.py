@@ -11,7 +11,7 @@ from typing import Any
 import httpx
 import pytest
 
-from api.config import Settings
+from api.core.config import Settings
 from api.db.engine import Database
 from api.db.keys import KeyStore
 from api.main import create_app

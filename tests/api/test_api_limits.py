@@ -8,7 +8,8 @@ import time
 
 import pytest
 
-from api.planning import Limits, check_limits, work_terms
+from api.core.config import Limits
+from api.services.planning import check_limits, work_terms
 from gcqap_mission.presets import preset_scenario
 from tests.support.rest import (
     SMALL_SCENARIO,

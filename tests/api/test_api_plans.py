@@ -8,8 +8,8 @@ import math
 import httpx
 import pytest
 
-from api.config import Settings, get_settings
-from api.problems import STATUS_TABLE, status_for
+from api.core.config import Settings, get_settings
+from api.core.problems import STATUS_TABLE, status_for
 from gcqap_mission.errors import (
     ConfigError,
     FormatError,

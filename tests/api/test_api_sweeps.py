@@ -18,7 +18,7 @@ import httpx
 import pandas as pd
 import pytest
 
-from api.config import Settings
+from api.core.config import Settings
 from api.db.engine import Database
 from api.db.sweeps import SweepStore
 from api.main import create_app

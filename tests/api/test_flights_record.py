@@ -7,7 +7,7 @@ import datetime as dt
 from typing import get_args
 
 from api.db.fleet import FlightRecord
-from api.fleet_schemas import CommandIn, FlightOut
+from api.schemas.flights import CommandIn, FlightOut
 from api.services.flights import COMMANDS
 from api.services.flights.record import (
     AssignedVehicle,

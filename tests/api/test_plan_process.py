@@ -15,12 +15,20 @@ import pytest
 
 from api.db.engine import Database
 from api.db.plans import PlanStore
-from api.exceptions import JobStopped
-from api.jobs import STOP_GRACE_S
-from api.plan_process import PlanProcess, WorkerDied, run_plan
+from api.services.errors import JobStopped
+from api.services.jobs import STOP_GRACE_S
+from api.services.plan_process import PlanProcess, PlanTask, WorkerDied, run_plan
 from tests.support.rest import ClientFactory, long_body, small_body, wait_status
 
 pytestmark = pytest.mark.timeout(120)
+
+
+def _any_task() -> PlanTask:
+    """A task for a worker that never computes it (dead, or being closed)."""
+    from api.services.planning import PlanRequest
+
+    request = PlanRequest()
+    return PlanTask(scenario=request.scenario(), request=request)
 
 
 def _workers(client) -> list[PlanProcess]:  # noqa: ANN001 - the test client
@@ -82,7 +90,7 @@ def test_a_worker_that_exits_is_reported_not_waited_for() -> None:
         assert proc.pid is not None
         os.kill(proc.pid, signal.SIGKILL)
         with pytest.raises(WorkerDied, match="exited with code -9"):
-            proc.run(("plan", None, None), on_progress=lambda _d, _t: None)
+            proc.run(_any_task(), on_progress=lambda _d, _t: None)
     finally:
         proc.close()
 
@@ -94,7 +102,7 @@ async def test_every_scheme_plans_in_a_worker_as_the_library_plans_it(
     """A GC-k-means plan once hung in a worker: scikit-learn's OpenMP pool, started in the fork
     server by its warm-up, does not exist in a forked child. Workers plan at one BLAS/OpenMP
     thread, as sweeps do, and give what the library gives at one thread, bit for bit."""
-    from api.planning import PlanRequest
+    from api.services.planning import PlanRequest
     from gcqap_mission.sweep.worker import one_thread
 
     body = small_body(scheme=scheme, oracle=True)
@@ -156,7 +164,7 @@ def test_closing_from_two_threads_at_once_closes_the_pipe_once(
 def test_closing_while_a_task_runs_stops_it_and_closes_the_pipe_once(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
-    from api.planning import PlanRequest
+    from api.services.planning import PlanRequest
 
     body = long_body()
     request = PlanRequest(preset=body["preset"], overrides=body["scenario"],
@@ -168,7 +176,7 @@ def test_closing_while_a_task_runs_stops_it_and_closes_the_pipe_once(
 
     def run() -> None:
         try:
-            proc.run(("plan", request.scenario(), request),
+            proc.run(PlanTask(scenario=request.scenario(), request=request),
                      on_progress=lambda _d, _t: progressed.set())  # fmt: skip
         except BaseException as exc:  # noqa: BLE001 - reported below
             outcome.append(exc)
@@ -182,7 +190,7 @@ def test_closing_while_a_task_runs_stops_it_and_closes_the_pipe_once(
     assert [type(e) for e in outcome] == [JobStopped]
     assert list(closed.values()) == [1]
     with pytest.raises(WorkerDied, match="being closed"):  # and it takes no task any more
-        proc.run(("plan", None, None), on_progress=lambda _d, _t: None)
+        proc.run(_any_task(), on_progress=lambda _d, _t: None)
 
 
 async def test_shutdown_kills_a_worker_that_cannot_reach_its_next_episode_in_time(

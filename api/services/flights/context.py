@@ -6,13 +6,13 @@ from __future__ import annotations
 import asyncio
 from dataclasses import dataclass, field
 
+from api.core.config import Limits
+from api.core.events import EventBus
 from api.db.tables import FlightStatus
-from api.events import EventBus
-from api.exceptions import Conflict, PlanNotReady
-from api.fleet import Fleet
-from api.jobs import PlanJobs
-from api.planning import Limits
+from api.services.errors import Conflict, PlanNotReady
+from api.services.fleet import Fleet
 from api.services.flights.record import DescribeError, Flight, PostedUsers, Version
+from api.services.jobs import PlanJobs
 from gcqap_mission.planner import Plan
 
 

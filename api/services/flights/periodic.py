@@ -11,8 +11,7 @@ from collections.abc import Sequence
 from typing import Any
 
 from api.db.plans import PlanRecord
-from api.exceptions import Conflict, ServiceError
-from api.planning import ReplanRequest, check_limits
+from api.services.errors import Conflict, ServiceError
 from api.services.flights.clock import base_slot, current_slot
 from api.services.flights.context import FlightsContext
 from api.services.flights.record import (
@@ -25,6 +24,7 @@ from api.services.flights.record import (
     utc_now_text,
 )
 from api.services.flights.swap import swap
+from api.services.planning import ReplanRequest, check_limits
 from gcqap_mission.errors import ConfigError, GcqapError
 from gcqap_mission.mission.geo import geodetic_to_local
 from gcqap_mission.model.scenario import Scenario, User

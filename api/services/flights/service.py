@@ -20,11 +20,10 @@ import asyncio
 from collections.abc import Sequence
 from typing import Any
 
+from api.core.config import Limits
+from api.core.events import EventBus
 from api.db.fleet import FlightRecord
-from api.events import EventBus
-from api.fleet import Assignment, Fleet
-from api.jobs import PlanJobs
-from api.planning import Limits
+from api.services.fleet import Assignment, Fleet
 from api.services.flights import commands, periodic, start, swap
 from api.services.flights.context import FlightsContext
 from api.services.flights.monitor import detach
@@ -36,6 +35,7 @@ from api.services.flights.record import (
     SwapRecord,
 )
 from api.services.flights.report import analysis, vehicle_reports
+from api.services.jobs import PlanJobs
 from gcqap_mission.model.scenario import User
 from gcqap_mission.replan import StartPosition
 

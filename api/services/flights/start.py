@@ -17,9 +17,9 @@ from collections.abc import Sequence
 from api import telemetry as tm
 from api.db.fleet import FlightRecord
 from api.db.tables import FlightStatus
-from api.exceptions import NotReady, UnknownResource
-from api.fleet import Assignment, unregistered
 from api.links import CommandResult
+from api.services.errors import NotReady, UnknownResource
+from api.services.fleet import Assignment, unregistered
 from api.services.flights.context import FlightsContext
 from api.services.flights.monitor import detach, monitor, recorder
 from api.services.flights.record import (

@@ -20,8 +20,8 @@ import datetime as dt
 import time
 import uuid
 
-from api.exceptions import Conflict
 from api.links import VehicleLink
+from api.services.errors import Conflict
 from api.services.flights.clock import target_item
 from api.services.flights.context import FlightsContext
 from api.services.flights.record import (

@@ -22,6 +22,7 @@ This module knows nothing of HTTP.
 
 from __future__ import annotations
 
+import asyncio
 import contextlib
 import logging
 import queue
@@ -33,10 +34,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from api.core.config import Limits
 from api.db.sweeps import SweepRecord, SweepStore
 from api.db.tables import SweepStatus
-from api.exceptions import Conflict, OverLimit, QueueFull
-from api.planning import Limits, check_limits
+from api.services.errors import Conflict, OverLimit, QueueFull
+from api.services.planning import check_limits
 from gcqap_mission.errors import ConfigError, GcqapError
 from gcqap_mission.model.scenario import Scenario
 from gcqap_mission.sweep import BackendError, Cell, DaskBackend, LocalBackend, SweepSpec
@@ -336,6 +338,23 @@ class SweepRunner:
             self._cv.notify_all()
         self._emit(record.id, "queued", {"status": "queued", "total": len(cells)})
         return record
+
+    async def submit_body(
+        self,
+        body: dict[str, Any],
+        *,
+        confirmed: bool,
+        limits: Limits,
+        submitted_by: str | None = None,
+    ) -> SweepRecord:
+        """Validate a SPEC as a client sent it against ``limits`` and submit it (off the event
+        loop: expanding a large grid takes a while)."""
+
+        def build() -> SweepRecord:
+            spec, cells = validate_sweep(body, confirmed=confirmed, limits=limits)
+            return self.submit(spec, cells, submitted_by=submitted_by)
+
+        return await asyncio.to_thread(build)
 
     def resume(self, sweep_id: str) -> SweepRecord:
         """Queue an interrupted, cancelled or failed sweep again: its stored cells are skipped."""

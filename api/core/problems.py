@@ -1,5 +1,25 @@
-"""The FastAPI exception handlers: every error response is an :class:`~api.problems.ErrorOut`,
-with the status of :data:`api.problems.STATUS_TABLE` (never a stack trace)."""
+"""Error -> HTTP status and error body, in one table (the bottom of the ``api`` package).
+
+=====================================  ======
+UnknownResource (UnknownPlan, ...)      404
+NotAuthenticated                        401
+Forbidden                               403
+QueueFull                               429    (``Retry-After``)
+ConfigError, LimitViolation, OverLimit  422    (with ``field`` / ``reason``)
+FormatError, request validation         422
+MissionRejected, MissionMismatch        409
+PlanNotReady, Conflict, NotReady        409    (NotReady: ``errors`` per vehicle)
+LinkNotUp (a Conflict)                  409    (``reason``: the link's state and since when)
+MissionTimeout                          504
+LinkError (and any other MavlinkError)  502
+anything else                           500    (logged; never a stack trace in the response)
+=====================================  ======
+
+The body of a known error is :func:`api.services.errors.error_doc` (what a job's record stores too);
+anything else answers as an internal error. :func:`install_error_handlers` registers the handlers
+(once, from :func:`api.main.create_app`): every error response is an :class:`ErrorOut`, never a
+stack trace.
+"""
 
 from __future__ import annotations
 
@@ -10,15 +30,85 @@ from typing import Any
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
-from pydantic import BaseModel
+from pydantic import BaseModel, Field
 from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.routing import compile_path
 
-from api.exceptions import NotAuthenticated, QueueFull, ServiceError
-from api.problems import ErrorOut, error_out, status_for
-from gcqap_mission.errors import GcqapError
+from api.services.errors import (
+    Conflict,
+    Forbidden,
+    NotAuthenticated,
+    NotReady,
+    OverLimit,
+    PlanNotReady,
+    QueueFull,
+    ServiceError,
+    UnknownResource,
+    error_doc,
+)
+from gcqap_mission.errors import (
+    ConfigError,
+    FormatError,
+    GcqapError,
+    LimitViolation,
+    LinkError,
+    MavlinkError,
+    MissionMismatch,
+    MissionRejected,
+    MissionTimeout,
+)
 from gcqap_mission.validation import problems
 
+
+class ErrorOut(BaseModel):
+    """Every error response: what went wrong and, where one is to blame, the field."""
+
+    error: str = Field(description="error class, e.g. ConfigError, RequestValidationError")
+    message: str
+    field: str | None = None
+    reason: str | None = None
+    plan_id: str | None = Field(None, description="the stored (failed) plan job, if one was made")
+    errors: list[dict[str, Any]] | None = None
+
+
+#: First match wins: subclasses before their bases.
+STATUS_TABLE: tuple[tuple[type[BaseException], int], ...] = (
+    (UnknownResource, 404),
+    (NotAuthenticated, 401),
+    (Forbidden, 403),
+    (QueueFull, 429),
+    (OverLimit, 422),
+    (PlanNotReady, 409),
+    (NotReady, 409),
+    (Conflict, 409),
+    (ConfigError, 422),
+    (LimitViolation, 422),
+    (FormatError, 422),
+    (MissionRejected, 409),
+    (MissionMismatch, 409),
+    (MissionTimeout, 504),
+    (LinkError, 502),
+    (MavlinkError, 502),
+)
+
+
+def status_for(exc: BaseException) -> int:
+    """The HTTP status of an exception (500 for anything not in :data:`STATUS_TABLE`)."""
+    for kind, status in STATUS_TABLE:
+        if isinstance(exc, kind):
+            return status
+    return 500
+
+
+def error_out(exc: BaseException) -> ErrorOut:
+    """The response body of an error: a known one's class, one-line message, field and reason
+    (:func:`~api.services.errors.error_doc`); anything else an internal error."""
+    if status_for(exc) == 500:
+        return ErrorOut(error="InternalError", message="internal error (see the service log)")
+    return ErrorOut(**error_doc(exc))
+
+
+# --- the FastAPI handlers ------------------------------------------------------------------------
 _log = logging.getLogger(__name__)
 
 #: FastAPI's 400 for a body its JSON parser raised on other than with a syntax error (a
@@ -102,10 +192,12 @@ def _allowed_methods(request: Request) -> str | None:
 async def _http_handler(request: Request, exc: Exception) -> JSONResponse:
     assert isinstance(exc, StarletteHTTPException)
     if exc.status_code == 400 and exc.detail == BODY_PARSE_ERROR:  # e.g. JSON nested too deep
-        return _respond(422, ErrorOut(
-            error="RequestValidationError", field="body",
+        body = ErrorOut(
+            error="RequestValidationError",
+            field="body",
             message="body: not a JSON document this service can read (nested too deeply?)",
-        ))  # fmt: skip
+        )
+        return _respond(422, body)
     headers = dict(exc.headers or {})
     allow = _allowed_methods(request) if exc.status_code == 405 else None
     if allow is not None:
@@ -123,4 +215,4 @@ def install_error_handlers(app: FastAPI) -> None:
         app.add_exception_handler(kind, _domain_handler)
 
 
-__all__ = ["install_error_handlers"]
+__all__ = ["STATUS_TABLE", "ErrorOut", "error_out", "install_error_handlers", "status_for"]

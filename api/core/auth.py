@@ -4,7 +4,7 @@ Roles, lowest first: ``viewer`` (read), ``planner`` (+ plans), ``operator`` (+ v
 flights, commands), ``admin`` (+ keys, audit). A route declares the lowest role it needs with one
 of the ``Annotated`` aliases below (``key: PlannerKey``); a request without a key, or with an
 unknown or revoked one, gets 401, a key of a lower role 403. The key that passed is kept in the
-request's audit context (:mod:`api.middleware`), so the audit log names it.
+request's audit context (:mod:`api.core.middleware`), so the audit log names it.
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 
 from api.db.keys import KeyRecord, KeyStore, role_rank
 from api.db.tables import Role
-from api.exceptions import Forbidden, NotAuthenticated
+from api.services.errors import Forbidden, NotAuthenticated
 
 _bearer = HTTPBearer(auto_error=False, description="an API key (`gcqap-mission keys create`)")
 
