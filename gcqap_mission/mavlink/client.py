@@ -33,6 +33,7 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from types import TracebackType
+from typing import Protocol, TypeVar
 
 from gcqap_mission.errors import (
     ConfigError,
@@ -78,6 +79,23 @@ from gcqap_mission.mavlink.transport import Transport, UdpTransport
 from gcqap_mission.mission.items import MissionItem, MissionResult, MissionType
 
 _log = logging.getLogger(__name__)
+
+_In = TypeVar("_In", contravariant=True)
+_Out = TypeVar("_Out", bound="MissionEvent | SetCurrent | ParamRequestRead", covariant=True)
+
+
+class _Exchange(Protocol[_In, _Out]):
+    """A sans-IO command exchange (:class:`MissionSetCurrent`, :class:`ParamRead`)."""
+
+    done: bool
+    wakeup_s: float
+
+    def start(self, now_s: float) -> Sequence[_Out]: ...
+
+    def receive(self, event: _In, now_s: float) -> Sequence[_Out]: ...
+
+    def poll(self, now_s: float) -> Sequence[_Out]: ...
+
 
 #: Rejections a fresh transfer can fix: the vehicle gave up (its retries), was busy, or saw a
 #: stale item of an earlier transfer.
@@ -554,6 +572,18 @@ class MissionClient:
             return self.options.timeout_s  # busy with another transfer: give it time to end
         return self.options.item_timeout_s
 
+    async def _drive(self, sm: _Exchange[_In, _Out], inbox: asyncio.Queue[_In]) -> None:
+        """Run a short command exchange (set current, parameter read) to its end: what it
+        sends at the start, on every event from ``inbox`` and whenever it wakes up."""
+        self._send(sm.start(self._clock()))
+        while not sm.done:
+            try:
+                event = await asyncio.wait_for(inbox.get(), max(0.0, sm.wakeup_s - self._clock()))
+                self._send(sm.receive(event, self._clock()))
+            except TimeoutError:
+                pass
+            self._send(sm.poll(self._clock()))
+
     async def set_current(
         self, seq: int, *, timeout_s: float = 1.0, attempts: int = 3
     ) -> CurrentOutcome:
@@ -573,16 +603,7 @@ class MissionClient:
             inbox: asyncio.Queue[CurrentEvent] = asyncio.Queue()
             self._current_inbox = inbox
             try:
-                self._send(sm.start(self._clock()))
-                while not sm.done:
-                    try:
-                        event = await asyncio.wait_for(
-                            inbox.get(), max(0.0, sm.wakeup_s - self._clock())
-                        )
-                        self._send(sm.receive(event, self._clock()))
-                    except TimeoutError:
-                        pass
-                    self._send(sm.poll(self._clock()))
+                await self._drive(sm, inbox)
             finally:
                 self._current_inbox = None
         return sm.outcome()
@@ -605,16 +626,7 @@ class MissionClient:
             inbox: asyncio.Queue[ParamValue] = asyncio.Queue()
             self._param_inbox = inbox
             try:
-                self._send(sm.start(self._clock()))
-                while not sm.done:
-                    try:
-                        event = await asyncio.wait_for(
-                            inbox.get(), max(0.0, sm.wakeup_s - self._clock())
-                        )
-                        self._send(sm.receive(event, self._clock()))
-                    except TimeoutError:
-                        pass
-                    self._send(sm.poll(self._clock()))
+                await self._drive(sm, inbox)
             finally:
                 self._param_inbox = None
         return dict(sm.values)
