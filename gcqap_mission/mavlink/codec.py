@@ -40,7 +40,6 @@ from pymavlink.dialects.v20 import common as mav2
 from gcqap_mission.errors import ConfigError
 from gcqap_mission.mavlink.params import ParamRequestList, ParamRequestRead, ParamValue
 from gcqap_mission.mavlink.protocol import (
-    MAV_CMD_DO_SET_MISSION_CURRENT,
     Ack,
     ClearAll,
     CommandAck,
@@ -53,7 +52,7 @@ from gcqap_mission.mavlink.protocol import (
     RequestList,
     SetCurrent,
 )
-from gcqap_mission.mission.items import MissionItem
+from gcqap_mission.mission.items import MavCmd, MissionItem
 
 _log = logging.getLogger(__name__)
 
@@ -315,7 +314,7 @@ class Codec:
         msg: mav2.MAVLink_message
         if isinstance(event, SetCurrent):
             msg = mav2.MAVLink_command_long_message(
-                ts, tc, MAV_CMD_DO_SET_MISSION_CURRENT, event.confirmation, float(event.seq),
+                ts, tc, MavCmd.DO_SET_MISSION_CURRENT, event.confirmation, float(event.seq),
                 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
             )  # fmt: skip
         elif isinstance(event, Count):

@@ -43,7 +43,7 @@ from dataclasses import dataclass, field
 from enum import Enum
 
 from gcqap_mission.errors import ConfigError, MavlinkError, MissionRejected, MissionTimeout
-from gcqap_mission.mission.items import MissionItem, MissionResult, MissionType
+from gcqap_mission.mission.items import MavCmd, MavResult, MissionItem, MissionResult, MissionType
 
 _log = logging.getLogger(__name__)
 
@@ -111,6 +111,14 @@ def result_name(result: int) -> str:
         return f"MAV_MISSION_{MissionResult(result).name}"
     except ValueError:
         return f"MAV_MISSION_RESULT_{result}"
+
+
+def command_result_name(result: int) -> str:
+    """``"MAV_RESULT_DENIED"`` for 2; ``"MAV_RESULT_<n>"`` for unknown codes (COMMAND_ACK)."""
+    try:
+        return f"MAV_RESULT_{MavResult(result).name}"
+    except ValueError:
+        return f"MAV_RESULT_{result}"
 
 
 def rejected(result: int, what: str) -> MissionRejected:
@@ -579,13 +587,6 @@ Transfer = MissionUpload | MissionDownload | MissionClear
 
 
 # --- the current item --------------------------------------------------------------------------
-MAV_CMD_DO_SET_MISSION_CURRENT = 224
-MAV_RESULT_ACCEPTED = 0
-MAV_RESULT_IN_PROGRESS = 5
-MAV_RESULT_NAMES = {0: "ACCEPTED", 1: "TEMPORARILY_REJECTED", 2: "DENIED", 3: "UNSUPPORTED",
-                    4: "FAILED", 5: "IN_PROGRESS", 6: "CANCELLED"}  # fmt: skip
-
-
 @dataclass(frozen=True, slots=True, kw_only=True)
 class SetCurrent:
     """COMMAND_LONG MAV_CMD_DO_SET_MISSION_CURRENT: param1 the item (param2 0: no reset)."""
@@ -673,35 +674,55 @@ class MissionSetCurrent:
         if self.done:
             return []
         if isinstance(event, CommandAck):
-            if event.command != MAV_CMD_DO_SET_MISSION_CURRENT:
+            if event.command != MavCmd.DO_SET_MISSION_CURRENT:
                 return []
-            if event.result == MAV_RESULT_IN_PROGRESS:
+            if event.result == MavResult.IN_PROGRESS:
                 return []
-            if event.result != MAV_RESULT_ACCEPTED:
-                name = f"MAV_RESULT_{MAV_RESULT_NAMES.get(event.result, event.result)}"
-                self._finish(MissionRejected(f"setting item {self.seq} current ended with "
-                                             f"{name} ({event.result})", result=event.result,
-                                             result_name=name), None)  # fmt: skip
+            if event.result != MavResult.ACCEPTED:
+                name = command_result_name(event.result)
+                self._finish(
+                    MissionRejected(
+                        f"setting item {self.seq} current ended with {name} ({event.result})",
+                        result=event.result,
+                        result_name=name,
+                    ),
+                    None,
+                )
                 return []
             if not self._acked:
                 self._acked = True
                 self.wakeup_s = now_s + self.timeout_s
         elif self._acked and event.seq >= self.seq:
-            self._finish(None, CurrentOutcome(seq=event.seq, mission_id=event.mission_id,
-                                              retries=self.retries,
-                                              duration_s=now_s - self._started_s))  # fmt: skip
+            self._finish(
+                None,
+                CurrentOutcome(
+                    seq=event.seq,
+                    mission_id=event.mission_id,
+                    retries=self.retries,
+                    duration_s=now_s - self._started_s,
+                ),
+            )
         return []
 
     def poll(self, now_s: float) -> list[SetCurrent]:
         if self.done or now_s < self.wakeup_s:
             return []
         if self._acked:
-            self._finish(MissionTimeout(f"item {self.seq} acknowledged but no MISSION_CURRENT "
-                                        f"reported it within {self.timeout_s:.1f} s"), None)  # fmt: skip
+            self._finish(
+                MissionTimeout(
+                    f"item {self.seq} acknowledged but no MISSION_CURRENT "
+                    f"reported it within {self.timeout_s:.1f} s"
+                ),
+                None,
+            )
             return []
         if self._sent >= self.attempts:
-            self._finish(MissionTimeout(f"no COMMAND_ACK to setting item {self.seq} current "
-                                        f"after {self._sent} sends"), None)  # fmt: skip
+            self._finish(
+                MissionTimeout(
+                    f"no COMMAND_ACK to setting item {self.seq} current after {self._sent} sends"
+                ),
+                None,
+            )
             return []
         self.retries += 1
         return self._send(now_s)
@@ -718,7 +739,6 @@ class MissionSetCurrent:
 __all__ = [
     "DEFAULT_TIMEOUT_S",
     "ITEM_TIMEOUT_S",
-    "MAV_CMD_DO_SET_MISSION_CURRENT",
     "Ack",
     "ClearAll",
     "CommandAck",
@@ -739,6 +759,7 @@ __all__ = [
     "SetCurrent",
     "Transfer",
     "UploadOutcome",
+    "command_result_name",
     "rejected",
     "result_name",
 ]

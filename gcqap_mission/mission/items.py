@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 import struct
 from dataclasses import dataclass, field
-from enum import IntEnum
+from enum import IntEnum, IntFlag
 
 from gcqap_mission.errors import ConfigError
 
@@ -77,6 +77,35 @@ class MissionResult(IntEnum):
     INVALID_SEQUENCE = 13
     DENIED = 14
     OPERATION_CANCELLED = 15
+
+
+class MavResult(IntEnum):
+    """MAV_RESULT: how a vehicle answered a command (COMMAND_ACK.result)."""
+
+    ACCEPTED = 0
+    TEMPORARILY_REJECTED = 1
+    DENIED = 2
+    UNSUPPORTED = 3
+    FAILED = 4
+    IN_PROGRESS = 5
+    CANCELLED = 6
+
+
+class MavModeFlag(IntFlag):
+    """MAV_MODE_FLAG bits of HEARTBEAT.base_mode (and DO_SET_MODE's param1) we read or write."""
+
+    CUSTOM_MODE_ENABLED = 0x01
+    SAFETY_ARMED = 0x80
+
+
+class LandedState(IntEnum):
+    """MAV_LANDED_STATE (EXTENDED_SYS_STATE.landed_state)."""
+
+    UNDEFINED = 0
+    ON_GROUND = 1
+    IN_AIR = 2
+    TAKEOFF = 3
+    LANDING = 4
 
 
 #: The wire fields of a MISSION_ITEM_INT, in the order of :class:`MissionItem`'s comparison key.
@@ -221,8 +250,11 @@ class MissionItem:
 
 __all__ = [
     "FIELDS",
+    "LandedState",
     "MavCmd",
     "MavFrame",
+    "MavModeFlag",
+    "MavResult",
     "MissionItem",
     "MissionResult",
     "MissionType",

@@ -27,7 +27,16 @@ from gcqap_mission.mavlink.protocol import (
     RequestInt,
     RequestList,
 )
-from gcqap_mission.mission.items import MavCmd, MavFrame, MissionItem, MissionResult, MissionType
+from gcqap_mission.mission.items import (
+    LandedState,
+    MavCmd,
+    MavFrame,
+    MavModeFlag,
+    MavResult,
+    MissionItem,
+    MissionResult,
+    MissionType,
+)
 
 KEY = bytes(range(32))
 OTHER_KEY = bytes(range(1, 33))
@@ -110,6 +119,13 @@ def test_enums_equal_pymavlink_constants() -> None:
     for member in MissionResult:
         assert member == getattr(mav2, f"MAV_MISSION_{member.name}")
     assert len(MissionResult) == len(mav2.enums["MAV_MISSION_RESULT"]) - 1  # minus ENUM_END
+    newer = {MavResult.CANCELLED: 6}  # in common.xml after pymavlink 2.4.x's copy of it
+    for result in MavResult:
+        assert result == newer.get(result, getattr(mav2, f"MAV_RESULT_{result.name}", None))
+    for flag in MavModeFlag:
+        assert flag == getattr(mav2, f"MAV_MODE_FLAG_{flag.name}")
+    for state in LandedState:
+        assert state == getattr(mav2, f"MAV_LANDED_STATE_{state.name}")
 
 
 def test_heartbeat_and_sequence_numbers() -> None:

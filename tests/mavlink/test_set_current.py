@@ -13,7 +13,6 @@ from gcqap_mission.errors import MissionRejected, MissionTimeout
 from gcqap_mission.mavlink.client import ClientOptions, MissionClient
 from gcqap_mission.mavlink.codec import Codec
 from gcqap_mission.mavlink.protocol import (
-    MAV_CMD_DO_SET_MISSION_CURRENT,
     CommandAck,
     Current,
     MissionSetCurrent,
@@ -25,7 +24,7 @@ from sim_vehicle.fleet import SimFleet
 from sim_vehicle.vehicle import MissionState
 from sim_vehicle.wire import MissionCurrentMsg
 
-ACK = CommandAck(command=MAV_CMD_DO_SET_MISSION_CURRENT, result=0)
+ACK = CommandAck(command=MavCmd.DO_SET_MISSION_CURRENT, result=0)
 
 
 def test_acknowledged_then_reported() -> None:
@@ -33,7 +32,7 @@ def test_acknowledged_then_reported() -> None:
     assert sm.start(0.0) == [SetCurrent(seq=4, confirmation=0)] and sm.wakeup_s == 1.0
     assert sm.receive(Current(seq=3, mission_id=9), 0.1) == [] and not sm.done  # before the ACK
     sm.receive(CommandAck(command=400, result=0), 0.2)  # another command's ACK
-    sm.receive(CommandAck(command=MAV_CMD_DO_SET_MISSION_CURRENT, result=5), 0.2)  # in progress
+    sm.receive(CommandAck(command=MavCmd.DO_SET_MISSION_CURRENT, result=5), 0.2)  # in progress
     assert not sm.done
     sm.receive(ACK, 0.3)
     sm.receive(Current(seq=3, mission_id=9), 0.35)  # still the old item: not yet
@@ -65,7 +64,7 @@ def test_resent_with_confirmation_then_times_out() -> None:
 def test_a_refusal_names_the_result() -> None:
     sm = MissionSetCurrent(seq=99)
     sm.start(0.0)
-    sm.receive(CommandAck(command=MAV_CMD_DO_SET_MISSION_CURRENT, result=2), 0.1)
+    sm.receive(CommandAck(command=MavCmd.DO_SET_MISSION_CURRENT, result=2), 0.1)
     with pytest.raises(MissionRejected) as err:
         sm.outcome()
     assert err.value.result == 2 and err.value.result_name == "MAV_RESULT_DENIED"
@@ -75,7 +74,7 @@ def test_frames_against_pymavlink() -> None:
     gcs, vehicle = Codec(), Codec(system_id=1, component_id=1)
     frame = gcs.encode(SetCurrent(seq=7, confirmation=2), target_system=1, target_component=1)
     (msg,) = mav2.MAVLink(None).parse_buffer(frame)
-    assert msg.get_type() == "COMMAND_LONG" and msg.command == MAV_CMD_DO_SET_MISSION_CURRENT
+    assert msg.get_type() == "COMMAND_LONG" and msg.command == MavCmd.DO_SET_MISSION_CURRENT
     assert (msg.param1, msg.param2, msg.confirmation, msg.target_system) == (7.0, 0.0, 2, 1)
     mav = mav2.MAVLink(None, srcSystem=1, srcComponent=1)
     current = MissionCurrentMsg(5, 12, 3, 1, 0xDEADBEEF, 7, 8).pack(mav)
