@@ -36,11 +36,11 @@ from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import common as mav2
 
+from gcqap_mission.mavlink.codec import MissionCurrentMsg
 from gcqap_mission.mission.items import MavCmd, MissionItem, MissionType
 from sim_vehicle.config import VehicleConfig
 from sim_vehicle.mission_server import MissionServer, Peer
 from sim_vehicle.vehicle import FlightMode, ItemReached, SimVehicle, StatusText
-from sim_vehicle.wire import MissionCurrentMsg
 
 logger = logging.getLogger(__name__)
 

@@ -21,9 +21,8 @@ from types import TracebackType
 from pymavlink.dialects.v20 import common as mav2
 
 from gcqap_mission.errors import MissionTimeout
+from gcqap_mission.mavlink.codec import pack_frame, signing_timestamp_at
 from sim_vehicle.link import HOST
-from sim_vehicle.signing import refresh_outgoing, signing_timestamp
-from sim_vehicle.wire import encode
 
 
 class RawGcs:
@@ -51,7 +50,7 @@ class RawGcs:
             self.mav.signing.secret_key = signing_key
             self.mav.signing.sign_outgoing = True
             self.mav.signing.link_id = link_id
-            self.mav.signing.timestamp = signing_timestamp(time.time())
+            self.mav.signing.timestamp = signing_timestamp_at(time.time())
         self._parser = mav2.MAVLink(None)
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.bind((HOST, 0))
@@ -73,9 +72,8 @@ class RawGcs:
 
     def send(self, msg: mav2.MAVLink_message) -> bytes:
         """Encode and send one message; returns the frame (for replay tests)."""
-        if self.mav.signing.sign_outgoing:
-            refresh_outgoing(self.mav.signing, time.time())
-        frame = encode(self.mav, msg)
+        unix_s = time.time() if self.mav.signing.sign_outgoing else None
+        frame = pack_frame(self.mav, msg, unix_s=unix_s)
         self.sock.sendto(frame, self.address)
         return frame
 

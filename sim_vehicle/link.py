@@ -37,15 +37,15 @@ from typing import Any, cast
 from pymavlink.dialects.v20 import common as mav2
 
 from gcqap_mission.errors import LinkError
+from gcqap_mission.mavlink.codec import pack_frame, split_frames
 from gcqap_mission.mission.items import MissionItem
 from sim_vehicle.autopilot import COMPONENT_ID, SimAutopilot
 from sim_vehicle.config import VehicleConfig
 from sim_vehicle.faults import Fate, FaultInjector, injectors
 from sim_vehicle.mission_server import Peer
-from sim_vehicle.signing import SignatureGuard, refresh_outgoing, signing_timestamp
+from sim_vehicle.signing import SignatureGuard, signing_timestamp
 from sim_vehicle.store import VehicleState, load_state, save_state
 from sim_vehicle.vehicle import FlightMode, LogEntry, MissionState, Position
-from sim_vehicle.wire import encode, split_frames
 
 logger = logging.getLogger(__name__)
 
@@ -441,9 +441,8 @@ class VehicleLink(asyncio.DatagramProtocol):
                     self._out.push(data, addr)
 
     def _encode(self, msg: mav2.MAVLink_message) -> bytes:
-        if self._guard is not None:
-            refresh_outgoing(self._tx.signing, self._wall_clock())
-        return encode(self._tx, msg)
+        unix_s = self._wall_clock() if self._guard is not None else None
+        return pack_frame(self._tx, msg, unix_s=unix_s)
 
     def _address_of(self, system: int, component: int) -> Address:
         """Where (system, component) last wrote from; else that system; else the last peer."""

@@ -44,8 +44,8 @@ from typing import NamedTuple
 
 from pymavlink.dialects.v20 import common as mav2
 
+from gcqap_mission.mavlink.codec import MissionAckMsg, MissionCountMsg
 from gcqap_mission.mission.items import MavCmd, MavFrame, MissionItem, MissionResult, MissionType
-from sim_vehicle.wire import MissionAckMsg, MissionCountMsg
 
 logger = logging.getLogger(__name__)
 

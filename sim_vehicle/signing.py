@@ -21,7 +21,7 @@ therefore reject signed frames more than :data:`FUTURE_SLACK` (one minute, the s
 new-stream rule) ahead of our own clock (verdict FUTURE) and record nothing for them. Frames with a
 wrong signature never change any state, whatever their timestamp.
 
-Outgoing timestamps (:func:`refresh_outgoing`): pymavlink only adds 1 per signed frame, so a
+Outgoing timestamps (:func:`gcqap_mission.mavlink.codec.pack_frame`): pymavlink only adds 1 per signed frame, so a
 timestamp set once at start falls behind the clock by the sender's uptime, and a peer that checks
 new streams against its own clock (pymavlink does) rejects the stream after a minute. Before each
 frame the timestamp is raised to the clock (never lowered: it stays strictly increasing).
@@ -53,16 +53,6 @@ _BLOCK_LEN = mav2.MAVLINK_SIGNATURE_BLOCK_LEN  # link id (1) + timestamp (6) + s
 def signing_timestamp(unix_s: float) -> int:
     """The MAVLink signing timestamp (10 us units since 2015-01-01) for a Unix time."""
     return max(1, int((unix_s - SIGNING_EPOCH_UNIX_S) * TICKS_PER_S))
-
-
-def refresh_outgoing(signing: object, unix_s: float) -> int:
-    """Raise a pymavlink ``MAVLinkSigning``'s outgoing timestamp to ``unix_s`` (never lower it)."""
-    now = signing_timestamp(unix_s)
-    current = int(getattr(signing, "timestamp", 0))
-    if now > current:
-        signing.timestamp = now  # type: ignore[attr-defined]
-        return now
-    return current
 
 
 class Verdict(enum.Enum):
@@ -159,6 +149,5 @@ __all__ = [
     "SIGNING_EPOCH_UNIX_S",
     "SignatureGuard",
     "Verdict",
-    "refresh_outgoing",
     "signing_timestamp",
 ]

@@ -47,9 +47,15 @@ from gcqap_mission.mavlink.codec import (
     GCS_COMPONENT_ID,
     GCS_SYSTEM_ID,
     Codec,
-    Heartbeat,
     Other,
     Signing,
+)
+from gcqap_mission.mavlink.messages import (
+    ExtendedSysState,
+    GlobalPosition,
+    Heartbeat,
+    ItemReached,
+    StatusText,
 )
 from gcqap_mission.mavlink.params import (
     LIMIT_PARAM_GROUPS,
@@ -385,8 +391,11 @@ class MissionClient:
                     self.vehicle_signs = True
                 if isinstance(received.event, Heartbeat):
                     self._heartbeat_seen.set()
-                elif isinstance(received.event, Other):
-                    continue
+                elif isinstance(
+                    received.event,
+                    Other | GlobalPosition | ItemReached | StatusText | ExtendedSysState,
+                ):
+                    continue  # telemetry: the link's reader takes it, not a transfer
                 elif isinstance(received.event, CommandAck | Current):
                     if self._current_inbox is not None:
                         self._current_inbox.put_nowait(received.event)

@@ -1,17 +1,23 @@
 """The only pymavlink importer: protocol events and :class:`MissionItem` <-> MAVLink 2 bytes.
 
-Besides the mission protocol: DO_SET_MISSION_CURRENT out (COMMAND_LONG), COMMAND_ACK and
-MISSION_CURRENT (with its ``mission_id`` extension) in, for setting the current item; and the
-parameter protocol's PARAM_REQUEST_READ / PARAM_REQUEST_LIST out, PARAM_VALUE in
-(:mod:`gcqap_mission.mavlink.params`).
+Besides the mission protocol: commands out (COMMAND_LONG: DO_SET_MISSION_CURRENT and any
+:class:`~gcqap_mission.mavlink.messages.Command`), COMMAND_ACK and MISSION_CURRENT (with its plan-id
+extensions) in; the parameter protocol's PARAM_REQUEST_READ / PARAM_REQUEST_LIST out, PARAM_VALUE
+in (:mod:`gcqap_mission.mavlink.params`); and the vehicle's telemetry in (HEARTBEAT,
+GLOBAL_POSITION_INT, MISSION_ITEM_REACHED, STATUSTEXT, EXTENDED_SYS_STATE:
+:mod:`gcqap_mission.mavlink.messages`). The ground station of the service and the simulated
+vehicles use the same codec, so every MAVLink byte of the project goes through here.
 
 One :class:`Codec` per link owns one ``mav2.MAVLink`` (its sequence number and signing state);
 nothing here touches ``mavutil`` globals or environment variables.
 
 Plan ids: pymavlink 2.4.x's ``common`` dialect predates the ``opaque_id`` extension of
-``MISSION_COUNT`` and ``MISSION_ACK`` (uint32, after ``mission_type``). Extensions follow the base
-payload in XML order and are not covered by CRC_EXTRA, so we append it when packing and read it back
-from the raw frame; peers that do not know the field truncate it away.
+``MISSION_COUNT`` and ``MISSION_ACK`` (uint32, after ``mission_type``) and the ``mission_id``,
+``fence_id``, ``rally_points_id`` extensions of ``MISSION_CURRENT``. Extensions follow the base
+payload in XML order and are not covered by CRC_EXTRA, so :class:`MissionCountMsg`,
+:class:`MissionAckMsg` and :class:`MissionCurrentMsg` append them when packing and
+:func:`opaque_id_of` / :func:`mission_current_ids` read them back from the raw frame; peers that do
+not know the fields truncate them away.
 
 Signing (MAVLink 2, 32-byte key): outgoing frames are signed with the key, our link id and a
 timestamp in 10 us units since 2015-01-01 that follows the wall clock (raised to it before every
@@ -34,10 +40,20 @@ import struct
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 from pymavlink.dialects.v20 import common as mav2
 
 from gcqap_mission.errors import ConfigError
+from gcqap_mission.mavlink.messages import (
+    Command,
+    ExtendedSysState,
+    GlobalPosition,
+    Heartbeat,
+    ItemReached,
+    StatusText,
+    TelemetryEvent,
+)
 from gcqap_mission.mavlink.params import ParamRequestList, ParamRequestRead, ParamValue
 from gcqap_mission.mavlink.protocol import (
     Ack,
@@ -60,6 +76,8 @@ _MAGIC_V2 = 0xFD
 _HEADER_V2 = 10
 _SIGNATURE_LEN = 13
 _U32 = struct.Struct("<I")
+_U32X3 = struct.Struct("<III")
+_STATUSTEXT_LEN = 50  # STATUSTEXT.text: char[50], after the uint8 severity
 _EPOCH_2015_S = 1_420_070_400  # MAVLink signing timestamps count from 2015-01-01 00:00 UTC
 _TICKS_PER_S = 100_000
 FUTURE_SLACK_TICKS = 60 * _TICKS_PER_S  # signed frames further ahead of our clock are dropped
@@ -67,15 +85,6 @@ FUTURE_SLACK_TICKS = 60 * _TICKS_PER_S  # signed frames further ahead of our clo
 GCS_SYSTEM_ID = 255  # conventional ground-station system id
 GCS_COMPONENT_ID = mav2.MAV_COMP_ID_MISSIONPLANNER  # 190, what MAVSDK/QGC use
 AUTOPILOT_COMPONENT_ID = mav2.MAV_COMP_ID_AUTOPILOT1  # 1
-
-
-@dataclass(frozen=True, slots=True, kw_only=True)
-class Heartbeat:
-    """HEARTBEAT (decoded only to see that a vehicle is there)."""
-
-    type: int
-    autopilot: int
-    system_status: int
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -93,7 +102,7 @@ class Received:
     src_component: int
     target_system: int | None
     target_component: int | None
-    event: MissionEvent | CurrentEvent | ParamValue | Heartbeat | Other
+    event: MissionEvent | CurrentEvent | ParamValue | TelemetryEvent | Other
     signed: bool
 
 
@@ -143,12 +152,28 @@ def signing_timestamp_now() -> int:
     return signing_timestamp_at(time.time())
 
 
-class _CountMsg(mav2.MAVLink_mission_count_message):
-    """MISSION_COUNT with the opaque_id extension appended."""
+def message_id(name: str) -> int:
+    """The MAVLink message id of ``name`` (e.g. ``"HEARTBEAT"``: 0; ConfigError if unknown)."""
+    msgid = getattr(mav2, f"MAVLINK_MSG_ID_{name.upper()}", None)
+    if msgid is None:
+        raise ConfigError(f"unknown MAVLink message {name!r}", field="message")
+    return int(msgid)
 
-    def __init__(self, ts: int, tc: int, count: int, mission_type: int, opaque_id: int) -> None:
-        super().__init__(ts, tc, count, mission_type)
+
+class MissionCountMsg(mav2.MAVLink_mission_count_message):
+    """MISSION_COUNT with the ``opaque_id`` extension (the plan id of the counted plan)."""
+
+    def __init__(
+        self,
+        target_system: int,
+        target_component: int,
+        count: int,
+        mission_type: int = 0,
+        opaque_id: int = 0,
+    ) -> None:
+        super().__init__(target_system, target_component, count, mission_type)
         self.opaque_id = opaque_id
+        self._fieldnames = [*mav2.MAVLink_mission_count_message.fieldnames, "opaque_id"]
 
     def pack(self, mav: mav2.MAVLink, force_mavlink1: bool = False) -> bytes:
         base = self.unpacker.pack(
@@ -157,18 +182,103 @@ class _CountMsg(mav2.MAVLink_mission_count_message):
         return self._pack(mav, self.crc_extra, base + _U32.pack(self.opaque_id), force_mavlink1)
 
 
-class _AckMsg(mav2.MAVLink_mission_ack_message):
-    """MISSION_ACK with the opaque_id extension appended."""
+class MissionAckMsg(mav2.MAVLink_mission_ack_message):
+    """MISSION_ACK with the ``opaque_id`` extension (the new plan id on an accepted upload)."""
 
-    def __init__(self, ts: int, tc: int, result: int, mission_type: int, opaque_id: int) -> None:
-        super().__init__(ts, tc, result, mission_type)
+    def __init__(
+        self,
+        target_system: int,
+        target_component: int,
+        type: int,  # noqa: A002 - the MAVLink field name
+        mission_type: int = 0,
+        opaque_id: int = 0,
+    ) -> None:
+        super().__init__(target_system, target_component, type, mission_type)
         self.opaque_id = opaque_id
+        self._fieldnames = [*mav2.MAVLink_mission_ack_message.fieldnames, "opaque_id"]
 
     def pack(self, mav: mav2.MAVLink, force_mavlink1: bool = False) -> bytes:
         base = self.unpacker.pack(
             self.target_system, self.target_component, self.type, self.mission_type
         )
         return self._pack(mav, self.crc_extra, base + _U32.pack(self.opaque_id), force_mavlink1)
+
+
+class MissionCurrentMsg(mav2.MAVLink_mission_current_message):
+    """MISSION_CURRENT with the ``mission_id``, ``fence_id`` and ``rally_points_id`` extensions."""
+
+    def __init__(
+        self,
+        seq: int,
+        total: int = 0,
+        mission_state: int = 0,
+        mission_mode: int = 0,
+        mission_id: int = 0,
+        fence_id: int = 0,
+        rally_points_id: int = 0,
+    ) -> None:
+        super().__init__(seq, total, mission_state, mission_mode)
+        self.mission_id = mission_id
+        self.fence_id = fence_id
+        self.rally_points_id = rally_points_id
+        self._fieldnames = [
+            *mav2.MAVLink_mission_current_message.fieldnames,
+            "mission_id",
+            "fence_id",
+            "rally_points_id",
+        ]
+
+    def pack(self, mav: mav2.MAVLink, force_mavlink1: bool = False) -> bytes:
+        base = self.unpacker.pack(self.seq, self.total, self.mission_state, self.mission_mode)
+        ids = _U32X3.pack(self.mission_id, self.fence_id, self.rally_points_id)
+        return self._pack(mav, self.crc_extra, base + ids, force_mavlink1)
+
+
+class PlanIds(NamedTuple):
+    """The three plan ids a MISSION_CURRENT carries."""
+
+    mission_id: int
+    fence_id: int
+    rally_points_id: int
+
+
+def _payload(frame: bytes, full_len: int) -> bytes:
+    """The payload of a v2 ``frame``, zero-extended to ``full_len`` (MAVLink 2 trims zeros)."""
+    if not frame or frame[0] != _MAGIC_V2:
+        return bytes(full_len)
+    payload = frame[_HEADER_V2 : _HEADER_V2 + frame[1]]
+    return payload + bytes(max(0, full_len - len(payload)))
+
+
+def opaque_id_of(msg: mav2.MAVLink_message) -> int:
+    """The ``opaque_id`` extension of a received MISSION_COUNT or MISSION_ACK (0 if absent)."""
+    if isinstance(msg, MissionCountMsg | MissionAckMsg):
+        return int(msg.opaque_id)
+    base = msg.unpacker.size
+    return int(_U32.unpack_from(_payload(bytes(msg.get_msgbuf()), base + _U32.size), base)[0])
+
+
+def mission_current_ids(msg: mav2.MAVLink_message) -> PlanIds:
+    """The plan-id extensions of a received MISSION_CURRENT (zeros if absent)."""
+    if isinstance(msg, MissionCurrentMsg):
+        return PlanIds(msg.mission_id, msg.fence_id, msg.rally_points_id)
+    base = msg.unpacker.size
+    return PlanIds(*_U32X3.unpack_from(_payload(bytes(msg.get_msgbuf()), base + _U32X3.size), base))
+
+
+def pack_frame(
+    mav: mav2.MAVLink, msg: mav2.MAVLink_message, *, unix_s: float | None = None
+) -> bytes:
+    """``msg`` as one MAVLink 2 frame from ``mav``'s system/component, then ``mav``'s sequence
+    number moved on. With ``unix_s`` (a signing link's wall clock), the outgoing signing timestamp
+    is first raised to it (never lowered: it stays strictly increasing)."""
+    if unix_s is not None:
+        now = signing_timestamp_at(unix_s)
+        if now > mav.signing.timestamp:
+            mav.signing.timestamp = now
+    frame = bytes(msg.pack(mav))
+    mav.seq = (mav.seq + 1) % 256
+    return frame
 
 
 def split_frames(datagram: bytes) -> list[bytes]:
@@ -195,9 +305,20 @@ def split_frames(datagram: bytes) -> list[bytes]:
 
 def _extension_u32(frame: bytes, base_size: int) -> int:
     """The uint32 extension right after a v2 frame's ``base_size``-byte payload (0 if trimmed)."""
-    payload = frame[_HEADER_V2 : _HEADER_V2 + frame[1]]
-    payload = payload + bytes(max(0, base_size + 4 - len(payload)))
-    return int(_U32.unpack_from(payload, base_size)[0])
+    return int(_U32.unpack_from(_payload(frame, base_size + _U32.size), base_size)[0])
+
+
+def _statustext(frame: bytes) -> str:
+    """STATUSTEXT's text, read as UTF-8 from the frame (pymavlink decodes it byte by byte)."""
+    raw = _payload(frame, 1 + _STATUSTEXT_LEN)[1 : 1 + _STATUSTEXT_LEN]
+    return raw.split(b"\x00", 1)[0].decode("utf-8", "replace")
+
+
+def _command_long(
+    ts: int, tc: int, command: int, params: tuple[float, ...], confirmation: int
+) -> mav2.MAVLink_message:
+    p = [*params, *([0.0] * (7 - len(params)))]
+    return mav2.MAVLink_command_long_message(ts, tc, command, confirmation, *p)
 
 
 def item_to_message(
@@ -282,7 +403,7 @@ class Codec:
                 else signing_timestamp_at(wall_clock())
             )
             s.sign_outgoing = True
-            allowed = {getattr(mav2, f"MAVLINK_MSG_ID_{name}") for name in signing.allow_unsigned}
+            allowed = {message_id(name) for name in signing.allow_unsigned}
             s.allow_unsigned_callback = lambda _mav, msg_id: msg_id in allowed
             self._allowed_unsigned = frozenset(allowed)
 
@@ -294,17 +415,12 @@ class Codec:
         return int(self._mav.signing.timestamp) if self._signing is not None else 0
 
     def _pack(self, msg: mav2.MAVLink_message) -> bytes:
-        if self._signing is not None:
-            now = signing_timestamp_at(self._wall_clock())
-            if now > self._mav.signing.timestamp:
-                self._mav.signing.timestamp = now
-        frame = bytes(msg.pack(self._mav))
-        self._mav.seq = (self._mav.seq + 1) % 256
-        return frame
+        unix_s = self._wall_clock() if self._signing is not None else None
+        return pack_frame(self._mav, msg, unix_s=unix_s)
 
     def encode(
         self,
-        event: MissionEvent | SetCurrent | ParamRequestRead | ParamRequestList,
+        event: MissionEvent | SetCurrent | Command | ParamRequestRead | ParamRequestList,
         *,
         target_system: int,
         target_component: int,
@@ -313,14 +429,14 @@ class Codec:
         ts, tc = target_system, target_component
         msg: mav2.MAVLink_message
         if isinstance(event, SetCurrent):
-            msg = mav2.MAVLink_command_long_message(
-                ts, tc, MavCmd.DO_SET_MISSION_CURRENT, event.confirmation, float(event.seq),
-                0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
-            )  # fmt: skip
+            params = (float(event.seq),)  # param2 0: keep the mission's state
+            msg = _command_long(ts, tc, MavCmd.DO_SET_MISSION_CURRENT, params, event.confirmation)
+        elif isinstance(event, Command):
+            msg = _command_long(ts, tc, event.command, event.params, event.confirmation)
         elif isinstance(event, Count):
-            msg = _CountMsg(ts, tc, event.count, event.mission_type, event.opaque_id)
+            msg = MissionCountMsg(ts, tc, event.count, event.mission_type, event.opaque_id)
         elif isinstance(event, Ack):
-            msg = _AckMsg(ts, tc, event.result, event.mission_type, event.opaque_id)
+            msg = MissionAckMsg(ts, tc, event.result, event.mission_type, event.opaque_id)
         elif isinstance(event, ItemInt):
             msg = item_to_message(event.item, target_system=ts, target_component=tc)
         elif isinstance(event, RequestInt):
@@ -396,7 +512,7 @@ class Codec:
 
     def _received(self, msg: mav2.MAVLink_message, frame: bytes, signed: bool) -> Received:
         kind = msg.get_type()
-        event: MissionEvent | CurrentEvent | ParamValue | Heartbeat | Other
+        event: MissionEvent | CurrentEvent | ParamValue | TelemetryEvent | Other
         if kind == "MISSION_COUNT":
             opaque = _extension_u32(frame, msg.unpacker.size)
             event = Count(count=msg.count, mission_type=msg.mission_type, opaque_id=opaque)
@@ -413,17 +529,52 @@ class Codec:
             event = ClearAll(mission_type=msg.mission_type)
         elif kind == "COMMAND_ACK":
             event = CommandAck(command=msg.command, result=msg.result)
-        elif kind == "MISSION_CURRENT":  # its mission_id extension follows what pymavlink knows
-            mission_id = _extension_u32(frame, msg.unpacker.size)
-            event = Current(seq=msg.seq, total=msg.total, mission_id=mission_id)
+        elif kind == "MISSION_CURRENT":  # its plan-id extensions follow what pymavlink knows
+            size = msg.unpacker.size
+            ids = PlanIds(*_U32X3.unpack_from(_payload(frame, size + _U32X3.size), size))
+            event = Current(
+                seq=msg.seq,
+                total=msg.total,
+                mission_state=msg.mission_state,
+                mission_mode=msg.mission_mode,
+                mission_id=ids.mission_id,
+                fence_id=ids.fence_id,
+                rally_points_id=ids.rally_points_id,
+            )
         elif kind == "PARAM_VALUE":  # as sent: the limit parameters are REAL32 on PX4 and ArduPilot
-            event = ParamValue(name=msg.param_id, value=float(msg.param_value),
-                               param_type=msg.param_type, count=msg.param_count,
-                               index=msg.param_index)  # fmt: skip
+            event = ParamValue(
+                name=msg.param_id,
+                value=float(msg.param_value),
+                param_type=msg.param_type,
+                count=msg.param_count,
+                index=msg.param_index,
+            )
         elif kind == "HEARTBEAT":
             event = Heartbeat(
-                type=msg.type, autopilot=msg.autopilot, system_status=msg.system_status
+                type=msg.type,
+                autopilot=msg.autopilot,
+                system_status=msg.system_status,
+                base_mode=msg.base_mode,
+                custom_mode=msg.custom_mode,
             )
+        elif kind == "GLOBAL_POSITION_INT":
+            event = GlobalPosition(
+                time_boot_ms=msg.time_boot_ms,
+                lat_e7=msg.lat,
+                lon_e7=msg.lon,
+                alt_mm=msg.alt,
+                relative_alt_mm=msg.relative_alt,
+                vx_cm_s=msg.vx,
+                vy_cm_s=msg.vy,
+                vz_cm_s=msg.vz,
+                hdg_cdeg=msg.hdg,
+            )
+        elif kind == "MISSION_ITEM_REACHED":
+            event = ItemReached(seq=msg.seq)
+        elif kind == "STATUSTEXT":
+            event = StatusText(severity=msg.severity, text=_statustext(frame))
+        elif kind == "EXTENDED_SYS_STATE":
+            event = ExtendedSysState(vtol_state=msg.vtol_state, landed_state=msg.landed_state)
         else:
             event = Other(name=kind)
         return Received(
@@ -438,16 +589,23 @@ class Codec:
 
 __all__ = [
     "AUTOPILOT_COMPONENT_ID",
+    "FUTURE_SLACK_TICKS",
     "GCS_COMPONENT_ID",
     "GCS_SYSTEM_ID",
     "Codec",
-    "Heartbeat",
+    "MissionAckMsg",
+    "MissionCountMsg",
+    "MissionCurrentMsg",
     "Other",
+    "PlanIds",
     "Received",
-    "FUTURE_SLACK_TICKS",
     "Signing",
     "item_from_message",
     "item_to_message",
+    "message_id",
+    "mission_current_ids",
+    "opaque_id_of",
+    "pack_frame",
     "signing_timestamp_at",
     "signing_timestamp_now",
     "split_frames",

@@ -605,11 +605,22 @@ class CommandAck:
 
 @dataclass(frozen=True, slots=True, kw_only=True)
 class Current:
-    """MISSION_CURRENT: the item the vehicle flies to and the plan id of its mission (0: none)."""
+    """MISSION_CURRENT: the item the vehicle flies to, its plan's state and the plan ids.
+
+    Attributes:
+        seq: The current item.
+        total: The mission's item count (UINT16_MAX: no mission; 0 from vehicles that predate it).
+        mission_state, mission_mode: MISSION_STATE, and 1 when the vehicle flies its mission.
+        mission_id, fence_id, rally_points_id: The plan ids (0: none, or not reported).
+    """
 
     seq: int
     total: int = 0
+    mission_state: int = 0
+    mission_mode: int = 0
     mission_id: int = 0
+    fence_id: int = 0
+    rally_points_id: int = 0
 
 
 CurrentEvent = CommandAck | Current

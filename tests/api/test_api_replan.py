@@ -18,11 +18,11 @@ from test_api_vehicles import register
 from api.demo.processes import free_udp_base_port, sim_vehicles
 from api.events import Event, EventBus
 from gcqap_mission.mavlink.client import ClientOptions, MissionClient, compare_plans
+from gcqap_mission.mavlink.codec import mission_current_ids
 from gcqap_mission.mission.convert import slot_runs
 from gcqap_mission.mission.items import MavCmd, MissionType
 from gcqap_mission.planner import Plan
 from sim_vehicle.gcs import RawGcs
-from sim_vehicle.wire import mission_current_ids
 
 
 async def _plan(client: ApiClient, **changes: Any) -> dict[str, Any]:

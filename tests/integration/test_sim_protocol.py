@@ -12,11 +12,11 @@ import pytest
 from pymavlink.dialects.v20 import common as mav2
 
 from gcqap_mission.errors import MissionTimeout
+from gcqap_mission.mavlink.codec import mission_current_ids, opaque_id_of
 from gcqap_mission.mission.items import MavCmd, MissionItem, MissionResult, MissionType
 from sim_vehicle import RawGcs, SimFleet, VehicleConfig, VehicleLink, wait_until
 from sim_vehicle.autopilot import CAPABILITIES, custom_mode_of
 from sim_vehicle.vehicle import FlightMode
-from sim_vehicle.wire import mission_current_ids, opaque_id_of
 
 pytestmark = pytest.mark.integration
 

@@ -235,7 +235,8 @@ async def serve(
     import asyncio
     import time
 
-    from gcqap_mission.mavlink.codec import Codec, Heartbeat, Other
+    from gcqap_mission.mavlink.codec import Codec, Other
+    from gcqap_mission.mavlink.messages import Heartbeat
 
     codec = Codec(system_id=system_id, component_id=1, signing=signing)
     gcs: tuple[int, int] | None = None

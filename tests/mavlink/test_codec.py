@@ -13,11 +13,18 @@ from pymavlink.dialects.v20 import common as mav2
 from gcqap_mission.errors import ConfigError
 from gcqap_mission.mavlink.codec import (
     Codec,
-    Heartbeat,
     Other,
     Signing,
     signing_timestamp_now,
     split_frames,
+)
+from gcqap_mission.mavlink.messages import (
+    Command,
+    ExtendedSysState,
+    GlobalPosition,
+    Heartbeat,
+    ItemReached,
+    StatusText,
 )
 from gcqap_mission.mavlink.protocol import (
     Ack,
@@ -239,7 +246,8 @@ def test_other_messages_are_reported_by_name_only() -> None:
 
 
 def test_signed_outgoing_timestamp_follows_the_clock_and_stays_monotonic() -> None:
-    from gcqap_mission.mavlink.codec import Heartbeat, Signing, signing_timestamp_at
+    from gcqap_mission.mavlink.codec import Signing, signing_timestamp_at
+    from gcqap_mission.mavlink.messages import Heartbeat
 
     now = [1_800_000_000.0]
     key = bytes(range(32))
@@ -280,3 +288,55 @@ def test_signing_codec_drops_unsigned_frames_of_unknown_message_ids() -> None:
     allowed = Codec(signing=Signing(key=KEY, allow_unsigned=frozenset({"HEARTBEAT"})))
     hb = Codec(system_id=1, component_id=1).heartbeat()
     assert len(allowed.decode(hb)) == 1
+
+
+# --- telemetry and commands ----------------------------------------------------------------
+
+
+def test_telemetry_from_pymavlink_decodes_to_our_records() -> None:
+    peer = mav2.MAVLink(None, srcSystem=1, srcComponent=1)
+    frames = [
+        mav2.MAVLink_heartbeat_message(2, 12, 0x81, 4 << 16 | 4 << 24, 4, 3),
+        mav2.MAVLink_global_position_int_message(
+            1500, 473977420, 85455940, 488000, 20000, -150, 230, 5, 9000
+        ),
+        mav2.MAVLink_mission_item_reached_message(7),
+        mav2.MAVLink_statustext_message(4, "héllo, wörld".encode()),
+        mav2.MAVLink_extended_sys_state_message(0, 2),
+    ]
+    got = [one(Codec(), bytes(m.pack(peer))).event for m in frames]
+    assert got == [
+        Heartbeat(
+            type=2, autopilot=12, system_status=4, base_mode=0x81, custom_mode=4 << 16 | 4 << 24
+        ),
+        GlobalPosition(
+            time_boot_ms=1500,
+            lat_e7=473977420,
+            lon_e7=85455940,
+            alt_mm=488000,
+            relative_alt_mm=20000,
+            vx_cm_s=-150,
+            vy_cm_s=230,
+            vz_cm_s=5,
+            hdg_cdeg=9000,
+        ),
+        ItemReached(seq=7),
+        StatusText(severity=4, text="héllo, wörld"),  # UTF-8, as sent
+        ExtendedSysState(vtol_state=0, landed_state=LandedState.IN_AIR),
+    ]
+
+
+def test_command_long_as_pymavlink_reads_it() -> None:
+    gcs = Codec()
+    frame = gcs.encode(
+        Command(command=MavCmd.DO_SET_MODE, params=(1.0, 4.0, 4.0), confirmation=2),
+        target_system=3,
+        target_component=1,
+    )
+    (msg,) = mav2.MAVLink(None).parse_buffer(frame)
+    assert msg.get_type() == "COMMAND_LONG" and msg.command == mav2.MAV_CMD_DO_SET_MODE
+    params = (msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6, msg.param7)
+    assert params == (1.0, 4.0, 4.0, 0.0, 0.0, 0.0, 0.0)
+    assert (msg.confirmation, msg.target_system, msg.target_component) == (2, 3, 1)
+    with pytest.raises(ConfigError):
+        Command(command=MavCmd.DO_SET_MODE, params=(0.0,) * 8)

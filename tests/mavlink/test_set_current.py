@@ -11,7 +11,7 @@ from pymavlink.dialects.v20 import common as mav2
 
 from gcqap_mission.errors import MissionRejected, MissionTimeout
 from gcqap_mission.mavlink.client import ClientOptions, MissionClient
-from gcqap_mission.mavlink.codec import Codec
+from gcqap_mission.mavlink.codec import Codec, MissionCurrentMsg
 from gcqap_mission.mavlink.protocol import (
     CommandAck,
     Current,
@@ -22,7 +22,6 @@ from gcqap_mission.mission.items import MavCmd, MavFrame, MissionItem, MissionTy
 from sim_vehicle.config import VehicleConfig
 from sim_vehicle.fleet import SimFleet
 from sim_vehicle.vehicle import MissionState
-from sim_vehicle.wire import MissionCurrentMsg
 
 ACK = CommandAck(command=MavCmd.DO_SET_MISSION_CURRENT, result=0)
 
@@ -81,7 +80,15 @@ def test_frames_against_pymavlink() -> None:
     ack = mav2.MAVLink_command_ack_message(224, 2, 0, 0, 255, 190).pack(mav)
     got = [r.event for r in vehicle.decode(bytes(current)) + vehicle.decode(bytes(ack))]
     assert got == [
-        Current(seq=5, total=12, mission_id=0xDEADBEEF),
+        Current(
+            seq=5,
+            total=12,
+            mission_state=3,
+            mission_mode=1,
+            mission_id=0xDEADBEEF,
+            fence_id=7,
+            rally_points_id=8,
+        ),
         CommandAck(command=224, result=2),
     ]
     plain = mav2.MAVLink_mission_current_message(4).pack(mav)  # no extensions: no plan id

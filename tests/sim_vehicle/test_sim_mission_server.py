@@ -7,9 +7,9 @@ import math
 import pytest
 from pymavlink.dialects.v20 import common as mav2
 
+from gcqap_mission.mavlink.codec import opaque_id_of
 from gcqap_mission.mission.items import MavCmd, MavFrame, MissionItem, MissionResult, MissionType
 from sim_vehicle.mission_server import MissionServer, Peer
-from sim_vehicle.wire import opaque_id_of
 
 GCS = Peer(255, 190)
 OTHER_GCS = Peer(254, 190)
