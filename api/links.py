@@ -2,10 +2,12 @@
 
 A :class:`VehicleLink` owns one UDP socket. The library's :class:`MissionClient` runs the mission
 protocol on it (uploads, downloads) and sends the ground station's HEARTBEAT; every datagram it
-receives is also handed to a :class:`~api.telemetry.TelemetryCodec` (a tee on the transport),
-which keeps the vehicle's :class:`VehicleState`: heartbeat age, link up/lost, armed, flight mode,
-position, mission current and reached items, STATUSTEXT, the plan ids it reports. Commands
-(COMMAND_LONG) go out on the same socket and wait for their COMMAND_ACK.
+receives is also decoded by a second library :class:`~gcqap_mission.mavlink.codec.Codec` (a tee
+on the transport; its signatures carry our own link id 1, so their timestamps never collide with
+the mission client's stream) whose telemetry records keep the vehicle's :class:`VehicleState`:
+heartbeat age, link up/lost, armed, flight mode, position, mission current and reached items,
+STATUSTEXT, the plan ids it reports. Commands (COMMAND_LONG) go out through that codec on the same
+socket and wait for their COMMAND_ACK.
 
 A watchdog marks the link lost when no HEARTBEAT came for ``link_timeout_s`` and regained on the
 next one; every change is told to the listener (the service's event stream).
@@ -26,8 +28,18 @@ from typing import Any
 
 from api import telemetry as tm
 from gcqap_mission.mavlink.client import ClientOptions, MissionClient
-from gcqap_mission.mavlink.codec import Signing
+from gcqap_mission.mavlink.codec import AUTOPILOT_COMPONENT_ID, Codec, Received, Signing
+from gcqap_mission.mavlink.messages import (
+    Command,
+    ExtendedSysState,
+    GlobalPosition,
+    Heartbeat,
+    ItemReached,
+    StatusText,
+)
+from gcqap_mission.mavlink.protocol import CommandAck, Current
 from gcqap_mission.mavlink.transport import UdpTransport
+from gcqap_mission.mission.items import MavCmd, MavModeFlag, MavResult
 
 _log = logging.getLogger(__name__)
 
@@ -142,7 +154,9 @@ class VehicleLink:
         self.state = VehicleState()
         self.link_timeout_s = link_timeout_s
         self._listener = listener
-        self._codec = tm.TelemetryCodec(key=signing_key)
+        self._codec = Codec(
+            signing=None if signing_key is None else Signing(key=signing_key, link_id=1)
+        )
         signing = None if signing_key is None else Signing(key=signing_key, link_id=0)
         self._options = ClientOptions(signing=signing, deadline_s=upload_timeout_s)
         self.client: MissionClient | None = None
@@ -196,24 +210,26 @@ class VehicleLink:
         return lambda: self._position_listeners.remove(callback)
 
     def _on_datagram(self, data: bytes) -> None:
-        for msg in self._codec.parse(data):
-            if msg.src_system != self.system_id or msg.src_component != tm.AUTOPILOT_COMPONENT:
+        for received in self._codec.decode(data):
+            if (
+                received.src_system != self.system_id
+                or received.src_component != AUTOPILOT_COMPONENT_ID
+            ):
                 continue
-            self._on_message(msg)
+            self._on_message(received)
 
-    def _on_message(self, msg: tm.Message) -> None:  # noqa: C901 - one branch per message
+    def _on_message(self, msg: Received) -> None:  # noqa: C901 - one branch per message
         s = self.state
-        f = msg.fields
-        if msg.msgid == tm.HEARTBEAT:
-            custom_mode, _type, _autopilot, base_mode, status, _version = f
-            armed = bool(int(base_mode) & tm.MAV_MODE_FLAG_SAFETY_ARMED)  # type: ignore[call-overload]
-            mode = tm.mode_name(int(custom_mode))  # type: ignore[call-overload]
+        event = msg.event
+        if isinstance(event, Heartbeat):
+            armed = bool(event.base_mode & MavModeFlag.SAFETY_ARMED)
+            mode = tm.mode_name(event.custom_mode)
             changed: dict[str, Any] = {}
             if armed != s.armed:
                 changed["armed"] = armed
             if mode != s.mode:
                 changed["mode"] = mode
-            s.armed, s.mode, s.system_status = armed, mode, int(status)  # type: ignore[call-overload]
+            s.armed, s.mode, s.system_status = armed, mode, event.system_status
             s.last_heartbeat, s.last_heartbeat_s = _utc(), time.monotonic()
             if s.link != "up":
                 previous = s.link
@@ -221,16 +237,15 @@ class VehicleLink:
                 self._emit("link_up" if previous == "connecting" else "link_regained", {})
             if changed:
                 self._emit("state", changed)
-        elif msg.msgid == tm.GLOBAL_POSITION_INT:
-            boot_ms, lat, lon, alt, rel, vx, vy, _vz, _hdg = f
+        elif isinstance(event, GlobalPosition):
             pos = Position(
-                lat_deg=int(lat) * 1e-7,  # type: ignore[call-overload]
-                lon_deg=int(lon) * 1e-7,  # type: ignore[call-overload]
-                alt_amsl_m=int(alt) / 1000.0,  # type: ignore[call-overload]
-                relative_alt_m=int(rel) / 1000.0,  # type: ignore[call-overload]
-                ground_speed_m_s=math.hypot(int(vx), int(vy)) / 100.0,  # type: ignore[call-overload]
+                lat_deg=event.lat_e7 * 1e-7,
+                lon_deg=event.lon_e7 * 1e-7,
+                alt_amsl_m=event.alt_mm / 1000.0,
+                relative_alt_m=event.relative_alt_mm / 1000.0,
+                ground_speed_m_s=math.hypot(event.vx_cm_s, event.vy_cm_s) / 100.0,
                 time=_utc(),
-                boot_s=int(boot_ms) / 1000.0,  # type: ignore[call-overload]
+                boot_s=event.time_boot_ms / 1000.0,
                 received_s=time.monotonic(),
             )
             if s.recent and pos.boot_s < s.recent[-1].boot_s:
@@ -239,43 +254,45 @@ class VehicleLink:
             s.recent.append(pos)
             for cb in list(self._position_listeners):
                 cb(pos)
-        elif msg.msgid == tm.MISSION_CURRENT:
-            seq, total, state, _mode, mission_id, fence_id, rally_id = (int(x) for x in f)  # type: ignore[call-overload]
+        elif isinstance(event, Current):
+            seq, total = event.seq, event.total
             if total == tm.NO_MISSION_TOTAL:
                 total = 0  # the vehicle holds no mission: none of its items, not 65535 of them
             if seq != s.mission_seq:
                 self._emit("mission_current", {"seq": seq, "total": total})
-            s.mission_seq, s.mission_total, s.mission_state = seq, total, state
+            s.mission_seq, s.mission_total, s.mission_state = seq, total, event.mission_state
             s.reported_at_s = time.monotonic()
-            if mission_id or fence_id or rally_id:
-                s.reported_ids = {"mission": mission_id, "fence": fence_id, "rally": rally_id}
-            else:
-                s.reported_ids = None
-        elif msg.msgid == tm.MISSION_ITEM_REACHED:
-            seq = int(f[0])  # type: ignore[call-overload]
-            s.reached.append((seq, _utc(), s.vehicle_time_s()))
-            self._emit("item_reached", {"seq": seq})
-        elif msg.msgid == tm.STATUSTEXT:
-            severity, raw = int(f[0]), bytes(f[1])  # type: ignore[call-overload, arg-type]
-            text = raw.split(b"\x00", 1)[0].decode("utf-8", "replace")
-            s.statustext.append((_utc(), severity, text))
-            self._emit("statustext", {"severity": severity, "text": text})
-        elif msg.msgid == tm.EXTENDED_SYS_STATE:
-            landed = tm.LANDED_STATES.get(int(f[1]), "undefined")  # type: ignore[call-overload]
+            ids = {
+                "mission": event.mission_id,
+                "fence": event.fence_id,
+                "rally": event.rally_points_id,
+            }
+            s.reported_ids = ids if any(ids.values()) else None
+        elif isinstance(event, ItemReached):
+            s.reached.append((event.seq, _utc(), s.vehicle_time_s()))
+            self._emit("item_reached", {"seq": event.seq})
+        elif isinstance(event, StatusText):
+            s.statustext.append((_utc(), event.severity, event.text))
+            self._emit("statustext", {"severity": event.severity, "text": event.text})
+        elif isinstance(event, ExtendedSysState):
+            landed = tm.landed_state_name(event.landed_state)
             if landed != s.landed_state:
                 s.landed_state = landed
                 self._emit("state", {"landed_state": landed})
-        elif msg.msgid == tm.COMMAND_ACK:
-            command, result = int(f[0]), int(f[1])  # type: ignore[call-overload]
-            fut = self._acks.get(command)
-            if fut is not None and not fut.done() and result != 5:  # 5: in progress
-                fut.set_result(result)
+        elif isinstance(event, CommandAck):
+            fut = self._acks.get(event.command)
+            if fut is not None and not fut.done() and event.result != MavResult.IN_PROGRESS:
+                fut.set_result(event.result)
 
     # --- commands ------------------------------------------------------------------------------
     async def command(
-        self, command: int, params: tuple[float, ...] = (), *, timeout_s: float = 1.0,
+        self,
+        command: int,
+        params: tuple[float, ...] = (),
+        *,
+        timeout_s: float = 1.0,
         attempts: int = 3,
-    ) -> CommandResult:  # fmt: skip
+    ) -> CommandResult:
         """Send COMMAND_LONG and wait for its COMMAND_ACK (resent with confirmation + 1)."""
         if self._transport is None:
             return CommandResult(command, False, "link closed")
@@ -285,8 +302,10 @@ class VehicleLink:
             self._acks[command] = fut
             try:
                 self._transport.send(
-                    self._codec.command_long(
-                        self.system_id, command, params, confirmation=confirmation
+                    self._codec.encode(
+                        Command(command=command, params=params, confirmation=confirmation),
+                        target_system=self.system_id,
+                        target_component=AUTOPILOT_COMPONENT_ID,
                     )
                 )
             except OSError as exc:
@@ -297,16 +316,14 @@ class VehicleLink:
                 continue
             finally:
                 self._acks.pop(command, None)
-            name = tm.MAV_RESULTS.get(result, str(result))
-            return CommandResult(command, result == 0, name)
+            return CommandResult(command, result == MavResult.ACCEPTED, tm.result_name(result))
         return CommandResult(command, False, "timeout")
 
     async def set_mode(self, sub_mode: str) -> CommandResult:
+        base_mode = float(MavModeFlag.CUSTOM_MODE_ENABLED)
         return await self.command(
-            tm.MAV_CMD_DO_SET_MODE,
-            (float(tm.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED), float(tm.PX4_AUTO),
-             float(tm.PX4_SUB_OF[sub_mode])),
-        )  # fmt: skip
+            MavCmd.DO_SET_MODE, (base_mode, float(tm.PX4_AUTO), float(tm.PX4_SUB_OF[sub_mode]))
+        )
 
 
 __all__ = ["CommandResult", "LinkListener", "Position", "VehicleLink", "VehicleState"]

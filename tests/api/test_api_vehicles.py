@@ -118,15 +118,17 @@ async def test_register_link_state_upload_and_in_sync(
 async def test_in_sync_by_download_when_the_vehicle_reports_no_ids(
     client: ApiClient, vehicle_urls: list[str], monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    from api import telemetry as tm
+    from dataclasses import replace
+
+    from gcqap_mission.mavlink.codec import Received
+    from gcqap_mission.mavlink.protocol import Current
 
     original = links.VehicleLink._on_message
 
-    def without_ids(self: links.VehicleLink, msg: tm.Message) -> None:
-        if msg.msgid == tm.MISSION_CURRENT:  # as a vehicle that predates the id extensions
-            msg = tm.Message(
-                msg.msgid, msg.src_system, msg.src_component, (*msg.fields[:4], 0, 0, 0)
-            )
+    def without_ids(self: links.VehicleLink, msg: Received) -> None:
+        if isinstance(msg.event, Current):  # as a vehicle that predates the id extensions
+            no_ids = replace(msg.event, mission_id=0, fence_id=0, rally_points_id=0)
+            msg = replace(msg, event=no_ids)
         original(self, msg)
 
     monkeypatch.setattr(links.VehicleLink, "_on_message", without_ids)

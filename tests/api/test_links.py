@@ -6,6 +6,8 @@ from typing import Any
 
 from api import links
 from api import telemetry as tm
+from gcqap_mission.mavlink.codec import AUTOPILOT_COMPONENT_ID, Received
+from gcqap_mission.mavlink.protocol import Current
 
 
 def _link(events: list[tuple[str, dict[str, Any]]]) -> links.VehicleLink:
@@ -21,8 +23,15 @@ def _link(events: list[tuple[str, dict[str, Any]]]) -> links.VehicleLink:
     )
 
 
-def _mission_current(seq: int, total: int) -> tm.Message:
-    return tm.Message(tm.MISSION_CURRENT, 1, tm.AUTOPILOT_COMPONENT, (seq, total, 0, 0, 0, 0, 0))
+def _mission_current(seq: int, total: int) -> Received:
+    return Received(
+        src_system=1,
+        src_component=AUTOPILOT_COMPONENT_ID,
+        target_system=None,
+        target_component=None,
+        event=Current(seq=seq, total=total),
+        signed=False,
+    )
 
 
 def test_no_mission_sentinel_reads_as_no_items() -> None:
