@@ -8,7 +8,8 @@ whose ``target_component`` is neither 1 nor 0, are ignored (a MAVSDK instance se
 every vehicle). Each message goes out in its own datagram, encoded with the link's own
 ``mav2.MAVLink`` (component 1; signed when a key is set).
 
-Incoming frames are checked by :class:`~sim_vehicle.signing.SignatureGuard` when signing is on,
+Incoming frames are checked by the library's :class:`~gcqap_mission.mavlink.signing.SignatureGuard`
+when signing is on,
 then decoded by a second, key-less ``mav2.MAVLink`` (so pymavlink's own signature check, which can
 be blocked by forgeries, never runs). The outgoing signing timestamp follows the wall clock (it is
 raised to it before every frame, never lowered).
@@ -37,13 +38,13 @@ from typing import Any, cast
 from pymavlink.dialects.v20 import common as mav2
 
 from gcqap_mission.errors import LinkError
-from gcqap_mission.mavlink.codec import pack_frame, split_frames
+from gcqap_mission.mavlink.codec import message_id, pack_frame, split_frames
+from gcqap_mission.mavlink.signing import SignatureGuard, signing_timestamp_at
 from gcqap_mission.mission.items import MissionItem
 from sim_vehicle.autopilot import COMPONENT_ID, SimAutopilot
 from sim_vehicle.config import VehicleConfig
 from sim_vehicle.faults import Fate, FaultInjector, injectors
 from sim_vehicle.mission_server import Peer
-from sim_vehicle.signing import SignatureGuard, signing_timestamp
 from sim_vehicle.store import VehicleState, load_state, save_state
 from sim_vehicle.vehicle import FlightMode, LogEntry, MissionState, Position
 
@@ -69,16 +70,6 @@ _REPLAY_HARMLESS = frozenset(
     }
 )
 STATE_SAVE_PERIOD_S = 1.0
-
-
-def _msg_ids(names: frozenset[str]) -> frozenset[int]:
-    ids = set()
-    for name in names:
-        msgid = getattr(mav2, f"MAVLINK_MSG_ID_{name.upper()}", None)
-        if msgid is None:
-            raise ValueError(f"unknown MAVLink message {name!r}")
-        ids.add(int(msgid))
-    return frozenset(ids)
 
 
 def _frame_msgid(frame: bytes) -> int:
@@ -189,9 +180,11 @@ class VehicleLink(asyncio.DatagramProtocol):
             self._tx.signing.secret_key = config.signing_key
             self._tx.signing.sign_outgoing = True
             self._tx.signing.link_id = config.signing_link_id
-            self._tx.signing.timestamp = signing_timestamp(wall_clock())
+            self._tx.signing.timestamp = signing_timestamp_at(wall_clock())
             self._guard = SignatureGuard(
-                config.signing_key, allow_ids=_msg_ids(config.allow_unsigned), wall_clock=wall_clock
+                config.signing_key,
+                allow_ids=frozenset(message_id(n) for n in config.allow_unsigned),
+                wall_clock=wall_clock,
             )
         self._saved_version = 0
         self._saved_at = -float("inf")

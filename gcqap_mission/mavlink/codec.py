@@ -19,27 +19,27 @@ payload in XML order and are not covered by CRC_EXTRA, so :class:`MissionCountMs
 :func:`opaque_id_of` / :func:`mission_current_ids` read them back from the raw frame; peers that do
 not know the fields truncate them away.
 
-Signing (MAVLink 2, 32-byte key): outgoing frames are signed with the key, our link id and a
-timestamp in 10 us units since 2015-01-01 that follows the wall clock (raised to it before every
-frame, never lowered, so it stays strictly increasing; a timestamp that only counted frames would
-fall behind by the link's uptime and peers would drop the stream as stale after a minute).
-Incoming frames must carry a valid signature unless their message name is in ``allow_unsigned``.
-The signature is checked here *before* pymavlink sees the frame: pymavlink records a stream's
-timestamp before it compares the signature, so one forged frame with a far-future timestamp would
-otherwise block that stream. A correctly signed frame more than :data:`FUTURE_SLACK_TICKS` (one
-minute) ahead of our clock is dropped too: pymavlink would make it the stream's floor and move our
-own outgoing timestamp there.
+Signing (MAVLink 2, 32-byte key; :mod:`gcqap_mission.mavlink.signing`): outgoing frames are
+signed with the key, our link id and a timestamp in 10 us units since 2015-01-01 that follows the
+wall clock (raised to it before every frame, never lowered, so it stays strictly increasing; a
+timestamp that only counted frames would fall behind by the link's uptime and peers would drop the
+stream as stale after a minute). Incoming frames must carry a valid, fresh signature unless their
+message name is in ``allow_unsigned`` and they come unsigned. The signature is checked by the
+:class:`~gcqap_mission.mavlink.signing.SignatureGuard` the simulated vehicles use too, *before*
+pymavlink sees the frame (it parses with a key-less ``mav2.MAVLink``): pymavlink records a
+stream's timestamp before it compares the signature, so one forged frame with a far-future
+timestamp would otherwise block that stream; a correctly signed frame more than
+:data:`~gcqap_mission.mavlink.signing.FUTURE_SLACK_TICKS` (one minute) ahead of our clock is
+dropped too, or it would become the stream's floor.
 """
 
 from __future__ import annotations
 
-import hashlib
-import hmac
 import logging
 import struct
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import NamedTuple
 
 from pymavlink.dialects.v20 import common as mav2
@@ -68,19 +68,24 @@ from gcqap_mission.mavlink.protocol import (
     RequestList,
     SetCurrent,
 )
+from gcqap_mission.mavlink.signing import (
+    FUTURE_SLACK_TICKS,
+    MAGIC_V2,
+    SIGNATURE_BLOCK_LEN,
+    SignatureGuard,
+    Signing,
+    Verdict,
+    signing_timestamp_at,
+    signing_timestamp_now,
+)
 from gcqap_mission.mission.items import MavCmd, MissionItem
 
 _log = logging.getLogger(__name__)
 
-_MAGIC_V2 = 0xFD
 _HEADER_V2 = 10
-_SIGNATURE_LEN = 13
 _U32 = struct.Struct("<I")
 _U32X3 = struct.Struct("<III")
 _STATUSTEXT_LEN = 50  # STATUSTEXT.text: char[50], after the uint8 severity
-_EPOCH_2015_S = 1_420_070_400  # MAVLink signing timestamps count from 2015-01-01 00:00 UTC
-_TICKS_PER_S = 100_000
-FUTURE_SLACK_TICKS = 60 * _TICKS_PER_S  # signed frames further ahead of our clock are dropped
 
 GCS_SYSTEM_ID = 255  # conventional ground-station system id
 GCS_COMPONENT_ID = mav2.MAV_COMP_ID_MISSIONPLANNER  # 190, what MAVSDK/QGC use
@@ -104,52 +109,6 @@ class Received:
     target_component: int | None
     event: MissionEvent | CurrentEvent | ParamValue | TelemetryEvent | Other
     signed: bool
-
-
-@dataclass(frozen=True, slots=True, kw_only=True)
-class Signing:
-    """MAVLink 2 signing settings of one link.
-
-    Attributes:
-        key: The 32-byte secret key.
-        link_id: Our link id in outgoing signatures (0..255).
-        initial_timestamp: Floor of the outgoing timestamps (10 us units since 2015), e.g. the
-            last one used before a restart; None = the clock alone. Each frame carries
-            ``max(clock, previous + 1)``.
-        allow_unsigned: Message names accepted unsigned (e.g. ``{"HEARTBEAT"}``); none by default.
-    """
-
-    key: bytes
-    link_id: int = 0
-    initial_timestamp: int | None = None
-    allow_unsigned: frozenset[str] = field(default_factory=frozenset)
-
-    def __post_init__(self) -> None:
-        if len(self.key) != 32:
-            raise ConfigError("signing key must be 32 bytes (64 hex digits)", field="signing_key")
-        if not 0 <= self.link_id <= 255:
-            raise ConfigError("link id must be 0..255", field="link_id")
-
-    @classmethod
-    def from_hex(cls, text: str, **kwargs: object) -> Signing:
-        """A key given as 64 hex digits (ConfigError otherwise)."""
-        try:
-            key = bytes.fromhex(text)
-        except ValueError as exc:
-            raise ConfigError("signing key is not hex", field="--signing-key") from exc
-        if len(key) != 32:
-            raise ConfigError("signing key must be 64 hex digits", field="--signing-key")
-        return cls(key=key, **kwargs)  # type: ignore[arg-type]
-
-
-def signing_timestamp_at(unix_s: float) -> int:
-    """The MAVLink signing timestamp (10 us units since 2015-01-01 UTC) of a Unix time."""
-    return max(1, int((unix_s - _EPOCH_2015_S) * _TICKS_PER_S))
-
-
-def signing_timestamp_now() -> int:
-    """The current MAVLink signing timestamp (10 us units since 2015-01-01 UTC)."""
-    return signing_timestamp_at(time.time())
 
 
 def message_id(name: str) -> int:
@@ -244,7 +203,7 @@ class PlanIds(NamedTuple):
 
 def _payload(frame: bytes, full_len: int) -> bytes:
     """The payload of a v2 ``frame``, zero-extended to ``full_len`` (MAVLink 2 trims zeros)."""
-    if not frame or frame[0] != _MAGIC_V2:
+    if not frame or frame[0] != MAGIC_V2:
         return bytes(full_len)
     payload = frame[_HEADER_V2 : _HEADER_V2 + frame[1]]
     return payload + bytes(max(0, full_len - len(payload)))
@@ -287,11 +246,11 @@ def split_frames(datagram: bytes) -> list[bytes]:
     i = 0
     while i + 2 <= len(datagram):
         magic = datagram[i]
-        if magic == _MAGIC_V2:
+        if magic == MAGIC_V2:
             if i + _HEADER_V2 > len(datagram):
                 break
             signed = datagram[i + 2] & mav2.MAVLINK_IFLAG_SIGNED
-            size = _HEADER_V2 + datagram[i + 1] + 2 + (_SIGNATURE_LEN if signed else 0)
+            size = _HEADER_V2 + datagram[i + 1] + 2 + (SIGNATURE_BLOCK_LEN if signed else 0)
         elif magic == mav2.PROTOCOL_MARKER_V1:
             size = 6 + datagram[i + 1] + 2
         else:
@@ -388,9 +347,11 @@ class Codec:
         self.system_id = system_id
         self.component_id = component_id
         self._mav = mav2.MAVLink(None, srcSystem=system_id, srcComponent=component_id)
-        self._mav.robust_parsing = True
+        # Frames are parsed without a key: the guard has judged their signatures already.
+        self._rx = mav2.MAVLink(None)
+        self._rx.robust_parsing = True
         self._signing = signing
-        self._allowed_unsigned: frozenset[int] = frozenset()
+        self._guard: SignatureGuard | None = None
         self._wall_clock = wall_clock
         self.rejected = 0  # frames dropped: bad or missing signature, MAVLink 1, undecodable
         if signing is not None:
@@ -403,9 +364,8 @@ class Codec:
                 else signing_timestamp_at(wall_clock())
             )
             s.sign_outgoing = True
-            allowed = {message_id(name) for name in signing.allow_unsigned}
-            s.allow_unsigned_callback = lambda _mav, msg_id: msg_id in allowed
-            self._allowed_unsigned = frozenset(allowed)
+            allowed = frozenset(message_id(name) for name in signing.allow_unsigned)
+            self._guard = SignatureGuard(signing.key, allow_ids=allowed, wall_clock=wall_clock)
 
     # --- encoding -------------------------------------------------------------------------
 
@@ -463,44 +423,34 @@ class Codec:
 
     # --- decoding -------------------------------------------------------------------------
 
-    def _signature_ok(self, frame: bytes) -> bool:
-        assert self._signing is not None
-        digest = hashlib.sha256(self._signing.key + frame[:-6]).digest()[:6]
-        return hmac.compare_digest(digest, frame[-6:])
-
-    def _too_far_ahead(self, frame: bytes) -> bool:
-        timestamp = int.from_bytes(frame[-12:-6], "little")
-        return timestamp > signing_timestamp_at(self._wall_clock()) + FUTURE_SLACK_TICKS
+    def _accepts(self, frame: bytes, *, signed: bool) -> bool:
+        """Whether the guard lets ``frame`` through: a good, fresh signature, or none at all on
+        a message of the allow-list (a signed frame must carry a good one: a forgery of an
+        allowed message is still a forgery)."""
+        if self._guard is None:
+            return True
+        verdict = self._guard.check(frame)
+        return verdict is Verdict.SIGNED or (verdict is Verdict.ALLOWED and not signed)
 
     def decode(self, datagram: bytes) -> list[Received]:
         """The messages in ``datagram``: mission events, heartbeats, and :class:`Other` for the rest.
 
         Dropped (and counted in :attr:`rejected`): MAVLink 1 frames (they lose mission_type), frames
-        with a bad CRC, and, with signing on, unsigned or wrongly signed frames.
+        with a bad CRC, and, with signing on, unsigned, wrongly signed, replayed or far-future
+        frames (pymavlink passes unsigned frames of unknown message ids through even with a key,
+        "UNKNOWN_n": the guard does not, or a stranger could make a silent vehicle look alive).
         """
         out: list[Received] = []
         for frame in split_frames(datagram):
-            if frame[0] != _MAGIC_V2:
+            if frame[0] != MAGIC_V2:
                 self.rejected += 1
                 continue
             signed = bool(frame[2] & mav2.MAVLINK_IFLAG_SIGNED)
-            if (
-                self._signing is not None
-                and not signed
-                and frame[7] | frame[8] << 8 | frame[9] << 16 not in self._allowed_unsigned
-            ):
-                # pymavlink passes unsigned frames of unknown message ids through even with a
-                # key ("UNKNOWN_n"): a stranger could make a silent vehicle look alive.
+            if not self._accepts(frame, signed=signed):
                 self.rejected += 1
                 continue
-            if self._signing is not None and signed and not self._signature_ok(frame):
-                self.rejected += 1  # never let a forged frame move a stream's timestamp
-                continue
-            if self._signing is not None and signed and self._too_far_ahead(frame):
-                self.rejected += 1  # nor a right-keyed one from a clock far ahead of ours
-                continue
             try:
-                msgs = self._mav.parse_buffer(frame) or []
+                msgs = self._rx.parse_buffer(frame) or []
             except mav2.MAVError:
                 msgs = []
             for msg in msgs:

@@ -11,9 +11,9 @@ import pytest
 from pymavlink.dialects.v20 import common as mav2
 
 from gcqap_mission.errors import MissionTimeout
+from gcqap_mission.mavlink.signing import SignatureGuard, Verdict, signing_timestamp_at
 from gcqap_mission.mission.items import MissionType
 from sim_vehicle import RawGcs, SimFleet, VehicleConfig, VehicleLink, wait_until
-from sim_vehicle.signing import SignatureGuard, Verdict, signing_timestamp
 
 pytestmark = pytest.mark.integration
 
@@ -92,7 +92,7 @@ def test_forged_packet_cannot_block_the_legitimate_stream(vehicle: VehicleLink) 
         real = bytearray(_arm(gcs, 0.0))
         assert _acked(gcs)
         forged = bytearray(real)
-        future = signing_timestamp(4_000_000_000.0)  # year 2096
+        future = signing_timestamp_at(4_000_000_000.0)  # year 2096
         forged[-12:-6] = future.to_bytes(6, "little")
         forged[-6:] = os.urandom(6)
         gcs.send_raw(bytes(forged))
@@ -123,9 +123,9 @@ def test_guard_rules_offline() -> None:
     tx = mav2.MAVLink(None, srcSystem=200, srcComponent=190)
     tx.signing.secret_key, tx.signing.sign_outgoing = KEY, True
     msg = mav2.MAVLink_command_long_message(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0)
-    tx.signing.timestamp = signing_timestamp(now - 120)  # two minutes old: a stale new stream
+    tx.signing.timestamp = signing_timestamp_at(now - 120)  # two minutes old: a stale new stream
     assert guard.check(msg.pack(tx)) is Verdict.STALE
-    tx.signing.timestamp = signing_timestamp(now)
+    tx.signing.timestamp = signing_timestamp_at(now)
     good = msg.pack(tx)
     assert guard.check(good) is Verdict.SIGNED
     assert guard.check(good) is Verdict.REPLAY
@@ -143,16 +143,16 @@ def test_forgery_blocks_pymavlinks_own_check_but_not_the_guard() -> None:
     now = 1_800_000_000.0
     tx = mav2.MAVLink(None, srcSystem=200, srcComponent=190)
     tx.signing.secret_key, tx.signing.sign_outgoing, tx.signing.link_id = KEY, True, 2
-    tx.signing.timestamp = signing_timestamp(now)
+    tx.signing.timestamp = signing_timestamp_at(now)
     msg = mav2.MAVLink_command_long_message(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0)
     genuine = msg.pack(tx)
     forged = bytearray(genuine)
-    forged[-12:-6] = signing_timestamp(now + 3600).to_bytes(6, "little")
+    forged[-12:-6] = signing_timestamp_at(now + 3600).to_bytes(6, "little")
     forged[-6:] = bytes(6)
 
     rx = mav2.MAVLink(None)
     rx.signing.secret_key = KEY
-    rx.signing.timestamp = signing_timestamp(now)
+    rx.signing.timestamp = signing_timestamp_at(now)
     with pytest.raises(mav2.MAVError):
         rx.decode(bytearray(forged))
     with pytest.raises(mav2.MAVError):  # blocked: the genuine packet is refused

@@ -13,9 +13,14 @@ from pymavlink.dialects.v20 import common as mav2
 
 from gcqap_mission.mavlink.client import ClientOptions, MissionClient
 from gcqap_mission.mavlink.codec import Signing
+from gcqap_mission.mavlink.signing import (
+    FUTURE_SLACK_TICKS,
+    SignatureGuard,
+    Verdict,
+    signing_timestamp_at,
+)
 from gcqap_mission.mission.items import MissionItem, MissionType
 from sim_vehicle import RawGcs, SimFleet, VehicleConfig, wait_until
-from sim_vehicle.signing import FUTURE_SLACK, SignatureGuard, Verdict, signing_timestamp
 
 pytestmark = [pytest.mark.integration, pytest.mark.timeout(60)]
 
@@ -119,7 +124,7 @@ def _signed(key: bytes, timestamp: int, link_id: int = 2) -> bytes:
 def test_far_future_timestamps_lock_nobody_out() -> None:
     now_s = 1_800_000_000.0
     guard = SignatureGuard(KEY, allow_ids=HEARTBEAT, wall_clock=lambda: now_s)
-    now = signing_timestamp(now_s)
+    now = signing_timestamp_at(now_s)
     far = now + 3600 * 100_000
     # Forged (wrong key) and right-keyed frames a year / an hour ahead change nothing...
     assert guard.check(_signed(hashlib.sha256(b"x").digest(), far + 10**12)) is (
@@ -132,7 +137,7 @@ def test_far_future_timestamps_lock_nobody_out() -> None:
     # and a new stream a few seconds old is not "stale".
     assert guard.check(_signed(KEY, now - 500_000, link_id=9)) is Verdict.SIGNED
     # Within the slack a leading clock is tolerated.
-    assert guard.check(_signed(KEY, now + FUTURE_SLACK - 1, link_id=4)) is Verdict.SIGNED
+    assert guard.check(_signed(KEY, now + FUTURE_SLACK_TICKS - 1, link_id=4)) is Verdict.SIGNED
 
 
 def test_outgoing_timestamp_follows_the_clock_and_never_goes_back(tmp_path: Path) -> None:
@@ -147,9 +152,9 @@ def test_outgoing_timestamp_follows_the_clock_and_never_goes_back(tmp_path: Path
                 return int.from_bytes(bytes(msg.get_msgbuf())[-12:-6], "little")
 
             first = stamp()
-            assert abs(first - signing_timestamp(time.time())) < 5 * 100_000
+            assert abs(first - signing_timestamp_at(time.time())) < 5 * 100_000
             clock.offset_s = 3600.0  # an hour later
             later = stamp()
-            assert later >= signing_timestamp(time.time() + 3600.0) - 5 * 100_000
+            assert later >= signing_timestamp_at(time.time() + 3600.0) - 5 * 100_000
             clock.offset_s = -3600.0  # the clock steps back: the timestamp does not
             assert stamp() > later

@@ -340,3 +340,11 @@ def test_command_long_as_pymavlink_reads_it() -> None:
     assert (msg.confirmation, msg.target_system, msg.target_component) == (2, 3, 1)
     with pytest.raises(ConfigError):
         Command(command=MavCmd.DO_SET_MODE, params=(0.0,) * 8)
+
+
+def test_allow_unsigned_takes_unsigned_frames_only_not_forged_ones() -> None:
+    allowed = Codec(signing=Signing(key=KEY, allow_unsigned=frozenset({"MISSION_ACK"})))
+    forged = bytes(mav2.MAVLink_mission_ack_message(255, 190, 0, 0).pack(pymavlink_peer(OTHER_KEY)))
+    assert allowed.decode(forged) == [] and allowed.rejected == 1
+    good = bytes(mav2.MAVLink_mission_ack_message(255, 190, 0, 0).pack(pymavlink_peer(KEY)))
+    assert one(allowed, good).signed

@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 from pymavlink.dialects.v20 import common as mav2
 
 from gcqap_mission.mavlink.codec import Codec, Signing, split_frames
-from sim_vehicle.signing import SignatureGuard
+from gcqap_mission.mavlink.signing import SignatureGuard
 from soak.__main__ import main
 from soak.fuzz import KINDS, MSG_IDS, FrameMaker, raw_v2
 from soak.report import Row, format_rows, percentile
