@@ -36,7 +36,7 @@ from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import common as mav2
 
-from gcqap_mission.mavlink.codec import MissionCurrentMsg
+from gcqap_mission.mavlink.codec import AUTOPILOT_COMPONENT_ID, MissionCurrentMsg
 from gcqap_mission.mission.items import MavCmd, MissionItem, MissionType
 from sim_vehicle.config import VehicleConfig
 from sim_vehicle.mission_server import MissionServer, Peer
@@ -44,7 +44,7 @@ from sim_vehicle.vehicle import FlightMode, ItemReached, SimVehicle, StatusText
 
 logger = logging.getLogger(__name__)
 
-COMPONENT_ID = mav2.MAV_COMP_ID_AUTOPILOT1  # MAVSDK only takes an autopilot on component 1
+COMPONENT_ID = AUTOPILOT_COMPONENT_ID  # MAVSDK only takes an autopilot on component 1
 
 PX4_MAIN_MODE_AUTO = 4
 PX4_SUB_MODE: dict[FlightMode, int] = {
