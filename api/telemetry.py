@@ -10,14 +10,15 @@ into a vehicle's state with the names below.
 from __future__ import annotations
 
 from gcqap_mission.mavlink.codec import AUTOPILOT_COMPONENT_ID, message_id
+from gcqap_mission.mavlink.messages import PX4_MAIN_MODE_AUTO, Px4AutoMode, px4_auto_mode
 from gcqap_mission.mission.items import LandedState, MavCmd, MavResult
 
 NO_MISSION_TOTAL = 0xFFFF  # MISSION_CURRENT.total (UINT16_MAX): no mission on the vehicle
 
-#: PX4's custom_mode convention (main mode << 16 | sub mode << 24), what the simulated vehicles
-#: and PX4 report: AUTO (4) with sub modes.
-PX4_AUTO = 4
-PX4_AUTO_SUB = {2: "takeoff", 3: "hold", 4: "mission", 5: "rtl", 6: "land"}
+#: PX4's custom_mode convention (the library's :class:`Px4AutoMode`), what the simulated vehicles
+#: and PX4 report: AUTO (4) with sub modes, named as the service reports them.
+PX4_AUTO = PX4_MAIN_MODE_AUTO
+PX4_AUTO_SUB = {int(m): m.name.lower() for m in Px4AutoMode}
 PX4_SUB_OF = {name: sub for sub, name in PX4_AUTO_SUB.items()}
 
 # The commands and the message api.flights asks for by these names (the numbers are MavCmd's).
@@ -32,10 +33,8 @@ MAV_CMD_COMPONENT_ARM_DISARM = MavCmd.COMPONENT_ARM_DISARM
 
 def mode_name(custom_mode: int) -> str:
     """``"mission"``, ``"rtl"``, ... for PX4's AUTO sub modes; ``"custom 0x..."`` otherwise."""
-    main, sub = (custom_mode >> 16) & 0xFF, (custom_mode >> 24) & 0xFF
-    if main == PX4_AUTO and sub in PX4_AUTO_SUB:
-        return PX4_AUTO_SUB[sub]
-    return f"custom {custom_mode:#x}"
+    mode = px4_auto_mode(custom_mode)
+    return f"custom {custom_mode:#x}" if mode is None else mode.name.lower()
 
 
 def landed_state_name(landed_state: int) -> str:

@@ -37,6 +37,11 @@ from dataclasses import dataclass
 from pymavlink.dialects.v20 import common as mav2
 
 from gcqap_mission.mavlink.codec import AUTOPILOT_COMPONENT_ID, MissionCurrentMsg
+from gcqap_mission.mavlink.messages import (
+    Px4AutoMode,
+    px4_auto_mode,
+    px4_custom_mode,
+)
 from gcqap_mission.mission.items import MavCmd, MissionItem, MissionType
 from sim_vehicle.config import VehicleConfig
 from sim_vehicle.mission_server import MissionServer, Peer
@@ -46,13 +51,12 @@ logger = logging.getLogger(__name__)
 
 COMPONENT_ID = AUTOPILOT_COMPONENT_ID  # MAVSDK only takes an autopilot on component 1
 
-PX4_MAIN_MODE_AUTO = 4
-PX4_SUB_MODE: dict[FlightMode, int] = {
-    FlightMode.TAKEOFF: 2,
-    FlightMode.HOLD: 3,
-    FlightMode.MISSION: 4,
-    FlightMode.RTL: 5,
-    FlightMode.LAND: 6,
+PX4_SUB_MODE: dict[FlightMode, Px4AutoMode] = {
+    FlightMode.TAKEOFF: Px4AutoMode.TAKEOFF,
+    FlightMode.HOLD: Px4AutoMode.HOLD,
+    FlightMode.MISSION: Px4AutoMode.MISSION,
+    FlightMode.RTL: Px4AutoMode.RTL,
+    FlightMode.LAND: Px4AutoMode.LAND,
 }
 _MODE_OF_SUB = {sub: mode for mode, sub in PX4_SUB_MODE.items()}
 
@@ -98,7 +102,7 @@ def parameters(config: VehicleConfig) -> dict[str, float]:
 
 def custom_mode_of(mode: FlightMode) -> int:
     """The PX4-style custom_mode the heartbeat reports for ``mode``."""
-    return (PX4_MAIN_MODE_AUTO << 16) | (PX4_SUB_MODE[mode] << 24)
+    return px4_custom_mode(PX4_SUB_MODE[mode])
 
 
 @dataclass(slots=True)
@@ -281,14 +285,14 @@ class SimAutopilot:
     def _cmd_set_mode(self, p: list[float]) -> int:
         if not math.isfinite(p[0]) or not math.isfinite(p[1]) or not math.isfinite(p[2]):
             return mav2.MAV_RESULT_DENIED
-        custom = (int(p[1]) << 16) | (int(p[2]) << 24)
+        custom = (int(p[1]) << 16) | (int(p[2]) << 24)  # param2 main mode, param3 sub mode
         return self._apply_custom_mode(int(p[0]), custom)
 
     def _apply_custom_mode(self, base_mode: int, custom_mode: int) -> int:
         if not base_mode & mav2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
             return mav2.MAV_RESULT_UNSUPPORTED
-        main, sub = (custom_mode >> 16) & 0xFF, (custom_mode >> 24) & 0xFF
-        mode = _MODE_OF_SUB.get(sub) if main == PX4_MAIN_MODE_AUTO else None
+        sub = px4_auto_mode(custom_mode)
+        mode = None if sub is None else _MODE_OF_SUB.get(sub)
         if mode is None:
             return mav2.MAV_RESULT_UNSUPPORTED
         return self._ok(self.vehicle.set_mode(mode))

@@ -13,6 +13,7 @@ in :mod:`gcqap_mission.mavlink.protocol`, the parameter protocol's in
 from __future__ import annotations
 
 from dataclasses import dataclass
+from enum import IntEnum
 
 from gcqap_mission.errors import ConfigError
 
@@ -96,6 +97,34 @@ class Command:
             raise ConfigError(f"COMMAND_LONG takes 7 parameters, not {len(self.params)}")
 
 
+#: PX4's custom_mode convention (``main_mode << 16 | sub_mode << 24``), what PX4 and the simulated
+#: vehicles report and what DO_SET_MODE takes (param2 main, param3 sub mode): main mode AUTO.
+PX4_MAIN_MODE_AUTO = 4
+
+
+class Px4AutoMode(IntEnum):
+    """PX4's AUTO sub modes (``PX4_CUSTOM_SUB_MODE_AUTO_*``; LOITER is what MAVSDK calls Hold)."""
+
+    TAKEOFF = 2
+    HOLD = 3
+    MISSION = 4
+    RTL = 5
+    LAND = 6
+
+
+def px4_custom_mode(sub_mode: Px4AutoMode) -> int:
+    """The custom_mode of AUTO with ``sub_mode``."""
+    return PX4_MAIN_MODE_AUTO << 16 | int(sub_mode) << 24
+
+
+def px4_auto_mode(custom_mode: int) -> Px4AutoMode | None:
+    """The AUTO sub mode a custom_mode names (None: another main mode or an unknown sub mode)."""
+    main, sub = (custom_mode >> 16) & 0xFF, (custom_mode >> 24) & 0xFF
+    if main != PX4_MAIN_MODE_AUTO or sub not in Px4AutoMode._value2member_map_:
+        return None
+    return Px4AutoMode(sub)
+
+
 TelemetryEvent = Heartbeat | GlobalPosition | ItemReached | StatusText | ExtendedSysState
 
 __all__ = [
@@ -104,6 +133,10 @@ __all__ = [
     "GlobalPosition",
     "Heartbeat",
     "ItemReached",
+    "PX4_MAIN_MODE_AUTO",
+    "Px4AutoMode",
     "StatusText",
     "TelemetryEvent",
+    "px4_auto_mode",
+    "px4_custom_mode",
 ]

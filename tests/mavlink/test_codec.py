@@ -348,3 +348,12 @@ def test_allow_unsigned_takes_unsigned_frames_only_not_forged_ones() -> None:
     assert allowed.decode(forged) == [] and allowed.rejected == 1
     good = bytes(mav2.MAVLink_mission_ack_message(255, 190, 0, 0).pack(pymavlink_peer(KEY)))
     assert one(allowed, good).signed
+
+
+def test_px4_custom_mode_convention() -> None:
+    from gcqap_mission.mavlink.messages import Px4AutoMode, px4_auto_mode, px4_custom_mode
+
+    assert px4_custom_mode(Px4AutoMode.MISSION) == 0x04040000  # main 4 << 16 | sub 4 << 24
+    assert all(px4_auto_mode(px4_custom_mode(m)) is m for m in Px4AutoMode)
+    assert px4_auto_mode(3 << 16) is None  # POSCTL: not AUTO
+    assert px4_auto_mode(4 << 16 | 9 << 24) is None  # an AUTO sub mode we do not fly
