@@ -171,7 +171,7 @@ class VehicleLink:
         self.state.link_since = _utc()  # connecting from now on
         self._transport = _TeeTransport(inner, self._on_datagram)
         self.client = MissionClient(
-            self._transport,  # type: ignore[arg-type]
+            self._transport,
             target_system=self.system_id,
             options=self._options,
         )

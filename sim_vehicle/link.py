@@ -124,7 +124,7 @@ class _Direction:
         timer: asyncio.TimerHandle | None = None
 
         def fire() -> None:
-            self._timers.discard(timer)  # type: ignore[arg-type]
+            self._timers.discard(timer)
             fn(*args)
 
         timer = loop.call_later(delay_s, fire)

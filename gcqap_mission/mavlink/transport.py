@@ -119,7 +119,7 @@ class UdpTransport:
 
     @property
     def local_address(self) -> tuple[str, int]:
-        return self._transport.get_extra_info("sockname")[:2]  # type: ignore[no-any-return]
+        return self._transport.get_extra_info("sockname")[:2]
 
     def send(self, data: bytes) -> None:
         if self._transport.is_closing():
