@@ -1,46 +1,61 @@
 """The only pymavlink importer: protocol events and :class:`MissionItem` <-> MAVLink 2 bytes.
 
-Besides the mission protocol: DO_SET_MISSION_CURRENT out (COMMAND_LONG), COMMAND_ACK and
-MISSION_CURRENT (with its ``mission_id`` extension) in, for setting the current item; and the
-parameter protocol's PARAM_REQUEST_READ / PARAM_REQUEST_LIST out, PARAM_VALUE in
-(:mod:`gcqap_mission.mavlink.params`).
+Besides the mission protocol: commands out (COMMAND_LONG: DO_SET_MISSION_CURRENT and any
+:class:`~gcqap_mission.mavlink.messages.Command`), COMMAND_ACK and MISSION_CURRENT (with its plan-id
+extensions) in; the parameter protocol's PARAM_REQUEST_READ / PARAM_REQUEST_LIST out, PARAM_VALUE
+in (:mod:`gcqap_mission.mavlink.params`); and the vehicle's telemetry in (HEARTBEAT,
+GLOBAL_POSITION_INT, MISSION_ITEM_REACHED, STATUSTEXT, EXTENDED_SYS_STATE:
+:mod:`gcqap_mission.mavlink.messages`). The ground station of the service and the simulated
+vehicles use the same codec, so every MAVLink byte of the project goes through here.
 
 One :class:`Codec` per link owns one ``mav2.MAVLink`` (its sequence number and signing state);
 nothing here touches ``mavutil`` globals or environment variables.
 
 Plan ids: pymavlink 2.4.x's ``common`` dialect predates the ``opaque_id`` extension of
-``MISSION_COUNT`` and ``MISSION_ACK`` (uint32, after ``mission_type``). Extensions follow the base
-payload in XML order and are not covered by CRC_EXTRA, so we append it when packing and read it back
-from the raw frame; peers that do not know the field truncate it away.
+``MISSION_COUNT`` and ``MISSION_ACK`` (uint32, after ``mission_type``) and the ``mission_id``,
+``fence_id``, ``rally_points_id`` extensions of ``MISSION_CURRENT``. Extensions follow the base
+payload in XML order and are not covered by CRC_EXTRA, so :class:`MissionCountMsg`,
+:class:`MissionAckMsg` and :class:`MissionCurrentMsg` append them when packing and
+:func:`opaque_id_of` / :func:`mission_current_ids` read them back from the raw frame; peers that do
+not know the fields truncate them away.
 
-Signing (MAVLink 2, 32-byte key): outgoing frames are signed with the key, our link id and a
-timestamp in 10 us units since 2015-01-01 that follows the wall clock (raised to it before every
-frame, never lowered, so it stays strictly increasing; a timestamp that only counted frames would
-fall behind by the link's uptime and peers would drop the stream as stale after a minute).
-Incoming frames must carry a valid signature unless their message name is in ``allow_unsigned``.
-The signature is checked here *before* pymavlink sees the frame: pymavlink records a stream's
-timestamp before it compares the signature, so one forged frame with a far-future timestamp would
-otherwise block that stream. A correctly signed frame more than :data:`FUTURE_SLACK_TICKS` (one
-minute) ahead of our clock is dropped too: pymavlink would make it the stream's floor and move our
-own outgoing timestamp there.
+Signing (MAVLink 2, 32-byte key; :mod:`gcqap_mission.mavlink.signing`): outgoing frames are
+signed with the key, our link id and a timestamp in 10 us units since 2015-01-01 that follows the
+wall clock (raised to it before every frame, never lowered, so it stays strictly increasing; a
+timestamp that only counted frames would fall behind by the link's uptime and peers would drop the
+stream as stale after a minute). Incoming frames must carry a valid, fresh signature unless their
+message name is in ``allow_unsigned`` and they come unsigned. The signature is checked by the
+:class:`~gcqap_mission.mavlink.signing.SignatureGuard` the simulated vehicles use too, *before*
+pymavlink sees the frame (it parses with a key-less ``mav2.MAVLink``): pymavlink records a
+stream's timestamp before it compares the signature, so one forged frame with a far-future
+timestamp would otherwise block that stream; a correctly signed frame more than
+:data:`~gcqap_mission.mavlink.signing.FUTURE_SLACK_TICKS` (one minute) ahead of our clock is
+dropped too, or it would become the stream's floor.
 """
 
 from __future__ import annotations
 
-import hashlib
-import hmac
 import logging
 import struct
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
+from typing import NamedTuple
 
 from pymavlink.dialects.v20 import common as mav2
 
 from gcqap_mission.errors import ConfigError
+from gcqap_mission.mavlink.messages import (
+    Command,
+    ExtendedSysState,
+    GlobalPosition,
+    Heartbeat,
+    ItemReached,
+    StatusText,
+    TelemetryEvent,
+)
 from gcqap_mission.mavlink.params import ParamRequestList, ParamRequestRead, ParamValue
 from gcqap_mission.mavlink.protocol import (
-    MAV_CMD_DO_SET_MISSION_CURRENT,
     Ack,
     ClearAll,
     CommandAck,
@@ -53,30 +68,28 @@ from gcqap_mission.mavlink.protocol import (
     RequestList,
     SetCurrent,
 )
-from gcqap_mission.mission.items import MissionItem
+from gcqap_mission.mavlink.signing import (
+    FUTURE_SLACK_TICKS,
+    MAGIC_V2,
+    SIGNATURE_BLOCK_LEN,
+    SignatureGuard,
+    Signing,
+    Verdict,
+    signing_timestamp_at,
+    signing_timestamp_now,
+)
+from gcqap_mission.mission.items import MavCmd, MissionItem
 
 _log = logging.getLogger(__name__)
 
-_MAGIC_V2 = 0xFD
 _HEADER_V2 = 10
-_SIGNATURE_LEN = 13
 _U32 = struct.Struct("<I")
-_EPOCH_2015_S = 1_420_070_400  # MAVLink signing timestamps count from 2015-01-01 00:00 UTC
-_TICKS_PER_S = 100_000
-FUTURE_SLACK_TICKS = 60 * _TICKS_PER_S  # signed frames further ahead of our clock are dropped
+_U32X3 = struct.Struct("<III")
+_STATUSTEXT_LEN = 50  # STATUSTEXT.text: char[50], after the uint8 severity
 
 GCS_SYSTEM_ID = 255  # conventional ground-station system id
 GCS_COMPONENT_ID = mav2.MAV_COMP_ID_MISSIONPLANNER  # 190, what MAVSDK/QGC use
 AUTOPILOT_COMPONENT_ID = mav2.MAV_COMP_ID_AUTOPILOT1  # 1
-
-
-@dataclass(frozen=True, slots=True, kw_only=True)
-class Heartbeat:
-    """HEARTBEAT (decoded only to see that a vehicle is there)."""
-
-    type: int
-    autopilot: int
-    system_status: int
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -94,62 +107,32 @@ class Received:
     src_component: int
     target_system: int | None
     target_component: int | None
-    event: MissionEvent | CurrentEvent | ParamValue | Heartbeat | Other
+    event: MissionEvent | CurrentEvent | ParamValue | TelemetryEvent | Other
     signed: bool
 
 
-@dataclass(frozen=True, slots=True, kw_only=True)
-class Signing:
-    """MAVLink 2 signing settings of one link.
-
-    Attributes:
-        key: The 32-byte secret key.
-        link_id: Our link id in outgoing signatures (0..255).
-        initial_timestamp: Floor of the outgoing timestamps (10 us units since 2015), e.g. the
-            last one used before a restart; None = the clock alone. Each frame carries
-            ``max(clock, previous + 1)``.
-        allow_unsigned: Message names accepted unsigned (e.g. ``{"HEARTBEAT"}``); none by default.
-    """
-
-    key: bytes
-    link_id: int = 0
-    initial_timestamp: int | None = None
-    allow_unsigned: frozenset[str] = field(default_factory=frozenset)
-
-    def __post_init__(self) -> None:
-        if len(self.key) != 32:
-            raise ConfigError("signing key must be 32 bytes (64 hex digits)", field="signing_key")
-        if not 0 <= self.link_id <= 255:
-            raise ConfigError("link id must be 0..255", field="link_id")
-
-    @classmethod
-    def from_hex(cls, text: str, **kwargs: object) -> Signing:
-        """A key given as 64 hex digits (ConfigError otherwise)."""
-        try:
-            key = bytes.fromhex(text)
-        except ValueError as exc:
-            raise ConfigError("signing key is not hex", field="--signing-key") from exc
-        if len(key) != 32:
-            raise ConfigError("signing key must be 64 hex digits", field="--signing-key")
-        return cls(key=key, **kwargs)  # type: ignore[arg-type]
+def message_id(name: str) -> int:
+    """The MAVLink message id of ``name`` (e.g. ``"HEARTBEAT"``: 0; ConfigError if unknown)."""
+    msgid = getattr(mav2, f"MAVLINK_MSG_ID_{name.upper()}", None)
+    if msgid is None:
+        raise ConfigError(f"unknown MAVLink message {name!r}", field="message")
+    return int(msgid)
 
 
-def signing_timestamp_at(unix_s: float) -> int:
-    """The MAVLink signing timestamp (10 us units since 2015-01-01 UTC) of a Unix time."""
-    return max(1, int((unix_s - _EPOCH_2015_S) * _TICKS_PER_S))
+class MissionCountMsg(mav2.MAVLink_mission_count_message):
+    """MISSION_COUNT with the ``opaque_id`` extension (the plan id of the counted plan)."""
 
-
-def signing_timestamp_now() -> int:
-    """The current MAVLink signing timestamp (10 us units since 2015-01-01 UTC)."""
-    return signing_timestamp_at(time.time())
-
-
-class _CountMsg(mav2.MAVLink_mission_count_message):
-    """MISSION_COUNT with the opaque_id extension appended."""
-
-    def __init__(self, ts: int, tc: int, count: int, mission_type: int, opaque_id: int) -> None:
-        super().__init__(ts, tc, count, mission_type)
+    def __init__(
+        self,
+        target_system: int,
+        target_component: int,
+        count: int,
+        mission_type: int = 0,
+        opaque_id: int = 0,
+    ) -> None:
+        super().__init__(target_system, target_component, count, mission_type)
         self.opaque_id = opaque_id
+        self._fieldnames = [*mav2.MAVLink_mission_count_message.fieldnames, "opaque_id"]
 
     def pack(self, mav: mav2.MAVLink, force_mavlink1: bool = False) -> bytes:
         base = self.unpacker.pack(
@@ -158,12 +141,20 @@ class _CountMsg(mav2.MAVLink_mission_count_message):
         return self._pack(mav, self.crc_extra, base + _U32.pack(self.opaque_id), force_mavlink1)
 
 
-class _AckMsg(mav2.MAVLink_mission_ack_message):
-    """MISSION_ACK with the opaque_id extension appended."""
+class MissionAckMsg(mav2.MAVLink_mission_ack_message):
+    """MISSION_ACK with the ``opaque_id`` extension (the new plan id on an accepted upload)."""
 
-    def __init__(self, ts: int, tc: int, result: int, mission_type: int, opaque_id: int) -> None:
-        super().__init__(ts, tc, result, mission_type)
+    def __init__(
+        self,
+        target_system: int,
+        target_component: int,
+        type: int,  # noqa: A002 - the MAVLink field name
+        mission_type: int = 0,
+        opaque_id: int = 0,
+    ) -> None:
+        super().__init__(target_system, target_component, type, mission_type)
         self.opaque_id = opaque_id
+        self._fieldnames = [*mav2.MAVLink_mission_ack_message.fieldnames, "opaque_id"]
 
     def pack(self, mav: mav2.MAVLink, force_mavlink1: bool = False) -> bytes:
         base = self.unpacker.pack(
@@ -172,17 +163,94 @@ class _AckMsg(mav2.MAVLink_mission_ack_message):
         return self._pack(mav, self.crc_extra, base + _U32.pack(self.opaque_id), force_mavlink1)
 
 
+class MissionCurrentMsg(mav2.MAVLink_mission_current_message):
+    """MISSION_CURRENT with the ``mission_id``, ``fence_id`` and ``rally_points_id`` extensions."""
+
+    def __init__(
+        self,
+        seq: int,
+        total: int = 0,
+        mission_state: int = 0,
+        mission_mode: int = 0,
+        mission_id: int = 0,
+        fence_id: int = 0,
+        rally_points_id: int = 0,
+    ) -> None:
+        super().__init__(seq, total, mission_state, mission_mode)
+        self.mission_id = mission_id
+        self.fence_id = fence_id
+        self.rally_points_id = rally_points_id
+        self._fieldnames = [
+            *mav2.MAVLink_mission_current_message.fieldnames,
+            "mission_id",
+            "fence_id",
+            "rally_points_id",
+        ]
+
+    def pack(self, mav: mav2.MAVLink, force_mavlink1: bool = False) -> bytes:
+        base = self.unpacker.pack(self.seq, self.total, self.mission_state, self.mission_mode)
+        ids = _U32X3.pack(self.mission_id, self.fence_id, self.rally_points_id)
+        return self._pack(mav, self.crc_extra, base + ids, force_mavlink1)
+
+
+class PlanIds(NamedTuple):
+    """The three plan ids a MISSION_CURRENT carries."""
+
+    mission_id: int
+    fence_id: int
+    rally_points_id: int
+
+
+def _payload(frame: bytes, full_len: int) -> bytes:
+    """The payload of a v2 ``frame``, zero-extended to ``full_len`` (MAVLink 2 trims zeros)."""
+    if not frame or frame[0] != MAGIC_V2:
+        return bytes(full_len)
+    payload = frame[_HEADER_V2 : _HEADER_V2 + frame[1]]
+    return payload + bytes(max(0, full_len - len(payload)))
+
+
+def opaque_id_of(msg: mav2.MAVLink_message) -> int:
+    """The ``opaque_id`` extension of a received MISSION_COUNT or MISSION_ACK (0 if absent)."""
+    if isinstance(msg, MissionCountMsg | MissionAckMsg):
+        return int(msg.opaque_id)
+    base = msg.unpacker.size
+    return int(_U32.unpack_from(_payload(bytes(msg.get_msgbuf()), base + _U32.size), base)[0])
+
+
+def mission_current_ids(msg: mav2.MAVLink_message) -> PlanIds:
+    """The plan-id extensions of a received MISSION_CURRENT (zeros if absent)."""
+    if isinstance(msg, MissionCurrentMsg):
+        return PlanIds(msg.mission_id, msg.fence_id, msg.rally_points_id)
+    base = msg.unpacker.size
+    return PlanIds(*_U32X3.unpack_from(_payload(bytes(msg.get_msgbuf()), base + _U32X3.size), base))
+
+
+def pack_frame(
+    mav: mav2.MAVLink, msg: mav2.MAVLink_message, *, unix_s: float | None = None
+) -> bytes:
+    """``msg`` as one MAVLink 2 frame from ``mav``'s system/component, then ``mav``'s sequence
+    number moved on. With ``unix_s`` (a signing link's wall clock), the outgoing signing timestamp
+    is first raised to it (never lowered: it stays strictly increasing)."""
+    if unix_s is not None:
+        now = signing_timestamp_at(unix_s)
+        if now > mav.signing.timestamp:
+            mav.signing.timestamp = now
+    frame = bytes(msg.pack(mav))
+    mav.seq = (mav.seq + 1) % 256
+    return frame
+
+
 def split_frames(datagram: bytes) -> list[bytes]:
     """The whole MAVLink frames of a datagram (v2 and v1), in order; stops at garbage."""
     frames: list[bytes] = []
     i = 0
     while i + 2 <= len(datagram):
         magic = datagram[i]
-        if magic == _MAGIC_V2:
+        if magic == MAGIC_V2:
             if i + _HEADER_V2 > len(datagram):
                 break
             signed = datagram[i + 2] & mav2.MAVLINK_IFLAG_SIGNED
-            size = _HEADER_V2 + datagram[i + 1] + 2 + (_SIGNATURE_LEN if signed else 0)
+            size = _HEADER_V2 + datagram[i + 1] + 2 + (SIGNATURE_BLOCK_LEN if signed else 0)
         elif magic == mav2.PROTOCOL_MARKER_V1:
             size = 6 + datagram[i + 1] + 2
         else:
@@ -196,9 +264,20 @@ def split_frames(datagram: bytes) -> list[bytes]:
 
 def _extension_u32(frame: bytes, base_size: int) -> int:
     """The uint32 extension right after a v2 frame's ``base_size``-byte payload (0 if trimmed)."""
-    payload = frame[_HEADER_V2 : _HEADER_V2 + frame[1]]
-    payload = payload + bytes(max(0, base_size + 4 - len(payload)))
-    return int(_U32.unpack_from(payload, base_size)[0])
+    return int(_U32.unpack_from(_payload(frame, base_size + _U32.size), base_size)[0])
+
+
+def _statustext(frame: bytes) -> str:
+    """STATUSTEXT's text, read as UTF-8 from the frame (pymavlink decodes it byte by byte)."""
+    raw = _payload(frame, 1 + _STATUSTEXT_LEN)[1 : 1 + _STATUSTEXT_LEN]
+    return raw.split(b"\x00", 1)[0].decode("utf-8", "replace")
+
+
+def _command_long(
+    ts: int, tc: int, command: int, params: tuple[float, ...], confirmation: int
+) -> mav2.MAVLink_message:
+    p = [*params, *([0.0] * (7 - len(params)))]
+    return mav2.MAVLink_command_long_message(ts, tc, command, confirmation, *p)
 
 
 def item_to_message(
@@ -268,9 +347,11 @@ class Codec:
         self.system_id = system_id
         self.component_id = component_id
         self._mav = mav2.MAVLink(None, srcSystem=system_id, srcComponent=component_id)
-        self._mav.robust_parsing = True
+        # Frames are parsed without a key: the guard has judged their signatures already.
+        self._rx = mav2.MAVLink(None)
+        self._rx.robust_parsing = True
         self._signing = signing
-        self._allowed_unsigned: frozenset[int] = frozenset()
+        self._guard: SignatureGuard | None = None
         self._wall_clock = wall_clock
         self.rejected = 0  # frames dropped: bad or missing signature, MAVLink 1, undecodable
         if signing is not None:
@@ -283,9 +364,8 @@ class Codec:
                 else signing_timestamp_at(wall_clock())
             )
             s.sign_outgoing = True
-            allowed = {getattr(mav2, f"MAVLINK_MSG_ID_{name}") for name in signing.allow_unsigned}
-            s.allow_unsigned_callback = lambda _mav, msg_id: msg_id in allowed
-            self._allowed_unsigned = frozenset(allowed)
+            allowed = frozenset(message_id(name) for name in signing.allow_unsigned)
+            self._guard = SignatureGuard(signing.key, allow_ids=allowed, wall_clock=wall_clock)
 
     # --- encoding -------------------------------------------------------------------------
 
@@ -295,17 +375,12 @@ class Codec:
         return int(self._mav.signing.timestamp) if self._signing is not None else 0
 
     def _pack(self, msg: mav2.MAVLink_message) -> bytes:
-        if self._signing is not None:
-            now = signing_timestamp_at(self._wall_clock())
-            if now > self._mav.signing.timestamp:
-                self._mav.signing.timestamp = now
-        frame = bytes(msg.pack(self._mav))
-        self._mav.seq = (self._mav.seq + 1) % 256
-        return frame
+        unix_s = self._wall_clock() if self._signing is not None else None
+        return pack_frame(self._mav, msg, unix_s=unix_s)
 
     def encode(
         self,
-        event: MissionEvent | SetCurrent | ParamRequestRead | ParamRequestList,
+        event: MissionEvent | SetCurrent | Command | ParamRequestRead | ParamRequestList,
         *,
         target_system: int,
         target_component: int,
@@ -314,14 +389,14 @@ class Codec:
         ts, tc = target_system, target_component
         msg: mav2.MAVLink_message
         if isinstance(event, SetCurrent):
-            msg = mav2.MAVLink_command_long_message(
-                ts, tc, MAV_CMD_DO_SET_MISSION_CURRENT, event.confirmation, float(event.seq),
-                0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
-            )  # fmt: skip
+            params = (float(event.seq),)  # param2 0: keep the mission's state
+            msg = _command_long(ts, tc, MavCmd.DO_SET_MISSION_CURRENT, params, event.confirmation)
+        elif isinstance(event, Command):
+            msg = _command_long(ts, tc, event.command, event.params, event.confirmation)
         elif isinstance(event, Count):
-            msg = _CountMsg(ts, tc, event.count, event.mission_type, event.opaque_id)
+            msg = MissionCountMsg(ts, tc, event.count, event.mission_type, event.opaque_id)
         elif isinstance(event, Ack):
-            msg = _AckMsg(ts, tc, event.result, event.mission_type, event.opaque_id)
+            msg = MissionAckMsg(ts, tc, event.result, event.mission_type, event.opaque_id)
         elif isinstance(event, ItemInt):
             msg = item_to_message(event.item, target_system=ts, target_component=tc)
         elif isinstance(event, RequestInt):
@@ -348,44 +423,34 @@ class Codec:
 
     # --- decoding -------------------------------------------------------------------------
 
-    def _signature_ok(self, frame: bytes) -> bool:
-        assert self._signing is not None
-        digest = hashlib.sha256(self._signing.key + frame[:-6]).digest()[:6]
-        return hmac.compare_digest(digest, frame[-6:])
-
-    def _too_far_ahead(self, frame: bytes) -> bool:
-        timestamp = int.from_bytes(frame[-12:-6], "little")
-        return timestamp > signing_timestamp_at(self._wall_clock()) + FUTURE_SLACK_TICKS
+    def _accepts(self, frame: bytes, *, signed: bool) -> bool:
+        """Whether the guard lets ``frame`` through: a good, fresh signature, or none at all on
+        a message of the allow-list (a signed frame must carry a good one: a forgery of an
+        allowed message is still a forgery)."""
+        if self._guard is None:
+            return True
+        verdict = self._guard.check(frame)
+        return verdict is Verdict.SIGNED or (verdict is Verdict.ALLOWED and not signed)
 
     def decode(self, datagram: bytes) -> list[Received]:
         """The messages in ``datagram``: mission events, heartbeats, and :class:`Other` for the rest.
 
         Dropped (and counted in :attr:`rejected`): MAVLink 1 frames (they lose mission_type), frames
-        with a bad CRC, and, with signing on, unsigned or wrongly signed frames.
+        with a bad CRC, and, with signing on, unsigned, wrongly signed, replayed or far-future
+        frames (pymavlink passes unsigned frames of unknown message ids through even with a key,
+        "UNKNOWN_n": the guard does not, or a stranger could make a silent vehicle look alive).
         """
         out: list[Received] = []
         for frame in split_frames(datagram):
-            if frame[0] != _MAGIC_V2:
+            if frame[0] != MAGIC_V2:
                 self.rejected += 1
                 continue
             signed = bool(frame[2] & mav2.MAVLINK_IFLAG_SIGNED)
-            if (
-                self._signing is not None
-                and not signed
-                and frame[7] | frame[8] << 8 | frame[9] << 16 not in self._allowed_unsigned
-            ):
-                # pymavlink passes unsigned frames of unknown message ids through even with a
-                # key ("UNKNOWN_n"): a stranger could make a silent vehicle look alive.
+            if not self._accepts(frame, signed=signed):
                 self.rejected += 1
                 continue
-            if self._signing is not None and signed and not self._signature_ok(frame):
-                self.rejected += 1  # never let a forged frame move a stream's timestamp
-                continue
-            if self._signing is not None and signed and self._too_far_ahead(frame):
-                self.rejected += 1  # nor a right-keyed one from a clock far ahead of ours
-                continue
             try:
-                msgs = self._mav.parse_buffer(frame) or []
+                msgs = self._rx.parse_buffer(frame) or []
             except mav2.MAVError:
                 msgs = []
             for msg in msgs:
@@ -397,7 +462,7 @@ class Codec:
 
     def _received(self, msg: mav2.MAVLink_message, frame: bytes, signed: bool) -> Received:
         kind = msg.get_type()
-        event: MissionEvent | CurrentEvent | ParamValue | Heartbeat | Other
+        event: MissionEvent | CurrentEvent | ParamValue | TelemetryEvent | Other
         if kind == "MISSION_COUNT":
             opaque = _extension_u32(frame, msg.unpacker.size)
             event = Count(count=msg.count, mission_type=msg.mission_type, opaque_id=opaque)
@@ -414,17 +479,52 @@ class Codec:
             event = ClearAll(mission_type=msg.mission_type)
         elif kind == "COMMAND_ACK":
             event = CommandAck(command=msg.command, result=msg.result)
-        elif kind == "MISSION_CURRENT":  # its mission_id extension follows what pymavlink knows
-            mission_id = _extension_u32(frame, msg.unpacker.size)
-            event = Current(seq=msg.seq, total=msg.total, mission_id=mission_id)
+        elif kind == "MISSION_CURRENT":  # its plan-id extensions follow what pymavlink knows
+            size = msg.unpacker.size
+            ids = PlanIds(*_U32X3.unpack_from(_payload(frame, size + _U32X3.size), size))
+            event = Current(
+                seq=msg.seq,
+                total=msg.total,
+                mission_state=msg.mission_state,
+                mission_mode=msg.mission_mode,
+                mission_id=ids.mission_id,
+                fence_id=ids.fence_id,
+                rally_points_id=ids.rally_points_id,
+            )
         elif kind == "PARAM_VALUE":  # as sent: the limit parameters are REAL32 on PX4 and ArduPilot
-            event = ParamValue(name=msg.param_id, value=float(msg.param_value),
-                               param_type=msg.param_type, count=msg.param_count,
-                               index=msg.param_index)  # fmt: skip
+            event = ParamValue(
+                name=msg.param_id,
+                value=float(msg.param_value),
+                param_type=msg.param_type,
+                count=msg.param_count,
+                index=msg.param_index,
+            )
         elif kind == "HEARTBEAT":
             event = Heartbeat(
-                type=msg.type, autopilot=msg.autopilot, system_status=msg.system_status
+                type=msg.type,
+                autopilot=msg.autopilot,
+                system_status=msg.system_status,
+                base_mode=msg.base_mode,
+                custom_mode=msg.custom_mode,
             )
+        elif kind == "GLOBAL_POSITION_INT":
+            event = GlobalPosition(
+                time_boot_ms=msg.time_boot_ms,
+                lat_e7=msg.lat,
+                lon_e7=msg.lon,
+                alt_mm=msg.alt,
+                relative_alt_mm=msg.relative_alt,
+                vx_cm_s=msg.vx,
+                vy_cm_s=msg.vy,
+                vz_cm_s=msg.vz,
+                hdg_cdeg=msg.hdg,
+            )
+        elif kind == "MISSION_ITEM_REACHED":
+            event = ItemReached(seq=msg.seq)
+        elif kind == "STATUSTEXT":
+            event = StatusText(severity=msg.severity, text=_statustext(frame))
+        elif kind == "EXTENDED_SYS_STATE":
+            event = ExtendedSysState(vtol_state=msg.vtol_state, landed_state=msg.landed_state)
         else:
             event = Other(name=kind)
         return Received(
@@ -439,16 +539,23 @@ class Codec:
 
 __all__ = [
     "AUTOPILOT_COMPONENT_ID",
+    "FUTURE_SLACK_TICKS",
     "GCS_COMPONENT_ID",
     "GCS_SYSTEM_ID",
     "Codec",
-    "Heartbeat",
+    "MissionAckMsg",
+    "MissionCountMsg",
+    "MissionCurrentMsg",
     "Other",
+    "PlanIds",
     "Received",
-    "FUTURE_SLACK_TICKS",
     "Signing",
     "item_from_message",
     "item_to_message",
+    "message_id",
+    "mission_current_ids",
+    "opaque_id_of",
+    "pack_frame",
     "signing_timestamp_at",
     "signing_timestamp_now",
     "split_frames",

@@ -12,10 +12,9 @@ from typing import Any
 import pytest
 from test_api_vehicles import register, until
 
-from api import telemetry as tm
 from api.demo.processes import free_udp_base_port, sim_command, sim_vehicles
 from gcqap_mission.mavlink.client import MissionClient
-from gcqap_mission.mission.items import MissionType
+from gcqap_mission.mission.items import MavCmd, MissionType
 from tests.support.rest import SIM_SPEED_M_S, ApiClient, ClientFactory, SilentUrl, small_body
 
 pytestmark = pytest.mark.integration
@@ -144,13 +143,13 @@ async def test_readiness_fails_for_each_reason_and_sends_nothing(
         )
     # armed: arm vehicle 0 (as another operator would), then ask again
     link = client.app.state.fleet.links[vehicles[0]["id"]]
-    assert (await link.command(tm.MAV_CMD_COMPONENT_ARM_DISARM, (1.0,))).accepted
+    assert (await link.command(MavCmd.COMPONENT_ARM_DISARM, (1.0,))).accepted
     await until(client, f"/vehicles/{vehicles[0]['id']}", lambda b: b["armed"] is True)
     r = await client.post(
         "/flights", json={"plan_id": plan_id, "assignments": body["assignments"][:1]}
     )
     assert r.status_code == 409 and "armed" in r.json()["errors"][0]["reasons"]
-    assert (await link.command(tm.MAV_CMD_COMPONENT_ARM_DISARM, (0.0,))).accepted
+    assert (await link.command(MavCmd.COMPONENT_ARM_DISARM, (0.0,))).accepted
     # nothing was sent: no vehicle started a mission, none is armed
     await until(client, f"/vehicles/{vehicles[0]['id']}", lambda b: b["armed"] is False)
     after = (await client.get("/vehicles")).json()
@@ -272,4 +271,4 @@ async def test_restart_relinks_vehicles_and_keeps_uploads_and_flights(
             assert (await client.get(f"/uploads/{upload_id}")).json()["accepted"] is True
             for v in vehicles:  # bring them down for the simulator's clean stop
                 link = client.app.state.fleet.links[v["id"]]
-                assert (await link.command(tm.MAV_CMD_NAV_LAND)).accepted
+                assert (await link.command(MavCmd.NAV_LAND)).accepted

@@ -13,11 +13,18 @@ from pymavlink.dialects.v20 import common as mav2
 from gcqap_mission.errors import ConfigError
 from gcqap_mission.mavlink.codec import (
     Codec,
-    Heartbeat,
     Other,
     Signing,
     signing_timestamp_now,
     split_frames,
+)
+from gcqap_mission.mavlink.messages import (
+    Command,
+    ExtendedSysState,
+    GlobalPosition,
+    Heartbeat,
+    ItemReached,
+    StatusText,
 )
 from gcqap_mission.mavlink.protocol import (
     Ack,
@@ -27,7 +34,16 @@ from gcqap_mission.mavlink.protocol import (
     RequestInt,
     RequestList,
 )
-from gcqap_mission.mission.items import MavCmd, MavFrame, MissionItem, MissionResult, MissionType
+from gcqap_mission.mission.items import (
+    LandedState,
+    MavCmd,
+    MavFrame,
+    MavModeFlag,
+    MavResult,
+    MissionItem,
+    MissionResult,
+    MissionType,
+)
 
 KEY = bytes(range(32))
 OTHER_KEY = bytes(range(1, 33))
@@ -110,6 +126,13 @@ def test_enums_equal_pymavlink_constants() -> None:
     for member in MissionResult:
         assert member == getattr(mav2, f"MAV_MISSION_{member.name}")
     assert len(MissionResult) == len(mav2.enums["MAV_MISSION_RESULT"]) - 1  # minus ENUM_END
+    newer = {MavResult.CANCELLED: 6}  # in common.xml after pymavlink 2.4.x's copy of it
+    for result in MavResult:
+        assert result == newer.get(result, getattr(mav2, f"MAV_RESULT_{result.name}", None))
+    for flag in MavModeFlag:
+        assert flag == getattr(mav2, f"MAV_MODE_FLAG_{flag.name}")
+    for state in LandedState:
+        assert state == getattr(mav2, f"MAV_LANDED_STATE_{state.name}")
 
 
 def test_heartbeat_and_sequence_numbers() -> None:
@@ -223,7 +246,8 @@ def test_other_messages_are_reported_by_name_only() -> None:
 
 
 def test_signed_outgoing_timestamp_follows_the_clock_and_stays_monotonic() -> None:
-    from gcqap_mission.mavlink.codec import Heartbeat, Signing, signing_timestamp_at
+    from gcqap_mission.mavlink.codec import Signing, signing_timestamp_at
+    from gcqap_mission.mavlink.messages import Heartbeat
 
     now = [1_800_000_000.0]
     key = bytes(range(32))
@@ -264,3 +288,72 @@ def test_signing_codec_drops_unsigned_frames_of_unknown_message_ids() -> None:
     allowed = Codec(signing=Signing(key=KEY, allow_unsigned=frozenset({"HEARTBEAT"})))
     hb = Codec(system_id=1, component_id=1).heartbeat()
     assert len(allowed.decode(hb)) == 1
+
+
+# --- telemetry and commands ----------------------------------------------------------------
+
+
+def test_telemetry_from_pymavlink_decodes_to_our_records() -> None:
+    peer = mav2.MAVLink(None, srcSystem=1, srcComponent=1)
+    frames = [
+        mav2.MAVLink_heartbeat_message(2, 12, 0x81, 4 << 16 | 4 << 24, 4, 3),
+        mav2.MAVLink_global_position_int_message(
+            1500, 473977420, 85455940, 488000, 20000, -150, 230, 5, 9000
+        ),
+        mav2.MAVLink_mission_item_reached_message(7),
+        mav2.MAVLink_statustext_message(4, "héllo, wörld".encode()),
+        mav2.MAVLink_extended_sys_state_message(0, 2),
+    ]
+    got = [one(Codec(), bytes(m.pack(peer))).event for m in frames]
+    assert got == [
+        Heartbeat(
+            type=2, autopilot=12, system_status=4, base_mode=0x81, custom_mode=4 << 16 | 4 << 24
+        ),
+        GlobalPosition(
+            time_boot_ms=1500,
+            lat_e7=473977420,
+            lon_e7=85455940,
+            alt_mm=488000,
+            relative_alt_mm=20000,
+            vx_cm_s=-150,
+            vy_cm_s=230,
+            vz_cm_s=5,
+            hdg_cdeg=9000,
+        ),
+        ItemReached(seq=7),
+        StatusText(severity=4, text="héllo, wörld"),  # UTF-8, as sent
+        ExtendedSysState(vtol_state=0, landed_state=LandedState.IN_AIR),
+    ]
+
+
+def test_command_long_as_pymavlink_reads_it() -> None:
+    gcs = Codec()
+    frame = gcs.encode(
+        Command(command=MavCmd.DO_SET_MODE, params=(1.0, 4.0, 4.0), confirmation=2),
+        target_system=3,
+        target_component=1,
+    )
+    (msg,) = mav2.MAVLink(None).parse_buffer(frame)
+    assert msg.get_type() == "COMMAND_LONG" and msg.command == mav2.MAV_CMD_DO_SET_MODE
+    params = (msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6, msg.param7)
+    assert params == (1.0, 4.0, 4.0, 0.0, 0.0, 0.0, 0.0)
+    assert (msg.confirmation, msg.target_system, msg.target_component) == (2, 3, 1)
+    with pytest.raises(ConfigError):
+        Command(command=MavCmd.DO_SET_MODE, params=(0.0,) * 8)
+
+
+def test_allow_unsigned_takes_unsigned_frames_only_not_forged_ones() -> None:
+    allowed = Codec(signing=Signing(key=KEY, allow_unsigned=frozenset({"MISSION_ACK"})))
+    forged = bytes(mav2.MAVLink_mission_ack_message(255, 190, 0, 0).pack(pymavlink_peer(OTHER_KEY)))
+    assert allowed.decode(forged) == [] and allowed.rejected == 1
+    good = bytes(mav2.MAVLink_mission_ack_message(255, 190, 0, 0).pack(pymavlink_peer(KEY)))
+    assert one(allowed, good).signed
+
+
+def test_px4_custom_mode_convention() -> None:
+    from gcqap_mission.mavlink.messages import Px4AutoMode, px4_auto_mode, px4_custom_mode
+
+    assert px4_custom_mode(Px4AutoMode.MISSION) == 0x04040000  # main 4 << 16 | sub 4 << 24
+    assert all(px4_auto_mode(px4_custom_mode(m)) is m for m in Px4AutoMode)
+    assert px4_auto_mode(3 << 16) is None  # POSCTL: not AUTO
+    assert px4_auto_mode(4 << 16 | 9 << 24) is None  # an AUTO sub mode we do not fly
