@@ -9,8 +9,8 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from api.db.fleet import UploadRecord, VehicleRecord
 from api.db.tables import UploadStatus
-from api.links import VehicleLink
 from api.schemas.base import RequestModel
+from api.services.links import VehicleLink
 
 
 class VehicleIn(RequestModel):

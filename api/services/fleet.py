@@ -1,6 +1,6 @@
 """The registered vehicles: their links, what they hold, and uploads to them.
 
-:class:`Fleet` opens one :class:`~api.links.VehicleLink` per registered vehicle when the service
+:class:`Fleet` opens one :class:`~api.services.links.VehicleLink` per registered vehicle when the service
 starts (re-linking after a restart) and when one is registered. It answers ``in_sync``: whether
 the vehicle holds exactly the plan (plan id, upload id) the service last uploaded to it --
 compared by the plan ids the vehicle reports in MISSION_CURRENT (mission, fence, rally) when it
@@ -27,8 +27,8 @@ from api.core.events import EventBus
 from api.db.fleet import FleetStore, FlightRecord, UploadRecord, VehicleRecord
 from api.db.plans import PlanStore
 from api.db.tables import UploadStatus
-from api.links import VehicleLink
 from api.services.errors import Conflict, LinkNotUp, PlanNotReady, UnknownResource, error_doc
+from api.services.links import VehicleLink
 from gcqap_mission.errors import ConfigError, MavlinkError
 from gcqap_mission.mavlink.client import UploadResult, compare_plans
 from gcqap_mission.mission.convert import UavMission, plan_to_missions

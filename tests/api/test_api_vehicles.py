@@ -12,8 +12,8 @@ from typing import Any
 import httpx
 import pytest
 
-from api import links
 from api.demo.processes import free_udp_base_port, sim_vehicles
+from api.services import links
 from gcqap_mission.errors import ConfigError
 from gcqap_mission.mavlink.client import MissionClient
 from gcqap_mission.mavlink.transport import UdpUrl

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from typing import Any
 
-from api import links
-from api import telemetry as tm
+from api.services import links
+from api.services import telemetry as tm
 from gcqap_mission.mavlink.codec import AUTOPILOT_COMPONENT_ID, Received
 from gcqap_mission.mavlink.protocol import Current
 

@@ -6,8 +6,8 @@ version with ``start_slot`` S has its slot j at lineage slot ``S + j``.
 
 from __future__ import annotations
 
-from api.flown import waypoint_seqs
 from api.services.flights.record import Flight, FlightVehicle, Version
+from api.services.flown import waypoint_seqs
 from gcqap_mission.mission.convert import slot_runs
 
 

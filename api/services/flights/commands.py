@@ -6,7 +6,6 @@ from __future__ import annotations
 import asyncio
 from collections.abc import Sequence
 
-from api.links import CommandResult, VehicleLink
 from api.services.flights.context import FlightsContext
 from api.services.flights.record import (
     COMMANDS,
@@ -15,6 +14,7 @@ from api.services.flights.record import (
     CommandRecord,
     utc_now_text,
 )
+from api.services.links import CommandResult, VehicleLink
 from gcqap_mission.errors import ConfigError
 from gcqap_mission.mission.items import MavCmd
 

@@ -7,8 +7,6 @@ import asyncio
 import time
 from collections.abc import Callable
 
-from api.flown import TrackPoint
-from api.links import Position
 from api.services.flights.clock import current_slot
 from api.services.flights.context import FlightsContext
 from api.services.flights.periodic import maybe_replan
@@ -18,6 +16,8 @@ from api.services.flights.record import (
     VehicleState,
 )
 from api.services.flights.report import analysis, vehicle_reports
+from api.services.flown import TrackPoint
+from api.services.links import Position
 
 #: Track points kept per vehicle (a bound on a flight's memory).
 MAX_TRACK_POINTS = 200_000

@@ -19,8 +19,8 @@ from typing import Any, Literal, get_args
 from pydantic import BaseModel, Field, SerializerFunctionWrapHandler, model_serializer
 
 from api.db.tables import FlightStatus
-from api.flown import TrackPoint
-from api.links import VehicleLink
+from api.services.flown import TrackPoint
+from api.services.links import VehicleLink
 from gcqap_mission.mission.convert import UavMission
 from gcqap_mission.model.scenario import User
 from gcqap_mission.planner import Plan
@@ -230,7 +230,7 @@ class FlightDoc(BaseModel):
     current_version: int
     swaps: list[SwapRecord] = Field(default_factory=list)
     replans: list[ReplanRecord] = Field(default_factory=list)
-    result: dict[str, Any] | None = None  # flown against planned (api.flown)
+    result: dict[str, Any] | None = None  # flown against planned (api.services.flown)
 
 
 # --- the live state ---------------------------------------------------------------------------

@@ -1,12 +1,11 @@
 """The record's view of a flight: each vehicle's report (slot, reached items, schedule lag) and
-the flown-against-planned result (:mod:`api.flown`), over every version it flew."""
+the flown-against-planned result (:mod:`api.services.flown`), over every version it flew."""
 
 from __future__ import annotations
 
 import math
 from typing import Any
 
-from api.flown import TrackPoint, flown_vs_planned, planned_reach_s, slot_samples, waypoint_seqs
 from api.services.flights.clock import base_slot, current_slot, slot_zero_s
 from api.services.flights.record import (
     Flight,
@@ -16,6 +15,13 @@ from api.services.flights.record import (
     SegmentReport,
     VehicleReport,
     Version,
+)
+from api.services.flown import (
+    TrackPoint,
+    flown_vs_planned,
+    planned_reach_s,
+    slot_samples,
+    waypoint_seqs,
 )
 from gcqap_mission.planner import Plan
 

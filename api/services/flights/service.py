@@ -4,7 +4,7 @@
 mission back to back (:mod:`.start`). A monitor follows each vehicle (positions on the vehicle's
 clock, reached items, link lost) until every vehicle has landed or is lost (:mod:`.monitor`);
 :meth:`Flights.view` adds the flown-against-planned outage and the schedule lag
-(:mod:`api.flown`). :meth:`Flights.command` pauses, resumes, returns or lands vehicles
+(:mod:`api.services.flown`). :meth:`Flights.command` pauses, resumes, returns or lands vehicles
 (:mod:`.commands`).
 
 **Versions in flight.** The flight's clock is its first plan's (:mod:`.clock`): slot s starts

@@ -14,10 +14,9 @@ import asyncio
 import time
 from collections.abc import Sequence
 
-from api import telemetry as tm
 from api.db.fleet import FlightRecord
 from api.db.tables import FlightStatus
-from api.links import CommandResult
+from api.services import telemetry as tm
 from api.services.errors import NotReady, UnknownResource
 from api.services.fleet import Assignment, unregistered
 from api.services.flights.context import FlightsContext
@@ -36,6 +35,7 @@ from api.services.flights.record import (
     utc_now_text,
 )
 from api.services.flights.report import vehicle_reports
+from api.services.links import CommandResult
 from gcqap_mission.errors import ConfigError
 from gcqap_mission.mavlink.client import MissionClient
 from gcqap_mission.mavlink.params import FlightNeeds, VehicleLimits, check_needs

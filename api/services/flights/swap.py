@@ -20,7 +20,6 @@ import datetime as dt
 import time
 import uuid
 
-from api.links import VehicleLink
 from api.services.errors import Conflict
 from api.services.flights.clock import target_item
 from api.services.flights.context import FlightsContext
@@ -37,6 +36,7 @@ from api.services.flights.record import (
     utc_now_text,
 )
 from api.services.flights.report import vehicle_reports
+from api.services.links import VehicleLink
 from gcqap_mission.errors import GcqapError, MissionRejected, MissionTimeout
 from gcqap_mission.mission.items import MissionType
 

@@ -26,7 +26,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
-from api import telemetry as tm
+from api.services import telemetry as tm
 from gcqap_mission.mavlink.client import ClientOptions, MissionClient
 from gcqap_mission.mavlink.codec import AUTOPILOT_COMPONENT_ID, Codec, Received, Signing
 from gcqap_mission.mavlink.messages import (

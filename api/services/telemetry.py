@@ -3,7 +3,7 @@
 The frames themselves are the library codec's (:mod:`gcqap_mission.mavlink.codec`): it decodes
 HEARTBEAT, GLOBAL_POSITION_INT, MISSION_CURRENT, MISSION_ITEM_REACHED, STATUSTEXT,
 EXTENDED_SYS_STATE and COMMAND_ACK into records and encodes COMMAND_LONG, signed or not, for the
-service as for the mission client and the simulated vehicles. :mod:`api.links` reads the records
+service as for the mission client and the simulated vehicles. :mod:`api.services.links` reads the records
 into a vehicle's state with the names below.
 """
 
