@@ -79,8 +79,10 @@ def main(argv: list[str] | None = None) -> int:
     busy = _quantiles(busy_samples)
     print("GET /v1/health latency [ms]        n      p50     p95     p99     max")  # noqa: T201
     for name, q in (("idle", idle), ("while 4 plans run", busy)):
-        print(f"  {name:<28} {q['n']:6d}  {q['p50']:6.2f}  {q['p95']:6.2f}  {q['p99']:6.2f}  "  # noqa: T201
-              f"{q['max']:6.2f}")  # fmt: skip
+        print(  # noqa: T201
+            f"  {name:<28} {q['n']:6d}  {q['p50']:6.2f}  {q['p95']:6.2f}  {q['p99']:6.2f}  "
+            f"{q['max']:6.2f}"
+        )
     episodes = ", ".join(f"{d['episodes_done']}/{d['episodes']}" for d in done)
     print(f"  window {window:.1f} s with all 4 plans running (episodes done: {episodes})")  # noqa: T201
     verdict = "holds" if busy["p99"] < 50.0 else "MISSED"

@@ -75,7 +75,7 @@ def _when(at: dt.datetime | None) -> str:
     return "-" if at is None else at.isoformat(timespec="seconds")
 
 
-def _settings(database: str | None):  # type: ignore[no-untyped-def]
+def _settings(database: str | None):
     from api.core.config import Settings
 
     return Settings() if database is None else Settings(database_url=database)

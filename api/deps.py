@@ -18,7 +18,7 @@ from api.services.jobs import PlanJobs
 
 
 async def _store(request: Request) -> PlanStore:
-    return request.app.state.store  # type: ignore[no-any-return]
+    return request.app.state.store
 
 
 async def _keys(request: Request) -> KeyStore:
@@ -30,19 +30,19 @@ async def _audit(request: Request) -> AuditStore:
 
 
 async def _jobs(request: Request) -> PlanJobs:
-    return request.app.state.jobs  # type: ignore[no-any-return]
+    return request.app.state.jobs
 
 
 async def _fleet(request: Request) -> Fleet:
-    return request.app.state.fleet  # type: ignore[no-any-return]
+    return request.app.state.fleet
 
 
 async def _flights(request: Request) -> Flights:
-    return request.app.state.flights  # type: ignore[no-any-return]
+    return request.app.state.flights
 
 
 async def _bus(request: Request) -> EventBus:
-    return request.app.state.bus  # type: ignore[no-any-return]
+    return request.app.state.bus
 
 
 SettingsDep = Annotated[Settings, Depends(get_settings)]

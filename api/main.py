@@ -89,10 +89,14 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
         sweeps = await asyncio.to_thread(
             lambda: SweepRunner(
-                SweepStore(db), results_dir=s.data_dir / "sweeps", workers=s.sweep_workers,
-                scheduler=s.sweep_scheduler, max_queued=s.max_queued_jobs, listener=on_sweep,
+                SweepStore(db),
+                results_dir=s.data_dir / "sweeps",
+                workers=s.sweep_workers,
+                scheduler=s.sweep_scheduler,
+                max_queued=s.max_queued_jobs,
+                listener=on_sweep,
             )
-        )  # fmt: skip
+        )
         app.state.db, app.state.store, app.state.jobs, app.state.bus = db, store, jobs, bus
         app.state.keys, app.state.audit = KeyStore(db), AuditStore(db)
         app.state.fleet, app.state.flights = fleet, flights

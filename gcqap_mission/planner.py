@@ -133,10 +133,16 @@ def plan(
         from gcqap_mission.learning.radio_record import apply_setting
 
         decision = decide_radio(
-            prep.graph.points_m, prep.user_xy_m, prep.is_priority, scenario.radio,
-            scenario.radio_plan, num_uavs=scenario.num_uavs, altitude_m=scenario.altitude_m,
-            corridor_m=(scenario.min_alt_m, scenario.max_alt_m), rng=generator(rs["radio"]),
-        )  # fmt: skip
+            prep.graph.points_m,
+            prep.user_xy_m,
+            prep.is_priority,
+            scenario.radio,
+            scenario.radio_plan,
+            num_uavs=scenario.num_uavs,
+            altitude_m=scenario.altitude_m,
+            corridor_m=(scenario.min_alt_m, scenario.max_alt_m),
+            rng=generator(rs["radio"]),
+        )
         timings["radio_plan"] = decision.wall_time_s
         # from here on the scenario is the one the plan flies: its radio settings and altitude
         scenario = apply_setting(scenario, decision.setting)
@@ -146,9 +152,14 @@ def plan(
     from gcqap_mission.learning.expected import learn_paths  # numba loads only when planning
 
     training, paths = learn_paths(
-        env, lp, rng=generator(rs["training"]), exploration=exploration, start=start,
-        progress=progress, engine=engine,
-    )  # fmt: skip
+        env,
+        lp,
+        rng=generator(rs["training"]),
+        exploration=exploration,
+        start=start,
+        progress=progress,
+        engine=engine,
+    )
     timings["training"] = training.wall_time_s
     if decision is not None and scenario.radio_plan is not None:
         from gcqap_mission.learning.radio_plan import choose_paths
@@ -179,10 +190,16 @@ def plan(
         from gcqap_mission.learning.radio_plan import joint_oracle
 
         oracle_result, oracle_setting = joint_oracle(
-            scenario, prep.graph, prep.user_xy_m, prep.is_priority, decision,
-            slots=lp.slots_per_episode, rollouts=lp.eval_rollouts, rng=generator(rs["oracle"]),
+            scenario,
+            prep.graph,
+            prep.user_xy_m,
+            prep.is_priority,
+            decision,
+            slots=lp.slots_per_episode,
+            rollouts=lp.eval_rollouts,
+            rng=generator(rs["oracle"]),
             engine=engine,
-        )  # fmt: skip
+        )
         decision = replace(decision, oracle_setting=oracle_setting)
         timings["oracle"] = oracle_result.wall_time_s
     elif oracle:
@@ -243,9 +260,13 @@ def slot_replay(p: Plan) -> SlotReplay:
     if table is None:
         table = path_loss_db(p.waypoints_m, p.user_xy_m, altitude_m=sc.altitude_m, params=sc.radio)
     return replay_paths(
-        paths, table, p.is_priority, sc.radio, rollouts=sc.learning.eval_rollouts,
+        paths,
+        table,
+        p.is_priority,
+        sc.radio,
+        rollouts=sc.learning.eval_rollouts,
         rng=generator(streams(p.seed)["evaluation"]),
-    )  # fmt: skip
+    )
 
 
 __all__ = [

@@ -28,8 +28,14 @@ def plot_plan(p: Plan, path: str | Path) -> None:
         area = np.array([*sc.area_m(), sc.area_m()[0]])
         ax.plot(*area.T, c="0.3", lw=1.0, zorder=1, label="area")
         for i, zone in enumerate(sc.local_zones()):
-            ax.fill(*np.array(zone.vertices_m).T, facecolor="tab:red", alpha=0.18,
-                    edgecolor="tab:red", zorder=1, label="no-fly zones" if i == 0 else None)  # fmt: skip
+            ax.fill(
+                *np.array(zone.vertices_m).T,
+                facecolor="tab:red",
+                alpha=0.18,
+                edgecolor="tab:red",
+                zorder=1,
+                label="no-fly zones" if i == 0 else None,
+            )
     for a, b in p.graph.edges():
         ax.plot(*p.waypoints_m[[a, b]].T, c="0.7", lw=0.6, zorder=1)
     ax.scatter(
@@ -130,8 +136,15 @@ def plot_reproduction(
             means = [t[f"outage_{c}"][0] for c in classes]
             errs = [np.nan_to_num(t[f"outage_{c}"][1]) for c in classes]
             ax.bar(xs, means, 0.25, yerr=errs, color=colours[scheme], label=SCHEME_LABELS[scheme])
-            ax.scatter(xs, [t[f"oracle_outage_{c}"][0] for c in classes], marker="_", s=200,
-                       c="k", zorder=3, label="oracle" if j == 0 else None)  # fmt: skip
+            ax.scatter(
+                xs,
+                [t[f"oracle_outage_{c}"][0] for c in classes],
+                marker="_",
+                s=200,
+                c="k",
+                zorder=3,
+                label="oracle" if j == 0 else None,
+            )
         ax.set_xticks(range(len(classes)), ["priority", "non-priority", "network"])
         ax.set_ylim(0, 1.05)
         ax.set_title(f"{name}: outage (95 % CI), oracle as ticks", fontsize=9)
@@ -192,8 +205,14 @@ def plot_reproduction(
         for n, xy in enumerate(uav):
             ax3.scatter(*xy, sc.altitude_m, marker="^", s=120, color=cmap(n), edgecolor="k")
             for k in np.flatnonzero(serving == n):
-                ax3.plot([users[k, 0], xy[0]], [users[k, 1], xy[1]], [0, sc.altitude_m],
-                         c=cmap(n), lw=0.4, alpha=0.5)  # fmt: skip
+                ax3.plot(
+                    [users[k, 0], xy[0]],
+                    [users[k, 1], xy[1]],
+                    [0, sc.altitude_m],
+                    c=cmap(n),
+                    lw=0.4,
+                    alpha=0.5,
+                )
         ax3.scatter(*users[~pr].T, 0, s=8, c=[cmap(n) for n in serving[~pr]], marker="o")
         ax3.scatter(
             *users[pr].T, 0, s=60, c=[cmap(n) for n in serving[pr]], marker="*", edgecolor="k"

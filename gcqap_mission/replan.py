@@ -263,10 +263,16 @@ def replan(
         raise ConfigError("epsilon_start must lie in (0, 1]", field="epsilon_start")
     rs = streams(seed)
     env = WaypointEnv(
-        graph, xy, priority, num_uavs=scenario.num_uavs, radio=scenario.radio,
-        altitude_m=scenario.altitude_m, slots_per_episode=lp.slots_per_episode,
-        reward=lp.reward, seed=rs["training"],
-    )  # fmt: skip
+        graph,
+        xy,
+        priority,
+        num_uavs=scenario.num_uavs,
+        radio=scenario.radio,
+        altitude_m=scenario.altitude_m,
+        slots_per_episode=lp.slots_per_episode,
+        reward=lp.reward,
+        seed=rs["training"],
+    )
     # what the UAVs fly without re-planning (on the parent's graph)
     previous = _continuation(
         parent, from_slot, parent_positions if recondense else start, lp.slots_per_episode
@@ -275,15 +281,23 @@ def replan(
     unchanged = warm and _nothing_to_replan(parent, scenario, from_slot, start, seed)
     if unchanged:  # the cold plan of these inputs is the parent itself (plan() is deterministic)
         training = TrainingResult(
-            q_tables=parent.q_tables.copy(), episode_returns=parent.training_returns.copy(),
-            wall_time_s=0.0, steps=0,
-        )  # fmt: skip
+            q_tables=parent.q_tables.copy(),
+            episode_returns=parent.training_returns.copy(),
+            wall_time_s=0.0,
+            steps=0,
+        )
         trained = previous
     else:
         training, trained = _learn(
-            env, budget, seed=seed, start=start, initial_q=parent.q_tables if warm else None,
-            epsilon_start=eps0, progress=progress, engine=engine,
-        )  # fmt: skip
+            env,
+            budget,
+            seed=seed,
+            start=start,
+            initial_q=parent.q_tables if warm else None,
+            epsilon_start=eps0,
+            progress=progress,
+            engine=engine,
+        )
     obj_prev = obj_new = gain_se = math.nan
     kept = False
     paths = trained
@@ -297,17 +311,30 @@ def replan(
     t_eval = time.perf_counter()
     moving = moving_user_tables(scenario, graph.points_m, lp.slots_per_episode)
     evaluation = evaluate_paths(
-        paths, env.path_loss_table_db if moving is None else moving, priority, scenario.radio,
-        rollouts=lp.eval_rollouts, rng=generator(rs["evaluation"]), engine="reference",
-    )  # fmt: skip
+        paths,
+        env.path_loss_table_db if moving is None else moving,
+        priority,
+        scenario.radio,
+        rollouts=lp.eval_rollouts,
+        rng=generator(rs["evaluation"]),
+        engine="reference",
+    )
     timings["evaluation"] = time.perf_counter() - t_eval
     oracle_result = None
     if oracle:
         oracle_result = static_oracle(
-            graph, env.path_loss_table_db, priority, scenario.radio, num_uavs=scenario.num_uavs,
-            params=scenario.oracle, slots=lp.slots_per_episode, rollouts=lp.eval_rollouts,
-            rng=generator(rs["oracle"]), engine=engine, evaluation_table_db=moving,
-        )  # fmt: skip
+            graph,
+            env.path_loss_table_db,
+            priority,
+            scenario.radio,
+            num_uavs=scenario.num_uavs,
+            params=scenario.oracle,
+            slots=lp.slots_per_episode,
+            rollouts=lp.eval_rollouts,
+            rng=generator(rs["oracle"]),
+            engine=engine,
+            evaluation_table_db=moving,
+        )
         timings["oracle"] = oracle_result.wall_time_s
     timings["total"] = time.perf_counter() - clock
     parent_id = parent.plan_id
@@ -320,11 +347,20 @@ def replan(
     )
     graph_fields = {} if not recondense else _graph_fields(prep)
     new_plan = dataclasses.replace(
-        parent, scenario=scenario, seed=seed, trajectories=_trajectories(paths, graph),
-        q_tables=training.q_tables, training_returns=training.episode_returns,
-        evaluation=evaluation, oracle=oracle_result, timings_s=timings, user_xy_m=xy,
-        is_priority=priority, lineage=lineage, **graph_fields,
-    )  # fmt: skip
+        parent,
+        scenario=scenario,
+        seed=seed,
+        trajectories=_trajectories(paths, graph),
+        q_tables=training.q_tables,
+        training_returns=training.episode_returns,
+        evaluation=evaluation,
+        oracle=oracle_result,
+        timings_s=timings,
+        user_xy_m=xy,
+        is_priority=priority,
+        lineage=lineage,
+        **graph_fields,
+    )
     episodes_run = 0 if unchanged else budget.episodes
     restarts_run = 0 if unchanged else budget.restarts
     cold = None
@@ -400,7 +436,7 @@ def _replanned_scenario(
             for (x, y), p in zip(xy, parent.is_priority, strict=True)
         )
     else:
-        listed = tuple(users)  # type: ignore[arg-type]
+        listed = tuple(users)
     try:
         return sc.with_updates(users=[u.model_dump() for u in listed], mobility=None)
     except ConfigError as exc:
@@ -498,10 +534,16 @@ def _learn(
 
     rs = streams(seed)
     return learn_paths(
-        env, budget, rng=generator(rs["training"]),
-        exploration=spawn_generators(rs["exploration"], env.num_uavs), start=start,
-        progress=progress, engine=engine, initial_q=initial_q, epsilon_start=epsilon_start,
-    )  # fmt: skip
+        env,
+        budget,
+        rng=generator(rs["training"]),
+        exploration=spawn_generators(rs["exploration"], env.num_uavs),
+        start=start,
+        progress=progress,
+        engine=engine,
+        initial_q=initial_q,
+        epsilon_start=epsilon_start,
+    )
 
 
 def _continuation(parent: Plan, from_slot: int, start: IntArray, slots: int) -> IntArray:
@@ -552,7 +594,7 @@ def _path_objective(paths: IntArray, env: WaypointEnv, *, seed: int, engine: Eng
         per = conditional_objective_samples(
             placements, env.path_loss_table_db, fading, keys, env.is_priority, env.radio
         )
-    return (counts[:, None] * per).sum(axis=0) / counts.sum()  # type: ignore[no-any-return]
+    return (counts[:, None] * per).sum(axis=0) / counts.sum()
 
 
 def _trajectories(paths: IntArray, graph: WaypointGraph) -> tuple[Trajectory, ...]:
@@ -674,9 +716,13 @@ def rolling_replan(
         if s == horizon:
             break
         r = replan(
-            current, from_slot=s - begun, seed=seed, warm_start=warm_start,
-            switch_threshold_se=switch_threshold_se, engine=engine,
-        )  # fmt: skip
+            current,
+            from_slot=s - begun,
+            seed=seed,
+            warm_start=warm_start,
+            switch_threshold_se=switch_threshold_se,
+            engine=engine,
+        )
         replans.append(r)
         current, begun = r.plan, s
     return Flight(
@@ -693,9 +739,14 @@ def flight_evaluation(parent: Plan, paths: IntArray, *, seed: int) -> Evaluation
     sc = parent.scenario
     table = _slot_tables(parent, paths.shape[1] - 1)
     return evaluate_paths(
-        paths, table, parent.is_priority, sc.radio, rollouts=sc.learning.eval_rollouts,
-        rng=generator(streams(seed)["evaluation"]), engine="reference",
-    )  # fmt: skip
+        paths,
+        table,
+        parent.is_priority,
+        sc.radio,
+        rollouts=sc.learning.eval_rollouts,
+        rng=generator(streams(seed)["evaluation"]),
+        engine="reference",
+    )
 
 
 def slot_oracle(
@@ -719,10 +770,14 @@ def slot_oracle(
     table = _slot_tables(parent, horizon)
     clock = time.perf_counter()
     paths = slot_oracle_paths(
-        table, parent.is_priority, sc.radio, num_uavs=sc.num_uavs,
-        params=SLOT_ORACLE if params is None else params, rng=generator(streams(seed)["oracle"]),
+        table,
+        parent.is_priority,
+        sc.radio,
+        num_uavs=sc.num_uavs,
+        params=SLOT_ORACLE if params is None else params,
+        rng=generator(streams(seed)["oracle"]),
         engine=engine,
-    )  # fmt: skip
+    )
     return Flight(
         paths=paths,
         evaluation=flight_evaluation(parent, paths, seed=seed),

@@ -129,10 +129,13 @@ def run_reproduction(
         sc = preset_scenario(preset, over)
         schemes = sorted({x.scheme for x in specs if (x.config, x.mu_pr) == (config, mu)})
         group = scenario_cells(
-            sc, schemes=[s for s in SCHEMES if s in schemes], seeds=seeds, oracle=oracle,
+            sc,
+            schemes=[s for s in SCHEMES if s in schemes],
+            seeds=seeds,
+            oracle=oracle,
             params={"config": config, "mu_pr_set": -1.0 if mu is None else mu},
             keep_plan=True,
-        )  # fmt: skip
+        )
         for cell in group:
             by_hash[cell.hash] = sc
         cells += group
@@ -175,11 +178,19 @@ def run_reproduction(
 
 
 _ROW_FIGURES = (
-    "outage_priority", "outage_non_priority", "outage_network", "objective", "mean_rate_bps",
-    "mean_system_reward", "final_return_per_slot", "oracle_outage_priority",
-    "oracle_outage_non_priority", "oracle_outage_network", "oracle_objective",
+    "outage_priority",
+    "outage_non_priority",
+    "outage_network",
+    "objective",
+    "mean_rate_bps",
+    "mean_system_reward",
+    "final_return_per_slot",
+    "oracle_outage_priority",
+    "oracle_outage_non_priority",
+    "oracle_outage_network",
+    "oracle_objective",
     "oracle_objective_se",
-)  # fmt: skip
+)
 
 
 # ------------------------------------------------------------------------ statistics
@@ -228,8 +239,12 @@ def summarise(rows: Sequence[Mapping[str, Any]]) -> Summary:
     figures = (
         *(f"outage_{c}" for c in CLASSES),
         *(f"oracle_outage_{c}" for c in CLASSES),
-        "objective", "oracle_objective", "condensation_s", "training_s", "final_return_per_slot",
-    )  # fmt: skip
+        "objective",
+        "oracle_objective",
+        "condensation_s",
+        "training_s",
+        "final_return_per_slot",
+    )
     for name, _, _ in CONFIGS:
         for scheme in SCHEMES:
             sel = _select(rows, config=name, scheme=scheme)
@@ -452,9 +467,14 @@ def write_outputs(
     write_csv(rows, written["csv"])
     s = summarise(rows)
     figs = plot_reproduction(
-        rows, s, out_dir, configs=[c for c, _, _ in CONFIGS], classes=CLASSES,
-        mu_values=MU_PR_VALUES, mu_presets=MU_PR_PRESETS,
-    )  # fmt: skip
+        rows,
+        s,
+        out_dir,
+        configs=[c for c, _, _ in CONFIGS],
+        classes=CLASSES,
+        mu_values=MU_PR_VALUES,
+        mu_presets=MU_PR_PRESETS,
+    )
     written.update(figs)
     if report is not None:
         rel = {k: os.path.relpath(v, report.parent) for k, v in figs.items()}

@@ -20,7 +20,7 @@ def db_to_lin(x_db: float) -> float: ...
 def db_to_lin(x_db: FloatArray) -> FloatArray: ...
 def db_to_lin(x_db: float | FloatArray) -> float | FloatArray:
     """Power ratio in dB to linear: ``10^(x/10)``."""
-    return np.power(10.0, np.divide(x_db, 10.0))  # type: ignore[no-any-return]
+    return np.power(10.0, np.divide(x_db, 10.0))
 
 
 @overload
@@ -29,7 +29,7 @@ def lin_to_db(x_lin: float) -> float: ...
 def lin_to_db(x_lin: FloatArray) -> FloatArray: ...
 def lin_to_db(x_lin: float | FloatArray) -> float | FloatArray:
     """Linear power ratio to dB: ``10 log10(x)``."""
-    return np.multiply(10.0, np.log10(x_lin))  # type: ignore[no-any-return]
+    return np.multiply(10.0, np.log10(x_lin))
 
 
 @overload
@@ -38,7 +38,7 @@ def dbm_to_w(x_dbm: float) -> float: ...
 def dbm_to_w(x_dbm: FloatArray) -> FloatArray: ...
 def dbm_to_w(x_dbm: float | FloatArray) -> float | FloatArray:
     """Power in dBm to watts: ``10^((x - 30)/10)``."""
-    return np.power(10.0, np.divide(np.subtract(x_dbm, 30.0), 10.0))  # type: ignore[no-any-return]
+    return np.power(10.0, np.divide(np.subtract(x_dbm, 30.0), 10.0))
 
 
 @overload
@@ -47,7 +47,7 @@ def w_to_dbm(x_w: float) -> float: ...
 def w_to_dbm(x_w: FloatArray) -> FloatArray: ...
 def w_to_dbm(x_w: float | FloatArray) -> float | FloatArray:
     """Power in watts to dBm."""
-    return np.add(np.multiply(10.0, np.log10(x_w)), 30.0)  # type: ignore[no-any-return]
+    return np.add(np.multiply(10.0, np.log10(x_w)), 30.0)
 
 
 def rad_to_deg(x_rad: FloatArray) -> FloatArray:

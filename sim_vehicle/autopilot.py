@@ -223,9 +223,12 @@ class SimAutopilot:
     def _param_value(self, name: str) -> mav2.MAVLink_message:
         names = list(self.params)
         return mav2.MAVLink_param_value_message(
-            name.encode("ascii"), self.params[name], mav2.MAV_PARAM_TYPE_REAL32, len(names),
+            name.encode("ascii"),
+            self.params[name],
+            mav2.MAV_PARAM_TYPE_REAL32,
+            len(names),
             names.index(name),
-        )  # fmt: skip
+        )
 
     def tick(self, now_s: float) -> list[mav2.MAVLink_message]:
         """Advance the simulation to ``now_s`` and return due stream messages and events."""
@@ -353,9 +356,13 @@ class SimAutopilot:
             )
             status = mav2.MAV_STATE_ACTIVE if v.armed else mav2.MAV_STATE_STANDBY
             return mav2.MAVLink_heartbeat_message(
-                mav2.MAV_TYPE_QUADROTOR, mav2.MAV_AUTOPILOT_GENERIC, base,
-                custom_mode_of(v.mode), status, 3,
-            )  # fmt: skip
+                mav2.MAV_TYPE_QUADROTOR,
+                mav2.MAV_AUTOPILOT_GENERIC,
+                base,
+                custom_mode_of(v.mode),
+                status,
+                3,
+            )
         if msgid == _ID_GPI:
             lat, lon, alt = v.position
             vn, ve, vu = v.velocity_neu_m_s
@@ -365,10 +372,16 @@ class SimAutopilot:
                 else 65535
             )
             return mav2.MAVLink_global_position_int_message(
-                round(v.t_s * 1000) & 0xFFFFFFFF, round(lat * 1e7), round(lon * 1e7),
-                round((cfg.home_alt_m + alt) * 1000), round(alt * 1000),
-                round(vn * 100), round(ve * 100), round(-vu * 100), hdg % 36000 if hdg != 65535 else hdg,
-            )  # fmt: skip
+                round(v.t_s * 1000) & 0xFFFFFFFF,
+                round(lat * 1e7),
+                round(lon * 1e7),
+                round((cfg.home_alt_m + alt) * 1000),
+                round(alt * 1000),
+                round(vn * 100),
+                round(ve * 100),
+                round(-vu * 100),
+                hdg % 36000 if hdg != 65535 else hdg,
+            )
         if msgid == _ID_MISSION_CURRENT:
             return self._mission_current()
         if msgid == _ID_EXT_STATE:
@@ -385,14 +398,31 @@ class SimAutopilot:
             return mav2.MAVLink_extended_sys_state_message(mav2.MAV_VTOL_STATE_UNDEFINED, landed)
         if msgid == _ID_HOME:
             return mav2.MAVLink_home_position_message(
-                round(cfg.home_lat_deg * 1e7), round(cfg.home_lon_deg * 1e7),
-                round(cfg.home_alt_m * 1000), 0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0,
-            )  # fmt: skip
+                round(cfg.home_lat_deg * 1e7),
+                round(cfg.home_lon_deg * 1e7),
+                round(cfg.home_alt_m * 1000),
+                0.0,
+                0.0,
+                0.0,
+                [1.0, 0.0, 0.0, 0.0],
+                0.0,
+                0.0,
+                0.0,
+            )
         if msgid == _ID_VERSION:
             return mav2.MAVLink_autopilot_version_message(
-                CAPABILITIES, 0x01000000, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0,
+                CAPABILITIES,
+                0x01000000,
+                0,
+                0,
+                0,
+                [0] * 8,
+                [0] * 8,
+                [0] * 8,
+                0,
+                0,
                 0x53494D0000000000 | self.sysid,  # "SIM" + sysid: a stable, per-vehicle uid
-            )  # fmt: skip
+            )
         raise ValueError(f"no message {msgid}")
 
     def _mission_current(self) -> mav2.MAVLink_message:

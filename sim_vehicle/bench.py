@@ -74,7 +74,7 @@ def _mavsdk_upload_s(n_items: int, cfg: VehicleConfig) -> float | None:
             y=85_455_940,
             z=20.0,
             mission_type=MissionType.MISSION,
-        )  # fmt: skip
+        )
         for i in range(n_items)
     ]
     with SimFleet([cfg]).running() as fleet:
@@ -101,12 +101,19 @@ def bench_uploads(*, runs_lossless: int, runs_lossy: int, sizes: Sequence[int]) 
     figures = []
     cases = [
         ("lossless", VehicleConfig(), runs_lossless),
-        ("20% loss each way, re-request 0.25 s",
-         VehicleConfig(loss_in=0.2, loss_out=0.2, mission_max_retries=12), runs_lossy),
-        ("20% loss each way, re-request 0.05 s",
-         VehicleConfig(loss_in=0.2, loss_out=0.2, mission_max_retries=12,
-                       mission_item_timeout_s=0.05), runs_lossy),
-    ]  # fmt: skip
+        (
+            "20% loss each way, re-request 0.25 s",
+            VehicleConfig(loss_in=0.2, loss_out=0.2, mission_max_retries=12),
+            runs_lossy,
+        ),
+        (
+            "20% loss each way, re-request 0.05 s",
+            VehicleConfig(
+                loss_in=0.2, loss_out=0.2, mission_max_retries=12, mission_item_timeout_s=0.05
+            ),
+            runs_lossy,
+        ),
+    ]
     for label, base, runs in cases:
         for n in sizes:
             times = []
@@ -196,9 +203,14 @@ async def _measure(fleets: list[SimFleet], *, window_s: float) -> tuple[float, f
         ports = [p for f in fleets for p in f.ports]
         duration = window_s + 2.5
         peer = await asyncio.create_subprocess_exec(
-            sys.executable, "-m", "sim_vehicle.bench", "peer", str(duration),
-            *map(str, ports), stdout=subprocess.PIPE,
-        )  # fmt: skip
+            sys.executable,
+            "-m",
+            "sim_vehicle.bench",
+            "peer",
+            str(duration),
+            *map(str, ports),
+            stdout=subprocess.PIPE,
+        )
         await asyncio.sleep(1.5)  # warm-up: every vehicle has been greeted and is streaming
         cpu0, wall0 = time.process_time(), time.perf_counter()
         await asyncio.sleep(window_s)
@@ -399,9 +411,13 @@ def lossy_cmd(
 ) -> None:
     """Verified uploads of our client at the protocol's default timers under loss (a table)."""
     cfg = VehicleConfig(
-        loss_in=loss, loss_out=loss, duplicate=duplicate, reorder=reorder, fault_seed=seed,
+        loss_in=loss,
+        loss_out=loss,
+        duplicate=duplicate,
+        reorder=reorder,
+        fault_seed=seed,
         position_rate_hz=1.0,
-    )  # fmt: skip
+    )
     options = ClientOptions(adaptive_timeout=not fixed_timeout)
     results = asyncio.run(_lossy_runs(cfg, options, items=items, runs=runs))
     times = sorted(t for ok, t, _ in results if ok)
@@ -412,14 +428,18 @@ def lossy_cmd(
         f"{', fixed 250 ms client timeout' if fixed_timeout else ''}"
     )
     figures = [
-        Figure(f"upload, {label}: median", statistics.median(times) if times else None, "s",
-               "<= 20 s", ok=(statistics.median(times) <= 20.0) if times else False,
-               note=f"{ok_n}/{runs} verified"),
+        Figure(
+            f"upload, {label}: median",
+            statistics.median(times) if times else None,
+            "s",
+            "<= 20 s",
+            ok=(statistics.median(times) <= 20.0) if times else False,
+            note=f"{ok_n}/{runs} verified",
+        ),
         Figure("  min", times[0] if times else None, "s"),
         Figure("  max", times[-1] if times else None, "s"),
-        Figure("  resends per upload (median)",
-               statistics.median(r for _, _, r in results), "x"),
-    ]  # fmt: skip
+        Figure("  resends per upload (median)", statistics.median(r for _, _, r in results), "x"),
+    ]
     typer.echo(format_table(figures))
 
 

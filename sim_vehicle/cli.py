@@ -98,8 +98,12 @@ def build_config(
     param_names: str = _DEFAULT.param_names,
 ) -> VehicleConfig:
     """The template VehicleConfig of the ``sim`` flags (errors name the flag)."""
-    for flag, value in (("--loss", loss), ("--duplicate", duplicate), ("--reorder", reorder),
-                        ("--delay", delay)):  # fmt: skip
+    for flag, value in (
+        ("--loss", loss),
+        ("--duplicate", duplicate),
+        ("--reorder", reorder),
+        ("--delay", delay),
+    ):
         if not 0.0 <= value <= 1.0:
             raise ConfigError(f"probability {value} not in [0, 1]", field=flag)
     lat, lon, alt = parse_home(home) if home else (None, None, None)
@@ -215,11 +219,21 @@ def sim(
     if base_port < 0:
         raise ConfigError(f"{base_port} is negative", field="--base-port")
     config = build_config(
-        home=home, speedup=speedup, max_speed=max_speed, cruise_speed=cruise_speed, loss=loss,
-        duplicate=duplicate, reorder=reorder, delay=delay, delay_s=delay_s, seed=seed,
-        signing_key=signing_key, allow_unsigned=allow_unsigned, max_items=max_items,
+        home=home,
+        speedup=speedup,
+        max_speed=max_speed,
+        cruise_speed=cruise_speed,
+        loss=loss,
+        duplicate=duplicate,
+        reorder=reorder,
+        delay=delay,
+        delay_s=delay_s,
+        seed=seed,
+        signing_key=signing_key,
+        allow_unsigned=allow_unsigned,
+        max_items=max_items,
         param_names=param_names.value,
-    )  # fmt: skip
+    )
     fleet_spec: int | list[VehicleConfig] = vehicles
     if state_dir is not None:
         try:

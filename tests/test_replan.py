@@ -30,10 +30,16 @@ def scenario() -> Scenario:
         grid_spacing_m=50.0,
         radio={"interference": "rb"},
         learning=LearningParams(
-            episodes=60, slots_per_episode=20, eval_rollouts=4, reward="objective",
-            reward_samples=8, restarts=2, settle=True, epsilon_decay=0.95,
+            episodes=60,
+            slots_per_episode=20,
+            eval_rollouts=4,
+            reward="objective",
+            reward_samples=8,
+            restarts=2,
+            settle=True,
+            epsilon_decay=0.95,
         ),
-    )  # fmt: skip
+    )
 
 
 @pytest.fixture(scope="module")
@@ -61,9 +67,12 @@ def test_nothing_changed_warm_and_cold_give_the_cold_plan(scenario: Scenario, se
 
 def test_letter_learner_too(scenario: Scenario) -> None:
     letter = Scenario(
-        users=scenario.users, num_waypoints=16, v_max_m_s=20.0, grid_spacing_m=50.0,
+        users=scenario.users,
+        num_waypoints=16,
+        v_max_m_s=20.0,
+        grid_spacing_m=50.0,
         learning=LearningParams(episodes=40, slots_per_episode=20, eval_rollouts=4),
-    )  # fmt: skip
+    )
     parent = plan(letter, seed=5, oracle=False)
     loaded = Plan.from_json(parent.to_json())  # what the service keeps
     for warm in (True, False):
@@ -128,8 +137,10 @@ def test_plan_files_round_trip_and_version_1_still_loads(parent: Plan) -> None:
 
 def test_start_positions_are_respected(parent: Plan) -> None:
     graph = parent.graph
-    far = [int(np.argmax(np.hypot(*(graph.points_m - graph.points_m[t.waypoint_indices[0]]).T)))
-           for t in parent.trajectories]  # fmt: skip
+    far = [
+        int(np.argmax(np.hypot(*(graph.points_m - graph.points_m[t.waypoint_indices[0]]).T)))
+        for t in parent.trajectories
+    ]
     by_index = replan(parent, start_positions=far)
     assert [t.waypoint_indices[0] for t in by_index.plan.trajectories] == far
     xy = [tuple(graph.points_m[w] + 3.0) for w in far]  # 3 m off: the nearest waypoint
@@ -167,10 +178,13 @@ def test_moved_users_change_the_plan_and_the_diff_says_where(parent: Plan) -> No
 
 def test_moving_users_are_followed_from_the_replan_slot() -> None:
     sc = Scenario(
-        users=GeneratedUsers(count=30, seed=1), num_waypoints=12, v_max_m_s=20.0,
-        grid_spacing_m=50.0, mobility=MobilityParams(speed_m_s=1.5),
+        users=GeneratedUsers(count=30, seed=1),
+        num_waypoints=12,
+        v_max_m_s=20.0,
+        grid_spacing_m=50.0,
+        mobility=MobilityParams(speed_m_s=1.5),
         learning=LearningParams(episodes=20, slots_per_episode=10, eval_rollouts=2),
-    )  # fmt: skip
+    )
     p = plan(sc, seed=0, oracle=False)
     r = replan(p, from_slot=7)
     assert r.plan.scenario.mobility is not None and r.plan.scenario.mobility.start_slot == 7

@@ -19,8 +19,13 @@ def _problems(data: dict[str, object]) -> dict[str | None, str]:
 
 
 def test_every_misspelt_field_is_named_with_the_field_it_likely_meant():
-    found = _problems({"num_uav": 3, "users": {"count": 10, "priority_fractio": 0.2, "sed": 1},
-                       "radio": {"mu_prr": 3}})  # fmt: skip
+    found = _problems(
+        {
+            "num_uav": 3,
+            "users": {"count": 10, "priority_fractio": 0.2, "sed": 1},
+            "radio": {"mu_prr": 3},
+        }
+    )
     assert found == {
         "num_uav": "unknown field (did you mean 'num_uavs'?)",
         "users.priority_fractio": "unknown field (did you mean 'priority_fraction'?)",

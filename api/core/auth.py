@@ -28,7 +28,7 @@ def audit_context(request: Request) -> dict[str, Any]:
     ctx = request.scope.get(AUDIT_SCOPE_KEY)
     if ctx is None:
         ctx = request.scope[AUDIT_SCOPE_KEY] = {}
-    return ctx  # type: ignore[no-any-return]
+    return ctx
 
 
 def require(role: Role) -> Any:

@@ -32,8 +32,11 @@ class Event:
     sweep_id: str | None = None
 
     def json(self) -> dict[str, Any]:
-        out: dict[str, Any] = {"id": self.id, "time": self.time.isoformat().replace("+00:00", "Z"),
-                               "kind": self.kind}  # fmt: skip
+        out: dict[str, Any] = {
+            "id": self.id,
+            "time": self.time.isoformat().replace("+00:00", "Z"),
+            "kind": self.kind,
+        }
         for name in ("plan_id", "vehicle_id", "flight_id", "upload_id", "sweep_id"):
             value = getattr(self, name)
             if value is not None:
@@ -65,13 +68,28 @@ class EventBus:
         self._taps.append(callback)
 
     def publish(
-        self, kind: str, data: dict[str, Any] | None = None, *, plan_id: str | None = None,
-        vehicle_id: str | None = None, flight_id: str | None = None, upload_id: str | None = None,
+        self,
+        kind: str,
+        data: dict[str, Any] | None = None,
+        *,
+        plan_id: str | None = None,
+        vehicle_id: str | None = None,
+        flight_id: str | None = None,
+        upload_id: str | None = None,
         sweep_id: str | None = None,
-    ) -> Event:  # fmt: skip
+    ) -> Event:
         with self._lock:
-            event = Event(next(self._ids), dt.datetime.now(dt.UTC), kind, plan_id, vehicle_id,
-                          flight_id, upload_id, dict(data or {}), sweep_id)  # fmt: skip
+            event = Event(
+                next(self._ids),
+                dt.datetime.now(dt.UTC),
+                kind,
+                plan_id,
+                vehicle_id,
+                flight_id,
+                upload_id,
+                dict(data or {}),
+                sweep_id,
+            )
             self._events.append(event)
         for tap in self._taps:
             tap(event)

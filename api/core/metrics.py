@@ -42,8 +42,9 @@ class _StateCollector(Collector):
             for status in PLAN_STATUSES:
                 jobs.add_metric([status], store.count_plans(status))
         yield jobs
-        links = GaugeMetricFamily("gcqap_vehicles", "registered vehicles by link state",
-                                  labels=["link"])  # fmt: skip
+        links = GaugeMetricFamily(
+            "gcqap_vehicles", "registered vehicles by link state", labels=["link"]
+        )
         linked = GaugeMetricFamily("gcqap_vehicles_linked", "registered vehicles with the link up")
         counts = {"connecting": 0, "up": 0, "lost": 0}
         if fleet is not None:
@@ -66,26 +67,51 @@ class ServiceMetrics:
     def __init__(self, state: Callable[[], Any]) -> None:
         self.registry = CollectorRegistry()
         self.planning = Histogram(
-            "gcqap_planning_seconds", "wall time of finished plan jobs",
-            buckets=(0.1, 0.25, 0.5, 1, 2, 5, 10, 30, 60, 120, 300), registry=self.registry,
-        )  # fmt: skip
-        self.uploads = Counter("gcqap_vehicle_uploads", "per-vehicle uploads by outcome",
-                               ["outcome"], registry=self.registry)  # fmt: skip
-        self.retries = Counter("gcqap_upload_retries", "messages resent by uploads",
-                               registry=self.registry)  # fmt: skip
-        self.swaps = Counter("gcqap_mission_swaps", "in-flight plan switches per vehicle by outcome",
-                             ["outcome"], registry=self.registry)  # fmt: skip
-        self.replans = Counter("gcqap_replans", "re-plan jobs done, by whether a UAV's plan changed",
-                               ["changed"], registry=self.registry)  # fmt: skip
-        self.requests = Counter("gcqap_http_requests", "HTTP requests",
-                                ["method", "route", "status"], registry=self.registry)  # fmt: skip
+            "gcqap_planning_seconds",
+            "wall time of finished plan jobs",
+            buckets=(0.1, 0.25, 0.5, 1, 2, 5, 10, 30, 60, 120, 300),
+            registry=self.registry,
+        )
+        self.uploads = Counter(
+            "gcqap_vehicle_uploads",
+            "per-vehicle uploads by outcome",
+            ["outcome"],
+            registry=self.registry,
+        )
+        self.retries = Counter(
+            "gcqap_upload_retries", "messages resent by uploads", registry=self.registry
+        )
+        self.swaps = Counter(
+            "gcqap_mission_swaps",
+            "in-flight plan switches per vehicle by outcome",
+            ["outcome"],
+            registry=self.registry,
+        )
+        self.replans = Counter(
+            "gcqap_replans",
+            "re-plan jobs done, by whether a UAV's plan changed",
+            ["changed"],
+            registry=self.registry,
+        )
+        self.requests = Counter(
+            "gcqap_http_requests",
+            "HTTP requests",
+            ["method", "route", "status"],
+            registry=self.registry,
+        )
         self.latency = Histogram(
-            "gcqap_http_request_seconds", "HTTP request latency", ["method", "route"],
+            "gcqap_http_request_seconds",
+            "HTTP request latency",
+            ["method", "route"],
             buckets=(0.001, 0.0025, 0.005, 0.01, 0.025, 0.05, 0.1, 0.25, 0.5, 1, 2.5, 10),
             registry=self.registry,
-        )  # fmt: skip
-        self.sweep_cells = Counter("gcqap_sweep_cells", "cells run by sweeps, by outcome",
-                                   ["outcome"], registry=self.registry)  # fmt: skip
+        )
+        self.sweep_cells = Counter(
+            "gcqap_sweep_cells",
+            "cells run by sweeps, by outcome",
+            ["outcome"],
+            registry=self.registry,
+        )
         self.registry.register(_StateCollector(state))
 
     def on_event(self, event: Event) -> None:

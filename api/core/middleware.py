@@ -85,7 +85,7 @@ class HostAllowList:
                     error="HostNotAllowed",
                     message="this service does not answer to that Host",
                     field="host",
-                ),  # fmt: skip
+                ),
             )
             return
         await self.app(scope, receive, send)

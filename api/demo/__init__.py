@@ -40,8 +40,10 @@ FLIGHT_TIMEOUT_S = 300.0
 
 def _check(response: httpx.Response) -> Any:
     if response.is_error:
-        raise DemoError(f"{response.request.method} {response.request.url.path}: "
-                        f"{response.status_code} {response.text}")  # fmt: skip
+        raise DemoError(
+            f"{response.request.method} {response.request.url.path}: "
+            f"{response.status_code} {response.text}"
+        )
     return response.json() if response.content else None
 
 
@@ -89,8 +91,13 @@ class EventFollower(threading.Thread):
             if self.last_id:
                 headers["Last-Event-ID"] = str(self.last_id)  # resume where we were
             try:
-                with httpx.stream("GET", self.url, params={**self.params, "timeout_s": 1.0},
-                                  headers=headers, timeout=10.0) as r:  # fmt: skip
+                with httpx.stream(
+                    "GET",
+                    self.url,
+                    params={**self.params, "timeout_s": 1.0},
+                    headers=headers,
+                    timeout=10.0,
+                ) as r:
                     event: dict[str, Any] = {}
                     for line in r.iter_lines():
                         if line.startswith("id: "):
@@ -115,20 +122,29 @@ class EventFollower(threading.Thread):
 
 def _summary_table(job: dict[str, Any]) -> Table:
     s = job["summary"]
-    t = _table(f"plan {job['id'][:8]}: {s['scheme_label']}, preset {job['preset']}, "
-               f"seed {s['seed']}", ("quantity",))  # fmt: skip
+    t = _table(
+        f"plan {job['id'][:8]}: {s['scheme_label']}, preset {job['preset']}, seed {s['seed']}",
+        ("quantity",),
+    )
     t.add_column("value", justify="right")
-    t.add_row("UAVs / users (priority)", f"{s['num_uavs']} / {s['num_users']} "
-                                          f"({s['num_priority_users']})")  # fmt: skip
-    t.add_row("candidate points / waypoints / edges",
-              f"{s['candidate_count']} / {s['waypoints']} / {s['graph_edges']}")  # fmt: skip
+    t.add_row(
+        "UAVs / users (priority)", f"{s['num_uavs']} / {s['num_users']} ({s['num_priority_users']})"
+    )
+    t.add_row(
+        "candidate points / waypoints / edges",
+        f"{s['candidate_count']} / {s['waypoints']} / {s['graph_edges']}",
+    )
     o = s["outage"]
-    t.add_row("predicted outage priority / non-priority / network",
-              f"{_fmt(o['priority'])} / {_fmt(o['non_priority'])} / {_fmt(o['network'])}")  # fmt: skip
+    t.add_row(
+        "predicted outage priority / non-priority / network",
+        f"{_fmt(o['priority'])} / {_fmt(o['non_priority'])} / {_fmt(o['network'])}",
+    )
     if s.get("oracle"):
         oo = s["oracle"]["outage"]
-        t.add_row("oracle (best static placement) outage",
-                  f"{_fmt(oo['priority'])} / {_fmt(oo['non_priority'])} / {_fmt(oo['network'])}")  # fmt: skip
+        t.add_row(
+            "oracle (best static placement) outage",
+            f"{_fmt(oo['priority'])} / {_fmt(oo['non_priority'])} / {_fmt(oo['network'])}",
+        )
     t.add_row(
         escape("planning time [s]"),
         f"{sum(v for k, v in s['timings_s'].items() if k != 'total'):.2f}",
@@ -153,8 +169,16 @@ def run_demo(
             with httpx.Client(base_url=svc.base_url, headers=auth, timeout=PLAN_TIMEOUT_S) as http:
                 health = _check(http.get("/health"))
                 out.print(f"GET /v1/health -> {health['status']}, version {health['version']}")
-                code = _run(out, http, svc.base_url, svc.key, seed=seed, count=vehicles,
-                            speedup=speedup, flight_s=flight_s)  # fmt: skip
+                code = _run(
+                    out,
+                    http,
+                    svc.base_url,
+                    svc.key,
+                    seed=seed,
+                    count=vehicles,
+                    speedup=speedup,
+                    flight_s=flight_s,
+                )
             _section(out, "8. shutdown")
         how = "SIGTERM" if svc.exit_code in (0, -15) else f"exit code {svc.exit_code}"
         out.print(f"service stopped ({how})")
@@ -163,16 +187,32 @@ def run_demo(
 
 
 def _run(
-    out: Console, http: httpx.Client, base_url: str, key: str, *, seed: int, count: int,
-    speedup: float, flight_s: float | None,
-) -> int:  # fmt: skip
+    out: Console,
+    http: httpx.Client,
+    base_url: str,
+    key: str,
+    *,
+    seed: int,
+    count: int,
+    speedup: float,
+    flight_s: float | None,
+) -> int:
     _section(out, f"2. {count} simulated vehicles at {speedup:g}x")
     base_port = free_udp_base_port(count)
     out.print("$ python " + " ".join(sim_command(count, base_port=base_port, speedup=speedup)[1:]))
     with sim_vehicles(count, base_port=base_port, speedup=speedup) as (urls, sim):
-        follower = EventFollower(base_url, key, kind=["vehicle.link_up", "upload", "plan.done",
-                                                      "flight", "vehicle.item_reached",
-                                                      "vehicle.link_lost"])  # fmt: skip
+        follower = EventFollower(
+            base_url,
+            key,
+            kind=[
+                "vehicle.link_up",
+                "upload",
+                "plan.done",
+                "flight",
+                "vehicle.item_reached",
+                "vehicle.link_lost",
+            ],
+        )
         follower.start()
         try:
             code = _operate(out, http, follower, urls, seed=seed, flight_s=flight_s)
@@ -195,12 +235,20 @@ def _wait_for(follower: EventFollower, pred: Any, timeout_s: float, what: str) -
             raise DemoError(f"timed out waiting for {what}")
 
 
-def _operate(out: Console, http: httpx.Client, follower: EventFollower, urls: list[str], *,
-             seed: int, flight_s: float | None) -> int:  # fmt: skip
+def _operate(
+    out: Console,
+    http: httpx.Client,
+    follower: EventFollower,
+    urls: list[str],
+    *,
+    seed: int,
+    flight_s: float | None,
+) -> int:
     registered = []
     for i, url in enumerate(urls):
-        v = _check(http.post("/vehicles", json={"name": f"sim-{i + 1}", "url": url,
-                                                 "system_id": i + 1}))  # fmt: skip
+        v = _check(
+            http.post("/vehicles", json={"name": f"sim-{i + 1}", "url": url, "system_id": i + 1})
+        )
         registered.append(v)
     names = {v["id"]: v["name"] for v in registered}
     up: set[str] = set()
@@ -209,32 +257,52 @@ def _operate(out: Console, http: httpx.Client, follower: EventFollower, urls: li
             follower, lambda e: e["event"] == "vehicle.link_up", 20.0, "the vehicles' links"
         )
         up.add(e["data"]["vehicle_id"])
-    out.print(f"POST /v1/vehicles: {', '.join(names.values())} registered; every link up "
-              "(event vehicle.link_up)")  # fmt: skip
+    out.print(
+        f"POST /v1/vehicles: {', '.join(names.values())} registered; every link up "
+        "(event vehicle.link_up)"
+    )
 
     _section(out, f"3. plan: the default preset, GC-QAP, seed {seed}")
     out.print(f"POST /v1/plans?wait=true  scheme=qap seed={seed} oracle=true")
-    job = _check(http.post("/plans", params={"wait": "true"},
-                           json={"scheme": "qap", "seed": seed, "oracle": True}))  # fmt: skip
+    job = _check(
+        http.post(
+            "/plans", params={"wait": "true"}, json={"scheme": "qap", "seed": seed, "oracle": True}
+        )
+    )
     out.print(_summary_table(job))
     missions = _check(http.get(f"/plans/{job['id']}/missions"))["uavs"]
     last_item = {m["uav"]: len(m["mission"]) - 1 for m in missions}  # the mission's RTL
 
     _section(out, "4. upload to the vehicles")
-    assignments = [{"uav": m["uav"], "vehicle_id": v["id"]}
-                   for m, v in zip(missions, registered, strict=False)]  # fmt: skip
-    up_job = _check(http.post(f"/plans/{job['id']}/uploads",
-                              json={"assignments": assignments, "fence": True, "rally": True}))  # fmt: skip
-    _wait_for(follower, lambda e: e["event"] == "upload.done"
-              and e["data"].get("upload_id") == up_job["id"], 60.0, "the upload")  # fmt: skip
+    assignments = [
+        {"uav": m["uav"], "vehicle_id": v["id"]} for m, v in zip(missions, registered, strict=False)
+    ]
+    up_job = _check(
+        http.post(
+            f"/plans/{job['id']}/uploads",
+            json={"assignments": assignments, "fence": True, "rally": True},
+        )
+    )
+    _wait_for(
+        follower,
+        lambda e: e["event"] == "upload.done" and e["data"].get("upload_id") == up_job["id"],
+        60.0,
+        "the upload",
+    )
     upload = _check(http.get(f"/uploads/{up_job['id']}"))
-    t = _table(f"upload {upload['id'][:8]}: accepted {upload['accepted']} in "
-               f"{upload['duration_s']:.2f} s",
-               ("vehicle", "UAV", "accepted", "plans", "retries", "time [s]"))  # fmt: skip
+    t = _table(
+        f"upload {upload['id'][:8]}: accepted {upload['accepted']} in {upload['duration_s']:.2f} s",
+        ("vehicle", "UAV", "accepted", "plans", "retries", "time [s]"),
+    )
     for u in upload["vehicles"]:
-        t.add_row(names[u["vehicle_id"]], str(u["uav"]), "yes" if u["accepted"] else "NO",
-                  ", ".join(f"{r['mission_type']} {r['items']}" for r in u["results"]),
-                  str(sum(r["retries"] for r in u["results"])), f"{u['duration_s']:.3f}")  # fmt: skip
+        t.add_row(
+            names[u["vehicle_id"]],
+            str(u["uav"]),
+            "yes" if u["accepted"] else "NO",
+            ", ".join(f"{r['mission_type']} {r['items']}" for r in u["results"]),
+            str(sum(r["retries"] for r in u["results"])),
+            f"{u['duration_s']:.3f}",
+        )
     out.print(t)
     if not upload["accepted"]:
         out.print("[bold red]not every vehicle accepted its plans")
@@ -244,8 +312,10 @@ def _operate(out: Console, http: httpx.Client, follower: EventFollower, urls: li
     fleet = _check(http.get("/vehicles"))
     sync = {v["id"]: v for v in fleet}
     for v in fleet:
-        out.print(f"{v['name']}: in_sync {v['in_sync']} ({v['in_sync_method']}), link {v['link']}, "
-                  f"{v['mode']}, armed {v['armed']}")  # fmt: skip
+        out.print(
+            f"{v['name']}: in_sync {v['in_sync']} ({v['in_sync_method']}), link {v['link']}, "
+            f"{v['mode']}, armed {v['armed']}"
+        )
     if not all(v["in_sync"] for v in fleet):
         return 1
 
@@ -256,8 +326,10 @@ def _operate(out: Console, http: httpx.Client, follower: EventFollower, urls: li
         return 1
     flight = _check(r)
     spread = flight["start"]["start_spread_s"]
-    out.print(f"POST /v1/flights -> {flight['status']}: armed and started together, start spread "
-              f"{spread * 1000:.2f} ms")  # fmt: skip
+    out.print(
+        f"POST /v1/flights -> {flight['status']}: armed and started together, start spread "
+        f"{spread * 1000:.2f} ms"
+    )
     uav_of = {a["vehicle_id"]: a["uav"] for a in assignments}
     flying = False
     done_wp: set[str] = set()
@@ -289,15 +361,21 @@ def _operate(out: Console, http: httpx.Client, follower: EventFollower, urls: li
         if now - last_print > 2.0:
             last_print = now
             live = _check(http.get(f"/flights/{flight['id']}"))
-            out.print("  " + "   ".join(
-                f"{names[v['vehicle_id']]}: {v['state']}, {slot_text(v['slot'], v['slots'])}, "
-                f"item {'-' if v['current_item'] is None else v['current_item']}/{v['items'] - 1}"
-                for v in live["vehicles"]))  # fmt: skip
+            out.print(
+                "  "
+                + "   ".join(
+                    f"{names[v['vehicle_id']]}: {v['state']}, {slot_text(v['slot'], v['slots'])}, "
+                    f"item {'-' if v['current_item'] is None else v['current_item']}/{v['items'] - 1}"
+                    for v in live["vehicles"]
+                )
+            )
         timed_out = flight_s is not None and now - t_fly > flight_s
         if not rtl_sent and (done_wp == set(uav_of) or timed_out):
             res = _check(http.post(f"/flights/{flight['id']}/commands", json={"command": "rtl"}))
-            out.print("POST /v1/flights/{id}/commands rtl -> " + ", ".join(
-                f"{names[x['vehicle_id']]} {x['result']}" for x in res))  # fmt: skip
+            out.print(
+                "POST /v1/flights/{id}/commands rtl -> "
+                + ", ".join(f"{names[x['vehicle_id']]} {x['result']}" for x in res)
+            )
             rtl_sent = True
         if now - t_fly > FLIGHT_TIMEOUT_S:
             raise DemoError("the flight did not end")
@@ -306,25 +384,51 @@ def _operate(out: Console, http: httpx.Client, follower: EventFollower, urls: li
     final = _check(http.get(f"/flights/{flight['id']}"))
     res = final["result"]
     per_uav = res["position_error_m"]["mean_per_uav"] if res.get("position_error_m") else {}
-    t = _table(f"flight {final['id'][:8]}: {final['status']}, start spread {spread * 1000:.2f} ms",
-               ("vehicle", "UAV", "upload", "in_sync", "start", "state", "reached",
-                "max lag [s]", "mean lag [s]", "position error [m]"), justify="right")  # fmt: skip
+    t = _table(
+        f"flight {final['id'][:8]}: {final['status']}, start spread {spread * 1000:.2f} ms",
+        (
+            "vehicle",
+            "UAV",
+            "upload",
+            "in_sync",
+            "start",
+            "state",
+            "reached",
+            "max lag [s]",
+            "mean lag [s]",
+            "position error [m]",
+        ),
+        justify="right",
+    )
     uploads = {u["vehicle_id"]: u for u in upload["vehicles"]}
     for v in final["vehicles"]:
         u = uploads[v["vehicle_id"]]
-        t.add_row(names[v["vehicle_id"]], str(v["uav"]), "accepted" if u["accepted"] else "failed",
-                  f"{sync[v['vehicle_id']]['in_sync']}", final["start"]["mission_start"][v["vehicle_id"]],
-                  v["state"], str(len(v["reached"])), _fmt(v["max_lag_s"], 1),
-                  _fmt(v["mean_lag_s"], 1), _fmt(per_uav.get(str(v["uav"])), 1))  # fmt: skip
+        t.add_row(
+            names[v["vehicle_id"]],
+            str(v["uav"]),
+            "accepted" if u["accepted"] else "failed",
+            f"{sync[v['vehicle_id']]['in_sync']}",
+            final["start"]["mission_start"][v["vehicle_id"]],
+            v["state"],
+            str(len(v["reached"])),
+            _fmt(v["max_lag_s"], 1),
+            _fmt(v["mean_lag_s"], 1),
+            _fmt(per_uav.get(str(v["uav"])), 1),
+        )
     out.print(t)
-    t = Table(title=f"outage the users saw, over {res['slots']} slots ({res.get('fading_draws')} "
-                    "fading draws each)")  # fmt: skip
+    t = Table(
+        title=f"outage the users saw, over {res['slots']} slots ({res.get('fading_draws')} "
+        "fading draws each)"
+    )
     for col in ("class", "at the flown positions", "at the planned positions", "plan's prediction"):
         t.add_column(col, justify="right")
     for cls in ("priority", "non_priority", "network"):
-        t.add_row(cls, _fmt(res["flown"][cls] if res["flown"] else None),
-                  _fmt(res["planned"][cls] if res["planned"] else None),
-                  _fmt(res["predicted"][cls]))  # fmt: skip
+        t.add_row(
+            cls,
+            _fmt(res["flown"][cls] if res["flown"] else None),
+            _fmt(res["planned"][cls] if res["planned"] else None),
+            _fmt(res["predicted"][cls]),
+        )
     out.print(t)
     return 0
 

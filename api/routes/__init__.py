@@ -16,10 +16,13 @@ AUTH_RESPONSES: dict[int | str, dict[str, Any]] = {
     403: {**_ERR, "description": "the key's role is too low for this route"},
     413: {**_ERR, "description": "the request body is over the service's limit"},
     422: {**_ERR, "description": "bad input; `field` names what to change"},
-    429: {**_ERR, "description": "too many requests at once (`GCQAP_MAX_IN_FLIGHT`) or, for a "
-          "plan, too many queued jobs; see Retry-After",
-          "headers": {"Retry-After": {"schema": {"type": "integer"}, "description": "seconds"}}},
-}  # fmt: skip
+    429: {
+        **_ERR,
+        "description": "too many requests at once (`GCQAP_MAX_IN_FLIGHT`) or, for a "
+        "plan, too many queued jobs; see Retry-After",
+        "headers": {"Retry-After": {"schema": {"type": "integer"}, "description": "seconds"}},
+    },
+}
 NOT_FOUND: dict[int | str, dict[str, Any]] = {404: {**_ERR, "description": "no such resource"}}
 CONFLICT: dict[int | str, dict[str, Any]] = {409: {**_ERR, "description": "not in a state for it"}}
 

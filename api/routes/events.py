@@ -27,8 +27,14 @@ router = APIRouter(tags=["events"], responses=AUTH_RESPONSES)
 metrics_router = APIRouter(tags=["metrics"], responses=AUTH_RESPONSES)
 
 
-def _matches(e: Event, plan_id: str | None, vehicle_id: str | None, flight_id: str | None,
-             kinds: list[str] | None, sweep_id: str | None = None) -> bool:  # fmt: skip
+def _matches(
+    e: Event,
+    plan_id: str | None,
+    vehicle_id: str | None,
+    flight_id: str | None,
+    kinds: list[str] | None,
+    sweep_id: str | None = None,
+) -> bool:
     if plan_id is not None and e.plan_id != plan_id:
         return False
     if sweep_id is not None and e.sweep_id != sweep_id:
@@ -48,7 +54,7 @@ def _matches(e: Event, plan_id: str | None, vehicle_id: str | None, flight_id: s
             "content": {"text/event-stream": {}},
             "description": "`id:`, `event:` (the kind) and `data:` (JSON) per event",
         }
-    },  # fmt: skip
+    },
 )
 async def events(
     request: Request,
@@ -64,7 +70,7 @@ async def events(
             description="plan, upload, vehicle, flight, sweep, or a full kind such as "
             "vehicle.link_lost"
         ),
-    ] = None,  # fmt: skip
+    ] = None,
     last_event_id: Annotated[str | None, Header(alias="Last-Event-ID")] = None,
     after: Annotated[int | None, Query(ge=0, description="as Last-Event-ID")] = None,
     replay: Annotated[
@@ -128,12 +134,18 @@ async def events(
             if max_events is not None and sent >= max_events:
                 return
 
-    return StreamingResponse(stream(), media_type="text/event-stream",
-                             headers={"Cache-Control": "no-store", "X-Accel-Buffering": "no"})  # fmt: skip
+    return StreamingResponse(
+        stream(),
+        media_type="text/event-stream",
+        headers={"Cache-Control": "no-store", "X-Accel-Buffering": "no"},
+    )
 
 
-@metrics_router.get("/metrics", response_class=Response,
-                    responses={200: {"content": {"text/plain": {}}, "description": "version 0.0.4"}})  # fmt: skip
+@metrics_router.get(
+    "/metrics",
+    response_class=Response,
+    responses={200: {"content": {"text/plain": {}}, "description": "version 0.0.4"}},
+)
 async def metrics(request: Request, _key: ViewerKey) -> Response:
     """Prometheus text format (scrape with ``authorization: {credentials: KEY}``)."""
     return Response(request.app.state.metrics.render(), media_type=CONTENT_TYPE)

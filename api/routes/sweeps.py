@@ -35,7 +35,7 @@ PARQUET = "application/vnd.apache.parquet"
 
 
 async def _runner(request: Request) -> SweepRunner:
-    return request.app.state.sweeps  # type: ignore[no-any-return]
+    return request.app.state.sweeps
 
 
 RunnerDep = Annotated[SweepRunner, Depends(_runner)]
@@ -93,16 +93,25 @@ def _spec_schema() -> dict[str, Any]:
         "x schemes x seeds), schemes, seeds (a count or a list), oracle, vary_users."
     )
     schema["examples"] = [
-        {"preset": "letter", "scenario": {"learning": {"episodes": 50}},
-         "grid": {"num_uavs": [2, 3]}, "schemes": ["qap", "kmeans"], "seeds": 3, "oracle": False}
-    ]  # fmt: skip
+        {
+            "preset": "letter",
+            "scenario": {"learning": {"episodes": 50}},
+            "grid": {"num_uavs": [2, 3]},
+            "schemes": ["qap", "kmeans"],
+            "seeds": 3,
+            "oracle": False,
+        }
+    ]
     return schema
 
 
 QUEUE_FULL: dict[int | str, dict[str, Any]] = {
-    429: {"model": ErrorOut, "description": "too many sweeps waiting; see Retry-After",
-          "headers": {"Retry-After": {"schema": {"type": "integer"}, "description": "seconds"}}},
-}  # fmt: skip
+    429: {
+        "model": ErrorOut,
+        "description": "too many sweeps waiting; see Retry-After",
+        "headers": {"Retry-After": {"schema": {"type": "integer"}, "description": "seconds"}},
+    },
+}
 
 
 def _answer(
@@ -245,9 +254,12 @@ def sweep_summary(
         text = SUMMARY_NOTE + "\n\n" + to_markdown(summary, keys=keys)
         return Response(text, media_type="text/markdown")
     out = SweepSummaryOut(
-        sweep_id=sweep_id, keys=list(keys), figures=list(SUMMARY_FIGURES), confidence=CONFIDENCE,
+        sweep_id=sweep_id,
+        keys=list(keys),
+        figures=list(SUMMARY_FIGURES),
+        confidence=CONFIDENCE,
         cells=_records(summary),
-    )  # fmt: skip
+    )
     return Response(out.model_dump_json(), media_type="application/json")
 
 
@@ -287,8 +299,11 @@ def sweep_results(sweep_id: str, _key: ViewerKey, runner: RunnerDep) -> Response
         pq.write_table(pa.Table.from_pandas(rows, preserve_index=False), buf)
         content = buf.getvalue()
     name = f"sweep-{sweep_id}.parquet"
-    return Response(content, media_type=PARQUET,
-                    headers={"Content-Disposition": f'attachment; filename="{name}"'})  # fmt: skip
+    return Response(
+        content,
+        media_type=PARQUET,
+        headers={"Content-Disposition": f'attachment; filename="{name}"'},
+    )
 
 
 __all__ = ["router"]

@@ -70,9 +70,14 @@ async def remove_vehicle(vehicle_id: str, _key: OperatorKey, fleet: FleetDep) ->
     responses={**NOT_FOUND, **CONFLICT},
 )
 async def upload_plan(
-    plan_id: str, body: UploadIn, key: OperatorKey, fleet: FleetDep, flights: FlightsDep,
-    http: Request, response: Response,
-) -> UploadOut:  # fmt: skip
+    plan_id: str,
+    body: UploadIn,
+    key: OperatorKey,
+    fleet: FleetDep,
+    flights: FlightsDep,
+    http: Request,
+    response: Response,
+) -> UploadOut:
     """Upload UAVs of a done plan to registered vehicles, as a job (202; follow it with
     ``GET /v1/uploads/{id}`` or the events). Each vehicle gets its mission, then fence, then
     rally points (``fence``/``rally`` false leave them); each plan counts only if read back

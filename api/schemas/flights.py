@@ -169,17 +169,23 @@ class FlightOut(BaseModel):
     def from_domain(cls, j: FlightRecord) -> FlightOut:
         d = j.doc
         return cls(
-            id=j.id, plan_id=j.plan_id, status=j.status,
-            created=j.created, finished=j.finished, submitted_by=j.submitted_by,
-            assignments=d["assignments"], start=d["start"],
+            id=j.id,
+            plan_id=j.plan_id,
+            status=j.status,
+            created=j.created,
+            finished=j.finished,
+            submitted_by=j.submitted_by,
+            assignments=d["assignments"],
+            start=d["start"],
             vehicles=[FlightVehicleOut.model_validate(v) for v in d["vehicles"]],
-            commands=d["commands"], result=d.get("result"),
+            commands=d["commands"],
+            result=d.get("result"),
             current_plan_id=d.get("current_plan_id", j.plan_id),
             current_version=d.get("current_version"),
             replan_every_slots=d.get("replan_every_slots"),
             swaps=[SwapOut.model_validate(w) for w in d.get("swaps", [])],
             replans=[ReplanEntryOut.model_validate(r) for r in d.get("replans", [])],
-        )  # fmt: skip
+        )
 
 
 __all__ = [

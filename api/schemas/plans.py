@@ -35,11 +35,16 @@ class PlanIn(RequestModel):
         frozen=True,
         json_schema_extra={
             "examples": [
-                {"preset": "operational", "scenario": {"num_uavs": 3, "users": {"count": 100}},
-                 "scheme": "qap", "seed": 0, "oracle": True}
+                {
+                    "preset": "operational",
+                    "scenario": {"num_uavs": 3, "users": {"count": 100}},
+                    "scheme": "qap",
+                    "seed": 0,
+                    "oracle": True,
+                }
             ]
         },
-    )  # fmt: skip
+    )
 
     preset: Literal[PRESET_NAMES] = Field(  # type: ignore[valid-type]
         DEFAULT_PRESET, description="the named scenario the overrides are merged onto"

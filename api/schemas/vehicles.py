@@ -30,13 +30,16 @@ class VehicleIn(RequestModel):
                     "system_id": 1,
                     "signing": False,
                 }
-            ]  # fmt: skip
+            ]
         },
     )
 
     name: str = Field(min_length=1, max_length=64, pattern=r"^[A-Za-z0-9_.-]+$")
-    url: str = Field(min_length=1, max_length=200,
-                     description="udpout:HOST:PORT (the vehicle listens) or udpin:HOST:PORT")  # fmt: skip
+    url: str = Field(
+        min_length=1,
+        max_length=200,
+        description="udpout:HOST:PORT (the vehicle listens) or udpin:HOST:PORT",
+    )
     system_id: int = Field(1, ge=1, le=254)
     signing: bool = Field(False, description="sign the link with the service's GCQAP_SIGNING_KEY")
 
@@ -126,7 +129,7 @@ class VehicleOut(BaseModel):
             system_id=v.system_id,
             signing=v.signing,
             created=v.created,
-            link="connecting" if s is None else s.link,  # type: ignore[arg-type]
+            link="connecting" if s is None else s.link,
             link_since=None if s is None else s.link_since,
             heartbeat_age_s=None if age is None else round(age, 3),
             last_heartbeat=None if s is None else s.last_heartbeat,
@@ -142,7 +145,7 @@ class VehicleOut(BaseModel):
                 relative_alt_m=pos.relative_alt_m,
                 ground_speed_m_s=pos.ground_speed_m_s,
                 time=pos.time,
-            ),  # fmt: skip
+            ),
             mission=MissionStateOut(
                 current=None if s is None else s.mission_seq,
                 total=None if s is None else s.mission_total,
@@ -178,7 +181,7 @@ class UploadIn(RequestModel):
                     "fence": True,
                     "rally": True,
                 }
-            ]  # fmt: skip
+            ]
         },
     )
 
@@ -232,11 +235,18 @@ class UploadOut(BaseModel):
     def from_domain(cls, j: UploadRecord) -> UploadOut:
         d = j.doc
         return cls(
-            id=j.id, plan_id=j.plan_id, status=j.status,
-            created=j.created, finished=j.finished, submitted_by=j.submitted_by,
-            accepted=d.get("accepted"), duration_s=d.get("duration_s"), fence=d["fence"],
-            rally=d["rally"], vehicles=[UploadVehicleOut.model_validate(v) for v in d["vehicles"]],
-        )  # fmt: skip
+            id=j.id,
+            plan_id=j.plan_id,
+            status=j.status,
+            created=j.created,
+            finished=j.finished,
+            submitted_by=j.submitted_by,
+            accepted=d.get("accepted"),
+            duration_s=d.get("duration_s"),
+            fence=d["fence"],
+            rally=d["rally"],
+            vehicles=[UploadVehicleOut.model_validate(v) for v in d["vehicles"]],
+        )
 
 
 __all__ = [

@@ -53,8 +53,9 @@ class Assignment:
 def unregistered(i: int, vehicle_id: str) -> ConfigError:
     """Entry ``i`` of a body's ``assignments`` names a vehicle that is not registered: that
     field is wrong (422), not the route (404 is for the ids of the path)."""
-    return ConfigError(f"no vehicle {vehicle_id!r} is registered",
-                       field=f"assignments.{i}.vehicle_id")  # fmt: skip
+    return ConfigError(
+        f"no vehicle {vehicle_id!r} is registered", field=f"assignments.{i}.vehicle_id"
+    )
 
 
 class Fleet:
@@ -110,12 +111,14 @@ class Fleet:
 
     async def _open(self, v: VehicleRecord) -> VehicleLink:
         link = VehicleLink(
-            v.id, v.url, v.system_id,
+            v.id,
+            v.url,
+            v.system_id,
             signing_key=self.signing_key if v.signing else None,
             link_timeout_s=self.link_timeout_s,
             upload_timeout_s=self.upload_timeout_s,
             listener=self._on_link,
-        )  # fmt: skip
+        )
         await link.open()
         self.links[v.id] = link
         return link
@@ -198,8 +201,11 @@ class Fleet:
         """``{"in_sync": bool | None, "method": ..., "reason": ...}`` (None: cannot tell now)."""
         held = v.held
         if held is None:
-            return {"in_sync": False, "method": None,
-                    "reason": "the service has uploaded no plan to this vehicle"}  # fmt: skip
+            return {
+                "in_sync": False,
+                "method": None,
+                "reason": "the service has uploaded no plan to this vehicle",
+            }
         link = self.links.get(v.id)
         if link is None or link.state.link != "up":
             return {"in_sync": None, "method": None, "reason": "the link is not up"}
@@ -210,17 +216,22 @@ class Fleet:
             for name in ("mission", "fence", "rally"):
                 want = held["ids"].get(name)
                 if want and ids.get(name) != want:
-                    return {"in_sync": False, "method": "mission_ids",
-                            "reason": f"the vehicle reports {name} plan id {ids.get(name)}, "
-                                      f"the service uploaded {want}"}  # fmt: skip
+                    return {
+                        "in_sync": False,
+                        "method": "mission_ids",
+                        "reason": f"the vehicle reports {name} plan id {ids.get(name)}, "
+                        f"the service uploaded {want}",
+                    }
             return {"in_sync": True, "method": "mission_ids", "reason": None}
         # The vehicle reports no plan ids (or none since the upload): download and compare.
         missions = {m.uav: m for m in await self.missions(held["plan_id"])}
         m = missions[held["uav"]]
         mission = m.mission
         if held.get("current_item") is not None:  # switched in flight: entered at that item
-            mission = tuple(dataclasses.replace(it, current=int(it.seq == held["current_item"]))
-                            for it in mission)  # fmt: skip
+            mission = tuple(
+                dataclasses.replace(it, current=int(it.seq == held["current_item"]))
+                for it in mission
+            )
         expected: list[tuple[int, tuple[Any, ...]]] = [(MissionType.MISSION, mission)]
         if held.get("fence") and m.fence:
             expected.append((MissionType.FENCE, m.fence))
@@ -232,50 +243,80 @@ class Fleet:
                 got = await link.client.download(kind)
                 compare_plans(items, got.items)
         except MavlinkError as exc:
-            return {"in_sync": False, "method": "download",
-                    "reason": f"{TYPE_NAMES.get(kind, str(kind))}: {exc}"}  # fmt: skip
+            return {
+                "in_sync": False,
+                "method": "download",
+                "reason": f"{TYPE_NAMES.get(kind, str(kind))}: {exc}",
+            }
         return {"in_sync": True, "method": "download", "reason": None}
 
     # --- uploads -------------------------------------------------------------------------------
     async def start_upload(
-        self, plan_id: str, assignments: Sequence[Assignment], *, fence: bool, rally: bool,
+        self,
+        plan_id: str,
+        assignments: Sequence[Assignment],
+        *,
+        fence: bool,
+        rally: bool,
         submitted_by: str | None,
-    ) -> UploadRecord:  # fmt: skip
+    ) -> UploadRecord:
         missions = {m.uav: m for m in await self.missions(plan_id)}
         seen: set[str] = set()
         vehicles: list[dict[str, Any]] = []
         for i, a in enumerate(assignments):
             if a.uav not in missions:
-                raise ConfigError(f"the plan has no UAV {a.uav} (it has "
-                                  f"{', '.join(map(str, missions))})", field=f"assignments.{i}.uav")  # fmt: skip
+                raise ConfigError(
+                    f"the plan has no UAV {a.uav} (it has {', '.join(map(str, missions))})",
+                    field=f"assignments.{i}.uav",
+                )
             if a.vehicle_id not in self.links:
                 raise unregistered(i, a.vehicle_id)
             if a.vehicle_id in seen:
-                raise ConfigError("a vehicle can fly one UAV only",
-                                  field=f"assignments.{i}.vehicle_id")  # fmt: skip
+                raise ConfigError(
+                    "a vehicle can fly one UAV only", field=f"assignments.{i}.vehicle_id"
+                )
             if a.vehicle_id in self._busy:
                 raise Conflict(
                     f"vehicle {a.vehicle_id} is busy", field=f"assignments.{i}.vehicle_id"
                 )
             state = self.links[a.vehicle_id].state
             if state.link != "up":  # it would only time out: say why now, and send nothing
-                raise LinkNotUp(a.vehicle_id, link=state.link, since=state.link_since_text,
-                                field=f"assignments.{i}.vehicle_id")  # fmt: skip
+                raise LinkNotUp(
+                    a.vehicle_id,
+                    link=state.link,
+                    since=state.link_since_text,
+                    field=f"assignments.{i}.vehicle_id",
+                )
             seen.add(a.vehicle_id)
-            vehicles.append({"vehicle_id": a.vehicle_id, "uav": a.uav, "status": "pending",
-                             "step": None, "accepted": False, "results": [], "error": None,
-                             "duration_s": None})  # fmt: skip
-        doc = {"fence": fence, "rally": rally, "vehicles": vehicles, "accepted": None,
-               "duration_s": None}  # fmt: skip
+            vehicles.append(
+                {
+                    "vehicle_id": a.vehicle_id,
+                    "uav": a.uav,
+                    "status": "pending",
+                    "step": None,
+                    "accepted": False,
+                    "results": [],
+                    "error": None,
+                    "duration_s": None,
+                }
+            )
+        doc = {
+            "fence": fence,
+            "rally": rally,
+            "vehicles": vehicles,
+            "accepted": None,
+            "duration_s": None,
+        }
         job = await asyncio.to_thread(
             lambda: self.store.create_upload(
                 plan_id=plan_id, status="running", submitted_by=submitted_by, doc=doc
-            )  # fmt: skip
+            )
         )
         self._busy |= seen
         self.spawn(self._run_upload(job.id, plan_id, missions, doc))
-        self.bus.publish("upload.started", {"vehicles": len(vehicles)}, plan_id=plan_id,
-                         upload_id=job.id)  # fmt: skip
+        self.bus.publish(
+            "upload.started", {"vehicles": len(vehicles)}, plan_id=plan_id, upload_id=job.id
+        )
         return job
 
     async def _run_upload(
@@ -308,8 +349,13 @@ class Fleet:
                 for kind, items in plans:
                     entry["step"] = TYPE_NAMES[kind]
                     await save()
-                    self.bus.publish("upload.progress", {"vehicle_id": vid, "step": entry["step"]},
-                                     plan_id=plan_id, upload_id=upload_id, vehicle_id=vid)  # fmt: skip
+                    self.bus.publish(
+                        "upload.progress",
+                        {"vehicle_id": vid, "step": entry["step"]},
+                        plan_id=plan_id,
+                        upload_id=upload_id,
+                        vehicle_id=vid,
+                    )
                     result = await link.client.upload(items, kind)
                     entry["results"].append(_result(result))
                     if not result.accepted:
@@ -317,8 +363,11 @@ class Fleet:
                     ids[TYPE_NAMES[kind]] = result.plan_id
             except MavlinkError as exc:
                 entry["error"] = error_doc(exc)
-            accepted = entry["error"] is None and all(r["accepted"] for r in entry["results"]) \
-                and len(entry["results"]) == len(plans)  # fmt: skip
+            accepted = (
+                entry["error"] is None
+                and all(r["accepted"] for r in entry["results"])
+                and len(entry["results"]) == len(plans)
+            )
             if not accepted and entry["error"] is None:
                 bad = next((r for r in entry["results"] if not r["accepted"]), None)
                 entry["error"] = None if bad is None else bad["error"]
@@ -327,15 +376,24 @@ class Fleet:
             entry["step"] = None
             entry["duration_s"] = round(time.monotonic() - start, 6)
             if accepted:
-                held = {"plan_id": plan_id, "upload_id": upload_id, "uav": entry["uav"],
-                        "fence": bool(doc["fence"] and m.fence),
-                        "rally": bool(doc["rally"] and m.rally), "ids": ids}  # fmt: skip
+                held = {
+                    "plan_id": plan_id,
+                    "upload_id": upload_id,
+                    "uav": entry["uav"],
+                    "fence": bool(doc["fence"] and m.fence),
+                    "rally": bool(doc["rally"] and m.rally),
+                    "ids": ids,
+                }
                 await asyncio.to_thread(self.store.set_held, vid, held)
                 self._held_at[vid] = time.monotonic()
             retries = sum(int(r["retries"]) for r in entry["results"])
-            self.bus.publish("upload.vehicle_done",
-                             {"vehicle_id": vid, "accepted": accepted, "retries": retries},
-                             plan_id=plan_id, upload_id=upload_id, vehicle_id=vid)  # fmt: skip
+            self.bus.publish(
+                "upload.vehicle_done",
+                {"vehicle_id": vid, "accepted": accepted, "retries": retries},
+                plan_id=plan_id,
+                upload_id=upload_id,
+                vehicle_id=vid,
+            )
 
         try:
             await asyncio.gather(*(one(e) for e in doc["vehicles"]))
@@ -345,8 +403,12 @@ class Fleet:
             await asyncio.to_thread(
                 lambda: self.store.set_upload(upload_id, status=status, doc=doc, finished=True)
             )
-            self.bus.publish("upload.done", {"accepted": doc["accepted"], "status": status},
-                             plan_id=plan_id, upload_id=upload_id)  # fmt: skip
+            self.bus.publish(
+                "upload.done",
+                {"accepted": doc["accepted"], "status": status},
+                plan_id=plan_id,
+                upload_id=upload_id,
+            )
         except asyncio.CancelledError:
             self.store.set_upload(upload_id, status="interrupted", doc=doc, finished=True)
             raise

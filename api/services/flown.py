@@ -61,8 +61,9 @@ def planned_reach_s(plan: Plan, uav: int, mission: Sequence[MissionItem]) -> lis
         reach = 0.0
         if j > 0:
             radius = wps[j].param2 if j < len(wps) else sc.mission.acceptance_radius_m
-            reach = reach_time_s(float(legs[j - 1]), speed_m_s=float(speed), accel_m_s2=accel,
-                                 radius_m=float(radius))  # fmt: skip
+            reach = reach_time_s(
+                float(legs[j - 1]), speed_m_s=float(speed), accel_m_s2=accel, radius_m=float(radius)
+            )
         out.append(run.first_slot * sc.slot_s + reach)
     return out
 
@@ -83,9 +84,14 @@ def schedule_lag(
     rows = []
     for seq, p in zip(seqs, planned, strict=False):
         got = when.get(seq)
-        rows.append({"seq": seq, "planned_s": round(p, 3),
-                     "reached_s": None if got is None else round(got - t0, 3),
-                     "lag_s": None if got is None else round(got - t0 - p, 3)})  # fmt: skip
+        rows.append(
+            {
+                "seq": seq,
+                "planned_s": round(p, 3),
+                "reached_s": None if got is None else round(got - t0, 3),
+                "lag_s": None if got is None else round(got - t0 - p, 3),
+            }
+        )
     return t0, rows
 
 
@@ -102,9 +108,12 @@ def sample_track(track: Sequence[TrackPoint], t_s: float) -> TrackPoint | None:
             hi = mid
     a, b = track[lo], track[hi]
     w = 0.0 if b.boot_s == a.boot_s else (t_s - a.boot_s) / (b.boot_s - a.boot_s)
-    return TrackPoint(t_s, a.lat_deg + w * (b.lat_deg - a.lat_deg),
-                      a.lon_deg + w * (b.lon_deg - a.lon_deg),
-                      a.relative_alt_m + w * (b.relative_alt_m - a.relative_alt_m))  # fmt: skip
+    return TrackPoint(
+        t_s,
+        a.lat_deg + w * (b.lat_deg - a.lat_deg),
+        a.lon_deg + w * (b.lon_deg - a.lon_deg),
+        a.relative_alt_m + w * (b.relative_alt_m - a.relative_alt_m),
+    )
 
 
 def slot_samples(
@@ -131,8 +140,12 @@ def _outage(
     params = sc.radio
     users, prio = plan.user_xy_m, plan.is_priority
     b, n = uav_xy.shape[:2]
-    pl = np.stack([path_loss_db(uav_xy[i], users, altitude_m=np.maximum(alt[i], 1.0), params=params)
-                   for i in range(b)])  # fmt: skip
+    pl = np.stack(
+        [
+            path_loss_db(uav_xy[i], users, altitude_m=np.maximum(alt[i], 1.0), params=params)
+            for i in range(b)
+        ]
+    )
     rng = np.random.default_rng(rng_seed)
     k = users.shape[0]
     fading = rng.standard_exponential((FADING_DRAWS * b, n, k))
@@ -143,8 +156,11 @@ def _outage(
         v = float(np.nanmean(x)) if np.isfinite(x).any() else math.nan
         return None if math.isnan(v) else round(v, 6)
 
-    return {"priority": mean(batch.outage_priority), "non_priority": mean(batch.outage_non_priority),
-            "network": mean(batch.outage_network)}  # fmt: skip
+    return {
+        "priority": mean(batch.outage_priority),
+        "non_priority": mean(batch.outage_non_priority),
+        "network": mean(batch.outage_network),
+    }
 
 
 def flown_vs_planned(
@@ -175,12 +191,26 @@ def flown_vs_planned(
     flown = _outage(plan, flown_xy, flown_alt)
     planned = _outage(plan, planned_xy, np.full_like(flown_alt, sc.altitude_m))
     off = np.hypot(*(flown_xy - planned_xy).transpose(2, 0, 1))
-    return {"slots": len(slots), "uavs": uavs, "flown": flown, "planned": planned,
-            "position_error_m": {"mean": round(float(off.mean()), 3), "max": round(float(off.max()), 3),
-                                 "mean_per_uav": {str(u): round(float(off[:, j].mean()), 3)
-                                                  for j, u in enumerate(uavs)}},
-            "fading_draws": FADING_DRAWS}  # fmt: skip
+    return {
+        "slots": len(slots),
+        "uavs": uavs,
+        "flown": flown,
+        "planned": planned,
+        "position_error_m": {
+            "mean": round(float(off.mean()), 3),
+            "max": round(float(off.max()), 3),
+            "mean_per_uav": {str(u): round(float(off[:, j].mean()), 3) for j, u in enumerate(uavs)},
+        },
+        "fading_draws": FADING_DRAWS,
+    }
 
 
-__all__ = ["TrackPoint", "flown_vs_planned", "planned_reach_s", "sample_track", "schedule_lag",
-           "slot_samples", "waypoint_seqs"]  # fmt: skip
+__all__ = [
+    "TrackPoint",
+    "flown_vs_planned",
+    "planned_reach_s",
+    "sample_track",
+    "schedule_lag",
+    "slot_samples",
+    "waypoint_seqs",
+]

@@ -220,8 +220,9 @@ class PlanJobs:
         with self._lock:
             if self._closed:
                 raise Conflict("the service is stopping")
-            waiting = sum(1 for j in self._jobs.values() if j.future is not None
-                          and not j.future.running())  # fmt: skip
+            waiting = sum(
+                1 for j in self._jobs.values() if j.future is not None and not j.future.running()
+            )
             if waiting >= self.max_queued:
                 raise QueueFull(
                     f"{waiting} plan jobs are waiting for a worker; try again later",
@@ -428,27 +429,38 @@ class PlanJobs:
         if replanned is not None:
             self.store.set_replan(job.id, replanned)
         self.store.mark_done(job.id, plan_json=result.to_json(), summary=self._summarize(result))
-        done: dict[str, Any] = {"status": "done",
-                                "duration_s": round(time.perf_counter() - t0, 6)}  # fmt: skip
-        if replanned is not None:
+        done: dict[str, Any] = {"status": "done", "duration_s": round(time.perf_counter() - t0, 6)}
+        if replanned is not None and isinstance(job.request, ReplanRequest):
             res = replanned["result"]
-            done.update(parent_id=job.request.parent_id, changed=res["changed"],  # type: ignore[union-attr]
-                        time_saved_s=res["time_saved_s"])  # fmt: skip
+            done.update(
+                parent_id=job.request.parent_id,
+                changed=res["changed"],
+                time_saved_s=res["time_saved_s"],
+            )
         self._emit(job.id, "done", done)
 
     def _task(self, job: _Job) -> Task:
         """What the worker computes: the plan, or the re-plan from the parent's stored plan."""
         request = job.request
         if isinstance(request, ReplanRequest):
-            _log.info("re-planning %s from slot %d (warm %s)", request.parent_id,
-                      request.from_slot, request.warm_start)  # fmt: skip
+            _log.info(
+                "re-planning %s from slot %d (warm %s)",
+                request.parent_id,
+                request.from_slot,
+                request.warm_start,
+            )
             text = self.store.plan_json(request.parent_id)
             if text is None:  # the parent is done (checked at submission); plans are immutable
                 raise PlanNotReady(request.parent_id, self.store.get_plan(request.parent_id).status)
             return ReplanTask(parent_json=text, request=request)
         sc = job.scenario
-        _log.info("planning %s seed %d (%d UAVs, %d users)", request.scheme, request.seed,
-                  sc.num_uavs, sc.num_users)  # fmt: skip
+        _log.info(
+            "planning %s seed %d (%d UAVs, %d users)",
+            request.scheme,
+            request.seed,
+            sc.num_uavs,
+            sc.num_users,
+        )
         return PlanTask(scenario=sc, request=request)
 
 

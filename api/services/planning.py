@@ -107,7 +107,7 @@ class ReplanRequest:
             else [
                 p if isinstance(p, int) else [round(p[0], 3), round(p[1], 3)]
                 for p in self.start_positions
-            ],  # fmt: skip
+            ],
             "seed": self.seed,
             "warm_start": self.warm_start,
             "compare_cold": self.compare_cold,

@@ -366,8 +366,9 @@ class SweepRunner:
                     f"{', '.join(RESUMABLE)} sweeps can be resumed"
                 )
             self._check_room()
-            self.store.update(sweep_id, status="queued", error=None, finished=None,
-                              backend=self.backend_name)  # fmt: skip
+            self.store.update(
+                sweep_id, status="queued", error=None, finished=None, backend=self.backend_name
+            )
             self._queue.append((sweep_id, None))
             self._cv.notify_all()
         self._emit(sweep_id, "queued", {"status": "queued", "total": record.cells_total})
@@ -396,8 +397,13 @@ class SweepRunner:
             queued = [e for e in self._queue if e[0] == sweep_id]
             for entry in queued:
                 self._queue.remove(entry)
-            stopped = self.store.update(sweep_id, only_if=UNFINISHED, status="cancelled",
-                                        error="cancelled before it started", finished=True)  # fmt: skip
+            stopped = self.store.update(
+                sweep_id,
+                only_if=UNFINISHED,
+                status="cancelled",
+                error="cancelled before it started",
+                finished=True,
+            )
         if stopped:
             self._emit(sweep_id, "finished", {"status": "cancelled", **self._counts(record)})
         return self.store.get(sweep_id)
@@ -438,8 +444,13 @@ class SweepRunner:
 
     @staticmethod
     def _counts(record: SweepRecord) -> dict[str, Any]:
-        return {"done": record.cells_done, "failed": record.cells_failed,
-                "total": record.cells_total, "ran": 0, "ran_failed": 0}  # fmt: skip
+        return {
+            "done": record.cells_done,
+            "failed": record.cells_failed,
+            "total": record.cells_total,
+            "ran": 0,
+            "ran_failed": 0,
+        }
 
     def _loop(self) -> None:
         while True:
@@ -454,8 +465,13 @@ class SweepRunner:
             except Exception:
                 _log.exception("sweep %s crashed", sweep_id)
                 with contextlib.suppress(Exception):
-                    self.store.update(sweep_id, only_if=UNFINISHED, status="failed",
-                                      error="InternalError: see the service log", finished=True)  # fmt: skip
+                    self.store.update(
+                        sweep_id,
+                        only_if=UNFINISHED,
+                        status="failed",
+                        error="InternalError: see the service log",
+                        finished=True,
+                    )
                     self._emit(sweep_id, "finished", {"status": "failed", "error": "InternalError"})
 
     def _entered_backend(self) -> Backend:
@@ -484,16 +500,18 @@ class SweepRunner:
             done, failed = self._stored(sweep_id, cells)
         except GcqapError as exc:
             reason = f"{type(exc).__name__}: {exc}"
-            if self.store.update(sweep_id, only_if=("queued",), status="failed", error=reason,
-                                 finished=True):  # fmt: skip
+            if self.store.update(
+                sweep_id, only_if=("queued",), status="failed", error=reason, finished=True
+            ):
                 self._emit(sweep_id, "finished", {"status": "failed", "error": reason})
             return
         run = _Run(sweep_id, total=len(cells), done=done, failed=failed)
         with self._cv:
             if self._closed:
                 return
-            if not self.store.update(sweep_id, only_if=("queued",), status="running",
-                                     started=True, finished=None):  # fmt: skip
+            if not self.store.update(
+                sweep_id, only_if=("queued",), status="running", started=True, finished=None
+            ):
                 return
             self._current = run
         self._emit(sweep_id, "running", {"status": "running", **run.progress()})
@@ -502,12 +520,24 @@ class SweepRunner:
         finally:
             with self._cv:
                 self._current = None
-        values: dict[str, Any] = {"status": status, "error": error, "finished": True,
-                                  "cells_done": run.done, "cells_failed": run.failed}  # fmt: skip
+        values: dict[str, Any] = {
+            "status": status,
+            "error": error,
+            "finished": True,
+            "cells_done": run.done,
+            "cells_failed": run.failed,
+        }
         self.store.update(sweep_id, only_if=("running",), **values)
-        self._emit(sweep_id, "finished", {"status": status, **run.progress(),
-                                          "ran_failed": run.ran_failed,
-                                          **({"error": error} if error else {})})  # fmt: skip
+        self._emit(
+            sweep_id,
+            "finished",
+            {
+                "status": status,
+                **run.progress(),
+                "ran_failed": run.ran_failed,
+                **({"error": error} if error else {}),
+            },
+        )
 
     def _execute(self, run: _Run, cells: list[Cell]) -> tuple[SweepStatus, str | None]:
         """Run the sweep's cells; (final status, error)."""

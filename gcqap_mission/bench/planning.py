@@ -141,10 +141,18 @@ def run_benchmarks(
     steps = lp.episodes * lp.slots_per_episode
     fast_rate = steps / statistics.median(walls)
     fast_cpu_rate = steps / statistics.median(cpus)
-    figs.append(Figure("training steps/s (fast)", fast_rate, "steps/s", ">= 300,000",
-                       fast_rate >= 300_000))  # fmt: skip
-    figs.append(Figure("  training steps/s (fast), per CPU second", fast_cpu_rate, "steps/s", ">= 300,000",
-                       fast_cpu_rate >= 300_000))  # fmt: skip
+    figs.append(
+        Figure("training steps/s (fast)", fast_rate, "steps/s", ">= 300,000", fast_rate >= 300_000)
+    )
+    figs.append(
+        Figure(
+            "  training steps/s (fast), per CPU second",
+            fast_cpu_rate,
+            "steps/s",
+            ">= 300,000",
+            fast_cpu_rate >= 300_000,
+        )
+    )
     say("training (reference engine)")
     ref_episodes = 3 if quick else 25
     ref_lp = lp.model_copy(update={"episodes": ref_episodes})
@@ -154,10 +162,24 @@ def run_benchmarks(
     ref_cpu_rate = ref.steps / (time.process_time() - c0)
     ref_rate = ref.steps / ref.wall_time_s
     figs.append(Figure("training steps/s (reference)", ref_rate, "steps/s", "", None))
-    figs.append(Figure("speed-up fast / reference", fast_rate / ref_rate, "x", ">= 30",
-                       fast_rate / ref_rate >= 30))  # fmt: skip
-    figs.append(Figure("  speed-up, per CPU second", fast_cpu_rate / ref_cpu_rate, "x", ">= 30",
-                       fast_cpu_rate / ref_cpu_rate >= 30))  # fmt: skip
+    figs.append(
+        Figure(
+            "speed-up fast / reference",
+            fast_rate / ref_rate,
+            "x",
+            ">= 30",
+            fast_rate / ref_rate >= 30,
+        )
+    )
+    figs.append(
+        Figure(
+            "  speed-up, per CPU second",
+            fast_cpu_rate / ref_cpu_rate,
+            "x",
+            ">= 30",
+            fast_cpu_rate / ref_cpu_rate >= 30,
+        )
+    )
 
     say("whole plan")
     parts: dict[str, list[float]] = {"condensation": [], "training": [], "evaluation": []}
@@ -252,9 +274,12 @@ def run_benchmarks(
 
     def run_sklearn() -> None:
         KMeans(
-            n_clusters=letter.num_waypoints, init="k-means++", n_init=1, algorithm="lloyd",
+            n_clusters=letter.num_waypoints,
+            init="k-means++",
+            n_init=1,
+            algorithm="lloyd",
             random_state=seed,
-        ).fit(grid.points_m)  # fmt: skip
+        ).fit(grid.points_m)
 
     for i in range(3 if quick else 40):  # interleaved pairs, alternating who goes first
         pair = [(km_ts, run_condenser), (sk_ts, run_sklearn)]
@@ -288,24 +313,56 @@ def run_benchmarks(
             walls.append(res.wall_time_s)
         wall_s, cpu_s = statistics.median(walls), statistics.median(cpus)
         per_step_ns = wall_s / res.steps * 1e9
-        figs.append(Figure(f"  N={n} K={k} M={m}: time per step (N*K = {n * k:,})",
-                           per_step_ns / 1e3, "us", "", None))  # fmt: skip
-        figs.append(Figure(f"  N={n} K={k} M={m}: ns/step/(N*K)", per_step_ns / (n * k), "ns",
-                           "", None))  # fmt: skip
+        figs.append(
+            Figure(
+                f"  N={n} K={k} M={m}: time per step (N*K = {n * k:,})",
+                per_step_ns / 1e3,
+                "us",
+                "",
+                None,
+            )
+        )
+        figs.append(
+            Figure(f"  N={n} K={k} M={m}: ns/step/(N*K)", per_step_ns / (n * k), "ns", "", None)
+        )
         if (n, k, m) == (10, 1000, 200) or (quick and (n, k, m) == sizes[-1]):
-            figs.append(Figure(f"scale N={n} K={k} M={m}, {eps}x{slots} steps", wall_s,
-                               "s", "< 3 s", wall_s < 3.0))  # fmt: skip
+            figs.append(
+                Figure(
+                    f"scale N={n} K={k} M={m}, {eps}x{slots} steps",
+                    wall_s,
+                    "s",
+                    "< 3 s",
+                    wall_s < 3.0,
+                )
+            )
             figs.append(Figure("  scale, CPU time", cpu_s, "s", "< 3 s", cpu_s < 3.0))
 
     say("fresh processes")
     child_sc = letter
     warm = _child(child_sc, cache_dir=None)
-    figs.append(Figure("first plan, fresh process, warm cache", warm["first_plan_s"], "s",
-                       "< 10 s", warm["first_plan_s"] < 10))  # fmt: skip
-    figs.append(Figure("  first plan, warm cache, CPU time", warm["cpu_s"], "s", "< 10 s",
-                           warm["cpu_s"] < 10))  # fmt: skip
-    figs.append(Figure("peak RSS of a plan (subprocess)", warm["peak_rss_mb"], "MB", "< 300 MB",
-                       warm["peak_rss_mb"] < 300))  # fmt: skip
+    figs.append(
+        Figure(
+            "first plan, fresh process, warm cache",
+            warm["first_plan_s"],
+            "s",
+            "< 10 s",
+            warm["first_plan_s"] < 10,
+        )
+    )
+    figs.append(
+        Figure(
+            "  first plan, warm cache, CPU time", warm["cpu_s"], "s", "< 10 s", warm["cpu_s"] < 10
+        )
+    )
+    figs.append(
+        Figure(
+            "peak RSS of a plan (subprocess)",
+            warm["peak_rss_mb"],
+            "MB",
+            "< 300 MB",
+            warm["peak_rss_mb"] < 300,
+        )
+    )
     if not quick:
         colds = []
         for _ in range(min(reps, 3)):  # each compiles everything (seconds)
@@ -313,10 +370,18 @@ def run_benchmarks(
                 colds.append(_child(child_sc, cache_dir=tmp))
         cold_s = statistics.median(c["first_plan_s"] for c in colds)
         cold_cpu = statistics.median(c["cpu_s"] for c in colds)
-        figs.append(Figure("first plan, fresh process, empty cache (compiles)",
-                           cold_s, "s", "< 10 s", cold_s < 10))  # fmt: skip
-        figs.append(Figure("  first plan, empty cache, CPU time", cold_cpu, "s",
-                           "< 10 s", cold_cpu < 10))  # fmt: skip
+        figs.append(
+            Figure(
+                "first plan, fresh process, empty cache (compiles)",
+                cold_s,
+                "s",
+                "< 10 s",
+                cold_s < 10,
+            )
+        )
+        figs.append(
+            Figure("  first plan, empty cache, CPU time", cold_cpu, "s", "< 10 s", cold_cpu < 10)
+        )
     return figs
 
 

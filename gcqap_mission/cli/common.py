@@ -23,7 +23,7 @@ PresetOpt = StrEnum("PresetOpt", {name: name for name in PRESET_NAMES})  # type:
 
 # plan, compare and reproduce share it
 PresetOption = Annotated[
-    PresetOpt | None,  # type: ignore[valid-type]
+    PresetOpt | None,
     typer.Option(
         "--preset",
         help="named scenario and learner: operational (default: per-cell resource blocks, the "

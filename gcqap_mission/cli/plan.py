@@ -57,7 +57,7 @@ MaxAccelOpt = Annotated[
 class _PlainTable(Table):
     """A table whose cells are plain text (units like "[s]" are not rich markup)."""
 
-    def add_row(self, *cells: object, **kwargs: object) -> None:  # type: ignore[override]
+    def add_row(self, *cells: object, **kwargs: object) -> None:
         super().add_row(*(escape(c) if isinstance(c, str) else c for c in cells), **kwargs)  # type: ignore[arg-type]
 
 

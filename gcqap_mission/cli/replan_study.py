@@ -207,9 +207,15 @@ def register(app: typer.Typer) -> None:
 
         with progress_bar(seeds, "seeds") as advance:
             results = run_study(
-                base, seeds=range(first_seed, first_seed + seeds), every=intervals,
-                horizon=slots, cold=cold, oracle=oracle, jobs=jobs, progress=advance,
-            )  # fmt: skip
+                base,
+                seeds=range(first_seed, first_seed + seeds),
+                every=intervals,
+                horizon=slots,
+                cold=cold,
+                oracle=oracle,
+                jobs=jobs,
+                progress=advance,
+            )
         title = (
             f"preset {base.preset}, users walking {speed:g} m/s (random waypoint, pause "
             f"{pause:g} s), {slots} slots of {base.slot_s:g} s, seeds {first_seed}.."

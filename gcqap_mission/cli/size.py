@@ -75,7 +75,7 @@ def register(app: typer.Typer) -> None:
             typer.Option(
                 help="flight altitudes tried at each size [m], inside the scenario's corridor "
                 f"(min_alt_m..max_alt_m), e.g. {ALTITUDES_EXAMPLE} (default: the preset's)"
-            ),  # fmt: skip
+            ),
         ] = None,
         seeds: Annotated[int, typer.Option(help="seeds (user layouts) per point, >= 2")] = 10,
         preset: PresetOption = None,
@@ -113,8 +113,9 @@ def register(app: typer.Typer) -> None:
             try:
                 overrides = json.loads(scenario.read_text())
             except OSError as exc:
-                raise ConfigError(f"cannot read {scenario}: {exc.strerror}",
-                                  field="--scenario") from None  # fmt: skip
+                raise ConfigError(
+                    f"cannot read {scenario}: {exc.strerror}", field="--scenario"
+                ) from None
             except json.JSONDecodeError as exc:
                 raise ConfigError(f"not JSON: {exc}", field="--scenario") from None
         name = preset_value(preset) or DEFAULT_PRESET
@@ -150,10 +151,12 @@ def register(app: typer.Typer) -> None:
         for p in result.points:
             note = "yes" if p.meets else ("failed" if p.failed else "no")
             table.add_row(
-                str(p.num_uavs), f"{p.altitude_m:g}", f"{p.flown_altitude_m:.0f}",
+                str(p.num_uavs),
+                f"{p.altitude_m:g}",
+                f"{p.flown_altitude_m:.0f}",
                 *(_fmt(p.mean[c], p.high[c]) for c in CLASSES),
                 note,
-            )  # fmt: skip
+            )
         out = console()
         out.print(table)
         plot_sizing(result, plot)

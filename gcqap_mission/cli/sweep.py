@@ -233,9 +233,12 @@ def register(app: typer.Typer) -> None:
         with entered(runner), plans_progress(len(cells), "plans") as advance:
             try:
                 out = run_cells(
-                    cells, results=results, backend=runner, retry_failed=retry_failed,
+                    cells,
+                    results=results,
+                    backend=runner,
+                    retry_failed=retry_failed,
                     progress=advance,
-                )  # fmt: skip
+                )
             except KeyboardInterrupt:
                 err(
                     f"interrupted: the finished rows are in {results}; run the same command "
@@ -259,8 +262,10 @@ def register(app: typer.Typer) -> None:
             )
         if out.failed:
             first = out.rows[out.rows["error"].notna()].iloc[0]
-            err(f"first failure ({first['scheme']}, seed {first['seed']}): {first['error']}",
-                err=True)  # fmt: skip
+            err(
+                f"first failure ({first['scheme']}, seed {first['seed']}): {first['error']}",
+                err=True,
+            )
         summary = aggregate(out.rows, keys=out.param_names)
         csv_path, md_path = write_summary(summary, results, keys=out.param_names)
         print_summary(

@@ -24,7 +24,7 @@ from scipy.spatial import cKDTree
 
 
 @njit(cache=True, error_model="numpy")
-def best_two(d, selected, best_pos, best, second):  # type: ignore[no-untyped-def]
+def best_two(d, selected, best_pos, best, second):
     """Per row of ``d[:, selected]``: first argmin position, min, and the next value in stable order."""
     c_rows = d.shape[0]
     m = selected.shape[0]
@@ -48,7 +48,7 @@ def best_two(d, selected, best_pos, best, second):  # type: ignore[no-untyped-de
 
 
 @njit(cache=True, error_model="numpy")
-def replaced_distances(d, best_pos, best, second, pos, new_v, out):  # type: ignore[no-untyped-def]
+def replaced_distances(d, best_pos, best, second, pos, new_v, out):
     """``out = minimum(where(best_pos == pos, second, best), d[:, new_v])``."""
     for i in range(d.shape[0]):
         w = second[i] if best_pos[i] == pos else best[i]
@@ -56,7 +56,7 @@ def replaced_distances(d, best_pos, best, second, pos, new_v, out):  # type: ign
         out[i] = w if w <= v else v
 
 
-def neighbourhoods_csr(points_m, radius_m):  # type: ignore[no-untyped-def]
+def neighbourhoods_csr(points_m, radius_m):
     """``local_neighbourhoods`` as CSR (ptr, idx): the same ``hypot`` test, ascending indices.
 
     scipy's k-d tree finds the candidate pairs (with a small margin); numpy's ``hypot`` then
@@ -80,11 +80,11 @@ def neighbourhoods_csr(points_m, radius_m):  # type: ignore[no-untyped-def]
 
 # ---------------------------------------------------------------- numpy's own BLAS dot, from numba
 @intrinsic
-def _call_ddot(typingctx, fn_addr, n, x_ptr, y_ptr):  # type: ignore[no-untyped-def]
+def _call_ddot(typingctx, fn_addr, n, x_ptr, y_ptr):
     """Call ``double cblas_ddot(int64 n, double *x, int64 1, double *y, int64 1)`` at ``fn_addr``."""
     sig = types.float64(types.int64, types.int64, types.voidptr, types.voidptr)
 
-    def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
+    def codegen(context, builder, signature, args):
         addr, n_, x, y = args
         i64 = ir.IntType(64)
         vp = ir.IntType(8).as_pointer()
@@ -97,7 +97,7 @@ def _call_ddot(typingctx, fn_addr, n, x_ptr, y_ptr):  # type: ignore[no-untyped-
 
 
 @njit(cache=True, error_model="numpy")
-def blas_dot(addr, w, x):  # type: ignore[no-untyped-def]
+def blas_dot(addr, w, x):
     """``w @ x`` by the BLAS ``ddot`` at ``addr`` (contiguous float64 vectors)."""
     return _call_ddot(addr, w.shape[0], w.ctypes.data, x.ctypes.data)
 
@@ -131,10 +131,25 @@ def numpy_ddot_address() -> int | None:
 
 
 @njit(cache=True, error_model="numpy", nogil=True)
-def anneal_loop(  # type: ignore[no-untyped-def]
-    rng, d, w, selected, n_grid, nb_ptr, nb_idx, ddot, t0, t_min, rho, max_levels,
-    proposals_per_level, jump_max, jump_min, flat_levels, flat_tolerance,
-):  # fmt: skip
+def anneal_loop(
+    rng,
+    d,
+    w,
+    selected,
+    n_grid,
+    nb_ptr,
+    nb_idx,
+    ddot,
+    t0,
+    t_min,
+    rho,
+    max_levels,
+    proposals_per_level,
+    jump_max,
+    jump_min,
+    flat_levels,
+    flat_tolerance,
+):
     """The annealing loop of ``AnnealingCondenser.anneal`` with the same draws and arithmetic.
 
     Draws from ``rng`` in the Python loop's order (numba's Generator methods reproduce numpy's);
@@ -232,7 +247,22 @@ def load_kernels() -> bool:
     pts = np.array([[0.0, 0.0], [1.0, 0.0]])
     nb_ptr, nb_idx = neighbourhoods_csr(pts, 2.0)
     anneal_loop(
-        np.random.default_rng(0), np.ones((2, 2)), np.ones(2), np.zeros(1, dtype=np.int64), 2,
-        nb_ptr, nb_idx, ddot, 1.0, 0.5, 0.9, 0, 1, 0.5, 0.05, 1, 1e-9,
-    )  # fmt: skip
+        np.random.default_rng(0),
+        np.ones((2, 2)),
+        np.ones(2),
+        np.zeros(1, dtype=np.int64),
+        2,
+        nb_ptr,
+        nb_idx,
+        ddot,
+        1.0,
+        0.5,
+        0.9,
+        0,
+        1,
+        0.5,
+        0.05,
+        1,
+        1e-9,
+    )
     return True

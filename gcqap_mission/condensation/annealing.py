@@ -38,7 +38,7 @@ from gcqap_mission.model.scenario import AnnealingParams
 Cost = Literal["weighted", "geo", "snr"]
 
 
-def _kernels():  # type: ignore[no-untyped-def]
+def _kernels():
     """The numba kernels, imported on first use: ``import gcqap_mission`` stays free of numba."""
     from gcqap_mission.condensation import _fast_facility
 
@@ -179,13 +179,24 @@ class AnnealingCondenser:
         ddot = _ff.numpy_ddot_address()
         if ddot is not None:  # the whole loop in numba, calling numpy's own BLAS dot
             sel, cost, levels = _ff.anneal_loop(
-                rng, np.ascontiguousarray(d, dtype=np.float64),
-                np.ascontiguousarray(w, dtype=np.float64), initial.copy(), n_grid, nb_ptr,
-                nb_idx, ddot, float(self.t0), float(self.t_min), float(self.rho),
-                int(self.max_levels), int(self.proposals_per_level),
-                float(self.jump_probability_max), float(self.jump_probability_min),
-                int(self.flat_levels), float(self.flat_tolerance),
-            )  # fmt: skip
+                rng,
+                np.ascontiguousarray(d, dtype=np.float64),
+                np.ascontiguousarray(w, dtype=np.float64),
+                initial.copy(),
+                n_grid,
+                nb_ptr,
+                nb_idx,
+                ddot,
+                float(self.t0),
+                float(self.t_min),
+                float(self.rho),
+                int(self.max_levels),
+                int(self.proposals_per_level),
+                float(self.jump_probability_max),
+                float(self.jump_probability_min),
+                int(self.flat_levels),
+                float(self.flat_tolerance),
+            )
             return np.sort(sel), float(cost), int(levels)
         state = _Facility(d, w, initial)
         in_set = np.zeros(n_grid, dtype=bool)

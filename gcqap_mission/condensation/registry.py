@@ -32,7 +32,7 @@ class SchemeSpec:
 
     def make(self, scenario: Scenario) -> Condenser:
         params = None if self.params_field is None else getattr(scenario, self.params_field)
-        return self.condenser.from_params(params)  # type: ignore[no-any-return]
+        return self.condenser.from_params(params)
 
 
 REGISTRY: dict[str, SchemeSpec] = {

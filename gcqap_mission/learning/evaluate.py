@@ -145,8 +145,8 @@ def _slot_losses(path_loss_table_db: FloatArray, paths: IntArray) -> FloatArray:
     if path_loss_table_db.ndim == 3:  # slot t: the users where they are then
         if path_loss_table_db.shape[0] < t1:
             raise ValueError(f"{path_loss_table_db.shape[0]} slot tables for {t1} slots")
-        return path_loss_table_db[np.arange(1, t1)[:, None], paths[:, 1:].T]  # type: ignore[no-any-return]
-    return path_loss_table_db[paths[:, 1:].T]  # type: ignore[no-any-return]
+        return path_loss_table_db[np.arange(1, t1)[:, None], paths[:, 1:].T]
+    return path_loss_table_db[paths[:, 1:].T]
 
 
 def evaluate_paths(
@@ -269,7 +269,7 @@ def replay_paths(
 
     def per_slot(field: str) -> FloatArray:
         x = np.concatenate([getattr(b, field) for b in batches]).reshape(rollouts, slots)
-        return x.mean(axis=0)  # type: ignore[no-any-return]
+        return x.mean(axis=0)
 
     return SlotReplay(
         serving=counts.argmax(axis=-1),
@@ -483,7 +483,7 @@ def _best_placement(
             screened[tuple(int(v) for v in cur)] = cur_score
 
             def score(trial: IntArray) -> FloatArray:
-                return scorer.samples(trial, fading, keys).mean(axis=1)  # type: ignore[no-any-return]
+                return scorer.samples(trial, fading, keys).mean(axis=1)
 
             _, _, n_scored = placement_descent(score, cur, cur_score, m, seen=screened)
             scored += n_scored

@@ -17,7 +17,7 @@ from pettingzoo import ParallelEnv
 from gcqap_mission.learning.env import WaypointEnv
 
 
-class PettingZooWaypointEnv(ParallelEnv):  # type: ignore[misc]
+class PettingZooWaypointEnv(ParallelEnv):
     """PettingZoo view of a :class:`WaypointEnv`."""
 
     metadata = {"name": "gcqap_waypoints_v0", "render_modes": []}

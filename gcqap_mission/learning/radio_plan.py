@@ -368,17 +368,30 @@ def joint_oracle(
         sc_at = apply_setting(scenario, setting)
         table = path_loss_db(graph.points_m, user_xy_m, altitude_m=setting.altitude_m, params=base)
         result = static_oracle(
-            graph, table, is_priority, sc_at.radio, num_uavs=scenario.num_uavs,
-            params=scenario.oracle, slots=slots, rollouts=rollouts, rng=rng, engine=engine,
+            graph,
+            table,
+            is_priority,
+            sc_at.radio,
+            num_uavs=scenario.num_uavs,
+            params=scenario.oracle,
+            slots=slots,
+            rollouts=rollouts,
+            rng=rng,
+            engine=engine,
             evaluation_table_db=moving_user_tables(sc_at, graph.points_m, slots),
-        )  # fmt: skip
+        )
         result_setting = setting
         fading = rng.standard_exponential((params.samples, m, k))
         keys = rng.random((params.samples, k)) if rb else None
         sc = SettingScorer(
-            graph.points_m, user_xy_m, is_priority, base, num_uavs=scenario.num_uavs,
-            fading=fading, keys=keys,
-        )  # fmt: skip
+            graph.points_m,
+            user_xy_m,
+            is_priority,
+            base,
+            num_uavs=scenario.num_uavs,
+            fading=fading,
+            keys=keys,
+        )
         nxt = best_setting(sc, setting, result.waypoints, params, altitudes=altitudes, rb=rb)
         now, then = sc.objective(setting, result.waypoints), sc.objective(nxt, result.waypoints)
         if then >= now - 1e-9 - 1e-6 * now:
@@ -472,10 +485,14 @@ def choose_paths(
     m, k = env.graph.size, env.user_xy_m.shape[0]
     rb = env.radio.interference == "rb"
     sc = SettingScorer(
-        env.graph.points_m, env.user_xy_m, env.is_priority, env.radio,
-        num_uavs=env.num_uavs, fading=rng.standard_exponential((params.samples, m, k)),
+        env.graph.points_m,
+        env.user_xy_m,
+        env.is_priority,
+        env.radio,
+        num_uavs=env.num_uavs,
+        fading=rng.standard_exponential((params.samples, m, k)),
         keys=rng.random((params.samples, k)) if rb else None,
-    )  # fmt: skip
+    )
     flights = fly_to(env, start, decision.placement, learned.shape[1] - 1)
     if path_objective(sc, decision.setting, flights) < path_objective(
         sc, decision.setting, learned

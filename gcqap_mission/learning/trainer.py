@@ -103,9 +103,13 @@ def train(
 
         run = train_fast
     return run(
-        env, params, exploration=exploration, progress=progress, initial_q=initial_q,
+        env,
+        params,
+        exploration=exploration,
+        progress=progress,
+        initial_q=initial_q,
         epsilon_start=epsilon_start,
-    )  # fmt: skip
+    )
 
 
 __all__ = ["Engine", "Progress", "TrainingResult", "epsilon_at", "train", "train_reference"]

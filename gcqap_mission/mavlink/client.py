@@ -766,8 +766,9 @@ class MissionClient:
                     f"upload of {MissionType(mission_type).name} did not finish within "
                     f"{transfer_s:.1f} s ({attempts} attempt(s), {retries} resends){hint}"
                 )
-            held, accepted, error = await self._verify(plan, mission_type, ack_plan_id, error,
-                                                       ack_lost=ack_lost, final_s=final_s)  # fmt: skip
+            held, accepted, error = await self._verify(
+                plan, mission_type, ack_plan_id, error, ack_lost=ack_lost, final_s=final_s
+            )
             if held is not None:
                 retries += held.retries
             if accepted or held is None or not committed or rounds >= MAX_UPLOAD_ROUNDS:
@@ -779,8 +780,10 @@ class MissionClient:
             # Never leave that on the vehicle: upload the whole plan again.
             _log.warning(
                 "vehicle %d accepted a %s plan that is not the one sent (%s); uploading it again",
-                self.target_system, MissionType(mission_type).name, error,
-            )  # fmt: skip
+                self.target_system,
+                MissionType(mission_type).name,
+                error,
+            )
         return UploadResult(
             mission_type=mission_type,
             accepted=accepted,

@@ -173,7 +173,7 @@ def user_p0_dbm(params: RadioParams, is_priority: BoolArray | None) -> float | F
             "p0_priority_offset_db needs the users' priority labels", field="is_priority"
         )
     offset = np.where(np.asarray(is_priority, dtype=bool), params.p0_priority_offset_db, 0.0)
-    return params.p0_dbm + offset  # type: ignore[no-any-return]
+    return params.p0_dbm + offset
 
 
 def _uplink(
@@ -214,9 +214,13 @@ def _uplink(
             else np.asarray(rb_keys, dtype=np.float64)
         )
         block = _rb_blocks(
-            serving, keys, num_uavs, blocks, assignment=params.block_assignment,
+            serving,
+            keys,
+            num_uavs,
+            blocks,
+            assignment=params.block_assignment,
             is_priority=is_priority if params.priority_first else None,
-        )  # fmt: skip
+        )
         on_block = block[:, :, None] == np.arange(blocks)[None, None, :]  # (B, K, R)
         per_block_w = np.einsum("bnk,bkr->bnr", rx_w, on_block.astype(np.float64))
         same_w = per_block_w[np.arange(batch)[:, None], serving, block]  # (B, K) incl. own signal
@@ -320,7 +324,7 @@ def conditional_outage_probability(
     gbar_s = np.take_along_axis(u.large_scale_gain, u.serving[:, None, :], axis=1)[:, 0, :]
     c = np.where(u.served, 0.0, u.gain / gbar_s[:, None, :]).max(axis=1)  # (B, K)
     y = db_to_lin(params.sinr_threshold_db) * (noise_w + u.interference_w) / (u.tx_w * gbar_s)
-    return -np.expm1(-np.maximum(y - c, 0.0))  # type: ignore[no-any-return]
+    return -np.expm1(-np.maximum(y - c, 0.0))
 
 
 @dataclass(frozen=True, slots=True)

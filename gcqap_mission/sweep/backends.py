@@ -233,7 +233,7 @@ def dask_available() -> bool:
 def _one_thread_plugin() -> Any:
     from distributed import WorkerPlugin
 
-    class OneThreadPerWorker(WorkerPlugin):  # type: ignore[misc]
+    class OneThreadPerWorker(WorkerPlugin):
         """Every worker (present and future): one BLAS/OpenMP thread, like local workers."""
 
         name = "gcqap-one-thread"

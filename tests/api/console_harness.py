@@ -24,9 +24,16 @@ from api.demo.processes import free_udp_base_port, sim_vehicles
 from tests.support.service import Served
 
 CHROMIUM = Path("/usr/bin/chromium")
-CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-                 "--disable-background-networking", "--disable-component-update",
-                 "--disable-sync"]  # fmt: skip
+CHROMIUM_ARGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+]
 ROLES = ("viewer", "planner", "operator", "admin")
 
 # A plan of seconds: the letter's model, 30 users, 16 waypoints, 5 episodes of 10 slots.
@@ -41,15 +48,43 @@ FAST_SCENARIO: dict[str, Any] = {
 # A real place: an irregular area and two no-fly zones (GeoJSON, [lon, lat]) around Zurich; the
 # simulated vehicles' home (the default origin, 47.397742 N 8.545594 E) lies in neither zone.
 PLACE: dict[str, Any] = {
-    "area": {"type": "Polygon", "coordinates": [[[8.54, 47.395], [8.55, 47.3945], [8.552, 47.4],
-             [8.546, 47.403], [8.5395, 47.4005], [8.54, 47.395]]]},
+    "area": {
+        "type": "Polygon",
+        "coordinates": [
+            [
+                [8.54, 47.395],
+                [8.55, 47.3945],
+                [8.552, 47.4],
+                [8.546, 47.403],
+                [8.5395, 47.4005],
+                [8.54, 47.395],
+            ]
+        ],
+    },
     "no_fly_zones": [
-        {"type": "Polygon", "name": "helipad", "coordinates": [[[8.5415, 47.3985], [8.5438, 47.3985],
-         [8.5438, 47.4], [8.5415, 47.4], [8.5415, 47.3985]]]},
-        {"type": "Polygon", "name": "crowd", "ceiling_m": 200, "coordinates": [[[8.548, 47.3995],
-         [8.5505, 47.3995], [8.5495, 47.4015], [8.548, 47.3995]]]},
+        {
+            "type": "Polygon",
+            "name": "helipad",
+            "coordinates": [
+                [
+                    [8.5415, 47.3985],
+                    [8.5438, 47.3985],
+                    [8.5438, 47.4],
+                    [8.5415, 47.4],
+                    [8.5415, 47.3985],
+                ]
+            ],
+        },
+        {
+            "type": "Polygon",
+            "name": "crowd",
+            "ceiling_m": 200,
+            "coordinates": [
+                [[8.548, 47.3995], [8.5505, 47.3995], [8.5495, 47.4015], [8.548, 47.3995]]
+            ],
+        },
     ],
-}  # fmt: skip
+}
 
 
 def why_no_browser() -> str | None:
@@ -72,8 +107,11 @@ class Service:
     served: Served
 
     def client(self, role: str) -> httpx.Client:
-        return httpx.Client(base_url=f"{self.base}/v1", timeout=60.0,
-                            headers={"Authorization": f"Bearer {self.keys[role]}"})  # fmt: skip
+        return httpx.Client(
+            base_url=f"{self.base}/v1",
+            timeout=60.0,
+            headers={"Authorization": f"Bearer {self.keys[role]}"},
+        )
 
 
 @contextlib.contextmanager
@@ -163,8 +201,14 @@ def register(svc: Service, urls: list[str]) -> list[dict[str, Any]]:
 
 def plan_now(svc: Service, **changes: Any) -> dict[str, Any]:
     """A done plan of :data:`FAST_SCENARIO` through the API (planner key)."""
-    body: dict[str, Any] = {"preset": "letter", "scenario": FAST_SCENARIO, "scheme": "qap",
-                            "seed": 3, "oracle": True, **changes}  # fmt: skip
+    body: dict[str, Any] = {
+        "preset": "letter",
+        "scenario": FAST_SCENARIO,
+        "scheme": "qap",
+        "seed": 3,
+        "oracle": True,
+        **changes,
+    }
     with svc.client("planner") as c:
         r = c.post("/plans", params={"wait": "true"}, json=body)
         r.raise_for_status()
@@ -182,8 +226,12 @@ def png(width: int, height: int, rgb: tuple[int, int, int]) -> bytes:
 
     row = b"\x00" + bytes(rgb) * width  # filter type 0, then the pixels
     header = struct.pack(">IIBBBBB", width, height, 8, 2, 0, 0, 0)  # 8-bit RGB
-    return (b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", header)
-            + chunk(b"IDAT", zlib.compress(row * height)) + chunk(b"IEND", b""))  # fmt: skip
+    return (
+        b"\x89PNG\r\n\x1a\n"
+        + chunk(b"IHDR", header)
+        + chunk(b"IDAT", zlib.compress(row * height))
+        + chunk(b"IEND", b"")
+    )
 
 
 def tile_range(lat_deg: float, lon_deg: float, z: int) -> tuple[int, int]:
@@ -215,11 +263,18 @@ def make_mbtiles(
     con = sqlite3.connect(path)
     try:
         con.execute("CREATE TABLE metadata (name TEXT, value TEXT)")
-        con.execute("CREATE TABLE tiles (zoom_level INTEGER, tile_column INTEGER, "
-                    "tile_row INTEGER, tile_data BLOB)")  # fmt: skip
-        meta = {"name": "test area", "format": "png", "attribution": attribution,
-                "bounds": f"{west},{south},{east},{north}",
-                "minzoom": str(zooms.start), "maxzoom": str(zooms.stop - 1)}  # fmt: skip
+        con.execute(
+            "CREATE TABLE tiles (zoom_level INTEGER, tile_column INTEGER, "
+            "tile_row INTEGER, tile_data BLOB)"
+        )
+        meta = {
+            "name": "test area",
+            "format": "png",
+            "attribution": attribution,
+            "bounds": f"{west},{south},{east},{north}",
+            "minzoom": str(zooms.start),
+            "maxzoom": str(zooms.stop - 1),
+        }
         con.executemany("INSERT INTO metadata VALUES (?, ?)", meta.items())
         for z in zooms:
             x0, y0 = tile_range(north, west, z)
@@ -227,8 +282,10 @@ def make_mbtiles(
             for x in range(x0, x1 + 1):
                 for y in range(y0, y1 + 1):
                     tiles[z, x, y] = png(256, 256, tile_colour(z, x, y))
-                    con.execute("INSERT INTO tiles VALUES (?, ?, ?, ?)",
-                                (z, x, 2**z - 1 - y, tiles[z, x, y]))  # fmt: skip
+                    con.execute(
+                        "INSERT INTO tiles VALUES (?, ?, ?, ?)",
+                        (z, x, 2**z - 1 - y, tiles[z, x, y]),
+                    )
         con.commit()
     finally:
         con.close()

@@ -47,8 +47,11 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     from playwright.sync_api import expect
 
-    scenario = {**FAST_SCENARIO, "num_uavs": args.uavs,
-                "learning": {**FAST_SCENARIO["learning"], "episodes": args.episodes}}  # fmt: skip
+    scenario = {
+        **FAST_SCENARIO,
+        "num_uavs": args.uavs,
+        "learning": {**FAST_SCENARIO["learning"], "episodes": args.episodes},
+    }
     with service() as svc, browser() as b:
         job = plan_now(svc, scenario=scenario)
         page = sign_in(b, svc, "operator")
@@ -72,13 +75,16 @@ def main(argv: list[str] | None = None) -> int:
                 flight.raise_for_status()
                 fid = flight.json()["id"]
                 expect(page.locator(f'#flight-body [data-flight="{fid}"]')).to_have_attribute(
-                    "data-status", "done", timeout=180_000)  # fmt: skip
+                    "data-status", "done", timeout=180_000
+                )
                 ended = time.monotonic()
     during = [(r, s) for t, r, s in seen if started <= t <= ended]
     minutes = (ended - started) / 60.0
     print(f"flight of {args.uavs} vehicles at speedup {SPEEDUP:g}: {ended - started:.1f} s")
-    print(f"requests from one tab: {len(during)} ({len(during) / minutes:.0f} per minute), "
-          f"{sum(s == 429 for _r, s in during)} answered 429")  # fmt: skip
+    print(
+        f"requests from one tab: {len(during)} ({len(during) / minutes:.0f} per minute), "
+        f"{sum(s == 429 for _r, s in during)} answered 429"
+    )
     for r, n in Counter(r for r, _s in during).most_common():
         print(f"  {n / minutes:6.0f} per minute  {r}")
     return 0

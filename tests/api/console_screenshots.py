@@ -32,8 +32,13 @@ def main(argv: list[str] | None = None) -> int:
 
     args.out.mkdir(parents=True, exist_ok=True)
     with service() as svc, browser() as b:
-        body = {"preset": "operational", "scheme": "qap", "seed": args.seed, "oracle": True,
-                "scenario": PLACE}  # fmt: skip
+        body = {
+            "preset": "operational",
+            "scheme": "qap",
+            "seed": args.seed,
+            "oracle": True,
+            "scenario": PLACE,
+        }
         with svc.client("planner") as c:
             r = c.post("/plans", params={"wait": "true"}, json=body, timeout=300)
             r.raise_for_status()
@@ -48,8 +53,9 @@ def main(argv: list[str] | None = None) -> int:
         with vehicles(job["summary"]["num_uavs"], speedup=SPEEDUP) as urls:
             fleet = register(svc, urls)
             for v in fleet:
-                expect(page.locator(f'#vehicles-table tr[data-vehicle="{v["id"]}"]')).to_contain_text(
-                    "up", timeout=30_000)  # fmt: skip
+                expect(
+                    page.locator(f'#vehicles-table tr[data-vehicle="{v["id"]}"]')
+                ).to_contain_text("up", timeout=30_000)
             page.get_by_role("button", name="Upload…").click()
             page.get_by_role("dialog").get_by_role("button", name="Upload").click()
             result = page.locator("#assign-result")

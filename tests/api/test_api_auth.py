@@ -122,13 +122,15 @@ async def test_audit_log_names_the_key_the_target_and_the_outcome(
 
         assert (await client.get("/audit", headers=planner)).status_code == 403
         log = (await client.get("/audit")).json()
-        assert [(a["method"], a["action"], a["status"], a["outcome"], a["key_name"]) for a in log] == [
+        assert [
+            (a["method"], a["action"], a["status"], a["outcome"], a["key_name"]) for a in log
+        ] == [
             ("POST", "POST /v1/keys", 201, "ok", "test"),
             ("POST", "POST /v1/plans", 422, "error", "test-planner"),
             ("POST", "POST /v1/plans/{plan_id}/cancel", 409, "error", "test-planner"),
             ("POST", "POST /v1/plans", 403, "denied", "test-viewer"),
             ("POST", "POST /v1/plans", 200, "ok", "test-planner"),
-        ]  # fmt: skip
+        ]
         assert log[4]["target"] == plan_id and log[2]["target"] == plan_id
         assert log[0]["target"] == made.json()["id"] and log[0]["role"] == "admin"
         assert all(a["time"].endswith("Z") or a["time"].endswith("+00:00") for a in log)

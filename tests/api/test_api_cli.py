@@ -25,8 +25,13 @@ def test_serve_stops_on_sigterm_with_exit_0_and_no_leaked_semaphores(tmp_path: P
     db_url = f"sqlite:///{tmp_path / 'served.db'}"
     key = cli("keys", "create", "--role", "planner", "--database", db_url).stdout.strip()
     with Served(db_url) as served:
-        r = httpx.post(f"{served.url}/plans", json=small_body(), params={"wait": "true"},
-                       headers={"Authorization": f"Bearer {key}"}, timeout=120)  # fmt: skip
+        r = httpx.post(
+            f"{served.url}/plans",
+            json=small_body(),
+            params={"wait": "true"},
+            headers={"Authorization": f"Bearer {key}"},
+            timeout=120,
+        )
         assert r.status_code == 200 and r.json()["status"] == "done", r.text
         # stderr is read to its end: the resource tracker (which shares it) has exited too
         code, _seconds, err = served.stop(signal.SIGTERM)
@@ -43,8 +48,14 @@ def test_keys_list_columns_line_up(tmp_path: Path) -> None:
     listed = cli("keys", "list", "--database", db)
     assert listed.returncode == 0, listed.stderr
     lines = listed.stdout.splitlines()
-    assert len(lines) == 3 and lines[0].split() == ["id", "name", "role", "prefix", "created",
-                                                    "revoked"]  # fmt: skip
+    assert len(lines) == 3 and lines[0].split() == [
+        "id",
+        "name",
+        "role",
+        "prefix",
+        "created",
+        "revoked",
+    ]
     for head in ("name", "role", "prefix", "created", "revoked"):  # every column starts in line
         column = lines[0].index(head)
         for line in lines[1:]:
@@ -57,8 +68,16 @@ def test_aligned_pads_every_column_to_its_widest_cell() -> None:
 
 #: What ``keys list`` has no use for: the radio's sparse graphs, the sweep engine and its tables,
 #: the plots, the compiled kernels, the web client.
-_NOT_FOR_KEYS = ("scipy", "numba", "pandas", "pyarrow", "matplotlib", "httpx",
-                 "gcqap_mission.sweep", "gcqap_mission.cli.plan")  # fmt: skip
+_NOT_FOR_KEYS = (
+    "scipy",
+    "numba",
+    "pandas",
+    "pyarrow",
+    "matplotlib",
+    "httpx",
+    "gcqap_mission.sweep",
+    "gcqap_mission.cli.plan",
+)
 
 
 def test_keys_list_imports_only_what_it_runs(tmp_path: Path) -> None:
@@ -70,8 +89,9 @@ def test_keys_list_imports_only_what_it_runs(tmp_path: Path) -> None:
         f"code = run(['keys', 'list', '--database', {db!r}]); "
         f"print(code, sorted(m for m in {_NOT_FOR_KEYS!r} if m in sys.modules), file=sys.stderr)"
     )
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         timeout=120, env=clean_env())  # fmt: skip
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=120, env=clean_env()
+    )
     assert out.stderr.strip().splitlines()[-1] == "0 []", out.stderr
 
 

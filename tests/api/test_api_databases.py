@@ -249,8 +249,9 @@ async def test_vehicles_uploads_and_flights_on_postgresql(
             plan_id = await plan_upload(client, vehicles)
             r = await client.post("/flights", json=flight_body(plan_id, vehicles))
             assert r.status_code == 201, r.text
-            done = await until(client, f"/flights/{r.json()['id']}",
-                               lambda b: b["status"] == "done", timeout_s=60)  # fmt: skip
+            done = await until(
+                client, f"/flights/{r.json()['id']}", lambda b: b["status"] == "done", timeout_s=60
+            )
             assert done["result"]["slots"] > 0
         async with make_client(database_url=pg_url) as client:
             again = (await client.get(f"/flights/{done['id']}")).json()

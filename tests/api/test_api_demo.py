@@ -27,14 +27,21 @@ def test_demo_end_to_end(tmp_path: Path) -> None:
         env={
             **{k: v for k, v in os.environ.items() if not k.startswith("GCQAP_")},
             "COLUMNS": "200",
-        },  # fmt: skip
+        },
     )
     elapsed = time.monotonic() - t0
     assert proc.returncode == 0, proc.stdout[-4000:] + proc.stderr[-3000:]
     out = proc.stdout
-    for header in ("1. REST service", "2. 3 simulated vehicles", "3. plan: the default preset",
-                   "4. upload to the vehicles", "5. in sync", "6. flight", "7. results",
-                   "8. shutdown"):  # fmt: skip
+    for header in (
+        "1. REST service",
+        "2. 3 simulated vehicles",
+        "3. plan: the default preset",
+        "4. upload to the vehicles",
+        "5. in sync",
+        "6. flight",
+        "7. results",
+        "8. shutdown",
+    ):
         assert header in out, header
     assert "keys create --role operator" in out and "GET /v1/health -> ok" in out
     assert "every link up" in out and "accepted True" in out

@@ -69,8 +69,15 @@ def test_keys_commands(tmp_path: Path) -> None:
 
 @pytest.mark.integration
 def test_serve_refuses_a_public_address_without_keys(tmp_path: Path) -> None:
-    r = cli("serve", "--host", "0.0.0.0", "--port", "9", "--database",
-            f"sqlite:///{tmp_path / 'none.db'}")  # fmt: skip
+    r = cli(
+        "serve",
+        "--host",
+        "0.0.0.0",
+        "--port",
+        "9",
+        "--database",
+        f"sqlite:///{tmp_path / 'none.db'}",
+    )
     assert r.returncode == 2
     assert "refusing to listen on 0.0.0.0 while no API key exists" in r.stderr
     assert "Traceback" not in r.stderr
@@ -105,8 +112,13 @@ def test_serve_stops_on_sigterm_with_a_running_job_then_recovers(tmp_path: Path)
         job = httpx.get(f"{served.url}/plans/{plan_id}", headers=headers).json()
         assert job["status"] == "interrupted", job
         assert 0 < job["progress"]["episodes_done"] < job["progress"]["episodes"]
-        r = httpx.post(f"{served.url}/plans", json=small_body(), headers=headers,
-                       params={"wait": "true"}, timeout=60)  # fmt: skip
+        r = httpx.post(
+            f"{served.url}/plans",
+            json=small_body(),
+            headers=headers,
+            params={"wait": "true"},
+            timeout=60,
+        )
         assert r.status_code == 200 and r.json()["status"] == "done"
         r = httpx.post(f"{served.url}/plans/{plan_id}/rerun", headers=headers)
         assert r.status_code == 202 and r.json()["id"] != plan_id
@@ -136,8 +148,13 @@ def test_serve_never_imports_the_users_files_of_its_start_folder(tmp_path: Path)
     key = cli("keys", "create", "--role", "planner", "--database", db_url).stdout.strip()
     headers = {"Authorization": f"Bearer {key}"}
     with Served(db_url, cwd=folder) as served:
-        r = httpx.post(f"{served.url}/plans", json=small_body(), headers=headers,
-                       params={"wait": "true"}, timeout=120)  # fmt: skip
+        r = httpx.post(
+            f"{served.url}/plans",
+            json=small_body(),
+            headers=headers,
+            params={"wait": "true"},
+            timeout=120,
+        )
         code, _seconds, err = served.stop(signal.SIGTERM)
     assert r.status_code == 200 and r.json()["status"] == "done", (r.text, err)
     assert code in (0, -signal.SIGTERM) and "Traceback" not in err, err
@@ -154,8 +171,11 @@ def test_systemd_unit_runs_an_existing_command_on_loopback() -> None:
         assert opt in help_text, opt
     assert argv[argv.index("--host") + 1] == "127.0.0.1"
     assert "KillSignal=SIGTERM" in unit and "NoNewPrivileges=yes" in unit
-    env_keys = {line.split("=", 1)[1].split("=", 1)[0] for line in unit.splitlines()
-                if line.startswith("Environment=")}  # fmt: skip
+    env_keys = {
+        line.split("=", 1)[1].split("=", 1)[0]
+        for line in unit.splitlines()
+        if line.startswith("Environment=")
+    }
     assert env_keys <= {f"GCQAP_{n.upper()}" for n in Settings.model_fields}
 
 
@@ -184,8 +204,9 @@ def test_sigterm_with_an_event_stream_open_and_a_job_waited_on(tmp_path: Path) -
 
         def follow() -> None:
             try:
-                with httpx.stream("GET", f"{served.url}/events", headers=headers,
-                                  timeout=None) as r:  # fmt: skip
+                with httpx.stream(
+                    "GET", f"{served.url}/events", headers=headers, timeout=None
+                ) as r:
                     opened.set()
                     for line in r.iter_lines():
                         lines.append(line)
@@ -194,8 +215,13 @@ def test_sigterm_with_an_event_stream_open_and_a_job_waited_on(tmp_path: Path) -
 
         def wait_plan() -> None:
             with contextlib.suppress(httpx.HTTPError):
-                httpx.post(f"{served.url}/plans", json=long_body(), headers=headers,
-                           params={"wait": "true"}, timeout=None)  # fmt: skip
+                httpx.post(
+                    f"{served.url}/plans",
+                    json=long_body(),
+                    headers=headers,
+                    params={"wait": "true"},
+                    timeout=None,
+                )
 
         threads = [threading.Thread(target=follow), threading.Thread(target=wait_plan)]
         for t in threads:

@@ -31,8 +31,14 @@ def served(tmp_path: Path) -> Iterator[tuple[str, dict[str, str]]]:
         yield f"{url}/v1", {"Authorization": f"Bearer {key}"}
 
 
-def read_events(client: httpx.Client, path: str, *, headers: dict[str, str] | None = None,
-                stop: Any = None, **params: Any) -> list[dict[str, Any]]:  # fmt: skip
+def read_events(
+    client: httpx.Client,
+    path: str,
+    *,
+    headers: dict[str, str] | None = None,
+    stop: Any = None,
+    **params: Any,
+) -> list[dict[str, Any]]:
     """The events of one stream (ended by max_events, or after the first event for which
     ``stop(event)`` holds), each as {id, event, data}."""
     out: list[dict[str, Any]] = []
@@ -66,16 +72,22 @@ def test_events_follow_a_plan_and_resume_after_last_event_id(
         events = read_events(client, "/events", plan_id=job["id"], kind="plan.done", max_events=1)
         assert [e["event"] for e in events] == ["plan.done"]
         assert events[0]["data"]["plan_id"] == job["id"]
-        every = read_events(client, "/events", plan_id=job["id"],
-                            stop=lambda e: e["event"] == "plan.done")  # fmt: skip
+        every = read_events(
+            client, "/events", plan_id=job["id"], stop=lambda e: e["event"] == "plan.done"
+        )
         kinds = [e["event"] for e in every]
         assert kinds[:2] == ["plan.queued", "plan.running"] and kinds[-1] == "plan.done"
         assert all(e["data"]["time"].endswith("Z") for e in every)
         ids = [int(e["id"]) for e in every]
         assert ids == sorted(ids)
         # Reconnect after the second event: the rest, and nothing twice.
-        rest = read_events(client, "/events", headers={"Last-Event-ID": str(ids[1])},
-                           plan_id=job["id"], max_events=len(ids) - 2)  # fmt: skip
+        rest = read_events(
+            client,
+            "/events",
+            headers={"Last-Event-ID": str(ids[1])},
+            plan_id=job["id"],
+            max_events=len(ids) - 2,
+        )
         assert [int(e["id"]) for e in rest] == ids[2:]
         # A second plan: a reconnecting client after the first one's last event gets only it.
         job2 = client.post("/plans", json=small_body(seed=9)).json()
@@ -90,8 +102,9 @@ def test_replay_false_follows_from_now_and_names_where_to_resume(
     with httpx.Client(base_url=base, headers=auth) as client:
         old = client.post("/plans", json=small_body(), params={"wait": "true"}).json()
         assert read_events(client, "/events", plan_id=old["id"], max_events=1)  # retained
-        with client.stream("GET", "/events", params={"replay": "false", "max_events": 1},
-                           timeout=30) as r:  # fmt: skip
+        with client.stream(
+            "GET", "/events", params={"replay": "false", "max_events": 1}, timeout=30
+        ) as r:
             lines = r.iter_lines()
             assert next(lines) == "retry: 1000"
             assert next(lines) == ""
@@ -103,8 +116,9 @@ def test_replay_false_follows_from_now_and_names_where_to_resume(
         assert got[1] == "event: plan.queued" and new["id"] in got[2], got
         assert int(got[0][4:]) > int(start[4:])
         # from that id, a reconnecting client gets the same event again
-        again = read_events(client, "/events", headers={"Last-Event-ID": start[4:]},
-                            replay="false", max_events=1)  # fmt: skip
+        again = read_events(
+            client, "/events", headers={"Last-Event-ID": start[4:]}, replay="false", max_events=1
+        )
         assert again[0]["id"] == got[0][4:]
 
 
@@ -168,8 +182,9 @@ def test_last_event_id_from_before_a_restart_gets_a_gap_then_the_new_events(tmp_
         httpx.Client(base_url=f"{url}/v1", headers=auth) as client,
     ):
         job = client.post("/plans", json=small_body(seed=4)).json()
-        with client.stream("GET", "/events", headers={"Last-Event-ID": last},
-                           params={"max_events": 1}) as r:  # fmt: skip
+        with client.stream(
+            "GET", "/events", headers={"Last-Event-ID": last}, params={"max_events": 1}
+        ) as r:
             lines = [line for line in r.iter_lines() if line]
         assert lines[0] == "event: gap"
         ids = [int(line[4:]) for line in lines if line.startswith("id: ")]

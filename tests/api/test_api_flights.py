@@ -41,8 +41,10 @@ async def plan_upload(client: ApiClient, vehicles: list[dict[str, Any]]) -> str:
 
 
 def flight_body(plan_id: str, vehicles: list[dict[str, Any]]) -> dict[str, Any]:
-    return {"plan_id": plan_id,
-            "assignments": [{"uav": i, "vehicle_id": v["id"]} for i, v in enumerate(vehicles)]}  # fmt: skip
+    return {
+        "plan_id": plan_id,
+        "assignments": [{"uav": i, "vehicle_id": v["id"]} for i, v in enumerate(vehicles)],
+    }
 
 
 async def test_flight_lifecycle(client: ApiClient, fleet_urls: list[str]) -> None:
@@ -64,25 +66,32 @@ async def test_flight_lifecycle(client: ApiClient, fleet_urls: list[str]) -> Non
         assert any("assumes speed changes at once" in w for w in check["warnings"]), check
     # pause one vehicle, then resume it: each acknowledged
     vid = vehicles[1]["id"]
-    r = await client.post(f"/flights/{flight['id']}/commands", json={"command": "pause",
-                                                                   "vehicles": [vid]})  # fmt: skip
+    r = await client.post(
+        f"/flights/{flight['id']}/commands", json={"command": "pause", "vehicles": [vid]}
+    )
     assert r.status_code == 200 and r.json() == [
-        {"vehicle_id": vid, "command": "pause", "accepted": True, "result": "accepted"}]  # fmt: skip
-    await until(client, f"/flights/{flight['id']}",
-                lambda b: b["vehicles"][1]["state"] == "paused")  # fmt: skip
-    r = await client.post(f"/flights/{flight['id']}/commands", json={"command": "resume",
-                                                                   "vehicles": [vid]})  # fmt: skip
+        {"vehicle_id": vid, "command": "pause", "accepted": True, "result": "accepted"}
+    ]
+    await until(client, f"/flights/{flight['id']}", lambda b: b["vehicles"][1]["state"] == "paused")
+    r = await client.post(
+        f"/flights/{flight['id']}/commands", json={"command": "resume", "vehicles": [vid]}
+    )
     assert r.json()[0]["accepted"]
-    live = await until(client, f"/flights/{flight['id']}",
-                       lambda b: all(v["slot"] is not None and v["slot"] >= 1 for v in b["vehicles"]))  # fmt: skip
+    live = await until(
+        client,
+        f"/flights/{flight['id']}",
+        lambda b: all(v["slot"] is not None and v["slot"] >= 1 for v in b["vehicles"]),
+    )
     assert live["status"] == "flying" and live["result"]["slots"] >= 1
     r = await client.post(f"/flights/{flight['id']}/commands", json={"command": "jump"})
     assert r.status_code == 422 and r.json()["field"] == "command"
-    r = await client.post(f"/flights/{flight['id']}/commands",
-                          json={"command": "rtl", "vehicles": ["nope"]})  # fmt: skip
+    r = await client.post(
+        f"/flights/{flight['id']}/commands", json={"command": "rtl", "vehicles": ["nope"]}
+    )
     assert r.status_code == 422 and r.json()["field"] == "vehicles.0"
-    done = await until(client, f"/flights/{flight['id']}", lambda b: b["status"] == "done",
-                       timeout_s=60)  # fmt: skip
+    done = await until(
+        client, f"/flights/{flight['id']}", lambda b: b["status"] == "done", timeout_s=60
+    )
     assert [v["state"] for v in done["vehicles"]] == ["landed"] * 3
     res = done["result"]
     assert res["slots"] >= 5 and set(res["flown"]) == {"priority", "non_priority", "network"}
@@ -113,9 +122,14 @@ async def test_readiness_fails_for_each_reason_and_sends_nothing(
     # a vehicle that does not answer: link not up, no position
     dead = (await client.post("/vehicles", json={"name": "ghost", "url": silent_url()})).json()
     before = (await client.get("/vehicles")).json()
-    body = {"plan_id": plan_id, "assignments": [
-        {"uav": 0, "vehicle_id": vehicles[0]["id"]}, {"uav": 1, "vehicle_id": vehicles[1]["id"]},
-        {"uav": 2, "vehicle_id": vehicles[2]["id"]}]}  # fmt: skip
+    body = {
+        "plan_id": plan_id,
+        "assignments": [
+            {"uav": 0, "vehicle_id": vehicles[0]["id"]},
+            {"uav": 1, "vehicle_id": vehicles[1]["id"]},
+            {"uav": 2, "vehicle_id": vehicles[2]["id"]},
+        ],
+    }
     body_dead = {"plan_id": plan_id, "assignments": [{"uav": 0, "vehicle_id": dead["id"]}]}
     r = await client.post("/flights", json=body)
     assert r.status_code == 409, r.text
@@ -131,11 +145,14 @@ async def test_readiness_fails_for_each_reason_and_sends_nothing(
     assert {"position unknown", "armed state unknown"} <= set(ghost["reasons"])
     assert any(x.startswith("link connecting since 20") for x in ghost["reasons"]), ghost
     # another plan than the one vehicle 0 holds, or another UAV of it
-    other_plan = (await client.post("/plans", params={"wait": "true"},
-                                    json=small_body(seed=7))).json()["id"]  # fmt: skip
+    other_plan = (
+        await client.post("/plans", params={"wait": "true"}, json=small_body(seed=7))
+    ).json()["id"]
     for pid, uav in ((other_plan, 0), (plan_id, 1)):
-        r = await client.post("/flights", json={"plan_id": pid, "assignments": [
-            {"uav": uav, "vehicle_id": vehicles[0]["id"]}]})  # fmt: skip
+        r = await client.post(
+            "/flights",
+            json={"plan_id": pid, "assignments": [{"uav": uav, "vehicle_id": vehicles[0]["id"]}]},
+        )
         assert r.status_code == 409
         assert (
             f"holds plan {plan_id} UAV 0, not plan {pid} UAV {uav}"
@@ -160,8 +177,9 @@ async def test_readiness_fails_for_each_reason_and_sends_nothing(
     r = await client.post("/flights", json={"plan_id": "nope", "assignments": body["assignments"]})
     assert r.status_code == 404
     # a vehicle the body names that is not registered: that field, not the route, is wrong
-    r = await client.post("/flights", json={"plan_id": plan_id,
-                                            "assignments": [{"uav": 0, "vehicle_id": "nope"}]})  # fmt: skip
+    r = await client.post(
+        "/flights", json={"plan_id": plan_id, "assignments": [{"uav": 0, "vehicle_id": "nope"}]}
+    )
     assert r.status_code == 422 and r.json()["field"] == "assignments.0.vehicle_id", r.text
 
 
@@ -172,19 +190,28 @@ async def test_vehicles_slower_than_the_plan_are_refused_naming_their_parameter(
     that commands 20 m/s: not ready, each reason naming the parameter read; nothing is sent."""
     base = free_udp_base_port(2)
     procs = [
-        subprocess.Popen([*sim_command(1, base_port=base + i, speedup=SPEEDUP, max_speed_m_s=12.0),
-                          "--param-names", names],
-                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        subprocess.Popen(
+            [
+                *sim_command(1, base_port=base + i, speedup=SPEEDUP, max_speed_m_s=12.0),
+                "--param-names",
+                names,
+            ],
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
         for i, names in enumerate(("px4", "ardupilot"))
-    ]  # fmt: skip
+    ]
     try:
         vehicles = [
             (await client.post("/vehicles", json={"name": f"slow-{i}", "url": url})).json()
             for i, url in enumerate(f"udpout:127.0.0.1:{base + i}" for i in range(2))
         ]
         for v in vehicles:
-            await until(client, f"/vehicles/{v['id']}",
-                        lambda b: b["link"] == "up" and b["position"] is not None)  # fmt: skip
+            await until(
+                client,
+                f"/vehicles/{v['id']}",
+                lambda b: b["link"] == "up" and b["position"] is not None,
+            )
         plan_id = await plan_upload(client, vehicles)
         r = await client.post("/flights", json=flight_body(plan_id, vehicles))
         assert r.status_code == 409, r.text
@@ -214,16 +241,23 @@ async def test_a_vehicle_killed_mid_flight(client: ApiClient) -> None:
         last = bus.since(0)[-1].id if bus.since(0) else 0
         flight = (await client.post("/flights", json=flight_body(plan_id, vehicles))).json()
         assert flight["status"] == "flying"
-        await until(client, f"/flights/{flight['id']}",
-                    lambda b: all(v["slot"] is not None for v in b["vehicles"]))  # fmt: skip
+        await until(
+            client,
+            f"/flights/{flight['id']}",
+            lambda b: all(v["slot"] is not None for v in b["vehicles"]),
+        )
         proc.send_signal(signal.SIGKILL)
         proc.wait()
-        done = await until(client, f"/flights/{flight['id']}", lambda b: b["status"] == "done",
-                           timeout_s=30)  # fmt: skip
+        done = await until(
+            client, f"/flights/{flight['id']}", lambda b: b["status"] == "done", timeout_s=30
+        )
         assert [v["state"] for v in done["vehicles"]] == ["lost", "lost"]
         # each vehicle's loss is told twice: by its link and by the flight
-        want = {(kind, v["id"]) for v in vehicles
-                for kind in ("vehicle.link_lost", "flight.vehicle_lost")}  # fmt: skip
+        want = {
+            (kind, v["id"])
+            for v in vehicles
+            for kind in ("vehicle.link_lost", "flight.vehicle_lost")
+        }
 
         async def told() -> None:
             seen: set[tuple[str, str | None]] = set()
@@ -253,15 +287,19 @@ async def test_restart_relinks_vehicles_and_keeps_uploads_and_flights(
             plan_id = await plan_upload(client, vehicles)
             upload_id = (await client.get(f"/plans/{plan_id}/uploads")).json()[0]["id"]
             flight = (await client.post("/flights", json=flight_body(plan_id, vehicles))).json()
-            await until(client, f"/flights/{flight['id']}",
-                        lambda b: all(v["slot"] is not None for v in b["vehicles"]))  # fmt: skip
+            await until(
+                client,
+                f"/flights/{flight['id']}",
+                lambda b: all(v["slot"] is not None for v in b["vehicles"]),
+            )
         # the service stopped mid-flight; a new one on the same database:
         async with make_client() as client:
             stopped = (await client.get(f"/flights/{flight['id']}")).json()
             assert stopped["status"] == "interrupted" and stopped["finished"] is not None
             assert stopped["start"]["start_spread_s"] == flight["start"]["start_spread_s"]
-            relinked = await until(client, "/vehicles",
-                                   lambda b: all(v["link"] == "up" and v["position"] for v in b))  # fmt: skip
+            relinked = await until(
+                client, "/vehicles", lambda b: all(v["link"] == "up" and v["position"] for v in b)
+            )
             assert [v["id"] for v in relinked] == [v["id"] for v in vehicles]
             assert all(v["holds"]["plan_id"] == plan_id for v in relinked)
             assert all(v["in_sync"] for v in relinked)

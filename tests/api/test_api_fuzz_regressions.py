@@ -52,8 +52,7 @@ async def test_json_nested_too_deep_is_422_naming_the_body(client: ApiClient, de
 async def test_a_union_field_is_named_as_the_body_spells_it(client: ApiClient) -> None:
     for count in ("10" * 10, "Infinity"):
         text = '{"scenario": {"users": {"count": ' + count + "}}}"
-        r = await client.post("/plans", content=text,
-                              headers={"content-type": "application/json"})  # fmt: skip
+        r = await client.post("/plans", content=text, headers={"content-type": "application/json"})
         assert r.status_code == 422 and r.json()["field"] == "scenario.users.count", r.text
 
 
@@ -123,8 +122,9 @@ async def test_a_body_of_other_types_than_documented_is_422(
 ) -> None:
     r = await client.post("/plans", json=body)
     assert r.status_code == 422 and r.json()["field"] == field, r.text
-    r = await client.post("/vehicles", json={"name": "v", "url": "udpout:127.0.0.1:9",
-                                             "system_id": "1"})  # fmt: skip
+    r = await client.post(
+        "/vehicles", json={"name": "v", "url": "udpout:127.0.0.1:9", "system_id": "1"}
+    )
     assert r.status_code == 422 and r.json()["field"] == "system_id", r.text
 
 

@@ -33,7 +33,7 @@ from tests.support.rest import (
         (
             {"learning": {"episodes": 20_000, "slots_per_episode": 100_000}},
             "scenario.learning.episodes",
-        ),  # fmt: skip
+        ),
         ({"annealing": {"max_levels": 10**9}}, "scenario.annealing.max_levels"),
     ],
 )
@@ -70,8 +70,9 @@ async def test_body_over_the_limit_is_413_before_it_is_read(make_client: ClientF
             for i in range(0, len(payload), 1000):
                 yield payload[i : i + 1000]
 
-        r = await client.post("/plans", content=chunks(),
-                              headers={"content-type": "application/json"})  # fmt: skip
+        r = await client.post(
+            "/plans", content=chunks(), headers={"content-type": "application/json"}
+        )
         assert r.status_code == 413
         small = json.dumps(small_body()).encode()
 
@@ -79,9 +80,12 @@ async def test_body_over_the_limit_is_413_before_it_is_read(make_client: ClientF
             yield small[:10]
             yield small[10:]
 
-        r = await client.post("/plans", content=small_chunks(),
-                              headers={"content-type": "application/json"},
-                              params={"wait": "true"})  # fmt: skip
+        r = await client.post(
+            "/plans",
+            content=small_chunks(),
+            headers={"content-type": "application/json"},
+            params={"wait": "true"},
+        )
         assert r.status_code == 200, r.text  # a chunked body under the limit goes through
 
 
@@ -117,8 +121,9 @@ async def test_cancel_stops_a_running_job_within_an_episode(client: ApiClient) -
     t0 = time.monotonic()
     r = await client.post(f"/plans/{job['id']}/cancel")
     assert r.status_code == 200
-    stopped = await wait_status(client, job["id"], lambda j: j["status"] == "cancelled",
-                                timeout_s=10)  # fmt: skip
+    stopped = await wait_status(
+        client, job["id"], lambda j: j["status"] == "cancelled", timeout_s=10
+    )
     assert time.monotonic() - t0 < 3.0
     done = stopped["progress"]["episodes_done"]
     assert later["progress"]["episodes_done"] <= done < 20_000

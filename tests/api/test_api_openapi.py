@@ -50,8 +50,12 @@ async def test_every_answer_is_declared(make_client: ClientFactory, silent_url: 
         for path in ("", "/plan", "/missions", "/uploads"):
             await client.get(f"/plans/{pid}{path}")
             await client.get(f"/plans/nope{path}")  # 404
-        for params in ({"format": "wpl", "uav": 0}, {"format": "qgc-plan", "uav": 0},
-                       {"format": "geojson"}, {"format": "wpl"}):  # fmt: skip
+        for params in (
+            {"format": "wpl", "uav": 0},
+            {"format": "qgc-plan", "uav": 0},
+            {"format": "geojson"},
+            {"format": "wpl"},
+        ):
             await client.get(f"/plans/{pid}/export", params=params)
         await client.get("/plans", params={"status": "done"})
         await client.post(f"/plans/{pid}/replan", json={}, params={"wait": "true"})  # 200

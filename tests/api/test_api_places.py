@@ -30,12 +30,12 @@ def _place_scenario() -> dict[str, Any]:
                 "type": "Feature",
                 "geometry": {"type": "Point", "coordinates": lonlat},
                 "properties": {"priority": pr},
-            }  # fmt: skip
+            }
             for lonlat, pr in (
                 ([8.5420, 47.3960], True),
                 ([8.5480, 47.4010], False),
                 ([8.5500, 47.3990], False),
-            )  # fmt: skip
+            )
         ],
     }
     data["learning"] = {"episodes": 5, "slots_per_episode": 10, "eval_rollouts": 4}

@@ -77,8 +77,11 @@ async def test_versions_link_to_their_parents_and_warm_equals_cold(client: ApiCl
         )
     lineage = (await client.get(f"/plans/{fourth['id']}/versions")).json()
     assert [(p["id"], p["version"], p["parent_id"]) for p in lineage] == [
-        (first["id"], 1, None), (warm["id"], 2, first["id"]), (cold["id"], 3, first["id"]),
-        (fourth["id"], 4, warm["id"])]  # fmt: skip
+        (first["id"], 1, None),
+        (warm["id"], 2, first["id"]),
+        (cold["id"], 3, first["id"]),
+        (fourth["id"], 4, warm["id"]),
+    ]
     assert (await client.get(f"/plans/{first['id']}/versions")).json() == lineage
     got = (await client.get(f"/plans/{fourth['id']}")).json()
     assert got["version"] == 4 and got["replan"]["result"] == fourth["replan"]["result"]
@@ -124,14 +127,18 @@ async def test_replan_errors(client: ApiClient) -> None:
 
 
 async def test_mobility_users_and_the_periodic_users(client: ApiClient) -> None:
-    moving = {**small_body()["scenario"], "mobility": {"model": "random_waypoint",
-                                                       "speed_m_s": 3.0}}  # fmt: skip
+    moving = {
+        **small_body()["scenario"],
+        "mobility": {"model": "random_waypoint", "speed_m_s": 3.0},
+    }
     first = await _plan(client, scenario=moving)
-    at_slot = await _replan(client, first["id"], users={"from_mobility_at_slot": 5},
-                            compare_cold=False, **{"from": 2})  # fmt: skip
+    at_slot = await _replan(
+        client, first["id"], users={"from_mobility_at_slot": 5}, compare_cold=False, **{"from": 2}
+    )
     assert at_slot["replan"]["request"]["users"] == 30 and at_slot["start_slot"] == 2
-    continued = await _replan(client, first["id"], users={"from_mobility_at_slot": 2},
-                              compare_cold=False, **{"from": 2})  # fmt: skip
+    continued = await _replan(
+        client, first["id"], users={"from_mobility_at_slot": 2}, compare_cold=False, **{"from": 2}
+    )
     assert continued["replan"]["request"]["users"] is None  # the motion goes on in the version
     r = await client.post(f"/plans/{first['id']}/users", json={"users": [{"x_m": 5, "y_m": 6}]})
     assert r.status_code == 200 and r.json()["users"] == 1 and r.json()["root_id"] == first["id"]
@@ -183,8 +190,9 @@ def _listening(ports: list[int]) -> Iterator[list[list[tuple[str, int, int]]]]:
                     seen[i].append(("reached", -1, int(msg.seq)))
 
     stations = [RawGcs(port, sysid=200 + i) for i, port in enumerate(ports)]
-    threads = [threading.Thread(target=listen, args=(i, g), daemon=True)
-               for i, g in enumerate(stations)]  # fmt: skip
+    threads = [
+        threading.Thread(target=listen, args=(i, g), daemon=True) for i, g in enumerate(stations)
+    ]
     for t in threads:
         t.start()
     try:
@@ -200,8 +208,10 @@ def _listening(ports: list[int]) -> Iterator[list[list[tuple[str, int, int]]]]:
 def _run_slots(plan: Plan, uav: int, start_slot: int) -> dict[int, tuple[int, float]]:
     """Waypoint item seq -> (first lineage slot of its run, last one)."""
     runs = slot_runs(plan.trajectories[uav].positions_m)
-    return {2 + r: (start_slot + run.first_slot, start_slot + run.first_slot + run.num_slots - 1)
-            for r, run in enumerate(runs)}  # fmt: skip
+    return {
+        2 + r: (start_slot + run.first_slot, start_slot + run.first_slot + run.num_slots - 1)
+        for r, run in enumerate(runs)
+    }
 
 
 async def _fly(client: ApiClient, urls: list[str], plan_id: str, **extra: Any) -> dict[str, Any]:
@@ -227,16 +237,22 @@ async def test_a_version_swapped_in_flight_is_flown_whole_and_never_from_item_0(
         bus: EventBus = client.app.state.bus
         # both vehicles in the flight's slot 2
         for v in flight["vehicles"]:
-            await _event(bus, 0, lambda e, vid=v["vehicle_id"]: e.kind == "flight.slot"
-                         and e.vehicle_id == vid and e.data["slot"] >= 2)  # fmt: skip
+            await _event(
+                bus,
+                0,
+                lambda e, vid=v["vehicle_id"]: (
+                    e.kind == "flight.slot" and e.vehicle_id == vid and e.data["slot"] >= 2
+                ),
+            )
         moved = [{"x_m": 80.0 + 25 * i, "y_m": 850.0, "priority": i < 6} for i in range(30)]
         new = await _replan(client, first["id"], users=moved, compare_cold=False, **{"from": "now"})
         assert new["parent_id"] == first["id"] and new["start_slot"] >= 2
         assert new["replan"]["request"]["start_positions"] is not None
         # a plain upload to a flying vehicle is refused: it would restart the mission
         vid = flight["vehicles"][0]["vehicle_id"]
-        r = await client.post(f"/plans/{new['id']}/uploads",
-                              json={"assignments": [{"uav": 0, "vehicle_id": vid}]})  # fmt: skip
+        r = await client.post(
+            f"/plans/{new['id']}/uploads", json={"assignments": [{"uav": 0, "vehicle_id": vid}]}
+        )
         assert r.status_code == 409 and "/swap" in r.json()["message"], r.text
         assert r.json()["field"] == "assignments.0.vehicle_id", r.text
         r = await client.post(f"/flights/{flight['id']}/swap", json={"plan_id": new["id"]})
@@ -254,8 +270,9 @@ async def test_a_version_swapped_in_flight_is_flown_whole_and_never_from_item_0(
         # each vehicle holds exactly the new version's mission, entered at the swap's item
         for i, e in enumerate(swap["vehicles"]):
             options = ClientOptions(system_id=240 + i)
-            async with await MissionClient.connect(urls[i], target_system=i + 1,
-                                                   options=options) as reader:  # fmt: skip
+            async with await MissionClient.connect(
+                urls[i], target_system=i + 1, options=options
+            ) as reader:
                 held = await reader.download(MissionType.MISSION)
             want = [replace(it, current=int(it.seq == e["item"])) for it in missions[e["uav"]]]
             compare_plans(want, held.items)
@@ -269,12 +286,22 @@ async def test_a_version_swapped_in_flight_is_flown_whole_and_never_from_item_0(
         # fly on a while under the new version, then end the flight
         after = bus.since(0)[-1].id
         for e in swap["vehicles"]:
-            await _event(bus, after, lambda ev, vid=e["vehicle_id"], k=e["item"]:
-                         ev.kind == "vehicle.item_reached" and ev.vehicle_id == vid
-                         and ev.data["seq"] >= k + 1)  # fmt: skip
+            await _event(
+                bus,
+                after,
+                lambda ev, vid=e["vehicle_id"], k=e["item"]: (
+                    ev.kind == "vehicle.item_reached"
+                    and ev.vehicle_id == vid
+                    and ev.data["seq"] >= k + 1
+                ),
+            )
         await client.post(f"/flights/{flight['id']}/commands", json={"command": "land"})
-        await _event(bus, after, lambda ev: ev.kind == "flight.done" and ev.flight_id == flight["id"],
-                     timeout_s=60)  # fmt: skip
+        await _event(
+            bus,
+            after,
+            lambda ev: ev.kind == "flight.done" and ev.flight_id == flight["id"],
+            timeout_s=60,
+        )
     old_plan = Plan.from_json((await client.get(f"/plans/{first['id']}/plan")).text)
     new_plan = Plan.from_json((await client.get(f"/plans/{new['id']}/plan")).text)
     for i, e in enumerate(swap["vehicles"]):
@@ -291,8 +318,10 @@ async def test_a_version_swapped_in_flight_is_flown_whole_and_never_from_item_0(
         assert later[0] >= e["item"] >= 2
         # never back in the flight's slots: each item flown is for slots that start later than
         # the item before it, and across the switch it is not for slots that all came before
-        runs = {old_id: _run_slots(old_plan, e["uav"], 0),
-                new_id: _run_slots(new_plan, e["uav"], new["start_slot"])}  # fmt: skip
+        runs = {
+            old_id: _run_slots(old_plan, e["uav"], 0),
+            new_id: _run_slots(new_plan, e["uav"], new["start_slot"]),
+        }
         flown = [(mid, runs[mid][seq]) for mid, seq in dict.fromkeys(currents) if seq in runs[mid]]
         for (m1, (lo1, _hi1)), (m2, (lo2, hi2)) in zip(flown, flown[1:], strict=False):
             assert lo2 > lo1 if m1 == m2 else hi2 >= lo1, flown
@@ -309,8 +338,11 @@ async def test_a_version_swapped_in_flight_is_flown_whole_and_never_from_item_0(
 async def test_periodic_replans_make_versions_during_a_flight(
     client: ApiClient, fleet_urls: list[str]
 ) -> None:
-    moving = {**small_body()["scenario"], "num_uavs": 2,
-              "mobility": {"model": "random_waypoint", "speed_m_s": 8.0}}  # fmt: skip
+    moving = {
+        **small_body()["scenario"],
+        "num_uavs": 2,
+        "mobility": {"model": "random_waypoint", "speed_m_s": 8.0},
+    }
     first = await _plan(client, scenario=moving)
     bus: EventBus = client.app.state.bus
     mark = bus.since(0)[-1].id
@@ -321,15 +353,23 @@ async def test_periodic_replans_make_versions_during_a_flight(
     assert r.json()["flights"] == [flight["id"]]
     swaps = []
     for _ in range(2):
-        e = await _event(bus, mark, lambda ev: ev.kind == "flight.swap"
-                         and ev.flight_id == flight["id"], timeout_s=60)  # fmt: skip
+        e = await _event(
+            bus,
+            mark,
+            lambda ev: ev.kind == "flight.swap" and ev.flight_id == flight["id"],
+            timeout_s=60,
+        )
         swaps.append(e)
         mark = e.id
     assert [s.data["status"] for s in swaps] == ["done", "done"]
     record = (await client.get(f"/flights/{flight['id']}")).json()
     await client.post(f"/flights/{flight['id']}/commands", json={"command": "land"})
-    await _event(bus, mark, lambda ev: ev.kind == "flight.done" and ev.flight_id == flight["id"],
-                 timeout_s=60)  # fmt: skip
+    await _event(
+        bus,
+        mark,
+        lambda ev: ev.kind == "flight.done" and ev.flight_id == flight["id"],
+        timeout_s=60,
+    )
     replans = record["replans"]
     assert len(replans) >= 2 and [r["slot"] for r in replans] == sorted(r["slot"] for r in replans)
     assert replans[0]["users"].startswith("posted") and replans[1]["users"] == "plan"

@@ -29,8 +29,14 @@ from tests.support.service import Served, cli
 
 TINY = SMALL_SCENARIO  # a plan in a fraction of a second
 # 2 cells x 2 seeds
-SPEC: dict[str, Any] = {"preset": "letter", "scenario": TINY, "grid": {"num_uavs": [2, 3]},
-                        "schemes": ["qap"], "seeds": 2, "oracle": False}  # fmt: skip
+SPEC: dict[str, Any] = {
+    "preset": "letter",
+    "scenario": TINY,
+    "grid": {"num_uavs": [2, 3]},
+    "schemes": ["qap"],
+    "seeds": 2,
+    "oracle": False,
+}
 # 12 plans of about 0.1 s each: long enough to stop in the middle
 LONGER: dict[str, Any] = {
     **SPEC,
@@ -65,7 +71,7 @@ def serve(tmp_path: Path) -> Callable[..., Any]:
                 "database_url": f"sqlite:///{tmp_path / 'store.db'}",
                 "data_dir": tmp_path / "data",
                 **overrides,
-            }  # fmt: skip
+            }
         )
         app = create_app(settings)
         with serve_in_thread(app) as base:
@@ -114,10 +120,12 @@ def all_rows(client: httpx.Client, sweep_id: str, page: int = 1000) -> pd.DataFr
 
 def _numeric_columns(df: pd.DataFrame) -> list[str]:
     return [
-        c for c in df.columns
-        if c not in TIMING_COLUMNS and pd.api.types.is_numeric_dtype(df[c])
+        c
+        for c in df.columns
+        if c not in TIMING_COLUMNS
+        and pd.api.types.is_numeric_dtype(df[c])
         and not pd.api.types.is_bool_dtype(df[c])
-    ]  # fmt: skip
+    ]
 
 
 def _as_list(series: pd.Series) -> list[Any]:
@@ -248,12 +256,19 @@ def test_a_sweep_runs_on_the_services_workers_and_gives_the_engines_rows(
 
 
 BAD_SPECS = [
-    ({**SPEC, "grid": {"radio.mu_prr": [15, 40]}}, "grid.radio.mu_prr", "did you mean 'radio.mu_pr'"),
+    (
+        {**SPEC, "grid": {"radio.mu_prr": [15, 40]}},
+        "grid.radio.mu_prr",
+        "did you mean 'radio.mu_pr'",
+    ),
     ({**SPEC, "grid": {}}, "grid", "empty"),
     ({k: v for k, v in SPEC.items() if k != "grid"}, "grid", "missing"),
     ({**SPEC, "gird": {"num_uavs": [2]}}, "gird", "unknown field (did you mean 'grid'?)"),
-    ({k: v for k, v in SPEC.items() if k != "grid"} | {"gird": {"num_uavs": [2]}}, "gird",
-     "did you mean 'grid'"),
+    (
+        {k: v for k, v in SPEC.items() if k != "grid"} | {"gird": {"num_uavs": [2]}},
+        "gird",
+        "did you mean 'grid'",
+    ),
     ({**SPEC, "seeds": "many"}, "seeds", "count of seeds"),
     ({**SPEC, "seeds": 0}, "seeds", ">= 1"),
     ({**SPEC, "seeds": 10**16}, "seeds", "exceed the limit"),
@@ -263,16 +278,25 @@ BAD_SPECS = [
     ({**SPEC, "preset": "nope"}, "preset", "letter"),
     ({**SPEC, "grid": {"num_uavs": ["two"]}}, "grid.num_uavs", "two"),
     ({**SPEC, "grid": {"num_uavs": [2, 2]}}, "grid.num_uavs", "twice"),
-    ({**SPEC, "scenario": {"learning": {"episodez": 3}}}, "scenario.learning.episodez",
-     "unknown field (did you mean 'episodes'?)"),
+    (
+        {**SPEC, "scenario": {"learning": {"episodez": 3}}},
+        "scenario.learning.episodez",
+        "unknown field (did you mean 'episodes'?)",
+    ),
     # 400 x 400 points: over 100,000 cells, asked without confirm=true
-    ({**SPEC, "grid": {"radio.mu_pr": list(range(1, 401)), "users.count": list(range(1, 401))}},
-     "grid", "confirm=true"),
+    (
+        {**SPEC, "grid": {"radio.mu_pr": list(range(1, 401)), "users.count": list(range(1, 401))}},
+        "grid",
+        "confirm=true",
+    ),
     # over the service's limit of episodes in one plan: the grid field that asks for it
     ({**SPEC, "grid": {"learning.episodes": [5, 50_000]}}, "grid.learning.episodes", "at most"),
-    ({**SPEC, "scenario": {"learning": {"episodes": 50_000}}}, "scenario.learning.episodes",
-     "at most"),
-]  # fmt: skip
+    (
+        {**SPEC, "scenario": {"learning": {"episodes": 50_000}}},
+        "scenario.learning.episodes",
+        "at most",
+    ),
+]
 
 
 async def test_bad_specs_are_refused_naming_the_field(
@@ -286,8 +310,10 @@ async def test_bad_specs_are_refused_naming_the_field(
             assert err["field"] == where, (where, err)
             assert words in err["message"], (words, err)
         # over 10^7 cells: refused even when confirmed
-        huge = {**SPEC, "grid": {"radio.mu_pr": list(range(1, 3201)),
-                                 "users.count": list(range(1, 3201))}}  # fmt: skip
+        huge = {
+            **SPEC,
+            "grid": {"radio.mu_pr": list(range(1, 3201)), "users.count": list(range(1, 3201))},
+        }
         r = await client.post("/sweeps", json=huge, params={"confirm": "true"})
         assert r.status_code == 422 and r.json()["field"] == "grid"
         assert "exceed the limit" in r.json()["message"]
@@ -307,8 +333,12 @@ async def test_a_sweep_left_running_by_a_killed_service_is_interrupted(
     db = Database(db_url)
     try:
         sweeps = SweepStore(db)
-        made = sweeps.create(spec=spec_from_dict(SPEC).model_dump(mode="json"), cells_total=4,
-                             backend="local pool of 1", submitted_by="gone")  # fmt: skip
+        made = sweeps.create(
+            spec=spec_from_dict(SPEC).model_dump(mode="json"),
+            cells_total=4,
+            backend="local pool of 1",
+            submitted_by="gone",
+        )
         assert sweeps.update(made.id, status="running", started=True, cells_done=1)
     finally:
         db.close()
@@ -382,8 +412,11 @@ def test_cancel_restart_and_resume_run_every_cell_once(serve: Callable[..., Any]
         assert rows["run_id"].nunique() == 3
         kept = rows.set_index("hash").loc[before["hash"], "run_id"]
         assert kept.tolist() == before["run_id"].tolist()  # stored rows were not run again
-        assert planner.get(f"/sweeps/{sid}").json()["cells"] == {"total": 12, "done": 12,
-                                                                 "failed": 0}  # fmt: skip
+        assert planner.get(f"/sweeps/{sid}").json()["cells"] == {
+            "total": 12,
+            "done": 12,
+            "failed": 0,
+        }
 
 
 @pytest.mark.integration
@@ -422,10 +455,14 @@ def test_serve_stops_on_sigterm_mid_sweep_and_ends_its_workers(tmp_path: Path) -
 def test_a_sweep_runs_on_a_dask_cluster(serve: Callable[..., Any], reference: pd.DataFrame) -> None:
     distributed = pytest.importorskip("distributed")
     with distributed.LocalCluster(
-        n_workers=1, threads_per_worker=1, processes=True, host="127.0.0.1",
-        dashboard_address=None, scheduler_port=0,
+        n_workers=1,
+        threads_per_worker=1,
+        processes=True,
+        host="127.0.0.1",
+        dashboard_address=None,
+        scheduler_port=0,
         scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
-    ) as cluster:  # fmt: skip
+    ) as cluster:
         address = cluster.scheduler_address
         assert address.startswith("tcp://127.0.0.1:")
         with serve(sweep_scheduler=address) as service:

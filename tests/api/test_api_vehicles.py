@@ -52,15 +52,20 @@ async def register(client: ApiClient, urls: list[str]) -> list[dict[str, Any]]:
         assert r.headers["location"] == f"/v1/vehicles/{r.json()['id']}"
         out.append(r.json())
     for v in out:
-        await until(client, f"/vehicles/{v['id']}",
-                    lambda b: b["link"] == "up" and b["position"] is not None)  # fmt: skip
+        await until(
+            client,
+            f"/vehicles/{v['id']}",
+            lambda b: b["link"] == "up" and b["position"] is not None,
+        )
     return out
 
 
 async def plan_and_upload(client: ApiClient, vehicles: list[dict[str, Any]], **extra: Any) -> dict:
     job = (await client.post("/plans", params={"wait": "true"}, json=small_body())).json()
-    body = {"assignments": [{"uav": i, "vehicle_id": v["id"]} for i, v in enumerate(vehicles)],
-            **extra}  # fmt: skip
+    body = {
+        "assignments": [{"uav": i, "vehicle_id": v["id"]} for i, v in enumerate(vehicles)],
+        **extra,
+    }
     r = await client.post(f"/plans/{job['id']}/uploads", json=body)
     assert r.status_code == 202, r.text
     assert (
@@ -85,15 +90,19 @@ async def test_register_link_state_upload_and_in_sync(
     for v, m in zip(upload["vehicles"], missions, strict=True):
         assert v["status"] == "done" and v["accepted"] and v["error"] is None
         assert [r["mission_type"] for r in v["results"]] == ["mission", "fence", "rally"]
-        assert [r["items"] for r in v["results"]] == [len(m["mission"]), len(m["fence"]),
-                                                      len(m["rally"])]  # fmt: skip
+        assert [r["items"] for r in v["results"]] == [
+            len(m["mission"]),
+            len(m["fence"]),
+            len(m["rally"]),
+        ]
         assert all(r["accepted"] and r["plan_id"] != 0 for r in v["results"])
     # right after the upload the vehicle may not have reported the new ids yet: then the service
     # compares by download; once it has, by the ids
     listed = await until(
-        client, "/vehicles", lambda b: all(x["in_sync"] and x["in_sync_method"] == "mission_ids"
-                                           for x in b)
-    )  # fmt: skip
+        client,
+        "/vehicles",
+        lambda b: all(x["in_sync"] and x["in_sync_method"] == "mission_ids" for x in b),
+    )
     for x, v in zip(listed, upload["vehicles"], strict=True):
         assert x["in_sync_method"] == "mission_ids"
         assert (
@@ -135,7 +144,9 @@ async def test_in_sync_by_download_when_the_vehicle_reports_no_ids(
     vehicles = await register(client, vehicle_urls[:1])
     upload = await plan_and_upload(client, vehicles, rally=False)
     assert upload["accepted"] and [r["mission_type"] for r in upload["vehicles"][0]["results"]] == [
-        "mission", "fence"]  # fmt: skip
+        "mission",
+        "fence",
+    ]
     v = (await client.get(f"/vehicles/{vehicles[0]['id']}")).json()
     assert v["mission"]["reported_ids"] is None
     assert v["in_sync"] is True and v["in_sync_method"] == "download"
@@ -244,7 +255,7 @@ async def test_upload_errors(client: ApiClient, vehicle_urls: list[str]) -> None
             {"assignments": [{"uav": 0, "vehicle_id": vid}, {"uav": 1, "vehicle_id": vid}]},
             422,
             "assignments.1.vehicle_id",
-        ),  # fmt: skip
+        ),
         ({"assignments": []}, 422, "assignments"),
         (
             {"assignments": [{"uav": 0, "url": "udpout:127.0.0.1:9"}]},
@@ -303,15 +314,21 @@ async def test_signed_link(make_client: ClientFactory) -> None:
 
     key = "ab" * 32
     base = free_udp_base_port(1)
-    proc = subprocess.Popen([*sim_command(1, base_port=base, speedup=20.0), "--signing-key", key],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
+    proc = subprocess.Popen(
+        [*sim_command(1, base_port=base, speedup=20.0), "--signing-key", key],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     try:
         async with make_client(signing_key=key) as client:
             url = f"udpout:127.0.0.1:{base}"
             r = await client.post("/vehicles", json={"name": "signed", "url": url, "signing": True})
             assert r.status_code == 201, r.text
-            v = await until(client, f"/vehicles/{r.json()['id']}",
-                            lambda b: b["link"] == "up" and b["position"] is not None)  # fmt: skip
+            v = await until(
+                client,
+                f"/vehicles/{r.json()['id']}",
+                lambda b: b["link"] == "up" and b["position"] is not None,
+            )
             assert v["signing"] is True and v["armed"] is False
             upload = await plan_and_upload(client, [v])
             assert upload["accepted"], upload
@@ -337,8 +354,11 @@ async def test_link_lost_and_regained(make_client: ClientFactory) -> None:
     from api.demo.processes import sim_command
 
     base = free_udp_base_port(1)
-    proc = subprocess.Popen(sim_command(1, base_port=base, speedup=20.0),
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
+    proc = subprocess.Popen(
+        sim_command(1, base_port=base, speedup=20.0),
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     try:
         async with make_client(link_timeout_s=1.0) as client:
             (v,) = await register(client, [f"udpout:127.0.0.1:{base}"])
@@ -353,8 +373,11 @@ async def test_link_lost_and_regained(make_client: ClientFactory) -> None:
             proc.send_signal(signal.SIGCONT)
             await until(client, f"/vehicles/{v['id']}", lambda b: b["link"] == "up")
             kinds = [e.kind for e in client.app.state.bus.since(0) if e.vehicle_id == v["id"]]
-            assert kinds.index("vehicle.link_up") < kinds.index("vehicle.link_lost") \
-                < kinds.index("vehicle.link_regained")  # fmt: skip
+            assert (
+                kinds.index("vehicle.link_up")
+                < kinds.index("vehicle.link_lost")
+                < kinds.index("vehicle.link_regained")
+            )
     finally:
         proc.send_signal(signal.SIGCONT)
         proc.kill()

@@ -50,8 +50,9 @@ async def test_page_needs_no_key_and_the_host_check_applies(make_client: ClientF
         assert js.headers["content-security-policy"] == csp
         assert (await client.get(f"{ROOT}console/nope.js")).status_code == 404
         assert (await client.get(ROOT, headers={"Host": "evil.example"})).status_code == 400
-        assert (await client.get(f"{ROOT}console/js/app.js",
-                                 headers={"Host": "evil.example"})).status_code == 400  # fmt: skip
+        assert (
+            await client.get(f"{ROOT}console/js/app.js", headers={"Host": "evil.example"})
+        ).status_code == 400
         assert (await client.get("/whoami")).status_code == 401
         assert (await client.get("/console/settings")).status_code == 401
 
@@ -65,14 +66,21 @@ async def test_whoami_settings_and_the_tile_server_in_the_policy(
         op = (await client.get("/whoami", headers=client.auth("operator"))).json()
         assert op["role"] == "operator"
         got = (await client.get("/console/settings")).json()
-        assert got == {"tile_source": None, "tile_url": None, "tile_attribution": None,
-                       "tile_min_zoom": None, "tile_max_zoom": None, "tile_bounds_deg": None}  # fmt: skip
+        assert got == {
+            "tile_source": None,
+            "tile_url": None,
+            "tile_attribution": None,
+            "tile_min_zoom": None,
+            "tile_max_zoom": None,
+            "tile_bounds_deg": None,
+        }
         doc = client.app.openapi()
         assert set(doc["paths"]["/v1/whoami"]["get"]["responses"]) >= {"200", "401", "403"}
         assert "404" in doc["paths"]["/v1/plans/{plan_id}/replay"]["get"]["responses"]
     tiles = "https://tiles.example.org/{z}/{x}/{y}.png"
-    async with make_client(role="viewer", console_tile_url=tiles,
-                           console_tile_attribution="(c) tiles") as client:  # fmt: skip
+    async with make_client(
+        role="viewer", console_tile_url=tiles, console_tile_attribution="(c) tiles"
+    ) as client:
         got = (await client.get("/console/settings")).json()
         assert got["tile_source"] == "url" and got["tile_url"] == tiles
         assert got["tile_attribution"] == "(c) tiles" and got["tile_max_zoom"] is None
@@ -201,14 +209,19 @@ def _check_map(page: Any, plan: dict[str, Any]) -> None:
     corners = [_geodetic(sc, x, y) for x in (0, sc["width_m"]) for y in (0, sc["height_m"])]
     drawn = [page.evaluate(ON_PAGE, list(c)) for c in corners]
     left, top, right, bottom = _box(page, "#map path.area")
-    want = (min(p[0] for p in drawn), min(p[1] for p in drawn),
-            max(p[0] for p in drawn), max(p[1] for p in drawn))  # fmt: skip
+    want = (
+        min(p[0] for p in drawn),
+        min(p[1] for p in drawn),
+        max(p[0] for p in drawn),
+        max(p[1] for p in drawn),
+    )
     assert (left, top, right, bottom) == pytest.approx(want, abs=2.0)  # its stroke's width
     assert right - left > 200 and bottom - top > 200  # the view is the area's
     tracks = page.evaluate(TRACKS)
     for t in plan["trajectories"]:
-        assert tracks[str(t["uav"])][0] == pytest.approx(_geodetic(sc, *t["positions_m"][0]),
-                                                         abs=1e-7)  # fmt: skip
+        assert tracks[str(t["uav"])][0] == pytest.approx(
+            _geodetic(sc, *t["positions_m"][0]), abs=1e-7
+        )
     # no basemap: a graticule, each line where it says (and its label, where one has room)
     for axis, name in (("lat", "N"), ("lon", "E")):
         lines = page.locator(f"#map path.graticule[data-{axis}]")
@@ -223,7 +236,8 @@ def _check_map(page: Any, plan: dict[str, Any]) -> None:
                 [float(text), corners[0][1]] if axis == "lat" else [corners[0][0], float(text)],
             )
             assert ((y0 + y1) / 2 if axis == "lat" else (x0 + x1) / 2) == pytest.approx(
-                at[1] if axis == "lat" else at[0], abs=1.0)  # fmt: skip
+                at[1] if axis == "lat" else at[0], abs=1.0
+            )
         labels = page.locator(f"#map .graticule-label[data-{axis}]")
         assert labels.count() >= 1
         for i in range(labels.count()):
@@ -250,9 +264,14 @@ def _check_map(page: Any, plan: dict[str, Any]) -> None:
     shown = [float(coords.get_attribute("data-lat")), float(coords.get_attribute("data-lon"))]
     assert page.evaluate(ON_PAGE, shown) == pytest.approx([x, y], abs=1.0)  # within a pixel
     legend = page.locator("#map-legend")
-    for kind, text in (("waypoint", "waypoint"), ("edge", "graph edge"), ("area", "area"),
-                       ("track", "planned track"), ("trail", "flown track"),
-                       ("graticule", "latitude, longitude")):  # fmt: skip
+    for kind, text in (
+        ("waypoint", "waypoint"),
+        ("edge", "graph edge"),
+        ("area", "area"),
+        ("track", "planned track"),
+        ("trail", "flown track"),
+        ("graticule", "latitude, longitude"),
+    ):
         expect(legend.locator(f'[data-legend="{kind}"]')).to_contain_text(text)
 
 
@@ -362,8 +381,9 @@ def test_operator_plans_replays_flies_and_sends_rtl(svc: Service, chromium: Any)
             expect(result.locator(f'li[data-ack="{v["name"]}"]')).to_contain_text(
                 "mission accepted"
             )
-            expect(page.locator(f'#vehicles-table tr[data-vehicle="{v["id"]}"] td').nth(3)).to_have_text(
-                "yes", timeout=20_000)  # fmt: skip
+            expect(
+                page.locator(f'#vehicles-table tr[data-vehicle="{v["id"]}"] td').nth(3)
+            ).to_have_text("yes", timeout=20_000)
         page.evaluate(COUNT_FLIGHT_EVENTS)
         asked: list[tuple[float, str]] = []  # (when, URL) of each request from here on
         page.on("request", lambda r: asked.append((time.monotonic(), r.url)))
@@ -414,7 +434,8 @@ def test_operator_plans_replays_flies_and_sends_rtl(svc: Service, chromium: Any)
         dialog.get_by_role("button", name="RTL", exact=True).click()
         acks = page.locator("#flight-acks")
         expect(acks.locator(f'li[data-ack="{target["name"]}"]')).to_have_text(
-            f"{target['name']}: accepted")  # fmt: skip
+            f"{target['name']}: accepted"
+        )
         expect(acks.locator("li")).to_have_count(1)
         row_v = page.locator(f'#vehicles-table tr[data-vehicle="{target["id"]}"]')
         expect(row_v).to_have_attribute("data-mode", "rtl", timeout=20_000)
@@ -423,8 +444,13 @@ def test_operator_plans_replays_flies_and_sends_rtl(svc: Service, chromium: Any)
             (listed,) = c.get("/flights", params={"plan_id": plan_id}).json()
             flight = c.get(f"/flights/{listed['id']}").json()  # live, with the commands sent
             assert flight["commands"][0]["results"] == [
-                {"vehicle_id": target["id"], "command": "rtl", "accepted": True,
-                 "result": "accepted"}]  # fmt: skip
+                {
+                    "vehicle_id": target["id"],
+                    "command": "rtl",
+                    "accepted": True,
+                    "result": "accepted",
+                }
+            ]
         # a viewer sees the same plan and flight, and no operator buttons
         viewer = sign_in(chromium, svc, "viewer")
         viewer.locator(f'#plans-table tr[data-plan="{plan_id}"] button').click()
@@ -440,7 +466,8 @@ def test_operator_plans_replays_flies_and_sends_rtl(svc: Service, chromium: Any)
         expect(viewer.locator("#plan-form, #assign, #flight-commands, #register")).to_have_count(0)
         # the flight ends (every vehicle lands): no label says "flying" any more
         expect(page.locator("#flight-body [data-flight]")).to_have_attribute(
-            "data-status", "done", timeout=120_000)  # fmt: skip
+            "data-status", "done", timeout=120_000
+        )
         expect(page.locator(f'#assign-result [data-flight-status="{flight_id}"]')).to_have_text(
             "done"
         )
@@ -484,8 +511,14 @@ def sweep(svc: Service) -> dict[str, Any]:
     with svc.client("planner") as c:
         if "/v1/sweeps" not in c.get("/openapi.json").json()["paths"]:
             pytest.skip("this service has no /v1/sweeps")
-        spec = {"preset": "letter", "scenario": FAST_SCENARIO, "grid": {"num_uavs": [2, 3]},
-                "schemes": ["qap"], "seeds": 1, "oracle": False}  # fmt: skip
+        spec = {
+            "preset": "letter",
+            "scenario": FAST_SCENARIO,
+            "grid": {"num_uavs": [2, 3]},
+            "schemes": ["qap"],
+            "seeds": 1,
+            "oracle": False,
+        }
         r = c.post("/sweeps", json=spec)
         assert r.status_code == 202, r.text
         return r.json()  # type: ignore[no-any-return]
@@ -500,8 +533,11 @@ def test_each_role_is_offered_what_it_may_do(
     from playwright.sync_api import expect
 
     done = plan_now(svc)
-    for role, form, rerun, vehicle_ops in (("viewer", 0, 0, 0), ("planner", 1, 1, 0),
-                                           ("operator", 1, 1, 1)):  # fmt: skip
+    for role, form, rerun, vehicle_ops in (
+        ("viewer", 0, 0, 0),
+        ("planner", 1, 1, 0),
+        ("operator", 1, 1, 1),
+    ):
         page = sign_in(chromium, svc, role, width=820, height=1180)  # a tablet, upright
         page.locator(f'#plans-table tr[data-plan="{done["id"]}"] button').click()
         expect(page.locator("#plan-title")).to_contain_text(f"Plan {done['id'][:8]}")
@@ -598,8 +634,11 @@ def test_a_place_on_the_map_its_area_and_no_fly_zones(svc: Service, chromium: An
     holes = [shapely.Polygon([(lon, lat) for lat, lon in ring]) for _d, ring in zones]
     for group in ("waypoints", "tracks"):
         for _data, points in page.evaluate(VERTICES, group):
-            geom = shapely.LineString([(lon, lat) for lat, lon in points]) if len(points) > 1 else (
-                shapely.Point(points[0][1], points[0][0]))  # fmt: skip
+            geom = (
+                shapely.LineString([(lon, lat) for lat, lon in points])
+                if len(points) > 1
+                else (shapely.Point(points[0][1], points[0][0]))
+            )
             assert shape.contains(geom) and not any(z.intersects(geom) for z in holes), group
     assert page.errors == []  # type: ignore[attr-defined]
     page.context.close()
@@ -659,8 +698,10 @@ def test_a_place_drawn_on_the_map_plans_through_the_form(
     # the operator scrolls back to the map and moves it to the place (the whole area in view)
     page.evaluate("window.scrollTo(0, 0)")
     lats, lons = [p[1] for p in area], [p[0] for p in area]
-    page.evaluate("""(b) => window.gcqapConsole.map.map.fitBounds(b, { padding: [70, 70], animate: false })""",
-                  [[min(lats), min(lons)], [max(lats), max(lons)]])  # fmt: skip
+    page.evaluate(
+        """(b) => window.gcqapConsole.map.map.fitBounds(b, { padding: [70, 70], animate: false })""",
+        [[min(lats), min(lons)], [max(lats), max(lons)]],
+    )
     page.get_by_role("button", name="Draw area").click()
     expect(page.get_by_role("button", name="Draw area")).to_have_attribute("aria-pressed", "true")
     for lon, lat in area[:-1]:
@@ -765,12 +806,21 @@ def test_a_geojson_file_dropped_on_the_map_plans_through_the_form(
     expect(page.locator(f'#plans-table tr[data-plan="{listed["id"]}"]')).to_have_count(1)  # loaded
     page.get_by_text("New plan").click()
     page.get_by_label("Preset", exact=True).select_option("letter")
-    page.get_by_label("More scenario fields").fill(json.dumps({k: v for k, v in FAST_SCENARIO.items()
-                                                               if k != "users"}))  # fmt: skip
+    page.get_by_label("More scenario fields").fill(
+        json.dumps({k: v for k, v in FAST_SCENARIO.items() if k != "users"})
+    )
     # a bow tie: the service names the field and says why
     bow = tmp_path / "bow.geojson"
-    bow.write_text(json.dumps({"type": "Polygon", "coordinates": [[[8.54, 47.395], [8.55, 47.4],
-                                                                   [8.55, 47.395], [8.54, 47.4], [8.54, 47.395]]]}))  # fmt: skip
+    bow.write_text(
+        json.dumps(
+            {
+                "type": "Polygon",
+                "coordinates": [
+                    [[8.54, 47.395], [8.55, 47.4], [8.55, 47.395], [8.54, 47.4], [8.54, 47.395]]
+                ],
+            }
+        )
+    )
     page.get_by_label("GeoJSON file").set_input_files(str(bow))
     expect(page.locator("#draw-status")).to_have_text(
         "bow.geojson: the area in the scenario field."
@@ -783,15 +833,38 @@ def test_a_geojson_file_dropped_on_the_map_plans_through_the_form(
     # the place as a FeatureCollection, dropped on the map
     crowd = PLACE["no_fly_zones"][1]
     users = [([8.5445, 47.3965], True), ([8.549, 47.397], False), ([8.5425, 47.4015], False)]
-    collection = {"type": "FeatureCollection", "features": [
-        {"type": "Feature", "geometry": PLACE["area"], "properties": {"kind": "area"}},
-        {"type": "Feature", "geometry": {"type": "Polygon", "coordinates": crowd["coordinates"]},
-         "properties": {"kind": "no_fly_zone", "name": "crowd", "ceiling_m": 200, "floor_m": None}},
-        {"type": "Feature", "geometry": {"type": "LineString", "coordinates": [[8.545, 47.397], [8.546, 47.398]]},
-         "properties": {"kind": "trajectory"}},
-        *({"type": "Feature", "geometry": {"type": "Point", "coordinates": xy}, "properties": {"priority": p}}
-          for xy, p in users),
-    ]}  # fmt: skip
+    collection = {
+        "type": "FeatureCollection",
+        "features": [
+            {"type": "Feature", "geometry": PLACE["area"], "properties": {"kind": "area"}},
+            {
+                "type": "Feature",
+                "geometry": {"type": "Polygon", "coordinates": crowd["coordinates"]},
+                "properties": {
+                    "kind": "no_fly_zone",
+                    "name": "crowd",
+                    "ceiling_m": 200,
+                    "floor_m": None,
+                },
+            },
+            {
+                "type": "Feature",
+                "geometry": {
+                    "type": "LineString",
+                    "coordinates": [[8.545, 47.397], [8.546, 47.398]],
+                },
+                "properties": {"kind": "trajectory"},
+            },
+            *(
+                {
+                    "type": "Feature",
+                    "geometry": {"type": "Point", "coordinates": xy},
+                    "properties": {"priority": p},
+                }
+                for xy, p in users
+            ),
+        ],
+    }
     page.evaluate(DROP, ["place.geojson", json.dumps(collection)])
     expect(page.locator("#draw-status")).to_have_text(
         "place.geojson: the area, 1 no-fly zone, 3 users in the scenario field (1 other feature left out)."
@@ -801,8 +874,9 @@ def test_a_geojson_file_dropped_on_the_map_plans_through_the_form(
     expect(status).to_be_hidden()  # the refusal was of the place before
     field = json.loads(page.get_by_label("More scenario fields").input_value())
     assert field["area"] == PLACE["area"]
-    assert field["no_fly_zones"] == [{"type": "Polygon", "coordinates": crowd["coordinates"],
-                                      "name": "crowd", "ceiling_m": 200}]  # fmt: skip
+    assert field["no_fly_zones"] == [
+        {"type": "Polygon", "coordinates": crowd["coordinates"], "name": "crowd", "ceiling_m": 200}
+    ]
     page.screenshot(path=str(tmp_path / "dropped.png"))
     plan_id = _submit_and_wait(page)
     with svc.client("viewer") as c:
@@ -836,9 +910,14 @@ def test_basemap_tiles_under_the_map_when_a_tile_server_is_set(svc: Service, chr
     with svc.client("viewer") as c:
         origin = c.get(f"/plans/{done['id']}/plan").json()["scenario"]["origin"]
     tiles = "https://tiles.example.org"
-    settings = {"tile_source": "url", "tile_url": f"{tiles}/{{z}}/{{x}}/{{y}}.png",
-                "tile_attribution": "test tiles", "tile_min_zoom": None, "tile_max_zoom": None,
-                "tile_bounds_deg": None}  # fmt: skip
+    settings = {
+        "tile_source": "url",
+        "tile_url": f"{tiles}/{{z}}/{{x}}/{{y}}.png",
+        "tile_attribution": "test tiles",
+        "tile_min_zoom": None,
+        "tile_max_zoom": None,
+        "tile_bounds_deg": None,
+    }
     served: list[str] = []  # asked of the tile server
     loaded: list[str] = []  # answered to the page
 
@@ -855,8 +934,14 @@ def test_basemap_tiles_under_the_map_when_a_tile_server_is_set(svc: Service, chr
         page.route(f"{svc.base}/", policy)
         page.route(f"{svc.base}/v1/console/settings", lambda r: r.fulfill(json=settings))
         page.route(f"{tiles}/**", tile)
-        page.on("requestfinished", lambda r: loaded.append(r.url) if r.url.startswith(tiles)
-                and r.response().status == 200 else None)  # fmt: skip
+        page.on(
+            "requestfinished",
+            lambda r: (
+                loaded.append(r.url)
+                if r.url.startswith(tiles) and r.response().status == 200
+                else None
+            ),
+        )
 
     page = sign_in(chromium, svc, "viewer", before=configured)
     page.locator(f'#plans-table tr[data-plan="{done["id"]}"] button').click()

@@ -17,11 +17,22 @@ def _rendered(table: object) -> str:
 
 def test_units_in_brackets_are_printed_not_taken_for_markup():
     """rich took "[s]" for a style tag: the demo printed "planning time 5.79" and "max lag"."""
-    job = {"id": "0123456789", "preset": "operational", "summary": {
-        "scheme_label": "GC-QAP", "seed": 0, "num_uavs": 3, "num_users": 100,
-        "num_priority_users": 20, "candidate_count": 400, "waypoints": 33, "graph_edges": 80,
-        "outage": {"priority": 0.1, "non_priority": 0.2, "network": 0.18},
-        "timings_s": {"condensation": 1.25, "training": 4.5, "total": 5.75}}}  # fmt: skip
+    job = {
+        "id": "0123456789",
+        "preset": "operational",
+        "summary": {
+            "scheme_label": "GC-QAP",
+            "seed": 0,
+            "num_uavs": 3,
+            "num_users": 100,
+            "num_priority_users": 20,
+            "candidate_count": 400,
+            "waypoints": 33,
+            "graph_edges": 80,
+            "outage": {"priority": 0.1, "non_priority": 0.2, "network": 0.18},
+            "timings_s": {"condensation": 1.25, "training": 4.5, "total": 5.75},
+        },
+    }
     text = _rendered(_summary_table(job))
     assert "planning time [s]" in text and "5.75" in text
     text = _rendered(_table("flight", ("max lag [s]", "position error [m]")))

@@ -61,8 +61,14 @@ async def one_place_taken(
 ) -> tuple[App, LoadShed, asyncio.Task[tuple[int, dict[str, Any]]]]:
     """A shed of one place, held by request "busy" until its gate is set."""
     app = App()
-    shed = LoadShed(app, max_in_flight=1, rate_per_key=1e9, exempt=frozenset({"/health"}),
-                    max_waiting=max_waiting, queue_timeout_s=queue_timeout_s)  # fmt: skip
+    shed = LoadShed(
+        app,
+        max_in_flight=1,
+        rate_per_key=1e9,
+        exempt=frozenset({"/health"}),
+        max_waiting=max_waiting,
+        queue_timeout_s=queue_timeout_s,
+    )
     busy = asyncio.create_task(call(shed, "busy"))
     await until(lambda: shed.in_flight == 1)
     return app, shed, busy
@@ -70,8 +76,14 @@ async def one_place_taken(
 
 async def test_a_request_past_the_places_waits_its_turn_and_is_served_first_come_first() -> None:
     app = App()
-    shed = LoadShed(app, max_in_flight=2, rate_per_key=1e9, exempt=frozenset(),
-                    max_waiting=4, queue_timeout_s=20)  # fmt: skip
+    shed = LoadShed(
+        app,
+        max_in_flight=2,
+        rate_per_key=1e9,
+        exempt=frozenset(),
+        max_waiting=4,
+        queue_timeout_s=20,
+    )
     tasks = [asyncio.create_task(call(shed, f"r{i}")) for i in range(5)]
     await until(lambda: shed.waiting == 3)
     assert app.started == ["r0", "r1"] and shed.in_flight == 2
@@ -101,8 +113,14 @@ async def test_past_the_queue_or_past_its_wait_the_answer_is_429_with_the_limits
 
 async def test_a_request_that_waits_on_something_else_gives_its_place_back() -> None:
     app = App()
-    shed = LoadShed(app, max_in_flight=1, rate_per_key=1e9, exempt=frozenset(),
-                    max_waiting=0, queue_timeout_s=0.1)  # fmt: skip
+    shed = LoadShed(
+        app,
+        max_in_flight=1,
+        rate_per_key=1e9,
+        exempt=frozenset(),
+        max_waiting=0,
+        queue_timeout_s=0.1,
+    )
     waiting = asyncio.create_task(call(shed, "job", "/wait"))
     await until(lambda: "job" in app.started)
     assert shed.in_flight == 0  # released while it waits

@@ -54,8 +54,11 @@ async def test_a_killed_worker_fails_its_job_by_name_and_the_next_job_gets_a_new
 ) -> None:
     async with make_client() as client:
         job = (await client.post("/plans", json=long_body())).json()
-        await wait_status(client, job["id"], lambda j: j["status"] == "running"
-                          and j["progress"]["episodes_done"] > 0)  # fmt: skip
+        await wait_status(
+            client,
+            job["id"],
+            lambda j: j["status"] == "running" and j["progress"]["episodes_done"] > 0,
+        )
         (worker,) = _workers(client)
         assert worker.pid is not None
         os.kill(worker.pid, signal.SIGKILL)
@@ -110,8 +113,13 @@ async def test_every_scheme_plans_in_a_worker_as_the_library_plans_it(
         r = await client.post("/plans", json=body, params={"wait": "true"})
         assert r.status_code == 200 and r.json()["status"] == "done", r.text
         served = (await client.get(f"/plans/{r.json()['id']}/plan")).json()
-    request = PlanRequest(preset=body["preset"], overrides=body["scenario"], scheme=scheme,
-                          seed=body["seed"], oracle=True)  # fmt: skip
+    request = PlanRequest(
+        preset=body["preset"],
+        overrides=body["scenario"],
+        scheme=scheme,
+        seed=body["seed"],
+        oracle=True,
+    )
     with one_thread():
         mine = run_plan(request.scenario(), request, progress=lambda _d, _t: None)
     expected = json.loads(mine.to_json())
@@ -167,8 +175,13 @@ def test_closing_while_a_task_runs_stops_it_and_closes_the_pipe_once(
     from api.services.planning import PlanRequest
 
     body = long_body()
-    request = PlanRequest(preset=body["preset"], overrides=body["scenario"],
-                          scheme=body["scheme"], seed=body["seed"], oracle=False)  # fmt: skip
+    request = PlanRequest(
+        preset=body["preset"],
+        overrides=body["scenario"],
+        scheme=body["scheme"],
+        seed=body["seed"],
+        oracle=False,
+    )
     proc = PlanProcess()
     closed = _closes_counted(monkeypatch)
     progressed = threading.Event()
@@ -176,8 +189,10 @@ def test_closing_while_a_task_runs_stops_it_and_closes_the_pipe_once(
 
     def run() -> None:
         try:
-            proc.run(PlanTask(scenario=request.scenario(), request=request),
-                     on_progress=lambda _d, _t: progressed.set())  # fmt: skip
+            proc.run(
+                PlanTask(scenario=request.scenario(), request=request),
+                on_progress=lambda _d, _t: progressed.set(),
+            )
         except BaseException as exc:  # noqa: BLE001 - reported below
             outcome.append(exc)
 
@@ -201,8 +216,11 @@ async def test_shutdown_kills_a_worker_that_cannot_reach_its_next_episode_in_tim
     its last progress."""
     async with make_client() as client:
         job = (await client.post("/plans", json=long_body())).json()
-        await wait_status(client, job["id"], lambda j: j["status"] == "running"
-                          and j["progress"]["episodes_done"] > 0)  # fmt: skip
+        await wait_status(
+            client,
+            job["id"],
+            lambda j: j["status"] == "running" and j["progress"]["episodes_done"] > 0,
+        )
         (worker,) = _workers(client)
         assert worker.pid is not None
         os.kill(worker.pid, signal.SIGSTOP)

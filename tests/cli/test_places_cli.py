@@ -73,8 +73,22 @@ def test_a_place_plans_and_exports_with_its_zone_and_users(
     assert len(marks) == sum(len(v) for v in by_kind.values())
 
     qgc = tmp_path / "out.plan"
-    assert run(["export", "--plan", str(plan_json), "--format", "qgc-plan", "--uav", "0",
-                "--output", str(qgc)]) == 0  # fmt: skip
+    assert (
+        run(
+            [
+                "export",
+                "--plan",
+                str(plan_json),
+                "--format",
+                "qgc-plan",
+                "--uav",
+                "0",
+                "--output",
+                str(qgc),
+            ]
+        )
+        == 0
+    )
     polygons = json.loads(qgc.read_text())["geoFence"]["polygons"]
     assert [(q["inclusion"], len(q["polygon"])) for q in polygons] == [(True, 5), (False, 3)]
 
@@ -88,9 +102,12 @@ def test_a_place_plans_and_exports_with_its_zone_and_users(
     ],
 )
 def test_a_bad_users_file_exits_2_naming_the_option(
-    tmp_path: Path, place: tuple[Path, Path], capsys: pytest.CaptureFixture[str], text: str,
+    tmp_path: Path,
+    place: tuple[Path, Path],
+    capsys: pytest.CaptureFixture[str],
+    text: str,
     words: str,
-) -> None:  # fmt: skip
+) -> None:
     scenario, _ = place
     users = tmp_path / "bad.csv"
     users.write_text(text)

@@ -193,8 +193,9 @@ def test_compare_workers_run_one_thread_each():
     assert all(lib["num_threads"] == 1 for lib in info), info
 
 
-def test_plan_without_output_says_the_plan_was_not_written(tmp_path, scenario_file, capsys,
-                                                           monkeypatch):  # fmt: skip
+def test_plan_without_output_says_the_plan_was_not_written(
+    tmp_path, scenario_file, capsys, monkeypatch
+):
     monkeypatch.chdir(tmp_path)
     before = sorted(tmp_path.iterdir())
     args = ["plan", "--scenario", str(scenario_file), "--episodes", "2", "--no-oracle"]

@@ -26,12 +26,33 @@ def scenario_file(tmp_path):
 
 def test_replan_study_prints_every_strategy_and_writes_seeds(tmp_path, scenario_file, capsys):
     out = tmp_path / "study.json"
-    argv = ["replan-study", "--preset", "letter", "--scenario", str(scenario_file), "--seeds", "1",
-            "--horizon", "9", "--every", "4,6", "--cold", "--json", str(out)]  # fmt: skip
+    argv = [
+        "replan-study",
+        "--preset",
+        "letter",
+        "--scenario",
+        str(scenario_file),
+        "--seeds",
+        "1",
+        "--horizon",
+        "9",
+        "--every",
+        "4,6",
+        "--cold",
+        "--json",
+        str(out),
+    ]
     assert run(argv) == 0
     text = capsys.readouterr().out
-    for needle in ("no re-planning", "every 4 slots", "every 6 slots", "every 4 slots, cold",
-                   "per-slot oracle", "1.5 m/s", "9 slots"):  # fmt: skip
+    for needle in (
+        "no re-planning",
+        "every 4 slots",
+        "every 6 slots",
+        "every 4 slots, cold",
+        "per-slot oracle",
+        "1.5 m/s",
+        "9 slots",
+    ):
         assert needle in text
     data = json.loads(out.read_text())["results"]
     assert len(data["every 4 slots"]["outage_network"]) == 1
@@ -42,9 +63,9 @@ def test_replan_study_prints_every_strategy_and_writes_seeds(tmp_path, scenario_
 
 
 @pytest.mark.parametrize(
-    ("extra", "field"), [(["--every", "0"], "every"), (["--every", "x"], "every"),
-                         (["--speed", "0"], "speed")],
-)  # fmt: skip
+    ("extra", "field"),
+    [(["--every", "0"], "every"), (["--every", "x"], "every"), (["--speed", "0"], "speed")],
+)
 def test_replan_study_bad_options_exit_2(scenario_file, capsys, extra, field):
     argv = ["replan-study", "--scenario", str(scenario_file), "--seeds", "1", *extra]
     assert run(argv) == 2

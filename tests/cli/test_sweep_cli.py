@@ -56,7 +56,7 @@ def _write(tmp_path: Path, data: object, name: str = "spec.json") -> Path:
                 "seeds": 1000,
             },
             "grid",
-        ),  # fmt: skip
+        ),
         ({**SPEC, "schemes": ["qaap"]}, "schemes.0"),
         ({**SPEC, "grid": {"num_uavs": ["x"]}}, "grid.num_uavs"),
     ],
@@ -70,8 +70,12 @@ def test_bad_spec_exits_2_naming_the_field(tmp_path, capsys, spec, needle):
 
 
 def test_ten_million_cells_say_yes(tmp_path, capsys):
-    big = {**SPEC, "grid": {"radio.mu_pr": list(range(1000)), "num_uavs": list(range(1, 11))},
-           "schemes": ["qap"], "seeds": 1000}  # fmt: skip
+    big = {
+        **SPEC,
+        "grid": {"radio.mu_pr": list(range(1000)), "num_uavs": list(range(1, 11))},
+        "schemes": ["qap"],
+        "seeds": 1000,
+    }
     assert run(["sweep", str(_write(tmp_path, big)), "--results", str(tmp_path / "r")]) == 2
     assert "--yes" in capsys.readouterr().err
 
@@ -125,8 +129,13 @@ def test_sweep_writes_rows_and_the_summary_and_resumes(tmp_path, capsys):
 def test_killed_driver_resumes_without_running_a_cell_twice(tmp_path, capsys):
     """kill -9 of the driver mid-sweep, then the same command: every cell stored exactly once,
     the rerun runs only the cells the killed run had not finished."""
-    spec = {**SPEC, "grid": {"num_uavs": [2, 3]}, "schemes": ["qap", "kmeans"], "seeds": 30,
-            "oracle": False}  # fmt: skip
+    spec = {
+        **SPEC,
+        "grid": {"num_uavs": [2, 3]},
+        "schemes": ["qap", "kmeans"],
+        "seeds": 30,
+        "oracle": False,
+    }
     path = _write(tmp_path, spec)
     cells = {c.hash for c in expand(spec_from_dict(spec))}
     res = tmp_path / "r.parquet"
@@ -185,17 +194,42 @@ def test_size_finds_the_smallest_fleet_and_stops(tmp_path):
     assert found.answer.high["outage_priority"] <= target
     assert max(p.num_uavs for p in found.points) == smallest
     for p in found.points:
-        assert p.high == never.points[never.points.index(next(
-            q for q in never.points if (q.num_uavs, q.altitude_m) == (p.num_uavs, p.altitude_m)
-        ))].high  # fmt: skip
+        assert (
+            p.high
+            == never.points[
+                never.points.index(
+                    next(
+                        q
+                        for q in never.points
+                        if (q.num_uavs, q.altitude_m) == (p.num_uavs, p.altitude_m)
+                    )
+                )
+            ].high
+        )
 
 
 def test_size_cli_prints_the_curve_and_draws_it(tmp_path, capsys):
     sc = _write(tmp_path, SMALL, "small.json")
     png = tmp_path / "curve.png"
-    args = ["size", "--target-priority-outage", "0", "--max-uavs", "2", "--seeds", "2",
-            "--altitudes", "60,100", "--preset", "letter", "--scenario", str(sc),
-            "--plot", str(png), "--jobs", "2"]  # fmt: skip
+    args = [
+        "size",
+        "--target-priority-outage",
+        "0",
+        "--max-uavs",
+        "2",
+        "--seeds",
+        "2",
+        "--altitudes",
+        "60,100",
+        "--preset",
+        "letter",
+        "--scenario",
+        str(sc),
+        "--plot",
+        str(png),
+        "--jobs",
+        "2",
+    ]
     assert run(args) == 0
     out = capsys.readouterr().out
     assert "no fleet of 1 to 2 UAVs meets priority outage ≤ 0" in out and "closest:" in out
@@ -224,15 +258,22 @@ def test_ctrl_c_keeps_the_finished_rows(tmp_path, capsys):
     """SIGINT (Ctrl-C) of a sweep on worker processes: exit 130, the finished rows in a part
     file, the workers gone, and the same command finishes the sweep."""
     psutil = pytest.importorskip("psutil")  # comes with the dask extra
-    spec = {**SPEC, "grid": {"num_uavs": [2, 3]}, "schemes": ["qap", "kmeans"], "seeds": 40,
-            "oracle": False}  # fmt: skip
+    spec = {
+        **SPEC,
+        "grid": {"num_uavs": [2, 3]},
+        "schemes": ["qap", "kmeans"],
+        "seeds": 40,
+        "oracle": False,
+    }
     path = _write(tmp_path, spec)
     res = tmp_path / "r.parquet"
     exe = str(Path(sys.executable).with_name("gcqap-mission"))
     # As from a terminal: Ctrl-C at its default even when this suite runs with SIGINT ignored
     # (a background job of a non-interactive shell), which the sweep would inherit through exec.
-    as_from_a_terminal = ("import os, signal, sys; signal.signal(signal.SIGINT, signal.SIG_DFL); "
-                          "os.execv(sys.argv[1], sys.argv[1:])")  # fmt: skip
+    as_from_a_terminal = (
+        "import os, signal, sys; signal.signal(signal.SIGINT, signal.SIG_DFL); "
+        "os.execv(sys.argv[1], sys.argv[1:])"
+    )
     proc = subprocess.Popen(
         [
             sys.executable,
@@ -284,12 +325,20 @@ def test_local_backend_needs_no_dask(tmp_path):
         "sys.exit(run(sys.argv[1:]))"
     )
     base = [sys.executable, "-c", code, "sweep", str(spec)]
-    local = subprocess.run([*base, "--results", str(tmp_path / "a"), "--jobs", "2"],
-                           capture_output=True, text=True, timeout=300)  # fmt: skip
+    local = subprocess.run(
+        [*base, "--results", str(tmp_path / "a"), "--jobs", "2"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert local.returncode == 0, local.stderr
     assert len(pd.read_parquet(tmp_path / "a")) == 2
-    dask = subprocess.run([*base, "--results", str(tmp_path / "b"), "--backend", "dask"],
-                          capture_output=True, text=True, timeout=300)  # fmt: skip
+    dask = subprocess.run(
+        [*base, "--results", str(tmp_path / "b"), "--backend", "dask"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert dask.returncode == 2
     assert "--backend: dask.distributed is not installed" in dask.stderr
 

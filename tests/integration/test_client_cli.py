@@ -140,8 +140,19 @@ async def test_upload_to_the_wrong_system_id_says_which_systems_it_heard(
 ) -> None:
     async with SimFleet(1) as fleet:
         v = fleet.vehicles[0]
-        argv = ["upload", "--plan", str(plan_file), "--uav", "0", "--url", v.pymavlink_url,
-                "--system-id", "7", "--timeout", "3"]  # fmt: skip
+        argv = [
+            "upload",
+            "--plan",
+            str(plan_file),
+            "--uav",
+            "0",
+            "--url",
+            v.pymavlink_url,
+            "--system-id",
+            "7",
+            "--timeout",
+            "3",
+        ]
         code = await asyncio.to_thread(run, argv)
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 1 and len(err) == 1 and "MissionTimeout" in err[0], err
@@ -178,8 +189,19 @@ async def test_upload_no_fence_no_rally_sends_the_mission_alone(
     plan = Plan.load(plan_file)
     async with SimFleet(1) as fleet:
         v = fleet.vehicles[0]
-        argv = ["upload", "--plan", str(plan_file), "--uav", "0", "--url", v.pymavlink_url,
-                "--system-id", str(v.sysid), "--no-fence", "--no-rally"]  # fmt: skip
+        argv = [
+            "upload",
+            "--plan",
+            str(plan_file),
+            "--uav",
+            "0",
+            "--url",
+            v.pymavlink_url,
+            "--system-id",
+            str(v.sysid),
+            "--no-fence",
+            "--no-rally",
+        ]
         code = await asyncio.to_thread(run, argv)
         out = capsys.readouterr().out
         assert code == 0, out

@@ -258,9 +258,13 @@ async def test_fleet_upload_each_vehicle_reported_separately() -> None:
 @pytest.mark.parametrize(("loss", "size", "count"), [(0.0, 500, 3), (0.4, 100, 10)])
 async def test_large_plans_on_lossy_links(loss: float, size: int, count: int) -> None:
     config = dataclasses.replace(
-        FAST_VEHICLE, loss_in=loss, loss_out=loss, duplicate=loss / 4, reorder=loss / 4,
+        FAST_VEHICLE,
+        loss_in=loss,
+        loss_out=loss,
+        duplicate=loss / 4,
+        reorder=loss / 4,
         fault_seed=99,
-    )  # fmt: skip
+    )
     options = dataclasses.replace(FAST, deadline_s=None)
     async with SimFleet(1, config=config) as fleet:
         v = fleet.vehicles[0]

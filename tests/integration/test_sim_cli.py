@@ -32,16 +32,30 @@ GCQAP_MISSION = str(Path(sys.executable).with_name("gcqap-mission"))
 
 
 @pytest.mark.parametrize(
-    "launcher", [[sys.executable, "-m", "sim_vehicle"], [GCQAP_MISSION, "sim"]],
+    "launcher",
+    [[sys.executable, "-m", "sim_vehicle"], [GCQAP_MISSION, "sim"]],
     ids=["python-m", "gcqap-mission"],
-)  # fmt: skip
+)
 def test_sim_runs_answers_and_stops_on_sigint(launcher: list[str]) -> None:
     key = "ab" * 32
     proc = subprocess.Popen(
-        [*launcher, "--vehicles", "3", "--base-port", "0",
-         "--speedup", "5", "--home", "47.0,8.0,400", "--signing-key", key],  # fmt: skip
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-    )  # fmt: skip
+        [
+            *launcher,
+            "--vehicles",
+            "3",
+            "--base-port",
+            "0",
+            "--speedup",
+            "5",
+            "--home",
+            "47.0,8.0,400",
+            "--signing-key",
+            key,
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     try:
         assert proc.stdout is not None
         found: dict[int, int] = {}
@@ -131,10 +145,21 @@ def test_entry_point_registers_sim_on_the_main_cli() -> None:
 
 
 def test_build_config_maps_flags() -> None:
-    cfg = build_config(home="1.5,2.5,30", speedup=3.0, max_speed=9.0, cruise_speed=12.0,
-                       loss=0.1, duplicate=0.0, reorder=0.0, delay=0.0, delay_s=0.1, seed=4,
-                       signing_key="00" * 32, allow_unsigned="heartbeat,radio_status",
-                       max_items=10)  # fmt: skip
+    cfg = build_config(
+        home="1.5,2.5,30",
+        speedup=3.0,
+        max_speed=9.0,
+        cruise_speed=12.0,
+        loss=0.1,
+        duplicate=0.0,
+        reorder=0.0,
+        delay=0.0,
+        delay_s=0.1,
+        seed=4,
+        signing_key="00" * 32,
+        allow_unsigned="heartbeat,radio_status",
+        max_items=10,
+    )
     assert (cfg.home_lat_deg, cfg.home_lon_deg, cfg.home_alt_m) == (1.5, 2.5, 30.0)
     assert cfg.loss_in == cfg.loss_out == 0.1 and cfg.cruise_speed_m_s == 9.0
     assert cfg.signing_key == bytes(32) and cfg.allow_unsigned == {"HEARTBEAT", "RADIO_STATUS"}
@@ -143,9 +168,21 @@ def test_build_config_maps_flags() -> None:
 def test_state_dir_keeps_each_vehicle_state(tmp_path: Path) -> None:
     state = tmp_path / "state"
     proc = subprocess.Popen(
-        [sys.executable, "-m", "sim_vehicle", "--vehicles", "2", "--base-port", "0", "--state-dir", str(state)],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-    )  # fmt: skip
+        [
+            sys.executable,
+            "-m",
+            "sim_vehicle",
+            "--vehicles",
+            "2",
+            "--base-port",
+            "0",
+            "--state-dir",
+            str(state),
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     try:
         assert proc.stdout is not None
         seen = 0

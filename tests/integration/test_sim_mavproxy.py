@@ -35,7 +35,7 @@ ROWS = [
             47.3977420 + 0.00012345 * i,
             8.5455940 - 0.00006789 * i,
             20.0 + i,
-        )  # fmt: skip
+        )
         for i in range(1, 9)
     ],
 ]
@@ -61,7 +61,7 @@ def _write_wpl(path: Path) -> None:
                     f"{alt:.6f}",
                     "1",
                 ]
-            )  # fmt: skip
+            )
         )
     path.write_text("\n".join(lines) + "\n")
 
@@ -89,12 +89,21 @@ def test_mavproxy_wp_load_and_list(tmp_path: Path) -> None:
     with SimFleet([VehicleConfig(sysid=SYSID)]).running() as fleet:
         v = fleet.vehicles[0]
         proc = subprocess.Popen(
-            [sys.executable, str(MAVPROXY), f"--master={v.pymavlink_url}",
-             f"--target-system={SYSID}", "--target-component=1", "--no-state",
-             "--default-modules=wp,misc"],  # fmt: skip
-            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-            text=True, cwd=tmp_path,
-        )  # fmt: skip
+            [
+                sys.executable,
+                str(MAVPROXY),
+                f"--master={v.pymavlink_url}",
+                f"--target-system={SYSID}",
+                "--target-component=1",
+                "--no-state",
+                "--default-modules=wp,misc",
+            ],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            text=True,
+            cwd=tmp_path,
+        )
         assert proc.stdin is not None and proc.stdout is not None
         lines: queue.Queue[str] = queue.Queue()
         reader = threading.Thread(target=lambda: [lines.put(ln) for ln in proc.stdout], daemon=True)  # type: ignore[union-attr]
@@ -104,8 +113,10 @@ def test_mavproxy_wp_load_and_list(tmp_path: Path) -> None:
             _wait_line(lines, f"Detected vehicle {SYSID}:1", deadline)
             proc.stdin.write(f"wp load {src}\n")
             proc.stdin.flush()
-            assert wait_until(lambda: len(v.plan(MissionType.MISSION)) == len(ROWS),
-                              timeout_s=deadline - time.monotonic())  # fmt: skip
+            assert wait_until(
+                lambda: len(v.plan(MissionType.MISSION)) == len(ROWS),
+                timeout_s=deadline - time.monotonic(),
+            )
             proc.stdin.write(f"wp list\nwp save {out}\n")
             proc.stdin.flush()
             _wait_line(lines, f"Saved {len(ROWS)} waypoints", deadline)

@@ -25,12 +25,34 @@ pytestmark = pytest.mark.integration
 HOME = VehicleConfig()
 
 
-def _item(seq: int, command: int, *, x: int = 0, y: int = 0, z: float = 0.0, p1: float = 0.0,
-          p2: float = 0.0, p3: float = 0.0, p4: float = 0.0, frame: int = MavFrame.GLOBAL_RELATIVE_ALT_INT,
-          mission_type: int = MissionType.MISSION) -> MissionItem:  # fmt: skip
-    return MissionItem(seq=seq, command=command, frame=frame, param1=p1, param2=p2, param3=p3,
-                       param4=p4, x=x, y=y, z=z, mission_type=mission_type,
-                       current=1 if seq == 0 and mission_type == MissionType.MISSION else 0)  # fmt: skip
+def _item(
+    seq: int,
+    command: int,
+    *,
+    x: int = 0,
+    y: int = 0,
+    z: float = 0.0,
+    p1: float = 0.0,
+    p2: float = 0.0,
+    p3: float = 0.0,
+    p4: float = 0.0,
+    frame: int = MavFrame.GLOBAL_RELATIVE_ALT_INT,
+    mission_type: int = MissionType.MISSION,
+) -> MissionItem:
+    return MissionItem(
+        seq=seq,
+        command=command,
+        frame=frame,
+        param1=p1,
+        param2=p2,
+        param3=p3,
+        param4=p4,
+        x=x,
+        y=y,
+        z=z,
+        mission_type=mission_type,
+        current=1 if seq == 0 and mission_type == MissionType.MISSION else 0,
+    )
 
 
 def _offset(north_m: float, east_m: float) -> tuple[int, int]:
@@ -43,12 +65,24 @@ def _offset(north_m: float, east_m: float) -> tuple[int, int]:
 
 def survey(n: int, *, seed: int = 0) -> list[MissionItem]:
     """A takeoff, a DO_CHANGE_SPEED and n - 2 waypoints with varied params (all fields differ)."""
-    items = [_item(0, MavCmd.NAV_TAKEOFF, z=20.0, p4=math.nan),
-             _item(1, MavCmd.DO_CHANGE_SPEED, frame=MavFrame.MISSION, p1=1.0, p2=7.5, p3=-1.0)]  # fmt: skip
+    items = [
+        _item(0, MavCmd.NAV_TAKEOFF, z=20.0, p4=math.nan),
+        _item(1, MavCmd.DO_CHANGE_SPEED, frame=MavFrame.MISSION, p1=1.0, p2=7.5, p3=-1.0),
+    ]
     for seq in range(2, n):
         x, y = _offset(3.0 * (seq % 40) + seed, 5.0 * (seq // 40))
-        items.append(_item(seq, MavCmd.NAV_WAYPOINT, x=x, y=y, z=20.0 + (seq % 7) * 0.5,
-                           p1=(seq % 3) * 0.5, p2=1.0 + seq % 4, p4=math.nan if seq % 2 else 90.0))  # fmt: skip
+        items.append(
+            _item(
+                seq,
+                MavCmd.NAV_WAYPOINT,
+                x=x,
+                y=y,
+                z=20.0 + (seq % 7) * 0.5,
+                p1=(seq % 3) * 0.5,
+                p2=1.0 + seq % 4,
+                p4=math.nan if seq % 2 else 90.0,
+            )
+        )
     return items
 
 
@@ -63,12 +97,21 @@ def fence() -> list[MissionItem]:
             p1=4.0,
             frame=MavFrame.GLOBAL_INT,
             mission_type=MissionType.FENCE,
-        )  # fmt: skip
+        )
         for i, (n, e) in enumerate(corners)
     ]
     cx, cy = _offset(100.0, 100.0)
-    items.append(_item(4, MavCmd.NAV_FENCE_CIRCLE_EXCLUSION, x=cx, y=cy, p1=15.0,
-                       frame=MavFrame.GLOBAL_INT, mission_type=MissionType.FENCE))  # fmt: skip
+    items.append(
+        _item(
+            4,
+            MavCmd.NAV_FENCE_CIRCLE_EXCLUSION,
+            x=cx,
+            y=cy,
+            p1=15.0,
+            frame=MavFrame.GLOBAL_INT,
+            mission_type=MissionType.FENCE,
+        )
+    )
     return items
 
 
@@ -81,23 +124,51 @@ def rally() -> list[MissionItem]:
             y=_offset(50.0 * i, -30.0)[1],
             z=15.0 + i,
             mission_type=MissionType.RALLY,
-        )  # fmt: skip
+        )
         for i in range(3)
     ]
 
 
 def to_raw(items: list[MissionItem]) -> list[RawItem]:
-    return [RawItem(seq=it.seq, frame=it.frame, command=it.command, current=it.current,
-                    autocontinue=it.autocontinue, param1=it.param1, param2=it.param2,
-                    param3=it.param3, param4=it.param4, x=it.x, y=it.y, z=it.z,
-                    mission_type=it.mission_type) for it in items]  # fmt: skip
+    return [
+        RawItem(
+            seq=it.seq,
+            frame=it.frame,
+            command=it.command,
+            current=it.current,
+            autocontinue=it.autocontinue,
+            param1=it.param1,
+            param2=it.param2,
+            param3=it.param3,
+            param4=it.param4,
+            x=it.x,
+            y=it.y,
+            z=it.z,
+            mission_type=it.mission_type,
+        )
+        for it in items
+    ]
 
 
 def from_raw(items: list[RawItem]) -> list[MissionItem]:
-    return [MissionItem(seq=r.seq, frame=r.frame, command=r.command, current=r.current,
-                        autocontinue=r.autocontinue, param1=r.param1, param2=r.param2,
-                        param3=r.param3, param4=r.param4, x=r.x, y=r.y, z=r.z,
-                        mission_type=r.mission_type) for r in items]  # fmt: skip
+    return [
+        MissionItem(
+            seq=r.seq,
+            frame=r.frame,
+            command=r.command,
+            current=r.current,
+            autocontinue=r.autocontinue,
+            param1=r.param1,
+            param2=r.param2,
+            param3=r.param3,
+            param4=r.param4,
+            x=r.x,
+            y=r.y,
+            z=r.z,
+            mission_type=r.mission_type,
+        )
+        for r in items
+    ]
 
 
 def assert_same(got: list[MissionItem] | tuple[MissionItem, ...], want: list[MissionItem]) -> None:
@@ -129,8 +200,11 @@ def mavsdk_to(
 
 
 def upload(raw: MissionRaw, items: list[MissionItem], mission_type: int) -> None:
-    call = {MissionType.MISSION: raw.upload_mission, MissionType.FENCE: raw.upload_geofence,
-            MissionType.RALLY: raw.upload_rally_points}[mission_type]  # fmt: skip
+    call = {
+        MissionType.MISSION: raw.upload_mission,
+        MissionType.FENCE: raw.upload_geofence,
+        MissionType.RALLY: raw.upload_rally_points,
+    }[mission_type]
     try:
         call(to_raw(items))
     except MissionRawError as exc:  # its str() lists every item: keep failures readable
@@ -138,8 +212,11 @@ def upload(raw: MissionRaw, items: list[MissionItem], mission_type: int) -> None
 
 
 def download(raw: MissionRaw, mission_type: int) -> list[MissionItem]:
-    call = {MissionType.MISSION: raw.download_mission, MissionType.FENCE: raw.download_geofence,
-            MissionType.RALLY: raw.download_rallypoints}[mission_type]  # fmt: skip
+    call = {
+        MissionType.MISSION: raw.download_mission,
+        MissionType.FENCE: raw.download_geofence,
+        MissionType.RALLY: raw.download_rallypoints,
+    }[mission_type]
     try:
         return from_raw(call())
     except MissionRawError as exc:
@@ -276,8 +353,13 @@ def test_uploads_survive_20_percent_loss_both_ways(seed: int) -> None:
     # retries would cancel ~20% of 100-item uploads (0.36^6 per item), so this vehicle allows 12.
     # Loopback answers in well under a millisecond, so re-requesting after 50 ms (not the spec's
     # 250 ms) keeps the test short without re-requesting items that are merely slow.
-    cfg = VehicleConfig(loss_in=0.2, loss_out=0.2, fault_seed=seed, mission_max_retries=12,
-                        mission_item_timeout_s=0.05)  # fmt: skip
+    cfg = VehicleConfig(
+        loss_in=0.2,
+        loss_out=0.2,
+        fault_seed=seed,
+        mission_max_retries=12,
+        mission_item_timeout_s=0.05,
+    )
     with (
         SimFleet(1, config=cfg).running() as fleet,
         mavsdk_to(fleet.vehicles[0].url) as (sdk, systems),
@@ -315,8 +397,15 @@ def test_uploads_survive_20_percent_loss_both_ways(seed: int) -> None:
 def test_upload_with_duplication_reordering_and_delay() -> None:
     # Duplicated or reordered requests make MAVSDK resend items (and count them as retries), so
     # the probabilities stay moderate; the plan must still arrive exactly, in order.
-    cfg = VehicleConfig(duplicate=0.1, reorder=0.1, delay=0.1, delay_s=0.02, fault_seed=7,
-                        mission_item_timeout_s=0.1, mission_max_retries=12)  # fmt: skip
+    cfg = VehicleConfig(
+        duplicate=0.1,
+        reorder=0.1,
+        delay=0.1,
+        delay_s=0.02,
+        fault_seed=7,
+        mission_item_timeout_s=0.1,
+        mission_max_retries=12,
+    )
     with (
         SimFleet(1, config=cfg).running() as fleet,
         mavsdk_to(fleet.vehicles[0].url) as (_, systems),
@@ -337,8 +426,13 @@ def test_upload_with_duplication_reordering_and_delay() -> None:
 
 @pytest.mark.slow
 def test_soak_500_items_at_20_percent_loss() -> None:
-    cfg = VehicleConfig(loss_in=0.2, loss_out=0.2, fault_seed=11, mission_max_retries=12,
-                        mission_item_timeout_s=0.05)  # fmt: skip
+    cfg = VehicleConfig(
+        loss_in=0.2,
+        loss_out=0.2,
+        fault_seed=11,
+        mission_max_retries=12,
+        mission_item_timeout_s=0.05,
+    )
     with (
         SimFleet(1, config=cfg).running() as fleet,
         mavsdk_to(fleet.vehicles[0].url) as (_, systems),
@@ -363,21 +457,25 @@ def test_soak_five_vehicles_fly_their_missions_at_once() -> None:
         mavsdk_to(*[v.url for v in fleet.vehicles], sysids=(1, 2, 3, 4, 5)) as (_, systems),
     ):
         for sysid, system in systems.items():
-            legs = [(_offset(60.0 * sysid * math.cos(k), 60.0 * sysid * math.sin(k)))
-                        for k in range(6)]  # fmt: skip
+            legs = [
+                (_offset(60.0 * sysid * math.cos(k), 60.0 * sysid * math.sin(k))) for k in range(6)
+            ]
             items = [_item(0, MavCmd.NAV_TAKEOFF, z=10.0 + sysid, p4=math.nan)]
-            items += [_item(i + 1, MavCmd.NAV_WAYPOINT, x=x, y=y, z=10.0 + sysid)
-                          for i, (x, y) in enumerate(legs)]  # fmt: skip
+            items += [
+                _item(i + 1, MavCmd.NAV_WAYPOINT, x=x, y=y, z=10.0 + sysid)
+                for i, (x, y) in enumerate(legs)
+            ]
             items.append(_item(len(items), MavCmd.NAV_RETURN_TO_LAUNCH))
             raw = MissionRaw(system)
             raw.upload_mission(to_raw(items))
             Action(system).arm()
             raw.start_mission()
         assert wait_until(
-                lambda: all(v.mission_state is MissionState.COMPLETE and not v.armed
-                            for v in fleet.vehicles),
-                timeout_s=120.0,
-            )  # fmt: skip
+            lambda: all(
+                v.mission_state is MissionState.COMPLETE and not v.armed for v in fleet.vehicles
+            ),
+            timeout_s=120.0,
+        )
         for v in fleet.vehicles:
             assert max(e.alt_m for e in v.flight_log) >= 10.0 + v.sysid - 1.0
             last = v.flight_log[-1]

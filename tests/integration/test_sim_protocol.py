@@ -21,8 +21,13 @@ from sim_vehicle.vehicle import FlightMode
 pytestmark = pytest.mark.integration
 
 # No final-ACK repeats here (they are unit-tested): each test reads exactly the ACKs it caused.
-CFG = VehicleConfig(sysid=3, mission_item_timeout_s=0.1, mission_max_retries=3, max_items=50,
-                    mission_final_ack_repeats=0)  # fmt: skip
+CFG = VehicleConfig(
+    sysid=3,
+    mission_item_timeout_s=0.1,
+    mission_max_retries=3,
+    max_items=50,
+    mission_final_ack_repeats=0,
+)
 
 
 @pytest.fixture
@@ -50,17 +55,29 @@ def _items(n: int, *, shift: int = 0) -> list[MissionItem]:
             x=473_977_420 + 50 * i + shift,
             y=85_455_940 + shift,
             z=20.0 + i,
-        )  # fmt: skip
+        )
         for i in range(n)
     ]
 
 
 def _wire(it: MissionItem, *, seq: int | None = None) -> mav2.MAVLink_message:
     return mav2.MAVLink_mission_item_int_message(
-        CFG.sysid, 1, it.seq if seq is None else seq, it.frame, it.command, it.current,
-        it.autocontinue, it.param1, it.param2, it.param3, it.param4, it.x, it.y, it.z,
+        CFG.sysid,
+        1,
+        it.seq if seq is None else seq,
+        it.frame,
+        it.command,
+        it.current,
+        it.autocontinue,
+        it.param1,
+        it.param2,
+        it.param3,
+        it.param4,
+        it.x,
+        it.y,
+        it.z,
         it.mission_type,
-    )  # fmt: skip
+    )
 
 
 def _request(gcs: RawGcs, *, timeout_s: float = 1.0) -> int:
@@ -292,7 +309,7 @@ def _fly_out_of_fence(vehicle: VehicleLink, gcs: RawGcs) -> None:
             x=round(CFG.home_lat_deg * 1e7) + a,
             y=round(CFG.home_lon_deg * 1e7) + b,
             mission_type=MissionType.FENCE,
-        )  # fmt: skip
+        )
         for i, (a, b) in enumerate(corners)
     ]
     gcs.send(mav2.MAVLink_mission_count_message(CFG.sysid, 1, 4, MissionType.FENCE))

@@ -109,9 +109,25 @@ def test_signed_upload_round_trips(vehicle: VehicleLink) -> None:
         for seq in range(2):
             req = gcs.expect("MISSION_REQUEST_INT")
             assert req.seq == seq
-            gcs.send(mav2.MAVLink_mission_item_int_message(
-                SYSID, 1, seq, 6, 5100, 0, 1, 0, 0, 0, 0, 473977420 + seq, 85455940, 30.0,
-                MissionType.RALLY))  # fmt: skip
+            gcs.send(
+                mav2.MAVLink_mission_item_int_message(
+                    SYSID,
+                    1,
+                    seq,
+                    6,
+                    5100,
+                    0,
+                    1,
+                    0,
+                    0,
+                    0,
+                    0,
+                    473977420 + seq,
+                    85455940,
+                    30.0,
+                    MissionType.RALLY,
+                )
+            )
         assert gcs.expect("MISSION_ACK").type == 0
     assert wait_until(lambda: len(vehicle.plan(MissionType.RALLY)) == 2, timeout_s=1.0)
 

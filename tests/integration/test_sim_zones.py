@@ -44,9 +44,12 @@ async def test_the_uploaded_exclusion_fence_makes_the_vehicle_refuse_a_leg_into_
     home = sc.launch_points()[0]
     lat, lon = local_to_geodetic(home[0], home[1], origin=sc.origin)
     config = VehicleConfig(
-        home_lat_deg=float(lat), home_lon_deg=float(lon), home_alt_m=sc.origin.alt_m,
-        speedup=20.0, mission_item_timeout_s=0.05,
-    )  # fmt: skip
+        home_lat_deg=float(lat),
+        home_lon_deg=float(lon),
+        home_alt_m=sc.origin.alt_m,
+        speedup=20.0,
+        mission_item_timeout_s=0.05,
+    )
     # the planned mission with one more waypoint, in the zone: what a hand-edited file could hold
     x_e7, y_e7 = local_to_e7(*HELIPAD_CENTRE_M, origin=sc.origin)
     last_wp = m.waypoints[-1]

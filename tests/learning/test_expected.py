@@ -55,9 +55,11 @@ def test_co_located_uavs_are_scored_as_two_uavs(assignment: str) -> None:
     rng = np.random.default_rng(1003)
     m, k = 6, 40
     table = path_loss_db(
-        rng.uniform(0, 800, (m, 2)), rng.uniform(0, 800, (k, 2)), altitude_m=100.0,
+        rng.uniform(0, 800, (m, 2)),
+        rng.uniform(0, 800, (k, 2)),
+        altitude_m=100.0,
         params=RadioParams(),
-    )  # fmt: skip
+    )
     is_pr = rng.random(k) < 0.3
     radio = RadioParams(interference="rb", rb_count=40, p0_dbm=-60.0, block_assignment=assignment)
     tuples = np.array([[1, 1, 4], [2, 2, 2]])
@@ -82,9 +84,11 @@ def test_kernel_scores_are_the_numpy_specification(interference: str) -> None:
     rng = np.random.default_rng(5)
     m, k, n = 7, 25, 3
     table = path_loss_db(
-        rng.uniform(0, 800, (m, 2)), rng.uniform(0, 800, (k, 2)), altitude_m=90.0,
+        rng.uniform(0, 800, (m, 2)),
+        rng.uniform(0, 800, (k, 2)),
+        altitude_m=90.0,
         params=RadioParams(),
-    )  # fmt: skip
+    )
     is_pr = rng.random(k) < 0.25
     radio = RadioParams(interference=interference)
     tuples = np.array([[0, 1, 2], [1, 4, 6], [2, 3, 5], [3, 3, 5]])  # a shared waypoint too

@@ -22,18 +22,25 @@ VARIANTS = [
     RadioParams(interference="rb", block_assignment="coordinated", rb_count=7, priority_first=True),
     RadioParams(interference="rb", block_assignment="lowest", priority_first=True, rb_count=5),
     RadioParams(
-        interference="rb", bandwidth_hz=18e6, block_bandwidth_hz=180e3, noise_figure_db=7.0,
-        block_assignment="random", p0_dbm=-95.0, alpha_ol=0.7,
+        interference="rb",
+        bandwidth_hz=18e6,
+        block_bandwidth_hz=180e3,
+        noise_figure_db=7.0,
+        block_assignment="random",
+        p0_dbm=-95.0,
+        alpha_ol=0.7,
     ),
-]  # fmt: skip
+]
 
 
 def _case(seed: int, k: int = 40, m: int = 8):
     rng = np.random.default_rng(seed)
     table = path_loss_db(
-        rng.uniform(0, 800, (m, 2)), rng.uniform(0, 800, (k, 2)), altitude_m=100.0,
+        rng.uniform(0, 800, (m, 2)),
+        rng.uniform(0, 800, (k, 2)),
+        altitude_m=100.0,
         params=RadioParams(),
-    )  # fmt: skip
+    )
     return rng, table, rng.random(k) < 0.3
 
 

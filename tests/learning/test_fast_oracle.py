@@ -63,9 +63,16 @@ def test_static_oracle_under_rb_matches_the_numpy_scoring():
     env, _ = training_env(sc, condense(sc, scheme="qap", seed=0), seed=0)
     rng = np.random.default_rng(7)
     res = static_oracle(
-        env.graph, env.path_loss_table_db, env.is_priority, sc.radio,
-        num_uavs=sc.num_uavs, params=sc.oracle, slots=10, rollouts=2, rng=rng,
-    )  # fmt: skip
+        env.graph,
+        env.path_loss_table_db,
+        env.is_priority,
+        sc.radio,
+        num_uavs=sc.num_uavs,
+        params=sc.oracle,
+        slots=10,
+        rollouts=2,
+        rng=rng,
+    )
     rng = np.random.default_rng(7)
     m, k = env.path_loss_table_db.shape
     fading = rng.standard_exponential((sc.oracle.fading_samples, m, k))

@@ -48,9 +48,16 @@ def test_oracle_placement_is_best_within_its_error_against_an_independent_search
     sc, prep, env = _world(seed)
     table, is_pr, radio = env.path_loss_table_db, env.is_priority, sc.radio
     orc = static_oracle(
-        prep.graph, table, is_pr, radio, num_uavs=3, params=sc.oracle, slots=10, rollouts=2,
+        prep.graph,
+        table,
+        is_pr,
+        radio,
+        num_uavs=3,
+        params=sc.oracle,
+        slots=10,
+        rollouts=2,
         rng=np.random.default_rng(seed),
-    )  # fmt: skip
+    )
     assert orc.exhaustive and orc.candidates_raced == sc.oracle.race_candidates
     assert 0 < orc.objective_se < 0.05 * orc.objective
     assert orc.runner_up_gap >= 0
@@ -78,10 +85,16 @@ def test_oracle_placement_is_best_within_its_error_against_an_independent_search
 def test_exhaustive_screening_scores_every_tuple() -> None:
     sc, prep, env = _world(402)
     orc = static_oracle(
-        prep.graph, env.path_loss_table_db, env.is_priority, sc.radio, num_uavs=3,
+        prep.graph,
+        env.path_loss_table_db,
+        env.is_priority,
+        sc.radio,
+        num_uavs=3,
         params=sc.oracle.model_copy(update={"race_candidates": 4, "race_samples": 64}),
-        slots=5, rollouts=1, rng=np.random.default_rng(0),
-    )  # fmt: skip
+        slots=5,
+        rollouts=1,
+        rng=np.random.default_rng(0),
+    )
     assert orc.tuples_scored == len(list(itertools.combinations(range(prep.graph.size), 3)))
     assert orc.candidates_raced == 4
 

@@ -156,9 +156,12 @@ async def test_a_timeout_counts_the_frames_it_had_to_drop() -> None:
     """The vehicle's frames all fail our signature check: heard, but nothing accepted."""
     ground, air = memory_pair()
     signed = ClientOptions(
-        timeout_s=0.3, item_timeout_s=0.05, silence_s=1.0, heartbeat_period_s=0.2,
+        timeout_s=0.3,
+        item_timeout_s=0.05,
+        silence_s=1.0,
+        heartbeat_period_s=0.2,
         signing=Signing(key=bytes(range(32)), link_id=0),
-    )  # fmt: skip
+    )
     async with MissionClient(ground, options=signed) as client:
         air.send(Codec(system_id=1, component_id=1).heartbeat())  # unsigned
         await _settle(ground)

@@ -71,7 +71,11 @@ def test_codec_round_trip_against_pymavlink() -> None:
 def test_limits_in_si_units_from_either_autopilot() -> None:
     px4 = vehicle_limits({"MPC_XY_VEL_MAX": 12.0, "MPC_ACC_HOR": 3.0, "GF_MAX_VER_DIST": 0.0})
     assert (px4.autopilot, px4.max_speed_m_s, px4.max_accel_m_s2, px4.max_alt_m) == (
-        "px4", 12.0, 3.0, None)  # fmt: skip
+        "px4",
+        12.0,
+        3.0,
+        None,
+    )
     assert px4.source("max_speed_m_s") == "MPC_XY_VEL_MAX 12"
     ardu = vehicle_limits({"WPNAV_SPEED": 1000.0, "WPNAV_ACCEL": 250.0})
     assert (ardu.autopilot, ardu.max_speed_m_s, ardu.max_accel_m_s2) == ("ardupilot", 10.0, 2.5)
@@ -89,22 +93,30 @@ FULL = vehicle_limits({"MPC_XY_VEL_MAX": 15.0, "MPC_ACC_HOR": 3.0, "GF_MAX_VER_D
 def test_a_vehicle_that_can_fly_the_mission_passes_clean() -> None:
     assert check_needs(NEEDS, FULL).refusals == () == check_needs(NEEDS, FULL).warnings
     # float32 rounding of the commanded speed is no refusal
-    assert check_needs(FlightNeeds(speed_m_s=15.0004, accel_m_s2=3.0, altitude_m=100.0),
-                       FULL).refusals == ()  # fmt: skip
+    assert (
+        check_needs(FlightNeeds(speed_m_s=15.0004, accel_m_s2=3.0, altitude_m=100.0), FULL).refusals
+        == ()
+    )
 
 
 @pytest.mark.parametrize(
     ("values", "needle"),
     [
-        ({"MPC_XY_VEL_MAX": 12.0, "MPC_ACC_HOR": 3.0},
-         "the plan commands 15 m/s, the vehicle flies at most 12 m/s (MPC_XY_VEL_MAX 12)"),
+        (
+            {"MPC_XY_VEL_MAX": 12.0, "MPC_ACC_HOR": 3.0},
+            "the plan commands 15 m/s, the vehicle flies at most 12 m/s (MPC_XY_VEL_MAX 12)",
+        ),
         ({"WPNAV_SPEED": 1200.0, "WPNAV_ACCEL": 300.0}, "(WPNAV_SPEED 1200)"),
-        ({"MPC_XY_VEL_MAX": 15.0, "MPC_ACC_HOR": 2.0},
-         "assumes 3 m/s^2, the vehicle accelerates at most at 2 m/s^2 (MPC_ACC_HOR 2)"),
-        ({"MPC_XY_VEL_MAX": 15.0, "MPC_ACC_HOR": 3.0, "GF_MAX_VER_DIST": 80.0},
-         "the vehicle's ceiling is 80 m (GF_MAX_VER_DIST 80)"),
+        (
+            {"MPC_XY_VEL_MAX": 15.0, "MPC_ACC_HOR": 2.0},
+            "assumes 3 m/s^2, the vehicle accelerates at most at 2 m/s^2 (MPC_ACC_HOR 2)",
+        ),
+        (
+            {"MPC_XY_VEL_MAX": 15.0, "MPC_ACC_HOR": 3.0, "GF_MAX_VER_DIST": 80.0},
+            "the vehicle's ceiling is 80 m (GF_MAX_VER_DIST 80)",
+        ),
     ],
-)  # fmt: skip
+)
 def test_a_limit_below_the_need_refuses(values: dict[str, float], needle: str) -> None:
     verdict = check_needs(NEEDS, vehicle_limits(values))
     assert len(verdict.refusals) == 1 and needle in verdict.refusals[0], verdict

@@ -97,14 +97,29 @@ def test_frames_against_pymavlink() -> None:
 
 def _mission() -> tuple[MissionItem, ...]:
     items = [
-        MissionItem(seq=0, command=MavCmd.NAV_TAKEOFF, frame=MavFrame.GLOBAL_RELATIVE_ALT_INT,
-                    param4=math.nan, z=20.0, current=1),
-    ]  # fmt: skip
+        MissionItem(
+            seq=0,
+            command=MavCmd.NAV_TAKEOFF,
+            frame=MavFrame.GLOBAL_RELATIVE_ALT_INT,
+            param4=math.nan,
+            z=20.0,
+            current=1,
+        ),
+    ]
     for j in range(1, 6):
-        items.append(MissionItem(seq=j, command=MavCmd.NAV_WAYPOINT,
-                                 frame=MavFrame.GLOBAL_RELATIVE_ALT_INT, param1=30.0, param2=2.0,
-                                 param4=math.nan, x=473_977_420 + 4000 * j, y=85_455_940,
-                                 z=20.0))  # fmt: skip
+        items.append(
+            MissionItem(
+                seq=j,
+                command=MavCmd.NAV_WAYPOINT,
+                frame=MavFrame.GLOBAL_RELATIVE_ALT_INT,
+                param1=30.0,
+                param2=2.0,
+                param4=math.nan,
+                x=473_977_420 + 4000 * j,
+                y=85_455_940,
+                z=20.0,
+            )
+        )
     return tuple(items)
 
 

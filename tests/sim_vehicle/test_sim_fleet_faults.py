@@ -59,8 +59,9 @@ def test_fleet_config_errors() -> None:
 
 
 def test_fault_injector_rates_match_probabilities() -> None:
-    inj = FaultInjector(loss=0.2, duplicate=0.1, reorder=0.05, delay=0.3, delay_s=0.02,
-                        rng=np.random.default_rng(1))  # fmt: skip
+    inj = FaultInjector(
+        loss=0.2, duplicate=0.1, reorder=0.05, delay=0.3, delay_s=0.02, rng=np.random.default_rng(1)
+    )
     fates = [inj.decide() for _ in range(20_000)]
     lost = sum(f.copies == 0 for f in fates) / len(fates)
     kept = [f for f in fates if f.copies]
@@ -74,8 +75,9 @@ def test_fault_injector_rates_match_probabilities() -> None:
 
 def test_same_seed_same_faults_and_directions_differ() -> None:
     def draws(seed: int) -> tuple[list[int], list[int]]:
-        rx, tx = injectors(seed=seed, loss_in=0.3, loss_out=0.3, duplicate=0.0, reorder=0.0,
-                           delay=0.0, delay_s=0.0)  # fmt: skip
+        rx, tx = injectors(
+            seed=seed, loss_in=0.3, loss_out=0.3, duplicate=0.0, reorder=0.0, delay=0.0, delay_s=0.0
+        )
         return [rx.decide().copies for _ in range(200)], [tx.decide().copies for _ in range(200)]
 
     assert draws(5) == draws(5)

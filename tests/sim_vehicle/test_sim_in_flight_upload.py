@@ -20,8 +20,9 @@ from sim_vehicle.mission_server import Peer
 from sim_vehicle.vehicle import FlightMode, LogEntry
 
 GCS = Peer(255, 190)
-CFG = VehicleConfig(sysid=1, speedup=1.0, max_speed_m_s=15.0, cruise_speed_m_s=15.0,
-                    first_plan_id=100)  # fmt: skip
+CFG = VehicleConfig(
+    sysid=1, speedup=1.0, max_speed_m_s=15.0, cruise_speed_m_s=15.0, first_plan_id=100
+)
 TICK_S = 0.1
 
 
@@ -36,18 +37,41 @@ def _at(north_m: float, east_m: float) -> tuple[int, int]:
 def _mission(east_m: float, *, waypoints: int = 8, hold_s: float = 4.0) -> list[MissionItem]:
     """Takeoff, speed, then waypoints 60 m apart northwards at ``east_m``, then RTL."""
     items = [
-        MissionItem(seq=0, command=MavCmd.NAV_TAKEOFF, frame=MavFrame.GLOBAL_RELATIVE_ALT_INT,
-                    param4=math.nan, z=30.0, current=1),
-        MissionItem(seq=1, command=MavCmd.DO_CHANGE_SPEED, frame=MavFrame.MISSION, param1=1.0,
-                    param2=15.0, param3=-1.0),
-    ]  # fmt: skip
+        MissionItem(
+            seq=0,
+            command=MavCmd.NAV_TAKEOFF,
+            frame=MavFrame.GLOBAL_RELATIVE_ALT_INT,
+            param4=math.nan,
+            z=30.0,
+            current=1,
+        ),
+        MissionItem(
+            seq=1,
+            command=MavCmd.DO_CHANGE_SPEED,
+            frame=MavFrame.MISSION,
+            param1=1.0,
+            param2=15.0,
+            param3=-1.0,
+        ),
+    ]
     for j in range(waypoints):
         x, y = _at(60.0 * (j + 1), east_m)
-        items.append(MissionItem(seq=len(items), command=MavCmd.NAV_WAYPOINT,
-                                 frame=MavFrame.GLOBAL_RELATIVE_ALT_INT, param1=hold_s,
-                                 param2=2.0, param4=math.nan, x=x, y=y, z=30.0))  # fmt: skip
-    items.append(MissionItem(seq=len(items), command=MavCmd.NAV_RETURN_TO_LAUNCH,
-                             frame=MavFrame.MISSION))  # fmt: skip
+        items.append(
+            MissionItem(
+                seq=len(items),
+                command=MavCmd.NAV_WAYPOINT,
+                frame=MavFrame.GLOBAL_RELATIVE_ALT_INT,
+                param1=hold_s,
+                param2=2.0,
+                param4=math.nan,
+                x=x,
+                y=y,
+                z=30.0,
+            )
+        )
+    items.append(
+        MissionItem(seq=len(items), command=MavCmd.NAV_RETURN_TO_LAUNCH, frame=MavFrame.MISSION)
+    )
     return items
 
 
@@ -88,8 +112,9 @@ def _command(command: int, *params: float) -> mav2.MAVLink_message:
     return mav2.MAVLink_command_long_message(1, 1, command, 0, *p)
 
 
-def _upload(c: Clock, items: list[MissionItem], *, between_s: float = 0.0,
-            during: object = None) -> mav2.MAVLink_message:  # fmt: skip
+def _upload(
+    c: Clock, items: list[MissionItem], *, between_s: float = 0.0, during: object = None
+) -> mav2.MAVLink_message:
     """Upload ``items`` item by item, the vehicle flying ``between_s`` between two items."""
     out = c.send(mav2.MAVLink_mission_count_message(1, 1, len(items), 0))
     for it in items:
@@ -99,9 +124,25 @@ def _upload(c: Clock, items: list[MissionItem], *, between_s: float = 0.0,
             c.tick(between_s)
             if callable(during):
                 during()
-        out = c.send(mav2.MAVLink_mission_item_int_message(
-            1, 1, it.seq, it.frame, it.command, it.current, it.autocontinue, it.param1, it.param2,
-            it.param3, it.param4, it.x, it.y, it.z, it.mission_type))  # fmt: skip
+        out = c.send(
+            mav2.MAVLink_mission_item_int_message(
+                1,
+                1,
+                it.seq,
+                it.frame,
+                it.command,
+                it.current,
+                it.autocontinue,
+                it.param1,
+                it.param2,
+                it.param3,
+                it.param4,
+                it.x,
+                it.y,
+                it.z,
+                it.mission_type,
+            )
+        )
     (ack,) = [m for m in out if m.get_type() == "MISSION_ACK"]
     return ack
 
@@ -183,9 +224,25 @@ def test_a_rejected_upload_in_flight_changes_nothing() -> None:
     bad[3] = replace(bad[3], x=2_000_000_000)  # latitude out of range: INVALID_PARAM5_X
     out = c.send(mav2.MAVLink_mission_count_message(1, 1, len(bad), 0))
     for it in bad[:4]:
-        out = c.send(mav2.MAVLink_mission_item_int_message(
-            1, 1, it.seq, it.frame, it.command, it.current, it.autocontinue, it.param1, it.param2,
-            it.param3, it.param4, it.x, it.y, it.z, it.mission_type))  # fmt: skip
+        out = c.send(
+            mav2.MAVLink_mission_item_int_message(
+                1,
+                1,
+                it.seq,
+                it.frame,
+                it.command,
+                it.current,
+                it.autocontinue,
+                it.param1,
+                it.param2,
+                it.param3,
+                it.param4,
+                it.x,
+                it.y,
+                it.z,
+                it.mission_type,
+            )
+        )
     (ack,) = [m for m in out if m.get_type() == "MISSION_ACK"]
     assert ack.type == MissionResult.INVALID_PARAM5_X
     assert c.ap.vehicle.mission == tuple(old) and c.ap.vehicle.current_seq == 4

@@ -41,9 +41,22 @@ def _items(mission_type: int, n: int, *, shift: int = 0) -> list[MissionItem]:
 
 def _wire(it: MissionItem, *, seq: int | None = None) -> mav2.MAVLink_message:
     return mav2.MAVLink_mission_item_int_message(
-        1, 1, it.seq if seq is None else seq, it.frame, it.command, it.current, it.autocontinue,
-        it.param1, it.param2, it.param3, it.param4, it.x, it.y, it.z, it.mission_type,
-    )  # fmt: skip
+        1,
+        1,
+        it.seq if seq is None else seq,
+        it.frame,
+        it.command,
+        it.current,
+        it.autocontinue,
+        it.param1,
+        it.param2,
+        it.param3,
+        it.param4,
+        it.x,
+        it.y,
+        it.z,
+        it.mission_type,
+    )
 
 
 def _count(n: int, mission_type: int) -> mav2.MAVLink_message:
@@ -85,12 +98,21 @@ def _download(srv: MissionServer, mission_type: int) -> tuple[list[MissionItem],
         )
         got.append(
             MissionItem(
-                seq=msg.seq, command=msg.command, frame=msg.frame, param1=msg.param1,
-                param2=msg.param2, param3=msg.param3, param4=msg.param4, x=msg.x, y=msg.y,
-                z=msg.z, mission_type=msg.mission_type, current=msg.current,
+                seq=msg.seq,
+                command=msg.command,
+                frame=msg.frame,
+                param1=msg.param1,
+                param2=msg.param2,
+                param3=msg.param3,
+                param4=msg.param4,
+                x=msg.x,
+                y=msg.y,
+                z=msg.z,
+                mission_type=msg.mission_type,
+                current=msg.current,
                 autocontinue=msg.autocontinue,
             )
-        )  # fmt: skip
+        )
     srv.receive(mav2.MAVLink_mission_ack_message(1, 1, 0, mission_type), peer=GCS, now_s=0)
     return got, opaque_id_of(count)
 
@@ -335,9 +357,22 @@ def test_legacy_request_and_item_are_answered_with_int_items() -> None:
     srv = MissionServer()
     srv.receive(_count(1, 0), peer=GCS, now_s=0)
     legacy = mav2.MAVLink_mission_item_message(
-        1, 1, 0, MavFrame.GLOBAL_RELATIVE_ALT, MavCmd.NAV_WAYPOINT, 0, 1,
-        0.0, 2.0, 0.0, 0.0, 47.3977123, 8.5456789, 40.0, 0,
-    )  # fmt: skip
+        1,
+        1,
+        0,
+        MavFrame.GLOBAL_RELATIVE_ALT,
+        MavCmd.NAV_WAYPOINT,
+        0,
+        1,
+        0.0,
+        2.0,
+        0.0,
+        0.0,
+        47.3977123,
+        8.5456789,
+        40.0,
+        0,
+    )
     assert _one(srv.receive(legacy, peer=GCS, now_s=0), "MISSION_ACK").type == 0
     stored = srv.plan(0)[0]
     assert (stored.x, stored.y, stored.frame) == (473977123, 85456789, MavFrame.GLOBAL_RELATIVE_ALT)

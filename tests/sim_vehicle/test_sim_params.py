@@ -31,8 +31,14 @@ def test_px4_names_by_name_index_and_list() -> None:
     assert _ask(ap, read(1, 1, b"WPNAV_SPEED", -1)) == []  # not a PX4 name: no answer
     assert _ask(ap, read(1, 1, b"", 99)) == []
     listed = _ask(ap, mav2.MAVLink_param_request_list_message(1, 1))
-    assert [p[0] for p in listed] == ["MPC_XY_VEL_MAX", "MPC_XY_CRUISE", "MPC_ACC_HOR",
-                                      "MPC_Z_VEL_MAX_UP", "MPC_Z_VEL_MAX_DN", "GF_MAX_VER_DIST"]  # fmt: skip
+    assert [p[0] for p in listed] == [
+        "MPC_XY_VEL_MAX",
+        "MPC_XY_CRUISE",
+        "MPC_ACC_HOR",
+        "MPC_Z_VEL_MAX_UP",
+        "MPC_Z_VEL_MAX_DN",
+        "GF_MAX_VER_DIST",
+    ]
     assert [p[3] for p in listed] == list(range(6))
 
 
@@ -51,9 +57,21 @@ def test_the_default_max_speed_is_what_plans_command() -> None:
 
 
 def test_param_names_flag_is_checked() -> None:
-    args = dict(home=None, speedup=1.0, max_speed=15.0, cruise_speed=5.0, loss=0.0, duplicate=0.0,
-                reorder=0.0, delay=0.0, delay_s=0.1, seed=None, signing_key=None,
-                allow_unsigned="HEARTBEAT", max_items=10)  # fmt: skip
+    args = dict(
+        home=None,
+        speedup=1.0,
+        max_speed=15.0,
+        cruise_speed=5.0,
+        loss=0.0,
+        duplicate=0.0,
+        reorder=0.0,
+        delay=0.0,
+        delay_s=0.1,
+        seed=None,
+        signing_key=None,
+        allow_unsigned="HEARTBEAT",
+        max_items=10,
+    )
     assert build_config(**args, param_names="ardupilot").param_names == "ardupilot"  # type: ignore[arg-type]
     with pytest.raises(ConfigError) as err:
         build_config(**args, param_names="betaflight")  # type: ignore[arg-type]
@@ -62,8 +80,10 @@ def test_param_names_flag_is_checked() -> None:
 
 @pytest.mark.integration
 async def test_the_client_reads_each_vehicles_limits_over_udp() -> None:
-    configs = [VehicleConfig(sysid=1, max_speed_m_s=12.0),
-               VehicleConfig(sysid=2, param_names="ardupilot", max_accel_m_s2=2.5)]  # fmt: skip
+    configs = [
+        VehicleConfig(sysid=1, max_speed_m_s=12.0),
+        VehicleConfig(sysid=2, param_names="ardupilot", max_accel_m_s2=2.5),
+    ]
     async with SimFleet(configs) as fleet:
         got = []
         for v in fleet.vehicles:
@@ -71,9 +91,16 @@ async def test_the_client_reads_each_vehicles_limits_over_udp() -> None:
                 got.append(await c.read_limits())
     px4, ardupilot = got
     assert (px4.autopilot, px4.max_speed_m_s, px4.max_accel_m_s2, px4.max_alt_m) == (
-        "px4", 12.0, 3.0, None)  # fmt: skip
+        "px4",
+        12.0,
+        3.0,
+        None,
+    )
     assert (ardupilot.autopilot, ardupilot.max_speed_m_s, ardupilot.max_accel_m_s2) == (
-        "ardupilot", 15.0, 2.5)  # fmt: skip
+        "ardupilot",
+        15.0,
+        2.5,
+    )
     assert ardupilot.source("max_speed_m_s") == "WPNAV_SPEED 1500"
 
 

@@ -24,11 +24,20 @@ def _offset(cfg: VehicleConfig, north_m: float, east_m: float) -> tuple[int, int
     return round(lat * 1e7), round(lon * 1e7)
 
 
-def _wp(seq: int, north_m: float, east_m: float, alt_m: float, *, hold_s: float = 0.0,
-        radius_m: float = 0.0, cfg: VehicleConfig = CFG) -> MissionItem:  # fmt: skip
+def _wp(
+    seq: int,
+    north_m: float,
+    east_m: float,
+    alt_m: float,
+    *,
+    hold_s: float = 0.0,
+    radius_m: float = 0.0,
+    cfg: VehicleConfig = CFG,
+) -> MissionItem:
     x, y = _offset(cfg, north_m, east_m)
-    return MissionItem(seq=seq, command=MavCmd.NAV_WAYPOINT, param1=hold_s, param2=radius_m,
-                       x=x, y=y, z=alt_m)  # fmt: skip
+    return MissionItem(
+        seq=seq, command=MavCmd.NAV_WAYPOINT, param1=hold_s, param2=radius_m, x=x, y=y, z=alt_m
+    )
 
 
 def _takeoff(seq: int, alt_m: float) -> MissionItem:
@@ -36,8 +45,14 @@ def _takeoff(seq: int, alt_m: float) -> MissionItem:
 
 
 def _speed(seq: int, speed_m_s: float) -> MissionItem:
-    return MissionItem(seq=seq, command=MavCmd.DO_CHANGE_SPEED, frame=MavFrame.MISSION,
-                       param1=1.0, param2=speed_m_s, param3=-1.0)  # fmt: skip
+    return MissionItem(
+        seq=seq,
+        command=MavCmd.DO_CHANGE_SPEED,
+        frame=MavFrame.MISSION,
+        param1=1.0,
+        param2=speed_m_s,
+        param3=-1.0,
+    )
 
 
 def _distance_m(v: SimVehicle, north_m: float, east_m: float) -> float:
@@ -70,8 +85,12 @@ def _started(items: list[MissionItem], cfg: VehicleConfig = CFG) -> SimVehicle:
 
 
 def test_reaches_waypoints_in_order_and_completes() -> None:
-    items = [_takeoff(0, 20.0), _wp(1, 150.0, 0.0, 20.0), _wp(2, 150.0, 120.0, 30.0),
-             _wp(3, 0.0, 0.0, 25.0)]  # fmt: skip
+    items = [
+        _takeoff(0, 20.0),
+        _wp(1, 150.0, 0.0, 20.0),
+        _wp(2, 150.0, 120.0, 30.0),
+        _wp(3, 0.0, 0.0, 25.0),
+    ]
     v = _started(items)
     reached: list[int] = []
     for _ in range(3000):
@@ -88,8 +107,13 @@ def test_reaches_waypoints_in_order_and_completes() -> None:
 
 def test_never_exceeds_max_speed_or_acceleration() -> None:
     fast = VehicleConfig(max_speed_m_s=10.0, cruise_speed_m_s=10.0, max_accel_m_s2=3.0)
-    items = [_takeoff(0, 10.0), _wp(1, 400.0, -50.0, 40.0, cfg=fast), _speed(2, 25.0),
-             _wp(3, -300.0, 200.0, 15.0, cfg=fast), _wp(4, 0.0, 0.0, 10.0, cfg=fast)]  # fmt: skip
+    items = [
+        _takeoff(0, 10.0),
+        _wp(1, 400.0, -50.0, 40.0, cfg=fast),
+        _speed(2, 25.0),
+        _wp(3, -300.0, 200.0, 15.0, cfg=fast),
+        _wp(4, 0.0, 0.0, 10.0, cfg=fast),
+    ]
     v = _started(items, fast)
     velocities = _fly(v, 200.0)
     prev = (0.0, 0.0, 0.0)
@@ -104,9 +128,12 @@ def test_never_exceeds_max_speed_or_acceleration() -> None:
 
 @settings(max_examples=20, deadline=None)
 @given(
-    north=st.floats(-500, 500), east=st.floats(-500, 500), alt=st.floats(5, 100),
-    speed=st.floats(0.5, 40), dt=st.sampled_from([0.05, 0.3, 1.0]),
-)  # fmt: skip
+    north=st.floats(-500, 500),
+    east=st.floats(-500, 500),
+    alt=st.floats(5, 100),
+    speed=st.floats(0.5, 40),
+    dt=st.sampled_from([0.05, 0.3, 1.0]),
+)
 def test_speed_bound_holds_for_any_leg_and_step(
     north: float, east: float, alt: float, speed: float, dt: float
 ) -> None:
@@ -194,7 +221,7 @@ def test_fence_breach_switches_to_rtl_with_statustext() -> None:
             x=_offset(CFG, n, e)[0],
             y=_offset(CFG, n, e)[1],
             mission_type=MissionType.FENCE,
-        )  # fmt: skip
+        )
         for i, (n, e) in enumerate(corners)
     )
     v = _started([_takeoff(0, 10.0), _wp(1, 60.0, 0.0, 10.0), _wp(2, 300.0, 0.0, 10.0)])
@@ -223,7 +250,7 @@ def _exclusion(corners_ne: list[tuple[float, float]]) -> tuple[MissionItem, ...]
             x=_offset(CFG, n, e)[0],
             y=_offset(CFG, n, e)[1],
             mission_type=MissionType.FENCE,
-        )  # fmt: skip
+        )
         for i, (n, e) in enumerate(corners_ne)
     )
 

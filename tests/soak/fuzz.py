@@ -245,7 +245,7 @@ class ErrorCounter(logging.Handler):
 
 async def _flood_vehicle(
     v, maker: FrameMaker, frames: int, *, batch: int = 100
-) -> tuple[int, float]:  # type: ignore[no-untyped-def]
+) -> tuple[int, float]:
     """Send ``frames`` fuzz frames (one per datagram); returns (hangs, worst batch latency s)."""
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sock.bind((HOST, 0))
@@ -283,7 +283,7 @@ async def _flood_vehicle(
     return hangs, worst
 
 
-async def _legit_upload(v, *, key: bytes | None) -> bool:  # type: ignore[no-untyped-def]
+async def _legit_upload(v, *, key: bytes | None) -> bool:
     plan = waypoints(12, base=777)
     opts = ClientOptions(signing=Signing(key=key) if key else None, deadline_s=20.0)
     client = await MissionClient.connect(v.pymavlink_url, target_system=v.sysid, options=opts)
@@ -319,7 +319,7 @@ def fuzz_codecs(frames: list[tuple[str, bytes]]) -> tuple[int, int, int]:
     return crashes, wrongly, rightly
 
 
-async def _client_under_fuzz(v, maker: FrameMaker, frames: int) -> tuple[int, int, int]:  # type: ignore[no-untyped-def]
+async def _client_under_fuzz(v, maker: FrameMaker, frames: int) -> tuple[int, int, int]:
     """A signed client downloads while fuzz frames are mixed into what it receives.
 
     Returns (downloads, wrong downloads, frames injected).

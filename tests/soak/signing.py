@@ -89,7 +89,7 @@ async def _send(port: int, frames: list[bytes]) -> None:
         sock.close()
 
 
-async def _judged(v, total: int, timeout_s: float = 5.0) -> None:  # type: ignore[no-untyped-def]
+async def _judged(v, total: int, timeout_s: float = 5.0) -> None:
     """Wait until the vehicle's guard has judged ``total`` frames (a lost one ends the wait)."""
     end = time.monotonic() + timeout_s
     while sum(v.signing_counts.values()) < total and time.monotonic() < end:

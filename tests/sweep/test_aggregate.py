@@ -49,7 +49,10 @@ def test_one_seed_has_no_interval_and_none_has_no_mean():
 
 def test_kinds_and_their_precision():
     assert [figure_kind(f) for f in ("outage_network", "time_plan_s", "mean_rate_bps")] == [
-        "fraction", "time", "rate"]  # fmt: skip
+        "fraction",
+        "time",
+        "rate",
+    ]
     assert fmt_figure("outage_network", 0.9584, 0.7256, 1.0) == "0.9584 [0.7256, 1.0000]"
     assert fmt_figure("time_plan_s", 0.6123, 0.2, 1.234) == "0.61 [0.20, 1.23]"
     assert fmt_figure("outage_network", math.nan) == "n/a"
@@ -57,8 +60,15 @@ def test_kinds_and_their_precision():
 
 
 def test_summary_lines_head_with_the_figures_names():
-    rows = pd.DataFrame({"preset": "letter", "scheme": "qap", "error": None,
-                         "outage_network": [0.93, 0.9868], "time_plan_s": [0.2, 3.0]})  # fmt: skip
+    rows = pd.DataFrame(
+        {
+            "preset": "letter",
+            "scheme": "qap",
+            "error": None,
+            "outage_network": [0.93, 0.9868],
+            "time_plan_s": [0.2, 3.0],
+        }
+    )
     summary = aggregate(rows, keys=[], figures=("outage_network", "time_plan_s"))
     head, lines = summary_lines(summary, keys=[], figures=("outage_network", "time_plan_s"))
     assert head == ["preset", "scheme", "seeds", "failed", "outage_network", "time_plan_s"]

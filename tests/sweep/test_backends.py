@@ -121,10 +121,21 @@ def test_separate_scheduler_and_worker_processes_give_the_same_rows(reference, t
     env = {**os.environ, "MALLOC_TRIM_THRESHOLD_": str(MALLOC_TRIM_THRESHOLD_BYTES)}
     logs = (tmp_path / "dask.log").open("w")
     scheduler = subprocess.Popen(
-        [dask_exe, "scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
-         "--scheduler-file", str(sched_file)],
-        stdout=logs, stderr=subprocess.STDOUT, env=env,
-    )  # fmt: skip
+        [
+            dask_exe,
+            "scheduler",
+            "--host",
+            "127.0.0.1",
+            "--port",
+            "0",
+            "--no-dashboard",
+            "--scheduler-file",
+            str(sched_file),
+        ],
+        stdout=logs,
+        stderr=subprocess.STDOUT,
+        env=env,
+    )
     workers: list[subprocess.Popen] = []
     try:
         _wait_for_file(sched_file, scheduler)
@@ -150,7 +161,7 @@ def test_separate_scheduler_and_worker_processes_give_the_same_rows(reference, t
                     stdout=logs,
                     stderr=subprocess.STDOUT,
                     env=env,
-                )  # fmt: skip
+                )
             )
         with distributed.Client(address, timeout=30) as client:
             client.wait_for_workers(2, timeout=60)
@@ -247,9 +258,11 @@ def test_local_pool_survives_a_killed_worker(reference, tmp_path, noticed):
 
         until = broken if noticed == "before the next submit" else None
         out = run_sweep(
-            spec_from_dict(SPEC), results=res, backend=backend,
+            spec_from_dict(SPEC),
+            results=res,
+            backend=backend,
             progress=_kill_a_worker_once(res, killed, until),
-        )  # fmt: skip
+        )
         assert backend.pool_restarts == 1
     assert killed and not out.cancelled
     stored = pd.read_parquet(res)
@@ -263,9 +276,11 @@ def test_dask_survives_a_killed_worker(reference, tmp_path):
     killed: list[int] = []
     with DaskBackend(workers=2) as backend:
         out = run_sweep(
-            spec_from_dict(SPEC), results=res, backend=backend,
+            spec_from_dict(SPEC),
+            results=res,
+            backend=backend,
             progress=_kill_a_worker_once(res, killed),
-        )  # fmt: skip
+        )
     assert killed and not out.cancelled
     stored = pd.read_parquet(res)
     assert len(stored) == 16 and stored["hash"].is_unique

@@ -62,11 +62,22 @@ def test_rows_carry_every_figure_and_the_cell(tmp_path):
     df = pd.read_parquet(res)  # the results directory opens as one table
     assert len(df) == 8 and set(df["hash"]) == {c.hash for c in expand(_spec())}
     for col in (
-        "outage_priority", "outage_non_priority", "outage_network",
-        "oracle_outage_priority", "oracle_outage_non_priority", "oracle_outage_network",
-        "mean_rate_bps", "time_training_s", "time_plan_s", "num_uavs", "seed", "preset",
-        "scheme", "code_version", "error",
-    ):  # fmt: skip
+        "outage_priority",
+        "outage_non_priority",
+        "outage_network",
+        "oracle_outage_priority",
+        "oracle_outage_non_priority",
+        "oracle_outage_network",
+        "mean_rate_bps",
+        "time_training_s",
+        "time_plan_s",
+        "num_uavs",
+        "seed",
+        "preset",
+        "scheme",
+        "code_version",
+        "error",
+    ):
         assert col in df.columns, col
     assert df["error"].isna().all()
     assert df["outage_network"].between(0, 1).all()
@@ -143,9 +154,21 @@ def test_every_finished_row_is_journalled_before_the_parts(tmp_path):
     for part in res.glob("part-*.parquet"):
         part.unlink()
     journal = res / JOURNAL
-    journal.write_text("\n".join(df.assign(finished_at=df["finished_at"].astype(str)).apply(
-        lambda r: json.dumps({k: (None if isinstance(v, float) and math.isnan(v) else v)
-                              for k, v in r.items()}, default=str), axis=1)) + '\n{"hash": "ab')  # fmt: skip
+    journal.write_text(
+        "\n".join(
+            df.assign(finished_at=df["finished_at"].astype(str)).apply(
+                lambda r: json.dumps(
+                    {
+                        k: (None if isinstance(v, float) and math.isnan(v) else v)
+                        for k, v in r.items()
+                    },
+                    default=str,
+                ),
+                axis=1,
+            )
+        )
+        + '\n{"hash": "ab'
+    )
     assert len(read_rows(res)) == 3
     rest = run_sweep(spec, results=res)
     assert (rest.skipped, rest.ran) == (3, 5)
