@@ -17,11 +17,20 @@ Each kernel reproduces the arithmetic of :func:`gcqap_mission.model.radio.evalua
 - the TD update and the epsilon-greedy choice are the reference's scalar expressions (numba does not
   contract ``a * b + c`` into an FMA without fastmath, which stays off).
 
+The kernels take the scenario's per-(waypoint, user) tables and radio scalars as one bundle,
+``tables``: a :class:`~gcqap_mission.learning.fast.SlotTables` (a NamedTuple, which numba passes as
+one typed argument and whose fields it reads by name), built once per plan by
+:meth:`SlotTables.build <gcqap_mission.learning.fast.SlotTables.build>`. The expected-reward
+learner's placement store and common draws are a second bundle, ``store``
+(:class:`~gcqap_mission.learning.expected.PlacementStore`).
+
 Every kernel is compiled with ``cache=True``: the first process compiles (a few seconds) and writes
 the machine code next to this module; later processes load it. The long-running kernels (an
-episode, the oracle's scoring, the evaluation) release the GIL (``nogil=True``): the REST service
-plans on worker threads, and its event loop and other plans keep running meanwhile. Each kernel
-touches only its own arrays and the plan's private generators.
+episode, the oracle's scoring, the evaluation) release the GIL (``nogil=True``), so that other
+Python threads of the same process keep running while a plan computes (a caller's own threads, a
+sweep worker's watch thread). The REST service does not rely on it: it computes each plan in a
+worker process of its own (:mod:`api.plan_process`), so its event loop never waits on a kernel.
+Each kernel touches only its own arrays and the plan's private generators.
 """
 
 from __future__ import annotations
@@ -195,9 +204,7 @@ def assign_blocks(  # type: ignore[no-untyped-def]
     order,  # (K,) int64 users in ascending key, ties by index
     keys_row,  # (K,) the users' keys ("random" only)
     serving,  # (K,) int64
-    is_pr,  # (K,) bool
-    assign,  # block plan code: 0 lowest, 1 random, 2 coordinated; + 4 with priority first
-    blocks,
+    tables,  # SlotTables: is_priority, blocks, assign (0 lowest, 1 random, 2 coordinated; + 4)
     counts,  # (N, 4) int64 scratch
     occupied,  # (N, R) int64 scratch ("random" only)
     block,  # (K,) int64 out
@@ -207,6 +214,9 @@ def assign_blocks(  # type: ignore[no-untyped-def]
     The cell's users are visited in key order (priority users in a first pass under priority
     first), which is the reference's ``lexsort`` rank order inside every cell.
     """
+    is_pr = tables.is_priority
+    blocks = tables.blocks
+    assign = tables.assign
     n_uav = counts.shape[0]
     k_users = order.shape[0]
     mode = assign % 4
@@ -255,16 +265,7 @@ def slot(  # type: ignore[no-untyped-def]
     pos,  # (N,) int64 waypoint of each UAV
     fad,  # (X, K) fading rows
     fad_rows,  # (N,) int64: UAV n's fading is fad[fad_rows[n]]
-    gain_tab,  # (M, K) 10^(-L/10)
-    txw_tab,  # (M, K) open-loop tx power [W] if served from the waypoint
-    is_pr,  # (K,) bool
-    noise_w,
-    thr_lin,
-    mu_pr,
-    mu_nr,
-    rb,  # bool: interference "rb"
-    blocks,  # R (rb only)
-    assign,  # block plan code of assign_blocks (rb only)
+    tables,  # SlotTables: gain_lin (M, K), tx_w (M, K), is_priority (K,), the radio scalars
     order,  # (K,) int64 users in ascending block-order key, ties by index (rb only)
     keys_row,  # (K,) the block-order keys ("random" assignment only)
     # scratch and outputs
@@ -284,6 +285,14 @@ def slot(  # type: ignore[no-untyped-def]
 
     Returns ``(priority users in outage, non-priority users in outage)``.
     """
+    gain_tab = tables.gain_lin  # (M, K) 10^(-L/10)
+    txw_tab = tables.tx_w  # (M, K) open-loop tx power [W] if served from the waypoint
+    is_pr = tables.is_priority
+    noise_w = tables.noise_w
+    thr_lin = tables.threshold_lin
+    mu_pr = tables.mu_pr
+    mu_nr = tables.mu_nr
+    blocks = tables.blocks  # R (rb only)
     n_uav = pos.shape[0]
     k_users = gain_tab.shape[1]
     # Loops run over users innermost (contiguous rows) so that LLVM vectorises them.
@@ -304,7 +313,7 @@ def slot(  # type: ignore[no-untyped-def]
                 serving[k] = n
     for k in range(k_users):
         row[k] = txw_tab[pos[serving[k]], k]  # tx power [W] of user k (from its serving UAV)
-    if not rb:
+    if not tables.rb:
         # at UAV n: pairwise sum over users of rx = tx * gain, zero where n serves the user
         # (``sinr`` is the scratch row here; rx is formed on the fly, the same product)
         for n in range(n_uav):
@@ -318,7 +327,7 @@ def slot(  # type: ignore[no-untyped-def]
         for n in range(n_uav):
             for k in range(k_users):
                 rx[n, k] = row[k] * gain[n, k]
-        assign_blocks(order, keys_row, serving, is_pr, assign, blocks, counts, occupied, block)
+        assign_blocks(order, keys_row, serving, tables, counts, occupied, block)
         for n in range(n_uav):
             for r in range(blocks):
                 per_block[n, r] = 0.0
@@ -396,16 +405,7 @@ def train_episode(  # type: ignore[no-untyped-def]
     team,
     feas_ptr,  # (M + 1,) CSR of the feasible moves
     feas_idx,
-    gain_tab,
-    txw_tab,
-    is_pr,
-    noise_w,
-    thr_lin,
-    mu_pr,
-    mu_nr,
-    rb,
-    blocks,
-    assign,  # block plan code (assign_blocks)
+    tables,  # SlotTables
 ):
     """One episode of ``train_reference``; returns the episode's summed system reward.
 
@@ -417,9 +417,11 @@ def train_episode(  # type: ignore[no-untyped-def]
     (the numbers are the same, only when they are drawn differs); under "rb" the keys come after
     the whole fading block, so the block is drawn first.
     """
+    rb = tables.rb
+    blocks = tables.blocks
     n_uav = start.shape[0]
     t_max = u_explore.shape[1]
-    k_users = gain_tab.shape[1]
+    k_users = tables.gain_lin.shape[1]
     pos = start.copy()
     act = np.empty(n_uav, dtype=np.int64)
     rows = np.arange(n_uav)
@@ -466,10 +468,24 @@ def train_episode(  # type: ignore[no-untyped-def]
         if rb:
             stable_argsort(rb_keys[t], order, order_tmp)
         slot(
-            act, fading[t if rb else 0], rows, gain_tab, txw_tab, is_pr, noise_w, thr_lin, mu_pr, mu_nr,
-            rb, blocks, assign, order if rb else no_order, rb_keys[t] if rb else no_keys, gain, rx, serving,
-            sinr, outage, reward, row, per_block, block, counts, occupied,
-        )  # fmt: skip
+            act,
+            fading[t if rb else 0],
+            rows,
+            tables,
+            order if rb else no_order,
+            rb_keys[t] if rb else no_keys,
+            gain,
+            rx,
+            serving,
+            sinr,
+            outage,
+            reward,
+            row,
+            per_block,
+            block,
+            counts,
+            occupied,
+        )
         system = pairwise_sum(reward, 0, n_uav)
         for i in range(n_uav):
             r = system if team else reward[i]
@@ -488,25 +504,21 @@ def oracle_scores(  # type: ignore[no-untyped-def]
     tuples,  # (C, N) int64
     fading,  # (S, M, K) common fading
     keys,  # (S, K) common block-order keys under "rb", else (0, K)
-    gain_tab,
-    txw_tab,
-    is_pr,
-    noise_w,
-    thr_lin,
-    mu_pr,
-    mu_nr,
-    rb,
-    blocks,
-    assign,  # block plan code (assign_blocks)
+    tables,  # SlotTables
 ):
     """The static oracle's letter objective of each tuple, (C,).
 
     Per tuple: per-slot outage fractions ``count / n_class`` (nan -> 0 when the class is empty),
     their numpy mean over the S samples (pairwise sum / S), ``mu_pr * P_pr + mu_nr * P_nr``.
     """
+    is_pr = tables.is_priority
+    mu_pr = tables.mu_pr
+    mu_nr = tables.mu_nr
+    rb = tables.rb
+    blocks = tables.blocks
     c_tuples, n_uav = tuples.shape
     s_samples = fading.shape[0]
-    k_users = gain_tab.shape[1]
+    k_users = tables.gain_lin.shape[1]
     n_prio = 0
     for k in range(k_users):
         if is_pr[k]:
@@ -538,10 +550,24 @@ def oracle_scores(  # type: ignore[no-untyped-def]
         fading_rows_into(tup, fading.shape[1], rows)
         for s in range(s_samples):
             o_pr, o_nr = slot(
-                tup, fading[s], rows, gain_tab, txw_tab, is_pr, noise_w, thr_lin, mu_pr, mu_nr,
-                rb, blocks, assign, orders[s] if rb else no_order, keys[s] if rb else no_keys, gain, rx,
-                serving, sinr, outage, reward, row, per_block, block, counts, occupied,
-            )  # fmt: skip
+                tup,
+                fading[s],
+                rows,
+                tables,
+                orders[s] if rb else no_order,
+                keys[s] if rb else no_keys,
+                gain,
+                rx,
+                serving,
+                sinr,
+                outage,
+                reward,
+                row,
+                per_block,
+                block,
+                counts,
+                occupied,
+            )
             frac_pr[s] = o_pr / n_prio if n_prio > 0 else 0.0
             frac_nr[s] = o_nr / n_non if n_non > 0 else 0.0
         pr = pairwise_sum(frac_pr, 0, s_samples) / s_samples
@@ -554,13 +580,7 @@ def oracle_scores(  # type: ignore[no-untyped-def]
 def eval_slots(  # type: ignore[no-untyped-def]
     paths,  # (N, T + 1) int64
     fading,  # (R * T, N, K)
-    gain_tab,
-    txw_tab,
-    is_pr,
-    noise_w,
-    thr_lin,
-    mu_pr,
-    mu_nr,
+    tables,  # SlotTables of interference "full"
     sinr_out,  # (R * T, K) out
     reward_out,  # (R * T, N) out
     out_counts,  # (R * T, 3) int64 out: priority, non-priority, all users in outage
@@ -569,7 +589,7 @@ def eval_slots(  # type: ignore[no-untyped-def]
     n_uav = paths.shape[0]
     slots = paths.shape[1] - 1
     b_slots = fading.shape[0]
-    k_users = gain_tab.shape[1]
+    k_users = tables.gain_lin.shape[1]
     pos = np.empty(n_uav, dtype=np.int64)
     rows = np.arange(n_uav)
     gain = np.empty((n_uav, k_users))
@@ -588,10 +608,24 @@ def eval_slots(  # type: ignore[no-untyped-def]
         for n in range(n_uav):
             pos[n] = paths[n, t + 1]
         o_pr, o_nr = slot(
-            pos, fading[b], rows, gain_tab, txw_tab, is_pr, noise_w, thr_lin, mu_pr, mu_nr,
-            False, 1, 0, no_order, no_keys, gain, rx, serving, sinr_out[b], outage, reward_out[b], row,
-            per_block, block, counts, occupied,
-        )  # fmt: skip
+            pos,
+            fading[b],
+            rows,
+            tables,
+            no_order,
+            no_keys,
+            gain,
+            rx,
+            serving,
+            sinr_out[b],
+            outage,
+            reward_out[b],
+            row,
+            per_block,
+            block,
+            counts,
+            occupied,
+        )
         out_counts[b, 0] = o_pr
         out_counts[b, 1] = o_nr
         out_counts[b, 2] = o_pr + o_nr
@@ -603,26 +637,23 @@ def objective_samples(  # type: ignore[no-untyped-def]
     fading,  # (S, M, K)
     orders,  # (S, K) int64 under "rb": each draw's users in ascending block-order key; else (0, K)
     keys,  # (S, K) the draws' block-order keys under "rb", else (0, K)
-    gain_tab,
-    txw_tab,
-    cond_a,  # (M, K) gamma_th / (p_tx gbar) of a user served from the waypoint
-    cond_b,  # (M, K) 1 / gbar
-    is_pr,
-    noise_w,
-    thr_lin,
-    mu_pr,
-    mu_nr,
-    rb,
-    blocks,
-    assign,  # block plan code (assign_blocks)
+    tables,  # SlotTables; cond_a (M, K) gamma_th / (p_tx gbar), cond_b (M, K) 1 / gbar
     out,  # (S,) out: the letter's objective of each draw, on conditional outage probabilities
 ):
     """``mu_pr P_pr + mu_nr P_nr`` of a static placement per draw, with each user's outage
     probability given the draw but its own signal fading (docs/MODEL.md eq. (M12);
     :func:`gcqap_mission.model.radio.conditional_outage_probability` is the numpy reference):
     ``1 - exp(-max(0, (sigma^2 + I) gamma_th / (p gbar) - max_{n != s} g_n / gbar))``."""
+    cond_a = tables.cond_a
+    cond_b = tables.cond_b
+    is_pr = tables.is_priority
+    noise_w = tables.noise_w
+    mu_pr = tables.mu_pr
+    mu_nr = tables.mu_nr
+    rb = tables.rb
+    blocks = tables.blocks
     n_uav = tup.shape[0]
-    k_users = gain_tab.shape[1]
+    k_users = tables.gain_lin.shape[1]
     gain = np.empty((n_uav, k_users))
     rx = np.empty((n_uav, k_users))
     serving = np.empty(k_users, dtype=np.int64)
@@ -651,10 +682,24 @@ def objective_samples(  # type: ignore[no-untyped-def]
     fading_rows_into(tup, fading.shape[1], rows)
     for s in range(fading.shape[0]):
         slot(
-            tup, fading[s], rows, gain_tab, txw_tab, is_pr, noise_w, thr_lin, mu_pr, mu_nr, rb,
-            blocks, assign, orders[s] if rb else no_order, keys[s] if rb else no_keys, gain, rx, serving,
-            sinr, outage, reward, row, per_block, block, counts, occupied,
-        )  # fmt: skip
+            tup,
+            fading[s],
+            rows,
+            tables,
+            orders[s] if rb else no_order,
+            keys[s] if rb else no_keys,
+            gain,
+            rx,
+            serving,
+            sinr,
+            outage,
+            reward,
+            row,
+            per_block,
+            block,
+            counts,
+            occupied,
+        )
         for k in range(k_users):
             sv = serving[k]
             w = tup[sv]
@@ -678,54 +723,20 @@ def conditional_scores(  # type: ignore[no-untyped-def]
     fading,
     orders,
     keys,
-    gain_tab,
-    txw_tab,
-    cond_a,
-    cond_b,
-    is_pr,
-    noise_w,
-    thr_lin,
-    mu_pr,
-    mu_nr,
-    rb,
-    blocks,
-    assign,  # block plan code (assign_blocks)
+    tables,  # SlotTables
     out,
 ):
     """:func:`objective_samples` of each tuple (C, N) into ``out`` (C, S)."""
     for c in range(tuples.shape[0]):
-        objective_samples(
-            tuples[c], fading, orders, keys, gain_tab, txw_tab, cond_a, cond_b, is_pr, noise_w, thr_lin, mu_pr, mu_nr,
-            rb, blocks, assign, out[c],
-        )  # fmt: skip
+        objective_samples(tuples[c], fading, orders, keys, tables, out[c])
 
 
 @njit(cache=True, error_model="numpy")
 def placement_reward(  # type: ignore[no-untyped-def]
     pos,  # (N,) int64 the joint placement, any order (UAVs may share a waypoint)
     srt,  # (N,) int64 scratch
-    index,  # typed Dict int64 -> int64: placement key -> store slot (unused when dense)
-    dense,  # bool: the store is indexed by the key itself (M^N slots)
-    sums,  # (C,) summed objective of the draws used so far, per slot
-    used,  # (C,) int64 draws used
-    visits,  # (C,) int64 lookups
-    counter,  # (1,) int64 slots taken (dict store)
-    first,  # draws at a placement's first visit
-    fading,  # (S, M, K): the common draws, S the most a placement is scored on
-    orders,
-    keys,
-    gain_tab,
-    txw_tab,
-    cond_a,
-    cond_b,
-    is_pr,
-    noise_w,
-    thr_lin,
-    mu_pr,
-    mu_nr,
-    rb,
-    blocks,
-    assign,  # block plan code (assign_blocks)
+    store,  # PlacementStore: the values stored per placement and the common draws
+    tables,  # SlotTables
     scratch,  # (S,)
 ):
     """Minus the expected objective of the placement ``pos`` on common draws, refined with use.
@@ -736,8 +747,17 @@ def placement_reward(  # type: ignore[no-untyped-def]
     is decided on, are known to S draws, while the many an exploring UAV passes once cost little.
     The value is the mean over the draws used so far.
     """
+    index = store.index  # typed Dict int64 -> int64: placement key -> slot (unused when dense)
+    sums = store.sums  # (C,) summed objective of the draws used so far, per slot
+    used = store.used  # (C,) int64 draws used
+    visits = store.visits  # (C,) int64 lookups
+    counter = store.counter  # (1,) int64 slots taken (dict store)
+    fading = store.fading  # (S, M, K): the common draws, S the most a placement is scored on
+    orders = store.orders
+    keys = store.keys
+    rb = tables.rb
     n_uav = pos.shape[0]
-    m = gain_tab.shape[0]
+    m = tables.gain_lin.shape[0]
     for i in range(n_uav):  # insertion sort: N is small
         v = pos[i]
         j = i
@@ -748,7 +768,7 @@ def placement_reward(  # type: ignore[no-untyped-def]
     key = 0
     for i in range(n_uav):
         key = key * m + srt[i]
-    if dense:
+    if store.dense:  # the store is indexed by the key itself (M^N slots)
         at = key
     elif key in index:
         at = index[key]
@@ -761,12 +781,16 @@ def placement_reward(  # type: ignore[no-untyped-def]
     u = used[at]
     s_max = fading.shape[0]
     if u < s_max and seen >= u:
-        nu = min(s_max, max(first, 2 * u))
+        nu = min(s_max, max(store.first, 2 * u))  # first: draws at a placement's first visit
         part = scratch[: nu - u]
         objective_samples(
-            srt, fading[u:nu], orders[u:nu] if rb else orders, keys[u:nu] if rb else keys, gain_tab,
-            txw_tab, cond_a, cond_b, is_pr, noise_w, thr_lin, mu_pr, mu_nr, rb, blocks, assign, part,
-        )  # fmt: skip
+            srt,
+            fading[u:nu],
+            orders[u:nu] if rb else orders,
+            keys[u:nu] if rb else keys,
+            tables,
+            part,
+        )
         add = 0.0
         for x in part:
             add += x
@@ -786,28 +810,8 @@ def train_expected(  # type: ignore[no-untyped-def]
     gamma,
     feas_ptr,
     feas_idx,
-    index,  # the placement store of placement_reward, shared across runs
-    dense,
-    sums,
-    used,
-    visits,
-    counter,
-    first,
-    fading,  # (S, M, K) common draws of the expected reward
-    orders,  # (S, K) int64 block orders of the draws, or (0, K)
-    keys,  # (S, K) the draws' block-order keys, or (0, K)
-    gain_tab,
-    txw_tab,
-    cond_a,
-    cond_b,
-    is_pr,
-    noise_w,
-    thr_lin,
-    mu_pr,
-    mu_nr,
-    rb,
-    blocks,
-    assign,  # block plan code (assign_blocks)
+    store,  # PlacementStore of placement_reward (and its common draws), shared across runs
+    tables,  # SlotTables
     returns,  # (E,) out: summed reward per episode
 ):
     """Independent Q-learning on the expected team objective (the learner of docs/MODEL.md
@@ -819,7 +823,7 @@ def train_expected(  # type: ignore[no-untyped-def]
     pos = np.empty(n_uav, dtype=np.int64)
     act = np.empty(n_uav, dtype=np.int64)
     srt = np.empty(n_uav, dtype=np.int64)
-    scratch = np.empty(fading.shape[0])
+    scratch = np.empty(store.fading.shape[0])
     one_minus_alpha = 1.0 - alpha
     for e in range(n_ep):
         for i in range(n_uav):
@@ -835,10 +839,7 @@ def train_expected(  # type: ignore[no-untyped-def]
                     act[i] = feas_idx[lo + int(u_action[i, e, t] * (hi - lo))]
                 else:
                     act[i] = _greedy(q[i, s], feas_idx, lo, hi)
-            r = placement_reward(
-                act, srt, index, dense, sums, used, visits, counter, first, fading, orders, keys, gain_tab, txw_tab,
-                cond_a, cond_b, is_pr, noise_w, thr_lin, mu_pr, mu_nr, rb, blocks, assign, scratch,
-            )  # fmt: skip
+            r = placement_reward(act, srt, store, tables, scratch)
             for i in range(n_uav):
                 s = pos[i]
                 a = act[i]

@@ -31,6 +31,7 @@ import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -55,6 +56,25 @@ _DENSE_LIMIT = 2**21  # placements kept in dense arrays (3 x 16 MiB) rather than
 _FIRST_DRAWS = 4  # draws scoring a placement at its first visit
 
 
+class PlacementStore(NamedTuple):
+    """The kernels' ``store`` bundle: the values stored per joint placement and the common draws
+    they are scored on (:func:`~gcqap_mission.learning._fast_kernels.placement_reward`).
+
+    The arrays are updated in place by the kernels; one store is shared by every run of a plan.
+    """
+
+    index: Any  # numba typed Dict int64 -> int64: placement key -> slot (unused when dense)
+    dense: bool  # the store is indexed by the key itself (M^N slots)
+    sums: FloatArray  # (C,) summed objective of the draws used so far, per slot
+    used: IntArray  # (C,) draws used
+    visits: IntArray  # (C,) lookups
+    counter: IntArray  # (1,) slots taken (dict store)
+    first: int  # draws at a placement's first visit
+    fading: FloatArray  # (S, M, K) the common draws, S the most a placement is scored on
+    orders: IntArray  # (S, K) block orders of the draws under "rb", else (0, K)
+    keys: FloatArray  # (S, K) the draws' block-order keys under "rb", else (0, K)
+
+
 class PlacementValues:
     """Minus the expected objective of joint placements on common draws, stored per placement and
     refined with use (:func:`~gcqap_mission.learning._fast_kernels.placement_reward`)."""
@@ -73,43 +93,39 @@ class PlacementValues:
             )
         self.tables = SlotTables.build(env.path_loss_table_db, env.is_priority, env.radio, n)
         k = env.user_xy_m.shape[0]
-        self.fading = np.ascontiguousarray(fading, dtype=np.float64)
-        self.orders = block_orders(keys, k, self.tables.rb)
-        self.keys = block_keys(keys, k, self.tables.rb)
-        self.index = typed.Dict.empty(key_type=types.int64, value_type=types.int64)
+        draws = np.ascontiguousarray(fading, dtype=np.float64)
         # a dense store where it is small (a lookup is then a load, not a hash probe)
-        self.dense = m**n <= _DENSE_LIMIT
-        slots = m**n if self.dense else min(capacity, math.comb(m + n - 1, n))
-        self.sums = np.zeros(slots)
-        self.used = np.zeros(slots, dtype=np.int64)
-        self.visits = np.zeros(slots, dtype=np.int64)
-        self.counter = np.zeros(1, dtype=np.int64)
+        dense = m**n <= _DENSE_LIMIT
+        slots = m**n if dense else min(capacity, math.comb(m + n - 1, n))
+        self.store = PlacementStore(
+            index=typed.Dict.empty(key_type=types.int64, value_type=types.int64),
+            dense=dense,
+            sums=np.zeros(slots),
+            used=np.zeros(slots, dtype=np.int64),
+            visits=np.zeros(slots, dtype=np.int64),
+            counter=np.zeros(1, dtype=np.int64),
+            first=min(_FIRST_DRAWS, draws.shape[0]),
+            fading=draws,
+            orders=block_orders(keys, k, self.tables.rb),
+            keys=block_keys(keys, k, self.tables.rb),
+        )
         self._srt = np.empty(n, dtype=np.int64)
-        self._scratch = np.empty(self.fading.shape[0])
+        self._scratch = np.empty(draws.shape[0])
 
     @property
     def evaluated(self) -> int:
         """Distinct joint placements scored so far."""
-        return int(np.count_nonzero(self.used))
+        return int(np.count_nonzero(self.store.used))
 
     @property
     def draws_used(self) -> int:
         """Placement-draw evaluations so far."""
-        return int(self.used.sum())
-
-    def kernel_args(self) -> tuple[object, ...]:
-        t = self.tables
-        return (
-            self.index, self.dense, self.sums, self.used, self.visits, self.counter,
-            min(_FIRST_DRAWS, self.fading.shape[0]), self.fading, self.orders, self.keys, t.gain_lin,
-            t.tx_w, t.cond_a, t.cond_b, t.is_priority, t.noise_w, t.threshold_lin, t.mu_pr, t.mu_nr,
-            t.rb, t.blocks, t.assign,
-        )  # fmt: skip
+        return int(self.store.used.sum())
 
     def reward(self, placement: IntArray) -> float:
         """Minus the expected objective of ``placement`` (N waypoints, any order)."""
         pos = np.ascontiguousarray(placement, dtype=np.int64)
-        return float(kern.placement_reward(*(pos, self._srt, *self.kernel_args(), self._scratch)))
+        return float(kern.placement_reward(pos, self._srt, self.store, self.tables, self._scratch))
 
     def path_reward(self, paths: IntArray) -> float:
         """Summed reward of slots 1..T of ``paths`` (N, T + 1)."""
@@ -178,13 +194,21 @@ def train_expected(
     ptr, idx = feasible_csr(env)
     eps = np.array([epsilon_at(e, params, epsilon_start) for e in range(episodes)])
     alpha, gamma = float(params.step_size), float(params.discount)
-    vargs = values.kernel_args()
     # nothing to do, the real call's types: loads (or compiles) the kernel before the clock starts
-    no_episode = (
-        np.zeros((n, m, m)), np.zeros((0, n), dtype=np.int64), np.empty((n, 0, t_max)),
-        np.empty((n, 0, t_max)), eps[:0], alpha, gamma, ptr, idx, *vargs, np.empty(0),
-    )  # fmt: skip
-    kern.train_expected(*no_episode)
+    kern.train_expected(
+        np.zeros((n, m, m)),
+        np.zeros((0, n), dtype=np.int64),
+        np.empty((n, 0, t_max)),
+        np.empty((n, 0, t_max)),
+        eps[:0],
+        alpha,
+        gamma,
+        ptr,
+        idx,
+        values.store,
+        values.tables,
+        np.empty(0),
+    )
     values.reward(np.asarray(start, dtype=np.int64))  # loads placement_reward too
     clock = time.perf_counter()
     total = params.restarts * episodes
@@ -199,12 +223,20 @@ def train_expected(
         returns = np.zeros(episodes)
         for lo in range(0, episodes, _EPISODES_PER_CALL):
             hi = min(lo + _EPISODES_PER_CALL, episodes)
-            call = (
-                q, starts[lo:hi], np.ascontiguousarray(u_explore[:, lo:hi]),
-                np.ascontiguousarray(u_action[:, lo:hi]), eps[lo:hi], alpha, gamma, ptr, idx,
-                *vargs, returns[lo:hi],
-            )  # fmt: skip
-            kern.train_expected(*call)
+            kern.train_expected(
+                q,
+                starts[lo:hi],
+                np.ascontiguousarray(u_explore[:, lo:hi]),
+                np.ascontiguousarray(u_action[:, lo:hi]),
+                eps[lo:hi],
+                alpha,
+                gamma,
+                ptr,
+                idx,
+                values.store,
+                values.tables,
+                returns[lo:hi],
+            )
             if progress is not None:
                 progress(run * episodes + hi, total)
         paths = greedy_rollout(q, env.graph, start, t_max)
@@ -268,4 +300,11 @@ def learn_paths(
     return expected.training, expected.paths
 
 
-__all__ = ["ExpectedTraining", "PlacementValues", "learn_paths", "settle", "train_expected"]
+__all__ = [
+    "ExpectedTraining",
+    "PlacementStore",
+    "PlacementValues",
+    "learn_paths",
+    "settle",
+    "train_expected",
+]

@@ -16,6 +16,7 @@ import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -28,9 +29,15 @@ from gcqap_mission.model.scenario import LearningParams
 from gcqap_mission.units import db_to_lin, dbm_to_w
 
 
-@dataclass(frozen=True, slots=True)
-class SlotTables:
-    """Per-(waypoint, user) large-scale quantities the kernels read, and the radio scalars."""
+class SlotTables(NamedTuple):
+    """Per-(waypoint, user) large-scale quantities the kernels read, and the radio scalars.
+
+    The kernels of :mod:`~gcqap_mission.learning._fast_kernels` take it whole as their ``tables``
+    argument: numba passes a NamedTuple as one typed value and reads its fields by name, so the
+    bundle is built once (:meth:`build`) and never unpacked on the way in. Its fields' types are
+    part of the kernels' compiled signature: keep arrays C-contiguous float64 (bool for
+    ``is_priority``), scalars Python float, bool and int.
+    """
 
     gain_lin: FloatArray  # (M, K) 10^(-L/10), exactly evaluate_slots' db_to_lin(-pl)
     tx_w: FloatArray  # (M, K) open-loop tx power [W] of a user served from that waypoint
@@ -41,9 +48,7 @@ class SlotTables:
     mu_nr: float
     rb: bool
     blocks: int  # R under "rb", else 1
-    assign: (
-        int  # the kernels' block plan code: 0 lowest, 1 random, 2 coordinated, + 4 priority first
-    )
+    assign: int  # block plan code: 0 lowest, 1 random, 2 coordinated, + 4 priority first
     cond_a: FloatArray  # (M, K) gamma_th / (tx_w gain_lin): the conditional outage's scale
     cond_b: FloatArray  # (M, K) 1 / gain_lin
 
@@ -143,17 +148,25 @@ def train_fast(
     u_action = np.empty((n, t_max))
     alpha, gamma = float(params.step_size), float(params.discount)
     team = env.team_reward
-    kernel_args = (
-        team, ptr, idx, tables.gain_lin, tables.tx_w, tables.is_priority, tables.noise_w,
-        tables.threshold_lin, tables.mu_pr, tables.mu_nr, tables.rb, tables.blocks, tables.assign,
-    )  # fmt: skip
     # A 0-slot episode with the real call's types: loads (or compiles) the kernel before the
     # clock starts, draws nothing and leaves q as it is.
     no_slots = np.empty((n, 0))
     kern.train_episode(
-        q, np.zeros(n, dtype=np.int64), rng, fading, no_keys if keys_buf is None else keys_buf,
-        no_slots, no_slots, 0.0, alpha, gamma, *kernel_args,
-    )  # fmt: skip
+        q,
+        np.zeros(n, dtype=np.int64),
+        rng,
+        fading,
+        no_keys if keys_buf is None else keys_buf,
+        no_slots,
+        no_slots,
+        0.0,
+        alpha,
+        gamma,
+        team,
+        ptr,
+        idx,
+        tables,
+    )
     start = time.perf_counter()
     for episode in range(params.episodes):
         eps = epsilon_at(episode, params, epsilon_start)
@@ -164,9 +177,21 @@ def train_fast(
             g.random(out=u_action[i])
         keys = keys_buf if keys_buf is not None else no_keys
         returns[episode] = kern.train_episode(
-            q, start_nodes, rng, fading, keys, u_explore, u_action, float(eps), alpha, gamma,
-            *kernel_args,
-        )  # fmt: skip
+            q,
+            start_nodes,
+            rng,
+            fading,
+            keys,
+            u_explore,
+            u_action,
+            float(eps),
+            alpha,
+            gamma,
+            team,
+            ptr,
+            idx,
+            tables,
+        )
         if progress is not None:
             progress(episode + 1, params.episodes)
     return TrainingResult(
@@ -213,9 +238,8 @@ class OracleScorer:
             np.ascontiguousarray(tuples, dtype=np.int64),
             np.ascontiguousarray(fading, dtype=np.float64),
             np.ascontiguousarray(keys, dtype=np.float64) if t.rb else np.empty((0, k)),
-            t.gain_lin, t.tx_w, t.is_priority, t.noise_w, t.threshold_lin, t.mu_pr, t.mu_nr,
-            t.rb, t.blocks, t.assign,
-        )  # fmt: skip
+            t,
+        )
 
     def samples(
         self,
@@ -235,10 +259,13 @@ class OracleScorer:
         tup = np.ascontiguousarray(tuples, dtype=np.int64)
         out = np.empty((tup.shape[0], fading.shape[0]))
         kern.conditional_scores(
-            tup, np.ascontiguousarray(fading, dtype=np.float64),
-            block_orders(keys, k, t.rb) if orders is None else orders, block_keys(keys, k, t.rb), t.gain_lin, t.tx_w, t.cond_a, t.cond_b, t.is_priority, t.noise_w,
-            t.threshold_lin, t.mu_pr, t.mu_nr, t.rb, t.blocks, t.assign, out,
-        )  # fmt: skip
+            tup,
+            np.ascontiguousarray(fading, dtype=np.float64),
+            block_orders(keys, k, t.rb) if orders is None else orders,
+            block_keys(keys, k, t.rb),
+            t,
+            out,
+        )
         return out
 
 
@@ -276,10 +303,13 @@ def eval_slots_fast(
     reward = np.empty((b, n))
     counts = np.empty((b, 3), dtype=np.int64)
     kern.eval_slots(
-        np.ascontiguousarray(paths, dtype=np.int64), np.ascontiguousarray(fading),
-        tables.gain_lin, tables.tx_w, tables.is_priority, tables.noise_w, tables.threshold_lin,
-        tables.mu_pr, tables.mu_nr, sinr, reward, counts,
-    )  # fmt: skip
+        np.ascontiguousarray(paths, dtype=np.int64),
+        np.ascontiguousarray(fading),
+        tables,
+        sinr,
+        reward,
+        counts,
+    )
     return sinr, reward, counts
 
 
