@@ -268,23 +268,25 @@ def slot(  # type: ignore[no-untyped-def]
     tables,  # SlotTables: gain_lin (M, K), tx_w (M, K), is_priority (K,), the radio scalars
     order,  # (K,) int64 users in ascending block-order key, ties by index (rb only)
     keys_row,  # (K,) the block-order keys ("random" assignment only)
-    # scratch and outputs
-    gain,  # (N, K)
-    rx,  # (N, K)
-    serving,  # (K,) int64
+    work,  # SlotScratch: the slot's working arrays; gain, rx, serving, outage, per_block, block
+    # hold this slot's values afterwards
     sinr,  # (K,) out
-    outage,  # (K,) bool out
     reward,  # (N,) out
-    row,  # (K,) scratch
-    per_block,  # (N, R) scratch (rb only)
-    block,  # (K,) int64 scratch (rb only)
-    counts,  # (N, 4) scratch: n_pr, n_nr, o_pr, o_nr
-    occupied,  # (N, R) int64 scratch ("random" assignment only)
 ):
-    """One slot of ``evaluate_slots`` (B = 1); fills sinr, outage, reward; returns outage counts.
+    """One slot of ``evaluate_slots`` (B = 1); fills sinr, work.outage, reward; returns outage
+    counts.
 
     Returns ``(priority users in outage, non-priority users in outage)``.
     """
+    gain = work.gain  # (N, K)
+    rx = work.rx  # (N, K)
+    serving = work.serving  # (K,) int64
+    outage = work.outage  # (K,) bool
+    row = work.row  # (K,)
+    per_block = work.per_block  # (N, R); (N, 1) "full": the interference sum at each UAV
+    block = work.block  # (K,) int64 (rb only)
+    counts = work.counts  # (N, 4): n_pr, n_nr, o_pr, o_nr
+    occupied = work.occupied  # (N, R) int64 ("random" assignment only)
     gain_tab = tables.gain_lin  # (M, K) 10^(-L/10)
     txw_tab = tables.tx_w  # (M, K) open-loop tx power [W] if served from the waypoint
     is_pr = tables.is_priority
@@ -406,6 +408,7 @@ def train_episode(  # type: ignore[no-untyped-def]
     feas_ptr,  # (M + 1,) CSR of the feasible moves
     feas_idx,
     tables,  # SlotTables
+    work,  # SlotScratch of slot()
 ):
     """One episode of ``train_reference``; returns the episode's summed system reward.
 
@@ -418,26 +421,13 @@ def train_episode(  # type: ignore[no-untyped-def]
     the whole fading block, so the block is drawn first.
     """
     rb = tables.rb
-    blocks = tables.blocks
     n_uav = start.shape[0]
     t_max = u_explore.shape[1]
     k_users = tables.gain_lin.shape[1]
     pos = start.copy()
     act = np.empty(n_uav, dtype=np.int64)
     rows = np.arange(n_uav)
-    # slot()'s scratch, spelled out in each kernel: a helper returning the 10 arrays as a tuple
-    # cost ~0.5 s more compilation on every cold start
-    gain = np.empty((n_uav, k_users))
-    rx = np.empty((n_uav, k_users))
-    serving = np.empty(k_users, dtype=np.int64)
-    sinr = np.empty(k_users)
-    outage = np.empty(k_users, dtype=np.bool_)
-    reward = np.empty(n_uav)
-    row = np.empty(k_users)
-    per_block = np.empty((n_uav, max(blocks, 1)))
-    block = np.empty(k_users, dtype=np.int64)
-    counts = np.empty((n_uav, 4), dtype=np.int64)
-    occupied = np.empty((n_uav, max(blocks, 1)), dtype=np.int64)
+    reward = work.reward
     no_keys = np.empty(0)
     no_order = np.empty(0, dtype=np.int64)
     order = np.empty(k_users, dtype=np.int64)
@@ -474,17 +464,9 @@ def train_episode(  # type: ignore[no-untyped-def]
             tables,
             order if rb else no_order,
             rb_keys[t] if rb else no_keys,
-            gain,
-            rx,
-            serving,
-            sinr,
-            outage,
+            work,
+            work.sinr,
             reward,
-            row,
-            per_block,
-            block,
-            counts,
-            occupied,
         )
         system = pairwise_sum(reward, 0, n_uav)
         for i in range(n_uav):
@@ -505,6 +487,7 @@ def oracle_scores(  # type: ignore[no-untyped-def]
     fading,  # (S, M, K) common fading
     keys,  # (S, K) common block-order keys under "rb", else (0, K)
     tables,  # SlotTables
+    work,  # SlotScratch of slot()
 ):
     """The static oracle's letter objective of each tuple, (C,).
 
@@ -515,7 +498,6 @@ def oracle_scores(  # type: ignore[no-untyped-def]
     mu_pr = tables.mu_pr
     mu_nr = tables.mu_nr
     rb = tables.rb
-    blocks = tables.blocks
     c_tuples, n_uav = tuples.shape
     s_samples = fading.shape[0]
     k_users = tables.gain_lin.shape[1]
@@ -524,17 +506,6 @@ def oracle_scores(  # type: ignore[no-untyped-def]
         if is_pr[k]:
             n_prio += 1
     n_non = k_users - n_prio
-    gain = np.empty((n_uav, k_users))
-    rx = np.empty((n_uav, k_users))
-    serving = np.empty(k_users, dtype=np.int64)
-    sinr = np.empty(k_users)
-    outage = np.empty(k_users, dtype=np.bool_)
-    reward = np.empty(n_uav)
-    row = np.empty(k_users)
-    per_block = np.empty((n_uav, max(blocks, 1)))
-    block = np.empty(k_users, dtype=np.int64)
-    counts = np.empty((n_uav, 4), dtype=np.int64)
-    occupied = np.empty((n_uav, max(blocks, 1)), dtype=np.int64)
     no_keys = np.empty(0)
     orders = np.empty((s_samples if rb else 0, k_users), dtype=np.int64)
     order_tmp = np.empty(k_users, dtype=np.int64)
@@ -556,17 +527,9 @@ def oracle_scores(  # type: ignore[no-untyped-def]
                 tables,
                 orders[s] if rb else no_order,
                 keys[s] if rb else no_keys,
-                gain,
-                rx,
-                serving,
-                sinr,
-                outage,
-                reward,
-                row,
-                per_block,
-                block,
-                counts,
-                occupied,
+                work,
+                work.sinr,
+                work.reward,
             )
             frac_pr[s] = o_pr / n_prio if n_prio > 0 else 0.0
             frac_nr[s] = o_nr / n_non if n_non > 0 else 0.0
@@ -581,6 +544,7 @@ def eval_slots(  # type: ignore[no-untyped-def]
     paths,  # (N, T + 1) int64
     fading,  # (R * T, N, K)
     tables,  # SlotTables of interference "full"
+    work,  # SlotScratch of slot()
     sinr_out,  # (R * T, K) out
     reward_out,  # (R * T, N) out
     out_counts,  # (R * T, 3) int64 out: priority, non-priority, all users in outage
@@ -589,18 +553,8 @@ def eval_slots(  # type: ignore[no-untyped-def]
     n_uav = paths.shape[0]
     slots = paths.shape[1] - 1
     b_slots = fading.shape[0]
-    k_users = tables.gain_lin.shape[1]
     pos = np.empty(n_uav, dtype=np.int64)
     rows = np.arange(n_uav)
-    gain = np.empty((n_uav, k_users))
-    rx = np.empty((n_uav, k_users))
-    serving = np.empty(k_users, dtype=np.int64)
-    outage = np.empty(k_users, dtype=np.bool_)
-    row = np.empty(k_users)
-    per_block = np.empty((n_uav, 1))
-    block = np.empty(k_users, dtype=np.int64)
-    counts = np.empty((n_uav, 4), dtype=np.int64)
-    occupied = np.empty((n_uav, 1), dtype=np.int64)
     no_keys = np.empty(0)
     no_order = np.empty(0, dtype=np.int64)
     for b in range(b_slots):
@@ -614,17 +568,9 @@ def eval_slots(  # type: ignore[no-untyped-def]
             tables,
             no_order,
             no_keys,
-            gain,
-            rx,
-            serving,
+            work,
             sinr_out[b],
-            outage,
             reward_out[b],
-            row,
-            per_block,
-            block,
-            counts,
-            occupied,
         )
         out_counts[b, 0] = o_pr
         out_counts[b, 1] = o_nr
@@ -638,6 +584,7 @@ def objective_samples(  # type: ignore[no-untyped-def]
     orders,  # (S, K) int64 under "rb": each draw's users in ascending block-order key; else (0, K)
     keys,  # (S, K) the draws' block-order keys under "rb", else (0, K)
     tables,  # SlotTables; cond_a (M, K) gamma_th / (p_tx gbar), cond_b (M, K) 1 / gbar
+    work,  # SlotScratch of slot()
     out,  # (S,) out: the letter's objective of each draw, on conditional outage probabilities
 ):
     """``mu_pr P_pr + mu_nr P_nr`` of a static placement per draw, with each user's outage
@@ -651,20 +598,13 @@ def objective_samples(  # type: ignore[no-untyped-def]
     mu_pr = tables.mu_pr
     mu_nr = tables.mu_nr
     rb = tables.rb
-    blocks = tables.blocks
     n_uav = tup.shape[0]
     k_users = tables.gain_lin.shape[1]
-    gain = np.empty((n_uav, k_users))
-    rx = np.empty((n_uav, k_users))
-    serving = np.empty(k_users, dtype=np.int64)
-    sinr = np.empty(k_users)
-    outage = np.empty(k_users, dtype=np.bool_)
-    reward = np.empty(n_uav)
-    row = np.empty(k_users)
-    per_block = np.empty((n_uav, max(blocks, 1)))
-    block = np.empty(k_users, dtype=np.int64)
-    counts = np.empty((n_uav, 4), dtype=np.int64)
-    occupied = np.empty((n_uav, max(blocks, 1)), dtype=np.int64)
+    gain = work.gain
+    rx = work.rx
+    serving = work.serving
+    per_block = work.per_block
+    block = work.block
     no_keys = np.empty(0)
     no_order = np.empty(0, dtype=np.int64)
     x = np.empty(k_users)
@@ -688,17 +628,9 @@ def objective_samples(  # type: ignore[no-untyped-def]
             tables,
             orders[s] if rb else no_order,
             keys[s] if rb else no_keys,
-            gain,
-            rx,
-            serving,
-            sinr,
-            outage,
-            reward,
-            row,
-            per_block,
-            block,
-            counts,
-            occupied,
+            work,
+            work.sinr,
+            work.reward,
         )
         for k in range(k_users):
             sv = serving[k]
@@ -724,11 +656,12 @@ def conditional_scores(  # type: ignore[no-untyped-def]
     orders,
     keys,
     tables,  # SlotTables
+    work,  # SlotScratch of slot()
     out,
 ):
     """:func:`objective_samples` of each tuple (C, N) into ``out`` (C, S)."""
     for c in range(tuples.shape[0]):
-        objective_samples(tuples[c], fading, orders, keys, tables, out[c])
+        objective_samples(tuples[c], fading, orders, keys, tables, work, out[c])
 
 
 @njit(cache=True, error_model="numpy")
@@ -737,6 +670,7 @@ def placement_reward(  # type: ignore[no-untyped-def]
     srt,  # (N,) int64 scratch
     store,  # PlacementStore: the values stored per placement and the common draws
     tables,  # SlotTables
+    work,  # SlotScratch of slot()
     scratch,  # (S,)
 ):
     """Minus the expected objective of the placement ``pos`` on common draws, refined with use.
@@ -789,6 +723,7 @@ def placement_reward(  # type: ignore[no-untyped-def]
             orders[u:nu] if rb else orders,
             keys[u:nu] if rb else keys,
             tables,
+            work,
             part,
         )
         add = 0.0
@@ -812,6 +747,7 @@ def train_expected(  # type: ignore[no-untyped-def]
     feas_idx,
     store,  # PlacementStore of placement_reward (and its common draws), shared across runs
     tables,  # SlotTables
+    work,  # SlotScratch of slot()
     returns,  # (E,) out: summed reward per episode
 ):
     """Independent Q-learning on the expected team objective (the learner of docs/MODEL.md
@@ -839,7 +775,7 @@ def train_expected(  # type: ignore[no-untyped-def]
                     act[i] = feas_idx[lo + int(u_action[i, e, t] * (hi - lo))]
                 else:
                     act[i] = _greedy(q[i, s], feas_idx, lo, hi)
-            r = placement_reward(act, srt, store, tables, scratch)
+            r = placement_reward(act, srt, store, tables, work, scratch)
             for i in range(n_uav):
                 s = pos[i]
                 a = act[i]

@@ -109,6 +109,7 @@ class PlacementValues:
             orders=block_orders(keys, k, self.tables.rb),
             keys=block_keys(keys, k, self.tables.rb),
         )
+        self.work = self.tables.scratch(n)  # the plan's own: its calls run on one thread
         self._srt = np.empty(n, dtype=np.int64)
         self._scratch = np.empty(draws.shape[0])
 
@@ -125,7 +126,9 @@ class PlacementValues:
     def reward(self, placement: IntArray) -> float:
         """Minus the expected objective of ``placement`` (N waypoints, any order)."""
         pos = np.ascontiguousarray(placement, dtype=np.int64)
-        return float(kern.placement_reward(pos, self._srt, self.store, self.tables, self._scratch))
+        return float(
+            kern.placement_reward(pos, self._srt, self.store, self.tables, self.work, self._scratch)
+        )
 
     def path_reward(self, paths: IntArray) -> float:
         """Summed reward of slots 1..T of ``paths`` (N, T + 1)."""
@@ -207,6 +210,7 @@ def train_expected(
         idx,
         values.store,
         values.tables,
+        values.work,
         np.empty(0),
     )
     values.reward(np.asarray(start, dtype=np.int64))  # loads placement_reward too
@@ -235,6 +239,7 @@ def train_expected(
                 idx,
                 values.store,
                 values.tables,
+                values.work,
                 returns[lo:hi],
             )
             if progress is not None:

@@ -29,6 +29,26 @@ from gcqap_mission.model.scenario import LearningParams
 from gcqap_mission.units import db_to_lin, dbm_to_w
 
 
+class SlotScratch(NamedTuple):
+    """The working arrays of one slot (the kernels' ``work`` argument), for N UAVs and K users.
+
+    A kernel call owns its scratch (:meth:`SlotTables.scratch` makes one per call, or one per
+    training for the calls of one thread); every slot overwrites what it reads.
+    """
+
+    gain: FloatArray  # (N, K) large-scale gain times fading at each UAV
+    rx: FloatArray  # (N, K) received power [W] at each UAV (rb only)
+    serving: IntArray  # (K,) each user's serving UAV
+    sinr: FloatArray  # (K,)
+    outage: BoolArray  # (K,)
+    reward: FloatArray  # (N,)
+    row: FloatArray  # (K,)
+    per_block: FloatArray  # (N, R) interference per block; (N, 1) under "full"
+    block: IntArray  # (K,) each user's block (rb only)
+    counts: IntArray  # (N, 4) per UAV: n_pr, n_nr, o_pr, o_nr
+    occupied: IntArray  # (N, R) users per block ("random" assignment only)
+
+
 class SlotTables(NamedTuple):
     """Per-(waypoint, user) large-scale quantities the kernels read, and the radio scalars.
 
@@ -80,6 +100,23 @@ class SlotTables(NamedTuple):
             assign=BLOCK_ASSIGNMENTS.index(radio.block_assignment) + 4 * int(radio.priority_first),
             cond_a=np.ascontiguousarray(threshold / (tx_w * gain)),
             cond_b=np.ascontiguousarray(1.0 / gain),
+        )
+
+    def scratch(self, num_uavs: int) -> SlotScratch:
+        """Fresh working arrays of :func:`~gcqap_mission.learning._fast_kernels.slot`."""
+        n, k, r = num_uavs, self.gain_lin.shape[1], max(self.blocks, 1)
+        return SlotScratch(
+            gain=np.empty((n, k)),
+            rx=np.empty((n, k)),
+            serving=np.empty(k, dtype=np.int64),
+            sinr=np.empty(k),
+            outage=np.empty(k, dtype=np.bool_),
+            reward=np.empty(n),
+            row=np.empty(k),
+            per_block=np.empty((n, r)),
+            block=np.empty(k, dtype=np.int64),
+            counts=np.empty((n, 4), dtype=np.int64),
+            occupied=np.empty((n, r), dtype=np.int64),
         )
 
 
@@ -136,6 +173,7 @@ def train_fast(
     n, m, t_max = env.num_uavs, env.graph.size, env.slots_per_episode
     k = env.user_xy_m.shape[0]
     tables = SlotTables.build(env.path_loss_table_db, env.is_priority, env.radio, n)
+    work = tables.scratch(n)
     ptr, idx = feasible_csr(env)
     q = initial_tables(initial_q, (n, m, m))
     returns = np.zeros(params.episodes)
@@ -166,6 +204,7 @@ def train_fast(
         ptr,
         idx,
         tables,
+        work,
     )
     start = time.perf_counter()
     for episode in range(params.episodes):
@@ -191,6 +230,7 @@ def train_fast(
             ptr,
             idx,
             tables,
+            work,
         )
         if progress is not None:
             progress(episode + 1, params.episodes)
@@ -239,6 +279,7 @@ class OracleScorer:
             np.ascontiguousarray(fading, dtype=np.float64),
             np.ascontiguousarray(keys, dtype=np.float64) if t.rb else np.empty((0, k)),
             t,
+            t.scratch(tuples.shape[1]),
         )
 
     def samples(
@@ -264,6 +305,7 @@ class OracleScorer:
             block_orders(keys, k, t.rb) if orders is None else orders,
             block_keys(keys, k, t.rb),
             t,
+            t.scratch(tup.shape[1]),
             out,
         )
         return out
@@ -306,6 +348,7 @@ def eval_slots_fast(
         np.ascontiguousarray(paths, dtype=np.int64),
         np.ascontiguousarray(fading),
         tables,
+        tables.scratch(n),
         sinr,
         reward,
         counts,
@@ -318,6 +361,7 @@ def steps_per_second(result: TrainingResult) -> float:
 
 
 __all__ = [
+    "SlotScratch",
     "SlotTables",
     "block_keys",
     "block_orders",
