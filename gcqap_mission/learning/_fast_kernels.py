@@ -268,16 +268,17 @@ def slot(  # type: ignore[no-untyped-def]
     tables,  # SlotTables: gain_lin (M, K), tx_w (M, K), is_priority (K,), the radio scalars
     order,  # (K,) int64 users in ascending block-order key, ties by index (rb only)
     keys_row,  # (K,) the block-order keys ("random" assignment only)
-    work,  # SlotScratch: the slot's working arrays; gain, rx, serving, outage, per_block, block
-    # hold this slot's values afterwards
-    sinr,  # (K,) out
-    reward,  # (N,) out
+    work,  # SlotScratch: the slot's working arrays and outputs (sinr, outage, reward)
 ):
-    """One slot of ``evaluate_slots`` (B = 1); fills sinr, work.outage, reward; returns outage
-    counts.
+    """One slot of ``evaluate_slots`` (B = 1) into ``work``; returns its outage counts.
+
+    Fills ``work.sinr`` (K,), ``work.outage`` (K,) and ``work.reward`` (N,); ``gain``, ``rx``,
+    ``serving``, ``per_block`` and ``block`` hold the slot's values afterwards.
 
     Returns ``(priority users in outage, non-priority users in outage)``.
     """
+    sinr = work.sinr
+    reward = work.reward
     gain = work.gain  # (N, K)
     rx = work.rx  # (N, K)
     serving = work.serving  # (K,) int64
@@ -392,6 +393,37 @@ def _max_feasible(q_row, feas_idx, lo, hi):  # type: ignore[no-untyped-def]
     return bv
 
 
+@njit(cache=True, error_model="numpy")
+def _choose(q, pos, explore, action, eps, feas_ptr, feas_idx, act):  # type: ignore[no-untyped-def]
+    """Each UAV's epsilon-greedy move from ``pos`` into ``act``: a uniform feasible move where
+    ``explore[i] < eps`` (picked by ``action[i]``), else the greedy one (ties to the first)."""
+    for i in range(pos.shape[0]):
+        s = pos[i]
+        lo = feas_ptr[s]
+        hi = feas_ptr[s + 1]
+        if explore[i] < eps:
+            act[i] = feas_idx[lo + int(action[i] * (hi - lo))]
+        else:
+            act[i] = _greedy(q[i, s], feas_idx, lo, hi)
+
+
+@njit(cache=True, error_model="numpy")
+def _learn(  # type: ignore[no-untyped-def]
+    q, pos, act, reward, system, team, alpha, gamma, feas_ptr, feas_idx
+):
+    """Every UAV's TD update (eq. (M15)) of the move ``pos -> act`` with reward ``system`` (team)
+    or its own ``reward[i]``, then the move: ``pos`` becomes ``act``."""
+    one_minus_alpha = 1.0 - alpha
+    for i in range(pos.shape[0]):
+        r = system if team else reward[i]
+        s = pos[i]
+        a = act[i]
+        target = r + gamma * _max_feasible(q[i, a], feas_idx, feas_ptr[a], feas_ptr[a + 1])
+        q[i, s, a] = one_minus_alpha * q[i, s, a] + alpha * target
+    for i in range(pos.shape[0]):
+        pos[i] = act[i]
+
+
 @njit(cache=True, error_model="numpy", nogil=True)
 def train_episode(  # type: ignore[no-untyped-def]
     q,  # (N, M, M) updated in place
@@ -432,7 +464,6 @@ def train_episode(  # type: ignore[no-untyped-def]
     no_order = np.empty(0, dtype=np.int64)
     order = np.empty(k_users, dtype=np.int64)
     order_tmp = np.empty(k_users, dtype=np.int64)
-    one_minus_alpha = 1.0 - alpha
     total = 0.0
     if rb:
         for t in range(t_max):
@@ -447,36 +478,13 @@ def train_episode(  # type: ignore[no-untyped-def]
             for i in range(n_uav):
                 for k in range(k_users):
                     fading[0, i, k] = rng.standard_exponential()
-        for i in range(n_uav):
-            s = pos[i]
-            lo = feas_ptr[s]
-            hi = feas_ptr[s + 1]
-            if u_explore[i, t] < eps:
-                act[i] = feas_idx[lo + int(u_action[i, t] * (hi - lo))]
-            else:
-                act[i] = _greedy(q[i, s], feas_idx, lo, hi)
+        _choose(q, pos, u_explore[:, t], u_action[:, t], eps, feas_ptr, feas_idx, act)
+        keys_t = rb_keys[t] if rb else no_keys
         if rb:
-            stable_argsort(rb_keys[t], order, order_tmp)
-        slot(
-            act,
-            fading[t if rb else 0],
-            rows,
-            tables,
-            order if rb else no_order,
-            rb_keys[t] if rb else no_keys,
-            work,
-            work.sinr,
-            reward,
-        )
+            stable_argsort(keys_t, order, order_tmp)
+        slot(act, fading[t if rb else 0], rows, tables, order if rb else no_order, keys_t, work)
         system = pairwise_sum(reward, 0, n_uav)
-        for i in range(n_uav):
-            r = system if team else reward[i]
-            s = pos[i]
-            a = act[i]
-            target = r + gamma * _max_feasible(q[i, a], feas_idx, feas_ptr[a], feas_ptr[a + 1])
-            q[i, s, a] = one_minus_alpha * q[i, s, a] + alpha * target
-        for i in range(n_uav):
-            pos[i] = act[i]
+        _learn(q, pos, act, reward, system, team, alpha, gamma, feas_ptr, feas_idx)
         total += system
     return total
 
@@ -520,17 +528,9 @@ def oracle_scores(  # type: ignore[no-untyped-def]
         tup = tuples[c]
         fading_rows_into(tup, fading.shape[1], rows)
         for s in range(s_samples):
-            o_pr, o_nr = slot(
-                tup,
-                fading[s],
-                rows,
-                tables,
-                orders[s] if rb else no_order,
-                keys[s] if rb else no_keys,
-                work,
-                work.sinr,
-                work.reward,
-            )
+            order_s = orders[s] if rb else no_order
+            keys_s = keys[s] if rb else no_keys
+            o_pr, o_nr = slot(tup, fading[s], rows, tables, order_s, keys_s, work)
             frac_pr[s] = o_pr / n_prio if n_prio > 0 else 0.0
             frac_nr[s] = o_nr / n_non if n_non > 0 else 0.0
         pr = pairwise_sum(frac_pr, 0, s_samples) / s_samples
@@ -561,17 +561,9 @@ def eval_slots(  # type: ignore[no-untyped-def]
         t = b % slots
         for n in range(n_uav):
             pos[n] = paths[n, t + 1]
-        o_pr, o_nr = slot(
-            pos,
-            fading[b],
-            rows,
-            tables,
-            no_order,
-            no_keys,
-            work,
-            sinr_out[b],
-            reward_out[b],
-        )
+        o_pr, o_nr = slot(pos, fading[b], rows, tables, no_order, no_keys, work)
+        sinr_out[b] = work.sinr
+        reward_out[b] = work.reward
         out_counts[b, 0] = o_pr
         out_counts[b, 1] = o_nr
         out_counts[b, 2] = o_pr + o_nr
@@ -621,17 +613,9 @@ def objective_samples(  # type: ignore[no-untyped-def]
     rows = np.empty(n_uav, dtype=np.int64)
     fading_rows_into(tup, fading.shape[1], rows)
     for s in range(fading.shape[0]):
-        slot(
-            tup,
-            fading[s],
-            rows,
-            tables,
-            orders[s] if rb else no_order,
-            keys[s] if rb else no_keys,
-            work,
-            work.sinr,
-            work.reward,
-        )
+        order_s = orders[s] if rb else no_order
+        keys_s = keys[s] if rb else no_keys
+        slot(tup, fading[s], rows, tables, order_s, keys_s, work)
         for k in range(k_users):
             sv = serving[k]
             w = tup[sv]
@@ -760,28 +744,16 @@ def train_expected(  # type: ignore[no-untyped-def]
     act = np.empty(n_uav, dtype=np.int64)
     srt = np.empty(n_uav, dtype=np.int64)
     scratch = np.empty(store.fading.shape[0])
-    one_minus_alpha = 1.0 - alpha
+    no_reward = np.empty(0)  # _learn() reads the team reward only
     for e in range(n_ep):
         for i in range(n_uav):
             pos[i] = starts[e, i]
         total = 0.0
         ep_eps = eps[e]
         for t in range(t_max):
-            for i in range(n_uav):
-                s = pos[i]
-                lo = feas_ptr[s]
-                hi = feas_ptr[s + 1]
-                if u_explore[i, e, t] < ep_eps:
-                    act[i] = feas_idx[lo + int(u_action[i, e, t] * (hi - lo))]
-                else:
-                    act[i] = _greedy(q[i, s], feas_idx, lo, hi)
+            explore = u_explore[:, e, t]
+            _choose(q, pos, explore, u_action[:, e, t], ep_eps, feas_ptr, feas_idx, act)
             r = placement_reward(act, srt, store, tables, work, scratch)
-            for i in range(n_uav):
-                s = pos[i]
-                a = act[i]
-                target = r + gamma * _max_feasible(q[i, a], feas_idx, feas_ptr[a], feas_ptr[a + 1])
-                q[i, s, a] = one_minus_alpha * q[i, s, a] + alpha * target
-            for i in range(n_uav):
-                pos[i] = act[i]
+            _learn(q, pos, act, no_reward, r, True, alpha, gamma, feas_ptr, feas_idx)
             total += r
         returns[e] = total

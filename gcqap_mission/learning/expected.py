@@ -197,22 +197,37 @@ def train_expected(
     ptr, idx = feasible_csr(env)
     eps = np.array([epsilon_at(e, params, epsilon_start) for e in range(episodes)])
     alpha, gamma = float(params.step_size), float(params.discount)
+
+    def run_episodes(
+        q: FloatArray,
+        starts: IntArray,
+        u_explore: FloatArray,
+        u_action: FloatArray,
+        lo: int,
+        hi: int,
+    ) -> FloatArray:
+        """Episodes ``lo:hi`` of a run on ``q``; returns their summed rewards."""
+        out = np.zeros(hi - lo)
+        kern.train_expected(
+            q,
+            starts[lo:hi],
+            np.ascontiguousarray(u_explore[:, lo:hi]),
+            np.ascontiguousarray(u_action[:, lo:hi]),
+            eps[lo:hi],
+            alpha,
+            gamma,
+            ptr,
+            idx,
+            values.store,
+            values.tables,
+            values.work,
+            out,
+        )
+        return out
+
     # nothing to do, the real call's types: loads (or compiles) the kernel before the clock starts
-    kern.train_expected(
-        np.zeros((n, m, m)),
-        np.zeros((0, n), dtype=np.int64),
-        np.empty((n, 0, t_max)),
-        np.empty((n, 0, t_max)),
-        eps[:0],
-        alpha,
-        gamma,
-        ptr,
-        idx,
-        values.store,
-        values.tables,
-        values.work,
-        np.empty(0),
-    )
+    no_run = np.empty((n, 0, t_max))
+    run_episodes(np.zeros((n, m, m)), np.zeros((0, n), dtype=np.int64), no_run, no_run, 0, 0)
     values.reward(np.asarray(start, dtype=np.int64))  # loads placement_reward too
     clock = time.perf_counter()
     total = params.restarts * episodes
@@ -227,21 +242,7 @@ def train_expected(
         returns = np.zeros(episodes)
         for lo in range(0, episodes, _EPISODES_PER_CALL):
             hi = min(lo + _EPISODES_PER_CALL, episodes)
-            kern.train_expected(
-                q,
-                starts[lo:hi],
-                np.ascontiguousarray(u_explore[:, lo:hi]),
-                np.ascontiguousarray(u_action[:, lo:hi]),
-                eps[lo:hi],
-                alpha,
-                gamma,
-                ptr,
-                idx,
-                values.store,
-                values.tables,
-                values.work,
-                returns[lo:hi],
-            )
+            returns[lo:hi] = run_episodes(q, starts, u_explore, u_action, lo, hi)
             if progress is not None:
                 progress(run * episodes + hi, total)
         paths = greedy_rollout(q, env.graph, start, t_max)

@@ -186,54 +186,47 @@ def train_fast(
     u_action = np.empty((n, t_max))
     alpha, gamma = float(params.step_size), float(params.discount)
     team = env.team_reward
+    keys = no_keys if keys_buf is None else keys_buf
+
+    def episode(
+        start_nodes: IntArray, explore: FloatArray, action: FloatArray, eps: float
+    ) -> float:
+        """One episode from ``start_nodes`` on ``q``; returns its summed system reward."""
+        return float(
+            kern.train_episode(
+                q,
+                start_nodes,
+                rng,
+                fading,
+                keys,
+                explore,
+                action,
+                eps,
+                alpha,
+                gamma,
+                team,
+                ptr,
+                idx,
+                tables,
+                work,
+            )
+        )
+
     # A 0-slot episode with the real call's types: loads (or compiles) the kernel before the
     # clock starts, draws nothing and leaves q as it is.
     no_slots = np.empty((n, 0))
-    kern.train_episode(
-        q,
-        np.zeros(n, dtype=np.int64),
-        rng,
-        fading,
-        no_keys if keys_buf is None else keys_buf,
-        no_slots,
-        no_slots,
-        0.0,
-        alpha,
-        gamma,
-        team,
-        ptr,
-        idx,
-        tables,
-        work,
-    )
+    episode(np.zeros(n, dtype=np.int64), no_slots, no_slots, 0.0)
     start = time.perf_counter()
-    for episode in range(params.episodes):
-        eps = epsilon_at(episode, params, epsilon_start)
+    for done in range(params.episodes):
+        eps = epsilon_at(done, params, epsilon_start)
         start_nodes = _reset_starts(env, fading, keys_buf)
         for i, g in enumerate(exploration):
             g.random(out=u_explore[i])
         for i, g in enumerate(exploration):
             g.random(out=u_action[i])
-        keys = keys_buf if keys_buf is not None else no_keys
-        returns[episode] = kern.train_episode(
-            q,
-            start_nodes,
-            rng,
-            fading,
-            keys,
-            u_explore,
-            u_action,
-            float(eps),
-            alpha,
-            gamma,
-            team,
-            ptr,
-            idx,
-            tables,
-            work,
-        )
+        returns[done] = episode(start_nodes, u_explore, u_action, float(eps))
         if progress is not None:
-            progress(episode + 1, params.episodes)
+            progress(done + 1, params.episodes)
     return TrainingResult(
         q_tables=q,
         episode_returns=returns,
