@@ -103,11 +103,18 @@ PRESET_NOTES: dict[str, tuple[tuple[str, str, str], ...]] = {
 }  # fmt: skip
 
 
-def _merge(base: dict[str, Any], over: Mapping[str, Any]) -> dict[str, Any]:
+def deep_merge(base: dict[str, Any], overrides: Mapping[str, Any]) -> dict[str, Any]:
+    """``overrides`` (a partial scenario's JSON) merged onto ``base``: the one merge of a REST
+    body, a CLI file and a sweep's base scenario and grid points alike.
+
+    An object merges key by key into the object ``base`` holds there; anything else (a number, a
+    string, a list such as ``launch_points_m`` or listed ``users``, null, or an object where
+    ``base`` has no object) replaces ``base``'s value whole. Neither argument is changed.
+    """
     out = dict(base)
-    for key, value in over.items():
+    for key, value in overrides.items():
         if isinstance(value, Mapping) and isinstance(out.get(key), dict):
-            out[key] = _merge(out[key], value)
+            out[key] = deep_merge(out[key], value)
         else:
             out[key] = value
     return out
@@ -131,7 +138,7 @@ def preset_scenario(
         ConfigError: ``field="preset"`` for an unknown name; else naming the overridden field.
     """
     preset = check_preset(name)
-    data = _merge(Scenario().model_dump(mode="json"), _OVERRIDES[preset])
+    data = deep_merge(Scenario().model_dump(mode="json"), _OVERRIDES[preset])
     if overrides:
         if not isinstance(overrides, Mapping):
             raise ConfigError("a scenario must be a JSON object", field="scenario")
@@ -140,7 +147,7 @@ def preset_scenario(
             raise ConfigError(
                 f"the scenario names preset {given!r} but {preset!r} was asked for", field="preset"
             )
-        data = _merge(data, overrides)
+        data = deep_merge(data, overrides)
     data["preset"] = preset
     return scenario_from_dict(data)
 
@@ -151,5 +158,6 @@ __all__ = [
     "PRESET_NOTES",
     "PresetName",
     "check_preset",
+    "deep_merge",
     "preset_scenario",
 ]

@@ -7,7 +7,13 @@ import pytest
 from gcqap_mission import ConfigError, GeneratedUsers, LearningParams, Scenario
 from gcqap_mission.cli.app import run
 from gcqap_mission.planner import Plan, plan, plans_equal
-from gcqap_mission.presets import DEFAULT_PRESET, PRESET_NAMES, PRESET_NOTES, preset_scenario
+from gcqap_mission.presets import (
+    DEFAULT_PRESET,
+    PRESET_NAMES,
+    PRESET_NOTES,
+    deep_merge,
+    preset_scenario,
+)
 
 SMALL = {
     "users": {"count": 40, "priority_fraction": 0.2, "seed": 3},
@@ -62,6 +68,24 @@ def test_overrides_deep_merge_and_name_the_bad_field() -> None:
     with pytest.raises(ConfigError) as clash:
         preset_scenario("letter", {"preset": "operational"})
     assert clash.value.field == "preset"
+
+
+def test_deep_merge_merges_objects_and_replaces_everything_else() -> None:
+    base = {"radio": {"mu_pr": 40.0, "mu_nr": 1.0}, "launch_points_m": [[0, 0], [1, 1]], "n": 3}
+    over = {"radio": {"mu_pr": 15}, "launch_points_m": [[5, 5]], "users": {"count": 9}, "n": None}
+    merged = deep_merge(base, over)
+    assert merged == {
+        "radio": {"mu_pr": 15, "mu_nr": 1.0},  # nested objects merge key by key
+        "launch_points_m": [[5, 5]],  # a list is replaced whole, not merged item by item
+        "users": {"count": 9},  # an object where the base has none is taken as it is
+        "n": None,
+    }
+    assert base == {
+        "radio": {"mu_pr": 40.0, "mu_nr": 1.0},
+        "launch_points_m": [[0, 0], [1, 1]],
+        "n": 3,
+    }
+    assert deep_merge({"users": [[1, 2]]}, {"users": {"count": 4}}) == {"users": {"count": 4}}
 
 
 def test_the_learner_settings_are_checked_together() -> None:

@@ -21,7 +21,7 @@ from typing import Any
 
 from gcqap_mission.errors import ConfigError
 from gcqap_mission.model.scenario import GeneratedUsers, Scenario
-from gcqap_mission.presets import preset_scenario
+from gcqap_mission.presets import deep_merge, preset_scenario
 from gcqap_mission.sweep.spec import SweepSpec, check_size
 
 # Bumped when the meaning of a hash changes (what it covers, how it is computed).
@@ -145,16 +145,6 @@ def _nested(dotted: str, value: object) -> dict[str, Any]:
     return out
 
 
-def _merge(base: dict[str, Any], over: Mapping[str, Any]) -> dict[str, Any]:
-    out = dict(base)
-    for key, value in over.items():
-        if isinstance(value, Mapping) and isinstance(out.get(key), dict):
-            out[key] = _merge(out[key], value)
-        else:
-            out[key] = value
-    return out
-
-
 def _value_at(data: Mapping[str, Any], dotted: str) -> Any:
     node: Any = data
     for part in dotted.split("."):
@@ -165,7 +155,7 @@ def _value_at(data: Mapping[str, Any], dotted: str) -> Any:
 def _point_scenario(spec: SweepSpec, point: Mapping[str, Any]) -> Scenario:
     overrides: dict[str, Any] = dict(spec.scenario)
     for key, value in point.items():
-        overrides = _merge(overrides, _nested(key, value))
+        overrides = deep_merge(overrides, _nested(key, value))
     try:
         return preset_scenario(spec.preset, overrides)
     except ConfigError as exc:

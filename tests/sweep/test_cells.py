@@ -79,3 +79,35 @@ def test_scenario_cells_match_a_one_point_spec():
     direct = scenario_cells(preset_scenario("letter"), schemes=["qap"], seeds=[0, 1])
     assert [c.hash for c in direct] == [c.hash for c in from_spec]
     assert direct[0].params == ()
+
+
+def test_a_cell_merges_its_scenario_and_grid_point_as_a_rest_body_merges():
+    """The sweep's base scenario and a grid point merge onto the preset as the same partial
+    scenario sent as a REST body (or a CLI file) does: objects key by key, lists replaced whole."""
+    spec = spec_from_dict(
+        {
+            "preset": "operational",
+            "scenario": {
+                "radio": {"mu_pr": 15},
+                "users": {"count": 30},
+                "launch_points_m": [[10, 10], [20, 20], [30, 30]],
+            },
+            "grid": {
+                "radio.mu_nr": [2.0],
+                "launch_points_m": [[[50, 50], [60, 60]]],
+                "num_uavs": [2],
+            },
+            "vary_users": False,
+        }
+    )
+    (cell,) = expand(spec)
+    body = {
+        "radio": {"mu_pr": 15, "mu_nr": 2.0},
+        "users": {"count": 30},
+        "launch_points_m": [[50, 50], [60, 60]],
+        "num_uavs": 2,
+    }
+    expected = preset_scenario("operational", body)
+    assert cell.scenario() == expected
+    assert expected.launch_points_m == ((50.0, 50.0), (60.0, 60.0))  # the grid's list, whole
+    assert expected.radio.interference == "rb"  # the preset's radio, merged into, not replaced
