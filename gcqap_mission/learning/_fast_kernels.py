@@ -652,6 +652,7 @@ def conditional_scores(  # type: ignore[no-untyped-def]
 def placement_reward(  # type: ignore[no-untyped-def]
     pos,  # (N,) int64 the joint placement, any order (UAVs may share a waypoint)
     srt,  # (N,) int64 scratch
+    index,  # typed Dict int64 -> int64: placement key -> store slot (unused when dense)
     store,  # PlacementStore: the values stored per placement and the common draws
     tables,  # SlotTables
     work,  # SlotScratch of slot()
@@ -665,7 +666,6 @@ def placement_reward(  # type: ignore[no-untyped-def]
     is decided on, are known to S draws, while the many an exploring UAV passes once cost little.
     The value is the mean over the draws used so far.
     """
-    index = store.index  # typed Dict int64 -> int64: placement key -> slot (unused when dense)
     sums = store.sums  # (C,) summed objective of the draws used so far, per slot
     used = store.used  # (C,) int64 draws used
     visits = store.visits  # (C,) int64 lookups
@@ -729,6 +729,7 @@ def train_expected(  # type: ignore[no-untyped-def]
     gamma,
     feas_ptr,
     feas_idx,
+    index,  # the placement store's dict of placement_reward, shared across runs
     store,  # PlacementStore of placement_reward (and its common draws), shared across runs
     tables,  # SlotTables
     work,  # SlotScratch of slot()
@@ -753,7 +754,7 @@ def train_expected(  # type: ignore[no-untyped-def]
         for t in range(t_max):
             explore = u_explore[:, e, t]
             _choose(q, pos, explore, u_action[:, e, t], ep_eps, feas_ptr, feas_idx, act)
-            r = placement_reward(act, srt, store, tables, work, scratch)
+            r = placement_reward(act, srt, index, store, tables, work, scratch)
             _learn(q, pos, act, no_reward, r, True, alpha, gamma, feas_ptr, feas_idx)
             total += r
         returns[e] = total

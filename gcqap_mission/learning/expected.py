@@ -31,7 +31,7 @@ import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any, NamedTuple
+from typing import NamedTuple
 
 import numpy as np
 
@@ -61,9 +61,11 @@ class PlacementStore(NamedTuple):
     they are scored on (:func:`~gcqap_mission.learning._fast_kernels.placement_reward`).
 
     The arrays are updated in place by the kernels; one store is shared by every run of a plan.
+    The store's dict (placement key -> slot) goes beside it, not in it: numba reads a bundle of
+    arrays and numbers from its fingerprint in microseconds, while one typed Dict inside makes
+    every call type the whole bundle in Python (~0.2 ms a call).
     """
 
-    index: Any  # numba typed Dict int64 -> int64: placement key -> slot (unused when dense)
     dense: bool  # the store is indexed by the key itself (M^N slots)
     sums: FloatArray  # (C,) summed objective of the draws used so far, per slot
     used: IntArray  # (C,) draws used
@@ -97,8 +99,8 @@ class PlacementValues:
         # a dense store where it is small (a lookup is then a load, not a hash probe)
         dense = m**n <= _DENSE_LIMIT
         slots = m**n if dense else min(capacity, math.comb(m + n - 1, n))
+        self.index = typed.Dict.empty(key_type=types.int64, value_type=types.int64)
         self.store = PlacementStore(
-            index=typed.Dict.empty(key_type=types.int64, value_type=types.int64),
             dense=dense,
             sums=np.zeros(slots),
             used=np.zeros(slots, dtype=np.int64),
@@ -127,7 +129,9 @@ class PlacementValues:
         """Minus the expected objective of ``placement`` (N waypoints, any order)."""
         pos = np.ascontiguousarray(placement, dtype=np.int64)
         return float(
-            kern.placement_reward(pos, self._srt, self.store, self.tables, self.work, self._scratch)
+            kern.placement_reward(
+                pos, self._srt, self.index, self.store, self.tables, self.work, self._scratch
+            )
         )
 
     def path_reward(self, paths: IntArray) -> float:
@@ -218,6 +222,7 @@ def train_expected(
             gamma,
             ptr,
             idx,
+            values.index,
             values.store,
             values.tables,
             values.work,
