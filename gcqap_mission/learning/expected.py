@@ -295,9 +295,14 @@ def learn_paths(
     """
     if params.reward_samples is None:
         training = train(
-            env, params, exploration=exploration, progress=progress, engine=engine,
-            initial_q=initial_q, epsilon_start=epsilon_start,
-        )  # fmt: skip
+            env,
+            params,
+            exploration=exploration,
+            progress=progress,
+            engine=engine,
+            initial_q=initial_q,
+            epsilon_start=epsilon_start,
+        )
         return training, greedy_rollout(training.q_tables, env.graph, start, env.slots_per_episode)
     if engine != "fast":
         raise ConfigError(
@@ -305,9 +310,15 @@ def learn_paths(
             field="engine",
         )
     expected = train_expected(
-        env, params, rng=rng, exploration=exploration, start=start, progress=progress,
-        initial_q=initial_q, epsilon_start=epsilon_start,
-    )  # fmt: skip
+        env,
+        params,
+        rng=rng,
+        exploration=exploration,
+        start=start,
+        progress=progress,
+        initial_q=initial_q,
+        epsilon_start=epsilon_start,
+    )
     return expected.training, expected.paths
 
 
