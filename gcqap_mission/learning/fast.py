@@ -16,6 +16,7 @@ import math
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -29,9 +30,35 @@ from gcqap_mission.model.scenario import LearningParams
 from gcqap_mission.units import db_to_lin, dbm_to_w
 
 
-@dataclass(frozen=True, slots=True)
-class SlotTables:
-    """Per-(waypoint, user) large-scale quantities the kernels read, and the radio scalars."""
+class SlotScratch(NamedTuple):
+    """The working arrays of one slot (the kernels' ``work`` argument), for N UAVs and K users.
+
+    A kernel call owns its scratch (:meth:`SlotTables.scratch` makes one per call, or one per
+    training for the calls of one thread); every slot overwrites what it reads.
+    """
+
+    gain: FloatArray  # (N, K) large-scale gain times fading at each UAV
+    rx: FloatArray  # (N, K) received power [W] at each UAV (rb only)
+    serving: IntArray  # (K,) each user's serving UAV
+    sinr: FloatArray  # (K,)
+    outage: BoolArray  # (K,)
+    reward: FloatArray  # (N,)
+    row: FloatArray  # (K,)
+    per_block: FloatArray  # (N, R) interference per block; (N, 1) under "full"
+    block: IntArray  # (K,) each user's block (rb only)
+    counts: IntArray  # (N, 4) per UAV: n_pr, n_nr, o_pr, o_nr
+    occupied: IntArray  # (N, R) users per block ("random" assignment only)
+
+
+class SlotTables(NamedTuple):
+    """Per-(waypoint, user) large-scale quantities the kernels read, and the radio scalars.
+
+    The kernels of :mod:`~gcqap_mission.learning._fast_kernels` take it whole as their ``tables``
+    argument: numba passes a NamedTuple as one typed value and reads its fields by name, so the
+    bundle is built once (:meth:`build`) and never unpacked on the way in. Its fields' types are
+    part of the kernels' compiled signature: keep arrays C-contiguous float64 (bool for
+    ``is_priority``), scalars Python float, bool and int.
+    """
 
     gain_lin: FloatArray  # (M, K) 10^(-L/10), exactly evaluate_slots' db_to_lin(-pl)
     tx_w: FloatArray  # (M, K) open-loop tx power [W] of a user served from that waypoint
@@ -42,9 +69,7 @@ class SlotTables:
     mu_nr: float
     rb: bool
     blocks: int  # R under "rb", else 1
-    assign: (
-        int  # the kernels' block plan code: 0 lowest, 1 random, 2 coordinated, + 4 priority first
-    )
+    assign: int  # block plan code: 0 lowest, 1 random, 2 coordinated, + 4 priority first
     cond_a: FloatArray  # (M, K) gamma_th / (tx_w gain_lin): the conditional outage's scale
     cond_b: FloatArray  # (M, K) 1 / gain_lin
 
@@ -78,6 +103,23 @@ class SlotTables:
             assign=BLOCK_ASSIGNMENTS.index(radio.block_assignment) + 4 * int(radio.priority_first),
             cond_a=np.ascontiguousarray(threshold / (tx_w * gain)),
             cond_b=np.ascontiguousarray(1.0 / gain),
+        )
+
+    def scratch(self, num_uavs: int) -> SlotScratch:
+        """Fresh working arrays of :func:`~gcqap_mission.learning._fast_kernels.slot`."""
+        n, k, r = num_uavs, self.gain_lin.shape[1], max(self.blocks, 1)
+        return SlotScratch(
+            gain=np.empty((n, k)),
+            rx=np.empty((n, k)),
+            serving=np.empty(k, dtype=np.int64),
+            sinr=np.empty(k),
+            outage=np.empty(k, dtype=np.bool_),
+            reward=np.empty(n),
+            row=np.empty(k),
+            per_block=np.empty((n, r)),
+            block=np.empty(k, dtype=np.int64),
+            counts=np.empty((n, 4), dtype=np.int64),
+            occupied=np.empty((n, r), dtype=np.int64),
         )
 
 
@@ -134,6 +176,7 @@ def train_fast(
     n, m, t_max = env.num_uavs, env.graph.size, env.slots_per_episode
     k = env.user_xy_m.shape[0]
     tables = SlotTables.build(env.path_loss_table_db, env.is_priority, env.radio, n)
+    work = tables.scratch(n)
     ptr, idx = feasible_csr(env)
     q = initial_tables(initial_q, (n, m, m))
     returns = np.zeros(params.episodes)
@@ -146,32 +189,47 @@ def train_fast(
     u_action = np.empty((n, t_max))
     alpha, gamma = float(params.step_size), float(params.discount)
     team = env.team_reward
-    kernel_args = (
-        team, ptr, idx, tables.gain_lin, tables.tx_w, tables.is_priority, tables.noise_w,
-        tables.threshold_lin, tables.mu_pr, tables.mu_nr, tables.rb, tables.blocks, tables.assign,
-    )  # fmt: skip
+    keys = no_keys if keys_buf is None else keys_buf
+
+    def episode(
+        start_nodes: IntArray, explore: FloatArray, action: FloatArray, eps: float
+    ) -> float:
+        """One episode from ``start_nodes`` on ``q``; returns its summed system reward."""
+        return float(
+            kern.train_episode(
+                q,
+                start_nodes,
+                rng,
+                fading,
+                keys,
+                explore,
+                action,
+                eps,
+                alpha,
+                gamma,
+                team,
+                ptr,
+                idx,
+                tables,
+                work,
+            )
+        )
+
     # A 0-slot episode with the real call's types: loads (or compiles) the kernel before the
     # clock starts, draws nothing and leaves q as it is.
     no_slots = np.empty((n, 0))
-    kern.train_episode(
-        q, np.zeros(n, dtype=np.int64), rng, fading, no_keys if keys_buf is None else keys_buf,
-        no_slots, no_slots, 0.0, alpha, gamma, *kernel_args,
-    )  # fmt: skip
+    episode(np.zeros(n, dtype=np.int64), no_slots, no_slots, 0.0)
     start = time.perf_counter()
-    for episode in range(params.episodes):
-        eps = epsilon_at(episode, params, epsilon_start)
+    for done in range(params.episodes):
+        eps = epsilon_at(done, params, epsilon_start)
         start_nodes = _reset_starts(env, fading, keys_buf)
         for i, g in enumerate(exploration):
             g.random(out=u_explore[i])
         for i, g in enumerate(exploration):
             g.random(out=u_action[i])
-        keys = keys_buf if keys_buf is not None else no_keys
-        returns[episode] = kern.train_episode(
-            q, start_nodes, rng, fading, keys, u_explore, u_action, float(eps), alpha, gamma,
-            *kernel_args,
-        )  # fmt: skip
+        returns[done] = episode(start_nodes, u_explore, u_action, float(eps))
         if progress is not None:
-            progress(episode + 1, params.episodes)
+            progress(done + 1, params.episodes)
     return TrainingResult(
         q_tables=q,
         episode_returns=returns,
@@ -216,9 +274,9 @@ class OracleScorer:
             np.ascontiguousarray(tuples, dtype=np.int64),
             np.ascontiguousarray(fading, dtype=np.float64),
             np.ascontiguousarray(keys, dtype=np.float64) if t.rb else np.empty((0, k)),
-            t.gain_lin, t.tx_w, t.is_priority, t.noise_w, t.threshold_lin, t.mu_pr, t.mu_nr,
-            t.rb, t.blocks, t.assign,
-        )  # fmt: skip
+            t,
+            t.scratch(tuples.shape[1]),
+        )
 
     def samples(
         self,
@@ -238,10 +296,14 @@ class OracleScorer:
         tup = np.ascontiguousarray(tuples, dtype=np.int64)
         out = np.empty((tup.shape[0], fading.shape[0]))
         kern.conditional_scores(
-            tup, np.ascontiguousarray(fading, dtype=np.float64),
-            block_orders(keys, k, t.rb) if orders is None else orders, block_keys(keys, k, t.rb), t.gain_lin, t.tx_w, t.cond_a, t.cond_b, t.is_priority, t.noise_w,
-            t.threshold_lin, t.mu_pr, t.mu_nr, t.rb, t.blocks, t.assign, out,
-        )  # fmt: skip
+            tup,
+            np.ascontiguousarray(fading, dtype=np.float64),
+            block_orders(keys, k, t.rb) if orders is None else orders,
+            block_keys(keys, k, t.rb),
+            t,
+            t.scratch(tup.shape[1]),
+            out,
+        )
         return out
 
 
@@ -279,10 +341,14 @@ def eval_slots_fast(
     reward = np.empty((b, n))
     counts = np.empty((b, 3), dtype=np.int64)
     kern.eval_slots(
-        np.ascontiguousarray(paths, dtype=np.int64), np.ascontiguousarray(fading),
-        tables.gain_lin, tables.tx_w, tables.is_priority, tables.noise_w, tables.threshold_lin,
-        tables.mu_pr, tables.mu_nr, sinr, reward, counts,
-    )  # fmt: skip
+        np.ascontiguousarray(paths, dtype=np.int64),
+        np.ascontiguousarray(fading),
+        tables,
+        tables.scratch(n),
+        sinr,
+        reward,
+        counts,
+    )
     return sinr, reward, counts
 
 
@@ -291,6 +357,7 @@ def steps_per_second(result: TrainingResult) -> float:
 
 
 __all__ = [
+    "SlotScratch",
     "SlotTables",
     "block_keys",
     "block_orders",
