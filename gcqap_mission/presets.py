@@ -67,40 +67,79 @@ _OVERRIDES: dict[str, dict[str, Any]] = {
 # (setting, value, why) per preset: the README's table and the plan summary.
 PRESET_NOTES: dict[str, tuple[tuple[str, str, str], ...]] = {
     "letter": (
-        ("interference", "full reuse", "the letter's model: every user interferes at every other cell"),
-        ("reward", "each UAV its own, eq. (M9)", "each UAV learns from its own reward, as in the letter"),
+        (
+            "interference",
+            "full reuse",
+            "the letter's model: every user interferes at every other cell",
+        ),
+        (
+            "reward",
+            "each UAV its own, eq. (M9)",
+            "each UAV learns from its own reward, as in the letter",
+        ),
         ("learner", "400 episodes, step 0.1", "the letter's budget and constant step size"),
         ("timing", "20 s slots, speed changes at once", "the letter is silent; 300 m edges"),
     ),
     "operational": (
-        ("band", "100 blocks of 180 kHz (18 MHz)", "an LTE 20 MHz uplink carrier: R does not "
-         "shrink as the fleet grows, and every user of a cell can have a block of its own"),
-        ("noise", "kT F per block, F = 7 dB", "the noise a 180 kHz block sees (-114.4 dBm), not "
-         "-90 dBm on every block"),
-        ("radio plan", "decided with the placement", "P0 and alpha (3GPP's ranges), the block "
-         "plan (spread at random or coordinated across cells, priority first) and the fleet's "
-         "altitude in the corridor, each chosen for the letter's objective (M10)"),
+        (
+            "band",
+            "100 blocks of 180 kHz (18 MHz)",
+            "an LTE 20 MHz uplink carrier: R does not "
+            "shrink as the fleet grows, and every user of a cell can have a block of its own",
+        ),
+        (
+            "noise",
+            "kT F per block, F = 7 dB",
+            "the noise a 180 kHz block sees (-114.4 dBm), not -90 dBm on every block",
+        ),
+        (
+            "radio plan",
+            "decided with the placement",
+            "P0 and alpha (3GPP's ranges), the block "
+            "plan (spread at random or coordinated across cells, priority first) and the fleet's "
+            "altitude in the corridor, each chosen for the letter's objective (M10)",
+        ),
         ("reward", "the letter's objective, expected", "as letter-rb"),
         ("learner", "12 runs x 700 episodes, epsilon 0.993^e", "as letter-rb"),
         ("timing", "25 s slots at 3 m/s^2", "as letter-rb"),
     ),
     "letter-rb": (
-        ("interference", "per-cell resource blocks (rb)", "under full reuse ~67 interferers reach "
-         "every UAV and no placement helps; with blocks placement matters"),
-        ("reward", "the letter's objective, expected", "every UAV learns from minus "
-         "mu_pr P_pr + mu_nr P_nr of the joint placement (what the oracle measures; no UAV gains "
-         "by serving nobody), averaged over up to 16 common draws with conditional outage "
-         "probabilities: the fading noise that drowns the letter's learner is gone"),
-        ("learner", "12 runs x 700 episodes, epsilon 0.993^e", "independent runs share the "
-         "reward store; the best greedy rollout is kept (one run ends in a poorer equilibrium "
-         "of the independent learners now and then)"),
-        ("trajectories", "settle", "a greedy rollout that ends flying back and forth holds its "
-         "best placement when holding earns at least as much"),
-        ("timing", "25 s slots at 3 m/s^2", "a multirotor at PX4's default acceleration flies "
-         "every 300 m edge rest to rest in a slot (5 s to speed up and brake, 20 s at 15 m/s): "
-         "the letter's graph, flyable on the schedule"),
+        (
+            "interference",
+            "per-cell resource blocks (rb)",
+            "under full reuse ~67 interferers reach "
+            "every UAV and no placement helps; with blocks placement matters",
+        ),
+        (
+            "reward",
+            "the letter's objective, expected",
+            "every UAV learns from minus "
+            "mu_pr P_pr + mu_nr P_nr of the joint placement (what the oracle measures; no UAV gains "
+            "by serving nobody), averaged over up to 16 common draws with conditional outage "
+            "probabilities: the fading noise that drowns the letter's learner is gone",
+        ),
+        (
+            "learner",
+            "12 runs x 700 episodes, epsilon 0.993^e",
+            "independent runs share the "
+            "reward store; the best greedy rollout is kept (one run ends in a poorer equilibrium "
+            "of the independent learners now and then)",
+        ),
+        (
+            "trajectories",
+            "settle",
+            "a greedy rollout that ends flying back and forth holds its "
+            "best placement when holding earns at least as much",
+        ),
+        (
+            "timing",
+            "25 s slots at 3 m/s^2",
+            "a multirotor at PX4's default acceleration flies "
+            "every 300 m edge rest to rest in a slot (5 s to speed up and brake, 20 s at 15 m/s): "
+            "the letter's graph, flyable on the schedule",
+        ),
     ),
-}  # fmt: skip
+}
 
 
 def deep_merge(base: dict[str, Any], overrides: Mapping[str, Any]) -> dict[str, Any]:
@@ -126,7 +165,7 @@ def check_preset(name: str) -> PresetName:
         raise ConfigError(
             f"unknown preset {name!r}; choose one of {', '.join(PRESET_NAMES)}", field="preset"
         )
-    return name  # type: ignore[return-value]
+    return name
 
 
 def preset_scenario(

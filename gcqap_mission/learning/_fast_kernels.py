@@ -29,7 +29,7 @@ the machine code next to this module; later processes load it. The long-running 
 episode, the oracle's scoring, the evaluation) release the GIL (``nogil=True``), so that other
 Python threads of the same process keep running while a plan computes (a caller's own threads, a
 sweep worker's watch thread). The REST service does not rely on it: it computes each plan in a
-worker process of its own (:mod:`api.plan_process`), so its event loop never waits on a kernel.
+worker process of its own (:mod:`api.services.plan_process`), so its event loop never waits on a kernel.
 Each kernel touches only its own arrays and the plan's private generators.
 """
 
@@ -42,7 +42,7 @@ _PW_BLOCK = 128  # numpy's PW_BLOCKSIZE
 
 
 @njit(cache=True, error_model="numpy")
-def _pairwise_block(a, lo, n):  # type: ignore[no-untyped-def]
+def _pairwise_block(a, lo, n):
     if n < 8:
         res = 0.0
         for i in range(lo, lo + n):
@@ -79,7 +79,7 @@ def _pairwise_block(a, lo, n):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True, error_model="numpy")
-def pairwise_sum(a, lo, n):  # type: ignore[no-untyped-def]
+def pairwise_sum(a, lo, n):
     """numpy's pairwise sum of ``a[lo:lo+n]`` (bit-identical to ``a[lo:lo+n].sum()``).
 
     numpy recurses: ``n <= 128`` is a block, else ``sum(first n2) + sum(rest)`` with ``n2 = n // 2``
@@ -125,7 +125,7 @@ def pairwise_sum(a, lo, n):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True, error_model="numpy")
-def stable_argsort(keys, order, tmp):  # type: ignore[no-untyped-def]
+def stable_argsort(keys, order, tmp):
     """Indices that sort ``keys`` ascending, ties by index (like ``kind="stable"``), into ``order``.
 
     A bottom-up merge sort in plain loops (numba's generic ``argsort`` compiles slowly).
@@ -171,7 +171,7 @@ def stable_argsort(keys, order, tmp):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True, error_model="numpy")
-def fading_rows_into(tup, m, rows):  # type: ignore[no-untyped-def]
+def fading_rows_into(tup, m, rows):
     """``fading_rows`` of :mod:`gcqap_mission.learning.evaluate` into ``rows`` (N,): a UAV's fading
     row is its waypoint's, a UAV on a waypoint an earlier one holds takes the lowest unused row."""
     n = tup.shape[0]
@@ -200,7 +200,7 @@ def fading_rows_into(tup, m, rows):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True, error_model="numpy")
-def assign_blocks(  # type: ignore[no-untyped-def]
+def assign_blocks(
     order,  # (K,) int64 users in ascending key, ties by index
     keys_row,  # (K,) the users' keys ("random" only)
     serving,  # (K,) int64
@@ -261,7 +261,7 @@ def assign_blocks(  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True, error_model="numpy")
-def slot(  # type: ignore[no-untyped-def]
+def slot(
     pos,  # (N,) int64 waypoint of each UAV
     fad,  # (X, K) fading rows
     fad_rows,  # (N,) int64: UAV n's fading is fad[fad_rows[n]]
@@ -372,7 +372,7 @@ def slot(  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True, error_model="numpy")
-def _greedy(q_row, feas_idx, lo, hi):  # type: ignore[no-untyped-def]
+def _greedy(q_row, feas_idx, lo, hi):
     best = lo
     bv = q_row[feas_idx[lo]]
     for j in range(lo + 1, hi):
@@ -384,7 +384,7 @@ def _greedy(q_row, feas_idx, lo, hi):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True, error_model="numpy")
-def _max_feasible(q_row, feas_idx, lo, hi):  # type: ignore[no-untyped-def]
+def _max_feasible(q_row, feas_idx, lo, hi):
     bv = q_row[feas_idx[lo]]
     for j in range(lo + 1, hi):
         v = q_row[feas_idx[j]]
@@ -394,7 +394,7 @@ def _max_feasible(q_row, feas_idx, lo, hi):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True, error_model="numpy")
-def _choose(q, pos, explore, action, eps, feas_ptr, feas_idx, act):  # type: ignore[no-untyped-def]
+def _choose(q, pos, explore, action, eps, feas_ptr, feas_idx, act):
     """Each UAV's epsilon-greedy move from ``pos`` into ``act``: a uniform feasible move where
     ``explore[i] < eps`` (picked by ``action[i]``), else the greedy one (ties to the first)."""
     for i in range(pos.shape[0]):
@@ -408,9 +408,7 @@ def _choose(q, pos, explore, action, eps, feas_ptr, feas_idx, act):  # type: ign
 
 
 @njit(cache=True, error_model="numpy")
-def _learn(  # type: ignore[no-untyped-def]
-    q, pos, act, reward, system, team, alpha, gamma, feas_ptr, feas_idx
-):
+def _learn(q, pos, act, reward, system, team, alpha, gamma, feas_ptr, feas_idx):
     """Every UAV's TD update (eq. (M15)) of the move ``pos -> act`` with reward ``system`` (team)
     or its own ``reward[i]``, then the move: ``pos`` becomes ``act``."""
     one_minus_alpha = 1.0 - alpha
@@ -425,7 +423,7 @@ def _learn(  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True, error_model="numpy", nogil=True)
-def train_episode(  # type: ignore[no-untyped-def]
+def train_episode(
     q,  # (N, M, M) updated in place
     start,  # (N,) int64
     rng,  # the env's np.random.Generator: draws the episode's fading (and "rb" keys)
@@ -490,7 +488,7 @@ def train_episode(  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True, error_model="numpy", nogil=True)
-def oracle_scores(  # type: ignore[no-untyped-def]
+def oracle_scores(
     tuples,  # (C, N) int64
     fading,  # (S, M, K) common fading
     keys,  # (S, K) common block-order keys under "rb", else (0, K)
@@ -540,7 +538,7 @@ def oracle_scores(  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True, error_model="numpy", nogil=True)
-def eval_slots(  # type: ignore[no-untyped-def]
+def eval_slots(
     paths,  # (N, T + 1) int64
     fading,  # (R * T, N, K)
     tables,  # SlotTables of interference "full"
@@ -570,7 +568,7 @@ def eval_slots(  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True, error_model="numpy")
-def objective_samples(  # type: ignore[no-untyped-def]
+def objective_samples(
     tup,  # (N,) int64 waypoints (a UAV's fading row is its waypoint's, fading_rows_into)
     fading,  # (S, M, K)
     orders,  # (S, K) int64 under "rb": each draw's users in ascending block-order key; else (0, K)
@@ -634,7 +632,7 @@ def objective_samples(  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True, error_model="numpy", nogil=True)
-def conditional_scores(  # type: ignore[no-untyped-def]
+def conditional_scores(
     tuples,
     fading,
     orders,
@@ -649,7 +647,7 @@ def conditional_scores(  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True, error_model="numpy")
-def placement_reward(  # type: ignore[no-untyped-def]
+def placement_reward(
     pos,  # (N,) int64 the joint placement, any order (UAVs may share a waypoint)
     srt,  # (N,) int64 scratch
     index,  # typed Dict int64 -> int64: placement key -> store slot (unused when dense)
@@ -719,7 +717,7 @@ def placement_reward(  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True, error_model="numpy", nogil=True)
-def train_expected(  # type: ignore[no-untyped-def]
+def train_expected(
     q,  # (N, M, M) updated in place
     starts,  # (E, N) int64
     u_explore,  # (N, E, T)

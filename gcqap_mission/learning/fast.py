@@ -270,7 +270,7 @@ class OracleScorer:
         if t.rb and keys is None:
             raise ValueError("interference='rb' needs the block-order keys")
         k = t.gain_lin.shape[1]
-        return kern.oracle_scores(  # type: ignore[no-any-return]
+        return kern.oracle_scores(
             np.ascontiguousarray(tuples, dtype=np.int64),
             np.ascontiguousarray(fading, dtype=np.float64),
             np.ascontiguousarray(keys, dtype=np.float64) if t.rb else np.empty((0, k)),

@@ -54,10 +54,23 @@ def test_hash_covers_the_configuration_and_nothing_else():
         other = expand(spec_from_dict({**SPEC, **change}))
         assert not {c.hash for c in other} & {c.hash for c in a}, change
     c = a[0]
-    assert cell_hash(c.scenario_json, scheme=c.scheme, seed=c.seed, oracle=c.oracle,
-                     vary_users=c.vary_users) == c.hash  # fmt: skip
-    assert cell_hash(c.scenario_json, scheme=c.scheme, seed=c.seed, oracle=c.oracle,
-                     vary_users=c.vary_users, version="9.9") != c.hash  # fmt: skip
+    assert (
+        cell_hash(
+            c.scenario_json, scheme=c.scheme, seed=c.seed, oracle=c.oracle, vary_users=c.vary_users
+        )
+        == c.hash
+    )
+    assert (
+        cell_hash(
+            c.scenario_json,
+            scheme=c.scheme,
+            seed=c.seed,
+            oracle=c.oracle,
+            vary_users=c.vary_users,
+            version="9.9",
+        )
+        != c.hash
+    )
 
 
 def test_hash_is_the_same_in_another_process():
