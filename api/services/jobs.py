@@ -169,18 +169,6 @@ class PlanJobs:
             ),
         )
 
-    def submit_replan(
-        self, request: ReplanRequest, scenario: Scenario, *, submitted_by: str | None = None
-    ) -> PlanRecord:
-        """Store a re-plan job of a ``scenario`` checked already (queued; the next version of
-        the parent's lineage) and start it; :meth:`submit` builds and checks the scenario.
-
-        Raises:
-            UnknownPlan: No parent. PlanNotReady: The parent is not done.
-            QueueFull: ``max_queued`` jobs already wait for a worker.
-        """
-        return self._submit_replan(request, scenario, self._done_parent(request), submitted_by)
-
     def _done_parent(self, request: ReplanRequest) -> PlanRecord:
         parent = self.store.get_plan(request.parent_id)
         if parent.status != "done":

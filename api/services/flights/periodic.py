@@ -6,11 +6,11 @@ the scenario's mobility model has them, and swaps the new version in once it is 
 from __future__ import annotations
 
 import asyncio
+import functools
 import time
 from collections.abc import Sequence
 from typing import Any
 
-from api.db.plans import PlanRecord
 from api.services.errors import Conflict, ServiceError
 from api.services.flights.clock import base_slot, current_slot
 from api.services.flights.context import FlightsContext
@@ -24,7 +24,7 @@ from api.services.flights.record import (
     utc_now_text,
 )
 from api.services.flights.swap import swap
-from api.services.planning import ReplanRequest, check_limits
+from api.services.planning import ReplanRequest
 from gcqap_mission.errors import ConfigError, GcqapError
 from gcqap_mission.mission.geo import geodetic_to_local
 from gcqap_mission.model.scenario import Scenario, User
@@ -122,12 +122,15 @@ async def _periodic(ctx: FlightsContext, f: Flight, parent: Version, slot: int) 
             asked={"periodic": True, "flight_id": f.id, "slot": slot},
         )
 
-        def submit() -> PlanRecord:
-            scenario = request.scenario(parent.plan.scenario)
-            check_limits(scenario, oracle=request.oracle, limits=ctx.limits)
-            return jobs.submit_replan(request, scenario, submitted_by="periodic re-plan")
-
-        record = await asyncio.to_thread(submit)
+        record = await asyncio.to_thread(
+            functools.partial(
+                jobs.submit,
+                request,
+                limits=ctx.limits,
+                submitted_by="periodic re-plan",
+                parent_scenario=parent.plan.scenario,
+            )
+        )
         entry.plan_id = record.id
         ctx.bus.publish(
             "flight.replan",
