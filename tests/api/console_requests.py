@@ -1,4 +1,4 @@
-"""Requests one console tab makes during a flight: ``python tests/api/console_requests.py``.
+"""Requests one console tab makes during a flight: ``python -m tests.api.console_requests``.
 
 It starts what the browser tests start (``gcqap-mission serve`` on a free port, simulated
 vehicles on free loopback ports, Debian's Chromium through Playwright), plans a small scenario,
@@ -15,7 +15,7 @@ import sys
 import time
 from collections import Counter
 
-from console_harness import (
+from tests.support.console import (
     FAST_SCENARIO,
     browser,
     plan_now,

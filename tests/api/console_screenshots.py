@@ -1,8 +1,8 @@
-"""Screenshots of the operator's console for the README: ``python tests/api/console_screenshots.py``.
+"""Screenshots of the operator's console for the README: ``python -m tests.api.console_screenshots``.
 
 It starts what the browser tests start (``gcqap-mission serve`` on a free port, simulated
 vehicles, Debian's Chromium through Playwright), plans the default preset over a real place (an
-irregular area with two no-fly zones, :data:`console_harness.PLACE`), and writes
+irregular area with two no-fly zones, :data:`tests.support.console.PLACE`), and writes
 ``docs/console/plan.png`` (the plan view at 1280x800, replayed to a slot), ``flight.png`` (a flight
 under way, the vehicles over their planned tracks) and ``tablet.png`` (the same on a tablet).
 """
@@ -13,7 +13,15 @@ import argparse
 import sys
 from pathlib import Path
 
-from console_harness import PLACE, browser, register, service, sign_in, vehicles, why_no_browser
+from tests.support.console import (
+    PLACE,
+    browser,
+    register,
+    service,
+    sign_in,
+    vehicles,
+    why_no_browser,
+)
 
 ROOT = Path(__file__).resolve().parents[2]
 SPEEDUP = 40.0

@@ -237,10 +237,8 @@ def test_served_on_postgresql(pg_url: str) -> None:
 async def test_vehicles_uploads_and_flights_on_postgresql(
     make_client: ClientFactory, pg_url: str
 ) -> None:
-    from test_api_flights import flight_body, plan_upload
-    from test_api_vehicles import register, until
-
     from api.demo.processes import free_udp_base_port, sim_vehicles
+    from tests.support.fleet import flight_body, plan_upload, register, until
 
     base = free_udp_base_port(2)
     with sim_vehicles(2, base_port=base, speedup=50.0, max_speed_m_s=SIM_SPEED_M_S) as (urls, _sim):

@@ -7,14 +7,13 @@ import asyncio
 import signal
 import subprocess
 from collections.abc import Iterator
-from typing import Any
 
 import pytest
-from test_api_vehicles import register, until
 
 from api.demo.processes import free_udp_base_port, sim_command, sim_vehicles
 from gcqap_mission.mavlink.client import MissionClient
 from gcqap_mission.mission.items import MavCmd, MissionType
+from tests.support.fleet import flight_body, plan_upload, register, until
 from tests.support.rest import SIM_SPEED_M_S, ApiClient, ClientFactory, SilentUrl, small_body
 
 pytestmark = pytest.mark.integration
@@ -28,23 +27,6 @@ def fleet_urls() -> Iterator[list[str]]:
     fleet = sim_vehicles(3, base_port=base, speedup=SPEEDUP, max_speed_m_s=SIM_SPEED_M_S)
     with fleet as (urls, _sim):
         yield urls
-
-
-async def plan_upload(client: ApiClient, vehicles: list[dict[str, Any]]) -> str:
-    job = (await client.post("/plans", params={"wait": "true"}, json=small_body())).json()
-    body = {"assignments": [{"uav": i, "vehicle_id": v["id"]} for i, v in enumerate(vehicles)]}
-    r = await client.post(f"/plans/{job['id']}/uploads", json=body)
-    done = await until(client, f"/uploads/{r.json()['id']}", lambda b: b["status"] != "running")
-    assert done["accepted"], done
-    await until(client, "/vehicles", lambda b: all(v["in_sync"] for v in b if v["holds"]))
-    return job["id"]
-
-
-def flight_body(plan_id: str, vehicles: list[dict[str, Any]]) -> dict[str, Any]:
-    return {
-        "plan_id": plan_id,
-        "assignments": [{"uav": i, "vehicle_id": v["id"]} for i, v in enumerate(vehicles)],
-    }
 
 
 async def test_flight_lifecycle(client: ApiClient, fleet_urls: list[str]) -> None:

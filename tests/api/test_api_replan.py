@@ -12,7 +12,6 @@ from dataclasses import replace
 from typing import Any
 
 import pytest
-from test_api_vehicles import register
 
 from api.core.events import Event, EventBus
 from api.demo.processes import free_udp_base_port, sim_vehicles
@@ -22,6 +21,7 @@ from gcqap_mission.mission.convert import slot_runs
 from gcqap_mission.mission.items import MavCmd, MissionType
 from gcqap_mission.planner import Plan
 from sim_vehicle.gcs import RawGcs
+from tests.support.fleet import register
 from tests.support.rest import SIM_SPEED_M_S, ApiClient, long_body, small_body
 
 

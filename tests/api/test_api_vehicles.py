@@ -3,7 +3,6 @@ state, the URL allow-list, uploads as jobs, in_sync by reported plan ids and by 
 
 from __future__ import annotations
 
-import asyncio
 import datetime as dt
 import ipaddress
 from collections.abc import Iterator
@@ -18,6 +17,7 @@ from gcqap_mission.errors import ConfigError
 from gcqap_mission.mavlink.client import MissionClient
 from gcqap_mission.mavlink.transport import UdpUrl
 from gcqap_mission.mission.items import MissionType
+from tests.support.fleet import register, until
 from tests.support.rest import ApiClient, ClientFactory, SilentUrl, small_body
 
 pytestmark = pytest.mark.integration
@@ -28,36 +28,6 @@ def vehicle_urls() -> Iterator[list[str]]:
     base = free_udp_base_port(3)
     with sim_vehicles(3, base_port=base, speedup=20.0) as (urls, _sim):
         yield urls
-
-
-async def until(client: httpx.AsyncClient, path: str, pred: Any, timeout_s: float = 20.0) -> Any:
-    """GET ``path`` until ``pred(body)``; fails after ``timeout_s``."""
-    loop = asyncio.get_running_loop()
-    deadline = loop.time() + timeout_s
-    while True:
-        body = (await client.get(path)).json()
-        if pred(body):
-            return body
-        assert loop.time() < deadline, body
-        await asyncio.sleep(0.05)
-
-
-async def register(client: ApiClient, urls: list[str]) -> list[dict[str, Any]]:
-    out = []
-    for i, url in enumerate(urls):
-        r = await client.post(
-            "/vehicles", json={"name": f"uav-{i}", "url": url, "system_id": i + 1}
-        )
-        assert r.status_code == 201, r.text
-        assert r.headers["location"] == f"/v1/vehicles/{r.json()['id']}"
-        out.append(r.json())
-    for v in out:
-        await until(
-            client,
-            f"/vehicles/{v['id']}",
-            lambda b: b["link"] == "up" and b["position"] is not None,
-        )
-    return out
 
 
 async def plan_and_upload(client: ApiClient, vehicles: list[dict[str, Any]], **extra: Any) -> dict:

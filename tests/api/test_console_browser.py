@@ -14,7 +14,9 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from console_harness import (
+
+from api.routes.console import CONSOLE_DIR
+from tests.support.console import (
     FAST_SCENARIO,
     PLACE,
     Service,
@@ -28,8 +30,6 @@ from console_harness import (
     vehicles,
     why_no_browser,
 )
-
-from api.routes.console import CONSOLE_DIR
 from tests.support.rest import LONG_SCENARIO, ClientFactory, long_body, small_body, wait_status
 
 SPEEDUP = 20.0  # a 10-slot mission of 20 s slots flies in about 12 s

@@ -9,11 +9,11 @@ from pathlib import Path
 
 import pytest
 import xstatic.pkg.leaflet
-from console_harness import make_mbtiles, tile_range
 from pydantic import ValidationError
 
 from api.core.config import Settings
 from api.core.tiles import open_mbtiles
+from tests.support.console import make_mbtiles, tile_range
 from tests.support.rest import ClientFactory
 
 BOUNDS = (8.54, 47.39, 8.56, 47.41)  # west, south, east, north [deg]: around the default origin

@@ -8,8 +8,6 @@ import time
 from collections.abc import AsyncIterator, Callable
 
 import pytest
-from mission_peer import PeerVehicle, serve
-from test_protocol import OLD, plan, vehicle
 
 from gcqap_mission.errors import ConfigError, MissionMismatch, MissionRejected, MissionTimeout
 from gcqap_mission.mavlink.client import (
@@ -22,6 +20,7 @@ from gcqap_mission.mavlink.codec import Codec, Signing
 from gcqap_mission.mavlink.protocol import Ack, Count, ItemInt, MissionEvent
 from gcqap_mission.mavlink.transport import MemoryTransport, UdpUrl, memory_pair
 from gcqap_mission.mission.items import MissionItem, MissionResult, MissionType
+from tests.support.mission_peer import OLD, PeerVehicle, plan, serve, vehicle
 
 FAST = ClientOptions(timeout_s=0.3, item_timeout_s=0.05, silence_s=1.0, heartbeat_period_s=0.2)
 

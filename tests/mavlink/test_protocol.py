@@ -7,7 +7,6 @@ import random
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from mission_peer import FakeLink, PeerVehicle
 
 from gcqap_mission.errors import ConfigError, MissionRejected, MissionTimeout
 from gcqap_mission.mavlink.protocol import (
@@ -23,33 +22,8 @@ from gcqap_mission.mavlink.protocol import (
     RequestList,
     result_name,
 )
-from gcqap_mission.mission.items import MavCmd, MissionItem, MissionResult, MissionType
-
-
-def plan(n: int, *, kind: int = MissionType.MISSION, base: int = 0) -> tuple[MissionItem, ...]:
-    return tuple(
-        MissionItem(
-            seq=i,
-            command=MavCmd.NAV_WAYPOINT,
-            param1=float(i),
-            param4=float("nan"),
-            x=473_977_420 + 100 * i + base,
-            y=85_455_940 - 50 * i,
-            z=30.0 + i * 0.1,
-            mission_type=kind,
-        )
-        for i in range(n)
-    )
-
-
-OLD = plan(4, base=7)
-
-
-def vehicle(**kwargs: object) -> PeerVehicle:
-    v = PeerVehicle(**kwargs)  # type: ignore[arg-type]
-    v.plans[MissionType.MISSION] = OLD
-    v.plan_ids[MissionType.MISSION] = 1
-    return v
+from gcqap_mission.mission.items import MissionResult, MissionType
+from tests.support.mission_peer import OLD, FakeLink, plan, vehicle
 
 
 def drop_first(direction: str, kind: type, *, seq: int | None = None, result: int | None = None):

@@ -6,7 +6,6 @@ import math
 
 import numpy as np
 import pytest
-from conversion_cases import Case, cases
 from hypothesis import given, settings
 
 from gcqap_mission.errors import ConfigError, LimitViolation
@@ -28,6 +27,7 @@ from gcqap_mission.mission.limits import (
     validate_mission,
 )
 from gcqap_mission.model.scenario import MissionParams, Scenario
+from tests.support.conversion_cases import Case, cases
 
 
 def _convert(case: Case):

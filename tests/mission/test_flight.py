@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conversion_cases import Case, cases
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -15,6 +14,7 @@ from gcqap_mission.mission.convert import trajectory_to_mission
 from gcqap_mission.mission.geo import geodetic_to_local
 from gcqap_mission.mission.limits import FlightLimits, check_mission
 from gcqap_mission.model.scenario import Scenario
+from tests.support.conversion_cases import Case, cases
 
 sim = pytest.importorskip("sim_vehicle.vehicle")
 sim_config = pytest.importorskip("sim_vehicle.config")

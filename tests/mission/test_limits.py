@@ -6,7 +6,6 @@ import math
 
 import numpy as np
 import pytest
-from conversion_cases import Case, cases
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
@@ -23,6 +22,7 @@ from gcqap_mission.mission.limits import (
     validate_mission,
 )
 from gcqap_mission.model.scenario import Scenario
+from tests.support.conversion_cases import Case, cases
 
 
 def _setup(case: Case):

@@ -8,7 +8,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conversion_cases import fence_lists, mission_items_lists, rally_lists
 from hypothesis import given, settings
 
 from gcqap_mission.errors import FormatError
@@ -22,6 +21,7 @@ from gcqap_mission.mission.qgc_plan import (
     write_qgc_plan,
 )
 from gcqap_mission.model.scenario import MissionParams, Scenario
+from tests.support.conversion_cases import fence_lists, mission_items_lists, rally_lists
 
 
 def _example(end_action: str = "rtl") -> UavMission:

@@ -12,7 +12,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conversion_cases import mission_items_lists
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -21,6 +20,7 @@ from gcqap_mission.mission.convert import trajectory_to_mission
 from gcqap_mission.mission.items import MissionItem, MissionType
 from gcqap_mission.mission.wpl import dumps_wpl, loads_wpl, read_wpl, write_wpl
 from gcqap_mission.model.scenario import Scenario
+from tests.support.conversion_cases import mission_items_lists
 
 _HAS_LOCATION_FRAMES = (0, 3, 5, 6, 10, 11)
 

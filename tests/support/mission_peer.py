@@ -22,7 +22,7 @@ from gcqap_mission.mavlink.protocol import (
     RequestList,
     Transfer,
 )
-from gcqap_mission.mission.items import MissionItem, MissionResult
+from gcqap_mission.mission.items import MavCmd, MissionItem, MissionResult, MissionType
 
 
 @dataclass(kw_only=True)
@@ -264,3 +264,29 @@ async def serve(
             if not isinstance(received.event, Heartbeat | Other):
                 send(vehicle.receive(received.event, time.monotonic()))
         send(vehicle.poll(time.monotonic()))
+
+
+def plan(n: int, *, kind: int = MissionType.MISSION, base: int = 0) -> tuple[MissionItem, ...]:
+    return tuple(
+        MissionItem(
+            seq=i,
+            command=MavCmd.NAV_WAYPOINT,
+            param1=float(i),
+            param4=float("nan"),
+            x=473_977_420 + 100 * i + base,
+            y=85_455_940 - 50 * i,
+            z=30.0 + i * 0.1,
+            mission_type=kind,
+        )
+        for i in range(n)
+    )
+
+
+OLD = plan(4, base=7)
+
+
+def vehicle(**kwargs: object) -> PeerVehicle:
+    v = PeerVehicle(**kwargs)  # type: ignore[arg-type]
+    v.plans[MissionType.MISSION] = OLD
+    v.plan_ids[MissionType.MISSION] = 1
+    return v
