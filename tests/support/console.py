@@ -126,8 +126,9 @@ def service(**env: str) -> Iterator[Service]:
     finally:
         database.close()
     try:
-        env = {"GCQAP_PLAN_WORKERS": "1", "GCQAP_DATA_DIR": str(tmp / "data"), **env}
-        with Served(db, **env) as served:
+        settings = {"GCQAP_PLAN_WORKERS": "1", "GCQAP_DATA_DIR": str(tmp / "data"), **env}
+        # the settings are GCQAP_ variables, never Served's own cwd/start/timeout_s
+        with Served(db, **settings) as served:  # type: ignore[arg-type]
             yield Service(served.url.removesuffix("/v1"), keys, served)
             served.stop()
     finally:
@@ -176,8 +177,8 @@ def sign_in(
     page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
     requests: list[str] = []
     page.on("request", lambda r: requests.append(r.url))
-    page.requests = requests  # type: ignore[attr-defined]
-    page.errors = errors  # type: ignore[attr-defined]
+    page.requests = requests
+    page.errors = errors
     if before is not None:
         before(page)
     answer = page.goto(f"{svc.base}/")
@@ -212,7 +213,7 @@ def plan_now(svc: Service, **changes: Any) -> dict[str, Any]:
     with svc.client("planner") as c:
         r = c.post("/plans", params={"wait": "true"}, json=body)
         r.raise_for_status()
-        return r.json()  # type: ignore[no-any-return]
+        return r.json()
 
 
 # --- a small MBTiles basemap ----------------------------------------------------------------------

@@ -12,6 +12,7 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
+from gcqap_mission.mavlink.codec import Signing
 from gcqap_mission.mavlink.protocol import (
     Ack,
     ClearAll,
@@ -228,15 +229,14 @@ async def serve(
     vehicle: PeerVehicle,
     *,
     system_id: int = 1,
-    signing=None,  # type: ignore[no-untyped-def]
+    signing: Signing | None = None,
     drop: Callable[[], bool] = lambda: False,
 ) -> None:
     """Run ``vehicle`` behind ``transport`` (asyncio, monotonic clock) until cancelled."""
     import asyncio
     import time
 
-    from gcqap_mission.mavlink.codec import Codec, Other
-    from gcqap_mission.mavlink.messages import Heartbeat
+    from gcqap_mission.mavlink.codec import Codec
 
     codec = Codec(system_id=system_id, component_id=1, signing=signing)
     gcs: tuple[int, int] | None = None
@@ -261,7 +261,9 @@ async def serve(
             if received.target_system not in (None, 0, system_id) or drop():
                 continue
             gcs = (received.src_system, received.src_component)
-            if not isinstance(received.event, Heartbeat | Other):
+            if isinstance(
+                received.event, Count | RequestInt | ItemInt | Ack | RequestList | ClearAll
+            ):
                 send(vehicle.receive(received.event, time.monotonic()))
         send(vehicle.poll(time.monotonic()))
 
