@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 
 from gcqap_mission.planner import SCHEME_LABELS, SCHEMES
-from gcqap_mission.presets import preset_scenario
+from gcqap_mission.presets import deep_merge, preset_scenario
 
 # (name, preset, overrides): the configurations of the main table
 # "uncoordinated": the operational model with cells that cannot share a block plan (each spreads
@@ -79,28 +79,21 @@ class CellSpec:
     keep_paths: bool = False  # the drawn example (Fig. 2c, Fig. 3)
 
 
-def _deep(base: Mapping[str, Any], over: Mapping[str, Any]) -> dict[str, Any]:
-    out = dict(base)
-    for k, v in over.items():
-        out[k] = (
-            _deep(out[k], v) if isinstance(v, Mapping) and isinstance(out.get(k), Mapping) else v
-        )
-    return out
-
-
 def reproduction_cells(
     seeds: Sequence[int], *, quick: bool = False, schemes: Sequence[str] = SCHEMES
 ) -> list[CellSpec]:
     """Every cell of the reproduction: the main table, then the mu_pr sweep (GC-QAP, no oracle)."""
     q = QUICK_OVERRIDES if quick else {}
     cells = [
-        CellSpec(name, preset, _deep(over, q), scheme, s, True, keep_paths=(s == seeds[0]))
+        CellSpec(
+            name, preset, deep_merge(dict(over), q), scheme, s, True, keep_paths=(s == seeds[0])
+        )
         for name, preset, over in CONFIGS
         for s in seeds
         for scheme in schemes
     ]
     cells += [
-        CellSpec(f"mu_pr/{name}", preset, _deep(over, q), "qap", s, False, mu_pr=mu)
+        CellSpec(f"mu_pr/{name}", preset, deep_merge(dict(over), q), "qap", s, False, mu_pr=mu)
         for name, preset, over in MU_PR_CONFIGS
         for mu in MU_PR_VALUES
         for s in seeds
@@ -125,7 +118,11 @@ def run_reproduction(
         groups.setdefault((c.config, c.preset, c.mu_pr, c.oracle), c)
     cells, by_hash = [], {}
     for (config, preset, mu, oracle), c in groups.items():
-        over = dict(c.overrides) if mu is None else _deep(c.overrides, {"radio": {"mu_pr": mu}})
+        over = (
+            dict(c.overrides)
+            if mu is None
+            else deep_merge(dict(c.overrides), {"radio": {"mu_pr": mu}})
+        )
         sc = preset_scenario(preset, over)
         schemes = sorted({x.scheme for x in specs if (x.config, x.mu_pr) == (config, mu)})
         group = scenario_cells(
