@@ -44,7 +44,7 @@ from typing import NamedTuple
 
 from pymavlink.dialects.v20 import common as mav2
 
-from gcqap_mission.mavlink.codec import MissionAckMsg, MissionCountMsg
+from gcqap_mission.mavlink.codec import MissionAckMsg, MissionCountMsg, item_to_message
 from gcqap_mission.mission.items import MavCmd, MavFrame, MissionItem, MissionResult, MissionType
 
 logger = logging.getLogger(__name__)
@@ -365,25 +365,7 @@ class MissionServer:
         if key in self._snapshots:
             self._snapshots[key] = (plan, now_s)
         it = plan.items[seq]
-        return [
-            mav2.MAVLink_mission_item_int_message(
-                peer.system,
-                peer.component,
-                it.seq,
-                it.frame,
-                it.command,
-                it.current,
-                it.autocontinue,
-                it.param1,
-                it.param2,
-                it.param3,
-                it.param4,
-                it.x,
-                it.y,
-                it.z,
-                it.mission_type,
-            )
-        ]
+        return [item_to_message(it, target_system=peer.system, target_component=peer.component)]
 
     def _on_clear(
         self, msg: mav2.MAVLink_message, peer: Peer, now_s: float

@@ -7,12 +7,13 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Iterator
+from dataclasses import replace
 
 import pytest
 from pymavlink.dialects.v20 import common as mav2
 
 from gcqap_mission.errors import MissionTimeout
-from gcqap_mission.mavlink.codec import mission_current_ids, opaque_id_of
+from gcqap_mission.mavlink.codec import item_to_message, mission_current_ids, opaque_id_of
 from gcqap_mission.mission.items import MavCmd, MissionItem, MissionResult, MissionType
 from sim_vehicle import RawGcs, SimFleet, VehicleConfig, VehicleLink, wait_until
 from sim_vehicle.autopilot import CAPABILITIES, custom_mode_of
@@ -61,23 +62,8 @@ def _items(n: int, *, shift: int = 0) -> list[MissionItem]:
 
 
 def _wire(it: MissionItem, *, seq: int | None = None) -> mav2.MAVLink_message:
-    return mav2.MAVLink_mission_item_int_message(
-        CFG.sysid,
-        1,
-        it.seq if seq is None else seq,
-        it.frame,
-        it.command,
-        it.current,
-        it.autocontinue,
-        it.param1,
-        it.param2,
-        it.param3,
-        it.param4,
-        it.x,
-        it.y,
-        it.z,
-        it.mission_type,
-    )
+    item = it if seq is None else replace(it, seq=seq)
+    return item_to_message(item, target_system=CFG.sysid, target_component=1)
 
 
 def _request(gcs: RawGcs, *, timeout_s: float = 1.0) -> int:

@@ -13,6 +13,7 @@ from dataclasses import replace
 
 from pymavlink.dialects.v20 import common as mav2
 
+from gcqap_mission.mavlink.codec import item_to_message
 from gcqap_mission.mission.items import MavCmd, MavFrame, MissionItem, MissionResult
 from sim_vehicle.autopilot import SimAutopilot
 from sim_vehicle.config import VehicleConfig
@@ -124,25 +125,7 @@ def _upload(
             c.tick(between_s)
             if callable(during):
                 during()
-        out = c.send(
-            mav2.MAVLink_mission_item_int_message(
-                1,
-                1,
-                it.seq,
-                it.frame,
-                it.command,
-                it.current,
-                it.autocontinue,
-                it.param1,
-                it.param2,
-                it.param3,
-                it.param4,
-                it.x,
-                it.y,
-                it.z,
-                it.mission_type,
-            )
-        )
+        out = c.send(item_to_message(it, target_system=1, target_component=1))
     (ack,) = [m for m in out if m.get_type() == "MISSION_ACK"]
     return ack
 
@@ -224,25 +207,7 @@ def test_a_rejected_upload_in_flight_changes_nothing() -> None:
     bad[3] = replace(bad[3], x=2_000_000_000)  # latitude out of range: INVALID_PARAM5_X
     out = c.send(mav2.MAVLink_mission_count_message(1, 1, len(bad), 0))
     for it in bad[:4]:
-        out = c.send(
-            mav2.MAVLink_mission_item_int_message(
-                1,
-                1,
-                it.seq,
-                it.frame,
-                it.command,
-                it.current,
-                it.autocontinue,
-                it.param1,
-                it.param2,
-                it.param3,
-                it.param4,
-                it.x,
-                it.y,
-                it.z,
-                it.mission_type,
-            )
-        )
+        out = c.send(item_to_message(it, target_system=1, target_component=1))
     (ack,) = [m for m in out if m.get_type() == "MISSION_ACK"]
     assert ack.type == MissionResult.INVALID_PARAM5_X
     assert c.ap.vehicle.mission == tuple(old) and c.ap.vehicle.current_seq == 4

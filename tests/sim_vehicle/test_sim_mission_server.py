@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import pytest
 from pymavlink.dialects.v20 import common as mav2
 
-from gcqap_mission.mavlink.codec import opaque_id_of
+from gcqap_mission.mavlink.codec import item_to_message, opaque_id_of
 from gcqap_mission.mission.items import MavCmd, MavFrame, MissionItem, MissionResult, MissionType
 from sim_vehicle.mission_server import MissionServer, Peer
 
@@ -40,23 +41,8 @@ def _items(mission_type: int, n: int, *, shift: int = 0) -> list[MissionItem]:
 
 
 def _wire(it: MissionItem, *, seq: int | None = None) -> mav2.MAVLink_message:
-    return mav2.MAVLink_mission_item_int_message(
-        1,
-        1,
-        it.seq if seq is None else seq,
-        it.frame,
-        it.command,
-        it.current,
-        it.autocontinue,
-        it.param1,
-        it.param2,
-        it.param3,
-        it.param4,
-        it.x,
-        it.y,
-        it.z,
-        it.mission_type,
-    )
+    item = it if seq is None else replace(it, seq=seq)
+    return item_to_message(item, target_system=1, target_component=1)
 
 
 def _count(n: int, mission_type: int) -> mav2.MAVLink_message:
