@@ -113,6 +113,17 @@ class RawGcs:
                     return msg
         raise MissionTimeout(f"no {kind} within {timeout_s} s")
 
+    def collect_until(self, kind: str, *, timeout_s: float) -> list[mav2.MAVLink_message]:
+        """Everything received up to and including the first ``kind``; raises MissionTimeout."""
+        out: list[mav2.MAVLink_message] = []
+        deadline = time.monotonic() + timeout_s
+        while (left := deadline - time.monotonic()) > 0:
+            for msg in self.recv(left):
+                out.append(msg)
+                if msg.get_type() == kind:
+                    return out
+        raise MissionTimeout(f"no {kind} within {timeout_s} s")
+
     def collect(self, seconds: float) -> list[mav2.MAVLink_message]:
         """Everything received during ``seconds``."""
         out: list[mav2.MAVLink_message] = []

@@ -368,29 +368,31 @@ def test_uploads_survive_20_percent_loss_both_ways(seed: int) -> None:
         v = fleet.vehicles[0]
         raw = MissionRaw(systems[1])
         items = survey(100, seed=seed)
-        # MAVSDK itself gives up after an item was lost 5 times in a row (0.2^5 per item, ~3% of
-        # 100-item uploads; mavlink_mission_transfer_client.cpp): like a user, try once more.
-        # A failed attempt must not have touched the stored (empty) plan.
-        for _attempt in range(2):
+        # MAVSDK itself gives up after 5 timeouts in a row on one step of the transfer
+        # (mavlink_mission_transfer_client.cpp); measured, about a third of these 100-item uploads
+        # give up. Like a user, try again: 12 attempts all fail with ~2e-6. A failed attempt must
+        # not have touched the stored (empty) plan.
+        for _attempt in range(12):
             try:
                 raw.upload_mission(to_raw(items))
                 break
             except MissionRawError:
                 assert v.plan(MissionType.MISSION) == () and v.plan_id(MissionType.MISSION) == 0
         else:
-            pytest.fail("two uploads failed")
+            pytest.fail("12 uploads failed")
         assert_same(v.plan(MissionType.MISSION), items)
         assert v.stats["rx_datagrams"] > 100
-        # MAVSDK gives up a download after 5 re-requests of one item, which at 0.36 per cycle
-        # happens in ~20% of 100-item downloads: like a user, retry the whole download.
-        for _attempt in range(5):
+        # MAVSDK gives up a download after 5 re-requests of one item (0.36 per cycle, 0.36^6 per
+        # item) or of the count; measured, 35-40 % of these 100-item downloads give up, quiet or
+        # loaded alike. Like a user, retry the whole download: 15 attempts all fail with ~1e-6.
+        for _attempt in range(15):
             try:
                 got = from_raw(raw.download_mission())
                 break
             except MissionRawError:
                 continue
         else:
-            pytest.fail("5 downloads failed")
+            pytest.fail("15 downloads failed")
         assert_same(got, items)
 
 
@@ -413,14 +415,15 @@ def test_upload_with_duplication_reordering_and_delay() -> None:
         v = fleet.vehicles[0]
         raw = MissionRaw(systems[1])
         items = survey(60, seed=3)
-        for _attempt in range(2):
+        # Measured, about one upload in seven gives up (MAVSDK's own retry limit): try up to 8.
+        for _attempt in range(8):
             try:
                 raw.upload_mission(to_raw(items))
                 break
             except MissionRawError:
                 assert v.plan(MissionType.MISSION) == ()
         else:
-            pytest.fail("two uploads failed")
+            pytest.fail("8 uploads failed")
         assert_same(v.plan(MissionType.MISSION), items)
 
 

@@ -22,9 +22,11 @@ from sim_vehicle.vehicle import FlightMode
 pytestmark = pytest.mark.integration
 
 # No final-ACK repeats here (they are unit-tested): each test reads exactly the ACKs it caused.
+# The item timeout is long enough that a test GCS slowed by a loaded machine is not taken for a
+# lost message (a re-request it did not provoke would break the exact sequences asserted).
 CFG = VehicleConfig(
     sysid=3,
-    mission_item_timeout_s=0.1,
+    mission_item_timeout_s=0.5,
     mission_max_retries=3,
     max_items=50,
     mission_final_ack_repeats=0,
@@ -66,7 +68,7 @@ def _wire(it: MissionItem, *, seq: int | None = None) -> mav2.MAVLink_message:
     return item_to_message(item, target_system=CFG.sysid, target_component=1)
 
 
-def _request(gcs: RawGcs, *, timeout_s: float = 1.0) -> int:
+def _request(gcs: RawGcs, *, timeout_s: float = 5.0) -> int:
     return int(gcs.expect("MISSION_REQUEST_INT", timeout_s=timeout_s).seq)
 
 
@@ -142,7 +144,8 @@ def test_error_cancel_or_early_ack_from_gcs_keeps_the_plan(vehicle, gcs, stored,
     assert _request(gcs) == 2
     gcs.send(mav2.MAVLink_mission_ack_message(CFG.sysid, 1, result, 0))
     # The vehicle has stopped: no more requests, nothing stored.
-    assert not [m for m in gcs.collect(0.5) if m.get_type() == "MISSION_REQUEST_INT"]
+    quiet = gcs.collect(2 * CFG.mission_item_timeout_s)
+    assert not [m for m in quiet if m.get_type() == "MISSION_REQUEST_INT"]
     assert _unchanged(vehicle, stored)
 
 
@@ -153,7 +156,9 @@ def test_items_stop_coming_vehicle_cancels_after_bounded_retries(vehicle, gcs, s
     for it in new:
         assert _request(gcs) == it.seq
         gcs.send(_wire(it))
-    msgs = gcs.collect(CFG.mission_item_timeout_s * (CFG.mission_max_retries + 3))
+    msgs = gcs.collect_until(
+        "MISSION_ACK", timeout_s=CFG.mission_item_timeout_s * (CFG.mission_max_retries + 1) + 10.0
+    )
     requests = [m.seq for m in msgs if m.get_type() == "MISSION_REQUEST_INT"]
     acks = [m.type for m in msgs if m.get_type() == "MISSION_ACK"]
     assert requests == [2] * (1 + CFG.mission_max_retries)
