@@ -255,6 +255,34 @@ def run_benchmarks(
         Figure("operational oracle (screening + race)", p.timings_s["oracle"], "s", "", None)
     )
 
+    say("operational preset against the fleet")
+    fleets = (2, 4) if quick else (3, 6, 12)
+    per_uav_step: dict[int, float] = {}
+    for n in fleets:
+        at_n = preset_scenario("operational", {**(small if quick else {}), "num_uavs": n})
+        t = time.perf_counter()
+        p = plan(at_n, scheme="qap", seed=0, oracle=False)
+        w = time.perf_counter() - t
+        steps = at_n.learning.restarts * at_n.learning.episodes * at_n.learning.slots_per_episode
+        per_uav_step[n] = p.timings_s["training"] / (steps * n)
+        target = "< 10 s" if n == 12 else ""
+        figs.append(
+            Figure(f"operational plan, {n} UAVs", w, "s", target, w < 10.0 if target else None)
+        )
+        figs.append(
+            Figure(f"  training per UAV-step, {n} UAVs", per_uav_step[n] * 1e6, "us", "", None)
+        )
+    growth = per_uav_step[fleets[-1]] / per_uav_step[fleets[0]]
+    figs.append(
+        Figure(
+            f"  training per UAV-step, {fleets[-1]} / {fleets[0]} UAVs",
+            growth,
+            "x",
+            "<= 1 (linear in the fleet)",
+            growth <= 1.0,
+        )
+    )
+
     say("GC-k-means vs scikit-learn KMeans")
     from sklearn.cluster import KMeans
 

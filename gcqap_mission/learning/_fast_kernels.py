@@ -309,11 +309,11 @@ def slot(
         row[k] = gain[0, k]
         serving[k] = 0
     for n in range(1, n_uav):
-        for k in range(k_users):
+        for k in range(k_users):  # selects, not branches: the loop vectorises
             g = gain[n, k]
-            if g > row[k]:
-                row[k] = g
-                serving[k] = n
+            better = g > row[k]
+            serving[k] = n if better else serving[k]
+            row[k] = g if better else row[k]
     for k in range(k_users):
         row[k] = txw_tab[pos[serving[k]], k]  # tx power [W] of user k (from its serving UAV)
     if not tables.rb:
@@ -597,7 +597,8 @@ def objective_samples(
     block = work.block
     no_keys = np.empty(0)
     no_order = np.empty(0, dtype=np.int64)
-    x = np.empty(k_users)
+    top = np.empty(k_users)  # the strongest instantaneous gain of each user
+    other = np.empty(k_users)  # the strongest instantaneous gain among the other UAVs
     w_pr = np.empty(k_users)
     n_prio = 0
     for k in range(k_users):
@@ -614,20 +615,27 @@ def objective_samples(
         order_s = orders[s] if rb else no_order
         keys_s = keys[s] if rb else no_keys
         slot(tup, fading[s], rows, tables, order_s, keys_s, work)
+        # max over n != serving of gain[n, k], the same float as that maximum: the second largest
+        # gain counting ties (the serving UAV holds the largest), 0 with one UAV; one pass over
+        # the UAVs with users innermost (contiguous rows)
+        for k in range(k_users):
+            top[k] = gain[0, k]
+            other[k] = 0.0
+        for n in range(1, n_uav):
+            for k in range(k_users):  # branch-free: the second largest is max(2nd, min(1st, g))
+                g = gain[n, k]
+                t = top[k]
+                other[k] = max(other[k], min(t, g))
+                top[k] = max(t, g)
+        total = 0.0
         for k in range(k_users):
             sv = serving[k]
             w = tup[sv]
-            other = 0.0  # the strongest instantaneous gain among the other UAVs
-            for n in range(n_uav):
-                if n != sv and gain[n, k] > other:
-                    other = gain[n, k]
             # the interference at the serving UAV, as slot() formed it
             interf = max(per_block[sv, block[k]] - rx[sv, k], 0.0) if rb else per_block[sv, 0]
-            xk = (noise_w + interf) * cond_a[w, k] - other * cond_b[w, k]
-            x[k] = xk if xk > 0.0 else 0.0
-        total = 0.0
-        for k in range(k_users):
-            total += w_pr[k] * (1.0 - np.exp(-x[k]))
+            xk = (noise_w + interf) * cond_a[w, k] - other[k] * cond_b[w, k]
+            if xk > 0.0:  # a user clear of outage adds w (1 - exp(0)) = 0 exactly: skipped
+                total += w_pr[k] * (1.0 - np.exp(-xk))
         out[s] = total
 
 
@@ -659,8 +667,8 @@ def placement_reward(
     """Minus the expected objective of the placement ``pos`` on common draws, refined with use.
 
     A placement is keyed by its sorted waypoints in base M. Its first visit scores it on the first
-    ``first`` draws; whenever its visits reach its draws, the next as many draws are added (4, 8,
-    16, ... up to S): the placements the learner keeps coming back to, the ones its greedy policy
+    ``first`` draws; whenever its visits reach its draws, the next as many draws are added (1, 2,
+    4, 8, ... up to S): the placements the learner keeps coming back to, the ones its greedy policy
     is decided on, are known to S draws, while the many an exploring UAV passes once cost little.
     The value is the mean over the draws used so far.
     """

@@ -53,7 +53,10 @@ from gcqap_mission.model.scenario import LearningParams
 
 _EPISODES_PER_CALL = 100  # progress granularity
 _DENSE_LIMIT = 2**21  # placements kept in dense arrays (3 x 16 MiB) rather than behind a dict
-_FIRST_DRAWS = 4  # draws scoring a placement at its first visit
+# draws scoring a placement at its first visit: one, so that a step costs about one scoring of
+# the joint placement however rarely placements repeat (12 UAVs: 2.5x faster than 4 draws at
+# the same outage, dev seeds from 1000)
+_FIRST_DRAWS = 1
 
 
 class PlacementStore(NamedTuple):
