@@ -54,8 +54,9 @@ from gcqap_mission.model.scenario import LearningParams
 _EPISODES_PER_CALL = 100  # progress granularity
 _DENSE_LIMIT = 2**21  # placements kept in dense arrays (3 x 16 MiB) rather than behind a dict
 # draws scoring a placement at its first visit: one, so that a step costs about one scoring of
-# the joint placement however rarely placements repeat (12 UAVs: 2.5x faster than 4 draws at
-# the same outage, dev seeds from 1000)
+# the joint placement however rarely placements repeat (against four, on dev seeds 1000-1003,
+# uncoordinated blocks: training 1.8x faster at 6 UAVs with the same outage on three seeds of
+# four; at 3 UAVs, seeds 1000-1007, the same time and outage within a few 1e-3)
 _FIRST_DRAWS = 1
 
 

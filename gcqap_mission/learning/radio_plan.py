@@ -229,7 +229,18 @@ def best_setting(
                 cands.append(replace(cur, p0_priority_offset_db=float(d)))
                 if params.power_control and params.p0_min_dbm <= top - d <= params.p0_max_dbm:
                     cands.append(replace(cur, p0_dbm=top - d, p0_priority_offset_db=float(d)))
-            cur = min(cands, key=lambda c: sc.rank(c, placement))
+            # the offset is a lever between the classes: among equal objectives the one nearest
+            # 0 (no difference between the classes where none pays), then the lower power (the
+            # power tie-break alone, with every user clear of outage, would take the priority
+            # users' margin down to 3GPP's -8 dB floor to save mean power)
+            cur = min(
+                cands,
+                key=lambda c: (
+                    sc.objective(c, placement),
+                    abs(c.p0_priority_offset_db),
+                    sc.rank(c, placement)[1],
+                ),
+            )
         if params.block_plan and rb:
             cands = [
                 replace(cur, block_assignment=a, priority_first=pf)

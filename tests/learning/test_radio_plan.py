@@ -100,6 +100,35 @@ def test_the_search_recovers_the_brute_force_best_priority_offset(seed):
     assert sc.objective(found, placement) == pytest.approx(best, abs=1e-12)
 
 
+def test_the_priority_offset_stays_at_zero_where_it_buys_no_outage():
+    """With every user clear of outage (coordinated blocks, K <= R) the classes need no power
+    difference: the plan keeps the offset at 0 rather than trading the priority users' margin
+    for mean power. Where blocks collide the offset is decided and pays."""
+    coordinated = plan(preset_scenario("operational", SMALL), scheme="qap", seed=1000)
+    assert coordinated.radio_plan is not None and coordinated.radio_plan.objective == 0.0
+    assert coordinated.scenario.radio.p0_priority_offset_db == 0.0
+    random_blocks = {**SMALL, "radio_plan": {"assignments": ["random"]}}
+    collide = plan(preset_scenario("operational", random_blocks), scheme="qap", seed=1000)
+    record = collide.radio_plan
+    assert record is not None and record.objective > 0.0
+    offset = collide.scenario.radio.p0_priority_offset_db
+    assert offset != 0.0
+    # on fresh draws, at the tuning placement, the decided offset still beats no offset
+    rng = np.random.default_rng(7)
+    pts, users = collide.waypoints_m, collide.user_xy_m
+    sc = SettingScorer(
+        pts,
+        users,
+        collide.is_priority,
+        collide.scenario.radio,
+        num_uavs=collide.scenario.num_uavs,
+        fading=rng.standard_exponential((256, pts.shape[0], users.shape[0])),
+        keys=rng.random((256, users.shape[0])),
+    )
+    at_zero = replace(record.setting, p0_priority_offset_db=0.0)
+    assert sc.objective(record.setting, record.placement) < sc.objective(at_zero, record.placement)
+
+
 def test_the_priority_offset_moves_only_the_priority_users_power():
     """(M27): a priority user's open-loop power is P0 + offset + alpha PL, the others' P0 + alpha
     PL, both capped at P_max; the kernels' tables and the numpy reference agree."""
