@@ -17,7 +17,7 @@ from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import defer
 
 from api.db.engine import Database
-from api.db.tables import UNFINISHED, PlanRow, PlanStatus, Record, UploadRow, now_utc
+from api.db.tables import UNFINISHED, PlanRow, PlanStatus, Record, now_utc
 from api.services.errors import UnknownPlan
 
 
@@ -199,36 +199,6 @@ class PlanStore:
             for row in rows:
                 row.status, row.error, row.finished = "interrupted", reason, now_utc()
             return len(rows)
-
-    # --- uploads -------------------------------------------------------------------------------
-    def add_uploads(self, plan_id: str, reports: Sequence[dict[str, Any]]) -> None:
-        """Store one row per vehicle report (keys uav, url, system_id, accepted, duration_s)."""
-        now = now_utc()
-        with self.db.transaction() as s:
-            if s.get(PlanRow, plan_id) is None:
-                raise UnknownPlan(plan_id)
-            for rep in reports:
-                s.add(
-                    UploadRow(
-                        plan_id=plan_id,
-                        created=now,
-                        uav=int(rep["uav"]),
-                        url=str(rep["url"]),
-                        system_id=int(rep["system_id"]),
-                        accepted=bool(rep["accepted"]),
-                        duration_s=float(rep["duration_s"]),
-                        report=dict(rep),
-                    )
-                )
-
-    def uploads(self, plan_id: str) -> list[dict[str, Any]]:
-        with self.db.session() as s:
-            if s.get(PlanRow, plan_id) is None:
-                raise UnknownPlan(plan_id)
-            rows = s.scalars(
-                select(UploadRow).where(UploadRow.plan_id == plan_id).order_by(UploadRow.id)
-            )
-            return [dict(r.report, created=r.created.isoformat()) for r in rows]
 
 
 __all__ = ["PlanRecord", "PlanStore"]
