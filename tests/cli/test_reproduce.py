@@ -31,7 +31,8 @@ def test_quick_reproduction_writes_the_csv_figures_and_report(tmp_path) -> None:
         line for line in claims.splitlines() if line.startswith("| ") and "claim" not in line
     ]
     assert len(verdict_rows) >= 10
-    verdicts = [r.rstrip(" |").split("|")[-1].split()[0] for r in verdict_rows]
+    # the verdict's first word ("holds", "holds:", "does not hold: ...", "cannot ...")
+    verdicts = [r.rstrip(" |").split("|")[-1].split()[0].rstrip(":") for r in verdict_rows]
     assert set(verdicts) <= {"holds", "does", "cannot"}, verdicts
     assert "fig2b_outage.png" in text  # figures linked relative to the report
 
