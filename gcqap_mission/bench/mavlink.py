@@ -19,6 +19,7 @@ import statistics
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 from gcqap_mission.bench.figures import Figure
 from gcqap_mission.errors import MissionMismatch
@@ -29,6 +30,31 @@ from gcqap_mission.mission.items import MavCmd, MavFrame, MissionItem
 _log = logging.getLogger(__name__)
 
 LAT0_E7, LON0_E7 = 473_977_420, 85_455_940
+
+
+def mavsdk_items(items: Sequence[MissionItem]) -> list[Any]:
+    """Our mission items as MAVSDK's ``mission_raw.MissionItem`` (the same fifteen fields; MAVSDK
+    is imported here, on first use: only the comparison with it needs it)."""
+    from mavsdk.plugins.mission_raw import MissionItem as RawItem
+
+    return [
+        RawItem(
+            seq=it.seq,
+            frame=it.frame,
+            command=it.command,
+            current=it.current,
+            autocontinue=it.autocontinue,
+            param1=it.param1,
+            param2=it.param2,
+            param3=it.param3,
+            param4=it.param4,
+            x=it.x,
+            y=it.y,
+            z=it.z,
+            mission_type=it.mission_type,
+        )
+        for it in items
+    ]
 
 
 @dataclass(frozen=True, slots=True, kw_only=True)
@@ -145,27 +171,9 @@ class _Mavsdk:
         self._raw = MissionRaw(system)
 
     def upload(self, items: Sequence[MissionItem]) -> bool:
-        from mavsdk.plugins.mission_raw import MissionItem as RawItem
         from mavsdk.plugins.mission_raw import MissionRawError
 
-        raw = [
-            RawItem(
-                seq=it.seq,
-                frame=it.frame,
-                command=it.command,
-                current=it.current,
-                autocontinue=it.autocontinue,
-                param1=it.param1,
-                param2=it.param2,
-                param3=it.param3,
-                param4=it.param4,
-                x=it.x,
-                y=it.y,
-                z=it.z,
-                mission_type=it.mission_type,
-            )
-            for it in items
-        ]
+        raw = mavsdk_items(items)
         try:
             self._raw.upload_mission(raw)
         except MissionRawError as exc:
@@ -294,4 +302,4 @@ def run_upload_bench(
     return figures
 
 
-__all__ = ["BenchVehicle", "bench_plan", "run_upload_bench", "upload_figure"]
+__all__ = ["BenchVehicle", "bench_plan", "mavsdk_items", "run_upload_bench", "upload_figure"]

@@ -17,6 +17,7 @@ from mavsdk.plugins.mission_raw import MissionRaw, MissionRawError
 from mavsdk.plugins.telemetry import FlightMode as SdkFlightMode
 from mavsdk.plugins.telemetry import Telemetry
 
+from gcqap_mission.bench.mavlink import mavsdk_items
 from gcqap_mission.mission.items import MavCmd, MavFrame, MissionItem, MissionType
 from sim_vehicle import MissionState, SimFleet, VehicleConfig, wait_until
 
@@ -130,24 +131,7 @@ def rally() -> list[MissionItem]:
 
 
 def to_raw(items: list[MissionItem]) -> list[RawItem]:
-    return [
-        RawItem(
-            seq=it.seq,
-            frame=it.frame,
-            command=it.command,
-            current=it.current,
-            autocontinue=it.autocontinue,
-            param1=it.param1,
-            param2=it.param2,
-            param3=it.param3,
-            param4=it.param4,
-            x=it.x,
-            y=it.y,
-            z=it.z,
-            mission_type=it.mission_type,
-        )
-        for it in items
-    ]
+    return mavsdk_items(items)
 
 
 def from_raw(items: list[RawItem]) -> list[MissionItem]:
