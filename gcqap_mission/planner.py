@@ -180,9 +180,7 @@ def plan(
         scenario.radio,
         rollouts=lp.eval_rollouts,
         rng=generator(rs["evaluation"]),
-        # numpy: 20 x 100 slots take ~40 ms, while compiling the evaluation kernel costs ~1.5 s
-        # of every cold start (the results are the same, tests/learning/test_fast_evaluate.py).
-        engine="reference",
+        engine=engine,  # the same floats either way (tests/learning/test_fast_evaluate.py)
     )
     timings["evaluation"] = time.perf_counter() - t_eval
     oracle_result = None

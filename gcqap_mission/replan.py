@@ -317,7 +317,7 @@ def replan(
         scenario.radio,
         rollouts=lp.eval_rollouts,
         rng=generator(rs["evaluation"]),
-        engine="reference",
+        engine=engine,
     )
     timings["evaluation"] = time.perf_counter() - t_eval
     oracle_result = None
@@ -745,7 +745,6 @@ def flight_evaluation(parent: Plan, paths: IntArray, *, seed: int) -> Evaluation
         sc.radio,
         rollouts=sc.learning.eval_rollouts,
         rng=generator(streams(seed)["evaluation"]),
-        engine="reference",
     )
 
 

@@ -260,41 +260,23 @@ def assign_blocks(
             counts[s, 0] = rank + 1
 
 
-@njit(cache=True, error_model="numpy")
-def slot(
-    pos,  # (N,) int64 waypoint of each UAV
-    fad,  # (X, K) fading rows
-    fad_rows,  # (N,) int64: UAV n's fading is fad[fad_rows[n]]
-    tables,  # SlotTables: gain_lin (M, K), tx_w (M, K), is_priority (K,), the radio scalars
-    order,  # (K,) int64 users in ascending block-order key, ties by index (rb only)
-    keys_row,  # (K,) the block-order keys ("random" assignment only)
-    work,  # SlotScratch: the slot's working arrays and outputs (sinr, outage, reward)
-):
-    """One slot of ``evaluate_slots`` (B = 1) into ``work``; returns its outage counts.
-
-    Fills ``work.sinr`` (K,), ``work.outage`` (K,) and ``work.reward`` (N,); ``gain``, ``rx``,
-    ``serving``, ``per_block`` and ``block`` hold the slot's values afterwards.
-
-    Returns ``(priority users in outage, non-priority users in outage)``.
-    """
+@njit(cache=True, error_model="numpy", inline="always")
+def slot_interference(pos, fad, fad_rows, tables, order, keys_row, work):
+    """The first part of :func:`slot` (same arguments): into ``work`` each user's gain at every
+    UAV (``gain``), serving UAV (``serving``), transmit power (``row``), under "rb" received power
+    (``rx``) and block (``block``), and the interference sum per UAV and block (``per_block``,
+    under "full" one column: every user but the UAV's own)."""
     sinr = work.sinr
-    reward = work.reward
     gain = work.gain  # (N, K)
     rx = work.rx  # (N, K)
     serving = work.serving  # (K,) int64
-    outage = work.outage  # (K,) bool
     row = work.row  # (K,)
     per_block = work.per_block  # (N, R); (N, 1) "full": the interference sum at each UAV
     block = work.block  # (K,) int64 (rb only)
-    counts = work.counts  # (N, 4): n_pr, n_nr, o_pr, o_nr
+    counts = work.counts  # (N, 4) scratch here
     occupied = work.occupied  # (N, R) int64 ("random" assignment only)
     gain_tab = tables.gain_lin  # (M, K) 10^(-L/10)
     txw_tab = tables.tx_w  # (M, K) open-loop tx power [W] if served from the waypoint
-    is_pr = tables.is_priority
-    noise_w = tables.noise_w
-    thr_lin = tables.threshold_lin
-    mu_pr = tables.mu_pr
-    mu_nr = tables.mu_nr
     blocks = tables.blocks  # R (rb only)
     n_uav = pos.shape[0]
     k_users = gain_tab.shape[1]
@@ -323,9 +305,6 @@ def slot(
             for k in range(k_users):
                 sinr[k] = 0.0 if serving[k] == n else row[k] * gain[n, k]
             per_block[n, 0] = pairwise_sum(sinr, 0, k_users)
-        for k in range(k_users):
-            s = serving[k]
-            sinr[k] = (row[k] * gain[s, k]) / (noise_w + per_block[s, 0])
     else:
         for n in range(n_uav):
             for k in range(k_users):
@@ -338,6 +317,48 @@ def slot(
             b = block[k]
             for n in range(n_uav):
                 per_block[n, b] += rx[n, k]
+
+
+@njit(cache=True, error_model="numpy")
+def slot(
+    pos,  # (N,) int64 waypoint of each UAV
+    fad,  # (X, K) fading rows
+    fad_rows,  # (N,) int64: UAV n's fading is fad[fad_rows[n]]
+    tables,  # SlotTables: gain_lin (M, K), tx_w (M, K), is_priority (K,), the radio scalars
+    order,  # (K,) int64 users in ascending block-order key, ties by index (rb only)
+    keys_row,  # (K,) the block-order keys ("random" assignment only)
+    work,  # SlotScratch: the slot's working arrays and outputs (sinr, outage, reward)
+):
+    """One slot of ``evaluate_slots`` (B = 1) into ``work``; returns its outage counts.
+
+    Fills ``work.sinr`` (K,), ``work.outage`` (K,) and ``work.reward`` (N,); ``gain``, ``rx``,
+    ``serving``, ``per_block`` and ``block`` hold the slot's values afterwards.
+
+    Returns ``(priority users in outage, non-priority users in outage)``.
+    """
+    slot_interference(pos, fad, fad_rows, tables, order, keys_row, work)
+    sinr = work.sinr
+    reward = work.reward
+    gain = work.gain
+    rx = work.rx
+    serving = work.serving
+    outage = work.outage
+    row = work.row
+    per_block = work.per_block
+    block = work.block
+    counts = work.counts
+    is_pr = tables.is_priority
+    noise_w = tables.noise_w
+    thr_lin = tables.threshold_lin
+    mu_pr = tables.mu_pr
+    mu_nr = tables.mu_nr
+    n_uav = pos.shape[0]
+    k_users = tables.gain_lin.shape[1]
+    if not tables.rb:
+        for k in range(k_users):
+            s = serving[k]
+            sinr[k] = (row[k] * gain[s, k]) / (noise_w + per_block[s, 0])
+    else:
         for k in range(k_users):
             s = serving[k]
             signal = rx[s, k]
@@ -371,43 +392,48 @@ def slot(
     return out_pr, out_nr
 
 
-@njit(cache=True, error_model="numpy")
-def _greedy(q_row, feas_idx, lo, hi):
+@njit(cache=True, error_model="numpy", inline="always")
+def _greedy(q, i, s, feas_idx, lo, hi):
+    """UAV ``i``'s greedy move from ``s``: the feasible ``feas_idx[lo:hi]`` of the largest
+    ``q[i, s]``, ties to the first (Q rows are read in place: a row view costs more than the
+    search)."""
     best = lo
-    bv = q_row[feas_idx[lo]]
+    bv = q[i, s, feas_idx[lo]]
     for j in range(lo + 1, hi):
-        v = q_row[feas_idx[j]]
+        v = q[i, s, feas_idx[j]]
         if v > bv:
             bv = v
             best = j
     return feas_idx[best]
 
 
-@njit(cache=True, error_model="numpy")
-def _max_feasible(q_row, feas_idx, lo, hi):
-    bv = q_row[feas_idx[lo]]
+@njit(cache=True, error_model="numpy", inline="always")
+def _max_feasible(q, i, s, feas_idx, lo, hi):
+    """The largest ``q[i, s, w]`` over the feasible ``w`` in ``feas_idx[lo:hi]``."""
+    bv = q[i, s, feas_idx[lo]]
     for j in range(lo + 1, hi):
-        v = q_row[feas_idx[j]]
+        v = q[i, s, feas_idx[j]]
         if v > bv:
             bv = v
     return bv
 
 
-@njit(cache=True, error_model="numpy")
-def _choose(q, pos, explore, action, eps, feas_ptr, feas_idx, act):
-    """Each UAV's epsilon-greedy move from ``pos`` into ``act``: a uniform feasible move where
-    ``explore[i] < eps`` (picked by ``action[i]``), else the greedy one (ties to the first)."""
+@njit(cache=True, error_model="numpy", inline="always")
+def _choose(q, pos, explore, action, t, eps, feas_ptr, feas_idx, act):
+    """Each UAV's epsilon-greedy move from ``pos`` into ``act`` at step ``t``: a uniform feasible
+    move where ``explore[i, t] < eps`` (picked by ``action[i, t]``), else the greedy one (ties
+    to the first)."""
     for i in range(pos.shape[0]):
         s = pos[i]
         lo = feas_ptr[s]
         hi = feas_ptr[s + 1]
-        if explore[i] < eps:
-            act[i] = feas_idx[lo + int(action[i] * (hi - lo))]
+        if explore[i, t] < eps:
+            act[i] = feas_idx[lo + int(action[i, t] * (hi - lo))]
         else:
-            act[i] = _greedy(q[i, s], feas_idx, lo, hi)
+            act[i] = _greedy(q, i, s, feas_idx, lo, hi)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _learn(q, pos, act, reward, system, team, alpha, gamma, feas_ptr, feas_idx):
     """Every UAV's TD update (eq. (M15)) of the move ``pos -> act`` with reward ``system`` (team)
     or its own ``reward[i]``, then the move: ``pos`` becomes ``act``."""
@@ -416,7 +442,7 @@ def _learn(q, pos, act, reward, system, team, alpha, gamma, feas_ptr, feas_idx):
         r = system if team else reward[i]
         s = pos[i]
         a = act[i]
-        target = r + gamma * _max_feasible(q[i, a], feas_idx, feas_ptr[a], feas_ptr[a + 1])
+        target = r + gamma * _max_feasible(q, i, a, feas_idx, feas_ptr[a], feas_ptr[a + 1])
         q[i, s, a] = one_minus_alpha * q[i, s, a] + alpha * target
     for i in range(pos.shape[0]):
         pos[i] = act[i]
@@ -476,7 +502,7 @@ def train_episode(
             for i in range(n_uav):
                 for k in range(k_users):
                     fading[0, i, k] = rng.standard_exponential()
-        _choose(q, pos, u_explore[:, t], u_action[:, t], eps, feas_ptr, feas_idx, act)
+        _choose(q, pos, u_explore, u_action, t, eps, feas_ptr, feas_idx, act)
         keys_t = rb_keys[t] if rb else no_keys
         if rb:
             stable_argsort(keys_t, order, order_tmp)
@@ -541,25 +567,30 @@ def oracle_scores(
 def eval_slots(
     paths,  # (N, T + 1) int64
     fading,  # (R * T, N, K)
-    tables,  # SlotTables of interference "full"
+    orders,  # (R * T, K) int64 under "rb": each slot's users in ascending key; else (0, K)
+    keys,  # (R * T, K) the slots' block-order keys under "rb", else (0, K)
+    tables,  # SlotTables
     work,  # SlotScratch of slot()
     sinr_out,  # (R * T, K) out
     reward_out,  # (R * T, N) out
     out_counts,  # (R * T, 3) int64 out: priority, non-priority, all users in outage
 ):
-    """Slots 1..T of ``paths`` repeated over the rollouts (``interference="full"``)."""
+    """Slots 1..T of ``paths`` repeated over the rollouts."""
     n_uav = paths.shape[0]
     slots = paths.shape[1] - 1
     b_slots = fading.shape[0]
     pos = np.empty(n_uav, dtype=np.int64)
     rows = np.arange(n_uav)
+    rb = tables.rb
     no_keys = np.empty(0)
     no_order = np.empty(0, dtype=np.int64)
     for b in range(b_slots):
         t = b % slots
         for n in range(n_uav):
             pos[n] = paths[n, t + 1]
-        o_pr, o_nr = slot(pos, fading[b], rows, tables, no_order, no_keys, work)
+        order_b = orders[b] if rb else no_order
+        keys_b = keys[b] if rb else no_keys
+        o_pr, o_nr = slot(pos, fading[b], rows, tables, order_b, keys_b, work)
         sinr_out[b] = work.sinr
         reward_out[b] = work.reward
         out_counts[b, 0] = o_pr
@@ -614,7 +645,7 @@ def objective_samples(
     for s in range(fading.shape[0]):
         order_s = orders[s] if rb else no_order
         keys_s = keys[s] if rb else no_keys
-        slot(tup, fading[s], rows, tables, order_s, keys_s, work)
+        slot_interference(tup, fading[s], rows, tables, order_s, keys_s, work)
         # max over n != serving of gain[n, k], the same float as that maximum: the second largest
         # gain counting ties (the serving UAV holds the largest), 0 with one UAV; one pass over
         # the UAVs with users innermost (contiguous rows)
@@ -654,6 +685,24 @@ def conditional_scores(
         objective_samples(tuples[c], fading, orders, keys, tables, work, out[c])
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def _placement_key(pos, srt, m):
+    """The store key of the joint placement ``pos``: its waypoints sorted into ``srt`` (N,), read
+    as the digits of a base-``m`` number."""
+    n_uav = pos.shape[0]
+    for i in range(n_uav):  # insertion sort: N is small
+        v = pos[i]
+        j = i
+        while j > 0 and srt[j - 1] > v:
+            srt[j] = srt[j - 1]
+            j -= 1
+        srt[j] = v
+    key = 0
+    for i in range(n_uav):
+        key = key * m + srt[i]
+    return key
+
+
 @njit(cache=True, error_model="numpy")
 def placement_reward(
     pos,  # (N,) int64 the joint placement, any order (UAVs may share a waypoint)
@@ -680,18 +729,7 @@ def placement_reward(
     orders = store.orders
     keys = store.keys
     rb = tables.rb
-    n_uav = pos.shape[0]
-    m = tables.gain_lin.shape[0]
-    for i in range(n_uav):  # insertion sort: N is small
-        v = pos[i]
-        j = i
-        while j > 0 and srt[j - 1] > v:
-            srt[j] = srt[j - 1]
-            j -= 1
-        srt[j] = v
-    key = 0
-    for i in range(n_uav):
-        key = key * m + srt[i]
+    key = _placement_key(pos, srt, tables.gain_lin.shape[0])
     if store.dense:  # the store is indexed by the key itself (M^N slots)
         at = key
     elif key in index:
@@ -751,16 +789,36 @@ def train_expected(
     act = np.empty(n_uav, dtype=np.int64)
     srt = np.empty(n_uav, dtype=np.int64)
     scratch = np.empty(store.fading.shape[0])
+    # placement_reward's lookup is inline while the dense store needs no more draws (a call
+    # passing the store and table bundles on every step cost as much as the learning itself);
+    # the arithmetic and its order are placement_reward's. _choose and _learn inline too.
+    sums = store.sums
+    used = store.used
+    visits = store.visits
+    s_max = store.fading.shape[0]
+    m = tables.gain_lin.shape[0]
     no_reward = np.empty(0)  # _learn() reads the team reward only
     for e in range(n_ep):
         for i in range(n_uav):
             pos[i] = starts[e, i]
         total = 0.0
         ep_eps = eps[e]
+        explore = u_explore[:, e]
+        action = u_action[:, e]
         for t in range(t_max):
-            explore = u_explore[:, e, t]
-            _choose(q, pos, explore, u_action[:, e, t], ep_eps, feas_ptr, feas_idx, act)
-            r = placement_reward(act, srt, index, store, tables, work, scratch)
+            _choose(q, pos, explore, action, t, ep_eps, feas_ptr, feas_idx, act)
+            refine = True
+            r = 0.0
+            if store.dense:
+                at = _placement_key(act, srt, m)
+                seen = visits[at] + 1
+                u = used[at]
+                if u >= s_max or seen < u:
+                    visits[at] = seen
+                    r = -(sums[at] / u)
+                    refine = False
+            if refine:
+                r = placement_reward(act, srt, index, store, tables, work, scratch)
             _learn(q, pos, act, no_reward, r, True, alpha, gamma, feas_ptr, feas_idx)
             total += r
         returns[e] = total

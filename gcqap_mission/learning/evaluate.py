@@ -165,9 +165,9 @@ def evaluate_paths(
     each slot for moving users (:func:`slot_path_loss_tables`): slot t of the paths is then
     evaluated with the users where they are at slot t (docs/MODEL.md (M18)). Stream:
     ``rng.standard_exponential((R * T, N, K))``, then ``rng.random((R * T, K))`` under
-    ``interference="rb"``. ``engine="fast"`` evaluates the slots in a numba kernel under
-    ``interference="full"`` for static users (the same per-slot floats; the reductions below are
-    shared), else with :func:`evaluate_slots`.
+    ``interference="rb"``. ``engine="fast"`` evaluates the slots in a numba kernel for static
+    users (the same per-slot floats; the reductions below are shared), else with
+    :func:`evaluate_slots`.
     """
     n, t1 = paths.shape
     slots = t1 - 1
@@ -176,11 +176,17 @@ def evaluate_paths(
     if moving and path_loss_table_db.shape[0] < t1:
         raise ValueError(f"{path_loss_table_db.shape[0]} slot tables for {t1} slots")
     fading, keys = _rollout_draws(rng, rollouts * slots, n, k, radio)
-    if engine == "fast" and radio.interference == "full" and not moving:
+    if engine == "fast" and not moving:
         from gcqap_mission.learning.fast import eval_slots_fast  # numba loads when needed
 
         sinr, reward, counts = eval_slots_fast(
-            paths, path_loss_table_db, fading, is_priority, radio
+            paths, path_loss_table_db, fading, is_priority, radio, keys
+        )
+        k_users = path_loss_table_db.shape[-1]
+        bandwidth_hz = (
+            radio.bandwidth_hz / radio.blocks_for(k_users, n)
+            if radio.interference == "rb"
+            else radio.bandwidth_hz
         )
         pr = np.asarray(is_priority, dtype=bool)
         n_prio = int(pr.sum())
@@ -190,7 +196,7 @@ def evaluate_paths(
             "outage_priority": counts[:, 0] / n_prio if n_prio else nan,
             "outage_non_priority": counts[:, 1] / n_non if n_non else nan,
             "outage_network": counts[:, 2] / k,
-            "rate_bps": radio.bandwidth_hz * np.log2(1.0 + sinr),
+            "rate_bps": bandwidth_hz * np.log2(1.0 + sinr),
             "reward": reward,
         }
     else:
@@ -593,10 +599,9 @@ def static_oracle(
     race = _best_placement(scorer, m, k, num_uavs=num_uavs, params=params, rng=rng, rb=rb)
     best = race.best
     paths = np.repeat(np.array(best, dtype=np.int64)[:, None], slots + 1, axis=1)
-    # The winner's evaluation is small (R x T slots): numpy, like the plan's own evaluation.
     table = path_loss_table_db if evaluation_table_db is None else evaluation_table_db
     evaluation = evaluate_paths(
-        paths, table, is_priority, radio, rollouts=rollouts, rng=rng, engine="reference"
+        paths, table, is_priority, radio, rollouts=rollouts, rng=rng, engine=engine
     )
     return OracleResult(
         waypoints=best,

@@ -14,7 +14,9 @@ over feasible moves, the TD update of eq. (M15), and changes the learning signal
   probability given the draw but its own signal fading (eq. (M12), a Rao-Blackwellisation: 2-10x
   less variance than the outage indicator, same mean); values are cached per joint placement;
 - ``restarts`` independent runs share the cache; the plan keeps the run whose greedy rollout from the
-  launch waypoints earns the most (by the same expected reward);
+  launch waypoints earns the most (by the same expected reward), the first among equals; a run
+  whose rollout earns the bound 0 (no user in outage on any draw) ends the restarts, since no
+  later run could be kept instead;
 - ``settle``: a greedy rollout ends in a cycle of joint placements (the policies are deterministic);
   with static users a placement's reward does not change with time, so holding the cycle's best
   placement earns at least the cycle's mean: the rollout holds it instead of flying back and forth.
@@ -174,7 +176,7 @@ class ExpectedTraining:
     paths: IntArray  # (N, T + 1) its greedy rollout from the start waypoints (settled if asked)
     placements_evaluated: int
     draws_used: int  # placement-draw evaluations of the expected reward
-    run_rewards: tuple[float, ...]  # each run's greedy-rollout reward
+    run_rewards: tuple[float, ...]  # each run's greedy-rollout reward (the runs trained)
 
 
 def train_expected(
@@ -259,14 +261,23 @@ def train_expected(
         run_rewards.append(earned)
         if best is None or earned > best[0]:
             best = (earned, q, returns, paths)
+        if earned >= 0.0:
+            # the bound: no user in outage on any draw of any slot (the objective is >= 0); a
+            # later run can only tie, and ties keep the earlier run: the same plan, sooner
+            break
     assert best is not None  # restarts >= 1
     _, q, returns, paths = best
+    if progress is not None and len(run_rewards) < params.restarts:
+        progress(total, total)
     if params.settle:
         paths = settle(paths, values)
     wall = time.perf_counter() - clock
     return ExpectedTraining(
         training=TrainingResult(
-            q_tables=q, episode_returns=returns, wall_time_s=wall, steps=total * t_max
+            q_tables=q,
+            episode_returns=returns,
+            wall_time_s=wall,
+            steps=len(run_rewards) * episodes * t_max,
         ),
         paths=paths,
         placements_evaluated=values.evaluated,

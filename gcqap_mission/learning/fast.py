@@ -13,10 +13,13 @@ engines return the same Q-tables and episode returns, bit for bit.
 from __future__ import annotations
 
 import math
+import os
+import threading
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import NamedTuple, TypeVar
 
 import numpy as np
 
@@ -28,6 +31,63 @@ from gcqap_mission.model.params import BLOCK_ASSIGNMENTS, RadioParams
 from gcqap_mission.model.radio import user_p0_dbm
 from gcqap_mission.model.scenario import LearningParams
 from gcqap_mission.units import db_to_lin, dbm_to_w
+
+_T = TypeVar("_T")
+_R = TypeVar("_R")
+_MAX_THREADS = 4
+_TUPLES_PER_THREAD = 4  # fewer tuples than this per thread are scored on the caller's thread
+_pool: ThreadPoolExecutor | None = None
+_pool_lock = threading.Lock()
+
+
+def kernel_threads() -> int:
+    """Threads the scoring kernels are spread over: ``NUMBA_NUM_THREADS`` where set (a sweep's
+    or the service's planning workers set 1: their parallelism is across processes), else the
+    CPUs this process may run on, at most 4. The kernels release the GIL; each call owns its
+    scratch, so the results are those of one thread, bit for bit."""
+    try:
+        cpus = len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        cpus = os.cpu_count() or 1
+    wanted = os.environ.get("NUMBA_NUM_THREADS", "")
+    if wanted.isdigit():
+        cpus = min(cpus, int(wanted))
+    return max(1, min(_MAX_THREADS, cpus))
+
+
+def _forget_pool() -> None:
+    """In a forked child: the parent's pool threads do not exist here (work handed to them
+    would wait forever); the child starts its own pool when it needs one."""
+    global _pool, _pool_lock
+    _pool = None
+    _pool_lock = threading.Lock()
+
+
+if hasattr(os, "register_at_fork"):
+    os.register_at_fork(after_in_child=_forget_pool)
+
+
+def map_threads(fn: Callable[[_T], _R], items: Sequence[_T]) -> list[_R]:
+    """``[fn(x) for x in items]``, the items split into :func:`kernel_threads` contiguous runs
+    computed on as many threads; ``fn`` must not share mutable state between items."""
+    global _pool
+    threads = min(kernel_threads(), len(items))
+    if threads < 2:
+        return [fn(x) for x in items]
+    with _pool_lock:
+        if _pool is None:
+            _pool = ThreadPoolExecutor(kernel_threads(), thread_name_prefix="gcqap-kernel")
+        pool = _pool
+    cuts = [len(items) * i // threads for i in range(threads + 1)]
+
+    def run(i: int) -> list[_R]:
+        return [fn(x) for x in items[cuts[i] : cuts[i + 1]]]
+
+    ahead = [pool.submit(run, i) for i in range(1, threads)]
+    out = run(0)  # the caller's thread takes the first run
+    for f in ahead:
+        out.extend(f.result())
+    return out
 
 
 class SlotScratch(NamedTuple):
@@ -295,15 +355,19 @@ class OracleScorer:
         k = t.gain_lin.shape[1]
         tup = np.ascontiguousarray(tuples, dtype=np.int64)
         out = np.empty((tup.shape[0], fading.shape[0]))
-        kern.conditional_scores(
-            tup,
-            np.ascontiguousarray(fading, dtype=np.float64),
-            block_orders(keys, k, t.rb) if orders is None else orders,
-            block_keys(keys, k, t.rb),
-            t,
-            t.scratch(tup.shape[1]),
-            out,
-        )
+        draws = np.ascontiguousarray(fading, dtype=np.float64)
+        order = block_orders(keys, k, t.rb) if orders is None else orders
+        key = block_keys(keys, k, t.rb)
+
+        def rows(span: tuple[int, int]) -> None:  # each tuple's row of ``out`` is its own
+            lo, hi = span
+            kern.conditional_scores(
+                tup[lo:hi], draws, order, key, t, t.scratch(tup.shape[1]), out[lo:hi]
+            )
+
+        c = tup.shape[0]
+        parts = max(1, min(kernel_threads(), c // _TUPLES_PER_THREAD))
+        map_threads(rows, [(c * i // parts, c * (i + 1) // parts) for i in range(parts)])
         return out
 
 
@@ -326,23 +390,27 @@ def eval_slots_fast(
     fading: FloatArray,
     is_priority: BoolArray,
     radio: RadioParams,
+    keys: FloatArray | None = None,
 ) -> tuple[FloatArray, FloatArray, IntArray]:
-    """Slots 1..T of ``paths`` over ``fading.shape[0] // T`` rollouts (``interference="full"``).
+    """Slots 1..T of ``paths`` over ``fading.shape[0] // T`` rollouts, ``keys`` (R*T, K) the
+    slots' block-order keys under "rb" (None: index order).
 
     Returns (sinr (R*T, K), reward (R*T, N), outage counts (R*T, 3): priority, non-priority, all),
     each the same floats :func:`~gcqap_mission.model.radio.evaluate_slots` computes.
     """
-    if radio.interference != "full":
-        raise ValueError("the fast evaluation handles interference='full' only")
     n = paths.shape[0]
     b, k = fading.shape[0], path_loss_table_db.shape[1]
     tables = SlotTables.build(path_loss_table_db, is_priority, radio, n)
+    if tables.rb and keys is None:
+        keys = np.broadcast_to(np.arange(k, dtype=np.float64), (b, k))
     sinr = np.empty((b, k))
     reward = np.empty((b, n))
     counts = np.empty((b, 3), dtype=np.int64)
     kern.eval_slots(
         np.ascontiguousarray(paths, dtype=np.int64),
         np.ascontiguousarray(fading),
+        block_orders(keys, k, tables.rb),
+        block_keys(keys, k, tables.rb),
         tables,
         tables.scratch(n),
         sinr,
@@ -363,6 +431,8 @@ __all__ = [
     "block_orders",
     "eval_slots_fast",
     "feasible_csr",
+    "kernel_threads",
+    "map_threads",
     "OracleScorer",
     "oracle_scores_fast",
     "steps_per_second",

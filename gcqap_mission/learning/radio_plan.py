@@ -27,6 +27,7 @@ from __future__ import annotations
 import itertools
 import math
 import time
+from collections.abc import Sequence
 from dataclasses import replace
 
 import numpy as np
@@ -41,7 +42,7 @@ from gcqap_mission.learning.evaluate import (
     placement_descent,
     static_oracle,
 )
-from gcqap_mission.learning.fast import OracleScorer, SlotTables, block_orders
+from gcqap_mission.learning.fast import OracleScorer, SlotTables, block_orders, map_threads
 from gcqap_mission.learning.radio_record import (
     RadioDecision,
     RadioSetting,
@@ -123,20 +124,42 @@ class SettingScorer:
     def objective(self, setting: RadioSetting, placement: tuple[int, ...]) -> float:
         """The objective of one placement at ``setting``: the tables of its own waypoints only
         (the same floats as on the whole table: every entry is computed element by element)."""
-        key = (setting, placement)
-        if key not in self._scores:
-            rows = np.array(placement, dtype=np.int64)
-            if placement not in self._fading_at:
-                draws = self.fading[:, fading_rows(rows, self.fading.shape[1]), :]
-                self._fading_at[placement] = np.ascontiguousarray(draws)
-            tup = np.arange(rows.size, dtype=np.int64)[None]
-            scorer = self.scorer(setting, rows)
-            draws = self._fading_at[placement]
-            self._scores[key] = float(
-                scorer.samples(tup, draws, self.keys, orders=self.orders).mean()
+        self.prefetch((setting,), placement)
+        return self._scores[(setting, placement)]
+
+    def prefetch(self, settings: Sequence[RadioSetting], placement: tuple[int, ...]) -> None:
+        """Score ``placement`` at every setting not scored yet, spread over the kernel threads
+        (:func:`~gcqap_mission.learning.fast.map_threads`): the values are those of one thread,
+        and the count of settings scored is the same."""
+        todo = [s for s in dict.fromkeys(settings) if (s, placement) not in self._scores]
+        if not todo:
+            return
+        rows = np.array(placement, dtype=np.int64)
+        if placement not in self._fading_at:
+            draws = self.fading[:, fading_rows(rows, self.fading.shape[1]), :]
+            self._fading_at[placement] = np.ascontiguousarray(draws)
+        for s in todo:  # the shared caches are filled here, on the caller's thread
+            self.table(s.altitude_m)
+            self.radio(s)
+        if not self._loaded:
+            self.scorer(todo[0], rows)
+        draws = self._fading_at[placement]
+        tup = np.arange(rows.size, dtype=np.int64)[None]
+
+        def score(setting: RadioSetting) -> float:
+            scorer = OracleScorer(
+                SlotTables.build(
+                    self._tables[setting.altitude_m][rows],
+                    self.is_priority,
+                    self._radio[setting],
+                    self.num_uavs,
+                )
             )
-            self.scored += 1
-        return self._scores[key]
+            return float(scorer.samples(tup, draws, self.keys, orders=self.orders).mean())
+
+        for s, value in zip(todo, map_threads(score, todo), strict=True):
+            self._scores[(s, placement)] = value
+        self.scored += len(todo)
 
     def rank(self, setting: RadioSetting, placement: tuple[int, ...]) -> tuple[float, float]:
         """The order settings are chosen by: the objective, then (among equal objectives, e.g.
@@ -179,23 +202,33 @@ def p0_span(
     return (bottom, top) if bottom <= top else (lo, hi)
 
 
-def _p0_line(
-    sc: SettingScorer, s: RadioSetting, placement: tuple[int, ...], lo: float, hi: float
-) -> RadioSetting:
-    """The best P0 for the setting's alpha: a 6 dB grid over :func:`p0_span`, then 1 dB steps
+def _p0_lines(
+    sc: SettingScorer,
+    settings: Sequence[RadioSetting],
+    placement: tuple[int, ...],
+    lo: float,
+    hi: float,
+) -> list[RadioSetting]:
+    """The best P0 for each setting's alpha: a 6 dB grid over :func:`p0_span`, then 1 dB steps
     around its best (the 6 dB grid brackets a unimodal minimum within 3 dB), by
-    :meth:`SettingScorer.rank`."""
-    lo, hi = p0_span(sc, s, placement, lo, hi)
-    grid = np.arange(math.ceil(lo), math.floor(hi) + 1, 6.0)
-    if grid.size == 0 or grid[-1] < math.floor(hi):
-        grid = np.append(grid, math.floor(hi))
-
-    def at(p0: float) -> RadioSetting:
-        return replace(s, p0_dbm=p0)
-
-    best = min((at(float(p)) for p in grid), key=lambda c: sc.rank(c, placement))
-    fine = [best.p0_dbm + d for d in range(-3, 4) if lo <= best.p0_dbm + d <= hi]
-    return min((at(float(p)) for p in fine), key=lambda c: sc.rank(c, placement))
+    :meth:`SettingScorer.rank`. The lines' grids are scored together, then their refinements."""
+    spans: list[tuple[float, float]] = []
+    grids: list[list[RadioSetting]] = []
+    for s in settings:
+        a, b = p0_span(sc, s, placement, lo, hi)
+        p0s = np.arange(math.ceil(a), math.floor(b) + 1, 6.0)
+        if p0s.size == 0 or p0s[-1] < math.floor(b):
+            p0s = np.append(p0s, math.floor(b))
+        spans.append((a, b))
+        grids.append([replace(s, p0_dbm=float(p)) for p in p0s])
+    sc.prefetch([c for grid in grids for c in grid], placement)
+    fines: list[list[RadioSetting]] = []
+    for line, (a, b) in zip(grids, spans, strict=True):
+        best = min(line, key=lambda c: sc.rank(c, placement))
+        steps = [best.p0_dbm + d for d in range(-3, 4) if a <= best.p0_dbm + d <= b]
+        fines.append([replace(best, p0_dbm=float(p)) for p in steps])
+    sc.prefetch([c for fine in fines for c in fine], placement)
+    return [min(fine, key=lambda c: sc.rank(c, placement)) for fine in fines]
 
 
 def best_setting(
@@ -213,10 +246,8 @@ def best_setting(
     for _ in range(4):  # a sweep that changes nothing ends the descent
         before = cur
         if params.power_control:
-            cands = []
-            for alpha in params.alpha_choices:
-                s = replace(cur, alpha_ol=float(alpha))
-                cands.append(_p0_line(sc, s, placement, params.p0_min_dbm, params.p0_max_dbm))
+            lines = [replace(cur, alpha_ol=float(alpha)) for alpha in params.alpha_choices]
+            cands = _p0_lines(sc, lines, placement, params.p0_min_dbm, params.p0_max_dbm)
             cands.append(cur)
             cur = min(cands, key=lambda c: sc.rank(c, placement))
         if params.priority_power and sc.is_priority.any():
@@ -229,6 +260,7 @@ def best_setting(
                 cands.append(replace(cur, p0_priority_offset_db=float(d)))
                 if params.power_control and params.p0_min_dbm <= top - d <= params.p0_max_dbm:
                     cands.append(replace(cur, p0_dbm=top - d, p0_priority_offset_db=float(d)))
+            sc.prefetch(cands, placement)
             # the offset is a lever between the classes: among equal objectives the one nearest
             # 0 (no difference between the classes where none pays), then the lower power (the
             # power tie-break alone, with every user clear of outage, would take the priority
@@ -247,9 +279,11 @@ def best_setting(
                 for a in params.assignments
                 for pf in (False, True)
             ] + [cur]
+            sc.prefetch(cands, placement)
             cur = min(cands, key=lambda c: sc.rank(c, placement))
         if params.altitude:
             cands = [replace(cur, altitude_m=h) for h in altitudes] + [cur]
+            sc.prefetch(cands, placement)
             cur = min(cands, key=lambda c: sc.rank(c, placement))
         val = sc.rank(cur, placement)
         if cur == before or val >= cur_val:

@@ -36,22 +36,25 @@ def test_fast_evaluation_equals_reference(seed, n, k, prio, rollouts, slots):
     assert repr(fast) == repr(ref)  # nan-aware, bit for bit
 
 
-def test_rb_evaluation_uses_the_reference_path(monkeypatch):
-    import gcqap_mission.learning.fast as fast
-
-    def no_kernel(*args, **kwargs):
-        raise AssertionError("the full-reuse kernel ran under rb")
-
-    monkeypatch.setattr(fast, "eval_slots_fast", no_kernel)
-    rng = np.random.default_rng(0)
-    radio = RadioParams(interference="rb")
+@pytest.mark.parametrize("assignment", ["lowest", "random", "coordinated"])
+@pytest.mark.parametrize("priority_first", [False, True])
+def test_rb_evaluation_equals_reference(assignment, priority_first):
+    rng = np.random.default_rng(4)
+    radio = RadioParams(
+        interference="rb",
+        bandwidth_hz=1.8e6,
+        block_bandwidth_hz=180e3,
+        block_assignment=assignment,
+        priority_first=priority_first,
+    )
     table = path_loss_db(
-        rng.uniform(0, 800, (5, 2)), rng.uniform(0, 800, (20, 2)), altitude_m=100.0, params=radio
+        rng.uniform(0, 800, (6, 2)), rng.uniform(0, 800, (40, 2)), altitude_m=100.0, params=radio
     )
-    paths = rng.integers(0, 5, (2, 6))
-    pr = np.zeros(20, dtype=bool)
-    a = evaluate_paths(paths, table, pr, radio, rollouts=2, rng=np.random.default_rng(1))
+    paths = rng.integers(0, 6, (3, 12))
+    pr = rng.random(40) < 0.3
+    kw = dict(rollouts=3)
+    a = evaluate_paths(paths, table, pr, radio, rng=np.random.default_rng(1), **kw)
     b = evaluate_paths(
-        paths, table, pr, radio, rollouts=2, rng=np.random.default_rng(1), engine="reference"
+        paths, table, pr, radio, rng=np.random.default_rng(1), engine="reference", **kw
     )
-    assert repr(a) == repr(b)
+    assert repr(a) == repr(b)  # 40 users on 10 blocks: cells share blocks, sums of several
