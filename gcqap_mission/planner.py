@@ -16,7 +16,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from gcqap_mission._typing import BoolArray, FloatArray
+from gcqap_mission._typing import BoolArray, FloatArray, IntArray
 from gcqap_mission.condensation.base import CandidateGrid, CondensedSet, CondenseInput
 from gcqap_mission.condensation.graph import WaypointGraph, build_graph
 from gcqap_mission.condensation.registry import (
@@ -29,6 +29,7 @@ from gcqap_mission.condensation.registry import (
 from gcqap_mission.errors import ConfigError
 from gcqap_mission.learning.env import WaypointEnv
 from gcqap_mission.learning.evaluate import (
+    Evaluation,
     SlotReplay,
     evaluate_paths,
     moving_user_tables,
@@ -36,6 +37,7 @@ from gcqap_mission.learning.evaluate import (
     start_waypoints,
     static_oracle,
 )
+from gcqap_mission.learning.radio_record import RadioSetting
 from gcqap_mission.learning.trainer import Engine, Progress
 from gcqap_mission.model.radio import path_loss_db
 from gcqap_mission.model.scenario import Scenario
@@ -95,6 +97,44 @@ def training_env(
         seed=rs["training"],
     )
     return env, spawn_generators(rs["exploration"], scenario.num_uavs)
+
+
+def oracle_flown(
+    scenario: Scenario,
+    prep: CondensedScenario,
+    env: WaypointEnv,
+    start: IntArray,
+    waypoints: tuple[int, ...],
+    setting: RadioSetting,
+    *,
+    rng: np.random.Generator,
+    engine: Engine,
+) -> Evaluation:
+    """The oracle's placement flown from the launch waypoints ``start`` (:func:`fly_to`) and
+    held, at the oracle's radio ``setting``, evaluated like a plan (``rng``: its draws)."""
+    from gcqap_mission.learning.radio_plan import fly_to
+    from gcqap_mission.learning.radio_record import apply_setting
+
+    at = apply_setting(scenario, setting)
+    slots = at.learning.slots_per_episode
+    paths = fly_to(env, start, waypoints, slots)
+    moving = moving_user_tables(at, prep.graph.points_m, slots)
+    table = (
+        path_loss_db(
+            prep.graph.points_m, prep.user_xy_m, altitude_m=setting.altitude_m, params=at.radio
+        )
+        if moving is None
+        else moving
+    )
+    return evaluate_paths(
+        paths,
+        table,
+        prep.is_priority,
+        at.radio,
+        rollouts=at.learning.eval_rollouts,
+        rng=rng,
+        engine=engine,
+    )
 
 
 def plan(
@@ -198,7 +238,20 @@ def plan(
             rng=generator(rs["oracle"]),
             engine=engine,
         )
-        decision = replace(decision, oracle_setting=oracle_setting)
+        decision = replace(
+            decision,
+            oracle_setting=oracle_setting,
+            oracle_flown=oracle_flown(
+                scenario,
+                prep,
+                env,
+                start,
+                oracle_result.waypoints,
+                oracle_setting,
+                rng=generator(rs["evaluation"]),  # the plan's own evaluation draws: paired
+                engine=engine,
+            ),
+        )
         timings["oracle"] = oracle_result.wall_time_s
     elif oracle:
         oracle_result = static_oracle(
@@ -278,6 +331,7 @@ __all__ = [
     "Trajectory",
     "condense",
     "make_condenser",
+    "oracle_flown",
     "plan",
     "plans_equal",
     "scheme_spec",

@@ -292,6 +292,12 @@ class RadioPlanOut(BaseModel):
     objective: float | None = Field(description="mu_pr P_pr + mu_nr P_nr at the setting")
     objective_given: float | None = Field(description="the same at the scenario's own values")
     oracle_setting: RadioSettingOut | None = Field(description="the joint oracle's setting")
+    oracle_flown: OutageOut | None = Field(
+        None,
+        description="the joint oracle's placement flown from the plan's launch points and held "
+        "(at the oracle's setting, on the plan's evaluation draws): what a plan taking off there "
+        "can reach with it; null without the oracle",
+    )
 
     @classmethod
     def from_domain(cls, d: RadioDecision) -> RadioPlanOut:
@@ -304,6 +310,7 @@ class RadioPlanOut(BaseModel):
             oracle_setting=None
             if d.oracle_setting is None
             else RadioSettingOut.from_domain(d.oracle_setting),
+            oracle_flown=None if d.oracle_flown is None else OutageOut.from_domain(d.oracle_flown),
         )
 
 

@@ -6,9 +6,11 @@ reading a plan file loads no kernel. docs/MODEL.md section 2b.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from typing import Any
 
+from gcqap_mission.learning.evaluate import Evaluation
 from gcqap_mission.model.params import RadioParams
 from gcqap_mission.model.scenario import Scenario
 
@@ -60,6 +62,10 @@ class RadioDecision:
     oracle_setting: RadioSetting | None = None  # the joint oracle's setting, when it ran
     # the plan flies straight to ``placement`` instead of the learned rollout (it earned less)
     flown_to_placement: bool = False
+    # the joint oracle's placement flown from the plan's launch waypoints and held, at the
+    # oracle's setting, on the plan's own evaluation draws: what a plan that takes off where
+    # this one does can reach with it (the oracle itself holds its placement from slot 1)
+    oracle_flown: Evaluation | None = None
 
     def rows(self) -> list[tuple[str, str]]:
         """(quantity, value) rows of the plan summary: each setting, decided or given."""
@@ -93,6 +99,14 @@ class RadioDecision:
                     f"flown straight to {self.placement} (it earned more than the learned rollout)",
                 )
             )
+        if self.oracle_flown is not None:
+            e = self.oracle_flown
+            out.append(
+                (
+                    "oracle flown from the launch points: priority / network outage",
+                    f"{e.outage_priority:.4f} / {e.outage_network:.4f}",
+                )
+            )
         if self.oracle_setting is not None and self.oracle_setting != s:
             o = self.oracle_setting
             out.append(
@@ -108,6 +122,11 @@ class RadioDecision:
     def to_dict(self) -> dict[str, Any]:
         return {
             "flown_to_placement": self.flown_to_placement,
+            **(
+                {}
+                if self.oracle_flown is None
+                else {"oracle_flown": dataclasses.asdict(self.oracle_flown)}
+            ),
             "oracle_setting": None
             if self.oracle_setting is None
             else _setting_dict(self.oracle_setting),
@@ -133,6 +152,9 @@ class RadioDecision:
             settings_scored=int(data["settings_scored"]),
             wall_time_s=float(data["wall_time_s"]),
             flown_to_placement=bool(data.get("flown_to_placement", False)),
+            oracle_flown=None
+            if data.get("oracle_flown") is None
+            else Evaluation(**data["oracle_flown"]),
             oracle_setting=None
             if data.get("oracle_setting") is None
             else RadioSetting(**data["oracle_setting"]),

@@ -144,6 +144,10 @@ async def test_operational_summary_carries_the_radio_plan_and_the_oracle_check(
     assert r["given"]["p0_dbm"] == -80.0  # the scenario's own value
     assert s["above_oracle"] == stored.above_oracle
     assert isinstance(s["above_oracle"], bool)
+    # the oracle's placement flown from the launch points, as the stored plan holds it
+    assert stored.radio_plan.oracle_flown is not None
+    assert r["oracle_flown"]["network"] == stored.radio_plan.oracle_flown.outage_network
+    assert r["oracle_flown"]["priority"] == stored.radio_plan.oracle_flown.outage_priority
     # the letter decides nothing: no radio plan in its summary
     letter = await _submit_wait(client, small_body())
     assert letter["summary"]["radio_plan"] is None

@@ -186,6 +186,44 @@ def test_operational_plans_decide_their_radio_plan_and_fly_it():
         assert {round(it.z, 3) for it in m.waypoints} == {round(sc.altitude_m, 3)}
 
 
+def test_the_oracle_flown_from_the_launch_points_is_evaluated_like_the_plan():
+    from gcqap_mission.learning.evaluate import evaluate_paths, start_waypoints
+    from gcqap_mission.learning.radio_plan import fly_to
+    from gcqap_mission.learning.radio_record import apply_setting
+    from gcqap_mission.planner import condense, training_env
+    from gcqap_mission.rng import generator, streams
+
+    scenario = preset_scenario("operational", {**SMALL, "radio_plan": {"assignments": ["random"]}})
+    p = plan(scenario, scheme="qap", seed=1002, oracle=True)
+    d = p.radio_plan
+    assert d is not None and p.oracle is not None and d.oracle_flown is not None
+    assert plan(scenario, scheme="qap", seed=1002, oracle=False).radio_plan.oracle_flown is None
+    # by hand: the flight from the launch waypoints to the oracle's placement, then held there,
+    # at the oracle's setting, on the plan's own evaluation draws
+    prep = condense(scenario, scheme="qap", seed=1002)
+    at = apply_setting(scenario, d.oracle_setting)
+    env, _ = training_env(at, prep, seed=1002)
+    start = start_waypoints(prep.graph, at.launch_points())
+    slots = at.learning.slots_per_episode
+    paths = fly_to(env, start, p.oracle.waypoints, slots)
+    assert sorted(paths[:, -1].tolist()) == sorted(p.oracle.waypoints)
+    assert paths[:, 0].tolist() == start.tolist()
+    table = path_loss_db(
+        prep.graph.points_m, prep.user_xy_m, altitude_m=at.altitude_m, params=at.radio
+    )
+    expected = evaluate_paths(
+        paths,
+        table,
+        prep.is_priority,
+        at.radio,
+        rollouts=at.learning.eval_rollouts,
+        rng=generator(streams(1002)["evaluation"]),
+    )
+    assert d.oracle_flown == expected
+    assert any("oracle flown" in q for q, _ in d.rows())
+    assert Plan.from_json(p.to_json()).radio_plan == d  # kept in the plan file
+
+
 def test_an_operator_fixes_a_setting_and_the_planner_plans_the_rest():
     fixed = preset_scenario(
         "operational",

@@ -364,6 +364,12 @@ function summaryTable(s) {
       `This plan's network outage is ${(100 * s.oracle_excess).toFixed(1)} % above its oracle's ` +
       "(more than 5 %): a better placement exists on this graph." }));
   }
+  const flown = s.radio_plan && s.radio_plan.oracle_flown;
+  if (flown && s.oracle) {
+    out.push(h("p", { class: "muted", "data-testid": "oracle-flown", text:
+      `The oracle holds its placement from the first slot; flown there from the launch points, as a plan flies, ` +
+      `it reaches ${fmt(flown.priority, 4)} priority and ${fmt(flown.network, 4)} network outage.` }));
+  }
   const r = s.radio_plan;
   if (r) {
     const how = (name) => (r.decided.includes(name) ? "decided" : "given");
