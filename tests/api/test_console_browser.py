@@ -505,6 +505,31 @@ def test_the_forms_line_follows_its_plan_to_a_cancelled_end(svc: Service, chromi
     page.context.close()
 
 
+def test_an_operational_plan_shows_its_oracle_flown_from_the_launch_points(
+    svc: Service, chromium: Any
+) -> None:
+    """The summary of a plan with the joint oracle says what the oracle's placement reaches when
+    flown from the launch points, the figures of the stored plan."""
+    from playwright.sync_api import expect
+
+    page = sign_in(chromium, svc, "planner")
+    page.get_by_text("New plan").click()
+    page.get_by_label("Preset", exact=True).select_option("operational")
+    uncoordinated = {**FAST_SCENARIO, "radio_plan": {"assignments": ["random"]}}
+    page.get_by_label("More scenario fields").fill(json.dumps(uncoordinated))
+    page.get_by_role("button", name="Plan", exact=True).click()
+    row = page.locator("#plans-table tbody tr").first
+    expect(row).to_have_attribute("data-status", "done", timeout=60_000)
+    plan_id = row.get_attribute("data-plan")
+    with svc.client("viewer") as c:
+        flown = c.get(f"/plans/{plan_id}").json()["summary"]["radio_plan"]["oracle_flown"]
+    line = page.get_by_test_id("oracle-flown")
+    expect(line).to_contain_text("flown there from the launch points")
+    expect(line).to_contain_text(f"{flown['network']:.4f} network outage")
+    assert page.errors == []  # type: ignore[attr-defined]
+    page.context.close()
+
+
 @pytest.fixture(scope="module")
 def sweep(svc: Service) -> dict[str, Any]:
     """A sweep of two cells, submitted through the API (where the service has sweeps)."""
