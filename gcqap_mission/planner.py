@@ -37,7 +37,7 @@ from gcqap_mission.learning.evaluate import (
     start_waypoints,
     static_oracle,
 )
-from gcqap_mission.learning.radio_record import RadioSetting
+from gcqap_mission.learning.radio_record import RadioSetting, apply_setting
 from gcqap_mission.learning.trainer import Engine, Progress
 from gcqap_mission.model.radio import path_loss_db
 from gcqap_mission.model.scenario import Scenario
@@ -112,8 +112,7 @@ def oracle_flown(
 ) -> Evaluation:
     """The oracle's placement flown from the launch waypoints ``start`` (:func:`fly_to`) and
     held, at the oracle's radio ``setting``, evaluated like a plan (``rng``: its draws)."""
-    from gcqap_mission.learning.radio_plan import fly_to
-    from gcqap_mission.learning.radio_record import apply_setting
+    from gcqap_mission.learning.radio_plan import fly_to  # numba loads when needed
 
     at = apply_setting(scenario, setting)
     slots = at.learning.slots_per_episode
@@ -170,7 +169,6 @@ def plan(
     decision = None
     if scenario.radio_plan is not None:
         from gcqap_mission.learning.radio_plan import decide_radio
-        from gcqap_mission.learning.radio_record import apply_setting
 
         decision = decide_radio(
             prep.graph.points_m,
