@@ -105,6 +105,10 @@ class Plan:
     # the radio settings the planner decided (docs/MODEL.md section 2b); None when the scenario
     # decides none (its ``radio_plan`` is None): the key is then left out of the file
     radio_plan: RadioDecision | None = None
+    # learner steps (slots) trained for this plan, every run that ran counted (the expected-reward
+    # learner's restarts end early at the bound: docs/MODEL.md section 4); None in files written
+    # before it was recorded (the key is then left out)
+    training_steps: int | None = None
 
     @property
     def oracle_excess(self) -> float:
@@ -127,12 +131,13 @@ class Plan:
 
     @property
     def plan_id(self) -> str:
-        """The plan's content id: SHA-256 (hex) of its JSON without wall-clock timings.
+        """The plan's content id: SHA-256 (hex) of its JSON without the record of what computing
+        it cost (wall-clock timings, training steps).
 
         Equal for equal plans (:func:`plans_equal`), whichever machine or run made them; the
         lineage is part of the content, so a re-plan never has its parent's id.
         """
-        text = json.dumps(_timeless(self.to_dict()), allow_nan=True)
+        text = json.dumps(_content(self.to_dict()), allow_nan=True)
         return hashlib.sha256(text.encode()).hexdigest()
 
     @property
@@ -184,6 +189,7 @@ class Plan:
             "users": {"xy_m": self.user_xy_m.tolist(), "priority": self.is_priority.tolist()},
             "lineage": self.lineage.to_dict(),
             **({} if self.radio_plan is None else {"radio_plan": self.radio_plan.to_dict()}),
+            **({} if self.training_steps is None else {"training_steps": self.training_steps}),
         }
 
     def to_json(self, *, indent: int | None = None) -> str:
@@ -256,6 +262,9 @@ class Plan:
                 radio_plan=None
                 if data.get("radio_plan") is None
                 else RadioDecision.from_dict(data["radio_plan"]),
+                training_steps=None
+                if data.get("training_steps") is None
+                else int(data["training_steps"]),
             )
         except (KeyError, TypeError, ValueError, IndexError) as exc:
             raise FormatError(f"plan file is malformed: {exc!r}") from None
@@ -292,9 +301,12 @@ def _eval_to_dict(e: Evaluation) -> dict[str, Any]:
     return {f: getattr(e, f) for f in Evaluation.__dataclass_fields__}
 
 
-def _timeless(d: dict[str, Any]) -> dict[str, Any]:
-    """A plan's dict without its wall-clock timings (in place)."""
+def _content(d: dict[str, Any]) -> dict[str, Any]:
+    """A plan's dict without the record of what computing it cost (in place): its wall-clock
+    timings and the steps its learner trained (which restarts ran), so that a plan's id stays
+    what it was in files written before the steps were recorded."""
     d.pop("timings_s")
+    d.pop("training_steps", None)
     if d["oracle"]:
         d["oracle"].pop("wall_time_s")
     if d.get("radio_plan"):
@@ -303,8 +315,8 @@ def _timeless(d: dict[str, Any]) -> dict[str, Any]:
 
 
 def plans_equal(a: Plan, b: Plan) -> bool:
-    """Same plan, ignoring wall-clock timings."""
-    return json.dumps(_timeless(a.to_dict())) == json.dumps(_timeless(b.to_dict()))
+    """Same plan, ignoring what computing it cost (wall-clock timings, training steps)."""
+    return json.dumps(_content(a.to_dict())) == json.dumps(_content(b.to_dict()))
 
 
 __all__ = [

@@ -296,6 +296,7 @@ def plan(
         user_xy_m=prep.user_xy_m,
         is_priority=prep.is_priority,
         radio_plan=decision,
+        training_steps=training.steps,
     )
 
 

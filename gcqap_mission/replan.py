@@ -353,6 +353,7 @@ def replan(
         trajectories=_trajectories(paths, graph),
         q_tables=training.q_tables,
         training_returns=training.episode_returns,
+        training_steps=training.steps,
         evaluation=evaluation,
         oracle=oracle_result,
         timings_s=timings,

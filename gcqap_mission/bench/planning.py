@@ -260,15 +260,22 @@ def run_benchmarks(
     per_uav_step: dict[int, float] = {}
     for n in fleets:
         at_n = preset_scenario("operational", {**(small if quick else {}), "num_uavs": n})
-        t = time.perf_counter()
-        p = plan(at_n, scheme="qap", seed=0, oracle=False)
-        w = time.perf_counter() - t
-        steps = at_n.learning.restarts * at_n.learning.episodes * at_n.learning.slots_per_episode
-        per_uav_step[n] = p.timings_s["training"] / (steps * n)
+        walls, trainings = [], []
+        for _ in range(2):  # the faster of two: the machine's speed drifts between runs
+            t = time.perf_counter()
+            p = plan(at_n, scheme="qap", seed=0, oracle=False)
+            walls.append(time.perf_counter() - t)
+            trainings.append(p.timings_s["training"])
+        w = min(walls)
+        # the steps trained: the restarts end early where a run earns the bound (small fleets)
+        steps = p.training_steps or 1
+        per_uav_step[n] = min(trainings) / (steps * n)
+        runs = steps / (at_n.learning.episodes * at_n.learning.slots_per_episode)
         target = "< 10 s" if n == 12 else ""
         figs.append(
             Figure(f"operational plan, {n} UAVs", w, "s", target, w < 10.0 if target else None)
         )
+        figs.append(Figure(f"  runs trained, {n} UAVs", runs, "", "", None))
         figs.append(
             Figure(f"  training per UAV-step, {n} UAVs", per_uav_step[n] * 1e6, "us", "", None)
         )
@@ -280,6 +287,16 @@ def run_benchmarks(
             "x",
             "<= 1 (linear in the fleet)",
             growth <= 1.0,
+        )
+    )
+    peak = max(per_uav_step, key=per_uav_step.__getitem__)
+    figs.append(
+        Figure(
+            f"  training per UAV-step, peak ({peak} UAVs) / {fleets[0]} UAVs",
+            per_uav_step[peak] / per_uav_step[fleets[0]],
+            "x",
+            "",
+            None,
         )
     )
 

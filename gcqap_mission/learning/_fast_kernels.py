@@ -36,9 +36,13 @@ Each kernel touches only its own arrays and the plan's private generators.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit, uint64
+from numba import int64, njit, uint64
 
 _PW_BLOCK = 128  # numpy's PW_BLOCKSIZE
+# serving_interference sums over each user's block-mates from this fleet size on (coordinated
+# blocks): 100 users on 100 blocks, 3.5 against 3.9 us a draw at 12 UAVs, 3.0 against 3.4 at 8,
+# even at 6, 0.1-0.3 us dearer at 3-4 (the per-block sums vectorise)
+_BLOCK_MATES_MIN_UAVS = 7
 
 
 @njit(cache=True, error_model="numpy")
@@ -261,62 +265,159 @@ def assign_blocks(
 
 
 @njit(cache=True, error_model="numpy", inline="always")
+def _serving(pos, fad, fad_rows, tables, work, other):
+    """Into ``work`` each user's gain at every UAV (``gain``), its serving UAV (``serving``: the
+    strongest, ties to the lowest index) and its transmit power [W] (``row``); where ``other`` is
+    (K,) rather than empty, in the same pass the strongest gain among the other UAVs (the second
+    largest counting ties, the serving UAV holding the largest; 0 with one UAV)."""
+    gain = work.gain  # (N, K)
+    serving = work.serving  # (K,) int64
+    row = work.row  # (K,)
+    gain_tab = tables.gain_lin  # (M, K) 10^(-L/10)
+    txw_tab = tables.tx_w  # (M, K) open-loop tx power [W] if served from the waypoint
+    n_uav = pos.shape[0]
+    k_users = gain_tab.shape[1]
+    # Loops run over users innermost (contiguous rows) so that LLVM vectorises them; the argmax
+    # over UAVs takes ties to the lowest index (strict >), with selects, not branches.
+    g_row = gain_tab[pos[0]]
+    f_row = fad[fad_rows[0]]
+    for k in range(k_users):
+        g = g_row[k] * f_row[k]
+        gain[0, k] = g
+        row[k] = g
+        serving[k] = 0
+    if other.shape[0] == 0:
+        for n in range(1, n_uav):
+            g_row = gain_tab[pos[n]]
+            f_row = fad[fad_rows[n]]
+            for k in range(k_users):
+                g = g_row[k] * f_row[k]
+                gain[n, k] = g
+                better = g > row[k]
+                serving[k] = n if better else serving[k]
+                row[k] = g if better else row[k]
+    else:
+        for k in range(k_users):
+            other[k] = 0.0
+        for n in range(1, n_uav):
+            g_row = gain_tab[pos[n]]
+            f_row = fad[fad_rows[n]]
+            for k in range(k_users):  # the second largest is max(2nd, min(1st, g))
+                g = g_row[k] * f_row[k]
+                gain[n, k] = g
+                t = row[k]
+                better = g > t
+                serving[k] = n if better else serving[k]
+                other[k] = max(other[k], min(t, g))
+                row[k] = max(t, g)
+    for k in range(k_users):
+        row[k] = txw_tab[pos[serving[k]], k]  # tx power [W] of user k (from its serving UAV)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _block_sums(order, keys_row, tables, work):
+    """Under "rb", after :func:`_serving`: every user's received power at every UAV (``rx``), its
+    block (``block``) and the sum per UAV and block of the received powers of the block's users,
+    in user order (``per_block``)."""
+    gain = work.gain
+    rx = work.rx
+    row = work.row
+    per_block = work.per_block
+    block = work.block
+    n_uav, k_users = gain.shape
+    for n in range(n_uav):
+        for k in range(k_users):
+            rx[n, k] = row[k] * gain[n, k]
+    assign_blocks(order, keys_row, work.serving, tables, work.counts, work.occupied, block)
+    for n in range(n_uav):
+        for r in range(tables.blocks):
+            per_block[n, r] = 0.0
+    for k in range(k_users):
+        b = block[k]
+        for n in range(n_uav):
+            per_block[n, b] += rx[n, k]
+
+
+@njit(cache=True, error_model="numpy", inline="always")
 def slot_interference(pos, fad, fad_rows, tables, order, keys_row, work):
     """The first part of :func:`slot` (same arguments): into ``work`` each user's gain at every
     UAV (``gain``), serving UAV (``serving``), transmit power (``row``), under "rb" received power
     (``rx``) and block (``block``), and the interference sum per UAV and block (``per_block``,
     under "full" one column: every user but the UAV's own)."""
+    _serving(pos, fad, fad_rows, tables, work, work.row[:0])
+    if tables.rb:
+        _block_sums(order, keys_row, tables, work)
+        return
     sinr = work.sinr
     gain = work.gain  # (N, K)
-    rx = work.rx  # (N, K)
     serving = work.serving  # (K,) int64
     row = work.row  # (K,)
-    per_block = work.per_block  # (N, R); (N, 1) "full": the interference sum at each UAV
-    block = work.block  # (K,) int64 (rb only)
-    counts = work.counts  # (N, 4) scratch here
-    occupied = work.occupied  # (N, R) int64 ("random" assignment only)
-    gain_tab = tables.gain_lin  # (M, K) 10^(-L/10)
-    txw_tab = tables.tx_w  # (M, K) open-loop tx power [W] if served from the waypoint
-    blocks = tables.blocks  # R (rb only)
+    per_block = work.per_block  # (N, 1) "full": the interference sum at each UAV
     n_uav = pos.shape[0]
-    k_users = gain_tab.shape[1]
-    # Loops run over users innermost (contiguous rows) so that LLVM vectorises them.
+    k_users = tables.gain_lin.shape[1]
+    # at UAV n: pairwise sum over users of rx = tx * gain, zero where n serves the user
+    # (``sinr`` is the scratch row here; rx is formed on the fly, the same product)
     for n in range(n_uav):
-        g_row = gain_tab[pos[n]]
-        f_row = fad[fad_rows[n]]
         for k in range(k_users):
-            gain[n, k] = g_row[k] * f_row[k]
-    # argmax over UAVs, ties to the lowest index (strict >)
-    for k in range(k_users):
-        row[k] = gain[0, k]
-        serving[k] = 0
-    for n in range(1, n_uav):
-        for k in range(k_users):  # selects, not branches: the loop vectorises
-            g = gain[n, k]
-            better = g > row[k]
-            serving[k] = n if better else serving[k]
-            row[k] = g if better else row[k]
-    for k in range(k_users):
-        row[k] = txw_tab[pos[serving[k]], k]  # tx power [W] of user k (from its serving UAV)
-    if not tables.rb:
-        # at UAV n: pairwise sum over users of rx = tx * gain, zero where n serves the user
-        # (``sinr`` is the scratch row here; rx is formed on the fly, the same product)
-        for n in range(n_uav):
-            for k in range(k_users):
-                sinr[k] = 0.0 if serving[k] == n else row[k] * gain[n, k]
-            per_block[n, 0] = pairwise_sum(sinr, 0, k_users)
-    else:
-        for n in range(n_uav):
-            for k in range(k_users):
-                rx[n, k] = row[k] * gain[n, k]
-        assign_blocks(order, keys_row, serving, tables, counts, occupied, block)
-        for n in range(n_uav):
-            for r in range(blocks):
-                per_block[n, r] = 0.0
+            sinr[k] = 0.0 if serving[k] == n else row[k] * gain[n, k]
+        per_block[n, 0] = pairwise_sum(sinr, 0, k_users)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def serving_interference(pos, fad, fad_rows, tables, order, keys_row, work, other):
+    """Under "rb", the part of :func:`slot_interference` the conditional outage reads (same
+    arguments): ``gain``, ``serving``, ``row`` and ``block`` as there, into ``work.sinr`` each
+    user's interference at its serving UAV, ``max(per_block[serving, block] - rx[serving, k],
+    0)``, and into ``other`` (K,) each user's strongest gain among the other UAVs
+    (:func:`_serving`).
+
+    Under coordinated blocks (at most ceil(K / R) users on a block) and from
+    ``_BLOCK_MATES_MIN_UAVS`` UAVs on it sums, per user, the received powers at its serving UAV of
+    the users on its block, in user order, which are the same floats as the per-block sums: about
+    K + K^2 / R products instead of the N K of forming every UAV's every block, what a large
+    fleet's step costs. Elsewhere (small fleets, blocks drawn at random: sums of varying length)
+    the per-block sums are faster.
+    """
+    _serving(pos, fad, fad_rows, tables, work, other)
+    gain = work.gain
+    serving = work.serving
+    row = work.row
+    block = work.block
+    interf = work.sinr  # (K,) out
+    k_users = tables.gain_lin.shape[1]
+    if tables.assign % 4 != 2 or pos.shape[0] < _BLOCK_MATES_MIN_UAVS:
+        _block_sums(order, keys_row, tables, work)
+        per_block = work.per_block
+        rx = work.rx
         for k in range(k_users):
-            b = block[k]
-            for n in range(n_uav):
-                per_block[n, b] += rx[n, k]
+            sv = serving[k]
+            interf[k] = max(per_block[sv, block[k]] - rx[sv, k], 0.0)
+        return
+    members = work.members  # (K,) users by block, ascending within a block
+    first = work.first  # (R + 1,): block b's users are members[first[b]:first[b + 1]]
+    blocks = tables.blocks
+    assign_blocks(order, keys_row, serving, tables, work.counts, work.occupied, block)
+    for r in range(blocks + 1):
+        first[r] = 0
+    for k in range(k_users):
+        first[block[k] + 1] += 1
+    acc = 0
+    for r in range(blocks):  # first[r + 1]: where block r begins, then its fill cursor
+        size = first[r + 1]
+        first[r + 1] = acc
+        acc += size
+    for k in range(k_users):
+        b = block[k]
+        members[first[b + 1]] = k
+        first[b + 1] += 1  # ends as where block b ends, which is where block b + 1 begins
+    for k in range(k_users):
+        sv = serving[k]
+        b = block[k]
+        total = 0.0
+        for j in range(first[b], first[b + 1]):
+            u = members[j]
+            total += row[u] * gain[sv, u]
+        interf[k] = max(total - row[k] * gain[sv, k], 0.0)
 
 
 @njit(cache=True, error_model="numpy")
@@ -614,56 +715,43 @@ def objective_samples(
     ``1 - exp(-max(0, (sigma^2 + I) gamma_th / (p gbar) - max_{n != s} g_n / gbar))``."""
     cond_a = tables.cond_a
     cond_b = tables.cond_b
-    is_pr = tables.is_priority
     noise_w = tables.noise_w
-    mu_pr = tables.mu_pr
-    mu_nr = tables.mu_nr
+    w_pr = tables.class_weight  # mu_pr / K_pr or mu_nr / K_nr per user
     rb = tables.rb
     n_uav = tup.shape[0]
     k_users = tables.gain_lin.shape[1]
     gain = work.gain
-    rx = work.rx
     serving = work.serving
-    per_block = work.per_block
-    block = work.block
-    no_keys = np.empty(0)
-    no_order = np.empty(0, dtype=np.int64)
-    top = np.empty(k_users)  # the strongest instantaneous gain of each user
-    other = np.empty(k_users)  # the strongest instantaneous gain among the other UAVs
-    w_pr = np.empty(k_users)
-    n_prio = 0
-    for k in range(k_users):
-        if is_pr[k]:
-            n_prio += 1
-    n_non = k_users - n_prio
-    c_pr = mu_pr / n_prio if n_prio > 0 else 0.0
-    c_nr = mu_nr / n_non if n_non > 0 else 0.0
-    for k in range(k_users):
-        w_pr[k] = c_pr if is_pr[k] else c_nr
-    rows = np.empty(n_uav, dtype=np.int64)
+    per_block = work.per_block  # "full": the interference sum at each UAV
+    interf_rb = work.sinr  # "rb": each user's interference at its serving UAV
+    top = work.top  # the strongest instantaneous gain of each user
+    other = work.other  # the strongest instantaneous gain among the other UAVs
+    rows = work.fad_rows[:n_uav]
     fading_rows_into(tup, fading.shape[1], rows)
     for s in range(fading.shape[0]):
-        order_s = orders[s] if rb else no_order
-        keys_s = keys[s] if rb else no_keys
-        slot_interference(tup, fading[s], rows, tables, order_s, keys_s, work)
-        # max over n != serving of gain[n, k], the same float as that maximum: the second largest
-        # gain counting ties (the serving UAV holds the largest), 0 with one UAV; one pass over
-        # the UAVs with users innermost (contiguous rows)
-        for k in range(k_users):
-            top[k] = gain[0, k]
-            other[k] = 0.0
-        for n in range(1, n_uav):
-            for k in range(k_users):  # branch-free: the second largest is max(2nd, min(1st, g))
-                g = gain[n, k]
-                t = top[k]
-                other[k] = max(other[k], min(t, g))
-                top[k] = max(t, g)
+        order_s = orders[s] if rb else work.block[:0]  # empty views where not "rb"
+        keys_s = keys[s] if rb else work.top[:0]
+        # other: max over n != serving of gain[n, k], the same float as that maximum: the second
+        # largest gain counting ties (the serving UAV holds the largest), 0 with one UAV
+        if rb:
+            serving_interference(tup, fading[s], rows, tables, order_s, keys_s, work, other)
+        else:
+            slot_interference(tup, fading[s], rows, tables, order_s, keys_s, work)
+            for k in range(k_users):  # one pass over the UAVs with users innermost
+                top[k] = gain[0, k]
+                other[k] = 0.0
+            for n in range(1, n_uav):
+                for k in range(k_users):  # branch-free: max(2nd, min(1st, g))
+                    g = gain[n, k]
+                    t = top[k]
+                    other[k] = max(other[k], min(t, g))
+                    top[k] = max(t, g)
         total = 0.0
         for k in range(k_users):
             sv = serving[k]
             w = tup[sv]
             # the interference at the serving UAV, as slot() formed it
-            interf = max(per_block[sv, block[k]] - rx[sv, k], 0.0) if rb else per_block[sv, 0]
+            interf = interf_rb[k] if rb else per_block[sv, 0]
             xk = (noise_w + interf) * cond_a[w, k] - other[k] * cond_b[w, k]
             if xk > 0.0:  # a user clear of outage adds w (1 - exp(0)) = 0 exactly: skipped
                 total += w_pr[k] * (1.0 - np.exp(-xk))
@@ -703,11 +791,34 @@ def _placement_key(pos, srt, m):
     return key
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def _store_slot(store, key):
+    """The store slot of the placement ``key`` (the key itself in a dense store); a placement's
+    first lookup takes the next free slot. Open addressing with linear probing: the entry is the
+    top bits of ``key`` times 2^64 / phi (Fibonacci hashing), the table at most half full."""
+    if store.dense:
+        return key
+    table_keys = store.table_keys
+    mask = table_keys.shape[0] - 1
+    h = (uint64(key) * uint64(0x9E3779B97F4A7C15)) >> uint64(store.table_shift)
+    i = int64(h)
+    while True:
+        held = table_keys[i]
+        if held == key:
+            return store.table_slots[i]
+        if held < 0:
+            at = store.counter[0]
+            table_keys[i] = key
+            store.table_slots[i] = at
+            store.counter[0] = at + 1
+            return at
+        i = (i + 1) & mask
+
+
 @njit(cache=True, error_model="numpy")
 def placement_reward(
     pos,  # (N,) int64 the joint placement, any order (UAVs may share a waypoint)
     srt,  # (N,) int64 scratch
-    index,  # typed Dict int64 -> int64: placement key -> store slot (unused when dense)
     store,  # PlacementStore: the values stored per placement and the common draws
     tables,  # SlotTables
     work,  # SlotScratch of slot()
@@ -724,20 +835,11 @@ def placement_reward(
     sums = store.sums  # (C,) summed objective of the draws used so far, per slot
     used = store.used  # (C,) int64 draws used
     visits = store.visits  # (C,) int64 lookups
-    counter = store.counter  # (1,) int64 slots taken (dict store)
     fading = store.fading  # (S, M, K): the common draws, S the most a placement is scored on
     orders = store.orders
     keys = store.keys
     rb = tables.rb
-    key = _placement_key(pos, srt, tables.gain_lin.shape[0])
-    if store.dense:  # the store is indexed by the key itself (M^N slots)
-        at = key
-    elif key in index:
-        at = index[key]
-    else:
-        at = counter[0]
-        index[key] = at
-        counter[0] = at + 1
+    at = _store_slot(store, _placement_key(pos, srt, tables.gain_lin.shape[0]))
     seen = visits[at] + 1
     visits[at] = seen
     u = used[at]
@@ -773,7 +875,6 @@ def train_expected(
     gamma,
     feas_ptr,
     feas_idx,
-    index,  # the placement store's dict of placement_reward, shared across runs
     store,  # PlacementStore of placement_reward (and its common draws), shared across runs
     tables,  # SlotTables
     work,  # SlotScratch of slot()
@@ -818,7 +919,7 @@ def train_expected(
                     r = -(sums[at] / u)
                     refine = False
             if refine:
-                r = placement_reward(act, srt, index, store, tables, work, scratch)
+                r = placement_reward(act, srt, store, tables, work, scratch)
             _learn(q, pos, act, no_reward, r, True, alpha, gamma, feas_ptr, feas_idx)
             total += r
         returns[e] = total

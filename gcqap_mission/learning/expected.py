@@ -54,7 +54,7 @@ from gcqap_mission.learning.training import (
 from gcqap_mission.model.scenario import LearningParams
 
 _EPISODES_PER_CALL = 100  # progress granularity
-_DENSE_LIMIT = 2**21  # placements kept in dense arrays (3 x 16 MiB) rather than behind a dict
+_DENSE_LIMIT = 2**21  # placements kept in dense arrays (3 x 16 MiB) rather than behind a hash table
 # draws scoring a placement at its first visit: one, so that a step costs about one scoring of
 # the joint placement however rarely placements repeat (against four, on dev seeds 1000-1003,
 # uncoordinated blocks: training 1.8x faster at 6 UAVs with the same outage on three seeds of
@@ -67,16 +67,20 @@ class PlacementStore(NamedTuple):
     they are scored on (:func:`~gcqap_mission.learning._fast_kernels.placement_reward`).
 
     The arrays are updated in place by the kernels; one store is shared by every run of a plan.
-    The store's dict (placement key -> slot) goes beside it, not in it: numba reads a bundle of
-    arrays and numbers from its fingerprint in microseconds, while one typed Dict inside makes
-    every call type the whole bundle in Python (~0.2 ms a call).
+    Where the placements are too many for a dense store, an open-addressing hash table in two
+    arrays (``table_keys``, ``table_slots``) maps a placement's key to its slot: a lookup is a
+    multiply and a load or two (numba's typed Dict took about 0.25 us, a twentieth of a 12-UAV
+    step). Slots are taken in first-visit order, the values are the same whichever index.
     """
 
     dense: bool  # the store is indexed by the key itself (M^N slots)
     sums: FloatArray  # (C,) summed objective of the draws used so far, per slot
     used: IntArray  # (C,) draws used
     visits: IntArray  # (C,) lookups
-    counter: IntArray  # (1,) slots taken (dict store)
+    counter: IntArray  # (1,) slots taken (hash store)
+    table_keys: IntArray  # (H,) placement key per table entry, -1 where empty; H = 2^b (or 1)
+    table_slots: IntArray  # (H,) the entry's store slot
+    table_shift: int  # 64 - b: the entry of a key is the top b bits of key * 2^64 / phi
     first: int  # draws at a placement's first visit
     fading: FloatArray  # (S, M, K) the common draws, S the most a placement is scored on
     orders: IntArray  # (S, K) block orders of the draws under "rb", else (0, K)
@@ -90,8 +94,6 @@ class PlacementValues:
     def __init__(
         self, env: WaypointEnv, fading: FloatArray, keys: FloatArray | None, *, capacity: int
     ) -> None:
-        from numba import typed, types
-
         m, n = env.graph.size, env.num_uavs
         if n * math.log2(max(m, 2)) >= 62:
             raise ConfigError(
@@ -105,13 +107,16 @@ class PlacementValues:
         # a dense store where it is small (a lookup is then a load, not a hash probe)
         dense = m**n <= _DENSE_LIMIT
         slots = m**n if dense else min(capacity, math.comb(m + n - 1, n))
-        self.index = typed.Dict.empty(key_type=types.int64, value_type=types.int64)
+        bits = 0 if dense else max(1, (2 * slots - 1).bit_length())  # at most half full
         self.store = PlacementStore(
             dense=dense,
             sums=np.zeros(slots),
             used=np.zeros(slots, dtype=np.int64),
             visits=np.zeros(slots, dtype=np.int64),
             counter=np.zeros(1, dtype=np.int64),
+            table_keys=np.full(1 << bits, -1, dtype=np.int64),
+            table_slots=np.zeros(1 << bits, dtype=np.int64),
+            table_shift=64 - bits,
             first=min(_FIRST_DRAWS, draws.shape[0]),
             fading=draws,
             orders=block_orders(keys, k, self.tables.rb),
@@ -135,9 +140,7 @@ class PlacementValues:
         """Minus the expected objective of ``placement`` (N waypoints, any order)."""
         pos = np.ascontiguousarray(placement, dtype=np.int64)
         return float(
-            kern.placement_reward(
-                pos, self._srt, self.index, self.store, self.tables, self.work, self._scratch
-            )
+            kern.placement_reward(pos, self._srt, self.store, self.tables, self.work, self._scratch)
         )
 
     def path_reward(self, paths: IntArray) -> float:
@@ -228,7 +231,6 @@ def train_expected(
             gamma,
             ptr,
             idx,
-            values.index,
             values.store,
             values.tables,
             values.work,

@@ -108,6 +108,11 @@ class SlotScratch(NamedTuple):
     block: IntArray  # (K,) each user's block (rb only)
     counts: IntArray  # (N, 4) per UAV: n_pr, n_nr, o_pr, o_nr
     occupied: IntArray  # (N, R) users per block ("random" assignment only)
+    members: IntArray  # (K,) the users grouped by block, ascending within a block (rb only)
+    first: IntArray  # (R + 1,) where each block's users begin in ``members`` (rb only)
+    top: FloatArray  # (K,) each user's strongest gain (the objective's, "full")
+    other: FloatArray  # (K,) each user's strongest gain among the other UAVs (the objective's)
+    fad_rows: IntArray  # (N,) each UAV's fading row (the objective's)
 
 
 class SlotTables(NamedTuple):
@@ -132,6 +137,7 @@ class SlotTables(NamedTuple):
     assign: int  # block plan code: 0 lowest, 1 random, 2 coordinated, + 4 priority first
     cond_a: FloatArray  # (M, K) gamma_th / (tx_w gain_lin): the conditional outage's scale
     cond_b: FloatArray  # (M, K) 1 / gain_lin
+    class_weight: FloatArray  # (K,) mu_pr / K_pr for a priority user, mu_nr / K_nr otherwise
 
     @classmethod
     def build(
@@ -163,6 +169,7 @@ class SlotTables(NamedTuple):
             assign=BLOCK_ASSIGNMENTS.index(radio.block_assignment) + 4 * int(radio.priority_first),
             cond_a=np.ascontiguousarray(threshold / (tx_w * gain)),
             cond_b=np.ascontiguousarray(1.0 / gain),
+            class_weight=_class_weights(is_priority, float(radio.mu_pr), float(radio.mu_nr)),
         )
 
     def scratch(self, num_uavs: int) -> SlotScratch:
@@ -180,7 +187,23 @@ class SlotTables(NamedTuple):
             block=np.empty(k, dtype=np.int64),
             counts=np.empty((n, 4), dtype=np.int64),
             occupied=np.empty((n, r), dtype=np.int64),
+            members=np.empty(k, dtype=np.int64),
+            first=np.empty(r + 1, dtype=np.int64),
+            top=np.empty(k),
+            other=np.empty(k),
+            fad_rows=np.empty(n, dtype=np.int64),
         )
+
+
+def _class_weights(is_priority: BoolArray, mu_pr: float, mu_nr: float) -> FloatArray:
+    """(K,) each user's weight in the letter's objective ``mu_pr P_pr + mu_nr P_nr`` (eq. (M10)):
+    ``mu / K_class`` (0 for a class without users), the kernels' floats (one division each)."""
+    pr = np.asarray(is_priority, dtype=bool)
+    n_pr = int(pr.sum())
+    n_nr = pr.size - n_pr
+    c_pr = mu_pr / n_pr if n_pr > 0 else 0.0
+    c_nr = mu_nr / n_nr if n_nr > 0 else 0.0
+    return np.where(pr, c_pr, c_nr).astype(np.float64)
 
 
 def block_keys(keys: FloatArray | None, num_users: int, rb: bool) -> FloatArray:

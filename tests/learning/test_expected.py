@@ -157,3 +157,74 @@ def test_the_expected_learner_refuses_fleets_it_cannot_key() -> None:
     with pytest.raises(ConfigError) as exc:
         PlacementValues(env, np.ones((1, 16, 40)), np.zeros((1, 40)), capacity=10)
     assert exc.value.field == "learning.reward_samples"
+
+
+def _small_env(num_uavs: int = 3):  # type: ignore[no-untyped-def]
+    sc = preset_scenario("operational", SMALL | {"num_uavs": num_uavs})
+    prep = condense(sc, scheme="kmeans", seed=0)
+    env, _ = training_env(sc, prep, seed=0)
+    return sc, env
+
+
+def test_the_hash_store_holds_what_the_dense_store_holds(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Every joint placement of a small graph, visited in a shuffled order with repeats (so that
+    placements are refined), filling the hash store to its capacity: the same values, draw for
+    draw, as the dense store indexed by the key itself."""
+    from itertools import combinations_with_replacement
+
+    from gcqap_mission.learning import expected
+
+    _, env = _small_env()
+    m, k = env.graph.size, env.user_xy_m.shape[0]
+    rng = np.random.default_rng(8)
+    fading = rng.standard_exponential((8, m, k))
+    keys = rng.random((8, k))
+    placements = [np.array(c) for c in combinations_with_replacement(range(m), 3)]
+    visits = [placements[i] for i in rng.integers(0, len(placements), 3 * len(placements))]
+    visits += placements  # every placement at least once
+    dense = expected.PlacementValues(env, fading, keys, capacity=len(placements))
+    monkeypatch.setattr(expected, "_DENSE_LIMIT", 0)
+    hashed = expected.PlacementValues(env, fading, keys, capacity=len(placements))
+    assert dense.store.dense and not hashed.store.dense
+    for pos in visits:
+        order = rng.permutation(pos)  # a placement is the same in any order
+        assert hashed.reward(order) == dense.reward(pos)
+    assert hashed.evaluated == dense.evaluated == len(placements)
+    assert hashed.draws_used == dense.draws_used
+    assert int(hashed.store.counter[0]) == len(placements)
+
+
+def test_a_plan_on_the_hash_store_is_the_plan_on_the_dense_store(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    from gcqap_mission.learning import expected
+
+    sc = preset_scenario("operational", SMALL)
+    dense = plan(sc, scheme="qap", seed=4, oracle=False)
+    monkeypatch.setattr(expected, "_DENSE_LIMIT", 0)
+    assert plans_equal(plan(sc, scheme="qap", seed=4, oracle=False), dense)
+
+
+def test_a_plan_records_the_steps_its_learner_trained(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    import dataclasses
+    import json
+
+    from gcqap_mission.plan_file import Plan
+
+    sc = preset_scenario("operational", SMALL | {"learning": SMALL["learning"] | {"restarts": 3}})
+    p = plan(sc, scheme="qap", seed=1, oracle=False)
+    run = sc.learning.episodes * sc.learning.slots_per_episode
+    assert p.training_steps is not None and p.training_steps % run == 0
+    assert run <= p.training_steps <= 3 * run
+    p.save(tmp_path / "p.json")
+    assert Plan.load(tmp_path / "p.json").training_steps == p.training_steps
+    # files written before the steps were recorded load without them, under the same id
+    data = json.loads((tmp_path / "p.json").read_text())
+    del data["training_steps"]
+    old = Plan.from_dict(data)
+    assert old.training_steps is None and old.plan_id == p.plan_id
+    assert plans_equal(old, p) and dataclasses.replace(p, training_steps=None).plan_id == p.plan_id
+    letter_learning = {"episodes": 60, "slots_per_episode": 20, "eval_rollouts": 4}
+    letter_sc = preset_scenario("letter", SMALL | {"learning": letter_learning})
+    letter = plan(letter_sc, scheme="qap", seed=1, oracle=False)
+    assert letter.training_steps == run  # the letter's learner: one run

@@ -84,3 +84,51 @@ def test_coordinated_blocks_remove_the_interference_the_random_plan_leaves():
         for a in ("lowest", "random", "coordinated")
     }
     assert scores["coordinated"] <= scores["random"] < scores["lowest"]
+
+
+@pytest.mark.parametrize("radio", VARIANTS)
+@pytest.mark.parametrize("n_uav", [3, 8])
+def test_the_objectives_interference_is_the_slots_bit_for_bit(radio, n_uav):
+    """The conditional objective's interference (per user at its serving UAV; from 7 UAVs on
+    under coordinated blocks summed over the user's block-mates) is what slot() forms from its
+    per-block sums, the same floats, and its strongest other gain is the numpy maximum."""
+    from gcqap_mission.learning import _fast_kernels as kern
+    from gcqap_mission.learning.fast import SlotTables, block_keys, block_orders
+
+    rng, table, is_pr = _case(13, k=60, m=10)
+    m, k = table.shape
+    tables = SlotTables.build(table, is_pr, radio, n_uav)
+    work = tables.scratch(n_uav)
+    fading = rng.standard_exponential((6, m, k))
+    raw_keys = rng.random((6, k))
+    orders, keys = block_orders(raw_keys, k, True), block_keys(raw_keys, k, True)
+    rows = np.empty(n_uav, dtype=np.int64)
+    other = np.empty(k)
+    placements = [rng.choice(m, n_uav, replace=False) for _ in range(4)]
+    placements.append(np.array([1, 1] + list(range(3, n_uav + 1))))  # two UAVs on one waypoint
+    for pos in placements:
+        pos = np.ascontiguousarray(pos, dtype=np.int64)
+        kern.fading_rows_into(pos, m, rows)
+        for s in range(fading.shape[0]):
+            kern.slot_interference(pos, fading[s], rows, tables, orders[s], keys[s], work)
+            sv = work.serving.copy()
+            own = work.rx[sv, np.arange(k)]
+            expected = np.maximum(work.per_block[sv, work.block] - own, 0.0)
+            blocks, gain = work.block.copy(), work.gain.copy()
+            kern.serving_interference(pos, fading[s], rows, tables, orders[s], keys[s], work, other)
+            assert np.array_equal(work.serving, sv) and np.array_equal(work.block, blocks)
+            assert np.array_equal(work.sinr, expected)
+            others = np.where(np.arange(n_uav)[:, None] == sv[None, :], -np.inf, gain)
+            assert np.array_equal(other, others.max(axis=0))
+
+
+def test_conditional_samples_of_a_large_fleet_equal_the_numpy_specification():
+    radio = RadioParams(interference="rb", block_assignment="coordinated", rb_count=50)
+    rng, table, is_pr = _case(14, k=60, m=12)
+    m, k = table.shape
+    fading = rng.standard_exponential((5, m, k))
+    keys = rng.random((5, k))
+    tuples = np.array([rng.choice(m, 9, replace=False) for _ in range(3)] + [[0] * 2 + [2] * 7])
+    fast = OracleScorer.build(table, is_pr, radio, 9).samples(tuples, fading, keys)
+    ref = conditional_objective_samples(tuples, table, fading, keys, is_pr, radio)
+    np.testing.assert_allclose(fast, ref, rtol=1e-12, atol=1e-12)
