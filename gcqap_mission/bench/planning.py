@@ -258,19 +258,31 @@ def run_benchmarks(
     say("operational preset against the fleet")
     fleets = (2, 4) if quick else (3, 6, 12)
     per_uav_step: dict[int, float] = {}
-    for n in fleets:
-        at_n = preset_scenario("operational", {**(small if quick else {}), "num_uavs": n})
-        walls, trainings = [], []
-        for _ in range(2):  # the faster of two: the machine's speed drifts between runs
+    scenarios = {
+        n: preset_scenario("operational", {**(small if quick else {}), "num_uavs": n})
+        for n in fleets
+    }
+    fleet_walls: dict[int, list[float]] = {n: [] for n in fleets}
+    trainings: dict[int, list[float]] = {n: [] for n in fleets}
+    trained: dict[int, int] = {}
+    # the fastest of a few plans per fleet, the fleets interleaved: the machine's speed drifts
+    # from minute to minute, and a small fleet's training (0.1 s) drifts the most
+    tries = {n: 2 if n == fleets[-1] else max(2, reps) for n in fleets}
+    for attempt in range(max(tries.values())):
+        for n in fleets:
+            if attempt >= tries[n]:
+                continue
             t = time.perf_counter()
-            p = plan(at_n, scheme="qap", seed=0, oracle=False)
-            walls.append(time.perf_counter() - t)
-            trainings.append(p.timings_s["training"])
-        w = min(walls)
-        # the steps trained: the restarts end early where a run earns the bound (small fleets)
-        steps = p.training_steps or 1
-        per_uav_step[n] = min(trainings) / (steps * n)
-        runs = steps / (at_n.learning.episodes * at_n.learning.slots_per_episode)
+            p = plan(scenarios[n], scheme="qap", seed=0, oracle=False)
+            fleet_walls[n].append(time.perf_counter() - t)
+            trainings[n].append(p.timings_s["training"])
+            # the steps trained: the restarts end early where a run earns the bound
+            trained[n] = p.training_steps or 1
+    for n in fleets:
+        w = min(fleet_walls[n])
+        per_uav_step[n] = min(trainings[n]) / (trained[n] * n)
+        learning = scenarios[n].learning
+        runs = trained[n] / (learning.episodes * learning.slots_per_episode)
         target = "< 10 s" if n == 12 else ""
         figs.append(
             Figure(f"operational plan, {n} UAVs", w, "s", target, w < 10.0 if target else None)
