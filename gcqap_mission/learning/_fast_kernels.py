@@ -339,6 +339,23 @@ def _block_sums(order, keys_row, tables, work):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
+def _full_sums(tables, work):
+    """Under "full", after :func:`_serving`: into ``per_block[n, 0]`` the interference sum at
+    every UAV n, numpy's pairwise sum over the users of rx = tx * gain, zero where n serves the
+    user (``sinr`` is the scratch row; rx is formed on the fly, the same product)."""
+    sinr = work.sinr
+    gain = work.gain  # (N, K)
+    serving = work.serving  # (K,) int64
+    row = work.row  # (K,)
+    per_block = work.per_block  # (N, 1)
+    n_uav, k_users = gain.shape
+    for n in range(n_uav):
+        for k in range(k_users):
+            sinr[k] = 0.0 if serving[k] == n else row[k] * gain[n, k]
+        per_block[n, 0] = pairwise_sum(sinr, 0, k_users)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
 def slot_interference(pos, fad, fad_rows, tables, order, keys_row, work):
     """The first part of :func:`slot` (same arguments): into ``work`` each user's gain at every
     UAV (``gain``), serving UAV (``serving``), transmit power (``row``), under "rb" received power
@@ -347,20 +364,8 @@ def slot_interference(pos, fad, fad_rows, tables, order, keys_row, work):
     _serving(pos, fad, fad_rows, tables, work, work.row[:0])
     if tables.rb:
         _block_sums(order, keys_row, tables, work)
-        return
-    sinr = work.sinr
-    gain = work.gain  # (N, K)
-    serving = work.serving  # (K,) int64
-    row = work.row  # (K,)
-    per_block = work.per_block  # (N, 1) "full": the interference sum at each UAV
-    n_uav = pos.shape[0]
-    k_users = tables.gain_lin.shape[1]
-    # at UAV n: pairwise sum over users of rx = tx * gain, zero where n serves the user
-    # (``sinr`` is the scratch row here; rx is formed on the fly, the same product)
-    for n in range(n_uav):
-        for k in range(k_users):
-            sinr[k] = 0.0 if serving[k] == n else row[k] * gain[n, k]
-        per_block[n, 0] = pairwise_sum(sinr, 0, k_users)
+    else:
+        _full_sums(tables, work)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -720,32 +725,20 @@ def objective_samples(
     rb = tables.rb
     n_uav = tup.shape[0]
     k_users = tables.gain_lin.shape[1]
-    gain = work.gain
     serving = work.serving
     per_block = work.per_block  # "full": the interference sum at each UAV
     interf_rb = work.sinr  # "rb": each user's interference at its serving UAV
-    top = work.top  # the strongest instantaneous gain of each user
     other = work.other  # the strongest instantaneous gain among the other UAVs
     rows = work.fad_rows[:n_uav]
     fading_rows_into(tup, fading.shape[1], rows)
     for s in range(fading.shape[0]):
-        order_s = orders[s] if rb else work.block[:0]  # empty views where not "rb"
-        keys_s = keys[s] if rb else work.top[:0]
         # other: max over n != serving of gain[n, k], the same float as that maximum: the second
         # largest gain counting ties (the serving UAV holds the largest), 0 with one UAV
         if rb:
-            serving_interference(tup, fading[s], rows, tables, order_s, keys_s, work, other)
+            serving_interference(tup, fading[s], rows, tables, orders[s], keys[s], work, other)
         else:
-            slot_interference(tup, fading[s], rows, tables, order_s, keys_s, work)
-            for k in range(k_users):  # one pass over the UAVs with users innermost
-                top[k] = gain[0, k]
-                other[k] = 0.0
-            for n in range(1, n_uav):
-                for k in range(k_users):  # branch-free: max(2nd, min(1st, g))
-                    g = gain[n, k]
-                    t = top[k]
-                    other[k] = max(other[k], min(t, g))
-                    top[k] = max(t, g)
+            _serving(tup, fading[s], rows, tables, work, other)
+            _full_sums(tables, work)
         total = 0.0
         for k in range(k_users):
             sv = serving[k]

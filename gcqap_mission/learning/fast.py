@@ -110,7 +110,6 @@ class SlotScratch(NamedTuple):
     occupied: IntArray  # (N, R) users per block ("random" assignment only)
     members: IntArray  # (K,) the users grouped by block, ascending within a block (rb only)
     first: IntArray  # (R + 1,) where each block's users begin in ``members`` (rb only)
-    top: FloatArray  # (K,) each user's strongest gain (the objective's, "full")
     other: FloatArray  # (K,) each user's strongest gain among the other UAVs (the objective's)
     fad_rows: IntArray  # (N,) each UAV's fading row (the objective's)
 
@@ -189,7 +188,6 @@ class SlotTables(NamedTuple):
             occupied=np.empty((n, r), dtype=np.int64),
             members=np.empty(k, dtype=np.int64),
             first=np.empty(r + 1, dtype=np.int64),
-            top=np.empty(k),
             other=np.empty(k),
             fad_rows=np.empty(n, dtype=np.int64),
         )
