@@ -286,7 +286,7 @@ def _serving(pos, fad, fad_rows, tables, work, other):
         gain[0, k] = g
         row[k] = g
         serving[k] = 0
-    if other.shape[0] == 0:
+    if other.shape[0] == 0:  # two loops, not one with a test inside: slot()'s stays lean
         for n in range(1, n_uav):
             g_row = gain_tab[pos[n]]
             f_row = fad[fad_rows[n]]
