@@ -58,7 +58,9 @@ _OVERRIDES: dict[str, dict[str, Any]] = {
             "block_assignment": "random",
         },
         "radio_plan": {},
-        "learning": _EXPECTED_LEARNER,
+        # the runs' budget of 12 runs of 3 UAVs at every fleet: 3 runs of 12 (docs/MODEL.md
+        # section 4 item 3)
+        "learning": {**_EXPECTED_LEARNER, "uav_runs": 36},
         "slot_s": 25.0,
         "max_accel_m_s2": 3.0,
     },
@@ -100,7 +102,12 @@ PRESET_NOTES: dict[str, tuple[tuple[str, str, str], ...]] = {
             "altitude in the corridor, each chosen for the letter's objective (M10)",
         ),
         ("reward", "the letter's objective, expected", "as letter-rb"),
-        ("learner", "12 runs x 700 episodes, epsilon 0.993^e", "as letter-rb"),
+        (
+            "learner",
+            "700 episodes, 12 runs of 3 UAVs, 36 // N runs of N",
+            "as letter-rb, the runs' budget counted in UAV-runs (a run of N UAVs learns N "
+            "tables): the most a plan trains does not grow with the fleet (3 runs of 12 UAVs)",
+        ),
         ("timing", "25 s slots at 3 m/s^2", "as letter-rb"),
     ),
     "letter-rb": (

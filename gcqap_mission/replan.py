@@ -252,7 +252,8 @@ def replan(
     )
     warm = warm_start
     default_episodes = math.ceil(lp.episodes / _WARM_FRACTION) if warm else lp.episodes
-    default_restarts = math.ceil(lp.restarts / _WARM_FRACTION) if warm else lp.restarts
+    runs = lp.runs(scenario.num_uavs)  # the scenario's budget for this fleet
+    default_restarts = math.ceil(runs / _WARM_FRACTION) if warm else runs
     budget = _budget(
         lp,
         default_episodes if episodes is None else episodes,
@@ -493,8 +494,8 @@ def _budget(lp: LearningParams, episodes: int, restarts: int) -> LearningParams:
         restarts = 1  # the letter's learner runs once
     elif not 1 <= restarts <= 64:
         raise ConfigError("restarts must lie in 1..64", field="restarts")
-    return LearningParams.model_validate(
-        {**lp.model_dump(), "episodes": episodes, "restarts": restarts}
+    return LearningParams.model_validate(  # the runs given, not capped again by uav_runs
+        {**lp.model_dump(), "episodes": episodes, "restarts": restarts, "uav_runs": None}
     )
 
 

@@ -95,6 +95,18 @@ def test_the_learner_settings_are_checked_together() -> None:
         LearningParams(reward="team", reward_samples=8)
     with pytest.raises(ValueError, match="reward_samples"):
         LearningParams(restarts=4)
+    # a budget caps the runs: the letter's learner, which runs once, is within any
+    assert LearningParams(uav_runs=36).runs(12) == 1
+
+
+def test_the_runs_budget_is_counted_in_uav_runs() -> None:
+    lp = LearningParams(reward="objective", reward_samples=4, restarts=12, uav_runs=36)
+    fleets = (1, 3, 4, 5, 6, 7, 9, 12, 36, 37, 100)
+    assert [lp.runs(n) for n in fleets] == [12, 12, 9, 7, 6, 5, 4, 3, 1, 1, 1]
+    assert LearningParams(reward="objective", reward_samples=4, restarts=5).runs(12) == 5
+    learning = preset_scenario("operational").learning
+    assert (learning.runs(3), learning.runs(12)) == (12, 3)  # 12 runs at the letter's scale
+    assert preset_scenario("letter-rb").learning.runs(12) == 12  # the earlier learner, kept
 
 
 def test_plan_file_records_the_preset(tmp_path) -> None:

@@ -164,7 +164,8 @@ class PlanJobs:
                 oracle=request.oracle,
                 preset=request.preset,
                 overrides=dict(request.overrides),
-                episodes_total=scenario.learning.episodes * scenario.learning.restarts,
+                episodes_total=scenario.learning.episodes
+                * scenario.learning.runs(scenario.num_uavs),
                 submitted_by=submitted_by,
             ),
         )

@@ -218,7 +218,7 @@ def work_terms(scenario: Scenario, *, oracle: bool) -> dict[str, float]:
     lp = scenario.learning
     nx, ny = scenario.grid_shape()
     ann = scenario.annealing
-    runs = float(lp.episodes) * lp.slots_per_episode * lp.restarts
+    runs = float(lp.episodes) * lp.slots_per_episode * lp.runs(n)
     terms = {
         "scenario.learning.episodes": runs * n * k,
         "scenario.learning.eval_rollouts": float(lp.eval_rollouts) * lp.slots_per_episode * n * k,

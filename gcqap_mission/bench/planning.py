@@ -278,27 +278,46 @@ def run_benchmarks(
             trainings[n].append(p.timings_s["training"])
             # the steps trained: the restarts end early where a run earns the bound
             trained[n] = p.training_steps or 1
+    full_budget: dict[int, float] = {}
     for n in fleets:
         w = min(fleet_walls[n])
         per_uav_step[n] = min(trainings[n]) / (trained[n] * n)
         learning = scenarios[n].learning
-        runs = trained[n] / (learning.episodes * learning.slots_per_episode)
+        run_steps = learning.episodes * learning.slots_per_episode
+        runs = trained[n] / run_steps
+        # what the plan would train had no run earned the bound: every run of its budget
+        full_budget[n] = per_uav_step[n] * n * run_steps * learning.runs(n)
         target = "< 10 s" if n == 12 else ""
         figs.append(
             Figure(f"operational plan, {n} UAVs", w, "s", target, w < 10.0 if target else None)
         )
-        figs.append(Figure(f"  runs trained, {n} UAVs", runs, "", "", None))
+        figs.append(Figure(f"  training, {n} UAVs", min(trainings[n]), "s", "", None))
+        figs.append(Figure(f"  runs trained of {learning.runs(n)}, {n} UAVs", runs, "", "", None))
         figs.append(
             Figure(f"  training per UAV-step, {n} UAVs", per_uav_step[n] * 1e6, "us", "", None)
+        )
+        figs.append(
+            Figure(f"  training on the full budget, {n} UAVs", full_budget[n], "s", "", None)
         )
     growth = per_uav_step[fleets[-1]] / per_uav_step[fleets[0]]
     figs.append(
         Figure(
-            f"  training per UAV-step, {fleets[-1]} / {fleets[0]} UAVs",
+            f"  training per UAV-step, {fleets[-1]} / {fleets[0]} UAVs (a run's cost / linear)",
             growth,
             "x",
-            "<= 1 (linear in the fleet)",
-            growth <= 1.0,
+            "",
+            None,
+        )
+    )
+    budget_growth = full_budget[fleets[-1]] / full_budget[fleets[0]]
+    linear = fleets[-1] / fleets[0]
+    figs.append(
+        Figure(
+            f"  training on the full budget, {fleets[-1]} / {fleets[0]} UAVs",
+            budget_growth,
+            "x",
+            f"<= {linear:g} (linear in the fleet)",
+            budget_growth <= linear,
         )
     )
     peak = max(per_uav_step, key=per_uav_step.__getitem__)

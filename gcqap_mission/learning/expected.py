@@ -13,7 +13,8 @@ over feasible moves, the TD update of eq. (M15), and changes the learning signal
   comparisons between moves are not fading noise), each user's outage counted as its conditional
   probability given the draw but its own signal fading (eq. (M12), a Rao-Blackwellisation: 2-10x
   less variance than the outage indicator, same mean); values are cached per joint placement;
-- ``restarts`` independent runs share the cache; the plan keeps the run whose greedy rollout from the
+- ``restarts`` independent runs (at most ``uav_runs // N`` of them where that budget is set:
+  ``LearningParams.runs``) share the cache; the plan keeps the run whose greedy rollout from the
   launch waypoints earns the most (by the same expected reward), the first among equals; a run
   whose rollout earns the bound 0 (no user in outage on any draw) ends the restarts, since no
   later run could be kept instead;
@@ -193,7 +194,7 @@ def train_expected(
     initial_q: FloatArray | None = None,
     epsilon_start: float = 1.0,
 ) -> ExpectedTraining:
-    """Train ``params.restarts`` runs on the expected team objective; keep the best (see module).
+    """Train ``params.runs(N)`` runs on the expected team objective; keep the best (see module).
 
     A warm start begins every run from ``initial_q`` (N, M, M; default zeros) with exploration
     ``epsilon_start * decay^episode`` (default 1, the cold schedule of (M14))."""
@@ -204,8 +205,9 @@ def train_expected(
     fading = rng.standard_exponential((params.reward_samples, m, k))
     keys = rng.random((params.reward_samples, k)) if env.radio.interference == "rb" else None
     episodes = params.episodes
+    restarts = params.runs(n)
     values = PlacementValues(
-        env, fading, keys, capacity=params.restarts * (episodes + 1) * t_max + t_max + 1
+        env, fading, keys, capacity=restarts * (episodes + 1) * t_max + t_max + 1
     )
     ptr, idx = feasible_csr(env)
     eps = np.array([epsilon_at(e, params, epsilon_start) for e in range(episodes)])
@@ -243,10 +245,10 @@ def train_expected(
     run_episodes(np.zeros((n, m, m)), np.zeros((0, n), dtype=np.int64), no_run, no_run, 0, 0)
     values.reward(np.asarray(start, dtype=np.int64))  # loads placement_reward too
     clock = time.perf_counter()
-    total = params.restarts * episodes
+    total = restarts * episodes
     best: tuple[float, FloatArray, FloatArray, IntArray] | None = None
     run_rewards = []
-    for run in range(params.restarts):
+    for run in range(restarts):
         q = initial_tables(initial_q, (n, m, m))
         starts = np.argsort(rng.random((episodes, m)), axis=1, kind="stable")[:, :n]
         starts = np.ascontiguousarray(starts, dtype=np.int64)
@@ -269,7 +271,7 @@ def train_expected(
             break
     assert best is not None  # restarts >= 1
     _, q, returns, paths = best
-    if progress is not None and len(run_rewards) < params.restarts:
+    if progress is not None and len(run_rewards) < restarts:
         progress(total, total)
     if params.settle:
         paths = settle(paths, values)

@@ -121,6 +121,17 @@ class LearningParams(Frozen):
     restarts: int = Field(
         1, ge=1, le=64, description="independent training runs; the best greedy rollout is kept"
     )
+    uav_runs: int | None = Field(
+        None,
+        # left out of the JSON when None: scenarios without the budget keep their bytes (and
+        # their plans their ids)
+        exclude_if=lambda v: v is None,
+        ge=1,
+        le=4096,
+        description="the runs' budget counted in UAV-runs: a fleet of N runs at most "
+        "max(1, uav_runs // N) of its restarts (a run of N UAVs learns N Q-tables), so the "
+        "training budget does not grow with the fleet; None: restarts at every fleet",
+    )
     settle: bool = Field(
         False,
         description="hold the best placement of a greedy rollout's final cycle (with static "
@@ -135,13 +146,20 @@ class LearningParams(Frozen):
         if self.reward_samples is None:
             if self.reward == "objective":
                 raise ValueError('reward "objective" needs reward_samples (e.g. 16)')
-            if self.restarts != 1 or self.settle:
+            if self.restarts != 1 or self.settle:  # (uav_runs caps runs: one run is within it)
                 raise ValueError(
                     "restarts and settle belong to the expected-reward learner: set reward_samples"
                 )
         elif self.reward != "objective":
             raise ValueError('reward_samples needs reward "objective"')
         return self
+
+    def runs(self, num_uavs: int) -> int:
+        """The training runs a fleet of ``num_uavs`` has at most: ``restarts``, capped by the
+        ``uav_runs`` budget (docs/MODEL.md section 4 item 3)."""
+        if self.uav_runs is None:
+            return self.restarts
+        return min(self.restarts, max(1, self.uav_runs // max(num_uavs, 1)))
 
 
 class OracleParams(Frozen):

@@ -262,8 +262,18 @@ def test_letter_rb_is_the_earlier_operational_model():
     assert np.array_equal(new.waypoints_m, old.waypoints_m)
 
 
+# The content ids these files had when they were written: a scenario field added later must
+# leave the JSON of scenarios without it unchanged (``exclude_if``), or every stored plan and
+# every lineage that names one would change its id.
+_FIXTURE_IDS = {
+    "letter": "c3ddb4e9426a547c314e23094542876f87212dd0e20d050824f876b56303863e",
+    "operational": "773d1ff75e170df87badfcad9bbc56bf012de534a3762513c9211cd5ee768823",
+}
+
+
 def test_plan_files_of_the_previous_version_still_load():
     for name in ("letter", "operational"):
         p = Plan.load(FIXTURES / f"plan-before-radio-plan-{name}.json")
         assert p.radio_plan is None and p.oracle is not None
         assert isinstance(p.scenario, Scenario)
+        assert p.plan_id == _FIXTURE_IDS[name]
