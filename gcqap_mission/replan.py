@@ -14,7 +14,8 @@ Decisions (docs/REPLANNING.md gives the reasons):
   ``recondense=True`` condenses again for the new users (the parent's scheme) and then plans cold:
   the Q-tables of another graph mean nothing there.
 - **Warm start.** Every training run starts from the parent's Q-tables, with exploration
-  ``epsilon_start * decay^episode`` (0.3 by default) and a quarter of the episodes and restarts;
+  ``epsilon_start * decay^episode`` (0.3 by default) and a quarter of the episodes and of the
+  fleet's runs (``LearningParams.runs``);
   and the parent's continuation (the UAVs flying on as planned) stays the plan unless the newly
   trained trajectories are better by the expected objective (M10) on common draws by more than
   ``switch_threshold_se`` paired standard errors: a re-plan that changes nothing it need not,

@@ -104,6 +104,21 @@ def test_warm_start_trains_from_the_parent_tables_with_a_smaller_budget(parent: 
     assert not np.array_equal(warm.plan.q_tables, parent.q_tables)
 
 
+def test_a_replan_takes_its_budget_from_the_fleets_runs(scenario: Scenario) -> None:
+    """Under a runs budget in UAV-runs the default re-plan budget is the fleet's runs (a quarter
+    warm); runs asked for explicitly are trained as asked, not capped again."""
+    learning = scenario.learning.model_copy(update={"restarts": 8, "uav_runs": 6})
+    budgeted = scenario.model_copy(update={"learning": learning})
+    parent = plan(budgeted, seed=5, oracle=False)
+    assert budgeted.learning.runs(3) == 2
+    assert replan(parent, from_slot=1, warm_start=False).restarts == 2
+    assert replan(parent, from_slot=1).restarts == 1  # ceil(2 / 4)
+    asked = replan(parent, from_slot=1, warm_start=False, episodes=15, restarts=3)
+    assert asked.restarts == 3
+    assert asked.plan.training_steps is not None
+    assert asked.plan.training_steps > 2 * 15 * learning.slots_per_episode  # 3 runs, not 2
+
+
 def test_lineage_and_plan_ids(parent: Plan) -> None:
     assert parent.lineage == Lineage()
     first = replan(parent, from_slot=4)
