@@ -58,9 +58,9 @@ _OVERRIDES: dict[str, dict[str, Any]] = {
             "block_assignment": "random",
         },
         "radio_plan": {},
-        # the runs' budget of 12 runs of 3 UAVs at every fleet: 3 runs of 12 (docs/MODEL.md
-        # section 4 item 3)
-        "learning": {**_EXPECTED_LEARNER, "uav_runs": 36},
+        # 12 runs counted for 3 UAVs, the same UAV-runs for larger fleets: 3 runs of 12
+        # (docs/MODEL.md (M28))
+        "learning": {**_EXPECTED_LEARNER, "restarts_fleet": 3},
         "slot_s": 25.0,
         "max_accel_m_s2": 3.0,
     },
@@ -105,8 +105,9 @@ PRESET_NOTES: dict[str, tuple[tuple[str, str, str], ...]] = {
         (
             "learner",
             "700 episodes, 12 runs of 3 UAVs, 36 // N runs of N",
-            "as letter-rb, the runs' budget counted in UAV-runs (a run of N UAVs learns N "
-            "tables): the most a plan trains does not grow with the fleet (3 runs of 12 UAVs)",
+            "as letter-rb, the 12 runs counted for 3 UAVs and the same UAV-runs for larger "
+            "fleets (a run of N UAVs learns N tables): the most a plan trains does not grow with "
+            "the fleet (3 runs of 12 UAVs)",
         ),
         ("timing", "25 s slots at 3 m/s^2", "as letter-rb"),
     ),

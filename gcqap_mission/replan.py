@@ -495,8 +495,8 @@ def _budget(lp: LearningParams, episodes: int, restarts: int) -> LearningParams:
         restarts = 1  # the letter's learner runs once
     elif not 1 <= restarts <= 64:
         raise ConfigError("restarts must lie in 1..64", field="restarts")
-    return LearningParams.model_validate(  # the runs given, not capped again by uav_runs
-        {**lp.model_dump(), "episodes": episodes, "restarts": restarts, "uav_runs": None}
+    return LearningParams.model_validate(  # the runs given, not scaled again
+        {**lp.model_dump(), "episodes": episodes, "restarts": restarts, "restarts_fleet": None}
     )
 
 

@@ -95,15 +95,18 @@ def test_the_learner_settings_are_checked_together() -> None:
         LearningParams(reward="team", reward_samples=8)
     with pytest.raises(ValueError, match="reward_samples"):
         LearningParams(restarts=4)
-    # a budget caps the runs: the letter's learner, which runs once, is within any
-    assert LearningParams(uav_runs=36).runs(12) == 1
+    # the fleet's share only lowers the runs: the letter's learner runs once at any fleet
+    assert LearningParams(restarts_fleet=3).runs(12) == 1
 
 
-def test_the_runs_budget_is_counted_in_uav_runs() -> None:
-    lp = LearningParams(reward="objective", reward_samples=4, restarts=12, uav_runs=36)
+def test_restarts_are_counted_for_a_fleet_and_larger_fleets_run_the_same_uav_runs() -> None:
+    lp = LearningParams(reward="objective", reward_samples=4, restarts=12, restarts_fleet=3)
     fleets = (1, 3, 4, 5, 6, 7, 9, 12, 36, 37, 100)
     assert [lp.runs(n) for n in fleets] == [12, 12, 9, 7, 6, 5, 4, 3, 1, 1, 1]
     assert LearningParams(reward="objective", reward_samples=4, restarts=5).runs(12) == 5
+    # an operator who asks for more restarts gets them at the fleet they are counted for
+    more = lp.model_copy(update={"restarts": 20})
+    assert (more.runs(3), more.runs(6), more.runs(12)) == (20, 10, 5)
     learning = preset_scenario("operational").learning
     assert (learning.runs(3), learning.runs(12)) == (12, 3)  # 12 runs at the letter's scale
     assert preset_scenario("letter-rb").learning.runs(12) == 12  # the earlier learner, kept

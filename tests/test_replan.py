@@ -105,9 +105,9 @@ def test_warm_start_trains_from_the_parent_tables_with_a_smaller_budget(parent: 
 
 
 def test_a_replan_takes_its_budget_from_the_fleets_runs(scenario: Scenario) -> None:
-    """Under a runs budget in UAV-runs the default re-plan budget is the fleet's runs (a quarter
-    warm); runs asked for explicitly are trained as asked, not capped again."""
-    learning = scenario.learning.model_copy(update={"restarts": 8, "uav_runs": 6})
+    """With restarts counted for a smaller fleet the default re-plan budget is the fleet's runs
+    (a quarter warm); runs asked for explicitly are trained as asked, not scaled again."""
+    learning = scenario.learning.model_copy(update={"restarts": 8, "restarts_fleet": 1})
     budgeted = scenario.model_copy(update={"learning": learning})
     parent = plan(budgeted, seed=5, oracle=False)
     assert budgeted.learning.runs(3) == 2

@@ -697,8 +697,12 @@ def eval_slots(
         order_b = orders[b] if rb else no_order
         keys_b = keys[b] if rb else no_keys
         o_pr, o_nr = slot(pos, fading[b], rows, tables, order_b, keys_b, work)
-        sinr_out[b] = work.sinr
-        reward_out[b] = work.reward
+        # element by element: a row assigned whole compiles numba's shape-mismatch message
+        # (its string formatting), seconds of an empty cache's first plan
+        for k in range(sinr_out.shape[1]):
+            sinr_out[b, k] = work.sinr[k]
+        for n in range(n_uav):
+            reward_out[b, n] = work.reward[n]
         out_counts[b, 0] = o_pr
         out_counts[b, 1] = o_nr
         out_counts[b, 2] = o_pr + o_nr

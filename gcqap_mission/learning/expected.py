@@ -13,7 +13,7 @@ over feasible moves, the TD update of eq. (M15), and changes the learning signal
   comparisons between moves are not fading noise), each user's outage counted as its conditional
   probability given the draw but its own signal fading (eq. (M12), a Rao-Blackwellisation: 2-10x
   less variance than the outage indicator, same mean); values are cached per joint placement;
-- ``restarts`` independent runs (at most ``uav_runs // N`` of them where that budget is set:
+- ``restarts`` independent runs (fewer for fleets above ``restarts_fleet`` where that is set:
   ``LearningParams.runs``) share the cache; the plan keeps the run whose greedy rollout from the
   launch waypoints earns the most (by the same expected reward), the first among equals; a run
   whose rollout earns the bound 0 (no user in outage on any draw) ends the restarts, since no

@@ -121,16 +121,17 @@ class LearningParams(Frozen):
     restarts: int = Field(
         1, ge=1, le=64, description="independent training runs; the best greedy rollout is kept"
     )
-    uav_runs: int | None = Field(
+    restarts_fleet: int | None = Field(
         None,
         # left out of the JSON when None: scenarios without the budget keep their bytes (and
         # their plans their ids)
         exclude_if=lambda v: v is None,
         ge=1,
-        le=4096,
-        description="the runs' budget counted in UAV-runs: a fleet of N runs at most "
-        "max(1, uav_runs // N) of its restarts (a run of N UAVs learns N Q-tables), so the "
-        "training budget does not grow with the fleet; None: restarts at every fleet",
+        le=64,
+        description="the fleet size restarts is counted for: a larger fleet of N UAVs runs "
+        "max(1, restarts * restarts_fleet // N) of them, the same UAV-runs (a run of N UAVs "
+        "learns N Q-tables), so the training budget does not grow with the fleet; None: "
+        "restarts at every fleet",
     )
     settle: bool = Field(
         False,
@@ -146,7 +147,7 @@ class LearningParams(Frozen):
         if self.reward_samples is None:
             if self.reward == "objective":
                 raise ValueError('reward "objective" needs reward_samples (e.g. 16)')
-            if self.restarts != 1 or self.settle:  # (uav_runs caps runs: one run is within it)
+            if self.restarts != 1 or self.settle:  # (restarts_fleet only lowers the runs)
                 raise ValueError(
                     "restarts and settle belong to the expected-reward learner: set reward_samples"
                 )
@@ -156,10 +157,11 @@ class LearningParams(Frozen):
 
     def runs(self, num_uavs: int) -> int:
         """The training runs a fleet of ``num_uavs`` has at most: ``restarts``, capped by the
-        ``uav_runs`` budget (docs/MODEL.md section 4 item 3)."""
-        if self.uav_runs is None:
+        same UAV-runs above ``restarts_fleet`` UAVs (docs/MODEL.md (M28))."""
+        if self.restarts_fleet is None:
             return self.restarts
-        return min(self.restarts, max(1, self.uav_runs // max(num_uavs, 1)))
+        scaled = self.restarts * self.restarts_fleet // max(num_uavs, 1)
+        return min(self.restarts, max(1, scaled))
 
 
 class OracleParams(Frozen):

@@ -230,20 +230,20 @@ def test_a_plan_records_the_steps_its_learner_trained(tmp_path) -> None:  # type
     assert letter.training_steps == run  # the letter's learner: one run
 
 
-def test_a_fleet_runs_at_most_its_share_of_the_runs_budget() -> None:
-    """Six restarts capped at two by a budget of 6 UAV-runs for 3 UAVs: the plan of the first two
-    runs, the same as two restarts without a budget; without the cap the same scenario trains
-    more than two runs."""
+def test_a_larger_fleet_runs_the_same_uav_runs() -> None:
+    """Six restarts counted for one UAV are two for 3 UAVs (the same UAV-runs): the plan of the
+    first two runs, the same as two restarts counted for any fleet; without the fleet the same
+    scenario trains more than two runs."""
     learning = SMALL["learning"] | {"episodes": 20}
     capped = preset_scenario(
-        "operational", SMALL | {"learning": learning | {"restarts": 6, "uav_runs": 6}}
+        "operational", SMALL | {"learning": learning | {"restarts": 6, "restarts_fleet": 1}}
     )
     assert capped.learning.runs(3) == 2
     run = capped.learning.episodes * capped.learning.slots_per_episode
     p = plan(capped, scheme="qap", seed=1, oracle=False)
     assert p.training_steps == 2 * run  # both runs ran: none earned the bound
     two = preset_scenario(
-        "operational", SMALL | {"learning": learning | {"restarts": 2, "uav_runs": None}}
+        "operational", SMALL | {"learning": learning | {"restarts": 2, "restarts_fleet": None}}
     )
     q = plan(two, scheme="qap", seed=1, oracle=False)  # another scenario: compare what it planned
     assert [t.waypoint_indices for t in q.trajectories] == [
@@ -252,7 +252,7 @@ def test_a_fleet_runs_at_most_its_share_of_the_runs_budget() -> None:
     assert np.array_equal(q.q_tables, p.q_tables) and q.evaluation == p.evaluation
     assert q.training_steps == p.training_steps
     uncapped = preset_scenario(
-        "operational", SMALL | {"learning": learning | {"restarts": 6, "uav_runs": None}}
+        "operational", SMALL | {"learning": learning | {"restarts": 6, "restarts_fleet": None}}
     )
     more = plan(uncapped, scheme="qap", seed=1, oracle=False)
     assert more.training_steps is not None and more.training_steps > 2 * run
