@@ -104,7 +104,7 @@ PRESET_NOTES: dict[str, tuple[tuple[str, str, str], ...]] = {
         ("reward", "the letter's objective, expected", "as letter-rb"),
         (
             "learner",
-            "700 episodes, 12 runs of 3 UAVs, 36 // N runs of N",
+            "700 episodes, 12 runs of 1-3 UAVs, 12 x 3 // N runs of N",
             "as letter-rb, the 12 runs counted for 3 UAVs and the same UAV-runs for larger "
             "fleets (a run of N UAVs learns N tables): the most a plan trains does not grow with "
             "the fleet (3 runs of 12 UAVs)",
